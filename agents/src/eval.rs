@@ -1,0 +1,195 @@
+//! The evaluation protocol of the spec: held-out starts, greedy policies, success@T with a
+//! Wilson interval, chi(T), J(T)/J(0) and the first tick at which every follower is herded.
+//!
+//! ```
+//! use agents::eval::{evaluate, EvalConfig};
+//! use agents::params::HerdingParams;
+//! use agents::policy::RandomPolicy;
+//! let p = HerdingParams::default();
+//! let r = evaluate(&p, &mut RandomPolicy, &EvalConfig { episodes: 5, horizon: 20, seed: 0 });
+//! assert_eq!(r.episodes, 5);
+//! assert!(r.success_low <= r.success && r.success <= r.success_high);
+//! ```
+
+use crate::model::{self, ArenaState};
+use crate::params::HerdingParams;
+use crate::policy::Policy;
+use crate::rng::{Rng, Stream};
+use serde::{Deserialize, Serialize};
+
+/// Which episodes to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EvalConfig {
+    /// Number of episodes.
+    pub episodes: usize,
+    /// Horizon T of each.
+    pub horizon: usize,
+    /// Seed of the evaluation stream (disjoint from every training stream).
+    pub seed: u64,
+}
+
+/// The metrics of one evaluation, as `swarm eval --json` prints them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// Fraction of episodes with every follower within r of the anchor at tick T.
+    pub success: f64,
+    /// Lower end of the 95 % Wilson interval of `success`.
+    pub success_low: f64,
+    /// Upper end of that interval.
+    pub success_high: f64,
+    /// Mean over episodes of chi(T), the fraction of followers within r.
+    pub chi: f64,
+    /// Mean over episodes of J(T) / J(0).
+    pub j_ratio: f64,
+    /// Median first tick at which all followers were within r, over the episodes that got there.
+    pub median_first_success: Option<f64>,
+    /// Episodes that ever had every follower within r.
+    pub ever_success: usize,
+    /// Episodes run.
+    pub episodes: usize,
+    /// Horizon T.
+    pub horizon: usize,
+}
+
+/// The 95 % Wilson score interval of `k` successes in `n` trials.
+pub fn wilson(k: usize, n: usize) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let z = 1.959_963_984_540_054_f64;
+    let n = n as f64;
+    let phat = k as f64 / n;
+    let denom = 1.0 + z * z / n;
+    let centre = (phat + z * z / (2.0 * n)) / denom;
+    let half = z * (phat * (1.0 - phat) / n + z * z / (4.0 * n * n)).sqrt() / denom;
+    ((centre - half).max(0.0), (centre + half).min(1.0))
+}
+
+/// The start state of evaluation episode `episode` of the stream `seed`.
+pub fn eval_start(p: &HerdingParams, seed: u64, episode: u64) -> ArenaState {
+    ArenaState::random(p, &mut Rng::derive(Stream::EvalInit, seed, episode, 0))
+}
+
+/// Median of a non-empty list.
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+}
+
+/// The outcome of one episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeOutcome {
+    /// J(0).
+    pub j0: f64,
+    /// J(T).
+    pub j_end: f64,
+    /// chi(T).
+    pub chi_end: f64,
+    /// First tick with every follower within r.
+    pub first_success: Option<usize>,
+}
+
+/// Runs one episode of `horizon` ticks from `start` with `policy` for every leader.
+pub fn run_episode(p: &HerdingParams, policy: &mut dyn Policy, start: ArenaState, horizon: usize, rng: &mut Rng) -> EpisodeOutcome {
+    let mut s = start;
+    let j0 = model::mean_cost(&s.followers, p.anchor);
+    let mut first_success = (model::herded_fraction(&s.followers, p) == 1.0).then_some(0);
+    let mut headings = vec![0; s.leaders.len()];
+    for t in 0..horizon {
+        for (i, h) in headings.iter_mut().enumerate() {
+            *h = policy.heading(&s, i, rng);
+        }
+        s = model::step(&s, &headings, p);
+        if first_success.is_none() && model::herded_fraction(&s.followers, p) == 1.0 {
+            first_success = Some(t + 1);
+        }
+    }
+    EpisodeOutcome { j0, j_end: model::mean_cost(&s.followers, p.anchor), chi_end: model::herded_fraction(&s.followers, p), first_success }
+}
+
+/// Runs the protocol with `policy` and returns its metrics.
+pub fn evaluate(p: &HerdingParams, policy: &mut dyn Policy, cfg: &EvalConfig) -> EvalReport {
+    let mut successes = 0;
+    let (mut chi, mut ratio) = (0.0, 0.0);
+    let mut firsts = vec![];
+    for e in 0..cfg.episodes as u64 {
+        let start = eval_start(p, cfg.seed, e);
+        let mut rng = Rng::derive(Stream::Policy, cfg.seed, e, 0);
+        let o = run_episode(p, policy, start, cfg.horizon, &mut rng);
+        if o.chi_end == 1.0 {
+            successes += 1;
+        }
+        chi += o.chi_end;
+        ratio += o.j_end / o.j0;
+        if let Some(t) = o.first_success {
+            firsts.push(t as f64);
+        }
+    }
+    let n = cfg.episodes.max(1) as f64;
+    let (lo, hi) = wilson(successes, cfg.episodes);
+    EvalReport {
+        success: successes as f64 / n,
+        success_low: lo,
+        success_high: hi,
+        chi: chi / n,
+        j_ratio: ratio / n,
+        ever_success: firsts.len(),
+        median_first_success: median(firsts),
+        episodes: cfg.episodes,
+        horizon: cfg.horizon,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::RandomPolicy;
+
+    #[test]
+    fn wilson_matches_known_values() {
+        // 50 of 100: 0.4038 .. 0.5962
+        let (lo, hi) = wilson(50, 100);
+        assert!((lo - 0.4038).abs() < 1e-4 && (hi - 0.5962).abs() < 1e-4, "{lo} {hi}");
+        let (lo, hi) = wilson(0, 1000);
+        assert!(lo.abs() < 1e-12, "{lo}");
+        assert!((hi - 0.003826).abs() < 1e-5, "{hi}");
+        let (lo, hi) = wilson(1000, 1000);
+        assert!((lo - 0.996174).abs() < 1e-5 && hi == 1.0, "{lo}");
+    }
+
+    #[test]
+    fn eval_starts_are_disjoint_from_training_starts() {
+        let p = HerdingParams::default();
+        let train: Vec<ArenaState> = (0..200).map(|e| ArenaState::random(&p, &mut Rng::derive(Stream::TrainInit, 0, e, 0))).collect();
+        for e in 0..200 {
+            let s = eval_start(&p, 0, e);
+            assert!(!train.contains(&s));
+        }
+    }
+
+    #[test]
+    fn a_leader_far_away_leaves_the_flock_where_it_is() {
+        // followers already herded and the leader out of reach: success at tick 0 and at T
+        let p = HerdingParams::default();
+        let start = ArenaState { leaders: vec![[2.9, 1.9]], followers: vec![[0.1, 0.1], [0.2, 0.2]] };
+        struct Stay;
+        impl Policy for Stay {
+            fn name(&self) -> String {
+                "stay".into()
+            }
+            fn heading(&mut self, _: &ArenaState, _: usize, _: &mut Rng) -> usize {
+                1 // up-right, into the corner: the wall rule holds it there
+            }
+        }
+        let o = run_episode(&p, &mut Stay, start, 50, &mut Rng::new(0));
+        assert_eq!(o.first_success, Some(0));
+        assert_eq!(o.chi_end, 1.0);
+        assert_eq!(o.j_end, o.j0);
+        let r = evaluate(&p, &mut RandomPolicy, &EvalConfig { episodes: 20, horizon: 100, seed: 1 });
+        assert!(r.j_ratio > 0.0 && r.chi >= 0.0 && r.chi <= 1.0);
+    }
+}

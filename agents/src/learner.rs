@@ -1,0 +1,415 @@
+//! The paper's learner: it consumes transitions one at a time, in any interleaving of episodes
+//! and leaders, builds the lambda-step labels when an episode is complete, and fits the Q-network
+//! after every episode, in episode order. It knows nothing of where transitions come from.
+//!
+//! ```
+//! use agents::learner::{Learner, Transition};
+//! use agents::params::{HerdingParams, TrainParams};
+//! let h = HerdingParams { horizon: 3, ..Default::default() };
+//! let mut l = Learner::new(h.clone(), TrainParams::default(), 1);
+//! for tick in 0..3 {
+//!     let t = Transition { episode: 0, leader: 0, tick, input: vec![1.0; h.input_len()], reward: 0.1 };
+//!     let fits = l.observe(t).unwrap();
+//!     assert_eq!(fits.len(), usize::from(tick == 2)); // the fit happens once the episode is whole
+//! }
+//! assert_eq!(l.episodes_fitted(), 1);
+//! ```
+
+use crate::params::{HerdingParams, TargetKind, TrainParams};
+use crate::qnet::{Optimiser, QModel, QNet};
+use crate::rng::{Rng, Stream};
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt;
+
+/// One leader's step in one episode: the Q input at the start of tick `tick` and R_tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Transition {
+    /// Global training-episode index (0, 1, ...).
+    pub episode: u64,
+    /// Which leader sent it.
+    pub leader: usize,
+    /// Tick within the episode, 0..T.
+    pub tick: usize,
+    /// The Q input at the start of the tick (2F + 2L numbers).
+    pub input: Vec<f64>,
+    /// R_t = J(t) - J(t+1).
+    pub reward: f64,
+}
+
+/// What fitting one episode did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FitReport {
+    /// The episode fitted.
+    pub episode: u64,
+    /// Its return, J(0) - J(T) (mean over leaders' streams, which agree).
+    pub episode_return: f64,
+    /// Mean minibatch loss of the fit.
+    pub loss: f64,
+    /// Samples in the training set after it.
+    pub samples: usize,
+    /// Weight version after it (= episodes fitted).
+    pub version: u64,
+}
+
+/// A transition the learner cannot take.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LearnerError {
+    /// The same (episode, leader, tick) arrived twice.
+    Duplicate {
+        /// Episode.
+        episode: u64,
+        /// Leader.
+        leader: usize,
+        /// Tick.
+        tick: usize,
+    },
+    /// A field is out of range (leader id, tick, input length, non-finite numbers).
+    Malformed(String),
+    /// The transition belongs to an episode that was already fitted.
+    Stale {
+        /// Episode.
+        episode: u64,
+    },
+}
+
+impl fmt::Display for LearnerError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Duplicate { episode, leader, tick } => write!(f, "transition (episode {episode}, leader {leader}, tick {tick}) received twice"),
+            Self::Malformed(why) => write!(f, "malformed transition: {why}"),
+            Self::Stale { episode } => write!(f, "transition for episode {episode}, which was already fitted"),
+        }
+    }
+}
+
+impl std::error::Error for LearnerError {}
+
+/// A training sample: input, the partial label, and the input to bootstrap from (if any).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sample {
+    /// Q input at t.
+    pub input: Vec<f64>,
+    /// Sum of rewards over the label window.
+    pub partial: f64,
+    /// The input at t + n whose target-network value completes the label (bootstrapped only).
+    pub bootstrap: Option<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+struct EpisodeBuffer {
+    // per leader, per tick
+    steps: Vec<Vec<Option<(Vec<f64>, f64)>>>,
+    received: usize,
+}
+
+/// The learner's whole state: it can be saved and resumed exactly.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Learner {
+    herding: HerdingParams,
+    train: TrainParams,
+    #[serde(with = "net_serde")]
+    net: QNet,
+    #[serde(with = "opt_net_serde")]
+    target: Option<QNet>,
+    opt: Optimiser,
+    samples: Vec<Sample>,
+    next_slot: usize,
+    rng: Rng,
+    pending: BTreeMap<u64, EpisodeBuffer>,
+    next_episode: u64,
+    received: Vec<u64>,
+}
+
+mod net_serde {
+    use super::QNet;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    pub fn serialize<S: Serializer>(n: &QNet, s: S) -> Result<S::Ok, S::Error> {
+        (n.inputs(), n.hidden(), n.flat()).serialize(s)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<QNet, D::Error> {
+        let (i, h, v): (usize, usize, Vec<f64>) = Deserialize::deserialize(d)?;
+        QNet::from_flat(i, h, &v).ok_or_else(|| serde::de::Error::custom("network parameter count does not match its layout"))
+    }
+}
+
+mod opt_net_serde {
+    use super::QNet;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    pub fn serialize<S: Serializer>(n: &Option<QNet>, s: S) -> Result<S::Ok, S::Error> {
+        n.as_ref().map(|n| (n.inputs(), n.hidden(), n.flat())).serialize(s)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<QNet>, D::Error> {
+        let v: Option<(usize, usize, Vec<f64>)> = Deserialize::deserialize(d)?;
+        v.map(|(i, h, v)| QNet::from_flat(i, h, &v).ok_or_else(|| serde::de::Error::custom("target network parameter count does not match its layout")))
+            .transpose()
+    }
+}
+
+impl Learner {
+    /// A learner with random initial weights drawn from `seed`.
+    pub fn new(herding: HerdingParams, train: TrainParams, seed: u64) -> Self {
+        let net = QNet::random(herding.input_len(), train.hidden, &mut Rng::derive(Stream::Weights, seed, 0, 0));
+        let opt = Optimiser::new(train.optimiser, train.learning_rate, net.param_count());
+        let target = (train.target == TargetKind::Bootstrapped).then(|| net.clone());
+        let received = vec![0; herding.leaders];
+        Self {
+            herding,
+            train,
+            net,
+            target,
+            opt,
+            samples: vec![],
+            next_slot: 0,
+            rng: Rng::derive(Stream::Learner, seed, 0, 0),
+            pending: BTreeMap::new(),
+            next_episode: 0,
+            received,
+        }
+    }
+
+    /// The network and its layout, as a Q-file would hold them.
+    pub fn model(&self) -> QModel {
+        QModel { net: self.net.clone(), followers: self.herding.followers, leaders: self.herding.leaders, sort_followers: self.train.sort_followers }
+    }
+
+    /// The current network.
+    pub fn net(&self) -> &QNet {
+        &self.net
+    }
+
+    /// Episodes fitted so far; also the weight version.
+    pub fn episodes_fitted(&self) -> u64 {
+        self.next_episode
+    }
+
+    /// Transitions received so far from each leader.
+    pub fn received(&self) -> &[u64] {
+        &self.received
+    }
+
+    /// Samples in the training set.
+    pub fn samples(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Episodes with some but not all transitions in.
+    pub fn pending_episodes(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// The herding parameters it was made for.
+    pub fn herding(&self) -> &HerdingParams {
+        &self.herding
+    }
+
+    /// The training parameters it was made for.
+    pub fn train_params(&self) -> &TrainParams {
+        &self.train
+    }
+
+    /// Takes one transition. Returns the fits it made possible: an episode is fitted once all its
+    /// transitions are in and every earlier episode was fitted, so the result does not depend on
+    /// the order in which the transitions of different episodes arrive.
+    pub fn observe(&mut self, t: Transition) -> Result<Vec<FitReport>, LearnerError> {
+        let (horizon, leaders) = (self.herding.horizon, self.herding.leaders);
+        if t.leader >= leaders {
+            return Err(LearnerError::Malformed(format!("leader {} but the scenario has {leaders} leaders", t.leader)));
+        }
+        if t.tick >= horizon {
+            return Err(LearnerError::Malformed(format!("tick {} but episodes last {horizon} ticks", t.tick)));
+        }
+        if t.input.len() != self.herding.input_len() {
+            return Err(LearnerError::Malformed(format!("input of {} numbers, expected {}", t.input.len(), self.herding.input_len())));
+        }
+        if !t.reward.is_finite() || t.input.iter().any(|v| !v.is_finite()) {
+            return Err(LearnerError::Malformed(format!("non-finite number in episode {} tick {}", t.episode, t.tick)));
+        }
+        if t.episode < self.next_episode {
+            return Err(LearnerError::Stale { episode: t.episode });
+        }
+        let buf = self.pending.entry(t.episode).or_insert_with(|| EpisodeBuffer { steps: vec![vec![None; horizon]; leaders], received: 0 });
+        let slot = &mut buf.steps[t.leader][t.tick];
+        if slot.is_some() {
+            return Err(LearnerError::Duplicate { episode: t.episode, leader: t.leader, tick: t.tick });
+        }
+        *slot = Some((t.input, t.reward));
+        buf.received += 1;
+        self.received[t.leader] += 1;
+        let mut fits = vec![];
+        while let Some(buf) = self.pending.get(&self.next_episode) {
+            if buf.received < horizon * leaders {
+                break;
+            }
+            let buf = self.pending.remove(&self.next_episode).unwrap_or_default();
+            fits.push(self.fit_episode(buf));
+        }
+        Ok(fits)
+    }
+
+    fn push_sample(&mut self, s: Sample) {
+        let cap = self.train.replay_capacity;
+        if cap == 0 || self.samples.len() < cap {
+            self.samples.push(s);
+        } else {
+            self.samples[self.next_slot] = s;
+            self.next_slot = (self.next_slot + 1) % cap;
+        }
+    }
+
+    fn fit_episode(&mut self, buf: EpisodeBuffer) -> FitReport {
+        let lambda = self.herding.lambda;
+        let mut returns = 0.0;
+        let leaders = buf.steps.len();
+        for steps in buf.steps {
+            let steps: Vec<(Vec<f64>, f64)> = steps.into_iter().flatten().collect();
+            let rewards: Vec<f64> = steps.iter().map(|s| s.1).collect();
+            returns += rewards.iter().sum::<f64>();
+            let labels = crate::model::lambda_labels(&rewards, lambda);
+            let t_end = steps.len();
+            let bootstrapped = self.train.target == TargetKind::Bootstrapped;
+            let inputs: Vec<Vec<f64>> = steps.into_iter().map(|s| s.0).collect();
+            for (t, (input, partial)) in inputs.iter().zip(labels).enumerate() {
+                let bootstrap = (bootstrapped && t + lambda < t_end).then(|| inputs[t + lambda].clone());
+                self.push_sample(Sample { input: input.clone(), partial, bootstrap });
+            }
+        }
+        let loss = self.fit();
+        self.next_episode += 1;
+        if let Some(target) = &mut self.target {
+            if self.next_episode % self.train.target_sync_episodes as u64 == 0 {
+                *target = self.net.clone();
+            }
+        }
+        FitReport {
+            episode: self.next_episode - 1,
+            episode_return: returns / leaders as f64,
+            loss,
+            samples: self.samples.len(),
+            version: self.next_episode,
+        }
+    }
+
+    fn fit(&mut self) -> f64 {
+        let n = self.samples.len();
+        let inputs = self.herding.input_len();
+        let batch = self.train.batch;
+        let mut xs = DMatrix::zeros(inputs, batch);
+        let mut ys = vec![0.0; batch];
+        let mut total = 0.0;
+        for _ in 0..self.train.fit_steps {
+            for j in 0..batch {
+                let s = &self.samples[self.rng.below(n)];
+                xs.column_mut(j).copy_from_slice(&s.input);
+                ys[j] = s.partial + match (&s.bootstrap, &self.target) {
+                    (Some(b), Some(target)) => target.forward(b),
+                    _ => 0.0,
+                };
+            }
+            let (loss, g) = self.net.loss_and_grads(&xs, &ys);
+            self.opt.step(&mut self.net, &g);
+            total += loss;
+        }
+        total / self.train.fit_steps.max(1) as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> (HerdingParams, TrainParams) {
+        (HerdingParams { horizon: 12, ..Default::default() }, TrainParams { fit_steps: 5, batch: 8, ..Default::default() })
+    }
+
+    fn episode(h: &HerdingParams, e: u64, leader: usize) -> Vec<Transition> {
+        (0..h.horizon)
+            .map(|tick| Transition { episode: e, leader, tick, input: vec![e as f64 + tick as f64 * 0.01; h.input_len()], reward: 0.01 * tick as f64 })
+            .collect()
+    }
+
+    #[test]
+    fn interleaved_arrival_gives_the_same_weights_as_in_order() {
+        let (h, t) = small();
+        let mut a = Learner::new(h.clone(), t.clone(), 3);
+        let mut b = Learner::new(h.clone(), t.clone(), 3);
+        for e in 0..3 {
+            for tr in episode(&h, e, 0) {
+                a.observe(tr).unwrap();
+            }
+        }
+        // b receives episode 2 first, then 1 and 0 interleaved
+        let (e0, e1, e2) = (episode(&h, 0, 0), episode(&h, 1, 0), episode(&h, 2, 0));
+        for tr in e2 {
+            assert!(b.observe(tr).unwrap().is_empty());
+        }
+        let mut fits = vec![];
+        for (x, y) in e1.into_iter().zip(e0) {
+            fits.extend(b.observe(x).unwrap());
+            fits.extend(b.observe(y).unwrap());
+        }
+        assert_eq!(fits.iter().map(|f| f.episode).collect::<Vec<_>>(), vec![0, 1, 2]);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn duplicates_and_malformed_transitions_are_refused() {
+        let (h, t) = small();
+        let mut l = Learner::new(h.clone(), t, 1);
+        let tr = episode(&h, 0, 0).remove(3);
+        l.observe(tr.clone()).unwrap();
+        assert_eq!(l.observe(tr.clone()), Err(LearnerError::Duplicate { episode: 0, leader: 0, tick: 3 }));
+        let mut bad = tr.clone();
+        bad.leader = 1;
+        assert!(matches!(l.observe(bad), Err(LearnerError::Malformed(m)) if m.contains("leader 1")));
+        let mut bad = tr.clone();
+        bad.tick = 4;
+        bad.reward = f64::NAN;
+        assert!(matches!(l.observe(bad), Err(LearnerError::Malformed(_))));
+        assert_eq!(l.received(), &[1]);
+    }
+
+    #[test]
+    fn labels_are_lambda_sums() {
+        let (h, t) = small();
+        let mut l = Learner::new(h.clone(), t, 1);
+        for tr in episode(&h, 0, 0) {
+            l.observe(tr).unwrap();
+        }
+        // rewards 0.00, 0.01, ... 0.11; lambda 10
+        let want: f64 = (0..10).map(|k| 0.01 * k as f64).sum();
+        assert!((l.samples[0].partial - want).abs() < 1e-12);
+        let want_last: f64 = 0.11;
+        assert!((l.samples[11].partial - want_last).abs() < 1e-12);
+        assert!(l.samples.iter().all(|s| s.bootstrap.is_none()));
+        assert!(matches!(l.observe(episode(&h, 0, 0).remove(0)), Err(LearnerError::Stale { episode: 0 })));
+    }
+
+    #[test]
+    fn bounded_replay_keeps_capacity_and_bootstrap_targets_exist() {
+        let (h, mut t) = small();
+        t.replay_capacity = 20;
+        t.target = TargetKind::Bootstrapped;
+        let mut l = Learner::new(h.clone(), t, 1);
+        for e in 0..4 {
+            for tr in episode(&h, e, 0) {
+                l.observe(tr).unwrap();
+            }
+        }
+        assert_eq!(l.samples(), 20);
+        assert!(l.samples.iter().any(|s| s.bootstrap.is_some()));
+    }
+
+    #[test]
+    fn state_round_trips_through_json() {
+        let (h, t) = small();
+        let mut l = Learner::new(h.clone(), t, 1);
+        for tr in episode(&h, 0, 0).into_iter().chain(episode(&h, 1, 0).into_iter().take(4)) {
+            l.observe(tr).unwrap();
+        }
+        let text = serde_json::to_string(&l).unwrap();
+        let back: Learner = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, l);
+    }
+}

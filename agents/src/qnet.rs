@@ -1,0 +1,468 @@
+//! The Q-network of the paper: 2F+2L inputs, one hidden layer of tanh units, one linear output;
+//! forward, backward, SGD and Adam, and a small self-describing JSON file.
+//!
+//! ```
+//! use agents::qnet::QNet;
+//! use agents::rng::Rng;
+//! let net = QNet::random(12, 10, &mut Rng::new(1));
+//! let q = net.forward(&[0.5; 12]);
+//! assert!(q.is_finite());
+//! ```
+
+use crate::model::{self, ArenaState, HEADINGS};
+use crate::params::{HerdingParams, OptimiserKind};
+use crate::rng::Rng;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::path::Path;
+
+/// The file format tag of a saved network.
+pub const FORMAT: &str = "swarm-qnet";
+/// The version of that format.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// A 2-layer perceptron: q(x) = w2 . tanh(W1 x + b1) + b2.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QNet {
+    /// Hidden weights, hidden x inputs.
+    pub w1: DMatrix<f64>,
+    /// Hidden biases.
+    pub b1: DVector<f64>,
+    /// Output weights.
+    pub w2: DVector<f64>,
+    /// Output bias.
+    pub b2: f64,
+}
+
+/// Gradients of a loss with respect to every parameter of a [`QNet`], same shapes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grads {
+    /// d loss / d W1.
+    pub w1: DMatrix<f64>,
+    /// d loss / d b1.
+    pub b1: DVector<f64>,
+    /// d loss / d w2.
+    pub w2: DVector<f64>,
+    /// d loss / d b2.
+    pub b2: f64,
+}
+
+impl QNet {
+    /// Random initial weights: W1 ~ N(0, 1/inputs), w2 ~ N(0, 1/hidden), zero biases.
+    pub fn random(inputs: usize, hidden: usize, rng: &mut Rng) -> Self {
+        let s1 = 1.0 / (inputs as f64).sqrt();
+        let s2 = 1.0 / (hidden as f64).sqrt();
+        let w1 = DMatrix::from_fn(hidden, inputs, |_, _| s1 * rng.normal());
+        let w2 = DVector::from_fn(hidden, |_, _| s2 * rng.normal());
+        Self { w1, b1: DVector::zeros(hidden), w2, b2: 0.0 }
+    }
+
+    /// Number of inputs.
+    pub fn inputs(&self) -> usize {
+        self.w1.ncols()
+    }
+
+    /// Number of hidden units.
+    pub fn hidden(&self) -> usize {
+        self.w1.nrows()
+    }
+
+    /// Number of parameters.
+    pub fn param_count(&self) -> usize {
+        self.w1.len() + self.b1.len() + self.w2.len() + 1
+    }
+
+    /// q(x) for one input.
+    pub fn forward(&self, x: &[f64]) -> f64 {
+        debug_assert_eq!(x.len(), self.inputs());
+        let mut q = self.b2;
+        for h in 0..self.hidden() {
+            let mut a = self.b1[h];
+            for (i, xi) in x.iter().enumerate() {
+                a += self.w1[(h, i)] * xi;
+            }
+            q += self.w2[h] * a.tanh();
+        }
+        q
+    }
+
+    /// Q of each heading of leader `leader` (eq. 5): the network at the candidate position
+    /// a_phi (after the wall rule) of that leader, everybody else where they are now.
+    ///
+    /// The hidden pre-activation of everybody but the moving leader is computed once.
+    pub fn heading_values(&self, s: &ArenaState, leader: usize, p: &HerdingParams, input: &mut Vec<f64>) -> [f64; HEADINGS] {
+        s.write_input(input);
+        let lx = 2 * (s.followers.len() + leader);
+        let mut base = self.b1.clone();
+        for h in 0..self.hidden() {
+            let mut a = base[h];
+            for (i, xi) in input.iter().enumerate() {
+                if i != lx && i != lx + 1 {
+                    a += self.w1[(h, i)] * xi;
+                }
+            }
+            base[h] = a;
+        }
+        let mut out = [0.0; HEADINGS];
+        for (k, o) in out.iter_mut().enumerate() {
+            let c = model::candidate(s.leaders[leader], k, p);
+            let mut q = self.b2;
+            for h in 0..self.hidden() {
+                let a = base[h] + self.w1[(h, lx)] * c[0] + self.w1[(h, lx + 1)] * c[1];
+                q += self.w2[h] * a.tanh();
+            }
+            *o = q;
+        }
+        out
+    }
+
+    /// Mean squared error over a batch and its gradient (eq. 3).
+    ///
+    /// `xs` holds one input per column; `ys` the labels.
+    pub fn loss_and_grads(&self, xs: &DMatrix<f64>, ys: &[f64]) -> (f64, Grads) {
+        let n = xs.ncols();
+        assert_eq!(n, ys.len(), "one label per input column");
+        let mut pre = &self.w1 * xs;
+        for mut col in pre.column_iter_mut() {
+            col += &self.b1;
+        }
+        let act = pre.map(f64::tanh);
+        let q = act.tr_mul(&self.w2); // n x 1
+        let scale = 2.0 / n as f64;
+        let mut loss = 0.0;
+        let mut dq = DVector::zeros(n);
+        for j in 0..n {
+            let e = q[j] + self.b2 - ys[j];
+            loss += e * e;
+            dq[j] = scale * e;
+        }
+        loss /= n as f64;
+        let gw2 = &act * &dq;
+        let gb2 = dq.sum();
+        // d pre = (w2 dq^T) .* (1 - act^2)
+        let mut dpre = &self.w2 * dq.transpose();
+        dpre.zip_apply(&act, |d, a| *d *= 1.0 - a * a);
+        let gw1 = &dpre * xs.transpose();
+        let gb1 = dpre.column_sum();
+        (loss, Grads { w1: gw1, b1: gb1, w2: gw2, b2: gb2 })
+    }
+
+    fn params_mut(&mut self) -> [&mut [f64]; 4] {
+        [self.w1.as_mut_slice(), self.b1.as_mut_slice(), self.w2.as_mut_slice(), std::slice::from_mut(&mut self.b2)]
+    }
+
+    /// Every parameter in one vector (W1 column-major, b1, w2, b2): the wire layout of weights.
+    pub fn flat(&self) -> Vec<f64> {
+        let mut v = Vec::with_capacity(self.param_count());
+        v.extend_from_slice(self.w1.as_slice());
+        v.extend_from_slice(self.b1.as_slice());
+        v.extend_from_slice(self.w2.as_slice());
+        v.push(self.b2);
+        v
+    }
+
+    /// The inverse of [`QNet::flat`]; `None` when `v` has the wrong length.
+    pub fn from_flat(inputs: usize, hidden: usize, v: &[f64]) -> Option<Self> {
+        let n1 = inputs * hidden;
+        if v.len() != n1 + 2 * hidden + 1 {
+            return None;
+        }
+        Some(Self {
+            w1: DMatrix::from_column_slice(hidden, inputs, &v[..n1]),
+            b1: DVector::from_column_slice(&v[n1..n1 + hidden]),
+            w2: DVector::from_column_slice(&v[n1 + hidden..n1 + 2 * hidden]),
+            b2: v[n1 + 2 * hidden],
+        })
+    }
+}
+
+impl Grads {
+    fn slices(&self) -> [&[f64]; 4] {
+        [self.w1.as_slice(), self.b1.as_slice(), self.w2.as_slice(), std::slice::from_ref(&self.b2)]
+    }
+}
+
+/// SGD or Adam, with its state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Optimiser {
+    /// Which rule.
+    pub kind: OptimiserKind,
+    /// Step size.
+    pub learning_rate: f64,
+    /// Steps taken.
+    pub t: u64,
+    /// Adam's first moments, flat in [`QNet::flat`] order.
+    pub m: Vec<f64>,
+    /// Adam's second moments.
+    pub v: Vec<f64>,
+}
+
+impl Optimiser {
+    /// A fresh optimiser for a network of `params` parameters.
+    pub fn new(kind: OptimiserKind, learning_rate: f64, params: usize) -> Self {
+        let (m, v) = match kind {
+            OptimiserKind::Adam => (vec![0.0; params], vec![0.0; params]),
+            OptimiserKind::Sgd => (vec![], vec![]),
+        };
+        Self { kind, learning_rate, t: 0, m, v }
+    }
+
+    /// Applies one update of `g` to `net`.
+    pub fn step(&mut self, net: &mut QNet, g: &Grads) {
+        self.t += 1;
+        let lr = self.learning_rate;
+        match self.kind {
+            OptimiserKind::Sgd => {
+                for (p, g) in net.params_mut().into_iter().zip(g.slices()) {
+                    for (pi, gi) in p.iter_mut().zip(g) {
+                        *pi -= lr * gi;
+                    }
+                }
+            }
+            OptimiserKind::Adam => {
+                const B1: f64 = 0.9;
+                const B2: f64 = 0.999;
+                const EPS: f64 = 1e-8;
+                let c1 = 1.0 - B1.powi(self.t as i32);
+                let c2 = 1.0 - B2.powi(self.t as i32);
+                let mut k = 0;
+                for (p, g) in net.params_mut().into_iter().zip(g.slices()) {
+                    for (pi, &gi) in p.iter_mut().zip(g) {
+                        let m = &mut self.m[k];
+                        let v = &mut self.v[k];
+                        *m = B1 * *m + (1.0 - B1) * gi;
+                        *v = B2 * *v + (1.0 - B2) * gi * gi;
+                        *pi -= lr * (*m / c1) / ((*v / c2).sqrt() + EPS);
+                        k += 1;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The JSON form of a saved network: the layout it expects and its parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QFile {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// Always [`FORMAT_VERSION`].
+    pub version: u32,
+    /// Followers F the input was laid out for.
+    pub followers: usize,
+    /// Leaders L the input was laid out for.
+    pub leaders: usize,
+    /// Inputs, 2F + 2L.
+    pub inputs: usize,
+    /// Hidden units.
+    pub hidden: usize,
+    /// Followers were sorted by distance to the anchor in the input.
+    #[serde(default)]
+    pub sort_followers: bool,
+    /// Parameters in [`QNet::flat`] order.
+    pub params: Vec<f64>,
+}
+
+/// Why a Q-file could not be used.
+#[derive(Debug)]
+pub enum QFileError {
+    /// The file could not be read or written.
+    Io(String, std::io::Error),
+    /// The file is not valid JSON of a Q-file.
+    Parse(String, serde_json::Error),
+    /// The file is a Q-file, but for another layout or format.
+    Layout(String, String),
+}
+
+impl fmt::Display for QFileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Io(p, e) => write!(f, "Q-file {p}: {e}"),
+            Self::Parse(p, e) => write!(f, "Q-file {p} is not a swarm Q-network file: {e}"),
+            Self::Layout(p, why) => write!(f, "Q-file {p}: {why}"),
+        }
+    }
+}
+
+impl std::error::Error for QFileError {}
+
+/// A network with the layout it was trained for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QModel {
+    /// The network.
+    pub net: QNet,
+    /// Followers F of the layout.
+    pub followers: usize,
+    /// Leaders L of the layout.
+    pub leaders: usize,
+    /// Followers sorted by distance to the anchor in the input.
+    pub sort_followers: bool,
+}
+
+impl QModel {
+    /// The file form.
+    pub fn to_file(&self) -> QFile {
+        QFile {
+            format: FORMAT.into(),
+            version: FORMAT_VERSION,
+            followers: self.followers,
+            leaders: self.leaders,
+            inputs: self.net.inputs(),
+            hidden: self.net.hidden(),
+            sort_followers: self.sort_followers,
+            params: self.net.flat(),
+        }
+    }
+
+    /// Writes the JSON file.
+    pub fn save(&self, path: &Path) -> Result<(), QFileError> {
+        let name = path.display().to_string();
+        let text = serde_json::to_string_pretty(&self.to_file()).map_err(|e| QFileError::Parse(name.clone(), e))?;
+        crate::write_atomic(path, text.as_bytes()).map_err(|e| QFileError::Io(name, e))
+    }
+
+    /// Reads a JSON file, checking it describes itself consistently.
+    pub fn load(path: &Path) -> Result<Self, QFileError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| QFileError::Io(name.clone(), e))?;
+        let f: QFile = serde_json::from_str(&text).map_err(|e| QFileError::Parse(name.clone(), e))?;
+        Self::from_file(&name, f)
+    }
+
+    /// Checks a parsed file and builds the model.
+    pub fn from_file(name: &str, f: QFile) -> Result<Self, QFileError> {
+        let layout = |why: String| QFileError::Layout(name.to_string(), why);
+        if f.format != FORMAT || f.version != FORMAT_VERSION {
+            return Err(layout(format!("format {:?} version {}, expected {FORMAT:?} version {FORMAT_VERSION}", f.format, f.version)));
+        }
+        if f.inputs != 2 * (f.followers + f.leaders) {
+            return Err(layout(format!("inputs = {} but 2F + 2L = {}", f.inputs, 2 * (f.followers + f.leaders))));
+        }
+        if f.params.iter().any(|v| !v.is_finite()) {
+            return Err(layout("a parameter is not finite".into()));
+        }
+        let expected = f.inputs * f.hidden + 2 * f.hidden + 1;
+        let net = QNet::from_flat(f.inputs, f.hidden, &f.params)
+            .ok_or_else(|| layout(format!("{} parameters, expected {expected} for {} inputs x {} hidden", f.params.len(), f.inputs, f.hidden)))?;
+        Ok(Self { net, followers: f.followers, leaders: f.leaders, sort_followers: f.sort_followers })
+    }
+
+    /// Errs when this model was trained for another number of followers or leaders than `p`.
+    pub fn check_layout(&self, p: &HerdingParams) -> Result<(), String> {
+        if self.followers != p.followers || self.leaders != p.leaders {
+            return Err(format!(
+                "the Q-network was trained for {} followers and {} leaders, the scenario has {} followers and {} leaders",
+                self.followers, self.leaders, p.followers, p.leaders
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn batch(rng: &mut Rng, inputs: usize, n: usize) -> (DMatrix<f64>, Vec<f64>) {
+        let xs = DMatrix::from_fn(inputs, n, |_, _| rng.range(0.0, 3.0));
+        let ys = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
+        (xs, ys)
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let mut rng = Rng::new(5);
+        let net = QNet::random(12, 10, &mut rng);
+        let (xs, ys) = batch(&mut rng, 12, 7);
+        let (_, g) = net.loss_and_grads(&xs, &ys);
+        let analytic: Vec<f64> = g.slices().iter().flat_map(|s| s.iter().copied()).collect();
+        let base = net.flat();
+        let h = 1e-6;
+        for k in 0..base.len() {
+            let mut plus = base.clone();
+            plus[k] += h;
+            let mut minus = base.clone();
+            minus[k] -= h;
+            let lp = QNet::from_flat(12, 10, &plus).unwrap().loss_and_grads(&xs, &ys).0;
+            let lm = QNet::from_flat(12, 10, &minus).unwrap().loss_and_grads(&xs, &ys).0;
+            let numeric = (lp - lm) / (2.0 * h);
+            let err = (numeric - analytic[k]).abs() / (1e-6 + numeric.abs().max(analytic[k].abs()));
+            assert!(err < 1e-5, "param {k}: numeric {numeric} analytic {}", analytic[k]);
+        }
+    }
+
+    #[test]
+    fn batch_loss_matches_forward() {
+        let mut rng = Rng::new(6);
+        let net = QNet::random(8, 4, &mut rng);
+        let (xs, ys) = batch(&mut rng, 8, 5);
+        let (loss, _) = net.loss_and_grads(&xs, &ys);
+        let direct: f64 = (0..5).map(|j| (net.forward(xs.column(j).as_slice()) - ys[j]).powi(2)).sum::<f64>() / 5.0;
+        assert!((loss - direct).abs() < 1e-12);
+    }
+
+    #[test]
+    fn heading_values_match_forward_at_candidates() {
+        let p = HerdingParams::default();
+        let mut rng = Rng::new(8);
+        let net = QNet::random(p.input_len(), 10, &mut rng);
+        let s = ArenaState::random(&p, &mut rng);
+        let mut buf = vec![];
+        let vals = net.heading_values(&s, 0, &p, &mut buf);
+        for (k, v) in vals.iter().enumerate() {
+            let mut moved = s.clone();
+            moved.leaders[0] = model::candidate(s.leaders[0], k, &p);
+            let mut x = vec![];
+            moved.write_input(&mut x);
+            assert!((net.forward(&x) - v).abs() < 1e-12, "heading {k}");
+        }
+    }
+
+    #[test]
+    fn both_optimisers_reduce_the_loss() {
+        for kind in [OptimiserKind::Sgd, OptimiserKind::Adam] {
+            let mut rng = Rng::new(9);
+            let mut net = QNet::random(4, 6, &mut rng);
+            let xs = DMatrix::from_fn(4, 64, |_, _| rng.range(-1.0, 1.0));
+            let ys: Vec<f64> = (0..64).map(|j| xs[(0, j)] - 0.5 * xs[(2, j)]).collect();
+            let mut opt = Optimiser::new(kind, 0.01, net.param_count());
+            let first = net.loss_and_grads(&xs, &ys).0;
+            for _ in 0..500 {
+                let (_, g) = net.loss_and_grads(&xs, &ys);
+                opt.step(&mut net, &g);
+            }
+            let last = net.loss_and_grads(&xs, &ys).0;
+            assert!(last < 0.1 * first, "{kind:?}: {first} -> {last}");
+        }
+    }
+
+    #[test]
+    fn save_load_round_trip_and_layout_errors() {
+        let dir = std::env::temp_dir().join(format!("swarm-qnet-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("q.json");
+        let m = QModel { net: QNet::random(12, 10, &mut Rng::new(2)), followers: 5, leaders: 1, sort_followers: false };
+        m.save(&path).unwrap();
+        let back = QModel::load(&path).unwrap();
+        assert_eq!(back, m);
+        let mut p = HerdingParams::default();
+        assert!(back.check_layout(&p).is_ok());
+        p.followers = 6;
+        let e = back.check_layout(&p).unwrap_err();
+        assert!(e.contains("5 followers") && e.contains("6 followers"), "{e}");
+        // a file whose inputs disagree with F and L
+        let mut f = m.to_file();
+        f.inputs = 14;
+        let e = QModel::from_file("x", f).unwrap_err().to_string();
+        assert!(e.contains("inputs = 14"), "{e}");
+        let mut f = m.to_file();
+        f.params.pop();
+        let e = QModel::from_file("x", f).unwrap_err().to_string();
+        assert!(e.contains("140 parameters, expected 141"), "{e}");
+        std::fs::write(&path, "{\"format\": 3}").unwrap();
+        assert!(matches!(QModel::load(&path), Err(QFileError::Parse(..))));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

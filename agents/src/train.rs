@@ -1,0 +1,87 @@
+//! The in-process training driver: runs the spec's training episodes, B arenas at a time, and
+//! feeds every transition to a [`Learner`]. The robot and learner processes reproduce exactly
+//! what this driver does, so a run through processes can be checked against it.
+//!
+//! Round r runs episodes rB .. rB + B - 1 (arena a runs episode rB + a), every leader acting on
+//! the weights fitted after round r - 1; then the learner fits those episodes in order.
+//!
+//! ```
+//! use agents::params::{HerdingParams, TrainParams};
+//! use agents::train::train_in_process;
+//! let h = HerdingParams { horizon: 20, ..Default::default() };
+//! let t = TrainParams { episodes: 4, fit_steps: 2, ..Default::default() };
+//! let a = train_in_process(&h, &t, 9, 2, |_| {});
+//! let b = train_in_process(&h, &t, 9, 2, |_| {});
+//! assert_eq!(a.net(), b.net());
+//! assert_eq!(a.episodes_fitted(), 4);
+//! ```
+
+use crate::learner::{FitReport, Learner, Transition};
+use crate::model::{self, ArenaState};
+use crate::params::{HerdingParams, TrainParams};
+use crate::policy::{q_view, Explorer};
+use crate::rng::{Rng, Stream};
+
+/// The start state of training episode `episode` of the run seeded `seed`.
+pub fn train_start(p: &HerdingParams, seed: u64, episode: u64) -> ArenaState {
+    ArenaState::random(p, &mut Rng::derive(Stream::TrainInit, seed, episode, 0))
+}
+
+/// The heading a training leader takes: the spec's exploration around greedy-on-`net`.
+pub fn training_heading(explorer: &mut Explorer, learner_net: &crate::qnet::QNet, s: &ArenaState, leader: usize, p: &HerdingParams, sort: bool, buf: &mut Vec<f64>) -> usize {
+    explorer.choose(|| {
+        let view = q_view(s, sort, p.anchor);
+        crate::policy::argmax(&learner_net.heading_values(&view, leader, p, buf))
+    })
+}
+
+/// The Q input of `s` under the training options (followers sorted or not).
+pub fn q_input(s: &ArenaState, sort: bool, p: &HerdingParams) -> Vec<f64> {
+    let mut v = vec![];
+    q_view(s, sort, p.anchor).write_input(&mut v);
+    v
+}
+
+/// Trains with the spec's protocol in this process; `progress` sees every fit.
+pub fn train_in_process(h: &HerdingParams, t: &TrainParams, seed: u64, arenas: usize, progress: impl FnMut(&FitReport)) -> Learner {
+    let learner = Learner::new(h.clone(), t.clone(), seed);
+    continue_in_process(learner, t.episodes as u64, seed, arenas, progress)
+}
+
+/// Continues `learner` until `episodes` episodes are fitted.
+pub fn continue_in_process(mut learner: Learner, episodes: u64, seed: u64, arenas: usize, mut progress: impl FnMut(&FitReport)) -> Learner {
+    let h = learner.herding().clone();
+    let t = learner.train_params().clone();
+    let arenas = arenas.max(1) as u64;
+    let mut buf = vec![];
+    let mut headings = vec![0; h.leaders];
+    let mut transitions = Vec::with_capacity(h.horizon * h.leaders);
+    while learner.episodes_fitted() < episodes {
+        let first = learner.episodes_fitted();
+        let net = learner.net().clone();
+        for episode in first..(first + arenas).min(episodes) {
+            let mut s = train_start(&h, seed, episode);
+            let mut explorers: Vec<Explorer> = (0..h.leaders).map(|i| Explorer::new(&t, seed, episode, i)).collect();
+            transitions.clear();
+            for tick in 0..h.horizon {
+                for (i, hd) in headings.iter_mut().enumerate() {
+                    *hd = training_heading(&mut explorers[i], &net, &s, i, &h, t.sort_followers, &mut buf);
+                }
+                let next = model::step(&s, &headings, &h);
+                let reward = model::reward(&s, &next, &h);
+                let input = q_input(&s, t.sort_followers, &h);
+                for leader in 0..h.leaders {
+                    transitions.push(Transition { episode, leader, tick, input: input.clone(), reward });
+                }
+                s = next;
+            }
+            for tr in transitions.drain(..) {
+                // The driver builds its transitions itself: they are well-formed by construction.
+                for fit in learner.observe(tr).expect("the in-process driver sends valid transitions") {
+                    progress(&fit);
+                }
+            }
+        }
+    }
+    learner
+}

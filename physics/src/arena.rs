@@ -1,0 +1,258 @@
+//! One arena's rapier2d world and its tick.
+
+use crate::correction::{settle, Bounds};
+use agents::model::{cap_speed, wall_rule, ArenaState, Vec2};
+use agents::params::HerdingParams;
+use rapier2d::dynamics::{CoefficientCombineRule, RigidBodyBuilder, RigidBodyHandle};
+use rapier2d::geometry::ColliderBuilder;
+use rapier2d::math::Vector;
+use rapier2d::pipeline::PhysicsWorld;
+
+/// How the physical world is simulated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PhysicsConfig {
+    /// Robots are discs that collide with each other and the walls; off, they are points.
+    pub collisions: bool,
+    /// Rapier steps per tick (at least 1; 0 is taken as 1).
+    pub substeps: u32,
+}
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        Self { collisions: true, substeps: 10 }
+    }
+}
+
+/// What happened during one tick besides the motion.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TickReport {
+    /// Commands with a NaN or infinite component, replaced by standing still.
+    pub rejected: usize,
+    /// The largest distance the correction pass moved a centre after rapier's substeps, metres:
+    /// how far rapier's soft contacts (or f32 rounding) left a robot from the invariants.
+    pub max_correction: f64,
+}
+
+/// One arena as a rapier2d world: four static walls and one dynamic body per robot.
+///
+/// The robots' centres are kept in f64 beside rapier's f32 bodies: each tick adds rapier's
+/// displacement to them, so a robot that stands still keeps its position bit for bit.
+pub struct RapierArena {
+    params: HerdingParams,
+    cfg: PhysicsConfig,
+    leaders: usize,
+    world: PhysicsWorld,
+    /// Leaders first, then followers: the order of [`ArenaState`].
+    bodies: Vec<RigidBodyHandle>,
+    /// Authoritative centres, same order as `bodies`.
+    pos: Vec<Vec2>,
+    /// This tick's velocities after cap and wall rule.
+    vel: Vec<Vec2>,
+    /// Where each body started this tick in rapier's f32.
+    start: Vec<Vector>,
+    /// Where rapier left each centre this tick, before the correction pass.
+    integrated: Vec<Vec2>,
+}
+
+impl RapierArena {
+    /// Builds the world for `leaders` leaders and `followers` followers of an arena of `p`.
+    ///
+    /// Until the first [`reset`](Self::reset) the robots stand on a grid spread over the arena.
+    pub fn new(p: &HerdingParams, cfg: PhysicsConfig, leaders: usize, followers: usize) -> Self {
+        let n = leaders + followers;
+        let cols = ((n as f64 * p.width / p.height).sqrt().ceil() as usize).max(1);
+        let rows = n.div_ceil(cols).max(1);
+        let pos: Vec<Vec2> = (0..n)
+            .map(|k| {
+                let (c, r) = ((k % cols) as f64, (k / cols) as f64);
+                [(c + 0.5) * p.width / cols as f64, (r + 0.5) * p.height / rows as f64]
+            })
+            .collect();
+        let mut arena = Self {
+            params: p.clone(),
+            cfg,
+            leaders,
+            world: PhysicsWorld::new(),
+            bodies: Vec::with_capacity(n),
+            pos,
+            vel: vec![[0.0, 0.0]; n],
+            start: vec![Vector::ZERO; n],
+            integrated: vec![[0.0, 0.0]; n],
+        };
+        arena.settle_and_rebuild();
+        arena
+    }
+
+    /// Number of leaders.
+    pub fn leaders(&self) -> usize {
+        self.leaders
+    }
+
+    /// Number of followers.
+    pub fn followers(&self) -> usize {
+        self.pos.len() - self.leaders
+    }
+
+    /// The configuration the world was built with.
+    pub fn config(&self) -> PhysicsConfig {
+        self.cfg
+    }
+
+    /// Teleports every robot to `s` at rest and forgets all contact history, so that an episode
+    /// does not depend on the ones before it.
+    ///
+    /// With collisions on, the positions are first projected to a valid configuration: centres
+    /// clamped into `[r, W-r] x [r, H-r]`, overlapping discs pushed apart deterministically. With
+    /// collisions off they are clamped into `[0, W] x [0, H]`. A NaN coordinate goes to the lower
+    /// bound, an infinite one to the nearer bound.
+    ///
+    /// # Panics
+    /// When `s` has a different number of leaders or followers than the arena.
+    pub fn reset(&mut self, s: &ArenaState) {
+        assert_eq!(s.leaders.len(), self.leaders, "reset: leader count");
+        assert_eq!(s.followers.len(), self.followers(), "reset: follower count");
+        self.pos.clear();
+        self.pos.extend(s.leaders.iter().chain(&s.followers));
+        self.settle_and_rebuild();
+    }
+
+    /// One tick of `p.dt` seconds with these commanded velocities (m/s), one per leader and one
+    /// per follower.
+    ///
+    /// Each command is checked (a NaN or infinite component makes it zero and is counted),
+    /// capped (leaders at `p.leader_speed`, followers at `p.follower_speed_cap()`), passed through
+    /// the wall rule at the robot's position at the start of the tick, and set as the body's
+    /// velocity before every substep; contacts may deflect it within a substep.
+    ///
+    /// # Panics
+    /// When a slice's length differs from the number of leaders or followers.
+    pub fn step(&mut self, leader_v: &[Vec2], follower_v: &[Vec2]) -> TickReport {
+        assert_eq!(leader_v.len(), self.leaders, "step: one velocity per leader");
+        assert_eq!(follower_v.len(), self.followers(), "step: one velocity per follower");
+        let p = &self.params;
+        let mut report = TickReport::default();
+        for (k, &v) in leader_v.iter().chain(follower_v).enumerate() {
+            let cap = if k < self.leaders { p.leader_speed } else { p.follower_speed_cap() };
+            // Checked before the cap: `cap_speed` turns an infinite component into NaN.
+            let v = if v[0].is_finite() && v[1].is_finite() {
+                cap_speed(v, cap)
+            } else {
+                report.rejected += 1;
+                [0.0, 0.0]
+            };
+            self.vel[k] = wall_rule(self.pos[k], v, p);
+        }
+
+        let substeps = self.cfg.substeps.max(1);
+        self.world.integration_parameters.dt = (p.dt / f64::from(substeps)) as f32;
+        for (k, &h) in self.bodies.iter().enumerate() {
+            self.start[k] = to_rapier(self.pos[k]);
+            self.world.bodies[h].set_translation(self.start[k], true);
+        }
+        for _ in 0..substeps {
+            for (k, &h) in self.bodies.iter().enumerate() {
+                self.world.bodies[h].set_linvel(to_rapier(self.vel[k]), true);
+            }
+            self.world.step();
+        }
+
+        for (k, &h) in self.bodies.iter().enumerate() {
+            let (end, s, q) = (self.world.bodies[h].translation(), self.start[k], self.pos[k]);
+            // The displacement is exact in f64; adding it to the f64 centre avoids re-rounding
+            // positions that did not move.
+            self.integrated[k] = [q[0] + (f64::from(end.x) - f64::from(s.x)), q[1] + (f64::from(end.y) - f64::from(s.y))];
+        }
+        self.pos.copy_from_slice(&self.integrated);
+        self.correct();
+        report.max_correction =
+            self.integrated.iter().zip(&self.pos).map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).fold(0.0, f64::max);
+        report
+    }
+
+    /// The robots' positions, metres.
+    pub fn state(&self) -> ArenaState {
+        let mut s = ArenaState { leaders: Vec::new(), followers: Vec::new() };
+        self.write_state(&mut s);
+        s
+    }
+
+    /// The robots' positions into `out`, reusing its buffers.
+    pub fn write_state(&self, out: &mut ArenaState) {
+        out.leaders.clear();
+        out.leaders.extend_from_slice(&self.pos[..self.leaders]);
+        out.followers.clear();
+        out.followers.extend_from_slice(&self.pos[self.leaders..]);
+    }
+
+    /// The collision radius: zero when robots are points.
+    fn disc_radius(&self) -> f64 {
+        if self.cfg.collisions {
+            self.params.robot_radius
+        } else {
+            0.0
+        }
+    }
+
+    /// Enforces the invariants on `pos`: see [`settle`].
+    fn correct(&mut self) {
+        let r = self.disc_radius();
+        settle(&mut self.pos, r, Bounds::for_discs(self.params.width, self.params.height, r));
+    }
+
+    /// Projects `pos` to a valid configuration and builds a fresh world with the robots at rest
+    /// there. A fresh world (not teleports) so that no warm-start impulse of an earlier episode
+    /// survives.
+    fn settle_and_rebuild(&mut self) {
+        self.correct();
+        let p = &self.params;
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::ZERO;
+        world.integration_parameters.dt = (p.dt / f64::from(self.cfg.substeps.max(1))) as f32;
+
+        let (w, h) = (p.width as f32, p.height as f32);
+        // Walls as thick as the arena is large, overlapping at the corners: nothing moving at
+        // the capped speeds can cross one within a substep.
+        let t = w.max(h);
+        for (centre, half) in [
+            ([-0.5 * t, 0.5 * h], [0.5 * t, 0.5 * h + t]),
+            ([w + 0.5 * t, 0.5 * h], [0.5 * t, 0.5 * h + t]),
+            ([0.5 * w, -0.5 * t], [0.5 * w + t, 0.5 * t]),
+            ([0.5 * w, h + 0.5 * t], [0.5 * w + t, 0.5 * t]),
+        ] {
+            let wall = ColliderBuilder::cuboid(half[0], half[1]).translation(Vector::new(centre[0], centre[1]));
+            world.insert_collider(frictionless(wall), None);
+        }
+
+        self.bodies.clear();
+        let r = self.disc_radius() as f32;
+        for q in &self.pos {
+            let body = RigidBodyBuilder::dynamic()
+                .translation(to_rapier(*q))
+                .lock_rotations()
+                .gravity_scale(0.0)
+                .linear_damping(0.0)
+                .angular_damping(0.0)
+                .can_sleep(false);
+            let handle = if r > 0.0 {
+                world.insert(body, frictionless(ColliderBuilder::ball(r))).0
+            } else {
+                // Points: no collider, so nothing can touch them; the wall rule keeps them in.
+                world.insert_body(body.additional_mass(1.0))
+            };
+            self.bodies.push(handle);
+        }
+        self.world = world;
+    }
+}
+
+/// No friction and no bounce, whatever the other collider says.
+fn frictionless(c: ColliderBuilder) -> ColliderBuilder {
+    c.friction(0.0)
+        .friction_combine_rule(CoefficientCombineRule::Min)
+        .restitution(0.0)
+        .restitution_combine_rule(CoefficientCombineRule::Min)
+}
+
+fn to_rapier(v: Vec2) -> Vector {
+    Vector::new(v[0] as f32, v[1] as f32)
+}
