@@ -1,1 +1,4 @@
-fn main() {}
+//! The `swarm` binary: everything lives in `runtime::cli`.
+fn main() {
+    std::process::exit(runtime::cli::main());
+}

@@ -17,6 +17,7 @@ use crate::model::{self, ArenaState, Vec2, HEADINGS};
 use crate::params::{HerdingParams, TrainParams};
 use crate::qnet::QModel;
 use crate::rng::{Rng, Stream};
+use serde::{Deserialize, Serialize};
 
 /// A leader's decision rule: which heading leader `leader` takes in state `s`.
 pub trait Policy {
@@ -204,7 +205,7 @@ impl Policy for OneStep {
 }
 
 /// "Drive": head for the point `offset` metres behind the followers' centre of mass, on the
-/// far side from the anchor; once there, push through the centre towards the anchor.
+/// far side from the anchor; once within two steps of it, head towards the anchor.
 #[derive(Debug, Clone)]
 pub struct Drive {
     p: HerdingParams,
@@ -213,9 +214,11 @@ pub struct Drive {
 }
 
 impl Drive {
-    /// The baseline with the default offset of 0.3 m.
+    /// The baseline standing just inside delta behind the flock (offset delta - 0.05 m): the
+    /// followers flee radially at their capped speed, so the further behind the leader stands,
+    /// the more parallel to the anchor they run (measured: 1.45 m herds 10x better than 0.3 m).
     pub fn new(p: HerdingParams) -> Self {
-        Self { p, offset: 0.3 }
+        Self { offset: p.delta - 0.05, p }
     }
 }
 
@@ -241,7 +244,9 @@ impl Policy for Drive {
         let target = [c[0] + self.offset * away[0] / norm, c[1] + self.offset * away[1] / norm];
         let l = s.leaders[leader];
         let to_target = [target[0] - l[0], target[1] - l[1]];
-        if (to_target[0].powi(2) + to_target[1].powi(2)).sqrt() <= self.p.leader_speed * self.p.dt {
+        // Within two steps of the driving point the leader pushes towards the anchor; the
+        // margin keeps it from turning back every other tick as the flock moves off.
+        if (to_target[0].powi(2) + to_target[1].powi(2)).sqrt() <= 2.0 * self.p.leader_speed * self.p.dt {
             heading_towards([-away[0], -away[1]])
         } else {
             heading_towards(to_target)
@@ -398,5 +403,95 @@ mod tests {
             let b = Planner::new(p.clone(), 1, 1).heading(&s, 0, &mut rng);
             assert_eq!(a, b);
         }
+    }
+}
+
+/// A policy named on a command line or in a scenario: a baseline's name or a Q-file's path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(into = "String", try_from = "String")]
+pub enum PolicySpec {
+    /// Uniformly random headings.
+    Random,
+    /// One-step greedy with the known model (`greedy` or `one-step`).
+    OneStep,
+    /// Drive from behind the flock's centre.
+    Drive,
+    /// The planner with the known model.
+    Plan {
+        /// Macro-steps.
+        depth: usize,
+        /// Ticks per macro-step.
+        hold: usize,
+    },
+    /// Greedy on the Q-network in this file.
+    QFile(std::path::PathBuf),
+}
+
+/// The planner's default search: 3 macro-steps of 3 ticks.
+pub const PLAN_DEFAULT: (usize, usize) = (3, 3);
+
+impl std::str::FromStr for PolicySpec {
+    type Err = String;
+    /// `random`, `greedy` / `one-step`, `drive`, `plan`, `plan:DEPTHxHOLD` (e.g. `plan:4x2`), or a path.
+    fn from_str(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "random" => Self::Random,
+            "greedy" | "one-step" => Self::OneStep,
+            "drive" => Self::Drive,
+            "plan" => Self::Plan { depth: PLAN_DEFAULT.0, hold: PLAN_DEFAULT.1 },
+            _ if s.starts_with("plan:") => {
+                let rest = &s[5..];
+                let (d, h) = rest.split_once('x').ok_or_else(|| format!("policy `{s}`: expected plan:DEPTHxHOLD, e.g. plan:3x3"))?;
+                let depth = d.parse::<usize>().map_err(|e| format!("policy `{s}`: depth `{d}`: {e}"))?;
+                let hold = h.parse::<usize>().map_err(|e| format!("policy `{s}`: hold `{h}`: {e}"))?;
+                if depth == 0 || hold == 0 || depth > 6 {
+                    return Err(format!("policy `{s}`: depth must be 1..=6 and hold >= 1"));
+                }
+                Self::Plan { depth, hold }
+            }
+            _ if s.ends_with(".json") || s.contains('/') => Self::QFile(s.into()),
+            _ => return Err(format!("unknown policy `{s}`: expected random, greedy, one-step, drive, plan, plan:DEPTHxHOLD or the path of a Q-network .json file")),
+        })
+    }
+}
+
+impl TryFrom<String> for PolicySpec {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<PolicySpec> for String {
+    fn from(p: PolicySpec) -> String {
+        p.to_string()
+    }
+}
+
+impl std::fmt::Display for PolicySpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Random => write!(f, "random"),
+            Self::OneStep => write!(f, "one-step"),
+            Self::Drive => write!(f, "drive"),
+            Self::Plan { depth, hold } => write!(f, "plan:{depth}x{hold}"),
+            Self::QFile(p) => write!(f, "{}", p.display()),
+        }
+    }
+}
+
+impl PolicySpec {
+    /// Builds the policy for the world `p`; a Q-file is loaded and its layout checked.
+    pub fn build(&self, p: &HerdingParams) -> Result<Box<dyn Policy + Send>, String> {
+        Ok(match self {
+            Self::Random => Box::new(RandomPolicy),
+            Self::OneStep => Box::new(OneStep::new(p.clone())),
+            Self::Drive => Box::new(Drive::new(p.clone())),
+            Self::Plan { depth, hold } => Box::new(Planner::new(p.clone(), *depth, *hold)),
+            Self::QFile(path) => {
+                let model = QModel::load(path).map_err(|e| e.to_string())?;
+                Box::new(Greedy::new(model, p.clone(), format!("q:{}", path.display()))?)
+            }
+        })
     }
 }

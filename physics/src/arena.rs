@@ -8,6 +8,11 @@ use rapier2d::geometry::ColliderBuilder;
 use rapier2d::math::Vector;
 use rapier2d::pipeline::PhysicsWorld;
 
+/// Natural frequency of disc-disc contacts, Hz (disc-wall contacts get twice this, as in
+/// rapier's defaults). Rapier's 30 Hz let a pile of 64 driven discs sink 7 mm into each other;
+/// 120 Hz keeps it under 2 mm at about the same cost per step.
+const CONTACT_HZ: f32 = 120.0;
+
 /// How the physical world is simulated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PhysicsConfig {
@@ -19,7 +24,10 @@ pub struct PhysicsConfig {
 
 impl Default for PhysicsConfig {
     fn default() -> Self {
-        Self { collisions: true, substeps: 10 }
+        Self {
+            collisions: true,
+            substeps: 10,
+        }
     }
 }
 
@@ -36,7 +44,8 @@ pub struct TickReport {
 /// One arena as a rapier2d world: four static walls and one dynamic body per robot.
 ///
 /// The robots' centres are kept in f64 beside rapier's f32 bodies: each tick adds rapier's
-/// displacement to them, so a robot that stands still keeps its position bit for bit.
+/// displacement to them, so a robot that stands still keeps its position bit for bit. Rapier's
+/// coordinates have their origin at the arena's centre, which halves the f32 rounding.
 pub struct RapierArena {
     params: HerdingParams,
     cfg: PhysicsConfig,
@@ -52,6 +61,8 @@ pub struct RapierArena {
     start: Vec<Vector>,
     /// Where rapier left each centre this tick, before the correction pass.
     integrated: Vec<Vec2>,
+    /// The arena's centre: rapier's origin.
+    origin: Vec2,
 }
 
 impl RapierArena {
@@ -65,7 +76,10 @@ impl RapierArena {
         let pos: Vec<Vec2> = (0..n)
             .map(|k| {
                 let (c, r) = ((k % cols) as f64, (k / cols) as f64);
-                [(c + 0.5) * p.width / cols as f64, (r + 0.5) * p.height / rows as f64]
+                [
+                    (c + 0.5) * p.width / cols as f64,
+                    (r + 0.5) * p.height / rows as f64,
+                ]
             })
             .collect();
         let mut arena = Self {
@@ -78,6 +92,7 @@ impl RapierArena {
             vel: vec![[0.0, 0.0]; n],
             start: vec![Vector::ZERO; n],
             integrated: vec![[0.0, 0.0]; n],
+            origin: [0.5 * p.width, 0.5 * p.height],
         };
         arena.settle_and_rebuild();
         arena
@@ -127,12 +142,24 @@ impl RapierArena {
     /// # Panics
     /// When a slice's length differs from the number of leaders or followers.
     pub fn step(&mut self, leader_v: &[Vec2], follower_v: &[Vec2]) -> TickReport {
-        assert_eq!(leader_v.len(), self.leaders, "step: one velocity per leader");
-        assert_eq!(follower_v.len(), self.followers(), "step: one velocity per follower");
+        assert_eq!(
+            leader_v.len(),
+            self.leaders,
+            "step: one velocity per leader"
+        );
+        assert_eq!(
+            follower_v.len(),
+            self.followers(),
+            "step: one velocity per follower"
+        );
         let p = &self.params;
         let mut report = TickReport::default();
         for (k, &v) in leader_v.iter().chain(follower_v).enumerate() {
-            let cap = if k < self.leaders { p.leader_speed } else { p.follower_speed_cap() };
+            let cap = if k < self.leaders {
+                p.leader_speed
+            } else {
+                p.follower_speed_cap()
+            };
             // Checked before the cap: `cap_speed` turns an infinite component into NaN.
             let v = if v[0].is_finite() && v[1].is_finite() {
                 cap_speed(v, cap)
@@ -143,35 +170,47 @@ impl RapierArena {
             self.vel[k] = wall_rule(self.pos[k], v, p);
         }
 
-        let substeps = self.cfg.substeps.max(1);
-        self.world.integration_parameters.dt = (p.dt / f64::from(substeps)) as f32;
         for (k, &h) in self.bodies.iter().enumerate() {
-            self.start[k] = to_rapier(self.pos[k]);
+            self.start[k] = self.to_rapier(self.pos[k]);
             self.world.bodies[h].set_translation(self.start[k], true);
         }
-        for _ in 0..substeps {
+        for _ in 0..self.cfg.substeps.max(1) {
             for (k, &h) in self.bodies.iter().enumerate() {
-                self.world.bodies[h].set_linvel(to_rapier(self.vel[k]), true);
+                self.world.bodies[h].set_linvel(f32s(self.vel[k]), true);
             }
             self.world.step();
         }
 
         for (k, &h) in self.bodies.iter().enumerate() {
-            let (end, s, q) = (self.world.bodies[h].translation(), self.start[k], self.pos[k]);
+            let (end, s, q) = (
+                self.world.bodies[h].translation(),
+                self.start[k],
+                self.pos[k],
+            );
             // The displacement is exact in f64; adding it to the f64 centre avoids re-rounding
             // positions that did not move.
-            self.integrated[k] = [q[0] + (f64::from(end.x) - f64::from(s.x)), q[1] + (f64::from(end.y) - f64::from(s.y))];
+            self.integrated[k] = [
+                q[0] + (f64::from(end.x) - f64::from(s.x)),
+                q[1] + (f64::from(end.y) - f64::from(s.y)),
+            ];
         }
         self.pos.copy_from_slice(&self.integrated);
         self.correct();
-        report.max_correction =
-            self.integrated.iter().zip(&self.pos).map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).fold(0.0, f64::max);
+        report.max_correction = self
+            .integrated
+            .iter()
+            .zip(&self.pos)
+            .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+            .fold(0.0, f64::max);
         report
     }
 
     /// The robots' positions, metres.
     pub fn state(&self) -> ArenaState {
-        let mut s = ArenaState { leaders: Vec::new(), followers: Vec::new() };
+        let mut s = ArenaState {
+            leaders: Vec::new(),
+            followers: Vec::new(),
+        };
         self.write_state(&mut s);
         s
     }
@@ -182,6 +221,11 @@ impl RapierArena {
         out.leaders.extend_from_slice(&self.pos[..self.leaders]);
         out.followers.clear();
         out.followers.extend_from_slice(&self.pos[self.leaders..]);
+    }
+
+    /// A position in rapier's coordinates.
+    fn to_rapier(&self, q: Vec2) -> Vector {
+        f32s([q[0] - self.origin[0], q[1] - self.origin[1]])
     }
 
     /// The collision radius: zero when robots are points.
@@ -196,7 +240,11 @@ impl RapierArena {
     /// Enforces the invariants on `pos`: see [`settle`].
     fn correct(&mut self) {
         let r = self.disc_radius();
-        settle(&mut self.pos, r, Bounds::for_discs(self.params.width, self.params.height, r));
+        settle(
+            &mut self.pos,
+            r,
+            Bounds::for_discs(self.params.width, self.params.height, r),
+        );
     }
 
     /// Projects `pos` to a valid configuration and builds a fresh world with the robots at rest
@@ -208,18 +256,34 @@ impl RapierArena {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::ZERO;
         world.integration_parameters.dt = (p.dt / f64::from(self.cfg.substeps.max(1))) as f32;
+        if self.cfg.collisions {
+            world
+                .integration_parameters
+                .contact_softness
+                .natural_frequency = CONTACT_HZ;
+            world
+                .integration_parameters
+                .static_contact_softness
+                .natural_frequency = 2.0 * CONTACT_HZ;
+        } else {
+            // Nothing to solve between points: one solver pass per substep means one f32
+            // position update per substep instead of four, so a quarter of the rounding.
+            world.integration_parameters.num_solver_iterations = 1;
+        }
 
-        let (w, h) = (p.width as f32, p.height as f32);
+        // Half extents of the arena around rapier's origin.
+        let (hw, hh) = (0.5 * p.width as f32, 0.5 * p.height as f32);
         // Walls as thick as the arena is large, overlapping at the corners: nothing moving at
         // the capped speeds can cross one within a substep.
-        let t = w.max(h);
+        let t = 2.0 * hw.max(hh);
         for (centre, half) in [
-            ([-0.5 * t, 0.5 * h], [0.5 * t, 0.5 * h + t]),
-            ([w + 0.5 * t, 0.5 * h], [0.5 * t, 0.5 * h + t]),
-            ([0.5 * w, -0.5 * t], [0.5 * w + t, 0.5 * t]),
-            ([0.5 * w, h + 0.5 * t], [0.5 * w + t, 0.5 * t]),
+            ([-hw - 0.5 * t, 0.0], [0.5 * t, hh + t]),
+            ([hw + 0.5 * t, 0.0], [0.5 * t, hh + t]),
+            ([0.0, -hh - 0.5 * t], [hw + t, 0.5 * t]),
+            ([0.0, hh + 0.5 * t], [hw + t, 0.5 * t]),
         ] {
-            let wall = ColliderBuilder::cuboid(half[0], half[1]).translation(Vector::new(centre[0], centre[1]));
+            let wall = ColliderBuilder::cuboid(half[0], half[1])
+                .translation(Vector::new(centre[0], centre[1]));
             world.insert_collider(frictionless(wall), None);
         }
 
@@ -227,7 +291,7 @@ impl RapierArena {
         let r = self.disc_radius() as f32;
         for q in &self.pos {
             let body = RigidBodyBuilder::dynamic()
-                .translation(to_rapier(*q))
+                .translation(self.to_rapier(*q))
                 .lock_rotations()
                 .gravity_scale(0.0)
                 .linear_damping(0.0)
@@ -253,6 +317,16 @@ fn frictionless(c: ColliderBuilder) -> ColliderBuilder {
         .restitution_combine_rule(CoefficientCombineRule::Min)
 }
 
-fn to_rapier(v: Vec2) -> Vector {
+/// A velocity (or any vector) in rapier's f32.
+fn f32s(v: Vec2) -> Vector {
     Vector::new(v[0] as f32, v[1] as f32)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_arena_can_move_to_another_thread() {
+        fn send<T: Send>() {}
+        send::<super::RapierArena>();
+    }
 }

@@ -6,12 +6,14 @@
 
 use agents::model::Vec2;
 
-/// How far beyond touching a separated pair is placed, metres: keeps the next check's rounding
-/// on the safe side without moving anything measurably.
-const SEPARATION_SLACK: f64 = 1e-10;
+/// How far beyond touching a separated pair is placed, metres. Far below anything a robot can
+/// notice, yet it lets the pass converge in a few sweeps in a pile: a pair placed exactly at
+/// contact would be pushed back into overlap by the next neighbour's push.
+const SEPARATION_SLACK: f64 = 1e-6;
 
-/// Sweeps over all pairs before giving up on an arena too crowded to hold every disc.
-const MAX_SWEEPS: usize = 256;
+/// Pairwise sweeps before the pass falls back to moving discs to free spots: enough for the
+/// slight overlaps rapier leaves, too few to untangle a pile (which may even cycle).
+const MAX_SWEEPS: usize = 32;
 
 /// The golden angle, radians: spreads the fallback directions of coincident centres.
 const GOLDEN_ANGLE: f64 = 2.399_963_229_728_653;
@@ -27,26 +29,37 @@ impl Bounds {
     /// The box of disc centres of radius `r` in `[0, w] x [0, h]`; a side too short for the disc
     /// collapses to its midpoint.
     pub fn for_discs(w: f64, h: f64, r: f64) -> Self {
-        let side = |len: f64| if len >= 2.0 * r { (r, len - r) } else { (0.5 * len, 0.5 * len) };
+        let side = |len: f64| {
+            if len >= 2.0 * r {
+                (r, len - r)
+            } else {
+                (0.5 * len, 0.5 * len)
+            }
+        };
         let (x0, x1) = side(w);
         let (y0, y1) = side(h);
-        Self { lo: [x0, y0], hi: [x1, y1] }
+        Self {
+            lo: [x0, y0],
+            hi: [x1, y1],
+        }
     }
 
     /// Moves `q` into the box; NaN goes to the lower bound, infinities to the nearer bound.
     fn clamp(&self, q: &mut Vec2) -> bool {
         let before = *q;
-        for a in 0..2 {
+        for (x, (lo, hi)) in q.iter_mut().zip(self.lo.into_iter().zip(self.hi)) {
             // `max` then `min` (not `clamp`) so that NaN becomes a bound instead of staying NaN.
-            q[a] = q[a].max(self.lo[a]).min(self.hi[a]);
+            *x = x.max(lo).min(hi);
         }
         before != *q
     }
 }
 
 /// Clamps every centre into `bounds` and, when `radius > 0`, separates every pair closer than
-/// `2 * radius`. Stops early when nothing overlaps; an arena too crowded for its discs keeps
-/// the best configuration found after [`MAX_SWEEPS`] sweeps (centres always inside `bounds`).
+/// `2 * radius`: first by pushing pairs apart along their centre lines (the least motion for the
+/// slight overlaps of soft contacts), then, if a pile is left, by moving each disc that still
+/// overlaps to the nearest free spot. Only an arena too crowded to hold every disc keeps an
+/// overlap; centres always end inside `bounds`.
 pub(crate) fn settle(pos: &mut [Vec2], radius: f64, bounds: Bounds) {
     for q in pos.iter_mut() {
         bounds.clamp(q);
@@ -54,22 +67,76 @@ pub(crate) fn settle(pos: &mut [Vec2], radius: f64, bounds: Bounds) {
     if radius <= 0.0 {
         return;
     }
+    let min_d = 2.0 * radius;
+    // Pairs are visited along x so that each disc meets only its near neighbours; ties go to
+    // the lower index, so the order is a function of the positions alone.
+    let mut order: Vec<usize> = (0..pos.len()).collect();
     for sweep in 0..MAX_SWEEPS {
+        order.sort_by(|&a, &b| pos[a][0].total_cmp(&pos[b][0]).then(a.cmp(&b)));
         let mut moved = false;
-        for i in 0..pos.len() {
-            for j in i + 1..pos.len() {
-                moved |= separate_pair(pos, i, j, 2.0 * radius, bounds, sweep);
+        for (k, &i) in order.iter().enumerate() {
+            for &j in &order[k + 1..] {
+                // Stale within a sweep once discs move, but a sweep that moves nothing checks
+                // every close pair, and only such a sweep ends the loop.
+                if pos[j][0] - pos[i][0] >= min_d {
+                    break;
+                }
+                moved |= separate_pair(pos, i.min(j), i.max(j), min_d, bounds, sweep);
             }
         }
         if !moved {
             return;
         }
     }
+    // Each relocated disc lands clear of every other, so one pass in index order leaves no
+    // overlap wherever a free spot exists.
+    for i in 0..pos.len() {
+        if !is_free(pos, i, pos[i], min_d) {
+            relocate(pos, i, min_d, bounds);
+        }
+    }
+}
+
+/// True when a disc of index `i` centred at `c` overlaps no other disc.
+fn is_free(pos: &[Vec2], i: usize, c: Vec2, min_d: f64) -> bool {
+    pos.iter().enumerate().all(|(j, q)| {
+        let d = [q[0] - c[0], q[1] - c[1]];
+        j == i || d[0] * d[0] + d[1] * d[1] >= min_d * min_d
+    })
+}
+
+/// Moves disc `i` to the first free spot on rings of growing radius around it (a quarter
+/// diameter apart), searching the whole box; leaves it where it is when the box is full.
+fn relocate(pos: &mut [Vec2], i: usize, min_d: f64, bounds: Bounds) {
+    let origin = pos[i];
+    let step = 0.25 * min_d;
+    let reach = (bounds.hi[0] - bounds.lo[0]).hypot(bounds.hi[1] - bounds.lo[1]) + min_d;
+    let rings = (reach / step).ceil() as usize;
+    for m in 1..=rings {
+        let rho = m as f64 * step;
+        let around = ((std::f64::consts::TAU * rho / step).ceil() as usize).max(6);
+        for k in 0..around {
+            let a = std::f64::consts::TAU * k as f64 / around as f64;
+            let mut c = [origin[0] + rho * a.cos(), origin[1] + rho * a.sin()];
+            bounds.clamp(&mut c);
+            if is_free(pos, i, c, min_d) {
+                pos[i] = c;
+                return;
+            }
+        }
+    }
 }
 
 /// Pushes discs `i` and `j` apart along their centre line to distance `min_d` (plus slack),
 /// half each; when a wall stops one of them, the other takes the rest of the push.
-fn separate_pair(pos: &mut [Vec2], i: usize, j: usize, min_d: f64, bounds: Bounds, sweep: usize) -> bool {
+fn separate_pair(
+    pos: &mut [Vec2],
+    i: usize,
+    j: usize,
+    min_d: f64,
+    bounds: Bounds,
+    sweep: usize,
+) -> bool {
     let mut moved = false;
     let (mut i_stuck, mut j_stuck) = (false, false);
     for attempt in 0..2 {
@@ -109,18 +176,39 @@ mod tests {
         ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
     }
 
-    #[test]
-    fn coincident_discs_in_a_corner_end_apart_and_inside() {
-        let r = 0.055;
-        let b = Bounds::for_discs(3.0, 2.0, r);
-        let mut pos = vec![[0.0, 0.0]; 12];
-        settle(&mut pos, r, b);
+    fn assert_valid(pos: &[Vec2], r: f64, w: f64, h: f64) {
         for (i, a) in pos.iter().enumerate() {
-            assert!(a[0] >= r && a[0] <= 3.0 - r && a[1] >= r && a[1] <= 2.0 - r, "{a:?}");
+            assert!(
+                a[0] >= r && a[0] <= w - r && a[1] >= r && a[1] <= h - r,
+                "{a:?}"
+            );
             for c in &pos[i + 1..] {
                 assert!(dist(*a, *c) >= 2.0 * r - 1e-9, "{a:?} {c:?}");
             }
         }
+    }
+
+    #[test]
+    fn sixty_four_coincident_discs_spread_from_any_start() {
+        let r = 0.055;
+        let b = Bounds::for_discs(3.0, 2.0, r);
+        for start in [[3.0, 2.0], [1.5, 1.0], [1.5, 0.0], [0.0, 1.0]] {
+            let mut pos = vec![start; 64];
+            settle(&mut pos, r, b);
+            assert_valid(&pos, r, 3.0, 2.0);
+        }
+    }
+
+    #[test]
+    fn a_slight_overlap_is_split_evenly() {
+        let r = 0.05;
+        let mut pos = vec![[1.0, 1.0], [1.09, 1.0]];
+        settle(&mut pos, r, Bounds::for_discs(3.0, 2.0, r));
+        assert!(
+            (pos[0][0] - 0.995).abs() < 1e-6 && (pos[1][0] - 1.095).abs() < 1e-6,
+            "{pos:?}"
+        );
+        assert_eq!((pos[0][1], pos[1][1]), (1.0, 1.0));
     }
 
     #[test]
@@ -130,7 +218,11 @@ mod tests {
         let mut pos = vec![[0.05, 1.0], [0.09, 1.0]];
         settle(&mut pos, r, b);
         assert_eq!(pos[0], [0.05, 1.0]);
-        assert!((pos[1][0] - 0.15).abs() < 1e-9 && pos[1][1] == 1.0, "{:?}", pos[1]);
+        assert!(
+            (pos[1][0] - 0.15).abs() < 1e-5 && pos[1][1] == 1.0,
+            "{:?}",
+            pos[1]
+        );
     }
 
     #[test]

@@ -1,0 +1,435 @@
+//! The `swarm` command line: a thin layer that parses arguments and calls into the library.
+
+use crate::scenario::Scenario;
+use agents::eval::{evaluate, EvalConfig, EvalReport};
+use agents::model::{self, ArenaState};
+use agents::policy::PolicySpec;
+use agents::rng::{Rng, Stream};
+use clap::{Args, Parser, Subcommand};
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// swarm: a multi-process robot swarm runtime, and the herding task of Kimball & Zia.
+///
+/// Every robot is its own OS process; robots exchange poses over iceoryx2 shared memory, a
+/// rapier2d world enforces walls and collisions, a learner process trains the leader's
+/// Q-function. Without a scenario file every command uses the embedded paper setup
+/// (1 leader, 5 followers, 3 m x 2 m arena); `swarm scenario` prints it.
+#[derive(Debug, Parser)]
+#[command(name = "swarm", version, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Train the leader's Q-function with the paper's protocol.
+    Train(TrainArgs),
+    /// Evaluate a policy with the spec's protocol (held-out starts, greedy, no exploration).
+    Eval(EvalArgs),
+    /// Run one episode in process and print it as JSON lines, one tick a line.
+    Rollout(RolloutArgs),
+    /// Print the embedded default scenario (a template for your own).
+    Scenario,
+    /// Launch a swarm: a world process, one process per robot, over iceoryx2.
+    Run(RunArgs),
+    /// Measure speed: `model` (the herding core in process), `ipc` (the multi-process tick).
+    Bench(BenchArgs),
+    /// (internal) The world process of a run; started by the supervisor.
+    #[command(hide = true)]
+    World(ChildArgs),
+    /// (internal) A robot process of a run; started by the supervisor.
+    #[command(hide = true)]
+    Robot(ChildArgs),
+}
+
+#[derive(Debug, Args)]
+struct RunArgs {
+    /// Scenario file (TOML); the embedded paper setup when omitted.
+    #[arg(value_name = "SCENARIO.toml")]
+    scenario: Option<PathBuf>,
+    /// The leaders' policy: random, greedy, one-step, drive, plan, plan:DEPTHxHOLD or a Q-file.
+    #[arg(long)]
+    policy: Option<PolicySpec>,
+    /// Episodes per arena (default: the scenario's).
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// Arenas B served by the same processes each tick (default: the scenario's).
+    #[arg(long)]
+    arenas: Option<usize>,
+    /// Seed (default: the scenario's). Arena a of round r starts from evaluation start r*B + a.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Robot discs collide (on) or are points (off); walls always hold.
+    #[arg(long, value_parser = ["on", "off"])]
+    collisions: Option<String>,
+    /// Run folder (default: runs/<name>-<time>-<tag>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+struct ChildArgs {
+    /// The run folder (holds scenario.toml).
+    #[arg(long)]
+    run_dir: PathBuf,
+    /// The run's iceoryx2 namespace tag.
+    #[arg(long)]
+    ns: String,
+    /// The run's service prefix.
+    #[arg(long)]
+    prefix: String,
+    /// Robot id.
+    #[arg(long)]
+    id: Option<usize>,
+    /// How long the world waits for the robots.
+    #[arg(long, default_value_t = 60_000)]
+    startup_timeout_ms: u64,
+}
+
+#[derive(Debug, Args)]
+struct ScenarioArg {
+    /// Scenario file (TOML); the embedded paper setup when omitted.
+    #[arg(long = "scenario", value_name = "SCENARIO.toml")]
+    scenario: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct TrainArgs {
+    /// Scenario file (TOML); the embedded paper setup when omitted.
+    #[arg(value_name = "SCENARIO.toml")]
+    scenario: Option<PathBuf>,
+    /// Train in this process, without robot or learner processes.
+    #[arg(long)]
+    in_process: bool,
+    /// Training episodes, all arenas together (default: the scenario's, 4000 in the paper).
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// Arenas run side by side per round (default: the scenario's).
+    #[arg(long)]
+    arenas: Option<usize>,
+    /// Seed of every random choice (default: the scenario's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Where to write the trained Q-network (JSON).
+    #[arg(long, default_value = "qnet.json")]
+    out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct EvalArgs {
+    #[command(flatten)]
+    scenario: ScenarioArg,
+    /// random, greedy (= one-step, the known-model baseline), drive, plan, plan:DEPTHxHOLD, or a Q-file path.
+    #[arg(long)]
+    policy: PolicySpec,
+    /// Evaluation episodes.
+    #[arg(long, default_value_t = 1000)]
+    episodes: usize,
+    /// Horizon T of each episode.
+    #[arg(long, default_value_t = 100)]
+    horizon: usize,
+    /// Seed of the evaluation stream (disjoint from every training stream).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+struct RolloutArgs {
+    #[command(flatten)]
+    scenario: ScenarioArg,
+    /// random, greedy, one-step, drive, plan, plan:DEPTHxHOLD, or a Q-file path.
+    #[arg(long)]
+    policy: PolicySpec,
+    /// Seed: the episode starts from evaluation start `episode` of this stream.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Which episode of the stream.
+    #[arg(long, default_value_t = 0)]
+    episode: u64,
+    /// Ticks (default: the scenario's horizon).
+    #[arg(long)]
+    horizon: Option<usize>,
+}
+
+#[derive(Debug, Args)]
+struct BenchArgs {
+    /// What to measure.
+    #[arg(value_enum)]
+    what: BenchWhat,
+    /// Training episodes for the protocol timing.
+    #[arg(long, default_value_t = 4000)]
+    episodes: usize,
+    /// Ticks per measured configuration (ipc).
+    #[arg(long, default_value_t = 2000)]
+    ticks: usize,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum BenchWhat {
+    /// Model steps, Q forward/backward, and the whole paper protocol in process.
+    Model,
+    /// Raw iceoryx2 round trip between two processes vs the runtime's tick, B = 1 and B = 32.
+    Ipc,
+}
+
+/// An error for the user: what failed, in one line.
+pub type CliError = String;
+
+/// Parses the process arguments and runs the command; returns the exit code.
+pub fn main() -> i32 {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("swarm: error: {e}");
+            1
+        }
+    }
+}
+
+fn load(path: Option<&std::path::Path>) -> Result<Scenario, CliError> {
+    Scenario::load(path).map_err(|e| e.to_string())
+}
+
+fn run(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Train(a) => train(a),
+        Command::Eval(a) => eval(a),
+        Command::Rollout(a) => rollout(a),
+        Command::Scenario => {
+            print!("{}", crate::scenario::DEFAULT_SCENARIO);
+            Ok(())
+        }
+        Command::Bench(a) => match a.what {
+            BenchWhat::Model => crate::bench::model(a.episodes),
+            BenchWhat::Ipc => crate::bench::ipc(a.ticks),
+        },
+        Command::Run(a) => run_swarm(a),
+        Command::World(a) => child(a, true),
+        Command::Robot(a) => child(a, false),
+    }
+}
+
+fn run_swarm(a: RunArgs) -> Result<(), CliError> {
+    let mut s = load(a.scenario.as_deref())?;
+    if let Some(p) = a.policy {
+        s.run.policy = p;
+    }
+    if let Some(e) = a.episodes {
+        s.run.episodes = e;
+    }
+    if let Some(b) = a.arenas {
+        s.run.arenas = b;
+    }
+    if let Some(seed) = a.seed {
+        s.seed = seed;
+    }
+    if let Some(c) = a.collisions {
+        s.run.collisions = c == "on";
+    }
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find the swarm binary: {e}"))?;
+    let launch = crate::supervisor::Launch { scenario: s, out: a.out, exe, startup_timeout: std::time::Duration::from_secs(60) };
+    let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
+    } else {
+        print_summary(&summary);
+    }
+    Ok(())
+}
+
+/// Prints a run summary for a person.
+pub fn print_summary(s: &crate::supervisor::Summary) {
+    println!("run folder        {}", s.run_dir.display());
+    println!("status            {}", s.status);
+    let robots = s.processes.iter().filter(|p| p.role != "world").count();
+    println!("processes         1 world + {robots} robots (pids {}..)", s.processes.first().map(|p| p.pid).unwrap_or(0));
+    println!("ticks             {} ({} rounds x {} arenas)", s.ticks, s.rounds, s.arenas);
+    println!("tick latency      p50 {:.0} us, p99 {:.0} us, max {:.0} us", s.tick_latency_us.p50, s.tick_latency_us.p99, s.tick_latency_us.max);
+    println!("deadline misses   {}", s.deadline_misses);
+    println!("rejected commands {}", s.rejected_commands);
+    if let Some(m) = &s.metrics {
+        println!("episodes          {}: success {:.3} [{:.3}, {:.3}], chi {:.3}, J(T)/J(0) {:.3}", m.episodes, m.success, m.success_low, m.success_high, m.chi, m.j_ratio);
+    }
+    println!("wall time         {:.2} s", s.wall_s);
+}
+
+fn child(a: ChildArgs, world: bool) -> Result<(), CliError> {
+    let s = load(Some(&a.run_dir.join("scenario.toml")))?;
+    let ns = crate::ipc::Namespace::new(&a.ns).map_err(|e| e.to_string())?;
+    let names = crate::ipc::ServiceNames::new(a.prefix);
+    if world {
+        let opts = crate::world::WorldOptions { startup_timeout: std::time::Duration::from_millis(a.startup_timeout_ms) };
+        let mut stats = crate::world::WorldStats::default();
+        let result = crate::world::run(&s, &ns, &names, &a.run_dir, &opts, &mut stats);
+        if let Err(e) = &result {
+            stats.stopped_early = Some(e.to_string());
+        }
+        let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
+        agents::write_atomic(&a.run_dir.join("world-stats.json"), text.as_bytes()).map_err(|e| format!("cannot write world-stats.json: {e}"))?;
+        result.map_err(|e| e.to_string())
+    } else {
+        let id = a.id.ok_or("a robot needs --id")?;
+        crate::robot::run(&s, &ns, &names, id).map(|_| ()).map_err(|e| format!("robot {id}: {e}"))
+    }
+}
+
+/// A progress display: a bar redrawn in place on a terminal, a plain line every 5 % otherwise.
+pub struct Progress {
+    total: u64,
+    tty: bool,
+    last_line: u64,
+    start: Instant,
+}
+
+impl Progress {
+    /// A display for `total` units of work on stderr.
+    pub fn new(total: u64) -> Self {
+        Self { total: total.max(1), tty: std::io::stderr().is_terminal(), last_line: 0, start: Instant::now() }
+    }
+
+    /// Shows that `done` units are done, with a free-form status.
+    pub fn update(&mut self, done: u64, status: &str) {
+        let mut err = std::io::stderr().lock();
+        if self.tty {
+            let width = 30;
+            let filled = (done * width / self.total) as usize;
+            let bar: String = "=".repeat(filled) + &" ".repeat(width as usize - filled);
+            let _ = write!(err, "\r[{bar}] {done}/{} {status} ({:.1} s)  ", self.total, self.start.elapsed().as_secs_f64());
+            if done == self.total {
+                let _ = writeln!(err);
+            }
+        } else {
+            let step = (self.total / 20).max(1);
+            if done / step > self.last_line || done == self.total {
+                self.last_line = done / step;
+                let _ = writeln!(err, "{done}/{} {status} ({:.1} s)", self.total, self.start.elapsed().as_secs_f64());
+            }
+        }
+    }
+}
+
+fn train(a: TrainArgs) -> Result<(), CliError> {
+    let mut s = load(a.scenario.as_deref())?;
+    if let Some(e) = a.episodes {
+        s.train.episodes = e;
+    }
+    if let Some(b) = a.arenas {
+        s.run.arenas = b;
+    }
+    if let Some(seed) = a.seed {
+        s.seed = seed;
+    }
+    s.validate().map_err(|e| e.to_string())?;
+    if !a.in_process {
+        return Err("training through processes needs the learner process (issue 4); use --in-process".into());
+    }
+    let total = s.train.episodes as u64;
+    let mut bar = Progress::new(total);
+    let mut recent = std::collections::VecDeque::new();
+    let started = Instant::now();
+    let learner = agents::train::train_in_process(&s.herding, &s.train, s.seed, s.run.arenas, |fit| {
+        recent.push_back(fit.episode_return);
+        if recent.len() > 100 {
+            recent.pop_front();
+        }
+        let mean = recent.iter().sum::<f64>() / recent.len() as f64;
+        bar.update(fit.version, &format!("return(100) {mean:+.4} loss {:.2e}", fit.loss));
+    });
+    let model = learner.model();
+    model.save(&a.out).map_err(|e| e.to_string())?;
+    println!("trained {} episodes in {:.2} s (seed {}, {} arenas); Q-network written to {}", total, started.elapsed().as_secs_f64(), s.seed, s.run.arenas, a.out.display());
+    Ok(())
+}
+
+/// Prints an evaluation report as a table.
+pub fn print_report(policy: &str, r: &EvalReport) {
+    println!("policy            {policy}");
+    println!("episodes          {}", r.episodes);
+    println!("horizon T         {}", r.horizon);
+    println!("success@T         {:.3}  (95% Wilson {:.3} .. {:.3})", r.success, r.success_low, r.success_high);
+    println!("chi(T)            {:.3}", r.chi);
+    println!("J(T)/J(0)         {:.3}", r.j_ratio);
+    match r.median_first_success {
+        Some(t) => println!("first success     median tick {t} ({} of {} episodes got there)", r.ever_success, r.episodes),
+        None => println!("first success     never"),
+    }
+}
+
+fn eval(a: EvalArgs) -> Result<(), CliError> {
+    let s = load(a.scenario.scenario.as_deref())?;
+    if a.episodes == 0 || a.horizon == 0 {
+        return Err("--episodes and --horizon must be at least 1".into());
+    }
+    let mut policy = a.policy.build(&s.herding)?;
+    let r = evaluate(&s.herding, policy.as_mut(), &EvalConfig { episodes: a.episodes, horizon: a.horizon, seed: a.seed });
+    if a.json {
+        println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+    } else {
+        print_report(&a.policy.to_string(), &r);
+    }
+    Ok(())
+}
+
+/// One line of a trace: the state at the start of tick `tick`, the headings taken, R_t.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TraceLine {
+    /// Arena index (runs only; absent in a rollout).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arena: Option<usize>,
+    /// Episode.
+    pub episode: u64,
+    /// Tick within the episode.
+    pub tick: usize,
+    /// Leader positions.
+    pub leaders: Vec<[f64; 2]>,
+    /// Follower positions.
+    pub followers: Vec<[f64; 2]>,
+    /// Heading index of each leader (-1: no command arrived, held still).
+    pub actions: Vec<i64>,
+    /// J(t) - J(t+1).
+    pub reward: f64,
+}
+
+/// Runs one in-process episode and returns its trace (the reference that runs are checked against).
+pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, horizon: usize) -> Result<Vec<TraceLine>, CliError> {
+    let p = &s.herding;
+    let mut policy = spec.build(p)?;
+    let mut state: ArenaState = agents::eval::eval_start(p, seed, episode);
+    // one random stream per leader, as every leader process has its own
+    let mut rngs: Vec<Rng> = (0..p.leaders).map(|i| Rng::derive(Stream::Policy, seed, episode, i as u64)).collect();
+    let mut out = vec![];
+    for tick in 0..horizon {
+        let actions: Vec<usize> = (0..p.leaders).map(|i| policy.heading(&state, i, &mut rngs[i])).collect();
+        let next = model::step(&state, &actions, p);
+        let reward = model::reward(&state, &next, p);
+        let actions = actions.iter().map(|&k| k as i64).collect();
+        out.push(TraceLine { arena: None, episode, tick, leaders: state.leaders.clone(), followers: state.followers.clone(), actions, reward });
+        state = next;
+    }
+    Ok(out)
+}
+
+fn rollout(a: RolloutArgs) -> Result<(), CliError> {
+    let s = load(a.scenario.scenario.as_deref())?;
+    let horizon = a.horizon.unwrap_or(s.herding.horizon);
+    let trace = rollout_trace(&s, &a.policy, a.seed, a.episode, horizon)?;
+    let mut out = std::io::stdout().lock();
+    for line in trace {
+        let text = serde_json::to_string(&line).map_err(|e| e.to_string())?;
+        if writeln!(out, "{text}").is_err() {
+            break; // a closed pipe (e.g. `| head`) ends the output quietly
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,335 @@
+//! The iceoryx2 side of a run: service names under the run's prefix, the ports of each role,
+//! and the cleanup of what dead runs left behind.
+//!
+//! The world creates every service with capacities sized for the run; robots open them (and
+//! retry while the world is still starting). Waiting is always blocking on an iceoryx2 event
+//! listener, never a spin.
+
+use crate::msg::{Command, Pose, StateHeader};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::time::{Duration, Instant};
+
+/// The iceoryx2 service type of every port of the swarm.
+pub type Svc = ipc::Service;
+/// The world's state publisher.
+pub type StatePublisher = Publisher<Svc, [Pose], StateHeader>;
+/// A robot's state subscriber.
+pub type StateSubscriber = Subscriber<Svc, [Pose], StateHeader>;
+/// A robot's command publisher.
+pub type CommandPublisher = Publisher<Svc, Command, ()>;
+/// The world's command subscriber.
+pub type CommandSubscriber = Subscriber<Svc, Command, ()>;
+
+/// An IPC failure, with what was being done.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IpcError(pub String);
+
+impl std::fmt::Display for IpcError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for IpcError {}
+
+/// Wraps an iceoryx2 error with context.
+pub fn err<E: std::fmt::Debug>(what: impl std::fmt::Display) -> impl FnOnce(E) -> IpcError {
+    move |e| IpcError(format!("{what}: {e:?}"))
+}
+
+/// The service names of one run, all under `prefix` (e.g. `swarm/paper-1234-5678`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServiceNames {
+    /// The run's prefix.
+    pub prefix: String,
+}
+
+impl ServiceNames {
+    /// The names under `prefix`.
+    pub fn new(prefix: impl Into<String>) -> Self {
+        Self { prefix: prefix.into() }
+    }
+
+    /// `<prefix>/<leaf>` as an iceoryx2 service name.
+    pub fn name(&self, leaf: &str) -> Result<ServiceName, IpcError> {
+        let full = format!("{}/{leaf}", self.prefix);
+        ServiceName::new(&full).map_err(err(format!("invalid service name {full:?}")))
+    }
+}
+
+/// The start of every file name a swarm run makes in `/dev/shm` and iceoryx2's root folder.
+pub const NAMESPACE_PREFIX: &str = "swarm_";
+
+/// A run's own iceoryx2 namespace: every file the run's processes create is named
+/// `swarm_<tag>_...`, so that two runs never share a resource and a run's leftovers can be
+/// found and removed by name.
+#[derive(Debug, Clone)]
+pub struct Namespace {
+    /// The run's tag (letters and digits).
+    pub tag: String,
+    config: Config,
+}
+
+impl Namespace {
+    /// The namespace of tag `tag` (letters and digits only).
+    pub fn new(tag: &str) -> Result<Self, IpcError> {
+        if tag.is_empty() || !tag.chars().all(|c| c.is_ascii_alphanumeric()) {
+            return Err(IpcError(format!("namespace tag {tag:?} must be letters and digits")));
+        }
+        let mut config = Config::default();
+        let prefix = format!("{NAMESPACE_PREFIX}{tag}_");
+        config.global.prefix = FileName::new(prefix.as_bytes()).map_err(err(format!("invalid namespace prefix {prefix:?}")))?;
+        Ok(Self { tag: tag.into(), config })
+    }
+
+    /// A fresh tag for a new run: unique per host and time.
+    pub fn fresh_tag() -> String {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+        format!("{:x}{:x}", std::process::id(), nanos & 0xffff_ffff_ffff)
+    }
+
+    /// The iceoryx2 configuration of this namespace.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// Creates this process's node in the namespace, named after its role.
+    pub fn node(&self, name: &str) -> Result<Node<Svc>, IpcError> {
+        let nn = NodeName::new(name).map_err(err(format!("invalid node name {name:?}")))?;
+        NodeBuilder::new().name(&nn).config(&self.config).create::<Svc>().map_err(err(format!("cannot create iceoryx2 node {name:?}")))
+    }
+
+    /// Removes the resources of the dead nodes of this namespace; returns (dead nodes cleaned,
+    /// nodes still alive).
+    pub fn remove_dead_nodes(&self) -> (usize, usize) {
+        let (mut cleaned, mut alive) = (0, 0);
+        let _ = Node::<Svc>::list(&self.config, |state| {
+            match state {
+                NodeState::<Svc>::Dead(view) => {
+                    if view.try_remove_stale_resources().is_ok() {
+                        cleaned += 1;
+                    }
+                }
+                NodeState::<Svc>::Alive(_) => alive += 1,
+                _ => {}
+            }
+            CallbackProgression::Continue
+        });
+        (cleaned, alive)
+    }
+
+    /// The files of this namespace in `/dev/shm`.
+    pub fn shm_files(&self) -> Vec<String> {
+        let prefix = format!("{NAMESPACE_PREFIX}{}_", self.tag);
+        shm_names().into_iter().filter(|n| n.starts_with(&prefix)).collect()
+    }
+
+    /// Once no node of the namespace is alive: removes its dead nodes' resources, then every
+    /// file left under its prefix (iceoryx2 keeps one management file per prefix by design).
+    /// Returns the number of files removed, or the number of live nodes that kept it.
+    pub fn remove_all(&self) -> Result<usize, usize> {
+        let (_, alive) = self.remove_dead_nodes();
+        if alive > 0 {
+            return Err(alive);
+        }
+        let prefix = format!("{NAMESPACE_PREFIX}{}_", self.tag);
+        let mut removed = 0;
+        for name in self.shm_files() {
+            if std::fs::remove_file(format!("/dev/shm/{name}")).is_ok() {
+                removed += 1;
+            }
+        }
+        // iceoryx2's root folder holds the node and service descriptions of the namespace
+        let root = self.config.global.root_path().to_string();
+        remove_prefixed(std::path::Path::new(&root), &prefix, &mut removed);
+        Ok(removed)
+    }
+}
+
+fn remove_prefixed(dir: &std::path::Path, prefix: &str, removed: &mut usize) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let path = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with(prefix) {
+            let ok = if path.is_dir() { std::fs::remove_dir_all(&path).is_ok() } else { std::fs::remove_file(&path).is_ok() };
+            if ok {
+                *removed += 1;
+            }
+        } else if path.is_dir() {
+            remove_prefixed(&path, prefix, removed);
+        }
+    }
+}
+
+/// The tags of every swarm namespace that has files in `/dev/shm`.
+pub fn namespaces_on_host() -> Vec<String> {
+    let mut tags: Vec<String> = shm_names()
+        .into_iter()
+        .filter_map(|n| n.strip_prefix(NAMESPACE_PREFIX).and_then(|r| r.split('_').next()).map(str::to_string))
+        .filter(|t| !t.is_empty() && t.chars().all(|c| c.is_ascii_alphanumeric()))
+        .collect();
+    tags.sort();
+    tags.dedup();
+    tags
+}
+
+/// Removes what dead runs left: every namespace on this host with no live node is emptied.
+/// Returns the tags removed.
+pub fn remove_dead_runs() -> Vec<String> {
+    let mut removed = vec![];
+    for tag in namespaces_on_host() {
+        // A run that is starting has files before its first node is registered alive: only
+        // namespaces untouched for a while are candidates.
+        let prefix = format!("{NAMESPACE_PREFIX}{tag}_");
+        let young = shm_names().iter().filter(|n| n.starts_with(&prefix)).any(|n| {
+            std::fs::metadata(format!("/dev/shm/{n}")).and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()).is_none_or(|age| age < Duration::from_secs(10))
+        });
+        if young {
+            continue;
+        }
+        if let Ok(ns) = Namespace::new(&tag) {
+            if ns.remove_all().is_ok() {
+                removed.push(tag);
+            }
+        }
+    }
+    removed
+}
+
+/// True when the process got SIGINT or SIGTERM (iceoryx2's signal handling).
+pub fn terminated(node: &Node<Svc>) -> bool {
+    node.wait(Duration::ZERO).is_err()
+}
+
+/// Capacities of a run's services.
+#[derive(Debug, Clone, Copy)]
+pub struct Capacity {
+    /// Robot processes.
+    pub robots: usize,
+    /// Poses per state sample (arenas x robots per arena).
+    pub poses: usize,
+}
+
+impl Capacity {
+    fn nodes(&self) -> usize {
+        self.robots + 8
+    }
+}
+
+/// The world's ports.
+pub struct WorldPorts {
+    /// Publishes the state of every arena.
+    pub state: StatePublisher,
+    /// Wakes the robots.
+    pub state_ev: Notifier<Svc>,
+    /// Receives commands.
+    pub cmd: CommandSubscriber,
+    /// Wakes the world when commands arrive.
+    pub cmd_ev: Listener<Svc>,
+}
+
+/// Creates the run's services and the world's ports.
+pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Result<WorldPorts, IpcError> {
+    let n = cap.nodes();
+    let state_svc = node
+        .service_builder(&names.name("state")?)
+        .publish_subscribe::<[Pose]>()
+        .user_header::<StateHeader>()
+        .max_publishers(1)
+        .max_subscribers(cap.robots + 4)
+        .max_nodes(n)
+        .history_size(0)
+        .subscriber_max_buffer_size(2)
+        .enable_safe_overflow(true)
+        .create()
+        .map_err(err("cannot create the state service (is another run using this prefix?)"))?;
+    let state = state_svc.publisher_builder().initial_max_slice_len(cap.poses.max(1)).create().map_err(err("cannot create the state publisher"))?;
+    let state_ev_svc = node
+        .service_builder(&names.name("state_ev")?)
+        .event()
+        .max_notifiers(2)
+        .max_listeners(cap.robots + 4)
+        .max_nodes(n)
+        .create()
+        .map_err(err("cannot create the state event service"))?;
+    let state_ev = state_ev_svc.notifier_builder().create().map_err(err("cannot create the state notifier"))?;
+    let cmd_svc = node
+        .service_builder(&names.name("cmd")?)
+        .publish_subscribe::<Command>()
+        .max_publishers(cap.robots + 4)
+        .max_subscribers(4)
+        .max_nodes(n)
+        .history_size(0)
+        .subscriber_max_buffer_size(4)
+        .enable_safe_overflow(true)
+        .create()
+        .map_err(err("cannot create the command service"))?;
+    let cmd = cmd_svc.subscriber_builder().create().map_err(err("cannot create the command subscriber"))?;
+    let cmd_ev_svc = node
+        .service_builder(&names.name("cmd_ev")?)
+        .event()
+        .max_notifiers(cap.robots + 4)
+        .max_listeners(4)
+        .max_nodes(n)
+        .create()
+        .map_err(err("cannot create the command event service"))?;
+    let cmd_ev = cmd_ev_svc.listener_builder().create().map_err(err("cannot create the command listener"))?;
+    Ok(WorldPorts { state, state_ev, cmd, cmd_ev })
+}
+
+/// A robot's ports.
+pub struct RobotPorts {
+    /// Receives the state.
+    pub state: StateSubscriber,
+    /// Woken by the world.
+    pub state_ev: Listener<Svc>,
+    /// Sends commands.
+    pub cmd: CommandPublisher,
+    /// Wakes the world.
+    pub cmd_ev: Notifier<Svc>,
+}
+
+/// Retries `f` until it succeeds or `timeout` passes (services appear when the world is up).
+fn retry<T, E: std::fmt::Debug>(node: &Node<Svc>, timeout: Duration, what: &str, mut f: impl FnMut() -> Result<T, E>) -> Result<T, IpcError> {
+    let start = Instant::now();
+    loop {
+        match f() {
+            Ok(v) => return Ok(v),
+            Err(e) if start.elapsed() >= timeout => return Err(IpcError(format!("{what} (gave up after {timeout:?}): {e:?}"))),
+            Err(_) => {
+                // The services do not exist yet: the world is still starting. node.wait sleeps
+                // and notices SIGTERM.
+                if node.wait(Duration::from_millis(20)).is_err() {
+                    return Err(IpcError(format!("{what}: terminated while waiting")));
+                }
+            }
+        }
+    }
+}
+
+/// Opens the run's services (waiting up to `timeout` for the world) and makes a robot's ports.
+pub fn robot_ports(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<RobotPorts, IpcError> {
+    let state_name = names.name("state")?;
+    let state_svc = retry(node, timeout, "cannot open the state service", || node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open())?;
+    let state = state_svc.subscriber_builder().create().map_err(err("cannot create the state subscriber"))?;
+    let ev_name = names.name("state_ev")?;
+    let state_ev_svc = retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
+    let state_ev = state_ev_svc.listener_builder().create().map_err(err("cannot create the state listener"))?;
+    let cmd_name = names.name("cmd")?;
+    let cmd_svc = retry(node, timeout, "cannot open the command service", || node.service_builder(&cmd_name).publish_subscribe::<Command>().open())?;
+    let cmd = cmd_svc.publisher_builder().create().map_err(err("cannot create the command publisher"))?;
+    let cev_name = names.name("cmd_ev")?;
+    let cmd_ev_svc = retry(node, timeout, "cannot open the command event service", || node.service_builder(&cev_name).event().open())?;
+    let cmd_ev = cmd_ev_svc.notifier_builder().create().map_err(err("cannot create the command notifier"))?;
+    Ok(RobotPorts { state, state_ev, cmd, cmd_ev })
+}
+
+/// The names of the entries of `/dev/shm`.
+pub fn shm_names() -> Vec<String> {
+    std::fs::read_dir("/dev/shm").map(|d| d.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect()).unwrap_or_default()
+}

@@ -1,0 +1,113 @@
+//! The messages of a run: every payload that crosses shared memory, with its layout.
+//!
+//! All payloads are `#[repr(C)]`, self-contained (no heap, no pointers) and carry
+//! [`MSG_VERSION`], so that a process written by somebody else can subscribe by service name
+//! alone (see [`crate::ipc::ServiceNames`] for the names):
+//!
+//! | service            | pattern        | payload                                  | publisher | subscribers |
+//! |--------------------|----------------|------------------------------------------|-----------|-------------|
+//! | `<prefix>/state`   | pub/sub, slice | header [`StateHeader`], payload `[Pose]` | world     | robots, recorder |
+//! | `<prefix>/state_ev`| event          | -                                        | world     | robots      |
+//! | `<prefix>/cmd`     | pub/sub        | [`Command`]                              | robots    | world       |
+//! | `<prefix>/cmd_ev`  | event          | -                                        | robots    | world       |
+//!
+//! The `[Pose]` slice of a state holds `arenas * (leaders + followers)` poses, arena-major,
+//! leaders first: robot `r` of arena `a` is at index `a * (leaders + followers) + r`, and robot
+//! ids are `0..leaders` for leaders, `leaders..leaders + followers` for followers.
+//!
+//! ```
+//! use runtime::msg::{Command, MSG_VERSION};
+//! let c = Command::new(3, 17, 2);
+//! assert_eq!(c.version, MSG_VERSION);
+//! assert_eq!(c.heading[0], -1);
+//! assert!(std::mem::size_of::<Command>() < 4096);
+//! ```
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// The layout version of every payload below; a reader refuses other versions.
+pub const MSG_VERSION: u32 = 1;
+/// Most arenas one tick carries.
+pub const MAX_ARENAS: usize = 64;
+/// Most robots (leaders + followers) of one arena.
+pub const MAX_ROBOTS: usize = 1024;
+/// The `tick` of the greeting a robot sends once it is connected.
+pub const HELLO_TICK: u64 = u64::MAX;
+
+/// The world stops: robots exit when they see it.
+pub const FLAG_STOP: u32 = 1;
+/// This state is the first tick of a new episode in every arena.
+pub const FLAG_EPISODE_START: u32 = 2;
+
+/// A position in metres, arena frame (anchor at the origin).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::Pose")]
+pub struct Pose {
+    /// x, metres.
+    pub x: f64,
+    /// y, metres.
+    pub y: f64,
+}
+
+/// The header of a state sample; the poses follow as the slice payload.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::StateHeader")]
+pub struct StateHeader {
+    /// [`MSG_VERSION`].
+    pub version: u32,
+    /// [`FLAG_STOP`], [`FLAG_EPISODE_START`].
+    pub flags: u32,
+    /// Tick counter of the run, from 0, over all episodes.
+    pub tick: u64,
+    /// Episode round: arena `a` runs episode `round * arenas + a`.
+    pub round: u64,
+    /// Tick within the episode.
+    pub episode_tick: u32,
+    /// Arenas B.
+    pub arenas: u32,
+    /// Leaders per arena.
+    pub leaders: u32,
+    /// Followers per arena.
+    pub followers: u32,
+}
+
+/// One robot's command for one tick, for every arena.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::Command")]
+pub struct Command {
+    /// [`MSG_VERSION`].
+    pub version: u32,
+    /// Robot id (leaders first).
+    pub robot: u32,
+    /// The run tick this command answers ([`HELLO_TICK`] for the greeting).
+    pub tick: u64,
+    /// Arenas filled in.
+    pub arenas: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Heading index 0..8 a leader chose per arena; -1 for followers.
+    pub heading: [i32; MAX_ARENAS],
+    /// Commanded velocity per arena, m/s.
+    pub velocity: [[f64; 2]; MAX_ARENAS],
+    /// The values the leader's policy gave each heading per arena (NaN when it has none).
+    pub values: [[f32; 8]; MAX_ARENAS],
+}
+
+impl Command {
+    /// An all-still command of `robot` for `tick` over `arenas` arenas.
+    pub fn new(robot: u32, tick: u64, arenas: u32) -> Self {
+        Self {
+            version: MSG_VERSION,
+            robot,
+            tick,
+            arenas,
+            reserved: 0,
+            heading: [-1; MAX_ARENAS],
+            velocity: [[0.0; 2]; MAX_ARENAS],
+            values: [[f32::NAN; 8]; MAX_ARENAS],
+        }
+    }
+}

@@ -1,0 +1,195 @@
+//! Scenario files: the herding world, the training protocol and how a run is executed, in TOML.
+//!
+//! Every field is optional and defaults to the paper's setup ([`DEFAULT_SCENARIO`], embedded in
+//! the binary). Unknown keys and bad values are errors that name the field, its value, and (for
+//! syntax and type errors) the line and column.
+//!
+//! ```
+//! let s = runtime::scenario::Scenario::from_toml("[herding]\nfollowers = 3\n", "inline").unwrap();
+//! assert_eq!(s.herding.followers, 3);
+//! assert_eq!(s.herding.leaders, 1);
+//! let e = runtime::scenario::Scenario::from_toml("[herding]\nfollowers = 0\n", "inline").unwrap_err();
+//! assert!(e.to_string().contains("herding.followers"));
+//! ```
+
+use agents::params::{HerdingParams, InvalidParam, TrainParams};
+use agents::policy::PolicySpec;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::path::Path;
+
+/// The paper's scenario, as shipped.
+pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/paper.toml");
+
+/// How a run executes: its policy, episodes, arenas and physical world.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunParams {
+    /// The leaders' policy.
+    pub policy: PolicySpec,
+    /// Episodes per arena for `swarm run`.
+    pub episodes: usize,
+    /// Independent arenas B served by the same processes.
+    pub arenas: usize,
+    /// Robot discs collide with each other (walls always stop them).
+    pub collisions: bool,
+    /// Physics substeps per tick.
+    pub substeps: u32,
+    /// How long the world waits for a tick's commands before it holds the late robots still.
+    pub tick_deadline_ms: u64,
+    /// Episodes between learner checkpoints.
+    pub checkpoint_every: usize,
+}
+
+impl Default for RunParams {
+    fn default() -> Self {
+        Self { policy: PolicySpec::Drive, episodes: 1, arenas: 1, collisions: true, substeps: 10, tick_deadline_ms: 2000, checkpoint_every: 500 }
+    }
+}
+
+/// A whole scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// A name for run folders and logs.
+    pub name: String,
+    /// The one seed all randomness derives from.
+    pub seed: u64,
+    /// The herding world and task.
+    pub herding: HerdingParams,
+    /// The training protocol.
+    pub train: TrainParams,
+    /// Execution.
+    pub run: RunParams,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Self { name: "paper".into(), seed: 0, herding: HerdingParams::default(), train: TrainParams::default(), run: RunParams::default() }
+    }
+}
+
+/// Why a scenario could not be used.
+#[derive(Debug)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    Read(String, std::io::Error),
+    /// TOML syntax or type error (its message carries line and column).
+    Parse(String, String),
+    /// A value is out of range.
+    Invalid(String, InvalidParam),
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Read(src, e) => write!(f, "scenario {src}: cannot read: {e}"),
+            Self::Parse(src, e) => write!(f, "scenario {src}: {}", e.trim_end()),
+            Self::Invalid(src, e) => write!(f, "scenario {src}: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+impl Scenario {
+    /// Parses and validates a scenario; `source` names it in errors.
+    pub fn from_toml(text: &str, source: &str) -> Result<Self, ScenarioError> {
+        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse(source.into(), e.to_string()))?;
+        s.validate().map_err(|e| ScenarioError::Invalid(source.into(), e))?;
+        Ok(s)
+    }
+
+    /// Reads a scenario file, or the embedded default when `path` is `None`.
+    pub fn load(path: Option<&Path>) -> Result<Self, ScenarioError> {
+        match path {
+            None => Self::from_toml(DEFAULT_SCENARIO, "(embedded default)"),
+            Some(p) => {
+                let name = p.display().to_string();
+                let text = std::fs::read_to_string(p).map_err(|e| ScenarioError::Read(name.clone(), e))?;
+                Self::from_toml(&text, &name)
+            }
+        }
+    }
+
+    /// Checks every section; the error names the field as `section.field`.
+    pub fn validate(&self) -> Result<(), InvalidParam> {
+        fn prefix(section: &'static str) -> impl Fn(InvalidParam) -> InvalidParam {
+            move |mut e| {
+                e.field = format!("{section}.{}", e.field);
+                e
+            }
+        }
+        self.herding.validate().map_err(prefix("herding"))?;
+        self.train.validate().map_err(prefix("train"))?;
+        let r = &self.run;
+        let bad = |field: &str, value: String, expected: &'static str| InvalidParam { field: format!("run.{field}"), value, expected };
+        if r.arenas == 0 || r.arenas > crate::msg::MAX_ARENAS {
+            return Err(bad("arenas", r.arenas.to_string(), "1 ..= 64 arenas"));
+        }
+        if r.episodes == 0 {
+            return Err(bad("episodes", r.episodes.to_string(), "at least 1"));
+        }
+        if r.substeps == 0 {
+            return Err(bad("substeps", r.substeps.to_string(), "at least 1"));
+        }
+        if r.tick_deadline_ms == 0 {
+            return Err(bad("tick_deadline_ms", r.tick_deadline_ms.to_string(), "at least 1"));
+        }
+        if r.checkpoint_every == 0 {
+            return Err(bad("checkpoint_every", r.checkpoint_every.to_string(), "at least 1"));
+        }
+        let robots = self.herding.leaders + self.herding.followers;
+        if robots > crate::msg::MAX_ROBOTS {
+            return Err(InvalidParam { field: "herding.followers".into(), value: robots.to_string(), expected: "leaders + followers at most 1024" });
+        }
+        Ok(())
+    }
+
+    /// The scenario as TOML, for the run folder.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# could not serialise the scenario: {e}\n"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_default_is_the_spec() {
+        let s = Scenario::load(None).unwrap();
+        assert_eq!(s.herding, HerdingParams::default());
+        assert_eq!(s.train, TrainParams::default());
+        assert_eq!(s, Scenario::default());
+    }
+
+    #[test]
+    fn errors_name_the_field_and_value() {
+        let cases = [
+            ("[herding]\nfollowers = 0\n", "herding.followers"),
+            ("[herding]\ndelta = -1.0\n", "herding.delta"),
+            ("[herding]\nleader_start = { min = [2.5, 1.5], max = [3.5, 2.0] }\n", "herding.leader_start"),
+            ("[train]\nepsilon = 1.5\n", "train.epsilon"),
+            ("[run]\narenas = 0\n", "run.arenas"),
+            ("[run]\npolicy = \"teleport\"\n", "unknown policy `teleport`"),
+            ("[herding]\nfolowers = 3\n", "unknown field `folowers`"),
+            ("[herding]\nfollowers = \"five\"\n", "line 2"),
+        ];
+        for (text, want) in cases {
+            let e = Scenario::from_toml(text, "t.toml").unwrap_err().to_string();
+            assert!(e.contains(want) && e.contains("t.toml"), "{text:?} gave {e}");
+        }
+        let e = Scenario::from_toml("[herding]\ndelta = -1.0\n", "t.toml").unwrap_err().to_string();
+        assert!(e.contains("-1.0"), "{e}");
+    }
+
+    #[test]
+    fn round_trips_through_toml() {
+        let mut s = Scenario::default();
+        s.herding.followers = 7;
+        s.run.policy = PolicySpec::Plan { depth: 2, hold: 4 };
+        let back = Scenario::from_toml(&s.to_toml(), "x").unwrap();
+        assert_eq!(back, s);
+    }
+}

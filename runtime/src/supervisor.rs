@@ -1,0 +1,344 @@
+//! The supervisor: makes the run folder and the run's iceoryx2 namespace, spawns the world and
+//! one process per robot from its own binary, watches them, stops them all at the end or on
+//! Ctrl-C / SIGTERM, and writes `summary.json`.
+//!
+//! It never leaves a child or a shared-memory file behind: children that do not stop within
+//! 2 s of SIGTERM are killed, and the namespace's files are removed once no node is alive. On
+//! start it also removes what dead runs left.
+
+use crate::ipc::{self, Namespace};
+use crate::scenario::Scenario;
+use crate::world::{Percentiles, WorldStats};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// One child process in the summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProcessRecord {
+    /// `world`, `leader`, `follower`, `learner`.
+    pub role: String,
+    /// Robot id (0 for the world).
+    pub id: usize,
+    /// OS process id.
+    pub pid: u32,
+    /// How it ended: `exit 0`, `exit 3`, `signal 9`, or `running` when it had to be killed.
+    pub exit: String,
+}
+
+/// The episode metrics of a run, as the evaluator reports them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunMetrics {
+    /// Arena-episodes.
+    pub episodes: usize,
+    /// Fraction with every follower within r at T.
+    pub success: f64,
+    /// 95 % Wilson interval.
+    pub success_low: f64,
+    /// 95 % Wilson interval.
+    pub success_high: f64,
+    /// Mean chi(T).
+    pub chi: f64,
+    /// Mean J(T)/J(0).
+    pub j_ratio: f64,
+}
+
+/// `summary.json` of a run folder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// `ok`, or what went wrong.
+    pub status: String,
+    /// The run folder.
+    pub run_dir: PathBuf,
+    /// The iceoryx2 service prefix of the run.
+    pub service_prefix: String,
+    /// The iceoryx2 namespace tag (files `/dev/shm/swarm_<tag>_*`).
+    pub namespace: String,
+    /// Every child.
+    pub processes: Vec<ProcessRecord>,
+    /// Ticks stepped.
+    pub ticks: u64,
+    /// Episode rounds completed.
+    pub rounds: u64,
+    /// Arenas per tick.
+    pub arenas: usize,
+    /// Commands that missed their deadline.
+    pub deadline_misses: u64,
+    /// Commands the world refused.
+    pub rejected_commands: u64,
+    /// Publish-to-last-command latency, microseconds.
+    pub tick_latency_us: Percentiles,
+    /// Whole tick, microseconds.
+    pub tick_total_us: Percentiles,
+    /// Episode metrics.
+    pub metrics: Option<RunMetrics>,
+    /// Wall time of the run, seconds.
+    pub wall_s: f64,
+    /// Files of the namespace left in /dev/shm after cleanup (should be empty).
+    pub shm_left: Vec<String>,
+}
+
+/// A supervisor failure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunError {
+    /// What happened.
+    pub message: String,
+    /// The run folder, when one was made (it holds what was recorded).
+    pub run_dir: Option<PathBuf>,
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.message)?;
+        if let Some(d) = &self.run_dir {
+            write!(f, " (run folder {})", d.display())?;
+        }
+        Ok(())
+    }
+}
+
+/// How to launch a run.
+#[derive(Debug, Clone)]
+pub struct Launch {
+    /// The scenario (validated).
+    pub scenario: Scenario,
+    /// The run folder to create; `runs/<name>-<time>-<tag>` when `None`.
+    pub out: Option<PathBuf>,
+    /// The `swarm` binary whose hidden subcommands run the children.
+    pub exe: PathBuf,
+    /// How long the world waits for the robots to connect.
+    pub startup_timeout: Duration,
+}
+
+struct Proc {
+    role: &'static str,
+    id: usize,
+    child: Child,
+    status: Option<ExitStatus>,
+}
+
+fn describe(s: Option<ExitStatus>) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match s {
+        None => "running".into(),
+        Some(s) => match (s.code(), s.signal()) {
+            (Some(c), _) => format!("exit {c}"),
+            (None, Some(sig)) => format!("signal {sig}"),
+            _ => "unknown".into(),
+        },
+    }
+}
+
+/// Seconds since the epoch as `YYYYmmdd-HHMMSS` (UTC).
+pub fn timestamp() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0) as i64;
+    let (days, rem) = (secs.div_euclid(86400), secs.rem_euclid(86400));
+    // civil-from-days (H. Hinnant)
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, (rem % 3600) / 60, rem % 60)
+}
+
+fn signal(pid: u32, sig: i32) {
+    // SAFETY: kill(2) on a pid we spawned and have not reaped yet; no memory is touched.
+    unsafe {
+        libc::kill(pid as i32, sig);
+    }
+}
+
+/// Aggregates the world's episodes into the evaluator's metrics.
+pub fn metrics_of(stats: &WorldStats) -> Option<RunMetrics> {
+    let n = stats.episodes.len();
+    if n == 0 {
+        return None;
+    }
+    let k = stats.episodes.iter().filter(|e| e.success).count();
+    let (lo, hi) = agents::eval::wilson(k, n);
+    Some(RunMetrics {
+        episodes: n,
+        success: k as f64 / n as f64,
+        success_low: lo,
+        success_high: hi,
+        chi: stats.episodes.iter().map(|e| e.chi).sum::<f64>() / n as f64,
+        j_ratio: stats.episodes.iter().map(|e| e.j_end / e.j0).sum::<f64>() / n as f64,
+    })
+}
+
+/// Launches the run and supervises it to the end; the summary is written either way.
+pub fn run(launch: Launch) -> Result<Summary, RunError> {
+    let started = Instant::now();
+    let s = &launch.scenario;
+    let fail = |m: String, d: Option<&Path>| RunError { message: m, run_dir: d.map(Path::to_path_buf) };
+    s.validate().map_err(|e| fail(format!("scenario: {e}"), None))?;
+    // a policy that cannot be built (a missing Q-file) fails before any process starts
+    s.run.policy.build(&s.herding).map_err(|e| fail(format!("policy: {e}"), None))?;
+    let cleaned = ipc::remove_dead_runs();
+    let tag = Namespace::fresh_tag();
+    let ns = Namespace::new(&tag).map_err(|e| fail(e.to_string(), None))?;
+    let dir = launch.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}-{tag}", s.name, timestamp())));
+    std::fs::create_dir_all(dir.join("logs")).map_err(|e| fail(format!("cannot create run folder {}: {e}", dir.display()), None))?;
+    let d = Some(dir.as_path());
+    std::fs::write(dir.join("scenario.toml"), s.to_toml()).map_err(|e| fail(format!("cannot write scenario.toml: {e}"), d))?;
+    let prefix = format!("swarm/{}", dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| tag.clone()));
+    let node = ns.node("supervisor").map_err(|e| fail(e.to_string(), d))?;
+    if !cleaned.is_empty() {
+        eprintln!("swarm: removed the shared memory of {} dead run(s): {}", cleaned.len(), cleaned.join(", "));
+    }
+
+    let mut procs: Vec<Proc> = vec![];
+    let spawn = |role: &'static str, id: usize, extra: &[String]| -> Result<Proc, String> {
+        let log_name = if role == "world" { "world.log".to_string() } else { format!("{role}{id}.log") };
+        let log = std::fs::File::create(dir.join("logs").join(&log_name)).map_err(|e| format!("cannot create log {log_name}: {e}"))?;
+        let log2 = log.try_clone().map_err(|e| e.to_string())?;
+        let sub = if role == "world" { "world" } else { "robot" };
+        let child = Command::new(&launch.exe)
+            .arg(sub)
+            .arg("--run-dir")
+            .arg(&dir)
+            .arg("--ns")
+            .arg(&tag)
+            .arg("--prefix")
+            .arg(&prefix)
+            .args(extra)
+            .stdin(Stdio::null())
+            .stdout(log)
+            .stderr(log2)
+            .spawn()
+            .map_err(|e| format!("cannot start the {role} process ({}): {e}", launch.exe.display()))?;
+        Ok(Proc { role, id, child, status: None })
+    };
+    let world_args = vec!["--startup-timeout-ms".to_string(), launch.startup_timeout.as_millis().to_string()];
+    let mut failure: Option<String> = None;
+    match spawn("world", 0, &world_args) {
+        Ok(p) => procs.push(p),
+        Err(e) => failure = Some(e),
+    }
+    let robots = s.herding.leaders + s.herding.followers;
+    for id in 0..robots {
+        if failure.is_some() {
+            break;
+        }
+        let role = if id < s.herding.leaders { "leader" } else { "follower" };
+        match spawn(role, id, &["--id".to_string(), id.to_string()]) {
+            Ok(p) => procs.push(p),
+            Err(e) => failure = Some(e),
+        }
+    }
+
+    // watch
+    while failure.is_none() {
+        if node.wait(Duration::from_millis(20)).is_err() {
+            failure = Some("interrupted (SIGINT/SIGTERM): every process was stopped".into());
+            break;
+        }
+        let mut world_done = false;
+        for p in procs.iter_mut() {
+            if p.status.is_none() {
+                if let Ok(Some(st)) = p.child.try_wait() {
+                    p.status = Some(st);
+                    if p.role == "world" {
+                        world_done = true;
+                        if !st.success() {
+                            failure = Some(format!("the world process (pid {}) ended with {}; see {}", p.child.id(), describe(Some(st)), dir.join("logs/world.log").display()));
+                        }
+                    } else if !st.success() {
+                        failure = Some(format!(
+                            "{} {} (pid {}) ended with {} before the run finished; see {}",
+                            p.role,
+                            p.id,
+                            p.child.id(),
+                            describe(Some(st)),
+                            dir.join(format!("logs/{}{}.log", p.role, p.id)).display()
+                        ));
+                    }
+                }
+            }
+            if failure.is_some() {
+                break;
+            }
+        }
+        if world_done {
+            break;
+        }
+    }
+    stop_all(&mut procs);
+    drop(node);
+    let stats: WorldStats = std::fs::read_to_string(dir.join("world-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
+    let shm_left = match ns.remove_all() {
+        Ok(_) => ns.shm_files(),
+        Err(alive) => {
+            let mut v = ns.shm_files();
+            v.push(format!("({alive} nodes still alive)"));
+            v
+        }
+    };
+    let summary = Summary {
+        status: failure.clone().unwrap_or_else(|| "ok".into()),
+        run_dir: dir.clone(),
+        service_prefix: prefix,
+        namespace: tag,
+        processes: procs.iter().map(|p| ProcessRecord { role: p.role.into(), id: p.id, pid: p.child.id(), exit: describe(p.status) }).collect(),
+        ticks: stats.ticks,
+        rounds: stats.rounds,
+        arenas: s.run.arenas,
+        deadline_misses: stats.deadline_misses,
+        rejected_commands: stats.rejected_commands,
+        tick_latency_us: stats.tick_latency_us,
+        tick_total_us: stats.tick_total_us,
+        metrics: metrics_of(&stats),
+        wall_s: started.elapsed().as_secs_f64(),
+        shm_left,
+    };
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| fail(format!("summary: {e}"), d))?;
+    agents::write_atomic(&dir.join("summary.json"), text.as_bytes()).map_err(|e| fail(format!("cannot write summary.json: {e}"), d))?;
+    match failure {
+        None => Ok(summary),
+        Some(m) => Err(fail(m, d)),
+    }
+}
+
+/// SIGTERM to every live child, SIGKILL to those still running 2 s later, then reap all.
+fn stop_all(procs: &mut [Proc]) {
+    for p in procs.iter_mut() {
+        if p.status.is_none() {
+            if let Ok(Some(st)) = p.child.try_wait() {
+                p.status = Some(st);
+            } else {
+                signal(p.child.id(), libc::SIGTERM);
+            }
+        }
+    }
+    let deadline = Instant::now() + Duration::from_secs(2);
+    loop {
+        let mut running = 0;
+        for p in procs.iter_mut() {
+            if p.status.is_none() {
+                match p.child.try_wait() {
+                    Ok(Some(st)) => p.status = Some(st),
+                    _ => running += 1,
+                }
+            }
+        }
+        if running == 0 {
+            return;
+        }
+        if Instant::now() >= deadline {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    for p in procs.iter_mut() {
+        if p.status.is_none() {
+            let _ = p.child.kill();
+            p.status = p.child.wait().ok();
+        }
+    }
+}

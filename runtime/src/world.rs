@@ -1,0 +1,283 @@
+//! The world process: owns one rapier2d arena per batched arena and the clock. Each tick it
+//! publishes the state of every arena, waits for every robot's command (or the deadline),
+//! applies them, steps the physics, and writes the trace.
+
+use crate::cli::TraceLine;
+use crate::ipc::{self, IpcError, Namespace, ServiceNames, WorldPorts};
+use crate::msg::{Command, Pose, StateHeader, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MSG_VERSION};
+use crate::scenario::Scenario;
+use agents::model::{self, ArenaState};
+use physics::{PhysicsConfig, RapierArena};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// Latency percentiles in microseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+    /// Samples.
+    pub count: usize,
+}
+
+impl Percentiles {
+    /// Percentiles of `samples` (sorted in place).
+    pub fn of(samples: &mut [f64]) -> Self {
+        if samples.is_empty() {
+            return Self::default();
+        }
+        samples.sort_by(f64::total_cmp);
+        let at = |q: f64| samples[((samples.len() - 1) as f64 * q).round() as usize];
+        Self { p50: at(0.5), p90: at(0.9), p99: at(0.99), max: at(1.0), count: samples.len() }
+    }
+}
+
+/// The outcome of one arena-episode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeMetrics {
+    /// Episode index (round * arenas + arena).
+    pub episode: u64,
+    /// Arena.
+    pub arena: usize,
+    /// J(0).
+    pub j0: f64,
+    /// J(T).
+    pub j_end: f64,
+    /// chi(T).
+    pub chi: f64,
+    /// Every follower within r at T.
+    pub success: bool,
+}
+
+/// What the world measured, written to `world-stats.json` in the run folder.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct WorldStats {
+    /// Ticks stepped.
+    pub ticks: u64,
+    /// Episode rounds completed (each runs every arena).
+    pub rounds: u64,
+    /// Commands that missed their tick's deadline (robot held still).
+    pub deadline_misses: u64,
+    /// Commands refused: wrong version, unknown robot, stale tick, non-finite numbers.
+    pub rejected_commands: u64,
+    /// Publish-to-last-command latency per tick, microseconds.
+    pub tick_latency_us: Percentiles,
+    /// Whole tick (exchange + physics + trace), microseconds.
+    pub tick_total_us: Percentiles,
+    /// Every arena-episode.
+    pub episodes: Vec<EpisodeMetrics>,
+    /// Why the world stopped early, if it did.
+    pub stopped_early: Option<String>,
+}
+
+/// Where the world writes and how long it waits.
+#[derive(Debug, Clone)]
+pub struct WorldOptions {
+    /// How long to wait for every robot's greeting.
+    pub startup_timeout: Duration,
+}
+
+fn poses_of(s: &ArenaState) -> impl Iterator<Item = Pose> + '_ {
+    s.leaders.iter().chain(s.followers.iter()).map(|p| Pose { x: p[0], y: p[1] })
+}
+
+/// Runs the world of `scenario` in run folder `dir` under `names`; returns its statistics.
+///
+/// `stats` holds what was measured even when the run ends with an error.
+pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, dir: &Path, opts: &WorldOptions, stats: &mut WorldStats) -> Result<(), IpcError> {
+    let p = &scenario.herding;
+    let (leaders, followers) = (p.leaders, p.followers);
+    let robots = leaders + followers;
+    let arenas = scenario.run.arenas;
+    let node = ns.node("world")?;
+    let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots })?;
+    let io = |what: &str| {
+        let what = what.to_string();
+        move |e: std::io::Error| IpcError(format!("{what}: {e}"))
+    };
+    let mut trace = std::io::BufWriter::new(std::fs::File::create(dir.join("trace.jsonl")).map_err(io("cannot create trace.jsonl"))?);
+    greet(&node, &ports, robots, opts.startup_timeout, stats)?;
+
+    let cfg = PhysicsConfig { collisions: scenario.run.collisions, substeps: scenario.run.substeps };
+    let mut worlds: Vec<RapierArena> = (0..arenas).map(|_| RapierArena::new(p, cfg, leaders, followers)).collect();
+    let deadline = Duration::from_millis(scenario.run.tick_deadline_ms);
+    let (mut lat, mut total) = (vec![], vec![]);
+    let mut states: Vec<ArenaState> = vec![];
+    let mut got = vec![false; robots];
+    let mut cmds = vec![Command::new(0, 0, 0); robots];
+    let mut tick: u64 = 0;
+    'rounds: for round in 0..scenario.run.episodes as u64 {
+        states.clear();
+        for (a, w) in worlds.iter_mut().enumerate() {
+            let episode = round * arenas as u64 + a as u64;
+            w.reset(&agents::eval::eval_start(p, scenario.seed, episode));
+            states.push(w.state());
+        }
+        let starts: Vec<f64> = states.iter().map(|s| model::mean_cost(&s.followers, p.anchor)).collect();
+        for t in 0..p.horizon {
+            let t0 = Instant::now();
+            let header = StateHeader {
+                version: MSG_VERSION,
+                flags: if t == 0 { FLAG_EPISODE_START } else { 0 },
+                tick,
+                round,
+                episode_tick: t as u32,
+                arenas: arenas as u32,
+                leaders: leaders as u32,
+                followers: followers as u32,
+            };
+            publish(&ports, header, &states)?;
+            got.iter_mut().for_each(|g| *g = false);
+            let mut missing = robots;
+            let until = t0 + deadline;
+            while missing > 0 {
+                let now = Instant::now();
+                if now >= until {
+                    break;
+                }
+                if ipc::terminated(&node) {
+                    stats.stopped_early = Some("terminated by signal".into());
+                    break 'rounds;
+                }
+                ports.cmd_ev.timed_wait(|_| {}, (until - now).min(Duration::from_millis(100))).map_err(ipc::err("waiting for commands"))?;
+                while let Some(sample) = ports.cmd.receive().map_err(ipc::err("receiving commands"))? {
+                    let c = *sample.payload();
+                    match check_command(&c, tick, robots, arenas) {
+                        Verdict::Accept(r) if !got[r] => {
+                            got[r] = true;
+                            cmds[r] = c;
+                            missing -= 1;
+                        }
+                        Verdict::Stale => {}
+                        // a second command for the tick, or a malformed one
+                        Verdict::Accept(_) | Verdict::Reject => stats.rejected_commands += 1,
+                    }
+                }
+            }
+            lat.push(t0.elapsed().as_secs_f64() * 1e6);
+            stats.deadline_misses += missing as u64;
+            // apply, step, trace
+            let mut lv = vec![[0.0; 2]; leaders];
+            let mut fv = vec![[0.0; 2]; followers];
+            for (a, w) in worlds.iter_mut().enumerate() {
+                let mut actions = vec![-1i64; leaders];
+                for r in 0..robots {
+                    let v = if got[r] { cmds[r].velocity[a] } else { [0.0, 0.0] };
+                    if r < leaders {
+                        lv[r] = v;
+                        actions[r] = if got[r] { cmds[r].heading[a] as i64 } else { -1 };
+                    } else {
+                        fv[r - leaders] = v;
+                    }
+                }
+                let report = w.step(&lv, &fv);
+                stats.rejected_commands += report.rejected as u64;
+                let next = w.state();
+                let reward = model::reward(&states[a], &next, p);
+                let line = TraceLine {
+                    arena: Some(a),
+                    episode: round * arenas as u64 + a as u64,
+                    tick: t,
+                    leaders: states[a].leaders.clone(),
+                    followers: states[a].followers.clone(),
+                    actions,
+                    reward,
+                };
+                let text = serde_json::to_string(&line).map_err(|e| IpcError(format!("trace line: {e}")))?;
+                writeln!(trace, "{text}").map_err(io("writing trace.jsonl"))?;
+                states[a] = next;
+            }
+            // a line per tick reaches the disk: an interrupted run keeps its trace
+            trace.flush().map_err(io("writing trace.jsonl"))?;
+            tick += 1;
+            stats.ticks = tick;
+            total.push(t0.elapsed().as_secs_f64() * 1e6);
+        }
+        for (a, s) in states.iter().enumerate() {
+            let chi = model::herded_fraction(&s.followers, p);
+            stats.episodes.push(EpisodeMetrics {
+                episode: round * arenas as u64 + a as u64,
+                arena: a,
+                j0: starts[a],
+                j_end: model::mean_cost(&s.followers, p.anchor),
+                chi,
+                success: chi == 1.0,
+            });
+        }
+        stats.rounds = round + 1;
+    }
+    // tell the robots to stop
+    let header = StateHeader { version: MSG_VERSION, flags: FLAG_STOP, tick, arenas: arenas as u32, leaders: leaders as u32, followers: followers as u32, ..Default::default() };
+    publish(&ports, header, &states)?;
+    stats.tick_latency_us = Percentiles::of(&mut lat);
+    stats.tick_total_us = Percentiles::of(&mut total);
+    Ok(())
+}
+
+enum Verdict {
+    /// A command of this robot for this tick.
+    Accept(usize),
+    /// A late answer to an earlier tick, or a greeting: dropped quietly (the miss was counted).
+    Stale,
+    /// Wrong version, unknown robot, a tick from the future, too few arenas.
+    Reject,
+}
+
+/// Checks a command against the tick.
+fn check_command(c: &Command, tick: u64, robots: usize, arenas: usize) -> Verdict {
+    if c.tick == HELLO_TICK || c.tick < tick {
+        return Verdict::Stale;
+    }
+    if c.version != MSG_VERSION || c.robot as usize >= robots || c.tick != tick || (c.arenas as usize) < arenas {
+        return Verdict::Reject;
+    }
+    Verdict::Accept(c.robot as usize)
+}
+
+fn publish(ports: &WorldPorts, header: StateHeader, states: &[ArenaState]) -> Result<(), IpcError> {
+    let n = states.iter().map(|s| s.leaders.len() + s.followers.len()).sum::<usize>().max(1);
+    let mut sample = ports.state.loan_slice_uninit(n).map_err(ipc::err("loaning a state sample"))?;
+    *sample.user_header_mut() = header;
+    let mut poses = states.iter().flat_map(poses_of);
+    let sample = sample.write_from_fn(|_| poses.next().unwrap_or_default());
+    sample.send().map_err(ipc::err("sending the state"))?;
+    ports.state_ev.notify().map_err(ipc::err("notifying the robots"))?;
+    Ok(())
+}
+
+/// Waits until every robot has greeted (each robot's greeting proves its ports are connected).
+fn greet(node: &iceoryx2::prelude::Node<ipc::Svc>, ports: &WorldPorts, robots: usize, timeout: Duration, stats: &mut WorldStats) -> Result<(), IpcError> {
+    let start = Instant::now();
+    let mut seen = vec![false; robots];
+    let mut count = 0;
+    while count < robots {
+        if start.elapsed() >= timeout {
+            let missing: Vec<usize> = (0..robots).filter(|&r| !seen[r]).take(10).collect();
+            return Err(IpcError(format!("only {count} of {robots} robots connected within {timeout:?}; missing robots {missing:?}...")));
+        }
+        if ipc::terminated(node) {
+            return Err(IpcError("terminated while waiting for the robots".into()));
+        }
+        ports.cmd_ev.timed_wait(|_| {}, Duration::from_millis(100)).map_err(ipc::err("waiting for greetings"))?;
+        while let Some(sample) = ports.cmd.receive().map_err(ipc::err("receiving greetings"))? {
+            let c = sample.payload();
+            if c.tick == HELLO_TICK && c.version == MSG_VERSION && (c.robot as usize) < robots {
+                if !seen[c.robot as usize] {
+                    seen[c.robot as usize] = true;
+                    count += 1;
+                }
+            } else {
+                stats.rejected_commands += 1;
+            }
+        }
+    }
+    Ok(())
+}
