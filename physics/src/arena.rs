@@ -202,6 +202,7 @@ impl RapierArena {
             .zip(&self.pos)
             .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
             .fold(0.0, f64::max);
+        if report.max_correction > 1e-2 { eprintln!("PROBE big correction {:.3e}", report.max_correction); let mut m = 0.0f64; for k in 0..self.pos.len() { let d = (self.integrated[k][0]-self.start[k].x as f64 - self.origin[0]).hypot(self.integrated[k][1]-self.start[k].y as f64 - self.origin[1]); m = m.max(d); } eprintln!("PROBE max rapier displacement {m:.3e}"); }
         report
     }
 
@@ -256,15 +257,21 @@ impl RapierArena {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::ZERO;
         world.integration_parameters.dt = (p.dt / f64::from(self.cfg.substeps.max(1))) as f32;
+        if std::env::var("PROBE_NORECYCLE").is_ok() { world.integration_parameters.contact_recycling = false; }
+        if let Ok(v) = std::env::var("PROBE_ITERS") { world.integration_parameters.num_solver_iterations = v.parse().unwrap(); }
+        if let Ok(v) = std::env::var("PROBE_STAB") { world.integration_parameters.num_internal_stabilization_iterations = v.parse().unwrap(); }
+        if let Ok(v) = std::env::var("PROBE_ERR") { world.integration_parameters.normalized_allowed_linear_error = v.parse().unwrap(); }
+        if let Ok(v) = std::env::var("PROBE_PRED") { world.integration_parameters.normalized_prediction_distance = v.parse().unwrap(); }
+        let hz: f32 = std::env::var("PROBE_HZ").map(|v| v.parse().unwrap()).unwrap_or(CONTACT_HZ);
         if self.cfg.collisions {
             world
                 .integration_parameters
                 .contact_softness
-                .natural_frequency = CONTACT_HZ;
+                .natural_frequency = hz;
             world
                 .integration_parameters
                 .static_contact_softness
-                .natural_frequency = 2.0 * CONTACT_HZ;
+                .natural_frequency = 2.0 * hz;
         } else {
             // Nothing to solve between points: one solver pass per substep means one f32
             // position update per substep instead of four, so a quarter of the rounding.

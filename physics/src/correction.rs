@@ -13,7 +13,8 @@ const SEPARATION_SLACK: f64 = 1e-6;
 
 /// Pairwise sweeps before the pass falls back to moving discs to free spots: enough for the
 /// slight overlaps rapier leaves, too few to untangle a pile (which may even cycle).
-const MAX_SWEEPS: usize = 32;
+fn max_sweeps() -> usize { std::env::var("PROBE_SWEEPS").map(|v| v.parse().unwrap()).unwrap_or(32) }
+fn slack() -> f64 { std::env::var("PROBE_SLACK").map(|v| v.parse().unwrap()).unwrap_or(1e-6) }
 
 /// The golden angle, radians: spreads the fallback directions of coincident centres.
 const GOLDEN_ANGLE: f64 = 2.399_963_229_728_653;
@@ -71,7 +72,8 @@ pub(crate) fn settle(pos: &mut [Vec2], radius: f64, bounds: Bounds) {
     // Pairs are visited along x so that each disc meets only its near neighbours; ties go to
     // the lower index, so the order is a function of the positions alone.
     let mut order: Vec<usize> = (0..pos.len()).collect();
-    for sweep in 0..MAX_SWEEPS {
+    let ms = max_sweeps(); let sl = slack();
+    for sweep in 0..ms {
         order.sort_by(|&a, &b| pos[a][0].total_cmp(&pos[b][0]).then(a.cmp(&b)));
         let mut moved = false;
         for (k, &i) in order.iter().enumerate() {
@@ -81,13 +83,15 @@ pub(crate) fn settle(pos: &mut [Vec2], radius: f64, bounds: Bounds) {
                 if pos[j][0] - pos[i][0] >= min_d {
                     break;
                 }
-                moved |= separate_pair(pos, i.min(j), i.max(j), min_d, bounds, sweep);
+                moved |= separate_pair(pos, i.min(j), i.max(j), min_d, bounds, sweep, sl);
             }
         }
         if !moved {
+            if sweep > 8 { eprintln!("PROBE sweeps {sweep}"); }
             return;
         }
     }
+    eprintln!("PROBE fallback");
     // Each relocated disc lands clear of every other, so one pass in index order leaves no
     // overlap wherever a free spot exists.
     for i in 0..pos.len() {
@@ -136,6 +140,7 @@ fn separate_pair(
     min_d: f64,
     bounds: Bounds,
     sweep: usize,
+    slack: f64,
 ) -> bool {
     let mut moved = false;
     let (mut i_stuck, mut j_stuck) = (false, false);
@@ -154,7 +159,7 @@ fn separate_pair(
             let angle = GOLDEN_ANGLE * (i * 31 + j * 7 + sweep) as f64;
             [angle.cos(), angle.sin()]
         };
-        let deficit = min_d + SEPARATION_SLACK - dist;
+        let deficit = min_d + slack - dist;
         let (share_i, share_j) = match (attempt, i_stuck, j_stuck) {
             (1, true, false) => (0.0, deficit),
             (1, false, true) => (deficit, 0.0),

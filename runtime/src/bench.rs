@@ -78,8 +78,131 @@ pub fn model(episodes: usize) -> Result<(), String> {
     Ok(())
 }
 
+/// The echo side of the raw round trip: answers every state with a command, no work done.
+pub fn echo(ns: &crate::ipc::Namespace, names: &crate::ipc::ServiceNames) -> Result<(), String> {
+    use crate::msg::{Command, FLAG_STOP, HELLO_TICK};
+    let node = ns.node("echo").map_err(|e| e.to_string())?;
+    let ports = crate::ipc::robot_ports(&node, names, std::time::Duration::from_secs(10)).map_err(|e| e.to_string())?;
+    let send = |c: Command| -> Result<(), String> {
+        ports.cmd.send_copy(c).map_err(|e| format!("{e:?}"))?;
+        ports.cmd_ev.notify().map_err(|e| format!("{e:?}"))?;
+        Ok(())
+    };
+    send(Command::new(0, HELLO_TICK, 0))?;
+    loop {
+        ports.state_ev.timed_wait(|_| {}, std::time::Duration::from_millis(200)).map_err(|e| format!("{e:?}"))?;
+        if crate::ipc::terminated(&node) {
+            return Ok(());
+        }
+        while let Some(s) = ports.state.receive().map_err(|e| format!("{e:?}"))? {
+            let h = *s.user_header();
+            if h.flags & FLAG_STOP != 0 {
+                return Ok(());
+            }
+            send(Command::new(0, h.tick, 1))?;
+        }
+    }
+}
+
+fn raw_round_trip(exe: &std::path::Path, rounds: usize) -> Result<crate::world::Percentiles, String> {
+    use crate::ipc::{Capacity, Namespace, ServiceNames};
+    use crate::msg::{Pose, StateHeader, FLAG_STOP, HELLO_TICK, MSG_VERSION};
+    use std::time::Duration;
+    let tag = Namespace::fresh_tag();
+    let ns = Namespace::new(&tag).map_err(|e| e.to_string())?;
+    let names = ServiceNames::new(format!("swarm/bench-{tag}"));
+    let node = ns.node("ping").map_err(|e| e.to_string())?;
+    let ports = crate::ipc::world_ports(&node, &names, Capacity { robots: 1, poses: 6 }).map_err(|e| e.to_string())?;
+    let mut child = std::process::Command::new(exe)
+        .args(["echo", "--run-dir", ".", "--ns", &tag, "--prefix", &names.prefix])
+        .spawn()
+        .map_err(|e| format!("cannot start the echo process: {e}"))?;
+    let wait_for = |tick: u64| -> Result<(), String> {
+        loop {
+            ports.cmd_ev.timed_wait(|_| {}, Duration::from_secs(5)).map_err(|e| format!("{e:?}"))?;
+            while let Some(c) = ports.cmd.receive().map_err(|e| format!("{e:?}"))? {
+                if c.payload().tick == tick {
+                    return Ok(());
+                }
+            }
+        }
+    };
+    wait_for(HELLO_TICK)?;
+    let publish = |tick: u64, flags: u32| -> Result<(), String> {
+        let mut s = ports.state.loan_slice_uninit(6).map_err(|e| format!("{e:?}"))?;
+        *s.user_header_mut() = StateHeader { version: MSG_VERSION, flags, tick, arenas: 1, leaders: 1, followers: 5, ..Default::default() };
+        s.write_from_fn(|i| Pose { x: i as f64, y: 0.0 }).send().map_err(|e| format!("{e:?}"))?;
+        ports.state_ev.notify().map_err(|e| format!("{e:?}"))?;
+        Ok(())
+    };
+    let mut samples = Vec::with_capacity(rounds);
+    for tick in 0..rounds as u64 {
+        let t0 = Instant::now();
+        publish(tick, 0)?;
+        wait_for(tick)?;
+        samples.push(t0.elapsed().as_secs_f64() * 1e6);
+    }
+    publish(rounds as u64, FLAG_STOP)?;
+    let _ = child.wait();
+    drop(ports);
+    drop(node);
+    let _ = ns.remove_all();
+    Ok(crate::world::Percentiles::of(&mut samples))
+}
+
+fn runtime_tick(exe: &std::path::Path, arenas: usize, ticks: usize) -> Result<crate::supervisor::Summary, String> {
+    let mut s = crate::scenario::Scenario::default();
+    s.name = format!("bench-b{arenas}");
+    s.run.policy = agents::policy::PolicySpec::Drive;
+    s.run.arenas = arenas;
+    s.run.episodes = ticks.div_ceil(s.herding.horizon).max(1);
+    let out = std::env::temp_dir().join(format!("swarm-bench-{}-{arenas}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let launch = crate::supervisor::Launch { scenario: s, out: Some(out.clone()), exe: exe.to_path_buf(), startup_timeout: std::time::Duration::from_secs(60) };
+    let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
+    let _ = std::fs::remove_dir_all(&out);
+    Ok(summary)
+}
+
 /// The multi-process tick against the raw iceoryx2 round trip, measured in one run.
 pub fn ipc(ticks: usize) -> Result<(), String> {
-    let _ = ticks;
-    Err("not measured yet".into())
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let raw = raw_round_trip(&exe, ticks)?;
+    println!("raw iceoryx2 round trip, 2 processes, event-driven: p50 {:.1} us, p99 {:.1} us ({} rounds)", raw.p50, raw.p99, raw.count);
+    // the in-process reference: the same model work on one core
+    let p = HerdingParams::default();
+    let mut rng = Rng::new(1);
+    let mut s = ArenaState::random(&p, &mut rng);
+    let n = 1_000_000u64;
+    let t0 = Instant::now();
+    for i in 0..n {
+        s = model::step(&s, &[(i % 8) as usize], &p);
+    }
+    black_box(&s);
+    let inproc = 6.0 * n as f64 / t0.elapsed().as_secs_f64();
+    println!("in-process model, one core: {:.2} M robot-steps/s", inproc / 1e6);
+    println!("| config | tick p50 (us) | tick p99 (us) | p50 / raw p50 | robot-steps/s | vs in-process |");
+    println!("|---|---|---|---|---|---|");
+    let mut rows = vec![];
+    for arenas in [1usize, 32] {
+        let sm = runtime_tick(&exe, arenas, ticks)?;
+        let steps = (sm.ticks as f64) * 6.0 * arenas as f64;
+        let per_s = steps / (sm.tick_total_us.p50 * sm.ticks as f64 / 1e6);
+        let rate_wall = steps / sm.wall_s;
+        println!(
+            "| 1 leader + 5 followers, B = {arenas} | {:.1} | {:.1} | {:.2} | {:.0} (wall incl. start-up: {:.0}) | {:.3} |",
+            sm.tick_latency_us.p50,
+            sm.tick_latency_us.p99,
+            sm.tick_latency_us.p50 / raw.p50,
+            per_s,
+            rate_wall,
+            per_s / inproc
+        );
+        rows.push(format!("{arenas},{},{},{},{},{},{}", raw.p50, raw.p99, sm.tick_latency_us.p50, sm.tick_latency_us.p99, per_s, inproc));
+    }
+    eprintln!("csv: arenas,raw_p50_us,raw_p99_us,tick_p50_us,tick_p99_us,robot_steps_per_s,inprocess_robot_steps_per_s");
+    for r in rows {
+        eprintln!("csv: {r}");
+    }
+    Ok(())
 }

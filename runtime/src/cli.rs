@@ -43,6 +43,9 @@ enum Command {
     /// (internal) A robot process of a run; started by the supervisor.
     #[command(hide = true)]
     Robot(ChildArgs),
+    /// (internal) The echo process of `swarm bench ipc`.
+    #[command(hide = true)]
+    Echo(ChildArgs),
 }
 
 #[derive(Debug, Args)]
@@ -217,6 +220,10 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Run(a) => run_swarm(a),
         Command::World(a) => child(a, true),
         Command::Robot(a) => child(a, false),
+        Command::Echo(a) => {
+            let ns = crate::ipc::Namespace::new(&a.ns).map_err(|e| e.to_string())?;
+            crate::bench::echo(&ns, &crate::ipc::ServiceNames::new(a.prefix))
+        }
     }
 }
 

@@ -1,0 +1,237 @@
+//! End-to-end tests of `swarm run`: real processes, real shared memory, real rapier2d.
+
+mod common;
+use common::*;
+use std::time::{Duration, Instant};
+
+fn max_diff(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).flat_map(|(p, q)| [(p[0] - q[0]).abs(), (p[1] - q[1]).abs()]).fold(0.0, f64::max)
+}
+
+/// Runs through processes with collisions off and compares with the in-process rollout.
+fn assert_run_matches_rollout(policy: &str, seed: &str, tag: &str) {
+    let dir = temp_dir(tag);
+    let run = dir.join("run");
+    ok(&["run", "--policy", policy, "--seed", seed, "--collisions", "off", "--out", run.to_str().unwrap()]);
+    let trace = json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap());
+    let rollout = json_lines(&String::from_utf8(ok(&["rollout", "--policy", policy, "--seed", seed]).stdout).unwrap());
+    assert_eq!(trace.len(), 100);
+    assert_eq!(rollout.len(), 100);
+    let mut worst: f64 = 0.0;
+    for (t, (a, b)) in trace.iter().zip(&rollout).enumerate() {
+        assert_eq!(a["tick"], b["tick"]);
+        assert_eq!(a["arena"], 0);
+        assert_eq!(a["actions"], b["actions"], "policy {policy}: actions differ at tick {t}");
+        let (la, fa) = positions(a);
+        let (lb, fb) = positions(b);
+        let d = max_diff(&la, &lb).max(max_diff(&fa, &fb));
+        // f32 rounding inside rapier: 1e-5 m per tick, accumulated over t ticks at most
+        assert!(d <= 1e-5 * (t as f64 + 1.0), "policy {policy}: tick {t} differs by {d} m");
+        worst = worst.max(d);
+        assert!((a["reward"].as_f64().unwrap() - b["reward"].as_f64().unwrap()).abs() < 1e-4);
+    }
+    assert!(worst > 0.0 || policy == "random", "the physics world should differ from f64 by rounding, not be the same code");
+    let s = summary(&run);
+    assert_eq!(s["status"], "ok");
+    assert_eq!(s["ticks"], 100);
+    assert_eq!(s["deadline_misses"], 0);
+    assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
+}
+
+#[test]
+fn collisions_off_trace_equals_in_process_rollout_drive() {
+    assert_run_matches_rollout("drive", "3", "match-drive");
+}
+
+#[test]
+fn collisions_off_trace_equals_in_process_rollout_random() {
+    assert_run_matches_rollout("random", "5", "match-random");
+}
+
+#[test]
+fn collisions_on_no_overlap_no_escape_own_pids_no_shm_left() {
+    let dir = temp_dir("collide");
+    // a crowded arena: 2 random leaders and 24 followers in a small start box
+    let sc = scenario(
+        &dir,
+        "name = \"crowd\"\nseed = 4\n[herding]\nfollowers = 24\nleaders = 2\nhorizon = 60\nfollower_start = { min = [0.8, 0.6], max = [1.4, 1.2] }\n[run]\npolicy = \"random\"\narenas = 2\n",
+    );
+    let run = dir.join("run");
+    ok(&["run", sc.to_str().unwrap(), "--out", run.to_str().unwrap()]);
+    let trace = json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap());
+    assert_eq!(trace.len(), 2 * 60);
+    let r = 0.055;
+    let mut closest = f64::INFINITY;
+    for line in &trace {
+        let (l, f) = positions(line);
+        let all: Vec<[f64; 2]> = l.into_iter().chain(f).collect();
+        for (i, p) in all.iter().enumerate() {
+            assert!(p[0] >= r - 1e-9 && p[0] <= 3.0 - r + 1e-9 && p[1] >= r - 1e-9 && p[1] <= 2.0 - r + 1e-9, "disc {i} outside the arena at {p:?}");
+            for q in &all[i + 1..] {
+                let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+                closest = closest.min(d);
+                assert!(d >= 2.0 * r - 1e-6, "discs overlap: distance {d}");
+            }
+        }
+    }
+    // the crowd really pressed discs together
+    assert!(closest < 2.0 * r + 0.01, "closest approach {closest} never tested the contacts");
+    let s = summary(&run);
+    let procs = s["processes"].as_array().unwrap();
+    assert_eq!(procs.len(), 1 + 26);
+    let mut pids: Vec<u64> = procs.iter().map(|p| p["pid"].as_u64().unwrap()).collect();
+    pids.sort();
+    pids.dedup();
+    assert_eq!(pids.len(), 27, "every robot has its own process");
+    assert!(pids.iter().all(|&p| p != std::process::id() as u64));
+    assert!(procs.iter().all(|p| p["exit"] == "exit 0"), "{procs:?}");
+    assert_eq!(procs.iter().filter(|p| p["role"] == "leader").count(), 2);
+    assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty(), "shared memory left behind");
+    assert_eq!(s["shm_left"].as_array().unwrap().len(), 0);
+}
+
+#[test]
+fn batched_arenas_are_independent_episodes() {
+    let dir = temp_dir("batched");
+    let run = dir.join("run");
+    ok(&["run", "--policy", "drive", "--arenas", "3", "--episodes", "2", "--collisions", "off", "--seed", "1", "--out", run.to_str().unwrap()]);
+    let trace = json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap());
+    assert_eq!(trace.len(), 3 * 2 * 100);
+    // arena a of round r is evaluation episode 3r + a: compare two of them with the rollout
+    for episode in [1u64, 5] {
+        let rollout = json_lines(&String::from_utf8(ok(&["rollout", "--policy", "drive", "--seed", "1", "--episode", &episode.to_string()]).stdout).unwrap());
+        let mine: Vec<_> = trace.iter().filter(|l| l["episode"] == episode).collect();
+        assert_eq!(mine.len(), 100);
+        assert_eq!(mine[0]["arena"], episode % 3);
+        for (a, b) in mine.iter().zip(&rollout) {
+            assert_eq!(a["actions"], b["actions"]);
+            let ((la, fa), (lb, fb)) = (positions(a), positions(b));
+            assert!(max_diff(&la, &lb).max(max_diff(&fa, &fb)) < 1e-3);
+        }
+    }
+    let s = summary(&run);
+    assert_eq!(s["metrics"]["episodes"], 6);
+    assert_eq!(s["ticks"], 200);
+}
+
+#[test]
+fn two_runs_at_once_do_not_see_each_other() {
+    let dir = temp_dir("twins");
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let mut ca = swarm().args(["run", "--policy", "drive", "--seed", "10", "--collisions", "off", "--out", a.to_str().unwrap()]).spawn().unwrap();
+    let mut cb = swarm().args(["run", "--policy", "drive", "--seed", "11", "--collisions", "off", "--out", b.to_str().unwrap()]).spawn().unwrap();
+    assert!(ca.wait().unwrap().success());
+    assert!(cb.wait().unwrap().success());
+    for (run, seed) in [(&a, "10"), (&b, "11")] {
+        let trace = json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap());
+        let rollout = json_lines(&String::from_utf8(ok(&["rollout", "--policy", "drive", "--seed", seed]).stdout).unwrap());
+        assert_eq!(trace.len(), 100, "each run has exactly its own ticks");
+        assert_eq!(trace[0]["followers"], rollout[0]["followers"]);
+        let s = summary(run);
+        assert_eq!(s["status"], "ok");
+        assert_eq!(s["rejected_commands"], 0, "a run received commands of the other");
+    }
+    assert_ne!(summary(&a)["namespace"], summary(&b)["namespace"]);
+}
+
+#[test]
+fn a_bad_scenario_gives_a_clear_error_and_starts_nothing() {
+    let dir = temp_dir("bad");
+    let cases = [
+        ("[herding]\nfollowers = 0\n", "herding.followers"),
+        ("[herding]\ndelta = -1.5\n", "herding.delta"),
+        ("[herding]\nleader_start = { min = [2.5, 1.5], max = [3.5, 2.0] }\n", "herding.leader_start"),
+        ("[run]\nbogus = 1\n", "unknown field `bogus`"),
+        ("[run]\npolicy = \"missing-file.json\"\n", "missing-file.json"),
+    ];
+    for (i, (text, want)) in cases.iter().enumerate() {
+        let sc = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&sc, text).unwrap();
+        let run = dir.join(format!("run{i}"));
+        let out = swarm().args(["run", sc.to_str().unwrap(), "--out", run.to_str().unwrap()]).output().unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(want), "{text:?}: stderr {err}");
+        assert!(!run.exists(), "a run folder was made for a bad scenario");
+    }
+}
+
+fn alive(pid: u64) -> bool {
+    // a zombie still has /proc/<pid>; its state is Z
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(s) => !s.split_whitespace().nth(2).is_some_and(|st| st == "Z"),
+        Err(_) => false,
+    }
+}
+
+#[test]
+fn ctrl_c_mid_run_stops_every_child_and_keeps_the_trace() {
+    let dir = temp_dir("sigint");
+    let run = dir.join("run");
+    let mut sup = swarm().args(["run", "--policy", "drive", "--episodes", "200", "--out", run.to_str().unwrap()]).spawn().unwrap();
+    let trace_path = run.join("trace.jsonl");
+    let watchdog = Instant::now();
+    while std::fs::read_to_string(&trace_path).map(|t| t.lines().count()).unwrap_or(0) < 50 {
+        assert!(watchdog.elapsed() < Duration::from_secs(60), "the run never got going");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // SAFETY: kill(2) on the child we spawned.
+    unsafe { libc::kill(sup.id() as i32, libc::SIGINT) };
+    let signalled = Instant::now();
+    let status = loop {
+        if let Some(st) = sup.try_wait().unwrap() {
+            break st;
+        }
+        assert!(signalled.elapsed() < Duration::from_secs(30), "the supervisor did not stop");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let stopped_in = signalled.elapsed();
+    assert!(!status.success(), "an interrupted run is not a success");
+    let s = summary(&run);
+    assert!(s["status"].as_str().unwrap().contains("interrupted"), "{}", s["status"]);
+    for p in s["processes"].as_array().unwrap() {
+        assert!(!alive(p["pid"].as_u64().unwrap()), "{p} still alive");
+        assert_ne!(p["exit"], "running");
+    }
+    // the supervisor escalates to SIGKILL 2 s after SIGTERM; allow for process start-up noise
+    assert!(stopped_in < Duration::from_secs(5), "stopping took {stopped_in:?}");
+    let trace = std::fs::read_to_string(&trace_path).unwrap();
+    let lines = json_lines(&trace);
+    assert!(lines.len() >= 50 && lines.len() < 200 * 100, "{} lines", lines.len());
+    assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
+}
+
+#[test]
+fn a_robot_that_dies_is_reported_and_the_run_fails_cleanly() {
+    let dir = temp_dir("robotdeath");
+    let run = dir.join("run");
+    let mut sup = swarm().args(["run", "--policy", "drive", "--episodes", "200", "--out", run.to_str().unwrap()]).spawn().unwrap();
+    let watchdog = Instant::now();
+    // find follower 3's pid from its command line
+    let pid = loop {
+        assert!(watchdog.elapsed() < Duration::from_secs(60), "no follower process found");
+        let found = std::fs::read_dir("/proc").unwrap().filter_map(|e| e.ok()).find_map(|e| {
+            let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            (cmd.contains(run.to_str().unwrap()) && cmd.contains(" robot ") && cmd.ends_with("--id 3 ")).then(|| e.file_name().to_string_lossy().parse::<i32>().ok()).flatten()
+        });
+        if let Some(p) = found {
+            if std::fs::read_to_string(run.join("trace.jsonl")).map(|t| t.lines().count()).unwrap_or(0) > 20 {
+                break p;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // SAFETY: kill(2) on a process of the run we started.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let status = sup.wait().unwrap();
+    assert!(!status.success());
+    let s = summary(&run);
+    let st = s["status"].as_str().unwrap();
+    assert!(st.contains("follower 3") && st.contains(&format!("pid {pid}")) && st.contains("signal 9"), "{st}");
+    for p in s["processes"].as_array().unwrap() {
+        assert!(!alive(p["pid"].as_u64().unwrap()), "{p} still alive");
+    }
+    assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty(), "the dead robot's shared memory was not cleaned");
+}
