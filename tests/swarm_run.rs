@@ -67,7 +67,10 @@ fn collisions_on_no_overlap_no_escape_own_pids_no_shm_left() {
         let (l, f) = positions(line);
         let all: Vec<[f64; 2]> = l.into_iter().chain(f).collect();
         for (i, p) in all.iter().enumerate() {
-            assert!(p[0] >= r - 1e-9 && p[0] <= 3.0 - r + 1e-9 && p[1] >= r - 1e-9 && p[1] <= 2.0 - r + 1e-9, "disc {i} outside the arena at {p:?}");
+            assert!(
+                p[0] >= r - 1e-9 && p[0] <= 3.0 - r + 1e-9 && p[1] >= r - 1e-9 && p[1] <= 2.0 - r + 1e-9,
+                "disc {i} outside the arena at {p:?}"
+            );
             for q in &all[i + 1..] {
                 let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
                 closest = closest.min(d);
@@ -95,12 +98,28 @@ fn collisions_on_no_overlap_no_escape_own_pids_no_shm_left() {
 fn batched_arenas_are_independent_episodes() {
     let dir = temp_dir("batched");
     let run = dir.join("run");
-    ok(&["run", "--policy", "drive", "--arenas", "3", "--episodes", "2", "--collisions", "off", "--seed", "1", "--out", run.to_str().unwrap()]);
+    ok(&[
+        "run",
+        "--policy",
+        "drive",
+        "--arenas",
+        "3",
+        "--episodes",
+        "2",
+        "--collisions",
+        "off",
+        "--seed",
+        "1",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
     let trace = json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap());
     assert_eq!(trace.len(), 3 * 2 * 100);
     // arena a of round r is evaluation episode 3r + a: compare two of them with the rollout
     for episode in [1u64, 5] {
-        let rollout = json_lines(&String::from_utf8(ok(&["rollout", "--policy", "drive", "--seed", "1", "--episode", &episode.to_string()]).stdout).unwrap());
+        let rollout = json_lines(
+            &String::from_utf8(ok(&["rollout", "--policy", "drive", "--seed", "1", "--episode", &episode.to_string()]).stdout).unwrap(),
+        );
         let mine: Vec<_> = trace.iter().filter(|l| l["episode"] == episode).collect();
         assert_eq!(mine.len(), 100);
         assert_eq!(mine[0]["arena"], episode % 3);
@@ -119,8 +138,10 @@ fn batched_arenas_are_independent_episodes() {
 fn two_runs_at_once_do_not_see_each_other() {
     let dir = temp_dir("twins");
     let (a, b) = (dir.join("a"), dir.join("b"));
-    let mut ca = swarm().args(["run", "--policy", "drive", "--seed", "10", "--collisions", "off", "--out", a.to_str().unwrap()]).spawn().unwrap();
-    let mut cb = swarm().args(["run", "--policy", "drive", "--seed", "11", "--collisions", "off", "--out", b.to_str().unwrap()]).spawn().unwrap();
+    let mut ca =
+        swarm().args(["run", "--policy", "drive", "--seed", "10", "--collisions", "off", "--out", a.to_str().unwrap()]).spawn().unwrap();
+    let mut cb =
+        swarm().args(["run", "--policy", "drive", "--seed", "11", "--collisions", "off", "--out", b.to_str().unwrap()]).spawn().unwrap();
     assert!(ca.wait().unwrap().success());
     assert!(cb.wait().unwrap().success());
     for (run, seed) in [(&a, "10"), (&b, "11")] {
@@ -160,7 +181,7 @@ fn a_bad_scenario_gives_a_clear_error_and_starts_nothing() {
 fn alive(pid: u64) -> bool {
     // a zombie still has /proc/<pid>; its state is Z
     match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        Ok(s) => !s.split_whitespace().nth(2).is_some_and(|st| st == "Z"),
+        Ok(s) => s.split_whitespace().nth(2).is_none_or(|st| st != "Z"),
         Err(_) => false,
     }
 }
@@ -214,7 +235,9 @@ fn a_robot_that_dies_is_reported_and_the_run_fails_cleanly() {
         let found = std::fs::read_dir("/proc").unwrap().filter_map(|e| e.ok()).find_map(|e| {
             let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
             let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
-            (cmd.contains(run.to_str().unwrap()) && cmd.contains(" robot ") && cmd.ends_with("--id 3 ")).then(|| e.file_name().to_string_lossy().parse::<i32>().ok()).flatten()
+            (cmd.contains(run.to_str().unwrap()) && cmd.contains(" robot ") && cmd.ends_with("--id 3 "))
+                .then(|| e.file_name().to_string_lossy().parse::<i32>().ok())
+                .flatten()
         });
         if let Some(p) = found {
             if std::fs::read_to_string(run.join("trace.jsonl")).map(|t| t.lines().count()).unwrap_or(0) > 20 {

@@ -77,7 +77,9 @@ pub enum LearnerError {
 impl fmt::Display for LearnerError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Duplicate { episode, leader, tick } => write!(f, "transition (episode {episode}, leader {leader}, tick {tick}) received twice"),
+            Self::Duplicate { episode, leader, tick } => {
+                write!(f, "transition (episode {episode}, leader {leader}, tick {tick}) received twice")
+            }
             Self::Malformed(why) => write!(f, "malformed transition: {why}"),
             Self::Stale { episode } => write!(f, "transition for episode {episode}, which was already fitted"),
         }
@@ -97,10 +99,13 @@ pub struct Sample {
     pub bootstrap: Option<Vec<f64>>,
 }
 
+/// The input at a tick and its reward.
+type Step = (Vec<f64>, f64);
+
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 struct EpisodeBuffer {
     // per leader, per tick
-    steps: Vec<Vec<Option<(Vec<f64>, f64)>>>,
+    steps: Vec<Vec<Option<Step>>>,
     received: usize,
 }
 
@@ -142,8 +147,10 @@ mod opt_net_serde {
     }
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<QNet>, D::Error> {
         let v: Option<(usize, usize, Vec<f64>)> = Deserialize::deserialize(d)?;
-        v.map(|(i, h, v)| QNet::from_flat(i, h, &v).ok_or_else(|| serde::de::Error::custom("target network parameter count does not match its layout")))
-            .transpose()
+        v.map(|(i, h, v)| {
+            QNet::from_flat(i, h, &v).ok_or_else(|| serde::de::Error::custom("target network parameter count does not match its layout"))
+        })
+        .transpose()
     }
 }
 
@@ -171,7 +178,12 @@ impl Learner {
 
     /// The network and its layout, as a Q-file would hold them.
     pub fn model(&self) -> QModel {
-        QModel { net: self.net.clone(), followers: self.herding.followers, leaders: self.herding.leaders, sort_followers: self.train.sort_followers }
+        QModel {
+            net: self.net.clone(),
+            followers: self.herding.followers,
+            leaders: self.herding.leaders,
+            sort_followers: self.train.sort_followers,
+        }
     }
 
     /// The current network.
@@ -278,7 +290,7 @@ impl Learner {
         let loss = self.fit();
         self.next_episode += 1;
         if let Some(target) = &mut self.target {
-            if self.next_episode % self.train.target_sync_episodes as u64 == 0 {
+            if self.next_episode.is_multiple_of(self.train.target_sync_episodes as u64) {
                 *target = self.net.clone();
             }
         }
@@ -299,13 +311,14 @@ impl Learner {
         let mut ys = vec![0.0; batch];
         let mut total = 0.0;
         for _ in 0..self.train.fit_steps {
-            for j in 0..batch {
+            for (j, y) in ys.iter_mut().enumerate() {
                 let s = &self.samples[self.rng.below(n)];
                 xs.column_mut(j).copy_from_slice(&s.input);
-                ys[j] = s.partial + match (&s.bootstrap, &self.target) {
-                    (Some(b), Some(target)) => target.forward(b),
-                    _ => 0.0,
-                };
+                *y = s.partial
+                    + match (&s.bootstrap, &self.target) {
+                        (Some(b), Some(target)) => target.forward(b),
+                        _ => 0.0,
+                    };
             }
             let (loss, g) = self.net.loss_and_grads(&xs, &ys);
             self.opt.step(&mut self.net, &g);
@@ -325,7 +338,13 @@ mod tests {
 
     fn episode(h: &HerdingParams, e: u64, leader: usize) -> Vec<Transition> {
         (0..h.horizon)
-            .map(|tick| Transition { episode: e, leader, tick, input: vec![e as f64 + tick as f64 * 0.01; h.input_len()], reward: 0.01 * tick as f64 })
+            .map(|tick| Transition {
+                episode: e,
+                leader,
+                tick,
+                input: vec![e as f64 + tick as f64 * 0.01; h.input_len()],
+                reward: 0.01 * tick as f64,
+            })
             .collect()
     }
 

@@ -224,10 +224,12 @@ impl Drive {
 
 /// The heading whose direction is closest to `d` (largest dot product; ties to the lowest).
 pub fn heading_towards(d: Vec2) -> usize {
-    let dots: Vec<f64> = (0..HEADINGS).map(|k| {
-        let h = model::heading_dir(k);
-        h[0] * d[0] + h[1] * d[1]
-    }).collect();
+    let dots: Vec<f64> = (0..HEADINGS)
+        .map(|k| {
+            let h = model::heading_dir(k);
+            h[0] * d[0] + h[1] * d[1]
+        })
+        .collect();
     argmax(&dots)
 }
 

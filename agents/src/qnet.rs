@@ -344,8 +344,9 @@ impl QModel {
             return Err(layout("a parameter is not finite".into()));
         }
         let expected = f.inputs * f.hidden + 2 * f.hidden + 1;
-        let net = QNet::from_flat(f.inputs, f.hidden, &f.params)
-            .ok_or_else(|| layout(format!("{} parameters, expected {expected} for {} inputs x {} hidden", f.params.len(), f.inputs, f.hidden)))?;
+        let net = QNet::from_flat(f.inputs, f.hidden, &f.params).ok_or_else(|| {
+            layout(format!("{} parameters, expected {expected} for {} inputs x {} hidden", f.params.len(), f.inputs, f.hidden))
+        })?;
         Ok(Self { net, followers: f.followers, leaders: f.leaders, sort_followers: f.sort_followers })
     }
 

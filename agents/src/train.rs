@@ -28,7 +28,15 @@ pub fn train_start(p: &HerdingParams, seed: u64, episode: u64) -> ArenaState {
 }
 
 /// The heading a training leader takes: the spec's exploration around greedy-on-`net`.
-pub fn training_heading(explorer: &mut Explorer, learner_net: &crate::qnet::QNet, s: &ArenaState, leader: usize, p: &HerdingParams, sort: bool, buf: &mut Vec<f64>) -> usize {
+pub fn training_heading(
+    explorer: &mut Explorer,
+    learner_net: &crate::qnet::QNet,
+    s: &ArenaState,
+    leader: usize,
+    p: &HerdingParams,
+    sort: bool,
+    buf: &mut Vec<f64>,
+) -> usize {
     explorer.choose(|| {
         let view = q_view(s, sort, p.anchor);
         crate::policy::argmax(&learner_net.heading_values(&view, leader, p, buf))

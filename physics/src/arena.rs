@@ -9,8 +9,8 @@ use rapier2d::math::Vector;
 use rapier2d::pipeline::PhysicsWorld;
 
 /// Natural frequency of disc-disc contacts, Hz (disc-wall contacts get twice this, as in
-/// rapier's defaults). Rapier's 30 Hz let a pile of 64 driven discs sink 7 mm into each other;
-/// 120 Hz keeps it under 2 mm at about the same cost per step.
+/// rapier's defaults): stiffer than rapier's 30 Hz, it halves how deep driven discs sink into
+/// each other at about the same cost per step.
 const CONTACT_HZ: f32 = 120.0;
 
 /// How the physical world is simulated.
@@ -24,10 +24,7 @@ pub struct PhysicsConfig {
 
 impl Default for PhysicsConfig {
     fn default() -> Self {
-        Self {
-            collisions: true,
-            substeps: 10,
-        }
+        Self { collisions: true, substeps: 10 }
     }
 }
 
@@ -76,10 +73,7 @@ impl RapierArena {
         let pos: Vec<Vec2> = (0..n)
             .map(|k| {
                 let (c, r) = ((k % cols) as f64, (k / cols) as f64);
-                [
-                    (c + 0.5) * p.width / cols as f64,
-                    (r + 0.5) * p.height / rows as f64,
-                ]
+                [(c + 0.5) * p.width / cols as f64, (r + 0.5) * p.height / rows as f64]
             })
             .collect();
         let mut arena = Self {
@@ -142,24 +136,12 @@ impl RapierArena {
     /// # Panics
     /// When a slice's length differs from the number of leaders or followers.
     pub fn step(&mut self, leader_v: &[Vec2], follower_v: &[Vec2]) -> TickReport {
-        assert_eq!(
-            leader_v.len(),
-            self.leaders,
-            "step: one velocity per leader"
-        );
-        assert_eq!(
-            follower_v.len(),
-            self.followers(),
-            "step: one velocity per follower"
-        );
+        assert_eq!(leader_v.len(), self.leaders, "step: one velocity per leader");
+        assert_eq!(follower_v.len(), self.followers(), "step: one velocity per follower");
         let p = &self.params;
         let mut report = TickReport::default();
         for (k, &v) in leader_v.iter().chain(follower_v).enumerate() {
-            let cap = if k < self.leaders {
-                p.leader_speed
-            } else {
-                p.follower_speed_cap()
-            };
+            let cap = if k < self.leaders { p.leader_speed } else { p.follower_speed_cap() };
             // Checked before the cap: `cap_speed` turns an infinite component into NaN.
             let v = if v[0].is_finite() && v[1].is_finite() {
                 cap_speed(v, cap)
@@ -182,36 +164,20 @@ impl RapierArena {
         }
 
         for (k, &h) in self.bodies.iter().enumerate() {
-            let (end, s, q) = (
-                self.world.bodies[h].translation(),
-                self.start[k],
-                self.pos[k],
-            );
+            let (end, s, q) = (self.world.bodies[h].translation(), self.start[k], self.pos[k]);
             // The displacement is exact in f64; adding it to the f64 centre avoids re-rounding
             // positions that did not move.
-            self.integrated[k] = [
-                q[0] + (f64::from(end.x) - f64::from(s.x)),
-                q[1] + (f64::from(end.y) - f64::from(s.y)),
-            ];
+            self.integrated[k] = [q[0] + (f64::from(end.x) - f64::from(s.x)), q[1] + (f64::from(end.y) - f64::from(s.y))];
         }
         self.pos.copy_from_slice(&self.integrated);
         self.correct();
-        report.max_correction = self
-            .integrated
-            .iter()
-            .zip(&self.pos)
-            .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
-            .fold(0.0, f64::max);
-        if report.max_correction > 1e-2 { eprintln!("PROBE big correction {:.3e}", report.max_correction); let mut m = 0.0f64; for k in 0..self.pos.len() { let d = (self.integrated[k][0]-self.start[k].x as f64 - self.origin[0]).hypot(self.integrated[k][1]-self.start[k].y as f64 - self.origin[1]); m = m.max(d); } eprintln!("PROBE max rapier displacement {m:.3e}"); }
+        report.max_correction = self.integrated.iter().zip(&self.pos).map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).fold(0.0, f64::max);
         report
     }
 
     /// The robots' positions, metres.
     pub fn state(&self) -> ArenaState {
-        let mut s = ArenaState {
-            leaders: Vec::new(),
-            followers: Vec::new(),
-        };
+        let mut s = ArenaState { leaders: Vec::new(), followers: Vec::new() };
         self.write_state(&mut s);
         s
     }
@@ -241,11 +207,7 @@ impl RapierArena {
     /// Enforces the invariants on `pos`: see [`settle`].
     fn correct(&mut self) {
         let r = self.disc_radius();
-        settle(
-            &mut self.pos,
-            r,
-            Bounds::for_discs(self.params.width, self.params.height, r),
-        );
+        settle(&mut self.pos, r, Bounds::for_discs(self.params.width, self.params.height, r));
     }
 
     /// Projects `pos` to a valid configuration and builds a fresh world with the robots at rest
@@ -257,21 +219,12 @@ impl RapierArena {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::ZERO;
         world.integration_parameters.dt = (p.dt / f64::from(self.cfg.substeps.max(1))) as f32;
-        if std::env::var("PROBE_NORECYCLE").is_ok() { world.integration_parameters.contact_recycling = false; }
-        if let Ok(v) = std::env::var("PROBE_ITERS") { world.integration_parameters.num_solver_iterations = v.parse().unwrap(); }
-        if let Ok(v) = std::env::var("PROBE_STAB") { world.integration_parameters.num_internal_stabilization_iterations = v.parse().unwrap(); }
-        if let Ok(v) = std::env::var("PROBE_ERR") { world.integration_parameters.normalized_allowed_linear_error = v.parse().unwrap(); }
-        if let Ok(v) = std::env::var("PROBE_PRED") { world.integration_parameters.normalized_prediction_distance = v.parse().unwrap(); }
-        let hz: f32 = std::env::var("PROBE_HZ").map(|v| v.parse().unwrap()).unwrap_or(CONTACT_HZ);
         if self.cfg.collisions {
-            world
-                .integration_parameters
-                .contact_softness
-                .natural_frequency = hz;
-            world
-                .integration_parameters
-                .static_contact_softness
-                .natural_frequency = 2.0 * hz;
+            // Recycling keeps a pair's contact points while the pair moves less than 5 cm, about
+            // a disc radius: discs sliding round each other then sank up to 6 mm into each other.
+            world.integration_parameters.contact_recycling = false;
+            world.integration_parameters.contact_softness.natural_frequency = CONTACT_HZ;
+            world.integration_parameters.static_contact_softness.natural_frequency = 2.0 * CONTACT_HZ;
         } else {
             // Nothing to solve between points: one solver pass per substep means one f32
             // position update per substep instead of four, so a quarter of the rounding.
@@ -289,8 +242,7 @@ impl RapierArena {
             ([0.0, -hh - 0.5 * t], [hw + t, 0.5 * t]),
             ([0.0, hh + 0.5 * t], [hw + t, 0.5 * t]),
         ] {
-            let wall = ColliderBuilder::cuboid(half[0], half[1])
-                .translation(Vector::new(centre[0], centre[1]));
+            let wall = ColliderBuilder::cuboid(half[0], half[1]).translation(Vector::new(centre[0], centre[1]));
             world.insert_collider(frictionless(wall), None);
         }
 

@@ -1,20 +1,21 @@
 //! The deterministic position-correction pass: centres into their box, discs apart.
 //!
 //! Rapier's contacts are soft, so discs may end a tick slightly inside each other or a wall;
-//! this pass makes the invariants exact in f64, visiting pairs in index order so that the same
-//! input always gives the same output.
+//! this pass makes the invariants exact in f64. Pairs are visited in an order fixed by the
+//! positions and indices alone, so the same input always gives the same output.
 
 use agents::model::Vec2;
 
 /// How far beyond touching a separated pair is placed, metres. Far below anything a robot can
-/// notice, yet it lets the pass converge in a few sweeps in a pile: a pair placed exactly at
-/// contact would be pushed back into overlap by the next neighbour's push.
-const SEPARATION_SLACK: f64 = 1e-6;
+/// notice, yet it lets the pass converge in a jammed pile: pairs placed exactly at contact get
+/// pushed back into overlap by their neighbours' pushes. In piles of 64 driven discs 1e-5 m
+/// needed up to 119 sweeps, 3e-5 m at most 43; more slack adds up through a pile into larger
+/// corrections.
+const SEPARATION_SLACK: f64 = 3e-5;
 
-/// Pairwise sweeps before the pass falls back to moving discs to free spots: enough for the
-/// slight overlaps rapier leaves, too few to untangle a pile (which may even cycle).
-fn max_sweeps() -> usize { std::env::var("PROBE_SWEEPS").map(|v| v.parse().unwrap()).unwrap_or(32) }
-fn slack() -> f64 { std::env::var("PROBE_SLACK").map(|v| v.parse().unwrap()).unwrap_or(1e-6) }
+/// Pairwise sweeps before the pass falls back to moving discs to free spots: several times what
+/// the overlaps rapier leaves need, too few to untangle a heap of coincident discs.
+const MAX_SWEEPS: usize = 128;
 
 /// The golden angle, radians: spreads the fallback directions of coincident centres.
 const GOLDEN_ANGLE: f64 = 2.399_963_229_728_653;
@@ -39,10 +40,7 @@ impl Bounds {
         };
         let (x0, x1) = side(w);
         let (y0, y1) = side(h);
-        Self {
-            lo: [x0, y0],
-            hi: [x1, y1],
-        }
+        Self { lo: [x0, y0], hi: [x1, y1] }
     }
 
     /// Moves `q` into the box; NaN goes to the lower bound, infinities to the nearer bound.
@@ -72,8 +70,7 @@ pub(crate) fn settle(pos: &mut [Vec2], radius: f64, bounds: Bounds) {
     // Pairs are visited along x so that each disc meets only its near neighbours; ties go to
     // the lower index, so the order is a function of the positions alone.
     let mut order: Vec<usize> = (0..pos.len()).collect();
-    let ms = max_sweeps(); let sl = slack();
-    for sweep in 0..ms {
+    for sweep in 0..MAX_SWEEPS {
         order.sort_by(|&a, &b| pos[a][0].total_cmp(&pos[b][0]).then(a.cmp(&b)));
         let mut moved = false;
         for (k, &i) in order.iter().enumerate() {
@@ -83,15 +80,13 @@ pub(crate) fn settle(pos: &mut [Vec2], radius: f64, bounds: Bounds) {
                 if pos[j][0] - pos[i][0] >= min_d {
                     break;
                 }
-                moved |= separate_pair(pos, i.min(j), i.max(j), min_d, bounds, sweep, sl);
+                moved |= separate_pair(pos, i.min(j), i.max(j), min_d, bounds, sweep);
             }
         }
         if !moved {
-            if sweep > 8 { eprintln!("PROBE sweeps {sweep}"); }
             return;
         }
     }
-    eprintln!("PROBE fallback");
     // Each relocated disc lands clear of every other, so one pass in index order leaves no
     // overlap wherever a free spot exists.
     for i in 0..pos.len() {
@@ -133,15 +128,7 @@ fn relocate(pos: &mut [Vec2], i: usize, min_d: f64, bounds: Bounds) {
 
 /// Pushes discs `i` and `j` apart along their centre line to distance `min_d` (plus slack),
 /// half each; when a wall stops one of them, the other takes the rest of the push.
-fn separate_pair(
-    pos: &mut [Vec2],
-    i: usize,
-    j: usize,
-    min_d: f64,
-    bounds: Bounds,
-    sweep: usize,
-    slack: f64,
-) -> bool {
+fn separate_pair(pos: &mut [Vec2], i: usize, j: usize, min_d: f64, bounds: Bounds, sweep: usize) -> bool {
     let mut moved = false;
     let (mut i_stuck, mut j_stuck) = (false, false);
     for attempt in 0..2 {
@@ -159,7 +146,7 @@ fn separate_pair(
             let angle = GOLDEN_ANGLE * (i * 31 + j * 7 + sweep) as f64;
             [angle.cos(), angle.sin()]
         };
-        let deficit = min_d + slack - dist;
+        let deficit = min_d + SEPARATION_SLACK - dist;
         let (share_i, share_j) = match (attempt, i_stuck, j_stuck) {
             (1, true, false) => (0.0, deficit),
             (1, false, true) => (deficit, 0.0),
@@ -183,10 +170,7 @@ mod tests {
 
     fn assert_valid(pos: &[Vec2], r: f64, w: f64, h: f64) {
         for (i, a) in pos.iter().enumerate() {
-            assert!(
-                a[0] >= r && a[0] <= w - r && a[1] >= r && a[1] <= h - r,
-                "{a:?}"
-            );
+            assert!(a[0] >= r && a[0] <= w - r && a[1] >= r && a[1] <= h - r, "{a:?}");
             for c in &pos[i + 1..] {
                 assert!(dist(*a, *c) >= 2.0 * r - 1e-9, "{a:?} {c:?}");
             }
@@ -209,10 +193,8 @@ mod tests {
         let r = 0.05;
         let mut pos = vec![[1.0, 1.0], [1.09, 1.0]];
         settle(&mut pos, r, Bounds::for_discs(3.0, 2.0, r));
-        assert!(
-            (pos[0][0] - 0.995).abs() < 1e-6 && (pos[1][0] - 1.095).abs() < 1e-6,
-            "{pos:?}"
-        );
+        let half = 0.5 * SEPARATION_SLACK;
+        assert!((pos[0][0] - (0.995 - half)).abs() < 1e-12 && (pos[1][0] - (1.095 + half)).abs() < 1e-12, "{pos:?}");
         assert_eq!((pos[0][1], pos[1][1]), (1.0, 1.0));
     }
 
@@ -223,11 +205,7 @@ mod tests {
         let mut pos = vec![[0.05, 1.0], [0.09, 1.0]];
         settle(&mut pos, r, b);
         assert_eq!(pos[0], [0.05, 1.0]);
-        assert!(
-            (pos[1][0] - 0.15).abs() < 1e-5 && pos[1][1] == 1.0,
-            "{:?}",
-            pos[1]
-        );
+        assert!((pos[1][0] - (0.15 + SEPARATION_SLACK)).abs() < 1e-12 && pos[1][1] == 1.0, "{:?}", pos[1]);
     }
 
     #[test]

@@ -9,41 +9,22 @@ use agents::rng::Rng;
 use common::{all, max_diff};
 use physics::{PhysicsConfig, RapierArena};
 
-const POINTS: PhysicsConfig = PhysicsConfig {
-    collisions: false,
-    substeps: 10,
-};
+const POINTS: PhysicsConfig = PhysicsConfig { collisions: false, substeps: 10 };
 
 /// The physical tick for the ideal model's inputs: leaders on their headings, followers by eq. 7.
-fn physical_tick(
-    arena: &mut RapierArena,
-    s: &ArenaState,
-    headings: &[usize],
-    p: &HerdingParams,
-) -> usize {
+fn physical_tick(arena: &mut RapierArena, s: &ArenaState, headings: &[usize], p: &HerdingParams) -> usize {
     let lv: Vec<_> = headings.iter().map(|&k| leader_velocity(k, p)).collect();
-    let fv: Vec<_> = s
-        .followers
-        .iter()
-        .map(|&f| follower_velocity(f, &s.leaders, p))
-        .collect();
+    let fv: Vec<_> = s.followers.iter().map(|&f| follower_velocity(f, &s.leaders, p)).collect();
     arena.step(&lv, &fv).rejected
 }
 
 fn params() -> HerdingParams {
-    HerdingParams {
-        leaders: 2,
-        followers: 8,
-        ..HerdingParams::default()
-    }
+    HerdingParams { leaders: 2, followers: 8, ..HerdingParams::default() }
 }
 
 fn assert_inside(s: &ArenaState, p: &HerdingParams) {
     for q in all(s) {
-        assert!(
-            q[0] >= 0.0 && q[0] <= p.width && q[1] >= 0.0 && q[1] <= p.height,
-            "{q:?} outside"
-        );
+        assert!(q[0] >= 0.0 && q[0] <= p.width && q[1] >= 0.0 && q[1] <= p.height, "{q:?} outside");
     }
 }
 
@@ -60,38 +41,20 @@ fn every_tick_matches_the_ideal_step_after_resync() {
             let headings: Vec<usize> = (0..p.leaders).map(|_| rng.below(HEADINGS)).collect();
             let ideal = step(&s, &headings, &p);
             arena.reset(&s);
-            assert_eq!(
-                arena.state(),
-                s,
-                "reset with collisions off keeps the positions exactly"
-            );
+            assert_eq!(arena.state(), s, "reset with collisions off keeps the positions exactly");
             assert_eq!(physical_tick(&mut arena, &s, &headings, &p), 0);
             let got = arena.state();
             let d = max_diff(&got, &ideal);
-            assert!(
-                d <= 1e-5,
-                "seed {seed} tick {t}: physical differs from ideal by {d}"
-            );
+            assert!(d <= 1e-5, "seed {seed} tick {t}: physical differs from ideal by {d}");
             assert_inside(&got, &p);
             worst = worst.max(d);
             // Count leaders the wall rule stopped, to know the walls were exercised.
-            wall_hits += s
-                .leaders
-                .iter()
-                .zip(&ideal.leaders)
-                .filter(|(a, b)| a == b)
-                .count();
+            wall_hits += s.leaders.iter().zip(&ideal.leaders).filter(|(a, b)| a == b).count();
             s = ideal;
         }
     }
-    assert!(
-        worst > 0.0,
-        "rapier's f32 should leave some rounding: is it integrating at all?"
-    );
-    assert!(
-        wall_hits > 0,
-        "no leader ever met a wall: the test does not exercise the wall rule"
-    );
+    assert!(worst > 0.0, "rapier's f32 should leave some rounding: is it integrating at all?");
+    assert!(wall_hits > 0, "no leader ever met a wall: the test does not exercise the wall rule");
 }
 
 #[test]

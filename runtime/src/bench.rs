@@ -74,7 +74,10 @@ pub fn model(episodes: usize) -> Result<(), String> {
     });
     let total = t0.elapsed().as_secs_f64();
     black_box(learner.net());
-    println!("paper protocol, {episodes} episodes, in process  {total:.2} s wall, {} transitions/s", rate((episodes * p.horizon) as u64, total));
+    println!(
+        "paper protocol, {episodes} episodes, in process  {total:.2} s wall, {} transitions/s",
+        rate((episodes * p.horizon) as u64, total)
+    );
     Ok(())
 }
 
@@ -151,14 +154,18 @@ fn raw_round_trip(exe: &std::path::Path, rounds: usize) -> Result<crate::world::
 }
 
 fn runtime_tick(exe: &std::path::Path, arenas: usize, ticks: usize) -> Result<crate::supervisor::Summary, String> {
-    let mut s = crate::scenario::Scenario::default();
-    s.name = format!("bench-b{arenas}");
+    let mut s = crate::scenario::Scenario { name: format!("bench-b{arenas}"), ..Default::default() };
     s.run.policy = agents::policy::PolicySpec::Drive;
     s.run.arenas = arenas;
     s.run.episodes = ticks.div_ceil(s.herding.horizon).max(1);
     let out = std::env::temp_dir().join(format!("swarm-bench-{}-{arenas}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
-    let launch = crate::supervisor::Launch { scenario: s, out: Some(out.clone()), exe: exe.to_path_buf(), startup_timeout: std::time::Duration::from_secs(60) };
+    let launch = crate::supervisor::Launch {
+        scenario: s,
+        out: Some(out.clone()),
+        exe: exe.to_path_buf(),
+        startup_timeout: std::time::Duration::from_secs(60),
+    };
     let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
     let _ = std::fs::remove_dir_all(&out);
     Ok(summary)

@@ -262,11 +262,17 @@ pub fn print_summary(s: &crate::supervisor::Summary) {
     let robots = s.processes.iter().filter(|p| p.role != "world").count();
     println!("processes         1 world + {robots} robots (pids {}..)", s.processes.first().map(|p| p.pid).unwrap_or(0));
     println!("ticks             {} ({} rounds x {} arenas)", s.ticks, s.rounds, s.arenas);
-    println!("tick latency      p50 {:.0} us, p99 {:.0} us, max {:.0} us", s.tick_latency_us.p50, s.tick_latency_us.p99, s.tick_latency_us.max);
+    println!(
+        "tick latency      p50 {:.0} us, p99 {:.0} us, max {:.0} us",
+        s.tick_latency_us.p50, s.tick_latency_us.p99, s.tick_latency_us.max
+    );
     println!("deadline misses   {}", s.deadline_misses);
     println!("rejected commands {}", s.rejected_commands);
     if let Some(m) = &s.metrics {
-        println!("episodes          {}: success {:.3} [{:.3}, {:.3}], chi {:.3}, J(T)/J(0) {:.3}", m.episodes, m.success, m.success_low, m.success_high, m.chi, m.j_ratio);
+        println!(
+            "episodes          {}: success {:.3} [{:.3}, {:.3}], chi {:.3}, J(T)/J(0) {:.3}",
+            m.episodes, m.success, m.success_low, m.success_high, m.chi, m.j_ratio
+        );
     }
     println!("wall time         {:.2} s", s.wall_s);
 }
@@ -283,7 +289,8 @@ fn child(a: ChildArgs, world: bool) -> Result<(), CliError> {
             stats.stopped_early = Some(e.to_string());
         }
         let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
-        agents::write_atomic(&a.run_dir.join("world-stats.json"), text.as_bytes()).map_err(|e| format!("cannot write world-stats.json: {e}"))?;
+        agents::write_atomic(&a.run_dir.join("world-stats.json"), text.as_bytes())
+            .map_err(|e| format!("cannot write world-stats.json: {e}"))?;
         result.map_err(|e| e.to_string())
     } else {
         let id = a.id.ok_or("a robot needs --id")?;
@@ -355,7 +362,14 @@ fn train(a: TrainArgs) -> Result<(), CliError> {
     });
     let model = learner.model();
     model.save(&a.out).map_err(|e| e.to_string())?;
-    println!("trained {} episodes in {:.2} s (seed {}, {} arenas); Q-network written to {}", total, started.elapsed().as_secs_f64(), s.seed, s.run.arenas, a.out.display());
+    println!(
+        "trained {} episodes in {:.2} s (seed {}, {} arenas); Q-network written to {}",
+        total,
+        started.elapsed().as_secs_f64(),
+        s.seed,
+        s.run.arenas,
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -421,7 +435,15 @@ pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, h
         let next = model::step(&state, &actions, p);
         let reward = model::reward(&state, &next, p);
         let actions = actions.iter().map(|&k| k as i64).collect();
-        out.push(TraceLine { arena: None, episode, tick, leaders: state.leaders.clone(), followers: state.followers.clone(), actions, reward });
+        out.push(TraceLine {
+            arena: None,
+            episode,
+            tick,
+            leaders: state.leaders.clone(),
+            followers: state.followers.clone(),
+            actions,
+            reward,
+        });
         state = next;
     }
     Ok(out)

@@ -109,11 +109,7 @@ impl Namespace {
         let (mut cleaned, mut alive) = (0, 0);
         let _ = Node::<Svc>::list(&self.config, |state| {
             match state {
-                NodeState::<Svc>::Dead(view) => {
-                    if view.try_remove_stale_resources().is_ok() {
-                        cleaned += 1;
-                    }
-                }
+                NodeState::<Svc>::Dead(view) => cleaned += usize::from(view.try_remove_stale_resources().is_ok()),
                 NodeState::<Svc>::Alive(_) => alive += 1,
                 _ => {}
             }
@@ -187,7 +183,11 @@ pub fn remove_dead_runs() -> Vec<String> {
         // namespaces untouched for a while are candidates.
         let prefix = format!("{NAMESPACE_PREFIX}{tag}_");
         let young = shm_names().iter().filter(|n| n.starts_with(&prefix)).any(|n| {
-            std::fs::metadata(format!("/dev/shm/{n}")).and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()).is_none_or(|age| age < Duration::from_secs(10))
+            std::fs::metadata(format!("/dev/shm/{n}"))
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_none_or(|age| age < Duration::from_secs(10))
         });
         if young {
             continue;
@@ -248,7 +248,8 @@ pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Res
         .enable_safe_overflow(true)
         .create()
         .map_err(err("cannot create the state service (is another run using this prefix?)"))?;
-    let state = state_svc.publisher_builder().initial_max_slice_len(cap.poses.max(1)).create().map_err(err("cannot create the state publisher"))?;
+    let state =
+        state_svc.publisher_builder().initial_max_slice_len(cap.poses.max(1)).create().map_err(err("cannot create the state publisher"))?;
     let state_ev_svc = node
         .service_builder(&names.name("state_ev")?)
         .event()
@@ -295,7 +296,12 @@ pub struct RobotPorts {
 }
 
 /// Retries `f` until it succeeds or `timeout` passes (services appear when the world is up).
-fn retry<T, E: std::fmt::Debug>(node: &Node<Svc>, timeout: Duration, what: &str, mut f: impl FnMut() -> Result<T, E>) -> Result<T, IpcError> {
+fn retry<T, E: std::fmt::Debug>(
+    node: &Node<Svc>,
+    timeout: Duration,
+    what: &str,
+    mut f: impl FnMut() -> Result<T, E>,
+) -> Result<T, IpcError> {
     let start = Instant::now();
     loop {
         match f() {
@@ -315,13 +321,16 @@ fn retry<T, E: std::fmt::Debug>(node: &Node<Svc>, timeout: Duration, what: &str,
 /// Opens the run's services (waiting up to `timeout` for the world) and makes a robot's ports.
 pub fn robot_ports(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<RobotPorts, IpcError> {
     let state_name = names.name("state")?;
-    let state_svc = retry(node, timeout, "cannot open the state service", || node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open())?;
+    let state_svc = retry(node, timeout, "cannot open the state service", || {
+        node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
+    })?;
     let state = state_svc.subscriber_builder().create().map_err(err("cannot create the state subscriber"))?;
     let ev_name = names.name("state_ev")?;
     let state_ev_svc = retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
     let state_ev = state_ev_svc.listener_builder().create().map_err(err("cannot create the state listener"))?;
     let cmd_name = names.name("cmd")?;
-    let cmd_svc = retry(node, timeout, "cannot open the command service", || node.service_builder(&cmd_name).publish_subscribe::<Command>().open())?;
+    let cmd_svc =
+        retry(node, timeout, "cannot open the command service", || node.service_builder(&cmd_name).publish_subscribe::<Command>().open())?;
     let cmd = cmd_svc.publisher_builder().create().map_err(err("cannot create the command publisher"))?;
     let cev_name = names.name("cmd_ev")?;
     let cmd_ev_svc = retry(node, timeout, "cannot open the command event service", || node.service_builder(&cev_name).event().open())?;
@@ -331,5 +340,7 @@ pub fn robot_ports(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) ->
 
 /// The names of the entries of `/dev/shm`.
 pub fn shm_names() -> Vec<String> {
-    std::fs::read_dir("/dev/shm").map(|d| d.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect()).unwrap_or_default()
+    std::fs::read_dir("/dev/shm")
+        .map(|d| d.filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default()
 }

@@ -43,7 +43,15 @@ pub struct RunParams {
 
 impl Default for RunParams {
     fn default() -> Self {
-        Self { policy: PolicySpec::Drive, episodes: 1, arenas: 1, collisions: true, substeps: 10, tick_deadline_ms: 2000, checkpoint_every: 500 }
+        Self {
+            policy: PolicySpec::Drive,
+            episodes: 1,
+            arenas: 1,
+            collisions: true,
+            substeps: 10,
+            tick_deadline_ms: 2000,
+            checkpoint_every: 500,
+        }
     }
 }
 
@@ -141,7 +149,11 @@ impl Scenario {
         }
         let robots = self.herding.leaders + self.herding.followers;
         if robots > crate::msg::MAX_ROBOTS {
-            return Err(InvalidParam { field: "herding.followers".into(), value: robots.to_string(), expected: "leaders + followers at most 1024" });
+            return Err(InvalidParam {
+                field: "herding.followers".into(),
+                value: robots.to_string(),
+                expected: "leaders + followers at most 1024",
+            });
         }
         Ok(())
     }

@@ -247,7 +247,12 @@ pub fn run(launch: Launch) -> Result<Summary, RunError> {
                     if p.role == "world" {
                         world_done = true;
                         if !st.success() {
-                            failure = Some(format!("the world process (pid {}) ended with {}; see {}", p.child.id(), describe(Some(st)), dir.join("logs/world.log").display()));
+                            failure = Some(format!(
+                                "the world process (pid {}) ended with {}; see {}",
+                                p.child.id(),
+                                describe(Some(st)),
+                                dir.join("logs/world.log").display()
+                            ));
                         }
                     } else if !st.success() {
                         failure = Some(format!(
@@ -271,7 +276,8 @@ pub fn run(launch: Launch) -> Result<Summary, RunError> {
     }
     stop_all(&mut procs);
     drop(node);
-    let stats: WorldStats = std::fs::read_to_string(dir.join("world-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
+    let stats: WorldStats =
+        std::fs::read_to_string(dir.join("world-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
     let shm_left = match ns.remove_all() {
         Ok(_) => ns.shm_files(),
         Err(alive) => {
@@ -285,7 +291,10 @@ pub fn run(launch: Launch) -> Result<Summary, RunError> {
         run_dir: dir.clone(),
         service_prefix: prefix,
         namespace: tag,
-        processes: procs.iter().map(|p| ProcessRecord { role: p.role.into(), id: p.id, pid: p.child.id(), exit: describe(p.status) }).collect(),
+        processes: procs
+            .iter()
+            .map(|p| ProcessRecord { role: p.role.into(), id: p.id, pid: p.child.id(), exit: describe(p.status) })
+            .collect(),
         ticks: stats.ticks,
         rounds: stats.rounds,
         arenas: s.run.arenas,

@@ -92,7 +92,14 @@ fn poses_of(s: &ArenaState) -> impl Iterator<Item = Pose> + '_ {
 /// Runs the world of `scenario` in run folder `dir` under `names`; returns its statistics.
 ///
 /// `stats` holds what was measured even when the run ends with an error.
-pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, dir: &Path, opts: &WorldOptions, stats: &mut WorldStats) -> Result<(), IpcError> {
+pub fn run(
+    scenario: &Scenario,
+    ns: &Namespace,
+    names: &ServiceNames,
+    dir: &Path,
+    opts: &WorldOptions,
+    stats: &mut WorldStats,
+) -> Result<(), IpcError> {
     let p = &scenario.herding;
     let (leaders, followers) = (p.leaders, p.followers);
     let robots = leaders + followers;
@@ -215,7 +222,15 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, dir: &Path
         stats.rounds = round + 1;
     }
     // tell the robots to stop
-    let header = StateHeader { version: MSG_VERSION, flags: FLAG_STOP, tick, arenas: arenas as u32, leaders: leaders as u32, followers: followers as u32, ..Default::default() };
+    let header = StateHeader {
+        version: MSG_VERSION,
+        flags: FLAG_STOP,
+        tick,
+        arenas: arenas as u32,
+        leaders: leaders as u32,
+        followers: followers as u32,
+        ..Default::default()
+    };
     publish(&ports, header, &states)?;
     stats.tick_latency_us = Percentiles::of(&mut lat);
     stats.tick_total_us = Percentiles::of(&mut total);
@@ -254,7 +269,13 @@ fn publish(ports: &WorldPorts, header: StateHeader, states: &[ArenaState]) -> Re
 }
 
 /// Waits until every robot has greeted (each robot's greeting proves its ports are connected).
-fn greet(node: &iceoryx2::prelude::Node<ipc::Svc>, ports: &WorldPorts, robots: usize, timeout: Duration, stats: &mut WorldStats) -> Result<(), IpcError> {
+fn greet(
+    node: &iceoryx2::prelude::Node<ipc::Svc>,
+    ports: &WorldPorts,
+    robots: usize,
+    timeout: Duration,
+    stats: &mut WorldStats,
+) -> Result<(), IpcError> {
     let start = Instant::now();
     let mut seen = vec![false; robots];
     let mut count = 0;

@@ -20,13 +20,21 @@ pub fn temp_dir(name: &str) -> PathBuf {
 /// Runs `swarm` with `args`, panicking with its output when it fails.
 pub fn ok(args: &[&str]) -> Output {
     let out = swarm().args(args).output().unwrap();
-    assert!(out.status.success(), "swarm {args:?} failed:\nstdout: {}\nstderr: {}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "swarm {args:?} failed:\nstdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     out
 }
 
 /// Every JSON line of a file or an output.
 pub fn json_lines(text: &str) -> Vec<serde_json::Value> {
-    text.lines().filter(|l| !l.trim().is_empty()).map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("bad JSON line {l:?}: {e}"))).collect()
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("bad JSON line {l:?}: {e}")))
+        .collect()
 }
 
 /// The parsed `summary.json` of a run folder.
@@ -37,7 +45,12 @@ pub fn summary(dir: &Path) -> serde_json::Value {
 /// The files of a run's iceoryx2 namespace still in /dev/shm.
 pub fn shm_of(namespace: &str) -> Vec<String> {
     let prefix = format!("swarm_{namespace}_");
-    std::fs::read_dir("/dev/shm").unwrap().filter_map(|e| e.ok()).map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with(&prefix)).collect()
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&prefix))
+        .collect()
 }
 
 /// Positions of a trace line as (leaders, followers).
