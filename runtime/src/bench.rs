@@ -165,10 +165,41 @@ fn runtime_tick(exe: &std::path::Path, arenas: usize, ticks: usize) -> Result<cr
         out: Some(out.clone()),
         exe: exe.to_path_buf(),
         startup_timeout: std::time::Duration::from_secs(60),
+        resume: None,
+        on_progress: None,
     };
     let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
     let _ = std::fs::remove_dir_all(&out);
     Ok(summary)
+}
+
+/// The same work as a run's tick, in one process: B rapier arenas, the drive policy, eq. 7.
+fn in_process_world(arenas: usize, ticks: usize) -> f64 {
+    use agents::policy::Policy;
+    let p = HerdingParams::default();
+    let mut worlds: Vec<physics::RapierArena> = (0..arenas).map(|_| physics::RapierArena::new(&p, physics::PhysicsConfig::default(), 1, 5)).collect();
+    let mut states: Vec<ArenaState> = (0..arenas as u64).map(|a| agents::eval::eval_start(&p, 0, a)).collect();
+    for (w, s) in worlds.iter_mut().zip(&mut states) {
+        w.reset(s);
+        *s = w.state();
+    }
+    let mut drive = agents::policy::Drive::new(p.clone());
+    let mut rng = Rng::new(0);
+    let t0 = Instant::now();
+    for t in 0..ticks {
+        for (w, s) in worlds.iter_mut().zip(&mut states) {
+            if t % p.horizon == 0 {
+                w.reset(s);
+            }
+            let k = drive.heading(s, 0, &mut rng);
+            let lv = [model::leader_velocity(k, &p)];
+            let fv: Vec<[f64; 2]> = s.followers.iter().map(|&f| model::follower_velocity(f, &s.leaders, &p)).collect();
+            w.step(&lv, &fv);
+            *s = w.state();
+        }
+    }
+    black_box(&states);
+    (ticks * arenas * 6) as f64 / t0.elapsed().as_secs_f64()
 }
 
 /// The multi-process tick against the raw iceoryx2 round trip, measured in one run.
@@ -187,7 +218,9 @@ pub fn ipc(ticks: usize) -> Result<(), String> {
     }
     black_box(&s);
     let inproc = 6.0 * n as f64 / t0.elapsed().as_secs_f64();
-    println!("in-process model, one core: {:.2} M robot-steps/s", inproc / 1e6);
+    println!("in-process ideal model, one core: {:.2} M robot-steps/s", inproc / 1e6);
+    let inproc_world = in_process_world(32, ticks.min(500));
+    println!("in-process rapier world + drive + followers, B = 32, one core: {:.0} robot-steps/s", inproc_world);
     println!("| config | tick p50 (us) | tick p99 (us) | p50 / raw p50 | robot-steps/s | vs in-process |");
     println!("|---|---|---|---|---|---|");
     let mut rows = vec![];
@@ -197,13 +230,14 @@ pub fn ipc(ticks: usize) -> Result<(), String> {
         let per_s = steps / (sm.tick_total_us.p50 * sm.ticks as f64 / 1e6);
         let rate_wall = steps / sm.wall_s;
         println!(
-            "| 1 leader + 5 followers, B = {arenas} | {:.1} | {:.1} | {:.2} | {:.0} (wall incl. start-up: {:.0}) | {:.3} |",
+            "| 1 leader + 5 followers, B = {arenas} | {:.1} | {:.1} | {:.2} | {:.0} (wall incl. start-up: {:.0}) | {:.2e} of the ideal model, {:.2} of the in-process rapier world |",
             sm.tick_latency_us.p50,
             sm.tick_latency_us.p99,
             sm.tick_latency_us.p50 / raw.p50,
             per_s,
             rate_wall,
-            per_s / inproc
+            per_s / inproc,
+            per_s / inproc_world
         );
         rows.push(format!("{arenas},{},{},{},{},{},{}", raw.p50, raw.p99, sm.tick_latency_us.p50, sm.tick_latency_us.p99, per_s, inproc));
     }

@@ -43,6 +43,9 @@ enum Command {
     /// (internal) A robot process of a run; started by the supervisor.
     #[command(hide = true)]
     Robot(ChildArgs),
+    /// (internal) The learner process of a training run; started by the supervisor.
+    #[command(hide = true)]
+    Learner(ChildArgs),
     /// (internal) The echo process of `swarm bench ipc`.
     #[command(hide = true)]
     Echo(ChildArgs),
@@ -68,6 +71,9 @@ struct RunArgs {
     /// Robot discs collide (on) or are points (off); walls always hold.
     #[arg(long, value_parser = ["on", "off"])]
     collisions: Option<String>,
+    /// The world's integrator (default: the scenario's, rapier).
+    #[arg(long, value_enum)]
+    engine: Option<EngineArg>,
     /// Run folder (default: runs/<name>-<time>-<tag>).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -93,6 +99,12 @@ struct ChildArgs {
     /// How long the world waits for the robots.
     #[arg(long, default_value_t = 60_000)]
     startup_timeout_ms: u64,
+    /// The world's first episode round.
+    #[arg(long, default_value_t = 0)]
+    start_round: u64,
+    /// The learner's checkpoint to resume from.
+    #[arg(long)]
+    resume: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -119,9 +131,27 @@ struct TrainArgs {
     /// Seed of every random choice (default: the scenario's).
     #[arg(long)]
     seed: Option<u64>,
-    /// Where to write the trained Q-network (JSON).
-    #[arg(long, default_value = "qnet.json")]
-    out: PathBuf,
+    /// Continue the training run whose learner checkpoint this is (through processes).
+    #[arg(long, value_name = "CKPT")]
+    resume: Option<PathBuf>,
+    /// The world's integrator: `ideal` (the paper's point masses; equals in-process training
+    /// bit for bit) or `rapier` (discs, collisions).
+    #[arg(long, value_enum, default_value = "ideal")]
+    engine: EngineArg,
+    /// Run folder (through processes; default runs/<name>-<time>-<tag>, the Q-network is
+    /// DIR/qnet.json) or, with --in-process, the Q-network file (default qnet.json; a path not
+    /// ending in .json is taken as a folder).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Skip the evaluation of the trained network at the end.
+    #[arg(long)]
+    no_eval: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum EngineArg {
+    Ideal,
+    Rapier,
 }
 
 #[derive(Debug, Args)]
@@ -220,6 +250,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Run(a) => run_swarm(a),
         Command::World(a) => child(a, true),
         Command::Robot(a) => child(a, false),
+        Command::Learner(a) => learner_child(a),
         Command::Echo(a) => {
             let ns = crate::ipc::Namespace::new(&a.ns).map_err(|e| e.to_string())?;
             crate::bench::echo(&ns, &crate::ipc::ServiceNames::new(a.prefix))
@@ -244,8 +275,11 @@ fn run_swarm(a: RunArgs) -> Result<(), CliError> {
     if let Some(c) = a.collisions {
         s.run.collisions = c == "on";
     }
+    if let Some(e) = a.engine {
+        s.run.engine = engine_of(e);
+    }
     let exe = std::env::current_exe().map_err(|e| format!("cannot find the swarm binary: {e}"))?;
-    let launch = crate::supervisor::Launch { scenario: s, out: a.out, exe, startup_timeout: std::time::Duration::from_secs(60) };
+    let launch = crate::supervisor::Launch { scenario: s, out: a.out, exe, startup_timeout: std::time::Duration::from_secs(60), resume: None, on_progress: None };
     let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
@@ -282,7 +316,7 @@ fn child(a: ChildArgs, world: bool) -> Result<(), CliError> {
     let ns = crate::ipc::Namespace::new(&a.ns).map_err(|e| e.to_string())?;
     let names = crate::ipc::ServiceNames::new(a.prefix);
     if world {
-        let opts = crate::world::WorldOptions { startup_timeout: std::time::Duration::from_millis(a.startup_timeout_ms) };
+        let opts = crate::world::WorldOptions { startup_timeout: std::time::Duration::from_millis(a.startup_timeout_ms), start_round: a.start_round };
         let mut stats = crate::world::WorldStats::default();
         let result = crate::world::run(&s, &ns, &names, &a.run_dir, &opts, &mut stats);
         if let Err(e) = &result {
@@ -294,7 +328,11 @@ fn child(a: ChildArgs, world: bool) -> Result<(), CliError> {
         result.map_err(|e| e.to_string())
     } else {
         let id = a.id.ok_or("a robot needs --id")?;
-        crate::robot::run(&s, &ns, &names, id).map(|_| ()).map_err(|e| format!("robot {id}: {e}"))
+        let mut stats = crate::robot::RobotStats::default();
+        let result = crate::robot::run(&s, &ns, &names, id, &mut stats);
+        let text = serde_json::to_string(&stats).map_err(|e| e.to_string())?;
+        agents::write_atomic(&a.run_dir.join(format!("robot{id}-stats.json")), text.as_bytes()).map_err(|e| format!("cannot write robot{id}-stats.json: {e}"))?;
+        result.map_err(|e| format!("robot {id}: {e}"))
     }
 }
 
@@ -333,6 +371,13 @@ impl Progress {
     }
 }
 
+fn engine_of(e: EngineArg) -> crate::scenario::Engine {
+    match e {
+        EngineArg::Ideal => crate::scenario::Engine::Ideal,
+        EngineArg::Rapier => crate::scenario::Engine::Rapier,
+    }
+}
+
 fn train(a: TrainArgs) -> Result<(), CliError> {
     let mut s = load(a.scenario.as_deref())?;
     if let Some(e) = a.episodes {
@@ -344,33 +389,71 @@ fn train(a: TrainArgs) -> Result<(), CliError> {
     if let Some(seed) = a.seed {
         s.seed = seed;
     }
+    s.run.training = true;
+    s.run.engine = engine_of(a.engine);
+    // lock-step training waits for the learner at every round: a fit is never a missed deadline
+    s.run.tick_deadline_ms = s.run.tick_deadline_ms.max(600_000);
     s.validate().map_err(|e| e.to_string())?;
-    if !a.in_process {
-        return Err("training through processes needs the learner process (issue 4); use --in-process".into());
-    }
     let total = s.train.episodes as u64;
     let mut bar = Progress::new(total);
-    let mut recent = std::collections::VecDeque::new();
     let started = Instant::now();
-    let learner = agents::train::train_in_process(&s.herding, &s.train, s.seed, s.run.arenas, |fit| {
-        recent.push_back(fit.episode_return);
-        if recent.len() > 100 {
-            recent.pop_front();
+    let qnet = if a.in_process {
+        if a.resume.is_some() {
+            return Err("--resume continues a training run through processes; drop --in-process".into());
         }
-        let mean = recent.iter().sum::<f64>() / recent.len() as f64;
-        bar.update(fit.version, &format!("return(100) {mean:+.4} loss {:.2e}", fit.loss));
-    });
-    let model = learner.model();
-    model.save(&a.out).map_err(|e| e.to_string())?;
-    println!(
-        "trained {} episodes in {:.2} s (seed {}, {} arenas); Q-network written to {}",
-        total,
-        started.elapsed().as_secs_f64(),
-        s.seed,
-        s.run.arenas,
-        a.out.display()
-    );
+        let out = a.out.unwrap_or_else(|| PathBuf::from("qnet.json"));
+        let out = if out.extension().is_some_and(|e| e == "json") { out } else { out.join("qnet.json") };
+        if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(d).map_err(|e| format!("cannot create {}: {e}", d.display()))?;
+        }
+        let mut recent = std::collections::VecDeque::new();
+        let learner = agents::train::train_in_process(&s.herding, &s.train, s.seed, s.run.arenas, |fit| {
+            recent.push_back(fit.episode_return);
+            if recent.len() > 100 {
+                recent.pop_front();
+            }
+            let mean = recent.iter().sum::<f64>() / recent.len() as f64;
+            bar.update(fit.version, &format!("return(100) {mean:+.4} loss {:.2e}", fit.loss));
+        });
+        learner.model().save(&out).map_err(|e| e.to_string())?;
+        println!("trained {total} episodes in process in {:.2} s (seed {}, {} arenas)", started.elapsed().as_secs_f64(), s.seed, s.run.arenas);
+        println!("Q-network         {}", out.display());
+        out
+    } else {
+        let exe = std::env::current_exe().map_err(|e| format!("cannot find the swarm binary: {e}"))?;
+        let on_progress = Box::new(move |p: &crate::msg::LearnerProgress| {
+            let rate = p.transitions as f64 / started.elapsed().as_secs_f64().max(1e-9);
+            bar.update(p.episodes, &format!("{rate:.0} transitions/s, return(100) {:+.4} loss {:.2e}", p.mean_return, p.loss));
+        });
+        let launch = crate::supervisor::Launch { scenario: s.clone(), out: a.out, exe, startup_timeout: std::time::Duration::from_secs(60), resume: a.resume, on_progress: Some(on_progress) };
+        let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
+        println!("trained {} episodes through {} processes in {:.2} s (seed {}, {} arenas)", summary.episodes_fitted, summary.processes.len(), summary.wall_s, s.seed, s.run.arenas);
+        println!("run folder        {}", summary.run_dir.display());
+        println!("transitions       {} sent, {} received", summary.transitions_sent, summary.transitions_received);
+        if let Some(c) = &summary.checkpoint {
+            println!("checkpoint        {}", c.display());
+        }
+        summary.qnet.clone().ok_or("the learner wrote no Q-network")?
+    };
+    if !a.no_eval {
+        let model = agents::qnet::QModel::load(&qnet).map_err(|e| e.to_string())?;
+        let mut policy = agents::policy::Greedy::new(model, s.herding.clone(), qnet.display().to_string())?;
+        let r = evaluate(&s.herding, &mut policy, &EvalConfig { episodes: 1000, horizon: s.herding.horizon, seed: 0 });
+        println!();
+        print_report(&format!("greedy on {} (swarm eval --policy {})", qnet.display(), qnet.display()), &r);
+    }
     Ok(())
+}
+
+fn learner_child(a: ChildArgs) -> Result<(), CliError> {
+    let s = load(Some(&a.run_dir.join("scenario.toml")))?;
+    let ns = crate::ipc::Namespace::new(&a.ns).map_err(|e| e.to_string())?;
+    let names = crate::ipc::ServiceNames::new(a.prefix);
+    let mut stats = crate::learner::LearnerStats::default();
+    let result = crate::learner::run(&s, &ns, &names, &a.run_dir, a.resume.as_deref(), &mut stats);
+    let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
+    agents::write_atomic(&a.run_dir.join("learner-stats.json"), text.as_bytes()).map_err(|e| format!("cannot write learner-stats.json: {e}"))?;
+    result.map_err(|e| format!("learner: {e}"))
 }
 
 /// Prints an evaluation report as a table.

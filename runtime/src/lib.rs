@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod cli;
 pub mod ipc;
+pub mod learner;
 pub mod msg;
 pub mod robot;
 pub mod scenario;

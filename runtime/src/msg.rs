@@ -10,6 +10,11 @@
 //! | `<prefix>/state_ev`| event          | -                                        | world     | robots      |
 //! | `<prefix>/cmd`     | pub/sub        | [`Command`]                              | robots    | world       |
 //! | `<prefix>/cmd_ev`  | event          | -                                        | robots    | world       |
+//! | `<prefix>/transitions` | pub/sub, slice | header [`TransitionHeader`], payload `[TransitionRecord]` | leaders | learner |
+//! | `<prefix>/transitions_ev` | event   | -                                        | leaders   | learner     |
+//! | `<prefix>/weights` | pub/sub        | [`Weights`] (history 1)                  | learner   | leaders     |
+//! | `<prefix>/weights_ev` | event       | -                                        | learner   | leaders     |
+//! | `<prefix>/progress`| pub/sub        | [`LearnerProgress`] (history 1)          | learner   | supervisor  |
 //!
 //! The `[Pose]` slice of a state holds `arenas * (leaders + followers)` poses, arena-major,
 //! leaders first: robot `r` of arena `a` is at index `a * (leaders + followers) + r`, and robot
@@ -38,6 +43,13 @@ pub const HELLO_TICK: u64 = u64::MAX;
 pub const FLAG_STOP: u32 = 1;
 /// This state is the first tick of a new episode in every arena.
 pub const FLAG_EPISODE_START: u32 = 2;
+/// This state is the end of the episode (tick T): no command is expected; leaders close their
+/// last transition with it.
+pub const FLAG_EPISODE_END: u32 = 4;
+/// Most Q-network inputs a transition carries (2F + 2L).
+pub const MAX_INPUT: usize = 64;
+/// Most Q-network parameters a weights message carries.
+pub const MAX_PARAMS: usize = 4096;
 
 /// A position in metres, arena frame (anchor at the origin).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -110,4 +122,87 @@ impl Command {
             values: [[f32::NAN; 8]; MAX_ARENAS],
         }
     }
+}
+
+/// The header of a leader's transitions of one tick (one record per arena follows).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::TransitionHeader")]
+pub struct TransitionHeader {
+    /// [`MSG_VERSION`].
+    pub version: u32,
+    /// The leader that sent them.
+    pub leader: u32,
+    /// Run tick at which the transitions started.
+    pub tick: u64,
+}
+
+/// One transition of one leader in one arena: the Q input at the start of tick `tick`, the
+/// heading taken, and R_t = J(t) - J(t+1).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::TransitionRecord")]
+pub struct TransitionRecord {
+    /// Global training-episode index (round * arenas + arena).
+    pub episode: u64,
+    /// Arena.
+    pub arena: u32,
+    /// Tick within the episode.
+    pub tick: u32,
+    /// Heading taken, 0..8.
+    pub action: u32,
+    /// Numbers of `input` in use (2F + 2L).
+    pub input_len: u32,
+    /// R_t.
+    pub reward: f64,
+    /// The Q input at the start of the tick.
+    pub input: [f64; MAX_INPUT],
+}
+
+impl Default for TransitionRecord {
+    fn default() -> Self {
+        Self { episode: 0, arena: 0, tick: 0, action: 0, input_len: 0, reward: 0.0, input: [0.0; MAX_INPUT] }
+    }
+}
+
+/// The learner's newest weights: version = episodes fitted.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::Weights")]
+pub struct Weights {
+    /// [`MSG_VERSION`].
+    pub version: u32,
+    /// Network inputs.
+    pub inputs: u32,
+    /// Hidden units.
+    pub hidden: u32,
+    /// Parameters in use, in `agents::qnet::QNet::flat` order.
+    pub len: u32,
+    /// Episodes fitted when these weights were made.
+    pub weights_version: u64,
+    /// The parameters.
+    pub params: [f64; MAX_PARAMS],
+}
+
+/// What the learner has done so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::LearnerProgress")]
+pub struct LearnerProgress {
+    /// [`MSG_VERSION`].
+    pub version: u32,
+    /// 1 once training is complete.
+    pub done: u32,
+    /// Episodes fitted.
+    pub episodes: u64,
+    /// Transitions received.
+    pub transitions: u64,
+    /// Return of the last fitted episode.
+    pub last_return: f64,
+    /// Mean return of the last 100 fitted episodes.
+    pub mean_return: f64,
+    /// Loss of the last fit.
+    pub loss: f64,
+    /// Transitions refused (duplicates, malformed).
+    pub refused: u64,
 }

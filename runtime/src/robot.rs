@@ -1,23 +1,28 @@
 //! A robot process: one leader or one follower, serving that robot in every batched arena.
-//! It blocks on the world's state event, reads the state in place, and answers with one
-//! command for the tick. A leader runs its policy; a follower the repulsion of eq. 7 from the
-//! leaders it sees.
+//! It blocks on the world's state event, reads each state in place, and answers with one
+//! command for the tick. A leader runs its policy (or, in a training run, the spec's
+//! exploration around greedy on the learner's newest weights, streaming its transitions to the
+//! learner); a follower runs the repulsion of eq. 7 from the leaders it sees.
 
-use crate::ipc::{self, IpcError, Namespace, ServiceNames};
-use crate::msg::{Command, StateHeader, FLAG_STOP, HELLO_TICK, MSG_VERSION};
+use crate::ipc::{self, IpcError, LeaderLearningPorts, Namespace, ServiceNames};
+use crate::msg::{Command, StateHeader, TransitionHeader, TransitionRecord, FLAG_EPISODE_END, FLAG_STOP, HELLO_TICK, MAX_INPUT, MSG_VERSION};
 use crate::scenario::Scenario;
 use agents::model::{self, ArenaState};
-use agents::policy::Policy;
+use agents::policy::{Explorer, Policy};
+use agents::qnet::QNet;
 use agents::rng::{Rng, Stream};
-use std::time::Duration;
+use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
 
-/// What a robot did, for its exit report.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// What a robot did, written to `robot<id>-stats.json` at exit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct RobotStats {
     /// Ticks answered.
     pub ticks: u64,
-    /// States with another layout version, ignored.
+    /// States with another layout or version, ignored.
     pub bad_states: u64,
+    /// Transitions sent to the learner (training leaders).
+    pub transitions_sent: u64,
 }
 
 /// The role of robot `id` under `scenario`: leader when `id < leaders`.
@@ -25,23 +30,85 @@ pub fn is_leader(scenario: &Scenario, id: usize) -> bool {
     id < scenario.herding.leaders
 }
 
+/// A training leader's state: the learner's weights, and the open transition of every arena.
+struct Trainee {
+    ports: LeaderLearningPorts,
+    net: Option<QNet>,
+    version: u64,
+    explorers: Vec<Explorer>,
+    /// Per arena: (episode, tick, input, action, J at the start of the tick).
+    open: Vec<Option<(u64, u32, Vec<f64>, u32, f64)>>,
+    buf: Vec<f64>,
+}
+
+impl Trainee {
+    /// Takes every weights sample waiting; keeps the newest.
+    fn drain_weights(&mut self, inputs: usize, hidden: usize) -> Result<(), IpcError> {
+        while let Some(w) = self.ports.weights.receive().map_err(ipc::err("receiving weights"))? {
+            let w = w.payload();
+            if w.version != MSG_VERSION || w.inputs as usize != inputs || w.hidden as usize != hidden {
+                return Err(IpcError(format!("weights of layout {}x{} (message version {}), expected {inputs}x{hidden}", w.inputs, w.hidden, w.version)));
+            }
+            if self.net.is_none() || w.weights_version > self.version {
+                let len = (w.len as usize).min(w.params.len());
+                self.net = QNet::from_flat(inputs, hidden, &w.params[..len]);
+                self.version = w.weights_version;
+            }
+        }
+        Ok(())
+    }
+
+    /// Blocks until weights of at least `version` arrived (the learner fitted every earlier round).
+    fn wait_for(&mut self, node: &iceoryx2::prelude::Node<ipc::Svc>, version: u64, inputs: usize, hidden: usize) -> Result<bool, IpcError> {
+        let start = Instant::now();
+        loop {
+            self.drain_weights(inputs, hidden)?;
+            if self.net.is_some() && self.version >= version {
+                return Ok(true);
+            }
+            if ipc::terminated(node) {
+                return Ok(false);
+            }
+            if start.elapsed() > Duration::from_secs(600) {
+                return Err(IpcError(format!("no weights of version {version} from the learner within 600 s (have {})", self.version)));
+            }
+            self.ports.weights_ev.timed_wait(|_| {}, Duration::from_millis(200)).map_err(ipc::err("waiting for weights"))?;
+        }
+    }
+}
+
 /// Runs robot `id` until the world says stop, the process is terminated, or its supervisor dies.
-pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize) -> Result<RobotStats, IpcError> {
+pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize, stats: &mut RobotStats) -> Result<(), IpcError> {
     let p = &scenario.herding;
     let robots = p.leaders + p.followers;
     if id >= robots {
         return Err(IpcError(format!("robot id {id} is unknown: the scenario has {robots} robots (ids 0..{robots})")));
     }
     let leader = is_leader(scenario, id);
-    let mut policy: Option<Box<dyn Policy + Send>> = if leader { Some(scenario.run.policy.build(p).map_err(IpcError)?) } else { None };
+    let training = leader && scenario.run.training;
+    let mut policy: Option<Box<dyn Policy + Send>> = if leader && !training { Some(scenario.run.policy.build(p).map_err(IpcError)?) } else { None };
     let node = ns.node(&format!("robot{id}"))?;
-    let ports = ipc::robot_ports(&node, names, Duration::from_secs(30))?;
+    let ports = ipc::robot_ports(&node, names, Duration::from_secs(60))?;
+    let arenas = scenario.run.arenas;
+    let mut trainee = if training {
+        Some(Trainee {
+            ports: ipc::leader_learning_ports(&node, names, arenas, Duration::from_secs(60))?,
+            net: None,
+            version: 0,
+            explorers: vec![],
+            open: vec![None; arenas],
+            buf: vec![],
+        })
+    } else {
+        None
+    };
+    let (inputs, hidden) = (p.input_len(), scenario.train.hidden);
+    let total_episodes = scenario.train.episodes as u64;
     let parent = std::os::unix::process::parent_id();
-    // greet until the world has a state out (it answers greetings by starting the first tick)
-    let mut stats = RobotStats::default();
     let mut last_tick: Option<u64> = None;
     let mut rngs: Vec<Rng> = vec![];
     let mut state = ArenaState { leaders: vec![], followers: vec![] };
+    let mut records: Vec<TransitionRecord> = vec![];
     loop {
         if last_tick.is_none() {
             // greet until the first state arrives; the world counts each robot once
@@ -49,58 +116,102 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize)
         }
         ports.state_ev.timed_wait(|_| {}, Duration::from_millis(200)).map_err(ipc::err("waiting for the state"))?;
         if ipc::terminated(&node) || std::os::unix::process::parent_id() != parent {
-            return Ok(stats);
+            return Ok(());
         }
-        // the newest state wins; older ones are dropped
-        let mut newest = None;
+        // every state in order: an episode's end must not be skipped
         while let Some(sample) = ports.state.receive().map_err(ipc::err("receiving the state"))? {
-            newest = Some(sample);
-        }
-        let Some(sample) = newest else { continue };
-        let h: StateHeader = *sample.user_header();
-        if h.version != MSG_VERSION {
-            stats.bad_states += 1;
-            continue;
-        }
-        if h.flags & FLAG_STOP != 0 {
-            return Ok(stats);
-        }
-        if last_tick.is_some_and(|t| h.tick <= t) {
-            continue;
-        }
-        let (arenas, nl, nf) = (h.arenas as usize, h.leaders as usize, h.followers as usize);
-        let per = nl + nf;
-        let poses = sample.payload();
-        if nl != p.leaders || nf != p.followers || poses.len() < arenas * per || arenas > crate::msg::MAX_ARENAS {
-            stats.bad_states += 1;
-            continue;
-        }
-        if h.episode_tick == 0 || rngs.len() != arenas {
-            rngs = (0..arenas).map(|a| Rng::derive(Stream::Policy, scenario.seed, h.round * arenas as u64 + a as u64, id as u64)).collect();
-        }
-        let mut cmd = Command::new(id as u32, h.tick, arenas as u32);
-        for a in 0..arenas {
-            let arena = &poses[a * per..(a + 1) * per];
-            state.leaders.clear();
-            state.leaders.extend(arena[..nl].iter().map(|q| [q.x, q.y]));
-            state.followers.clear();
-            state.followers.extend(arena[nl..].iter().map(|q| [q.x, q.y]));
-            if let Some(pol) = policy.as_mut() {
-                let k = pol.heading(&state, id, &mut rngs[a]);
-                cmd.heading[a] = k as i32;
-                cmd.velocity[a] = model::leader_velocity(k, p);
-                if let Some(v) = pol.last_values() {
-                    cmd.values[a] = v.map(|x| x as f32);
+            let h: StateHeader = *sample.user_header();
+            if h.version != MSG_VERSION {
+                stats.bad_states += 1;
+                continue;
+            }
+            if h.flags & FLAG_STOP != 0 {
+                return Ok(());
+            }
+            let end = h.flags & FLAG_EPISODE_END != 0;
+            if !end && last_tick.is_some_and(|t| h.tick <= t) {
+                continue;
+            }
+            let (n_arenas, nl, nf) = (h.arenas as usize, h.leaders as usize, h.followers as usize);
+            let per = nl + nf;
+            let poses = sample.payload();
+            if nl != p.leaders || nf != p.followers || n_arenas != arenas || poses.len() < arenas * per {
+                stats.bad_states += 1;
+                continue;
+            }
+            if h.episode_tick == 0 && !end {
+                rngs = (0..arenas).map(|a| Rng::derive(Stream::Policy, scenario.seed, h.round * arenas as u64 + a as u64, id as u64)).collect();
+                if let Some(tr) = trainee.as_mut() {
+                    // round r acts on the weights fitted after every episode of rounds < r
+                    let need = (h.round * arenas as u64).min(total_episodes);
+                    if !tr.wait_for(&node, need, inputs, hidden)? {
+                        return Ok(());
+                    }
+                    tr.explorers = (0..arenas).map(|a| Explorer::new(&scenario.train, scenario.seed, h.round * arenas as u64 + a as u64, id)).collect();
                 }
-            } else {
-                cmd.velocity[a] = model::follower_velocity(state.followers[id - nl], &state.leaders, p);
+            }
+            let mut cmd = Command::new(id as u32, h.tick, arenas as u32);
+            records.clear();
+            for a in 0..arenas {
+                let arena = &poses[a * per..(a + 1) * per];
+                state.leaders.clear();
+                state.leaders.extend(arena[..nl].iter().map(|q| [q.x, q.y]));
+                state.followers.clear();
+                state.followers.extend(arena[nl..].iter().map(|q| [q.x, q.y]));
+                if let Some(tr) = trainee.as_mut() {
+                    let j = model::mean_cost(&state.followers, p.anchor);
+                    if let Some((episode, tick, input, action, j_prev)) = tr.open[a].take() {
+                        let mut r = TransitionRecord { episode, arena: a as u32, tick, action, input_len: input.len() as u32, reward: j_prev - j, ..Default::default() };
+                        r.input[..input.len().min(MAX_INPUT)].copy_from_slice(&input[..input.len().min(MAX_INPUT)]);
+                        if episode < total_episodes {
+                            records.push(r);
+                        }
+                    }
+                    if end {
+                        continue;
+                    }
+                    let net = tr.net.as_ref().ok_or_else(|| IpcError("no weights yet".into()))?;
+                    let k = agents::train::training_heading(&mut tr.explorers[a], net, &state, id, p, scenario.train.sort_followers, &mut tr.buf);
+                    let input = agents::train::q_input(&state, scenario.train.sort_followers, p);
+                    tr.open[a] = Some((h.round * arenas as u64 + a as u64, h.episode_tick, input, k as u32, j));
+                    cmd.heading[a] = k as i32;
+                    cmd.velocity[a] = model::leader_velocity(k, p);
+                } else if end {
+                    continue;
+                } else if let Some(pol) = policy.as_mut() {
+                    let k = pol.heading(&state, id, &mut rngs[a]);
+                    cmd.heading[a] = k as i32;
+                    cmd.velocity[a] = model::leader_velocity(k, p);
+                    if let Some(v) = pol.last_values() {
+                        cmd.values[a] = v.map(|x| x as f32);
+                    }
+                } else {
+                    cmd.velocity[a] = model::follower_velocity(state.followers[id - nl], &state.leaders, p);
+                }
+            }
+            drop(sample);
+            if let Some(tr) = trainee.as_ref() {
+                if !records.is_empty() {
+                    send_transitions(tr, id, h.tick, &records)?;
+                    stats.transitions_sent += records.len() as u64;
+                }
+            }
+            if !end {
+                send(&ports, cmd)?;
+                last_tick = Some(h.tick);
+                stats.ticks += 1;
             }
         }
-        drop(sample);
-        send(&ports, cmd)?;
-        last_tick = Some(h.tick);
-        stats.ticks += 1;
     }
+}
+
+fn send_transitions(tr: &Trainee, id: usize, tick: u64, records: &[TransitionRecord]) -> Result<(), IpcError> {
+    let mut sample = tr.ports.transitions.loan_slice_uninit(records.len()).map_err(ipc::err("loaning a transitions sample"))?;
+    *sample.user_header_mut() = TransitionHeader { version: MSG_VERSION, leader: id as u32, tick };
+    let sample = sample.write_from_fn(|i| records[i]);
+    sample.send().map_err(ipc::err("sending transitions"))?;
+    tr.ports.transitions_ev.notify().map_err(ipc::err("notifying the learner"))?;
+    Ok(())
 }
 
 fn send(ports: &ipc::RobotPorts, c: Command) -> Result<(), IpcError> {

@@ -21,6 +21,17 @@ use std::path::Path;
 /// The paper's scenario, as shipped.
 pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/paper.toml");
 
+/// Which world integrates the robots' commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Engine {
+    /// rapier2d: discs, walls as colliders, substeps, contacts.
+    Rapier,
+    /// The paper's point masses integrated exactly as the herding model does (f64, one step per
+    /// tick): training through processes then equals in-process training bit for bit.
+    Ideal,
+}
+
 /// How a run executes: its policy, episodes, arenas and physical world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -39,6 +50,11 @@ pub struct RunParams {
     pub tick_deadline_ms: u64,
     /// Episodes between learner checkpoints.
     pub checkpoint_every: usize,
+    /// The world's integrator.
+    pub engine: Engine,
+    /// Set by `swarm train`: leaders explore and stream transitions to a learner, episodes start
+    /// from the training stream.
+    pub training: bool,
 }
 
 impl Default for RunParams {
@@ -51,6 +67,8 @@ impl Default for RunParams {
             substeps: 10,
             tick_deadline_ms: 2000,
             checkpoint_every: 500,
+            engine: Engine::Rapier,
+            training: false,
         }
     }
 }
@@ -146,6 +164,13 @@ impl Scenario {
         }
         if r.checkpoint_every == 0 {
             return Err(bad("checkpoint_every", r.checkpoint_every.to_string(), "at least 1"));
+        }
+        if self.run.training && self.herding.input_len() > crate::msg::MAX_INPUT {
+            return Err(InvalidParam {
+                field: "herding.followers".into(),
+                value: self.herding.followers.to_string(),
+                expected: "training needs 2 * (followers + leaders) <= 64 (the transition message's input size)",
+            });
         }
         let robots = self.herding.leaders + self.herding.followers;
         if robots > crate::msg::MAX_ROBOTS {

@@ -77,6 +77,18 @@ pub struct Summary {
     pub wall_s: f64,
     /// Files of the namespace left in /dev/shm after cleanup (should be empty).
     pub shm_left: Vec<String>,
+    /// Transitions the leaders sent to the learner (training runs).
+    pub transitions_sent: u64,
+    /// Transitions the learner received (training runs).
+    pub transitions_received: u64,
+    /// Transitions the learner refused (duplicates, malformed).
+    pub transitions_refused: u64,
+    /// Episodes the learner had fitted at the end (training runs).
+    pub episodes_fitted: u64,
+    /// The trained Q-network (training runs).
+    pub qnet: Option<PathBuf>,
+    /// The last learner checkpoint (training runs).
+    pub checkpoint: Option<PathBuf>,
 }
 
 /// A supervisor failure.
@@ -99,7 +111,6 @@ impl std::fmt::Display for RunError {
 }
 
 /// How to launch a run.
-#[derive(Debug, Clone)]
 pub struct Launch {
     /// The scenario (validated).
     pub scenario: Scenario,
@@ -109,6 +120,10 @@ pub struct Launch {
     pub exe: PathBuf,
     /// How long the world waits for the robots to connect.
     pub startup_timeout: Duration,
+    /// A training run resumed from this learner checkpoint (its episodes are not re-run).
+    pub resume: Option<PathBuf>,
+    /// Called with the learner's progress (training runs).
+    pub on_progress: Option<Box<dyn FnMut(&crate::msg::LearnerProgress)>>,
 }
 
 struct Proc {
@@ -173,13 +188,21 @@ pub fn metrics_of(stats: &WorldStats) -> Option<RunMetrics> {
 }
 
 /// Launches the run and supervises it to the end; the summary is written either way.
-pub fn run(launch: Launch) -> Result<Summary, RunError> {
+pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
     let started = Instant::now();
     let s = &launch.scenario;
     let fail = |m: String, d: Option<&Path>| RunError { message: m, run_dir: d.map(Path::to_path_buf) };
     s.validate().map_err(|e| fail(format!("scenario: {e}"), None))?;
     // a policy that cannot be built (a missing Q-file) fails before any process starts
     s.run.policy.build(&s.herding).map_err(|e| fail(format!("policy: {e}"), None))?;
+    let start_round = match &launch.resume {
+        Some(path) => {
+            let c = crate::learner::Checkpoint::load(path).map_err(|e| fail(e, None))?;
+            c.check(s).map_err(|e| fail(format!("cannot resume {}: {e}", path.display()), None))?;
+            c.learner.episodes_fitted() / s.run.arenas as u64
+        }
+        None => 0,
+    };
     let cleaned = ipc::remove_dead_runs();
     let tag = Namespace::fresh_tag();
     let ns = Namespace::new(&tag).map_err(|e| fail(e.to_string(), None))?;
@@ -195,10 +218,13 @@ pub fn run(launch: Launch) -> Result<Summary, RunError> {
 
     let mut procs: Vec<Proc> = vec![];
     let spawn = |role: &'static str, id: usize, extra: &[String]| -> Result<Proc, String> {
-        let log_name = if role == "world" { "world.log".to_string() } else { format!("{role}{id}.log") };
+        let log_name = if role == "world" || role == "learner" { format!("{role}.log") } else { format!("{role}{id}.log") };
         let log = std::fs::File::create(dir.join("logs").join(&log_name)).map_err(|e| format!("cannot create log {log_name}: {e}"))?;
         let log2 = log.try_clone().map_err(|e| e.to_string())?;
-        let sub = if role == "world" { "world" } else { "robot" };
+        let sub = match role {
+            "world" | "learner" => role,
+            _ => "robot",
+        };
         let child = Command::new(&launch.exe)
             .arg(sub)
             .arg("--run-dir")
@@ -215,11 +241,22 @@ pub fn run(launch: Launch) -> Result<Summary, RunError> {
             .map_err(|e| format!("cannot start the {role} process ({}): {e}", launch.exe.display()))?;
         Ok(Proc { role, id, child, status: None })
     };
-    let world_args = vec!["--startup-timeout-ms".to_string(), launch.startup_timeout.as_millis().to_string()];
+    let world_args = vec!["--startup-timeout-ms".to_string(), launch.startup_timeout.as_millis().to_string(), "--start-round".into(), start_round.to_string()];
     let mut failure: Option<String> = None;
     match spawn("world", 0, &world_args) {
         Ok(p) => procs.push(p),
         Err(e) => failure = Some(e),
+    }
+    if s.run.training && failure.is_none() {
+        let mut args = vec![];
+        if let Some(r) = &launch.resume {
+            args.push("--resume".to_string());
+            args.push(r.display().to_string());
+        }
+        match spawn("learner", 0, &args) {
+            Ok(p) => procs.push(p),
+            Err(e) => failure = Some(e),
+        }
     }
     let robots = s.herding.leaders + s.herding.followers;
     for id in 0..robots {
@@ -234,24 +271,43 @@ pub fn run(launch: Launch) -> Result<Summary, RunError> {
     }
 
     // watch
+    let names = ipc::ServiceNames::new(prefix.clone());
+    let mut progress_sub = None;
+    let mut world_ended: Option<Instant> = None;
     while failure.is_none() {
+        if s.run.training {
+            if progress_sub.is_none() {
+                progress_sub = ipc::progress_subscriber(&node, &names);
+            }
+            if let (Some(sub), Some(cb)) = (progress_sub.as_ref(), launch.on_progress.as_mut()) {
+                let mut newest = None;
+                while let Ok(Some(p)) = sub.receive() {
+                    newest = Some(*p.payload());
+                }
+                if let Some(p) = newest {
+                    cb(&p);
+                }
+            }
+        }
         if node.wait(Duration::from_millis(20)).is_err() {
             failure = Some("interrupted (SIGINT/SIGTERM): every process was stopped".into());
             break;
         }
-        let mut world_done = false;
         for p in procs.iter_mut() {
             if p.status.is_none() {
                 if let Ok(Some(st)) = p.child.try_wait() {
                     p.status = Some(st);
-                    if p.role == "world" {
-                        world_done = true;
+                    if p.role == "world" || p.role == "learner" {
+                        if p.role == "world" {
+                            world_ended = Some(Instant::now());
+                        }
                         if !st.success() {
                             failure = Some(format!(
-                                "the world process (pid {}) ended with {}; see {}",
+                                "the {} process (pid {}) ended with {}; see {}",
+                                p.role,
                                 p.child.id(),
                                 describe(Some(st)),
-                                dir.join("logs/world.log").display()
+                                dir.join(format!("logs/{}.log", p.role)).display()
                             ));
                         }
                     } else if !st.success() {
@@ -270,14 +326,31 @@ pub fn run(launch: Launch) -> Result<Summary, RunError> {
                 break;
             }
         }
-        if world_done {
-            break;
+        // the run is over once the world is done and (training) the learner wrote its files
+        let learner_running = procs.iter().any(|p| p.role == "learner" && p.status.is_none());
+        if let Some(t) = world_ended {
+            if !learner_running {
+                break;
+            }
+            if t.elapsed() > Duration::from_secs(120) {
+                failure = Some("the learner did not finish within 120 s of the world's end".into());
+            }
         }
     }
     stop_all(&mut procs);
     drop(node);
     let stats: WorldStats =
         std::fs::read_to_string(dir.join("world-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
+    let learner: crate::learner::LearnerStats = std::fs::read_to_string(dir.join("learner-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
+    let transitions_sent: u64 = (0..s.herding.leaders)
+        .filter_map(|i| std::fs::read_to_string(dir.join(format!("robot{i}-stats.json"))).ok())
+        .filter_map(|t| serde_json::from_str::<crate::robot::RobotStats>(&t).ok())
+        .map(|r| r.transitions_sent)
+        .sum();
+    let transitions_received: u64 = learner.transitions_received.iter().sum();
+    if s.run.training && failure.is_none() && transitions_sent != transitions_received {
+        failure = Some(format!("TRANSITIONS LOST: leaders sent {transitions_sent}, the learner received {transitions_received}"));
+    }
     let shm_left = match ns.remove_all() {
         Ok(_) => ns.shm_files(),
         Err(alive) => {
@@ -305,6 +378,12 @@ pub fn run(launch: Launch) -> Result<Summary, RunError> {
         metrics: metrics_of(&stats),
         wall_s: started.elapsed().as_secs_f64(),
         shm_left,
+        transitions_sent,
+        transitions_received,
+        transitions_refused: learner.refused,
+        episodes_fitted: learner.episodes_fitted,
+        qnet: learner.qnet.clone(),
+        checkpoint: learner.checkpoints.last().cloned(),
     };
     let text = serde_json::to_string_pretty(&summary).map_err(|e| fail(format!("summary: {e}"), d))?;
     agents::write_atomic(&dir.join("summary.json"), text.as_bytes()).map_err(|e| fail(format!("cannot write summary.json: {e}"), d))?;

@@ -4,10 +4,11 @@
 
 use crate::cli::TraceLine;
 use crate::ipc::{self, IpcError, Namespace, ServiceNames, WorldPorts};
-use crate::msg::{Command, Pose, StateHeader, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MSG_VERSION};
-use crate::scenario::Scenario;
+use crate::msg::{Command, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MSG_VERSION};
+use crate::scenario::{Engine, Scenario};
 use agents::model::{self, ArenaState};
 use physics::{PhysicsConfig, RapierArena};
+
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
@@ -83,6 +84,92 @@ pub struct WorldStats {
 pub struct WorldOptions {
     /// How long to wait for every robot's greeting.
     pub startup_timeout: Duration,
+    /// The first episode round (a resumed training run starts after its checkpoint).
+    pub start_round: u64,
+}
+
+/// The paper's point masses: the herding model's own integration, with the world's checks.
+#[derive(Debug, Clone)]
+pub struct IdealArena {
+    p: agents::params::HerdingParams,
+    state: ArenaState,
+}
+
+impl IdealArena {
+    /// Caps `v` at `cap` unless it is within rounding of it (a heading of exactly u_l must stay
+    /// bit for bit what the model computes).
+    fn cap(v: [f64; 2], cap: f64) -> [f64; 2] {
+        if v[0] * v[0] + v[1] * v[1] > cap * cap * (1.0 + 1e-9) {
+            model::cap_speed(v, cap)
+        } else {
+            v
+        }
+    }
+
+    fn step(&mut self, lv: &[[f64; 2]], fv: &[[f64; 2]]) -> usize {
+        let mut rejected = 0;
+        let p = &self.p;
+        let mut go = |pos: &mut [f64; 2], v: [f64; 2], cap: f64| {
+            if !(v[0].is_finite() && v[1].is_finite()) {
+                rejected += 1;
+                return;
+            }
+            *pos = model::advance(*pos, Self::cap(v, cap), p);
+        };
+        for (pos, &v) in self.state.leaders.iter_mut().zip(lv) {
+            go(pos, v, p.leader_speed);
+        }
+        for (pos, &v) in self.state.followers.iter_mut().zip(fv) {
+            go(pos, v, p.follower_speed_cap());
+        }
+        rejected
+    }
+}
+
+/// One arena of the world, in either engine.
+pub enum Arena {
+    /// rapier2d.
+    Rapier(Box<RapierArena>),
+    /// The herding model's point masses.
+    Ideal(IdealArena),
+}
+
+impl Arena {
+    /// An arena of `scenario`'s engine.
+    pub fn new(scenario: &Scenario) -> Self {
+        let p = &scenario.herding;
+        match scenario.run.engine {
+            Engine::Rapier => {
+                let cfg = PhysicsConfig { collisions: scenario.run.collisions, substeps: scenario.run.substeps };
+                Self::Rapier(Box::new(RapierArena::new(p, cfg, p.leaders, p.followers)))
+            }
+            Engine::Ideal => Self::Ideal(IdealArena { p: p.clone(), state: ArenaState { leaders: vec![[0.0; 2]; p.leaders], followers: vec![[0.0; 2]; p.followers] } }),
+        }
+    }
+
+    /// Places every robot (the rapier arena first separates overlapping discs).
+    pub fn reset(&mut self, s: &ArenaState) {
+        match self {
+            Self::Rapier(w) => w.reset(s),
+            Self::Ideal(w) => w.state = s.clone(),
+        }
+    }
+
+    /// One tick of the commanded velocities; returns the commands refused as non-finite.
+    pub fn step(&mut self, lv: &[[f64; 2]], fv: &[[f64; 2]]) -> usize {
+        match self {
+            Self::Rapier(w) => w.step(lv, fv).rejected,
+            Self::Ideal(w) => w.step(lv, fv),
+        }
+    }
+
+    /// Where every robot is.
+    pub fn state(&self) -> ArenaState {
+        match self {
+            Self::Rapier(w) => w.state(),
+            Self::Ideal(w) => w.state.clone(),
+        }
+    }
 }
 
 fn poses_of(s: &ArenaState) -> impl Iterator<Item = Pose> + '_ {
@@ -113,19 +200,24 @@ pub fn run(
     let mut trace = std::io::BufWriter::new(std::fs::File::create(dir.join("trace.jsonl")).map_err(io("cannot create trace.jsonl"))?);
     greet(&node, &ports, robots, opts.startup_timeout, stats)?;
 
-    let cfg = PhysicsConfig { collisions: scenario.run.collisions, substeps: scenario.run.substeps };
-    let mut worlds: Vec<RapierArena> = (0..arenas).map(|_| RapierArena::new(p, cfg, leaders, followers)).collect();
+    let mut worlds: Vec<Arena> = (0..arenas).map(|_| Arena::new(scenario)).collect();
     let deadline = Duration::from_millis(scenario.run.tick_deadline_ms);
     let (mut lat, mut total) = (vec![], vec![]);
     let mut states: Vec<ArenaState> = vec![];
     let mut got = vec![false; robots];
     let mut cmds = vec![Command::new(0, 0, 0); robots];
-    let mut tick: u64 = 0;
-    'rounds: for round in 0..scenario.run.episodes as u64 {
+    let mut tick: u64 = opts.start_round * p.horizon as u64;
+    let rounds = if scenario.run.training { scenario.train.episodes.div_ceil(arenas) as u64 } else { scenario.run.episodes as u64 };
+    'rounds: for round in opts.start_round..rounds {
         states.clear();
         for (a, w) in worlds.iter_mut().enumerate() {
             let episode = round * arenas as u64 + a as u64;
-            w.reset(&agents::eval::eval_start(p, scenario.seed, episode));
+            let start = if scenario.run.training {
+                agents::train::train_start(p, scenario.seed, episode)
+            } else {
+                agents::eval::eval_start(p, scenario.seed, episode)
+            };
+            w.reset(&start);
             states.push(w.state());
         }
         let starts: Vec<f64> = states.iter().map(|s| model::mean_cost(&s.followers, p.anchor)).collect();
@@ -185,8 +277,7 @@ pub fn run(
                         fv[r - leaders] = v;
                     }
                 }
-                let report = w.step(&lv, &fv);
-                stats.rejected_commands += report.rejected as u64;
+                stats.rejected_commands += w.step(&lv, &fv) as u64;
                 let next = w.state();
                 let reward = model::reward(&states[a], &next, p);
                 let line = TraceLine {
@@ -208,6 +299,18 @@ pub fn run(
             stats.ticks = tick;
             total.push(t0.elapsed().as_secs_f64() * 1e6);
         }
+        // the end of the episode: leaders close their last transition with it
+        let end = StateHeader {
+            version: MSG_VERSION,
+            flags: FLAG_EPISODE_END,
+            tick,
+            round,
+            episode_tick: p.horizon as u32,
+            arenas: arenas as u32,
+            leaders: leaders as u32,
+            followers: followers as u32,
+        };
+        publish(&ports, end, &states)?;
         for (a, s) in states.iter().enumerate() {
             let chi = model::herded_fraction(&s.followers, p);
             stats.episodes.push(EpisodeMetrics {
@@ -219,7 +322,7 @@ pub fn run(
                 success: chi == 1.0,
             });
         }
-        stats.rounds = round + 1;
+        stats.rounds = round + 1 - opts.start_round;
     }
     // tell the robots to stop
     let header = StateHeader {

@@ -1,1 +1,869 @@
-//! The rerun recorder process: subscribes to every service of a run and logs it to rerun (issue 5; not built yet).
+//! The rerun recorder of a swarm run: a process that subscribes to the run's `state` and `cmd`
+//! services and logs the arenas, the robots, the delta-disk graph, the leaders' candidate
+//! headings and the task metrics to a rerun recording.
+//!
+//! The recorder is off the critical path: it only subscribes and listens, so the world never
+//! waits for it. It blocks on the `state_ev` listener (with a timeout, never spinning), drains
+//! every pending state, and stops on a state with [`FLAG_STOP`], on SIGINT/SIGTERM, or when the
+//! world is gone; then it flushes the recording so the `.rrd` file is complete.
+//!
+//! # Entities
+//!
+//! | path | archetype | when |
+//! |---|---|---|
+//! | `scenario` | `TextDocument` (the run's `scenario.toml`) | static |
+//! | `arena/<a>` | `Transform3D`: arenas side by side, y up | static |
+//! | `arena/<a>/walls` | `LineStrips2D`, the arena rectangle | static |
+//! | `arena/<a>/anchor` | `Points2D` | static |
+//! | `arena/<a>/success_radius` | `LineStrips2D`, the circle of radius r | static |
+//! | `arena/<a>/start/leaders`, `arena/<a>/start/followers` | `Boxes2D`, the start regions | static |
+//! | `arena/<a>/leaders`, `arena/<a>/followers` | `Points2D`, discs of the robot radius | traced episodes |
+//! | `arena/<a>/graph` | `LineStrips2D`, follower-leader pairs within delta | traced episodes |
+//! | `arena/<a>/headings/<leader id>` | `Arrows2D`, 8 candidate headings coloured by value | traced episodes |
+//! | `metrics/J/<a>`, `metrics/reward/<a>`, `metrics/chi/<a>` | `Scalars` | every state |
+//! | `recorder/frames_skipped`, `recorder/states_lost` | `Scalars` | when they change, and at the end |
+//! | `log` | `TextLog`: episode starts, the stop, the summary | events |
+//!
+//! Timelines: `tick` (the header's run tick), `episode` (round * arenas + arena) and rerun's own
+//! wall-clock `log_time`.
+#![warn(missing_docs)]
+
+use agents::model;
+use agents::params::HerdingParams;
+use clap::Parser;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::*;
+use rerun::external::re_uri;
+use rerun::RecordingStream;
+use runtime::ipc::{self, CommandSubscriber, IpcError, Namespace, ServiceNames, StateSubscriber, Svc};
+use runtime::msg::{Command, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MAX_ARENAS, MSG_VERSION};
+use runtime::scenario::Scenario;
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// Where `--connect` streams to when no URL is given.
+pub const DEFAULT_CONNECT_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
+
+/// The line the recorder prints on stdout once its ports are open: states published from then
+/// on reach it.
+pub const READY_LINE: &str = "swarm-recorder: connected";
+
+/// swarm-recorder: logs a running swarm to rerun (a `.rrd` file, a spawned viewer, or a running one).
+#[derive(Debug, Clone, Parser)]
+#[command(name = "swarm-recorder", version)]
+pub struct Args {
+    /// The run folder (holds scenario.toml; the recording goes there by default).
+    #[arg(long)]
+    pub run_dir: PathBuf,
+    /// The run's iceoryx2 namespace tag.
+    #[arg(long)]
+    pub ns: String,
+    /// The run's service prefix (e.g. swarm/paper-20250101-120000-abc).
+    #[arg(long)]
+    pub prefix: String,
+    /// Also stream to a viewer spawned from the `rerun` binary on PATH (file only if there is none).
+    #[arg(long)]
+    pub viewer: bool,
+    /// Also stream to a running viewer at URL.
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_CONNECT_URL)]
+    pub connect: Option<String>,
+    /// Full trajectories (discs, graph, headings) only for every K-th episode and the last round;
+    /// metrics for every tick.
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub trajectory_every: u64,
+    /// The recording file (default: RUN_DIR/recording.rrd).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub out: Option<PathBuf>,
+    /// How long to wait for the world to create the run's services.
+    #[arg(long, default_value_t = 60_000)]
+    pub startup_timeout_ms: u64,
+}
+
+impl Args {
+    /// The recording file.
+    pub fn out_path(&self) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| default_recording(&self.run_dir))
+    }
+}
+
+/// What the recorder saw and did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RecorderStats {
+    /// States received (including the stop).
+    pub states: u64,
+    /// Visual frames logged (one per arena and state of a traced episode).
+    pub frames: u64,
+    /// Visual frames of traced episodes not drawn because newer states were already pending.
+    pub frames_skipped: u64,
+    /// States that never reached the recorder (its buffer overflowed), from gaps in the ticks.
+    pub states_lost: u64,
+    /// Leader commands drawn as heading arrows (one per leader, arena and tick).
+    pub heading_sets: u64,
+    /// States or commands of another version or layout, ignored.
+    pub bad_messages: u64,
+    /// Arena-episodes that started.
+    pub episodes_started: u64,
+    /// A stop state was seen.
+    pub stopped: bool,
+}
+
+impl RecorderStats {
+    /// The statistics as JSON.
+    pub fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "states": self.states,
+            "frames": self.frames,
+            "frames_skipped": self.frames_skipped,
+            "states_lost": self.states_lost,
+            "heading_sets": self.heading_sets,
+            "bad_messages": self.bad_messages,
+            "episodes_started": self.episodes_started,
+            "stopped": self.stopped,
+        })
+    }
+}
+
+/// One state as received: the header and a copy of the poses.
+#[derive(Debug, Clone, PartialEq)]
+pub struct State {
+    /// The header.
+    pub header: StateHeader,
+    /// Every pose, arena-major, leaders first.
+    pub poses: Vec<Pose>,
+}
+
+/// The entity paths the recorder logs to.
+pub mod paths {
+    /// The arena's root (its transform).
+    pub fn arena(a: usize) -> String {
+        format!("arena/{a}")
+    }
+    /// The leaders' discs.
+    pub fn leaders(a: usize) -> String {
+        format!("arena/{a}/leaders")
+    }
+    /// The followers' discs.
+    pub fn followers(a: usize) -> String {
+        format!("arena/{a}/followers")
+    }
+    /// The delta-disk graph.
+    pub fn graph(a: usize) -> String {
+        format!("arena/{a}/graph")
+    }
+    /// Leader `id`'s candidate headings.
+    pub fn headings(a: usize, id: usize) -> String {
+        format!("arena/{a}/headings/{id}")
+    }
+    /// A metric (`J`, `reward`, `chi`) of an arena.
+    pub fn metric(name: &str, a: usize) -> String {
+        format!("metrics/{name}/{a}")
+    }
+    /// The event log.
+    pub const LOG: &str = "log";
+}
+
+const LEADER: [u8; 3] = [240, 130, 20];
+const FOLLOWER: [u8; 3] = [50, 120, 220];
+const EDGE: [u8; 4] = [120, 120, 120, 150];
+const WALL: [u8; 3] = [60, 60, 60];
+const ANCHOR: [u8; 3] = [30, 160, 70];
+/// Space between arenas drawn side by side, metres.
+const ARENA_GAP: f64 = 0.4;
+/// Frames of recent ticks kept for the commands that arrive after their state.
+const RECENT_FRAMES: usize = 8;
+
+fn rgb(c: [u8; 3]) -> rerun::Color {
+    rerun::Color::from_rgb(c[0], c[1], c[2])
+}
+
+fn rgba(c: [u8; 4]) -> rerun::Color {
+    rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3])
+}
+
+fn pt(p: [f64; 2]) -> [f32; 2] {
+    [p[0] as f32, p[1] as f32]
+}
+
+/// A colour for `t` in [0, 1] (low: dark violet, middle: teal, high: yellow).
+pub fn value_colour(t: f32) -> [u8; 3] {
+    const STOPS: [[f32; 3]; 3] = [[68.0, 1.0, 84.0], [33.0, 145.0, 140.0], [253.0, 231.0, 37.0]];
+    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.5 };
+    let (i, f) = if t < 0.5 { (0, t * 2.0) } else { (1, (t - 0.5) * 2.0) };
+    let mix = |k: usize| (STOPS[i][k] + (STOPS[i + 1][k] - STOPS[i][k]) * f).round() as u8;
+    [mix(0), mix(1), mix(2)]
+}
+
+/// The delta-disk graph of one arena: (follower index, leader index) for every pair within delta.
+pub fn graph_edges(leaders: &[[f64; 2]], followers: &[[f64; 2]], delta: f64) -> Vec<(usize, usize)> {
+    let mut edges = vec![];
+    for (j, f) in followers.iter().enumerate() {
+        for (i, l) in leaders.iter().enumerate() {
+            let (dx, dy) = (f[0] - l[0], f[1] - l[1]);
+            if dx * dx + dy * dy <= delta * delta {
+                edges.push((j, i));
+            }
+        }
+    }
+    edges
+}
+
+/// The drawn radius of a graph edge: proportional to the repulsion 1/|f - l| the follower feels
+/// from that leader (eq. 7), in whole millimetres from 1 to 10.
+pub fn edge_radius(f: [f64; 2], l: [f64; 2]) -> f32 {
+    let d = ((f[0] - l[0]).powi(2) + (f[1] - l[1]).powi(2)).sqrt().max(1e-9);
+    ((1.5 / d).round().clamp(1.0, 10.0) / 1000.0) as f32
+}
+
+/// Per-arena memory between states.
+#[derive(Debug, Clone, Default)]
+struct ArenaMemory {
+    /// J and the tick of the last state of the current episode.
+    last_j: Option<(u64, f64)>,
+}
+
+/// A drawn frame, kept for the commands of its tick.
+#[derive(Debug, Clone)]
+struct Frame {
+    tick: u64,
+    /// Per arena: the episode and the leaders' positions, when drawn.
+    leaders: Vec<Option<(u64, Vec<[f64; 2]>)>>,
+}
+
+/// Turns states and commands into rerun log calls; knows nothing of iceoryx2.
+pub struct Recorder {
+    rec: RecordingStream,
+    p: HerdingParams,
+    arenas: usize,
+    last_round: u64,
+    every: u64,
+    memory: Vec<ArenaMemory>,
+    recent: VecDeque<Frame>,
+    last_seen: Option<(u64, u32)>,
+    /// The tick of the newest state that expects commands (not an episode end).
+    newest_commanded: Option<u64>,
+    /// Leader commands that arrived before the state of their tick.
+    pending: Vec<Command>,
+    logged_skipped: u64,
+    logged_lost: u64,
+    stats: RecorderStats,
+}
+
+impl Recorder {
+    /// A recorder of `scenario` logging to `rec`; full trajectories for every `every`-th episode
+    /// and the last round.
+    pub fn new(rec: RecordingStream, scenario: &Scenario, every: u64) -> Self {
+        let arenas = scenario.run.arenas;
+        let rounds = if scenario.run.training { scenario.train.episodes.div_ceil(arenas) } else { scenario.run.episodes };
+        Self {
+            rec,
+            p: scenario.herding.clone(),
+            arenas,
+            last_round: rounds.saturating_sub(1) as u64,
+            every: every.max(1),
+            memory: vec![ArenaMemory::default(); arenas],
+            recent: VecDeque::new(),
+            last_seen: None,
+            newest_commanded: None,
+            pending: vec![],
+            logged_skipped: 0,
+            logged_lost: 0,
+            stats: RecorderStats::default(),
+        }
+    }
+
+    /// What was recorded so far.
+    pub fn stats(&self) -> RecorderStats {
+        self.stats
+    }
+
+    /// The recording stream.
+    pub fn stream(&self) -> &RecordingStream {
+        &self.rec
+    }
+
+    /// True when the episode of arena `a` in `round` gets full trajectories.
+    pub fn traced(&self, round: u64, a: usize) -> bool {
+        let episode = round * self.arenas as u64 + a as u64;
+        episode.is_multiple_of(self.every) || round >= self.last_round
+    }
+
+    /// Logs the static scene: the scenario text, per arena its placement, walls, anchor,
+    /// success circle and start regions; and the viewer layout.
+    pub fn log_static(&self, scenario_toml: &str) -> rerun::RecordingStreamResult<()> {
+        let rec = &self.rec;
+        let p = &self.p;
+        rec.log_static("scenario", &rerun::TextDocument::new(scenario_toml))?;
+        let (w, h) = (p.width, p.height);
+        for a in 0..self.arenas {
+            // arena frame -> view: side by side, y up (rerun's 2D views have y down)
+            let dx = a as f64 * (w + ARENA_GAP);
+            rec.log_static(paths::arena(a), &rerun::Transform3D::from_translation_scale([dx as f32, h as f32, 0.0], [1.0, -1.0, 1.0]))?;
+            let rect = [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h], [0.0, 0.0]].map(pt);
+            rec.log_static(format!("arena/{a}/walls"), &rerun::LineStrips2D::new([rect]).with_colors([rgb(WALL)]).with_radii([0.012f32]))?;
+            rec.log_static(
+                format!("arena/{a}/anchor"),
+                &rerun::Points2D::new([pt(p.anchor)]).with_colors([rgb(ANCHOR)]).with_radii([0.035f32]),
+            )?;
+            let circle: Vec<[f32; 2]> = (0..=96)
+                .map(|i| {
+                    let phi = i as f64 / 96.0 * std::f64::consts::TAU;
+                    pt([p.anchor[0] + p.success_radius * phi.cos(), p.anchor[1] + p.success_radius * phi.sin()])
+                })
+                .filter(|q| q[0] >= 0.0 && q[1] >= 0.0 && f64::from(q[0]) <= w && f64::from(q[1]) <= h)
+                .collect();
+            rec.log_static(
+                format!("arena/{a}/success_radius"),
+                &rerun::LineStrips2D::new([circle]).with_colors([rgba([30, 160, 70, 160])]).with_radii([0.005f32]),
+            )?;
+            for (name, r, c) in [("leaders", &p.leader_start, LEADER), ("followers", &p.follower_start, FOLLOWER)] {
+                let size = [r.max[0] - r.min[0], r.max[1] - r.min[1]];
+                rec.log_static(
+                    format!("arena/{a}/start/{name}"),
+                    &rerun::Boxes2D::from_mins_and_sizes([pt(r.min)], [pt(size)])
+                        .with_colors([rgba([c[0], c[1], c[2], 90])])
+                        .with_radii([0.004f32])
+                        .with_labels([format!("{name} start")]),
+                )?;
+            }
+        }
+        self.send_blueprint()
+    }
+
+    fn send_blueprint(&self) -> rerun::RecordingStreamResult<()> {
+        use rerun::blueprint::{Blueprint, BlueprintActivation, Horizontal, Spatial2DView, TextLogView, TimeSeriesView, Vertical};
+        let plots = Vertical::new([
+            TimeSeriesView::new("J(t): mean squared distance to the anchor").with_origin("metrics/J").into(),
+            TimeSeriesView::new("reward J(t-1) - J(t)").with_origin("metrics/reward").into(),
+            TimeSeriesView::new("chi(t): herded fraction").with_origin("metrics/chi").into(),
+            TextLogView::new("log").with_origin(paths::LOG).into(),
+        ]);
+        let layout = Horizontal::new([Spatial2DView::new("arenas").with_origin("arena").into(), plots.into()]).with_column_shares([0.62, 0.38]);
+        Blueprint::new(layout).send(&self.rec, BlueprintActivation { make_active: true, make_default: true })
+    }
+
+    fn set_times(&self, tick: u64, episode: u64) {
+        self.rec.set_time_sequence("tick", tick as i64);
+        self.rec.set_time_sequence("episode", episode as i64);
+    }
+
+    fn text(&self, level: &str, line: String) -> rerun::RecordingStreamResult<()> {
+        self.rec.log(paths::LOG, &rerun::TextLog::new(line).with_level(level))
+    }
+
+    /// Counts the states missing between the last one seen and `h`.
+    fn count_lost(&mut self, h: &StateHeader) {
+        let per_round = self.p.horizon as u64 + 1; // ticks 0..T-1 and the episode end
+        let pos = h.round * per_round + u64::from(h.episode_tick);
+        let lost = match self.last_seen {
+            None => u64::from(h.episode_tick),
+            Some((r, t)) => pos.saturating_sub(r * per_round + u64::from(t) + 1),
+        };
+        self.stats.states_lost += lost;
+        self.last_seen = Some((h.round, h.episode_tick));
+    }
+
+    /// Checks a state's version and layout against the scenario.
+    fn valid(&self, s: &State) -> bool {
+        let h = &s.header;
+        h.version == MSG_VERSION
+            && h.arenas as usize == self.arenas
+            && h.leaders as usize == self.p.leaders
+            && h.followers as usize == self.p.followers
+            && s.poses.len() >= self.arenas * (self.p.leaders + self.p.followers)
+    }
+
+    /// Logs a batch of states received at one wake-up, oldest first: the metrics of every state;
+    /// the visual frames of the newest and of episode ends only (the others are counted as
+    /// skipped). Returns true once a stop state was seen.
+    pub fn on_states(&mut self, batch: &[State]) -> rerun::RecordingStreamResult<bool> {
+        let mut stop = false;
+        let newest = batch.len().saturating_sub(1);
+        for (i, s) in batch.iter().enumerate() {
+            self.stats.states += 1;
+            if !self.valid(s) {
+                self.stats.bad_messages += 1;
+                continue;
+            }
+            if s.header.flags & FLAG_STOP != 0 {
+                self.on_stop(&s.header)?;
+                stop = true;
+                continue;
+            }
+            self.count_lost(&s.header);
+            if s.header.flags & FLAG_EPISODE_END == 0 {
+                self.newest_commanded = Some(s.header.tick);
+            }
+            self.log_metrics(s)?;
+            // behind: only the newest frame is drawn, and every episode's end
+            self.log_frame(s, i == newest || s.header.flags & FLAG_EPISODE_END != 0)?;
+        }
+        if self.stats.frames_skipped != self.logged_skipped || self.stats.states_lost != self.logged_lost {
+            self.log_drop_counts()?;
+        }
+        for c in std::mem::take(&mut self.pending) {
+            self.on_command(&c)?;
+        }
+        Ok(stop)
+    }
+
+    fn log_drop_counts(&mut self) -> rerun::RecordingStreamResult<()> {
+        self.rec.log("recorder/frames_skipped", &rerun::Scalars::single(self.stats.frames_skipped as f64))?;
+        self.rec.log("recorder/states_lost", &rerun::Scalars::single(self.stats.states_lost as f64))?;
+        self.logged_skipped = self.stats.frames_skipped;
+        self.logged_lost = self.stats.states_lost;
+        Ok(())
+    }
+
+    fn arena_positions(&self, s: &State, a: usize) -> (Vec<[f64; 2]>, Vec<[f64; 2]>) {
+        let (nl, nf) = (self.p.leaders, self.p.followers);
+        let arena = &s.poses[a * (nl + nf)..(a + 1) * (nl + nf)];
+        let leaders = arena[..nl].iter().map(|q| [q.x, q.y]).collect();
+        let followers = arena[nl..].iter().map(|q| [q.x, q.y]).collect();
+        (leaders, followers)
+    }
+
+    fn log_metrics(&mut self, s: &State) -> rerun::RecordingStreamResult<()> {
+        let h = &s.header;
+        let start = h.flags & FLAG_EPISODE_START != 0 || h.episode_tick == 0;
+        for a in 0..self.arenas {
+            let episode = h.round * self.arenas as u64 + a as u64;
+            self.set_times(h.tick, episode);
+            let (_, followers) = self.arena_positions(s, a);
+            let j = model::mean_cost(&followers, self.p.anchor);
+            let chi = model::herded_fraction(&followers, &self.p);
+            if start {
+                self.memory[a].last_j = None;
+                self.stats.episodes_started += 1;
+                self.text(
+                    rerun::TextLogLevel::INFO,
+                    format!("episode {episode} (round {}, arena {a}) starts at tick {}: J(0) = {j:.4}, chi(0) = {chi:.2}", h.round, h.tick),
+                )?;
+            }
+            self.rec.log(paths::metric("J", a), &rerun::Scalars::single(j))?;
+            self.rec.log(paths::metric("chi", a), &rerun::Scalars::single(chi))?;
+            // the previous state of this episode must be the previous tick (none lost)
+            let before = self.memory[a].last_j.filter(|&(t, _)| t + 1 == h.tick);
+            if let Some((_, jb)) = before {
+                self.rec.log(paths::metric("reward", a), &rerun::Scalars::single(jb - j))?;
+            }
+            if h.flags & FLAG_EPISODE_END != 0 {
+                self.text(
+                    rerun::TextLogLevel::INFO,
+                    format!("episode {episode} (round {}, arena {a}) ends at tick {}: J(T) = {j:.4}, chi(T) = {chi:.2}", h.round, h.tick),
+                )?;
+                self.memory[a].last_j = None;
+            } else {
+                self.memory[a].last_j = Some((h.tick, j));
+            }
+        }
+        Ok(())
+    }
+
+    fn log_frame(&mut self, s: &State, newest: bool) -> rerun::RecordingStreamResult<()> {
+        let h = &s.header;
+        let mut frame = Frame { tick: h.tick, leaders: vec![None; self.arenas] };
+        for a in 0..self.arenas {
+            if !self.traced(h.round, a) {
+                continue;
+            }
+            if !newest {
+                self.stats.frames_skipped += 1;
+                continue;
+            }
+            let episode = h.round * self.arenas as u64 + a as u64;
+            self.set_times(h.tick, episode);
+            let (leaders, followers) = self.arena_positions(s, a);
+            let r = self.p.robot_radius as f32;
+            self.rec.log(paths::leaders(a), &rerun::Points2D::new(leaders.iter().copied().map(pt)).with_radii([r]).with_colors([rgb(LEADER)]))?;
+            self.rec.log(
+                paths::followers(a),
+                &rerun::Points2D::new(followers.iter().copied().map(pt)).with_radii([r]).with_colors([rgb(FOLLOWER)]),
+            )?;
+            let edges = graph_edges(&leaders, &followers, self.p.delta);
+            let strips = edges.iter().map(|&(j, i)| [pt(followers[j]), pt(leaders[i])]);
+            let widths = edges.iter().map(|&(j, i)| edge_radius(followers[j], leaders[i]));
+            self.rec.log(paths::graph(a), &rerun::LineStrips2D::new(strips).with_colors([rgba(EDGE)]).with_radii(widths))?;
+            self.stats.frames += 1;
+            // the episode end expects no command: its tick belongs to the next round's start
+            if h.flags & FLAG_EPISODE_END == 0 {
+                frame.leaders[a] = Some((episode, leaders));
+            }
+        }
+        if frame.leaders.iter().any(Option::is_some) {
+            self.recent.retain(|f| f.tick != frame.tick);
+            self.recent.push_back(frame);
+            while self.recent.len() > RECENT_FRAMES {
+                self.recent.pop_front();
+            }
+        }
+        Ok(())
+    }
+
+    /// Logs a leader's candidate headings for the frame of the command's tick, coloured by the
+    /// values its policy gave them. Followers' commands, greetings and commands of ticks whose
+    /// frame was not drawn are ignored.
+    pub fn on_command(&mut self, c: &Command) -> rerun::RecordingStreamResult<()> {
+        if c.tick == HELLO_TICK || c.robot as usize >= self.p.leaders {
+            return Ok(());
+        }
+        if c.version != MSG_VERSION || (c.arenas as usize) < self.arenas || self.arenas > MAX_ARENAS {
+            self.stats.bad_messages += 1;
+            return Ok(());
+        }
+        let Some(frame) = self.recent.iter().find(|f| f.tick == c.tick) else {
+            // a command can overtake the state it answers (it arrived while the states were
+            // being drained): keep it for the next batch; one whose frame was not drawn is dropped
+            if self.newest_commanded.is_none_or(|t| c.tick > t) && self.pending.len() < 4 * self.p.leaders {
+                self.pending.push(*c);
+            }
+            return Ok(());
+        };
+        let id = c.robot as usize;
+        let len = self.p.leader_speed * self.p.dt;
+        let mut todo = vec![];
+        for (a, drawn) in frame.leaders.iter().enumerate() {
+            let Some((episode, leaders)) = drawn else { continue };
+            let l = leaders[id];
+            let values = c.values[a];
+            let finite: Vec<f32> = values.iter().copied().filter(|v| v.is_finite()).collect();
+            let (lo, hi) = finite.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            let (mut vectors, mut origins, mut colours, mut radii, mut labels) = (vec![], vec![], vec![], vec![], vec![]);
+            for (k, &v) in values.iter().enumerate() {
+                if !v.is_finite() {
+                    continue;
+                }
+                let d = model::heading_dir(k);
+                vectors.push(pt([d[0] * len, d[1] * len]));
+                origins.push(pt(l));
+                let t = if hi > lo { (v - lo) / (hi - lo) } else { 0.5 };
+                colours.push(rgb(value_colour(t)));
+                radii.push(if c.heading[a] == k as i32 { 0.011f32 } else { 0.005 });
+                labels.push(format!("{k}: {v:.4}"));
+            }
+            if !vectors.is_empty() {
+                todo.push((a, *episode, rerun::Arrows2D::from_vectors(vectors).with_origins(origins).with_colors(colours).with_radii(radii).with_labels(labels).with_show_labels(false)));
+            }
+        }
+        for (a, episode, arrows) in todo {
+            self.set_times(c.tick, episode);
+            self.rec.log(paths::headings(a, id), &arrows)?;
+            self.stats.heading_sets += 1;
+        }
+        Ok(())
+    }
+
+    fn on_stop(&mut self, h: &StateHeader) -> rerun::RecordingStreamResult<()> {
+        self.stats.stopped = true;
+        // the stop header carries no round: it follows the last episode seen
+        let round = self.last_seen.map_or(0, |(r, _)| r);
+        self.set_times(h.tick, round * self.arenas as u64 + self.arenas as u64 - 1);
+        self.text(rerun::TextLogLevel::INFO, format!("the world stops at tick {}", h.tick))
+    }
+
+    /// Logs the summary, flushes and closes the recording; returns the statistics.
+    pub fn finish(mut self) -> RecorderStats {
+        let s = self.stats;
+        let level = if s.frames_skipped + s.states_lost > 0 { rerun::TextLogLevel::WARN } else { rerun::TextLogLevel::INFO };
+        let _ = self.log_drop_counts();
+        let _ = self.text(
+            level,
+            format!(
+                "recorder summary: {} states, {} frames drawn, {} frames skipped (recorder behind), {} states lost (buffer overflow), {} heading sets, {} bad messages{}",
+                s.states,
+                s.frames,
+                s.frames_skipped,
+                s.states_lost,
+                s.heading_sets,
+                s.bad_messages,
+                if s.stopped { "" } else { "; no stop state seen" }
+            ),
+        );
+        if let Err(e) = self.rec.flush_with_timeout(Duration::from_secs(10)) {
+            eprintln!("swarm-recorder: flushing the recording: {e}");
+        }
+        self.rec.disconnect();
+        s
+    }
+}
+
+/// The recorder's ports.
+pub struct Ports {
+    /// The run's states.
+    pub state: StateSubscriber,
+    /// Woken by the world.
+    pub state_ev: Listener<Svc>,
+    /// Every robot's commands.
+    pub cmd: CommandSubscriber,
+    /// The state service, to see whether the world is still there.
+    state_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>,
+}
+
+impl Ports {
+    /// True while the world's state publisher exists.
+    pub fn world_alive(&self) -> bool {
+        self.state_service.dynamic_config().number_of_publishers() > 0
+    }
+}
+
+/// Retries `f` until it succeeds or `timeout` passes; sleeps in `node.wait`, which notices SIGTERM.
+fn retry<T, E: std::fmt::Debug>(node: &Node<Svc>, timeout: Duration, what: &str, mut f: impl FnMut() -> Result<T, E>) -> Result<T, IpcError> {
+    let start = Instant::now();
+    loop {
+        match f() {
+            Ok(v) => return Ok(v),
+            Err(e) if start.elapsed() >= timeout => return Err(IpcError(format!("{what} (gave up after {timeout:?}): {e:?}"))),
+            Err(_) => {
+                if node.wait(Duration::from_millis(20)).is_err() {
+                    return Err(IpcError(format!("{what}: terminated while waiting")));
+                }
+            }
+        }
+    }
+}
+
+/// Opens the run's `state`, `state_ev` and `cmd` services (waiting up to `timeout` for the world
+/// to create them) as a subscriber and listener only.
+pub fn open_ports(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<Ports, IpcError> {
+    let state_name = names.name("state")?;
+    let state_service = retry(node, timeout, "cannot open the state service", || {
+        node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
+    })?;
+    let state = state_service.subscriber_builder().create().map_err(ipc::err("cannot create the state subscriber"))?;
+    let ev_name = names.name("state_ev")?;
+    let ev = retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
+    let state_ev = ev.listener_builder().create().map_err(ipc::err("cannot create the state listener"))?;
+    let cmd_name = names.name("cmd")?;
+    let cmd_svc = retry(node, timeout, "cannot open the command service", || node.service_builder(&cmd_name).publish_subscribe::<Command>().open())?;
+    let cmd = cmd_svc.subscriber_builder().create().map_err(ipc::err("cannot create the command subscriber"))?;
+    Ok(Ports { state, state_ev, cmd, state_service })
+}
+
+fn on_path(exe: &str) -> Option<PathBuf> {
+    std::env::var_os("PATH").and_then(|paths| std::env::split_paths(&paths).map(|d| d.join(exe)).find(|p| p.is_file()))
+}
+
+fn proxy_uri(url: &str) -> Result<re_uri::ProxyUri, String> {
+    url.parse::<re_uri::ProxyUri>().map_err(|e| format!("--connect {url}: not a rerun proxy URL ({e}); expected e.g. {DEFAULT_CONNECT_URL}"))
+}
+
+/// The recording stream of `args`: always the file, plus a spawned or running viewer.
+pub fn open_stream(args: &Args, recording_id: &str) -> Result<RecordingStream, String> {
+    let out = args.out_path();
+    let builder = rerun::RecordingStreamBuilder::new("swarm").recording_id(recording_id);
+    let file = rerun::sink::FileSink::new(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+    let mut url = args.connect.clone();
+    if args.viewer {
+        if on_path("rerun").is_some() {
+            let info = rerun::spawn(&rerun::SpawnOptions::default()).map_err(|e| format!("cannot spawn the rerun viewer: {e}"))?;
+            url = Some(format!("rerun+http://127.0.0.1:{}/proxy", info.port));
+        } else {
+            eprintln!("swarm-recorder: no `rerun` binary on PATH, recording to the file only; open it with: rerun {}", out.display());
+        }
+    }
+    let rec = match url {
+        Some(url) => builder.set_sinks((file, rerun::sink::GrpcSink::new(proxy_uri(&url)?))),
+        None => builder.set_sinks((file,)),
+    };
+    rec.map_err(|e| format!("cannot start the recording: {e}"))
+}
+
+/// Why the recorder loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ending {
+    /// The world sent its stop state.
+    Stop,
+    /// SIGINT or SIGTERM.
+    Terminated,
+    /// The world's publisher is gone without a stop state.
+    WorldGone,
+    /// The process that started the recorder is gone.
+    Orphaned,
+}
+
+/// Runs the recorder of `args` to the end; returns how it ended and what it recorded.
+pub fn run(args: &Args) -> Result<(Ending, RecorderStats), String> {
+    let scenario_path = args.run_dir.join("scenario.toml");
+    let scenario = Scenario::load(Some(&scenario_path)).map_err(|e| e.to_string())?;
+    let scenario_toml = std::fs::read_to_string(&scenario_path).unwrap_or_default();
+    let ns = Namespace::new(&args.ns).map_err(|e| e.to_string())?;
+    let node = ns.node("recorder").map_err(|e| e.to_string())?;
+    let names = ServiceNames::new(args.prefix.clone());
+    let ports = open_ports(&node, &names, Duration::from_millis(args.startup_timeout_ms)).map_err(|e| e.to_string())?;
+    let rec = open_stream(args, &args.prefix)?;
+    let mut recorder = Recorder::new(rec, &scenario, args.trajectory_every);
+    recorder.log_static(&scenario_toml).map_err(|e| e.to_string())?;
+    {
+        use std::io::Write;
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "{READY_LINE} to {} (recording {})", args.prefix, args.out_path().display());
+        let _ = out.flush();
+    }
+    let ending = record(&node, &ports, &mut recorder);
+    let stats = recorder.finish();
+    let ending = ending?;
+    let stats_path = args.out_path().with_extension("stats.json");
+    let mut json = stats.to_json();
+    json["ending"] = serde_json::Value::String(format!("{ending:?}"));
+    if let Err(e) = std::fs::write(&stats_path, format!("{json:#}\n")) {
+        eprintln!("swarm-recorder: cannot write {}: {e}", stats_path.display());
+    }
+    Ok((ending, stats))
+}
+
+/// The loop: block on the state event, drain the states, then the commands.
+fn record(node: &Node<Svc>, ports: &Ports, recorder: &mut Recorder) -> Result<Ending, String> {
+    let log_err = |e: rerun::RecordingStreamError| format!("logging to rerun: {e}");
+    let mut batch: Vec<State> = vec![];
+    let mut seen_world = false;
+    let parent = std::os::unix::process::parent_id();
+    loop {
+        let waited = ports.state_ev.timed_wait(|_| {}, Duration::from_millis(200));
+        if ipc::terminated(node) {
+            return Ok(Ending::Terminated);
+        }
+        waited.map_err(|e| format!("waiting for the state: {e:?}"))?;
+        batch.clear();
+        while let Some(sample) = ports.state.receive().map_err(|e| format!("receiving the state: {e:?}"))? {
+            batch.push(State { header: *sample.user_header(), poses: sample.payload().to_vec() });
+        }
+        let stop = recorder.on_states(&batch).map_err(log_err)?;
+        while let Some(sample) = ports.cmd.receive().map_err(|e| format!("receiving commands: {e:?}"))? {
+            recorder.on_command(sample.payload()).map_err(log_err)?;
+        }
+        if stop {
+            return Ok(Ending::Stop);
+        }
+        let alive = ports.world_alive();
+        seen_world |= alive;
+        if seen_world && !alive && batch.is_empty() {
+            return Ok(Ending::WorldGone);
+        }
+        if std::os::unix::process::parent_id() != parent {
+            return Ok(Ending::Orphaned);
+        }
+    }
+}
+
+/// The entry point of `swarm-recorder`: parses the arguments and runs; the process exit code.
+pub fn main() -> std::process::ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok((ending, stats)) => {
+            println!("swarm-recorder: {ending:?}; {}", stats.to_json());
+            if matches!(ending, Ending::WorldGone | Ending::Orphaned) {
+                eprintln!("swarm-recorder: the run went away without a stop state ({ending:?}); the recording is complete up to then");
+            }
+            std::process::ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("swarm-recorder: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+/// The default recording file of a run folder.
+pub fn default_recording(run_dir: &Path) -> PathBuf {
+    run_dir.join("recording.rrd")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenario(arenas: usize, episodes: usize) -> Scenario {
+        let text = format!("[herding]\nleaders = 1\nfollowers = 2\nhorizon = 5\n[run]\narenas = {arenas}\nepisodes = {episodes}\n");
+        Scenario::from_toml(&text, "test").unwrap()
+    }
+
+    fn state(s: &Scenario, tick: u64, round: u64, episode_tick: u32, flags: u32) -> State {
+        let p = &s.herding;
+        let n = s.run.arenas * (p.leaders + p.followers);
+        let header = StateHeader {
+            version: MSG_VERSION,
+            flags,
+            tick,
+            round,
+            episode_tick,
+            arenas: s.run.arenas as u32,
+            leaders: p.leaders as u32,
+            followers: p.followers as u32,
+        };
+        State { header, poses: (0..n).map(|i| Pose { x: 0.5 + 0.1 * i as f64, y: 0.5 }).collect() }
+    }
+
+    fn recorder(s: &Scenario, every: u64) -> Recorder {
+        let (rec, _storage) = rerun::RecordingStreamBuilder::new("test").memory().unwrap();
+        Recorder::new(rec, s, every)
+    }
+
+    #[test]
+    fn colours_run_from_low_to_high() {
+        assert_eq!(value_colour(0.0), [68, 1, 84]);
+        assert_eq!(value_colour(1.0), [253, 231, 37]);
+        assert_eq!(value_colour(f32::NAN), value_colour(0.5));
+    }
+
+    #[test]
+    fn graph_links_pairs_within_delta() {
+        let e = graph_edges(&[[0.0, 0.0], [3.0, 0.0]], &[[1.0, 0.0], [2.9, 0.0]], 1.5);
+        assert_eq!(e, vec![(0, 0), (1, 1)]);
+        assert_eq!(edge_radius([0.0, 0.0], [1.5, 0.0]), 0.001);
+        assert_eq!(edge_radius([0.0, 0.0], [0.1, 0.0]), 0.01);
+    }
+
+    #[test]
+    fn every_kth_episode_and_the_last_round_are_traced() {
+        let s = scenario(2, 3);
+        let r = recorder(&s, 2);
+        // episodes 0 1 | 2 3 | 4 5 (last round)
+        let traced: Vec<bool> = (0..3).flat_map(|round| (0..2).map(move |a| (round, a))).map(|(round, a)| r.traced(round, a)).collect();
+        assert_eq!(traced, [true, false, true, false, true, true]);
+    }
+
+    #[test]
+    fn behind_it_logs_every_metric_but_draws_the_newest_and_the_episode_end() {
+        let s = scenario(1, 2);
+        let mut r = recorder(&s, 1);
+        r.on_states(&[state(&s, 0, 0, 0, FLAG_EPISODE_START)]).unwrap();
+        assert_eq!((r.stats().frames, r.stats().frames_skipped), (1, 0));
+        // three pending: 1 and 2 skipped, 3 (the newest) drawn
+        r.on_states(&[state(&s, 1, 0, 1, 0), state(&s, 2, 0, 2, 0), state(&s, 3, 0, 3, 0)]).unwrap();
+        assert_eq!((r.stats().frames, r.stats().frames_skipped), (2, 2));
+        // the episode end and the next start arrive together: both drawn
+        r.on_states(&[state(&s, 4, 0, 4, 0), state(&s, 5, 0, 5, FLAG_EPISODE_END), state(&s, 5, 1, 0, FLAG_EPISODE_START)]).unwrap();
+        assert_eq!((r.stats().frames, r.stats().frames_skipped), (4, 3));
+        assert_eq!(r.stats().states_lost, 0);
+        assert_eq!(r.stats().episodes_started, 2);
+        // a gap: ticks 1..3 of round 1 never arrived
+        r.on_states(&[state(&s, 9, 1, 4, 0)]).unwrap();
+        assert_eq!(r.stats().states_lost, 3);
+        let stop = r.on_states(&[state(&s, 10, 0, 0, FLAG_STOP)]).unwrap();
+        assert!(stop);
+        assert_eq!(r.finish().states, 9);
+    }
+
+    #[test]
+    fn commands_draw_headings_even_when_they_overtake_their_state() {
+        let s = scenario(1, 1);
+        let mut r = recorder(&s, 1);
+        r.on_states(&[state(&s, 0, 0, 0, FLAG_EPISODE_START)]).unwrap();
+        let mut c = Command::new(0, 0, 1);
+        c.values[0] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, f32::NAN];
+        c.heading[0] = 6;
+        r.on_command(&c).unwrap();
+        assert_eq!(r.stats().heading_sets, 1);
+        // the command of tick 1 before its state
+        c.tick = 1;
+        r.on_command(&c).unwrap();
+        assert_eq!(r.stats().heading_sets, 1);
+        r.on_states(&[state(&s, 1, 0, 1, 0)]).unwrap();
+        assert_eq!(r.stats().heading_sets, 2);
+        // followers and greetings are not drawn
+        r.on_command(&Command::new(1, 1, 1)).unwrap();
+        r.on_command(&Command::new(0, HELLO_TICK, 0)).unwrap();
+        assert_eq!(r.stats().heading_sets, 2);
+        assert_eq!(r.stats().bad_messages, 0);
+    }
+}

@@ -1,0 +1,196 @@
+//! The learner process: receives every leader's transitions, fits the Q-network with the core's
+//! [`agents::learner::Learner`] after every episode (in episode order), publishes the new
+//! weights, and writes checkpoints every `checkpoint_every` episodes (at round boundaries) and at
+//! the end, plus the trained `qnet.json`.
+//!
+//! A checkpoint is the learner's whole state (network, optimiser, training set, random stream,
+//! counters); a learner started from it continues exactly where it stopped.
+
+use crate::ipc::{self, IpcError, LearnerPorts, Namespace, ServiceNames};
+use crate::msg::{LearnerProgress, Weights, MAX_PARAMS, MSG_VERSION};
+use crate::scenario::Scenario;
+use agents::learner::{Learner, Transition};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use iceoryx2::port::update_connections::UpdateConnections;
+use std::time::Duration;
+
+/// The checkpoint file's format tag.
+pub const CHECKPOINT_FORMAT: &str = "swarm-learner-checkpoint";
+
+/// A learner checkpoint, as written to disk (bincode).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// [`CHECKPOINT_FORMAT`].
+    pub format: String,
+    /// Format version.
+    pub version: u32,
+    /// The run seed the learner was made with.
+    pub seed: u64,
+    /// Arenas per round of the run that wrote it.
+    pub arenas: usize,
+    /// The learner's whole state.
+    pub learner: Learner,
+}
+
+impl Checkpoint {
+    /// Writes it atomically.
+    pub fn save(&self, path: &Path) -> Result<(), String> {
+        let bytes = bincode::serialize(self).map_err(|e| format!("cannot encode the checkpoint: {e}"))?;
+        agents::write_atomic(path, &bytes).map_err(|e| format!("cannot write checkpoint {}: {e}", path.display()))
+    }
+
+    /// Reads one, checking its format.
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let bytes = std::fs::read(path).map_err(|e| format!("cannot read checkpoint {}: {e}", path.display()))?;
+        let c: Checkpoint = bincode::deserialize(&bytes).map_err(|e| format!("{} is not a swarm learner checkpoint: {e}", path.display()))?;
+        if c.format != CHECKPOINT_FORMAT || c.version != 1 {
+            return Err(format!("{}: format {:?} version {}, expected {CHECKPOINT_FORMAT:?} version 1", path.display(), c.format, c.version));
+        }
+        Ok(c)
+    }
+
+    /// Errs when the checkpoint was made for another world or protocol than `s`.
+    pub fn check(&self, s: &Scenario) -> Result<(), String> {
+        if self.learner.herding() != &s.herding || self.learner.train_params() != &s.train {
+            return Err("the checkpoint was made with other [herding] or [train] settings than this scenario".into());
+        }
+        if self.seed != s.seed || self.arenas != s.run.arenas {
+            return Err(format!("the checkpoint was made with seed {} and {} arenas; this run has seed {} and {} arenas", self.seed, self.arenas, s.seed, s.run.arenas));
+        }
+        if !self.learner.episodes_fitted().is_multiple_of(s.run.arenas as u64) {
+            return Err(format!("the checkpoint is at episode {}, not a round boundary of {} arenas", self.learner.episodes_fitted(), s.run.arenas));
+        }
+        Ok(())
+    }
+}
+
+/// What the learner measured, written to `learner-stats.json`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LearnerStats {
+    /// Transitions received from each leader in this run.
+    pub transitions_received: Vec<u64>,
+    /// Transitions refused (duplicates, malformed, stale), with the first reasons.
+    pub refused: u64,
+    /// The first few refusal reasons.
+    pub refusals: Vec<String>,
+    /// Episodes fitted in total (including those of a resumed checkpoint).
+    pub episodes_fitted: u64,
+    /// Episodes the run started from (0 unless resumed).
+    pub resumed_from: u64,
+    /// Checkpoints written.
+    pub checkpoints: Vec<PathBuf>,
+    /// The final Q-network file.
+    pub qnet: Option<PathBuf>,
+}
+
+fn publish_weights(ports: &LearnerPorts, learner: &Learner) -> Result<(), IpcError> {
+    let net = learner.net();
+    let flat = net.flat();
+    if flat.len() > MAX_PARAMS {
+        return Err(IpcError(format!("{} parameters do not fit the weights message ({MAX_PARAMS})", flat.len())));
+    }
+    let sample = ports.weights.loan_uninit().map_err(ipc::err("loaning weights"))?;
+    let mut w = Weights { version: MSG_VERSION, inputs: net.inputs() as u32, hidden: net.hidden() as u32, len: flat.len() as u32, weights_version: learner.episodes_fitted(), params: [0.0; MAX_PARAMS] };
+    w.params[..flat.len()].copy_from_slice(&flat);
+    sample.write_payload(w).send().map_err(ipc::err("sending weights"))?;
+    ports.weights_ev.notify().map_err(ipc::err("notifying the leaders"))?;
+    Ok(())
+}
+
+/// Runs the learner of `scenario` in run folder `dir`; `resume` continues a checkpoint.
+pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, dir: &Path, resume: Option<&Path>, stats: &mut LearnerStats) -> Result<(), IpcError> {
+    let h = &scenario.herding;
+    let mut learner = match resume {
+        Some(path) => {
+            let c = Checkpoint::load(path).map_err(IpcError)?;
+            c.check(scenario).map_err(IpcError)?;
+            c.learner
+        }
+        None => Learner::new(h.clone(), scenario.train.clone(), scenario.seed),
+    };
+    stats.resumed_from = learner.episodes_fitted();
+    let base_received: Vec<u64> = learner.received().to_vec();
+    let total = scenario.train.episodes as u64;
+    let arenas = scenario.run.arenas as u64;
+    // checkpoints fall on round boundaries so that a resumed world starts a whole round
+    let every = (scenario.run.checkpoint_every as u64).div_ceil(arenas) * arenas;
+    let node = ns.node("learner")?;
+    let ports = ipc::learner_ports(&node, names, h.leaders, scenario.run.arenas, h.horizon)?;
+    publish_weights(&ports, &learner)?;
+    let mut recent: VecDeque<f64> = VecDeque::new();
+    let mut progress = LearnerProgress { version: MSG_VERSION, episodes: learner.episodes_fitted(), ..Default::default() };
+    let parent = std::os::unix::process::parent_id();
+    while learner.episodes_fitted() < total {
+        // A leader that connects after the weights were sent gets them from the service's
+        // history, which iceoryx2 delivers when the publisher updates its connections.
+        ports.weights.update_connections().map_err(ipc::err("connecting the leaders"))?;
+        let wait = if progress.transitions == 0 { Duration::from_millis(20) } else { Duration::from_millis(200) };
+        ports.transitions_ev.timed_wait(|_| {}, wait).map_err(ipc::err("waiting for transitions"))?;
+        if ipc::terminated(&node) || std::os::unix::process::parent_id() != parent {
+            return Ok(());
+        }
+        let mut fitted = false;
+        while let Some(sample) = ports.transitions.receive().map_err(ipc::err("receiving transitions"))? {
+            let head = *sample.user_header();
+            for r in sample.payload() {
+                let n = (r.input_len as usize).min(r.input.len());
+                let t = Transition { episode: r.episode, leader: head.leader as usize, tick: r.tick as usize, input: r.input[..n].to_vec(), reward: r.reward };
+                if head.version != MSG_VERSION {
+                    stats.refused += 1;
+                    continue;
+                }
+                match learner.observe(t) {
+                    Ok(fits) => {
+                        for f in fits {
+                            fitted = true;
+                            recent.push_back(f.episode_return);
+                            if recent.len() > 100 {
+                                recent.pop_front();
+                            }
+                            progress.last_return = f.episode_return;
+                            progress.loss = f.loss;
+                            if f.version.is_multiple_of(every) && f.version < total {
+                                let path = dir.join(format!("checkpoint-{:06}.bin", f.version));
+                                save(&learner, scenario, &path)?;
+                                let _ = std::fs::copy(&path, dir.join("checkpoint.bin"));
+                                stats.checkpoints.push(path);
+                            }
+                        }
+                    }
+                    Err(e) => {
+                        stats.refused += 1;
+                        if stats.refusals.len() < 10 {
+                            eprintln!("learner: refused: {e}");
+                            stats.refusals.push(e.to_string());
+                        }
+                    }
+                }
+            }
+        }
+        stats.transitions_received = learner.received().iter().zip(&base_received).map(|(a, b)| a - b).collect();
+        stats.episodes_fitted = learner.episodes_fitted();
+        if fitted {
+            publish_weights(&ports, &learner)?;
+        }
+        progress.episodes = learner.episodes_fitted();
+        progress.transitions = stats.transitions_received.iter().sum();
+        progress.refused = stats.refused;
+        progress.mean_return = if recent.is_empty() { 0.0 } else { recent.iter().sum::<f64>() / recent.len() as f64 };
+        let _ = ports.progress.send_copy(progress);
+    }
+    let path = dir.join("checkpoint.bin");
+    save(&learner, scenario, &path)?;
+    stats.checkpoints.push(path);
+    let q = dir.join("qnet.json");
+    learner.model().save(&q).map_err(|e| IpcError(e.to_string()))?;
+    stats.qnet = Some(q);
+    progress.done = 1;
+    let _ = ports.progress.send_copy(progress);
+    Ok(())
+}
+
+fn save(learner: &Learner, s: &Scenario, path: &Path) -> Result<(), IpcError> {
+    Checkpoint { format: CHECKPOINT_FORMAT.into(), version: 1, seed: s.seed, arenas: s.run.arenas, learner: learner.clone() }.save(path).map_err(IpcError)
+}

@@ -1,0 +1,234 @@
+//! The recorder against a real run: real world and robot processes over iceoryx2, real
+//! `swarm-recorder` processes, and the recordings read back by the real `rerun` command line.
+
+mod harness;
+use harness::*;
+use runtime::scenario::Scenario;
+use std::collections::HashMap;
+use std::time::Duration;
+
+const LEADERS: usize = 2;
+const FOLLOWERS: usize = 3;
+const ARENAS: usize = 2;
+const ROUNDS: u64 = 2;
+const HORIZON: u64 = 12;
+
+fn small_scenario() -> Scenario {
+    // few robots so that rerun prints every instance of a row unshortened
+    let text = format!(
+        "name = \"viz\"\nseed = 11\n[herding]\nleaders = {LEADERS}\nfollowers = {FOLLOWERS}\nhorizon = {HORIZON}\n\
+         [run]\npolicy = \"greedy\"\narenas = {ARENAS}\nepisodes = {ROUNDS}\n"
+    );
+    Scenario::from_toml(&text, "test").unwrap()
+}
+
+fn stats_of(path: &std::path::Path) -> serde_json::Value {
+    let p = path.with_extension("stats.json");
+    serde_json::from_str(&std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))).unwrap()
+}
+
+fn count(v: &serde_json::Value, k: &str) -> usize {
+    v[k].as_u64().unwrap_or_else(|| panic!("no {k} in {v}")) as usize
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-5 * (1.0 + b.abs())
+}
+
+/// The rows of `entity`, or none.
+fn rows<'a>(all: &'a HashMap<String, Vec<Row>>, entity: &str) -> &'a [Row] {
+    all.get(entity).map(Vec::as_slice).unwrap_or(&[])
+}
+
+#[test]
+fn records_a_real_run_and_rerun_reads_it_back() {
+    let Some(cli) = rerun_cli() else {
+        eprintln!("\n\n!!!!! SKIPPED: no rerun command line (install: python3 -m venv /root/.cache/swarm-ci/venv && /root/.cache/swarm-ci/venv/bin/pip install rerun-sdk==0.36.3) !!!!!\n\n");
+        return;
+    };
+    let dir = temp_dir("record");
+    let run = Run::new(&dir, small_scenario());
+    let full = dir.join("recording.rrd");
+    let sparse = dir.join("sparse.rrd");
+    let outputs = run.run_all(&[
+        ("recorder-full", vec![]),
+        ("recorder-sparse", vec!["--trajectory-every".into(), "2".into(), "--out".into(), sparse.display().to_string()]),
+    ]);
+    let ws = run.world_stats();
+    assert_eq!(ws["ticks"], ROUNDS * HORIZON);
+    assert_eq!(ws["deadline_misses"], 0);
+    for out in &outputs {
+        assert!(out.iter().any(|l| l.starts_with("swarm-recorder: Stop")), "the recorder did not end on the stop state: {out:?}");
+    }
+    let trace = run.trace();
+
+    // states per arena: ticks 0..T-1 and the episode end, every round; then the stop
+    let states = (ROUNDS * (HORIZON + 1)) as usize;
+    for (file, traced_per_arena) in [(&full, [ROUNDS, ROUNDS]), (&sparse, [ROUNDS, 1])] {
+        let name = file.display().to_string();
+        let verified = std::process::Command::new(&cli).args(["rrd", "verify", &name]).output().unwrap();
+        assert!(verified.status.success(), "rerun rrd verify {name}: {}", String::from_utf8_lossy(&verified.stderr));
+        let st = stats_of(file);
+        assert_eq!(st["stopped"], true, "{st}");
+        assert_eq!(count(&st, "states"), states + 1, "{name}: {st}");
+        let (lost, skipped) = (count(&st, "states_lost"), count(&st, "frames_skipped"));
+        assert_eq!(lost, 0, "{name}: states lost although the world waits for every robot each tick: {st}");
+
+        let summary = row_counts(&rerun(&cli, &["rrd", "print", &name]));
+        let all = rows_by_entity(&rerun(&cli, &["rrd", "print", "-vvv", &name]));
+        let stats = rerun(&cli, &["rrd", "stats", &name]);
+        for timeline in ["tick:", "episode:", "log_time:"] {
+            assert!(stats.lines().any(|l| l.trim().starts_with(timeline)), "{name}: no timeline {timeline} in rrd stats:\n{stats}");
+        }
+
+        // static scene
+        for a in 0..ARENAS {
+            for e in ["walls", "anchor", "success_radius", "start/leaders", "start/followers"] {
+                assert_eq!(summary.get(&format!("/arena/{a}/{e}")), Some(&1), "{name}: static /arena/{a}/{e}");
+            }
+        }
+
+        // discs: one per robot per drawn frame, at the true radius, where the world had them
+        let mut frames = 0;
+        let mut end_frames = 0;
+        let mut checked = 0;
+        for a in 0..ARENAS {
+            let (lr, fr, gr) = (
+                rows(&all, &format!("/arena/{a}/leaders")),
+                rows(&all, &format!("/arena/{a}/followers")),
+                rows(&all, &format!("/arena/{a}/graph")),
+            );
+            assert_eq!(lr.len(), fr.len(), "{name}: arena {a}");
+            assert_eq!(lr.len(), gr.len(), "{name}: arena {a}");
+            assert_eq!(summary.get(&format!("/arena/{a}/leaders")).copied().unwrap_or(0), lr.len());
+            frames += lr.len();
+            let mut per_tick: HashMap<(u64, u64), (Vec<f64>, Vec<f64>)> = HashMap::new();
+            for (l, f) in lr.iter().zip(fr) {
+                let (lp, fp) = (numbers(&l["Points2D:positions"]), numbers(&f["Points2D:positions"]));
+                assert_eq!(lp.len(), 2 * LEADERS, "{name}: leader discs in {l:?}");
+                assert_eq!(fp.len(), 2 * FOLLOWERS, "{name}: follower discs in {f:?}");
+                assert_eq!(numbers(&l["Points2D:radii"]), vec![0.055]);
+                assert_eq!(numbers(&f["Points2D:radii"]), vec![0.055]);
+                let (tick, episode) = (int(l, "tick"), int(l, "episode"));
+                assert_eq!((tick, episode), (int(f, "tick"), int(f, "episode")));
+                assert_eq!(episode % ARENAS as u64, a as u64);
+                let round = episode / ARENAS as u64;
+                assert!(round < ROUNDS);
+                assert!(traced_per_arena[a] == ROUNDS || round == ROUNDS - 1, "{name}: episode {episode} should not be traced");
+                per_tick.insert((tick, episode), (lp.clone(), fp.clone()));
+                // the world's own trace has the state of every tick before the episode end
+                let t = tick - round * HORIZON;
+                if let Some(line) = trace.get(&(episode, t)) {
+                    let (wl, wf) = (line["leaders"].as_array().unwrap(), line["followers"].as_array().unwrap());
+                    for (i, p) in wl.iter().chain(wf).enumerate() {
+                        let got = if i < LEADERS { &lp[2 * i..2 * i + 2] } else { &fp[2 * (i - LEADERS)..2 * (i - LEADERS) + 2] };
+                        assert!(close(got[0], p[0].as_f64().unwrap()) && close(got[1], p[1].as_f64().unwrap()), "{name}: robot {i} at {tick}");
+                    }
+                    checked += 1;
+                } else {
+                    assert_eq!(t, HORIZON, "{name}: a frame at tick {tick} of episode {episode} that the world never had");
+                    end_frames += 1;
+                }
+            }
+            // the delta-disk graph: one strip per follower-leader pair within delta
+            for g in gr {
+                let (tick, episode) = (int(g, "tick"), int(g, "episode"));
+                let (lp, fp) = &per_tick[&(tick, episode)];
+                let mut want = 0;
+                for f in fp.chunks(2) {
+                    for l in lp.chunks(2) {
+                        want += usize::from((f[0] - l[0]).powi(2) + (f[1] - l[1]).powi(2) <= 1.5f64.powi(2));
+                    }
+                }
+                let got = g.get("LineStrips2D:radii").map(|c| numbers(c).len()).unwrap_or(0);
+                assert_eq!(got, want, "{name}: graph edges at tick {tick} of episode {episode}");
+            }
+        }
+        // every frame of a traced episode was drawn or counted as skipped
+        let want_frames = (traced_per_arena.iter().sum::<u64>() * (HORIZON + 1)) as usize;
+        assert_eq!(frames + skipped, want_frames, "{name}: {frames} frames drawn + {skipped} skipped");
+        assert_eq!(frames, count(&st, "frames"));
+        assert!(checked > 0);
+
+        // headings: 8 arrows per leader and drawn tick, the chosen one thick, matching the world's trace
+        let mut sets = 0;
+        for a in 0..ARENAS {
+            for i in 0..LEADERS {
+                for r in rows(&all, &format!("/arena/{a}/headings/{i}")) {
+                    let radii = numbers(&r["Arrows2D:radii"]);
+                    assert_eq!(radii.len(), 8, "{name}: arrows of leader {i}: {r:?}");
+                    let thick: Vec<usize> = (0..8).filter(|&k| radii[k] > 0.008).collect();
+                    assert_eq!(thick.len(), 1, "{name}: one chosen heading per set: {radii:?}");
+                    let (tick, episode) = (int(r, "tick"), int(r, "episode"));
+                    let line = &trace[&(episode, tick - episode / ARENAS as u64 * HORIZON)];
+                    assert_eq!(line["actions"][i].as_i64().unwrap(), thick[0] as i64, "{name}: heading of leader {i} at tick {tick}");
+                    sets += 1;
+                }
+            }
+        }
+        assert_eq!(sets, count(&st, "heading_sets"));
+        // every drawn frame that expects commands (not an episode end) has every leader's set
+        assert_eq!(sets, (frames - end_frames) * LEADERS, "{name}: heading sets of {frames} frames, {end_frames} episode ends");
+        assert!(sets > 0, "{name}: no heading arrows");
+
+        // metrics: every state of every arena, J matching the world's trace
+        for a in 0..ARENAS {
+            let j = rows(&all, &format!("/metrics/J/{a}"));
+            let chi = rows(&all, &format!("/metrics/chi/{a}"));
+            let reward = rows(&all, &format!("/metrics/reward/{a}"));
+            assert_eq!(j.len(), states, "{name}: J of arena {a}");
+            assert_eq!(chi.len(), states, "{name}: chi of arena {a}");
+            // no reward at the first state of each episode
+            assert_eq!(reward.len(), states - ROUNDS as usize, "{name}: reward of arena {a}");
+            for r in j {
+                let (tick, episode) = (int(r, "tick"), int(r, "episode"));
+                let t = tick - episode / ARENAS as u64 * HORIZON;
+                if let Some(line) = trace.get(&(episode, t)) {
+                    let f = line["followers"].as_array().unwrap();
+                    let want = f.iter().map(|p| p[0].as_f64().unwrap().powi(2) + p[1].as_f64().unwrap().powi(2)).sum::<f64>() / f.len() as f64;
+                    assert!(close(numbers(&r["Scalars:scalars"])[0], want), "{name}: J at tick {tick}");
+                }
+            }
+        }
+        // the event log: a start and an end line per arena-episode, the stop, the summary
+        assert_eq!(summary.get("/log").copied().unwrap_or(0), 2 * ARENAS * ROUNDS as usize + 2, "{name}");
+        assert!(summary.contains_key("/recorder/frames_skipped") && summary.contains_key("/recorder/states_lost"));
+        eprintln!("{name}: {frames} frames ({skipped} skipped), {sets} heading sets, {checked} frames checked against the trace");
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    run.clean_up();
+}
+
+/// The recorder's cost: the world's tick latency p50 with and without a recorder, same run.
+/// `cargo test --release -p viz --test record -- --ignored --nocapture recorder_overhead`
+#[test]
+#[ignore]
+fn recorder_overhead() {
+    let mut s = Scenario::load(None).unwrap();
+    s.run.policy = "greedy".parse().unwrap();
+    s.run.episodes = 3;
+    let mut results: Vec<(bool, f64, f64)> = vec![];
+    for (i, on) in [false, true, false, true].into_iter().enumerate() {
+        let dir = temp_dir(&format!("overhead{i}"));
+        let run = Run::new(&dir, s.clone());
+        let recs: Vec<(&str, Vec<String>)> = if on { vec![("recorder", vec![])] } else { vec![] };
+        run.run_all(&recs);
+        let ws = run.world_stats();
+        let p50 = ws["tick_latency_us"]["p50"].as_f64().unwrap();
+        let p99 = ws["tick_latency_us"]["p99"].as_f64().unwrap();
+        eprintln!("recorder {}: tick latency p50 {p50:.1} us, p99 {p99:.1} us ({} ticks)", if on { "on " } else { "off" }, ws["ticks"]);
+        results.push((on, p50, p99));
+        run.clean_up();
+    }
+    let mean = |on: bool, k: usize| {
+        let v: Vec<f64> = results.iter().filter(|r| r.0 == on).map(|r| if k == 0 { r.1 } else { r.2 }).collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    eprintln!(
+        "tick latency p50: off {:.1} us, on {:.1} us; p99: off {:.1} us, on {:.1} us",
+        mean(false, 0),
+        mean(true, 0),
+        mean(false, 1),
+        mean(true, 1)
+    );
+}
