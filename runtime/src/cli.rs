@@ -391,6 +391,10 @@ fn train(a: TrainArgs) -> Result<(), CliError> {
     }
     s.run.training = true;
     s.run.engine = engine_of(a.engine);
+    if s.run.trace_every == 1 {
+        // a training run traces every 100th episode unless the scenario asks otherwise
+        s.run.trace_every = 100;
+    }
     // lock-step training waits for the learner at every round: a fit is never a missed deadline
     s.run.tick_deadline_ms = s.run.tick_deadline_ms.max(600_000);
     s.validate().map_err(|e| e.to_string())?;

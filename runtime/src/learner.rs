@@ -155,6 +155,11 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, dir: &Path
                                 let path = dir.join(format!("checkpoint-{:06}.bin", f.version));
                                 save(&learner, scenario, &path)?;
                                 let _ = std::fs::copy(&path, dir.join("checkpoint.bin"));
+                                // keep the newest two: a training set grows to tens of MB
+                                if stats.checkpoints.len() >= 2 {
+                                    let old = stats.checkpoints.remove(0);
+                                    let _ = std::fs::remove_file(&old);
+                                }
                                 stats.checkpoints.push(path);
                             }
                         }

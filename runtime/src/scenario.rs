@@ -52,6 +52,8 @@ pub struct RunParams {
     pub checkpoint_every: usize,
     /// The world's integrator.
     pub engine: Engine,
+    /// Write the trace of every K-th episode and of the last round (1: every episode).
+    pub trace_every: usize,
     /// Set by `swarm train`: leaders explore and stream transitions to a learner, episodes start
     /// from the training stream.
     pub training: bool,
@@ -68,6 +70,7 @@ impl Default for RunParams {
             tick_deadline_ms: 2000,
             checkpoint_every: 500,
             engine: Engine::Rapier,
+            trace_every: 1,
             training: false,
         }
     }
@@ -161,6 +164,9 @@ impl Scenario {
         }
         if r.tick_deadline_ms == 0 {
             return Err(bad("tick_deadline_ms", r.tick_deadline_ms.to_string(), "at least 1"));
+        }
+        if r.trace_every == 0 {
+            return Err(bad("trace_every", r.trace_every.to_string(), "at least 1"));
         }
         if r.checkpoint_every == 0 {
             return Err(bad("checkpoint_every", r.checkpoint_every.to_string(), "at least 1"));

@@ -338,6 +338,8 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         }
     }
     stop_all(&mut procs);
+    // every port of the supervisor goes before its node: only then is the namespace unused
+    drop(progress_sub);
     drop(node);
     let stats: WorldStats =
         std::fs::read_to_string(dir.join("world-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
@@ -359,6 +361,9 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
             v
         }
     };
+    if !shm_left.is_empty() {
+        eprintln!("swarm: WARNING: the run's shared memory could not be fully removed: {}", shm_left.join(", "));
+    }
     let summary = Summary {
         status: failure.clone().unwrap_or_else(|| "ok".into()),
         run_dir: dir.clone(),

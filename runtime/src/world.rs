@@ -221,6 +221,7 @@ pub fn run(
             states.push(w.state());
         }
         let starts: Vec<f64> = states.iter().map(|s| model::mean_cost(&s.followers, p.anchor)).collect();
+        let traced = round.is_multiple_of(scenario.run.trace_every as u64) || round + 1 == rounds;
         for t in 0..p.horizon {
             let t0 = Instant::now();
             let header = StateHeader {
@@ -279,22 +280,25 @@ pub fn run(
                 }
                 stats.rejected_commands += w.step(&lv, &fv) as u64;
                 let next = w.state();
-                let reward = model::reward(&states[a], &next, p);
-                let line = TraceLine {
-                    arena: Some(a),
-                    episode: round * arenas as u64 + a as u64,
-                    tick: t,
-                    leaders: states[a].leaders.clone(),
-                    followers: states[a].followers.clone(),
-                    actions,
-                    reward,
-                };
-                let text = serde_json::to_string(&line).map_err(|e| IpcError(format!("trace line: {e}")))?;
-                writeln!(trace, "{text}").map_err(io("writing trace.jsonl"))?;
+                if traced {
+                    let line = TraceLine {
+                        arena: Some(a),
+                        episode: round * arenas as u64 + a as u64,
+                        tick: t,
+                        leaders: states[a].leaders.clone(),
+                        followers: states[a].followers.clone(),
+                        actions,
+                        reward: model::reward(&states[a], &next, p),
+                    };
+                    let text = serde_json::to_string(&line).map_err(|e| IpcError(format!("trace line: {e}")))?;
+                    writeln!(trace, "{text}").map_err(io("writing trace.jsonl"))?;
+                }
                 states[a] = next;
             }
             // a line per tick reaches the disk: an interrupted run keeps its trace
-            trace.flush().map_err(io("writing trace.jsonl"))?;
+            if traced {
+                trace.flush().map_err(io("writing trace.jsonl"))?;
+            }
             tick += 1;
             stats.ticks = tick;
             total.push(t0.elapsed().as_secs_f64() * 1e6);

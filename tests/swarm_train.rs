@@ -1,0 +1,117 @@
+//! End-to-end tests of `swarm train` through real processes: the learner process, the leaders'
+//! transition streams, checkpoints and resume.
+
+mod common;
+use common::*;
+use std::time::{Duration, Instant};
+
+fn train_in_process(dir: &std::path::Path, sc: &std::path::Path, arenas: &str, name: &str) -> Vec<u8> {
+    let q = dir.join(format!("{name}.json"));
+    ok(&["train", sc.to_str().unwrap(), "--in-process", "--arenas", arenas, "--out", q.to_str().unwrap(), "--no-eval"]);
+    std::fs::read(q).unwrap()
+}
+
+const SHORT: &str = "name = \"short\"\nseed = 7\n[herding]\nhorizon = 40\n[train]\nepisodes = 24\nfit_steps = 10\n[run]\ncheckpoint_every = 6\n";
+
+#[test]
+fn training_through_processes_equals_in_process_bit_for_bit() {
+    let dir = temp_dir("train-equal");
+    let sc = scenario(&dir, SHORT);
+    for arenas in ["1", "3"] {
+        let run = dir.join(format!("run-b{arenas}"));
+        let out = ok(&["train", sc.to_str().unwrap(), "--arenas", arenas, "--out", run.to_str().unwrap(), "--no-eval"]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(stdout.contains("checkpoint"), "{stdout}");
+        let through = std::fs::read(run.join("qnet.json")).unwrap();
+        let inproc = train_in_process(&dir, &sc, arenas, &format!("inproc-b{arenas}"));
+        assert_eq!(through, inproc, "B = {arenas}: the weights differ");
+        let s = summary(&run);
+        assert_eq!(s["status"], "ok");
+        assert_eq!(s["episodes_fitted"], 24);
+        // 24 episodes of 40 ticks, one leader: every transition sent arrived, none twice
+        assert_eq!(s["transitions_sent"], 24 * 40);
+        assert_eq!(s["transitions_received"], 24 * 40);
+        assert_eq!(s["transitions_refused"], 0);
+        assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
+    }
+    // a different seed really gives different weights (the comparison above can fail)
+    let other = dir.join("seed8.json");
+    ok(&["train", sc.to_str().unwrap(), "--in-process", "--seed", "8", "--out", other.to_str().unwrap(), "--no-eval"]);
+    assert_ne!(std::fs::read(other).unwrap(), std::fs::read(dir.join("inproc-b1.json")).unwrap());
+}
+
+#[test]
+fn two_training_runs_give_the_same_checkpoint() {
+    let dir = temp_dir("train-twice");
+    let sc = scenario(&dir, SHORT);
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    ok(&["train", sc.to_str().unwrap(), "--out", a.to_str().unwrap(), "--no-eval"]);
+    ok(&["train", sc.to_str().unwrap(), "--out", b.to_str().unwrap(), "--no-eval"]);
+    let ca = std::fs::read(a.join("checkpoint.bin")).unwrap();
+    assert!(ca.len() > 24 * 40 * 12 * 8, "the checkpoint holds the training set");
+    assert_eq!(ca, std::fs::read(b.join("checkpoint.bin")).unwrap());
+    assert!(a.join("checkpoint-000012.bin").exists() && a.join("checkpoint-000018.bin").exists());
+}
+
+#[test]
+fn a_killed_learner_resumes_from_its_checkpoint_and_finishes_the_same() {
+    let dir = temp_dir("train-resume");
+    let sc = scenario(&dir, SHORT);
+    let run = dir.join("killed");
+    let mut sup = swarm().args(["train", sc.to_str().unwrap(), "--out", run.to_str().unwrap(), "--no-eval"]).spawn().unwrap();
+    // wait for the second checkpoint, then kill the learner
+    let watchdog = Instant::now();
+    while !run.join("checkpoint-000012.bin").exists() {
+        assert!(watchdog.elapsed() < Duration::from_secs(120), "no checkpoint appeared");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let pid = std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .find_map(|e| {
+            let cmd = String::from_utf8_lossy(&std::fs::read(e.path().join("cmdline")).ok()?).replace('\0', " ");
+            (cmd.contains(" learner ") && cmd.contains(run.to_str().unwrap())).then(|| e.file_name().to_string_lossy().parse::<i32>().ok()).flatten()
+        })
+        .expect("the learner process");
+    // SAFETY: kill(2) on a process of the run this test started.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    assert!(!sup.wait().unwrap().success(), "a run whose learner died is not a success");
+    let s = summary(&run);
+    assert!(s["status"].as_str().unwrap().contains("learner"), "{}", s["status"]);
+    assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
+    // the latest checkpoint the dead learner left
+    let ckpt = run.join("checkpoint.bin");
+    let resumed = dir.join("resumed");
+    let out = ok(&["train", sc.to_str().unwrap(), "--resume", ckpt.to_str().unwrap(), "--out", resumed.to_str().unwrap(), "--no-eval"]);
+    assert!(out.status.success());
+    let r = summary(&resumed);
+    assert_eq!(r["status"], "ok");
+    assert_eq!(r["episodes_fitted"], 24);
+    let from = std::fs::read_to_string(resumed.join("learner-stats.json")).unwrap();
+    let from: serde_json::Value = serde_json::from_str(&from).unwrap();
+    let start = from["resumed_from"].as_u64().unwrap();
+    assert!(start >= 12 && start % 6 == 0, "resumed from {start}");
+    // the resumed run re-ran only the episodes after the checkpoint, each once
+    assert_eq!(r["transitions_received"].as_u64().unwrap(), (24 - start) * 40);
+    assert_eq!(r["transitions_sent"], r["transitions_received"]);
+    // and it ends exactly where an uninterrupted run ends
+    let inproc = train_in_process(&dir, &sc, "1", "uninterrupted");
+    assert_eq!(std::fs::read(resumed.join("qnet.json")).unwrap(), inproc);
+}
+
+#[test]
+fn a_checkpoint_of_another_scenario_is_refused() {
+    let dir = temp_dir("train-mismatch");
+    let sc = scenario(&dir, SHORT);
+    let run = dir.join("a");
+    ok(&["train", sc.to_str().unwrap(), "--out", run.to_str().unwrap(), "--no-eval"]);
+    let out = swarm().args(["train", sc.to_str().unwrap(), "--seed", "99", "--resume", run.join("checkpoint.bin").to_str().unwrap(), "--out", dir.join("b").to_str().unwrap()]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("seed 7") && err.contains("seed 99"), "{err}");
+    assert!(!dir.join("b").exists());
+    let junk = dir.join("junk.bin");
+    std::fs::write(&junk, b"not a checkpoint").unwrap();
+    let out = swarm().args(["train", sc.to_str().unwrap(), "--resume", junk.to_str().unwrap()]).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is not a swarm learner checkpoint"));
+}
