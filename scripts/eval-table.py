@@ -16,6 +16,7 @@ ap.add_argument("--processes", action="store_true", help="train through the robo
 ap.add_argument("--train-args", default="", help="extra arguments for swarm train")
 ap.add_argument("--label", default="paper Q")
 ap.add_argument("--baselines", default="random,greedy,drive,plan")
+ap.add_argument("--scenario", default=None, help="scenario file for training (its [train] options)")
 a = ap.parse_args()
 os.makedirs(a.out, exist_ok=True)
 
@@ -31,11 +32,11 @@ for b in [x for x in a.baselines.split(",") if x]:
 for seed in [s for s in a.seeds.split(",") if s]:
     if a.processes:
         d = os.path.join(a.out, f"train-{a.label.replace(' ', '_')}-{seed}")
-        subprocess.run([a.swarm, "train", "--seed", seed, "--out", d] + a.train_args.split(), check=True, stdout=subprocess.DEVNULL)
+        subprocess.run([a.swarm, "train"] + ([a.scenario] if a.scenario else []) + ["--seed", seed, "--out", d, "--no-eval"] + a.train_args.split(), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         q = os.path.join(d, "qnet.json")
     else:
         q = os.path.join(a.out, f"q-{a.label.replace(' ', '_')}-{seed}.json")
-        subprocess.run([a.swarm, "train", "--in-process", "--seed", seed, "--out", q] + a.train_args.split(), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        subprocess.run([a.swarm, "train"] + ([a.scenario] if a.scenario else []) + ["--in-process", "--seed", seed, "--out", q, "--no-eval"] + a.train_args.split(), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     for T in (100, 300):
         r = ev(q, T); r["policy"] = a.label; r["train_seed"] = seed; rows.append(r)
         print(f"{a.label} seed {seed} T={T}: {r['success']:.3f}", file=sys.stderr)

@@ -22,6 +22,22 @@ pub const FORMAT: &str = "swarm-qnet";
 /// The version of that format.
 pub const FORMAT_VERSION: u32 = 1;
 
+/// Hidden layers up to this size are evaluated in a stack buffer (no allocation per call).
+const STACK_HIDDEN: usize = 64;
+
+/// A working copy of `init`: in `stack` when it fits, else in `heap`.
+fn scratch<'a>(stack: &'a mut [f64; STACK_HIDDEN], heap: &'a mut Vec<f64>, init: &[f64]) -> &'a mut [f64] {
+    if init.len() <= STACK_HIDDEN {
+        let s = &mut stack[..init.len()];
+        s.copy_from_slice(init);
+        s
+    } else {
+        heap.clear();
+        heap.extend_from_slice(init);
+        heap.as_mut_slice()
+    }
+}
+
 /// A 2-layer perceptron: q(x) = w2 . tanh(W1 x + b1) + b2.
 #[derive(Debug, Clone, PartialEq)]
 pub struct QNet {
@@ -76,15 +92,17 @@ impl QNet {
     /// q(x) for one input.
     pub fn forward(&self, x: &[f64]) -> f64 {
         debug_assert_eq!(x.len(), self.inputs());
-        let mut q = self.b2;
-        for h in 0..self.hidden() {
-            let mut a = self.b1[h];
-            for (i, xi) in x.iter().enumerate() {
-                a += self.w1[(h, i)] * xi;
+        let hidden = self.hidden();
+        let w1 = self.w1.as_slice();
+        let mut stack = [0.0; STACK_HIDDEN];
+        let mut heap = vec![];
+        let pre = scratch(&mut stack, &mut heap, self.b1.as_slice());
+        for (i, &xi) in x.iter().enumerate() {
+            for (a, w) in pre.iter_mut().zip(&w1[i * hidden..(i + 1) * hidden]) {
+                *a += w * xi;
             }
-            q += self.w2[h] * a.tanh();
         }
-        q
+        pre.iter().zip(self.w2.iter()).fold(self.b2, |q, (a, w)| q + w * a.tanh())
     }
 
     /// Q of each heading of leader `leader` (eq. 5): the network at the candidate position
@@ -94,23 +112,25 @@ impl QNet {
     pub fn heading_values(&self, s: &ArenaState, leader: usize, p: &HerdingParams, input: &mut Vec<f64>) -> [f64; HEADINGS] {
         s.write_input(input);
         let lx = 2 * (s.followers.len() + leader);
-        let mut base = self.b1.clone();
-        for h in 0..self.hidden() {
-            let mut a = base[h];
-            for (i, xi) in input.iter().enumerate() {
-                if i != lx && i != lx + 1 {
-                    a += self.w1[(h, i)] * xi;
+        let hidden = self.hidden();
+        let w1 = self.w1.as_slice();
+        let mut stack = [0.0; STACK_HIDDEN];
+        let mut heap = vec![];
+        let base = scratch(&mut stack, &mut heap, self.b1.as_slice());
+        for (i, &xi) in input.iter().enumerate() {
+            if i != lx && i != lx + 1 {
+                for (a, w) in base.iter_mut().zip(&w1[i * hidden..(i + 1) * hidden]) {
+                    *a += w * xi;
                 }
             }
-            base[h] = a;
         }
+        let (wx, wy) = (&w1[lx * hidden..(lx + 1) * hidden], &w1[(lx + 1) * hidden..(lx + 2) * hidden]);
         let mut out = [0.0; HEADINGS];
         for (k, o) in out.iter_mut().enumerate() {
             let c = model::candidate(s.leaders[leader], k, p);
             let mut q = self.b2;
-            for h in 0..self.hidden() {
-                let a = base[h] + self.w1[(h, lx)] * c[0] + self.w1[(h, lx + 1)] * c[1];
-                q += self.w2[h] * a.tanh();
+            for h in 0..hidden {
+                q += self.w2[h] * (base[h] + wx[h] * c[0] + wy[h] * c[1]).tanh();
             }
             *o = q;
         }

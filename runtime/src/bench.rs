@@ -65,19 +65,21 @@ pub fn model(episodes: usize) -> Result<(), String> {
     println!("Q forward+backward, batch 64            {}  ({} samples/s)", rate(n, secs), rate(64 * n, secs));
     // the whole protocol
     let t = TrainParams { episodes, ..Default::default() };
-    let mut fit_secs = 0.0;
     let t0 = Instant::now();
-    let mut last = Instant::now();
-    let learner = agents::train::train_in_process(&p, &t, 0, 1, |_| {
-        fit_secs += last.elapsed().as_secs_f64();
-        last = Instant::now();
-    });
+    let learner = agents::train::train_in_process(&p, &t, 0, 1, |_| {});
     let total = t0.elapsed().as_secs_f64();
     black_box(learner.net());
     println!(
         "paper protocol, {episodes} episodes, in process  {total:.2} s wall, {} transitions/s",
         rate((episodes * p.horizon) as u64, total)
     );
+    // where the time goes: the same protocol without its fits is episodes + decisions only
+    // (its exploration acts on the initial weights, so the greedy share is about the same)
+    let t_nofit = TrainParams { episodes, fit_steps: 0, ..Default::default() };
+    let t0 = Instant::now();
+    black_box(agents::train::train_in_process(&p, &t_nofit, 0, 1, |_| {}).samples());
+    let sim = t0.elapsed().as_secs_f64();
+    println!("  of which episodes, greedy decisions, labels  {sim:.2} s; fitting ({} minibatch updates of 64)  {:.2} s", episodes * t.fit_steps, total - sim);
     Ok(())
 }
 
@@ -244,6 +246,42 @@ pub fn ipc(ticks: usize) -> Result<(), String> {
     eprintln!("csv: arenas,raw_p50_us,raw_p99_us,tick_p50_us,tick_p99_us,robot_steps_per_s,inprocess_robot_steps_per_s");
     for r in rows {
         eprintln!("csv: {r}");
+    }
+    Ok(())
+}
+
+/// The paper's protocol through the processes beside the in-process driver, B = 1 and B = 32.
+pub fn train(episodes: usize) -> Result<(), String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    println!("| arenas B | in process (s) | through processes (s) | ratio | transitions/s through processes | same weights |");
+    println!("|---|---|---|---|---|---|");
+    let mut csv = vec![];
+    for arenas in [1usize, 32] {
+        let mut s = crate::scenario::Scenario { name: format!("bench-train-b{arenas}"), ..Default::default() };
+        s.train.episodes = episodes;
+        s.run.arenas = arenas;
+        s.run.training = true;
+        s.run.engine = crate::scenario::Engine::Ideal;
+        s.run.tick_deadline_ms = 600_000;
+        s.run.trace_every = 100;
+        let t0 = Instant::now();
+        let inproc = agents::train::train_in_process(&s.herding, &s.train, s.seed, arenas, |_| {});
+        let inproc_s = t0.elapsed().as_secs_f64();
+        let out = std::env::temp_dir().join(format!("swarm-bench-train-{}-{arenas}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        let launch = crate::supervisor::Launch { scenario: s, out: Some(out.clone()), exe: exe.clone(), startup_timeout: std::time::Duration::from_secs(60), resume: None, on_progress: None };
+        let sm = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
+        let q = sm.qnet.as_ref().ok_or("no Q-network written")?;
+        let through = agents::qnet::QModel::load(q).map_err(|e| e.to_string())?;
+        let same = through.net == *inproc.net();
+        let rate = sm.transitions_received as f64 / sm.wall_s;
+        println!("| {arenas} | {inproc_s:.2} | {:.2} | {:.2} | {rate:.0} | {} |", sm.wall_s, sm.wall_s / inproc_s, if same { "yes, bit for bit" } else { "NO" });
+        csv.push(format!("{arenas},{episodes},{inproc_s},{},{rate},{same}", sm.wall_s));
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    eprintln!("csv: arenas,episodes,in_process_s,processes_s,transitions_per_s,same_weights");
+    for c in csv {
+        eprintln!("csv: {c}");
     }
     Ok(())
 }

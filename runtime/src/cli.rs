@@ -212,6 +212,8 @@ enum BenchWhat {
     Model,
     /// Raw iceoryx2 round trip between two processes vs the runtime's tick, B = 1 and B = 32.
     Ipc,
+    /// The paper's training protocol through the processes vs in process, B = 1 and B = 32.
+    Train,
 }
 
 /// An error for the user: what failed, in one line.
@@ -246,6 +248,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
         Command::Bench(a) => match a.what {
             BenchWhat::Model => crate::bench::model(a.episodes),
             BenchWhat::Ipc => crate::bench::ipc(a.ticks),
+            BenchWhat::Train => crate::bench::train(a.episodes),
         },
         Command::Run(a) => run_swarm(a),
         Command::World(a) => child(a, true),
