@@ -11,7 +11,8 @@ fn train_in_process(dir: &std::path::Path, sc: &std::path::Path, arenas: &str, n
     std::fs::read(q).unwrap()
 }
 
-const SHORT: &str = "name = \"short\"\nseed = 7\n[herding]\nhorizon = 40\n[train]\nepisodes = 24\nfit_steps = 10\n[run]\ncheckpoint_every = 6\n";
+const SHORT: &str =
+    "name = \"short\"\nseed = 7\n[herding]\nhorizon = 40\n[train]\nepisodes = 24\nfit_steps = 10\n[run]\ncheckpoint_every = 6\n";
 
 #[test]
 fn training_through_processes_equals_in_process_bit_for_bit() {
@@ -70,7 +71,9 @@ fn a_killed_learner_resumes_from_its_checkpoint_and_finishes_the_same() {
         .filter_map(|e| e.ok())
         .find_map(|e| {
             let cmd = String::from_utf8_lossy(&std::fs::read(e.path().join("cmdline")).ok()?).replace('\0', " ");
-            (cmd.contains(" learner ") && cmd.contains(run.to_str().unwrap())).then(|| e.file_name().to_string_lossy().parse::<i32>().ok()).flatten()
+            (cmd.contains(" learner ") && cmd.contains(run.to_str().unwrap()))
+                .then(|| e.file_name().to_string_lossy().parse::<i32>().ok())
+                .flatten()
         })
         .expect("the learner process");
     // SAFETY: kill(2) on a process of the run this test started.
@@ -105,7 +108,19 @@ fn a_checkpoint_of_another_scenario_is_refused() {
     let sc = scenario(&dir, SHORT);
     let run = dir.join("a");
     ok(&["train", sc.to_str().unwrap(), "--out", run.to_str().unwrap(), "--no-eval"]);
-    let out = swarm().args(["train", sc.to_str().unwrap(), "--seed", "99", "--resume", run.join("checkpoint.bin").to_str().unwrap(), "--out", dir.join("b").to_str().unwrap()]).output().unwrap();
+    let out = swarm()
+        .args([
+            "train",
+            sc.to_str().unwrap(),
+            "--seed",
+            "99",
+            "--resume",
+            run.join("checkpoint.bin").to_str().unwrap(),
+            "--out",
+            dir.join("b").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("seed 7") && err.contains("seed 99"), "{err}");

@@ -79,7 +79,11 @@ pub fn model(episodes: usize) -> Result<(), String> {
     let t0 = Instant::now();
     black_box(agents::train::train_in_process(&p, &t_nofit, 0, 1, |_| {}).samples());
     let sim = t0.elapsed().as_secs_f64();
-    println!("  of which episodes, greedy decisions, labels  {sim:.2} s; fitting ({} minibatch updates of 64)  {:.2} s", episodes * t.fit_steps, total - sim);
+    println!(
+        "  of which episodes, greedy decisions, labels  {sim:.2} s; fitting ({} minibatch updates of 64)  {:.2} s",
+        episodes * t.fit_steps,
+        total - sim
+    );
     Ok(())
 }
 
@@ -179,7 +183,8 @@ fn runtime_tick(exe: &std::path::Path, arenas: usize, ticks: usize) -> Result<cr
 fn in_process_world(arenas: usize, ticks: usize) -> f64 {
     use agents::policy::Policy;
     let p = HerdingParams::default();
-    let mut worlds: Vec<physics::RapierArena> = (0..arenas).map(|_| physics::RapierArena::new(&p, physics::PhysicsConfig::default(), 1, 5)).collect();
+    let mut worlds: Vec<physics::RapierArena> =
+        (0..arenas).map(|_| physics::RapierArena::new(&p, physics::PhysicsConfig::default(), 1, 5)).collect();
     let mut states: Vec<ArenaState> = (0..arenas as u64).map(|a| agents::eval::eval_start(&p, 0, a)).collect();
     for (w, s) in worlds.iter_mut().zip(&mut states) {
         w.reset(s);
@@ -269,13 +274,25 @@ pub fn train(episodes: usize) -> Result<(), String> {
         let inproc_s = t0.elapsed().as_secs_f64();
         let out = std::env::temp_dir().join(format!("swarm-bench-train-{}-{arenas}", std::process::id()));
         let _ = std::fs::remove_dir_all(&out);
-        let launch = crate::supervisor::Launch { scenario: s, out: Some(out.clone()), exe: exe.clone(), startup_timeout: std::time::Duration::from_secs(60), resume: None, on_progress: None };
+        let launch = crate::supervisor::Launch {
+            scenario: s,
+            out: Some(out.clone()),
+            exe: exe.clone(),
+            startup_timeout: std::time::Duration::from_secs(60),
+            resume: None,
+            on_progress: None,
+        };
         let sm = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
         let q = sm.qnet.as_ref().ok_or("no Q-network written")?;
         let through = agents::qnet::QModel::load(q).map_err(|e| e.to_string())?;
         let same = through.net == *inproc.net();
         let rate = sm.transitions_received as f64 / sm.wall_s;
-        println!("| {arenas} | {inproc_s:.2} | {:.2} | {:.2} | {rate:.0} | {} |", sm.wall_s, sm.wall_s / inproc_s, if same { "yes, bit for bit" } else { "NO" });
+        println!(
+            "| {arenas} | {inproc_s:.2} | {:.2} | {:.2} | {rate:.0} | {} |",
+            sm.wall_s,
+            sm.wall_s / inproc_s,
+            if same { "yes, bit for bit" } else { "NO" }
+        );
         csv.push(format!("{arenas},{episodes},{inproc_s},{},{rate},{same}", sm.wall_s));
         let _ = std::fs::remove_dir_all(&out);
     }

@@ -35,6 +35,8 @@ enum Command {
     Scenario,
     /// Launch a swarm: a world process, one process per robot, over iceoryx2.
     Run(RunArgs),
+    /// Stress-test a swarm: many robots, real-time ticks, injected faults; reports figures.
+    Stress(StressArgs),
     /// Measure speed: `model` (the herding core in process), `ipc` (the multi-process tick).
     Bench(BenchArgs),
     /// (internal) The world process of a run; started by the supervisor.
@@ -83,6 +85,177 @@ struct RunArgs {
 }
 
 #[derive(Debug, Args)]
+struct StressArgs {
+    /// Scenario file (TOML); the embedded paper setup when omitted.
+    #[arg(value_name = "SCENARIO.toml")]
+    scenario: Option<PathBuf>,
+    /// Leaders (each its own process).
+    #[arg(long)]
+    leaders: Option<usize>,
+    /// Followers (each its own process).
+    #[arg(long)]
+    followers: Option<usize>,
+    /// Ticks to run (one episode of this length).
+    #[arg(long, default_value_t = 200)]
+    ticks: usize,
+    /// Real-time mode at this tick rate (Hz); lock-step when omitted.
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Kill a process at a tick: ROLE:ID@TICK, e.g. robot:3@100 (repeatable). Robots restart on failure.
+    #[arg(long, value_name = "ROLE:ID@TICK")]
+    kill: Vec<String>,
+    /// Random robot kills per second.
+    #[arg(long, default_value_t = 0.0)]
+    kill_rate: f64,
+    /// Lock-step deadline per tick, ms.
+    #[arg(long, default_value_t = 1000)]
+    deadline_ms: u64,
+    /// What leaders see: full or delta.
+    #[arg(long, value_parser = ["full", "delta"])]
+    visibility: Option<String>,
+    /// Run folder (default runs/<name>-<time>-<tag>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The figures `swarm stress` reports (and writes as `stress-report.json`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StressReport {
+    /// Child processes (world + robots).
+    pub processes: usize,
+    /// Ticks stepped.
+    pub ticks: u64,
+    /// Tick latency, publish to last command.
+    pub tick_p50_us: f64,
+    /// 99th percentile.
+    pub tick_p99_us: f64,
+    /// Largest.
+    pub tick_max_us: f64,
+    /// Commands that missed their tick.
+    pub deadline_misses: u64,
+    /// Processes restarted.
+    pub restarts: u64,
+    /// Commands refused (non-finite, unknown robot, wrong tick, duplicates).
+    pub rejected_commands: u64,
+    /// Transitions sent by leaders (training only; 0 here).
+    pub transitions_sent: u64,
+    /// Transitions received by the learner (training only; 0 here).
+    pub transitions_received: u64,
+    /// Mean RSS per robot process, MiB.
+    pub rss_mib: f64,
+    /// Mean PSS per robot process, MiB.
+    pub pss_mib: f64,
+    /// Robot-steps per second over the ticks (robots x ticks / time in ticks).
+    pub robot_steps_per_s: f64,
+    /// The run's status.
+    pub status: String,
+}
+
+/// Builds the stress scenario of `a` on top of the scenario file (or the paper's).
+fn stress_scenario(a: &StressArgs) -> Result<Scenario, CliError> {
+    let mut s = load(a.scenario.as_deref())?;
+    s.name = "stress".into();
+    if let Some(l) = a.leaders {
+        s.herding.leaders = l;
+    }
+    if let Some(f) = a.followers {
+        s.herding.followers = f;
+    }
+    s.herding.horizon = a.ticks.max(1);
+    s.run.episodes = 1;
+    s.run.tick_deadline_ms = a.deadline_ms;
+    if matches!(s.run.policy, PolicySpec::QFile(_)) && (a.leaders.is_some() || a.followers.is_some()) {
+        s.run.policy = PolicySpec::Drive;
+    }
+    if let Some(rate) = a.rate {
+        s.run.mode = crate::scenario::Mode::RealTime;
+        s.run.rate_hz = rate;
+    }
+    if let Some(v) = &a.visibility {
+        s.run.visibility = if v == "delta" { crate::scenario::Visibility::Delta } else { crate::scenario::Visibility::Full };
+    }
+    for k in &a.kill {
+        s.faults.push(crate::scenario::Fault::parse_kill(k)?);
+    }
+    s.run.kill_rate_hz = a.kill_rate;
+    if (!a.kill.is_empty() || a.kill_rate > 0.0) && s.restart.robot.policy == crate::scenario::RestartKind::Never {
+        s.restart.robot.policy = crate::scenario::RestartKind::OnFailure;
+        s.restart.robot.max = 1000;
+    }
+    // discs covering more than a third of the arena cannot all move: make them points
+    let robots = (s.herding.leaders + s.herding.followers) as f64;
+    let cover = robots * std::f64::consts::PI * s.herding.robot_radius.powi(2) / (s.herding.width * s.herding.height);
+    if s.run.collisions && cover > 0.33 {
+        eprintln!("swarm: {robots} discs would cover {:.0} % of the arena: collisions off (points) for this stress run", cover * 100.0);
+        s.run.collisions = false;
+    }
+    s.validate().map_err(|e| e.to_string())?;
+    Ok(s)
+}
+
+fn stress(a: StressArgs) -> Result<(), CliError> {
+    let s = stress_scenario(&a)?;
+    let robots = s.herding.leaders + s.herding.followers;
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find the swarm binary: {e}"))?;
+    let launch = crate::supervisor::Launch {
+        scenario: s,
+        out: a.out,
+        exe,
+        startup_timeout: std::time::Duration::from_secs(300),
+        resume: None,
+        on_progress: None,
+    };
+    let (summary, failed) = match crate::supervisor::run(launch) {
+        Ok(sm) => (sm, None),
+        Err(e) => {
+            let dir = e.run_dir.clone().ok_or_else(|| e.to_string())?;
+            let text = std::fs::read_to_string(dir.join("summary.json")).map_err(|_| e.to_string())?;
+            (serde_json::from_str::<crate::supervisor::Summary>(&text).map_err(|_| e.to_string())?, Some(e.to_string()))
+        }
+    };
+    let busy_s = summary.tick_total_us.p50 * summary.ticks as f64 / 1e6;
+    let r = StressReport {
+        processes: summary.processes.iter().filter(|p| p.exit != "replaced").count(),
+        ticks: summary.ticks,
+        tick_p50_us: summary.tick_latency_us.p50,
+        tick_p99_us: summary.tick_latency_us.p99,
+        tick_max_us: summary.tick_latency_us.max,
+        deadline_misses: summary.deadline_misses,
+        restarts: summary.restarts,
+        rejected_commands: summary.rejected_commands,
+        transitions_sent: summary.transitions_sent,
+        transitions_received: summary.transitions_received,
+        rss_mib: summary.rss_mib.unwrap_or(0.0),
+        pss_mib: summary.pss_mib.unwrap_or(0.0),
+        robot_steps_per_s: if busy_s > 0.0 { (robots as u64 * summary.ticks) as f64 / busy_s } else { 0.0 },
+        status: summary.status.clone(),
+    };
+    let text = serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?;
+    agents::write_atomic(&summary.run_dir.join("stress-report.json"), text.as_bytes())
+        .map_err(|e| format!("cannot write stress-report.json: {e}"))?;
+    if a.json {
+        println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+    } else {
+        println!("run folder          {}", summary.run_dir.display());
+        println!("status              {}", r.status);
+        println!("processes           {} (1 world + {robots} robots, restarts {})", r.processes, r.restarts);
+        println!("ticks               {}", r.ticks);
+        println!("tick latency        p50 {:.0} us, p99 {:.0} us, max {:.0} us", r.tick_p50_us, r.tick_p99_us, r.tick_max_us);
+        println!("deadline misses     {}", r.deadline_misses);
+        println!("rejected commands   {}", r.rejected_commands);
+        println!("memory per robot    RSS {:.2} MiB, PSS {:.2} MiB", r.rss_mib, r.pss_mib);
+        println!("robot-steps/s       {:.0}", r.robot_steps_per_s);
+    }
+    match failed {
+        None => Ok(()),
+        Some(e) => Err(e),
+    }
+}
+
+#[derive(Debug, Args)]
 struct ChildArgs {
     /// The run folder (holds scenario.toml).
     #[arg(long)]
@@ -105,6 +278,9 @@ struct ChildArgs {
     /// The learner's checkpoint to resume from.
     #[arg(long)]
     resume: Option<PathBuf>,
+    /// How many times this process was restarted.
+    #[arg(long, default_value_t = 0)]
+    incarnation: u32,
 }
 
 #[derive(Debug, Args)]
@@ -251,6 +427,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             BenchWhat::Train => crate::bench::train(a.episodes),
         },
         Command::Run(a) => run_swarm(a),
+        Command::Stress(a) => stress(a),
         Command::World(a) => child(a, true),
         Command::Robot(a) => child(a, false),
         Command::Learner(a) => learner_child(a),
@@ -282,7 +459,14 @@ fn run_swarm(a: RunArgs) -> Result<(), CliError> {
         s.run.engine = engine_of(e);
     }
     let exe = std::env::current_exe().map_err(|e| format!("cannot find the swarm binary: {e}"))?;
-    let launch = crate::supervisor::Launch { scenario: s, out: a.out, exe, startup_timeout: std::time::Duration::from_secs(60), resume: None, on_progress: None };
+    let launch = crate::supervisor::Launch {
+        scenario: s,
+        out: a.out,
+        exe,
+        startup_timeout: std::time::Duration::from_secs(60),
+        resume: None,
+        on_progress: None,
+    };
     let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
@@ -319,7 +503,10 @@ fn child(a: ChildArgs, world: bool) -> Result<(), CliError> {
     let ns = crate::ipc::Namespace::new(&a.ns).map_err(|e| e.to_string())?;
     let names = crate::ipc::ServiceNames::new(a.prefix);
     if world {
-        let opts = crate::world::WorldOptions { startup_timeout: std::time::Duration::from_millis(a.startup_timeout_ms), start_round: a.start_round };
+        let opts = crate::world::WorldOptions {
+            startup_timeout: std::time::Duration::from_millis(a.startup_timeout_ms),
+            start_round: a.start_round,
+        };
         let mut stats = crate::world::WorldStats::default();
         let result = crate::world::run(&s, &ns, &names, &a.run_dir, &opts, &mut stats);
         if let Err(e) = &result {
@@ -332,9 +519,10 @@ fn child(a: ChildArgs, world: bool) -> Result<(), CliError> {
     } else {
         let id = a.id.ok_or("a robot needs --id")?;
         let mut stats = crate::robot::RobotStats::default();
-        let result = crate::robot::run(&s, &ns, &names, id, &mut stats);
+        let result = crate::robot::run(&s, &ns, &names, id, a.incarnation, &mut stats);
         let text = serde_json::to_string(&stats).map_err(|e| e.to_string())?;
-        agents::write_atomic(&a.run_dir.join(format!("robot{id}-stats.json")), text.as_bytes()).map_err(|e| format!("cannot write robot{id}-stats.json: {e}"))?;
+        agents::write_atomic(&a.run_dir.join(format!("robot{id}-stats.json")), text.as_bytes())
+            .map_err(|e| format!("cannot write robot{id}-stats.json: {e}"))?;
         result.map_err(|e| format!("robot {id}: {e}"))
     }
 }
@@ -423,7 +611,12 @@ fn train(a: TrainArgs) -> Result<(), CliError> {
             bar.update(fit.version, &format!("return(100) {mean:+.4} loss {:.2e}", fit.loss));
         });
         learner.model().save(&out).map_err(|e| e.to_string())?;
-        println!("trained {total} episodes in process in {:.2} s (seed {}, {} arenas)", started.elapsed().as_secs_f64(), s.seed, s.run.arenas);
+        println!(
+            "trained {total} episodes in process in {:.2} s (seed {}, {} arenas)",
+            started.elapsed().as_secs_f64(),
+            s.seed,
+            s.run.arenas
+        );
         println!("Q-network         {}", out.display());
         out
     } else {
@@ -432,9 +625,23 @@ fn train(a: TrainArgs) -> Result<(), CliError> {
             let rate = p.transitions as f64 / started.elapsed().as_secs_f64().max(1e-9);
             bar.update(p.episodes, &format!("{rate:.0} transitions/s, return(100) {:+.4} loss {:.2e}", p.mean_return, p.loss));
         });
-        let launch = crate::supervisor::Launch { scenario: s.clone(), out: a.out, exe, startup_timeout: std::time::Duration::from_secs(60), resume: a.resume, on_progress: Some(on_progress) };
+        let launch = crate::supervisor::Launch {
+            scenario: s.clone(),
+            out: a.out,
+            exe,
+            startup_timeout: std::time::Duration::from_secs(60),
+            resume: a.resume,
+            on_progress: Some(on_progress),
+        };
         let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
-        println!("trained {} episodes through {} processes in {:.2} s (seed {}, {} arenas)", summary.episodes_fitted, summary.processes.len(), summary.wall_s, s.seed, s.run.arenas);
+        println!(
+            "trained {} episodes through {} processes in {:.2} s (seed {}, {} arenas)",
+            summary.episodes_fitted,
+            summary.processes.len(),
+            summary.wall_s,
+            s.seed,
+            s.run.arenas
+        );
         println!("run folder        {}", summary.run_dir.display());
         println!("transitions       {} sent, {} received", summary.transitions_sent, summary.transitions_received);
         if let Some(c) = &summary.checkpoint {
@@ -457,9 +664,10 @@ fn learner_child(a: ChildArgs) -> Result<(), CliError> {
     let ns = crate::ipc::Namespace::new(&a.ns).map_err(|e| e.to_string())?;
     let names = crate::ipc::ServiceNames::new(a.prefix);
     let mut stats = crate::learner::LearnerStats::default();
-    let result = crate::learner::run(&s, &ns, &names, &a.run_dir, a.resume.as_deref(), &mut stats);
+    let result = crate::learner::run(&s, &ns, &names, &a.run_dir, a.resume.as_deref(), a.incarnation as u64, &mut stats);
     let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
-    agents::write_atomic(&a.run_dir.join("learner-stats.json"), text.as_bytes()).map_err(|e| format!("cannot write learner-stats.json: {e}"))?;
+    agents::write_atomic(&a.run_dir.join("learner-stats.json"), text.as_bytes())
+        .map_err(|e| format!("cannot write learner-stats.json: {e}"))?;
     result.map_err(|e| format!("learner: {e}"))
 }
 

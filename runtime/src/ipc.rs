@@ -367,7 +367,13 @@ pub fn transition_buffer(horizon: usize) -> usize {
 }
 
 /// Creates the learner's services and ports.
-pub fn learner_ports(node: &Node<Svc>, names: &ServiceNames, leaders: usize, arenas: usize, horizon: usize) -> Result<LearnerPorts, IpcError> {
+pub fn learner_ports(
+    node: &Node<Svc>,
+    names: &ServiceNames,
+    leaders: usize,
+    arenas: usize,
+    horizon: usize,
+) -> Result<LearnerPorts, IpcError> {
     let n = leaders + 8;
     let tsvc = node
         .service_builder(&names.name("transitions")?)
@@ -379,10 +385,17 @@ pub fn learner_ports(node: &Node<Svc>, names: &ServiceNames, leaders: usize, are
         .history_size(0)
         .subscriber_max_buffer_size(transition_buffer(horizon))
         .enable_safe_overflow(false)
-        .create()
-        .map_err(err("cannot create the transitions service"))?;
+        .open_or_create()
+        .map_err(err("cannot open or create the transitions service"))?;
     let transitions = tsvc.subscriber_builder().create().map_err(err("cannot create the transitions subscriber"))?;
-    let tev = node.service_builder(&names.name("transitions_ev")?).event().max_notifiers(leaders + 2).max_listeners(4).max_nodes(n).create().map_err(err("cannot create the transitions event"))?;
+    let tev = node
+        .service_builder(&names.name("transitions_ev")?)
+        .event()
+        .max_notifiers(leaders + 2)
+        .max_listeners(4)
+        .max_nodes(n)
+        .open_or_create()
+        .map_err(err("cannot open or create the transitions event"))?;
     let transitions_ev = tev.listener_builder().create().map_err(err("cannot create the transitions listener"))?;
     let wsvc = node
         .service_builder(&names.name("weights")?)
@@ -393,10 +406,17 @@ pub fn learner_ports(node: &Node<Svc>, names: &ServiceNames, leaders: usize, are
         .history_size(1)
         .subscriber_max_buffer_size(2)
         .enable_safe_overflow(true)
-        .create()
-        .map_err(err("cannot create the weights service"))?;
+        .open_or_create()
+        .map_err(err("cannot open or create the weights service"))?;
     let weights = wsvc.publisher_builder().create().map_err(err("cannot create the weights publisher"))?;
-    let wev = node.service_builder(&names.name("weights_ev")?).event().max_notifiers(2).max_listeners(leaders + 4).max_nodes(n).create().map_err(err("cannot create the weights event"))?;
+    let wev = node
+        .service_builder(&names.name("weights_ev")?)
+        .event()
+        .max_notifiers(2)
+        .max_listeners(leaders + 4)
+        .max_nodes(n)
+        .open_or_create()
+        .map_err(err("cannot open or create the weights event"))?;
     let weights_ev = wev.notifier_builder().create().map_err(err("cannot create the weights notifier"))?;
     let psvc = node
         .service_builder(&names.name("progress")?)
@@ -407,8 +427,8 @@ pub fn learner_ports(node: &Node<Svc>, names: &ServiceNames, leaders: usize, are
         .history_size(1)
         .subscriber_max_buffer_size(4)
         .enable_safe_overflow(true)
-        .create()
-        .map_err(err("cannot create the progress service"))?;
+        .open_or_create()
+        .map_err(err("cannot open or create the progress service"))?;
     let progress = psvc.publisher_builder().create().map_err(err("cannot create the progress publisher"))?;
     let _ = arenas;
     Ok(LearnerPorts { transitions, transitions_ev, weights, weights_ev, progress })
@@ -427,7 +447,12 @@ pub struct LeaderLearningPorts {
 }
 
 /// Opens the learner's services (waiting up to `timeout`) for a leader.
-pub fn leader_learning_ports(node: &Node<Svc>, names: &ServiceNames, arenas: usize, timeout: Duration) -> Result<LeaderLearningPorts, IpcError> {
+pub fn leader_learning_ports(
+    node: &Node<Svc>,
+    names: &ServiceNames,
+    arenas: usize,
+    timeout: Duration,
+) -> Result<LeaderLearningPorts, IpcError> {
     let tname = names.name("transitions")?;
     let tsvc = retry(node, timeout, "cannot open the transitions service", || {
         node.service_builder(&tname).publish_subscribe::<[TransitionRecord]>().user_header::<TransitionHeader>().open()
@@ -442,7 +467,8 @@ pub fn leader_learning_ports(node: &Node<Svc>, names: &ServiceNames, arenas: usi
     let tev = retry(node, timeout, "cannot open the transitions event", || node.service_builder(&tev_name).event().open())?;
     let transitions_ev = tev.notifier_builder().create().map_err(err("cannot create the transitions notifier"))?;
     let wname = names.name("weights")?;
-    let wsvc = retry(node, timeout, "cannot open the weights service", || node.service_builder(&wname).publish_subscribe::<Weights>().open())?;
+    let wsvc =
+        retry(node, timeout, "cannot open the weights service", || node.service_builder(&wname).publish_subscribe::<Weights>().open())?;
     let weights = wsvc.subscriber_builder().create().map_err(err("cannot create the weights subscriber"))?;
     let wev_name = names.name("weights_ev")?;
     let wev = retry(node, timeout, "cannot open the weights event", || node.service_builder(&wev_name).event().open())?;

@@ -10,10 +10,10 @@ use crate::ipc::{self, IpcError, LearnerPorts, Namespace, ServiceNames};
 use crate::msg::{LearnerProgress, Weights, MAX_PARAMS, MSG_VERSION};
 use crate::scenario::Scenario;
 use agents::learner::{Learner, Transition};
+use iceoryx2::port::update_connections::UpdateConnections;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use iceoryx2::port::update_connections::UpdateConnections;
 use std::time::Duration;
 
 /// The checkpoint file's format tag.
@@ -44,9 +44,15 @@ impl Checkpoint {
     /// Reads one, checking its format.
     pub fn load(path: &Path) -> Result<Self, String> {
         let bytes = std::fs::read(path).map_err(|e| format!("cannot read checkpoint {}: {e}", path.display()))?;
-        let c: Checkpoint = bincode::deserialize(&bytes).map_err(|e| format!("{} is not a swarm learner checkpoint: {e}", path.display()))?;
+        let c: Checkpoint =
+            bincode::deserialize(&bytes).map_err(|e| format!("{} is not a swarm learner checkpoint: {e}", path.display()))?;
         if c.format != CHECKPOINT_FORMAT || c.version != 1 {
-            return Err(format!("{}: format {:?} version {}, expected {CHECKPOINT_FORMAT:?} version 1", path.display(), c.format, c.version));
+            return Err(format!(
+                "{}: format {:?} version {}, expected {CHECKPOINT_FORMAT:?} version 1",
+                path.display(),
+                c.format,
+                c.version
+            ));
         }
         Ok(c)
     }
@@ -57,10 +63,17 @@ impl Checkpoint {
             return Err("the checkpoint was made with other [herding] or [train] settings than this scenario".into());
         }
         if self.seed != s.seed || self.arenas != s.run.arenas {
-            return Err(format!("the checkpoint was made with seed {} and {} arenas; this run has seed {} and {} arenas", self.seed, self.arenas, s.seed, s.run.arenas));
+            return Err(format!(
+                "the checkpoint was made with seed {} and {} arenas; this run has seed {} and {} arenas",
+                self.seed, self.arenas, s.seed, s.run.arenas
+            ));
         }
         if !self.learner.episodes_fitted().is_multiple_of(s.run.arenas as u64) {
-            return Err(format!("the checkpoint is at episode {}, not a round boundary of {} arenas", self.learner.episodes_fitted(), s.run.arenas));
+            return Err(format!(
+                "the checkpoint is at episode {}, not a round boundary of {} arenas",
+                self.learner.episodes_fitted(),
+                s.run.arenas
+            ));
         }
         Ok(())
     }
@@ -85,14 +98,23 @@ pub struct LearnerStats {
     pub qnet: Option<PathBuf>,
 }
 
-fn publish_weights(ports: &LearnerPorts, learner: &Learner) -> Result<(), IpcError> {
+fn publish_weights(ports: &LearnerPorts, learner: &Learner, checkpointed: u64, incarnation: u64) -> Result<(), IpcError> {
     let net = learner.net();
     let flat = net.flat();
     if flat.len() > MAX_PARAMS {
         return Err(IpcError(format!("{} parameters do not fit the weights message ({MAX_PARAMS})", flat.len())));
     }
     let sample = ports.weights.loan_uninit().map_err(ipc::err("loaning weights"))?;
-    let mut w = Weights { version: MSG_VERSION, inputs: net.inputs() as u32, hidden: net.hidden() as u32, len: flat.len() as u32, weights_version: learner.episodes_fitted(), params: [0.0; MAX_PARAMS] };
+    let mut w = Weights {
+        version: MSG_VERSION,
+        inputs: net.inputs() as u32,
+        hidden: net.hidden() as u32,
+        len: flat.len() as u32,
+        weights_version: learner.episodes_fitted(),
+        checkpointed,
+        incarnation,
+        params: [0.0; MAX_PARAMS],
+    };
     w.params[..flat.len()].copy_from_slice(&flat);
     sample.write_payload(w).send().map_err(ipc::err("sending weights"))?;
     ports.weights_ev.notify().map_err(ipc::err("notifying the leaders"))?;
@@ -100,8 +122,20 @@ fn publish_weights(ports: &LearnerPorts, learner: &Learner) -> Result<(), IpcErr
 }
 
 /// Runs the learner of `scenario` in run folder `dir`; `resume` continues a checkpoint.
-pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, dir: &Path, resume: Option<&Path>, stats: &mut LearnerStats) -> Result<(), IpcError> {
+///
+/// A restarted learner (`incarnation` > 0) continues from the run's `checkpoint.bin`.
+pub fn run(
+    scenario: &Scenario,
+    ns: &Namespace,
+    names: &ServiceNames,
+    dir: &Path,
+    resume: Option<&Path>,
+    incarnation: u64,
+    stats: &mut LearnerStats,
+) -> Result<(), IpcError> {
     let h = &scenario.herding;
+    let own = dir.join("checkpoint.bin");
+    let resume = if incarnation > 0 && own.exists() { Some(own.as_path()) } else { resume };
     let mut learner = match resume {
         Some(path) => {
             let c = Checkpoint::load(path).map_err(IpcError)?;
@@ -111,14 +145,33 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, dir: &Path
         None => Learner::new(h.clone(), scenario.train.clone(), scenario.seed),
     };
     stats.resumed_from = learner.episodes_fitted();
-    let base_received: Vec<u64> = learner.received().to_vec();
+    let mut checkpointed = learner.episodes_fitted();
+    // what this run started from, kept across restarts of the learner within the run
+    let base_path = dir.join("learner-base.json");
+    let base_received: Vec<u64> = match std::fs::read_to_string(&base_path).ok().and_then(|t| serde_json::from_str(&t).ok()) {
+        Some(b) if incarnation > 0 => b,
+        _ => {
+            let b = learner.received().to_vec();
+            let text = serde_json::to_string(&b).map_err(|e| IpcError(e.to_string()))?;
+            agents::write_atomic(&base_path, text.as_bytes())
+                .map_err(|e| IpcError(format!("cannot write {}: {e}", base_path.display())))?;
+            b
+        }
+    };
+    let kill_at = if incarnation == 0 {
+        scenario.faults.iter().find(|f| f.target == "learner" && f.kind == crate::scenario::FaultKind::Kill).map(|f| f.at)
+    } else {
+        None
+    };
     let total = scenario.train.episodes as u64;
     let arenas = scenario.run.arenas as u64;
     // checkpoints fall on round boundaries so that a resumed world starts a whole round
     let every = (scenario.run.checkpoint_every as u64).div_ceil(arenas) * arenas;
     let node = ns.node("learner")?;
+    // a learner that was killed left its ports registered: free them for this one
+    ns.remove_dead_nodes();
     let ports = ipc::learner_ports(&node, names, h.leaders, scenario.run.arenas, h.horizon)?;
-    publish_weights(&ports, &learner)?;
+    publish_weights(&ports, &learner, checkpointed, incarnation)?;
     let mut recent: VecDeque<f64> = VecDeque::new();
     let mut progress = LearnerProgress { version: MSG_VERSION, episodes: learner.episodes_fitted(), ..Default::default() };
     let parent = std::os::unix::process::parent_id();
@@ -134,14 +187,23 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, dir: &Path
         let mut fitted = false;
         while let Some(sample) = ports.transitions.receive().map_err(ipc::err("receiving transitions"))? {
             let head = *sample.user_header();
+            let resend = head.resend != 0;
             for r in sample.payload() {
                 let n = (r.input_len as usize).min(r.input.len());
-                let t = Transition { episode: r.episode, leader: head.leader as usize, tick: r.tick as usize, input: r.input[..n].to_vec(), reward: r.reward };
+                let t = Transition {
+                    episode: r.episode,
+                    leader: head.leader as usize,
+                    tick: r.tick as usize,
+                    input: r.input[..n].to_vec(),
+                    reward: r.reward,
+                };
                 if head.version != MSG_VERSION {
                     stats.refused += 1;
                     continue;
                 }
                 match learner.observe(t) {
+                    // a resend of what this learner already has (or has fitted): expected
+                    Err(agents::learner::LearnerError::Duplicate { .. } | agents::learner::LearnerError::Stale { .. }) if resend => {}
                     Ok(fits) => {
                         for f in fits {
                             fitted = true;
@@ -161,6 +223,12 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, dir: &Path
                                     let _ = std::fs::remove_file(&old);
                                 }
                                 stats.checkpoints.push(path);
+                                checkpointed = f.version;
+                            }
+                            if kill_at == Some(f.version) {
+                                eprintln!("learner: injected fault: killing myself after {} episodes", f.version);
+                                // SAFETY: kill(2) on this very process; it does not return.
+                                unsafe { libc::kill(std::process::id() as i32, libc::SIGKILL) };
                             }
                         }
                     }
@@ -177,7 +245,7 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, dir: &Path
         stats.transitions_received = learner.received().iter().zip(&base_received).map(|(a, b)| a - b).collect();
         stats.episodes_fitted = learner.episodes_fitted();
         if fitted {
-            publish_weights(&ports, &learner)?;
+            publish_weights(&ports, &learner, checkpointed, incarnation)?;
         }
         progress.episodes = learner.episodes_fitted();
         progress.transitions = stats.transitions_received.iter().sum();
@@ -197,5 +265,7 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, dir: &Path
 }
 
 fn save(learner: &Learner, s: &Scenario, path: &Path) -> Result<(), IpcError> {
-    Checkpoint { format: CHECKPOINT_FORMAT.into(), version: 1, seed: s.seed, arenas: s.run.arenas, learner: learner.clone() }.save(path).map_err(IpcError)
+    Checkpoint { format: CHECKPOINT_FORMAT.into(), version: 1, seed: s.seed, arenas: s.run.arenas, learner: learner.clone() }
+        .save(path)
+        .map_err(IpcError)
 }

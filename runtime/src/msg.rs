@@ -135,6 +135,10 @@ pub struct TransitionHeader {
     pub leader: u32,
     /// Run tick at which the transitions started.
     pub tick: u64,
+    /// 1 when these are resent to a restarted learner (duplicates are then expected and dropped).
+    pub resend: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
 }
 
 /// One transition of one leader in one arena: the Q input at the start of tick `tick`, the
@@ -180,6 +184,11 @@ pub struct Weights {
     pub len: u32,
     /// Episodes fitted when these weights were made.
     pub weights_version: u64,
+    /// Episodes covered by the learner's newest checkpoint: leaders may forget older transitions.
+    pub checkpointed: u64,
+    /// Which start of the learner process this is (a restarted learner has a new one; leaders
+    /// then resend every transition it has not checkpointed).
+    pub incarnation: u64,
     /// The parameters.
     pub params: [f64; MAX_PARAMS],
 }

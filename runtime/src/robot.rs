@@ -5,8 +5,10 @@
 //! learner); a follower runs the repulsion of eq. 7 from the leaders it sees.
 
 use crate::ipc::{self, IpcError, LeaderLearningPorts, Namespace, ServiceNames};
-use crate::msg::{Command, StateHeader, TransitionHeader, TransitionRecord, FLAG_EPISODE_END, FLAG_STOP, HELLO_TICK, MAX_INPUT, MSG_VERSION};
-use crate::scenario::Scenario;
+use crate::msg::{
+    Command, StateHeader, TransitionHeader, TransitionRecord, FLAG_EPISODE_END, FLAG_STOP, HELLO_TICK, MAX_INPUT, MSG_VERSION,
+};
+use crate::scenario::{Fault, FaultKind, Scenario, Visibility};
 use agents::model::{self, ArenaState};
 use agents::policy::{Explorer, Policy};
 use agents::qnet::QNet;
@@ -21,8 +23,10 @@ pub struct RobotStats {
     pub ticks: u64,
     /// States with another layout or version, ignored.
     pub bad_states: u64,
-    /// Transitions sent to the learner (training leaders).
+    /// Transitions sent to the learner (training leaders), each counted once.
     pub transitions_sent: u64,
+    /// Transitions sent again to a restarted learner.
+    pub transitions_resent: u64,
 }
 
 /// The role of robot `id` under `scenario`: leader when `id < leaders`.
@@ -39,6 +43,12 @@ struct Trainee {
     /// Per arena: (episode, tick, input, action, J at the start of the tick).
     open: Vec<Option<(u64, u32, Vec<f64>, u32, f64)>>,
     buf: Vec<f64>,
+    /// Every transition sent that the learner has not checkpointed yet, in order.
+    unacked: Vec<TransitionRecord>,
+    /// The learner incarnation the leader last heard from.
+    incarnation: Option<u64>,
+    /// A new learner incarnation appeared: resend `unacked`.
+    resend_due: bool,
 }
 
 impl Trainee {
@@ -47,8 +57,18 @@ impl Trainee {
         while let Some(w) = self.ports.weights.receive().map_err(ipc::err("receiving weights"))? {
             let w = w.payload();
             if w.version != MSG_VERSION || w.inputs as usize != inputs || w.hidden as usize != hidden {
-                return Err(IpcError(format!("weights of layout {}x{} (message version {}), expected {inputs}x{hidden}", w.inputs, w.hidden, w.version)));
+                return Err(IpcError(format!(
+                    "weights of layout {}x{} (message version {}), expected {inputs}x{hidden}",
+                    w.inputs, w.hidden, w.version
+                )));
             }
+            // forget what the learner has safely checkpointed
+            let cp = w.checkpointed;
+            self.unacked.retain(|r| r.episode >= cp);
+            if self.incarnation.is_some_and(|i| i != w.incarnation) {
+                self.resend_due = true;
+            }
+            self.incarnation = Some(w.incarnation);
             if self.net.is_none() || w.weights_version > self.version {
                 let len = (w.len as usize).min(w.params.len());
                 self.net = QNet::from_flat(inputs, hidden, &w.params[..len]);
@@ -59,10 +79,19 @@ impl Trainee {
     }
 
     /// Blocks until weights of at least `version` arrived (the learner fitted every earlier round).
-    fn wait_for(&mut self, node: &iceoryx2::prelude::Node<ipc::Svc>, version: u64, inputs: usize, hidden: usize) -> Result<bool, IpcError> {
+    fn wait_for(
+        &mut self,
+        node: &iceoryx2::prelude::Node<ipc::Svc>,
+        id: usize,
+        version: u64,
+        inputs: usize,
+        hidden: usize,
+        stats: &mut RobotStats,
+    ) -> Result<bool, IpcError> {
         let start = Instant::now();
         loop {
             self.drain_weights(inputs, hidden)?;
+            self.resend(id, stats)?;
             if self.net.is_some() && self.version >= version {
                 return Ok(true);
             }
@@ -78,7 +107,16 @@ impl Trainee {
 }
 
 /// Runs robot `id` until the world says stop, the process is terminated, or its supervisor dies.
-pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize, stats: &mut RobotStats) -> Result<(), IpcError> {
+///
+/// `incarnation` counts restarts: injected faults hit the first incarnation only.
+pub fn run(
+    scenario: &Scenario,
+    ns: &Namespace,
+    names: &ServiceNames,
+    id: usize,
+    incarnation: u32,
+    stats: &mut RobotStats,
+) -> Result<(), IpcError> {
     let p = &scenario.herding;
     let robots = p.leaders + p.followers;
     if id >= robots {
@@ -86,7 +124,8 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize,
     }
     let leader = is_leader(scenario, id);
     let training = leader && scenario.run.training;
-    let mut policy: Option<Box<dyn Policy + Send>> = if leader && !training { Some(scenario.run.policy.build(p).map_err(IpcError)?) } else { None };
+    let mut policy: Option<Box<dyn Policy + Send>> =
+        if leader && !training { Some(scenario.run.policy.build(p).map_err(IpcError)?) } else { None };
     let node = ns.node(&format!("robot{id}"))?;
     let ports = ipc::robot_ports(&node, names, Duration::from_secs(60))?;
     let arenas = scenario.run.arenas;
@@ -98,12 +137,19 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize,
             explorers: vec![],
             open: vec![None; arenas],
             buf: vec![],
+            unacked: vec![],
+            incarnation: None,
+            resend_due: false,
         })
     } else {
         None
     };
     let (inputs, hidden) = (p.input_len(), scenario.train.hidden);
     let total_episodes = scenario.train.episodes as u64;
+    let faults: Vec<Fault> =
+        if incarnation == 0 { scenario.faults.iter().filter(|f| f.robot() == Some(id)).cloned().collect() } else { vec![] };
+    let delta_view = leader && scenario.run.visibility == Visibility::Delta;
+    let mut seen = ArenaState { leaders: vec![], followers: vec![] };
     let parent = std::os::unix::process::parent_id();
     let mut last_tick: Option<u64> = None;
     let mut rngs: Vec<Rng> = vec![];
@@ -139,15 +185,20 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize,
                 stats.bad_states += 1;
                 continue;
             }
-            if h.episode_tick == 0 && !end {
-                rngs = (0..arenas).map(|a| Rng::derive(Stream::Policy, scenario.seed, h.round * arenas as u64 + a as u64, id as u64)).collect();
+            if !end && (h.episode_tick == 0 || rngs.len() != arenas) {
+                // a new episode, or a restarted robot joining one mid-way
+                rngs = (0..arenas)
+                    .map(|a| Rng::derive(Stream::Policy, scenario.seed, h.round * arenas as u64 + a as u64, id as u64))
+                    .collect();
                 if let Some(tr) = trainee.as_mut() {
                     // round r acts on the weights fitted after every episode of rounds < r
                     let need = (h.round * arenas as u64).min(total_episodes);
-                    if !tr.wait_for(&node, need, inputs, hidden)? {
+                    if !tr.wait_for(&node, id, need, inputs, hidden, stats)? {
                         return Ok(());
                     }
-                    tr.explorers = (0..arenas).map(|a| Explorer::new(&scenario.train, scenario.seed, h.round * arenas as u64 + a as u64, id)).collect();
+                    tr.explorers = (0..arenas)
+                        .map(|a| Explorer::new(&scenario.train, scenario.seed, h.round * arenas as u64 + a as u64, id))
+                        .collect();
                 }
             }
             let mut cmd = Command::new(id as u32, h.tick, arenas as u32);
@@ -161,7 +212,15 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize,
                 if let Some(tr) = trainee.as_mut() {
                     let j = model::mean_cost(&state.followers, p.anchor);
                     if let Some((episode, tick, input, action, j_prev)) = tr.open[a].take() {
-                        let mut r = TransitionRecord { episode, arena: a as u32, tick, action, input_len: input.len() as u32, reward: j_prev - j, ..Default::default() };
+                        let mut r = TransitionRecord {
+                            episode,
+                            arena: a as u32,
+                            tick,
+                            action,
+                            input_len: input.len() as u32,
+                            reward: j_prev - j,
+                            ..Default::default()
+                        };
                         r.input[..input.len().min(MAX_INPUT)].copy_from_slice(&input[..input.len().min(MAX_INPUT)]);
                         if episode < total_episodes {
                             records.push(r);
@@ -171,7 +230,15 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize,
                         continue;
                     }
                     let net = tr.net.as_ref().ok_or_else(|| IpcError("no weights yet".into()))?;
-                    let k = agents::train::training_heading(&mut tr.explorers[a], net, &state, id, p, scenario.train.sort_followers, &mut tr.buf);
+                    let k = agents::train::training_heading(
+                        &mut tr.explorers[a],
+                        net,
+                        &state,
+                        id,
+                        p,
+                        scenario.train.sort_followers,
+                        &mut tr.buf,
+                    );
                     let input = agents::train::q_input(&state, scenario.train.sort_followers, p);
                     tr.open[a] = Some((h.round * arenas as u64 + a as u64, h.episode_tick, input, k as u32, j));
                     cmd.heading[a] = k as i32;
@@ -179,7 +246,22 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize,
                 } else if end {
                     continue;
                 } else if let Some(pol) = policy.as_mut() {
-                    let k = pol.heading(&state, id, &mut rngs[a]);
+                    let view = if delta_view {
+                        // only the followers within delta of this leader; with none in sight
+                        // the leader heads for the arena's centre to find the flock
+                        let me = state.leaders[id];
+                        seen.leaders.clone_from(&state.leaders);
+                        seen.followers.clear();
+                        seen.followers
+                            .extend(state.followers.iter().filter(|f| ((f[0] - me[0]).powi(2) + (f[1] - me[1]).powi(2)).sqrt() <= p.delta));
+                        if seen.followers.is_empty() {
+                            seen.followers.push([p.width / 2.0, p.height / 2.0]);
+                        }
+                        &seen
+                    } else {
+                        &state
+                    };
+                    let k = pol.heading(view, id, &mut rngs[a]);
                     cmd.heading[a] = k as i32;
                     cmd.velocity[a] = model::leader_velocity(k, p);
                     if let Some(v) = pol.last_values() {
@@ -190,10 +272,31 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize,
                 }
             }
             drop(sample);
-            if let Some(tr) = trainee.as_ref() {
+            for f in &faults {
+                let active = h.tick >= f.at && h.tick < f.at + f.ticks.max(1);
+                match f.kind {
+                    FaultKind::Kill if h.tick == f.at && !end => {
+                        eprintln!("robot {id}: injected fault: killing myself at tick {}", h.tick);
+                        // SAFETY: kill(2) on this very process; it does not return.
+                        unsafe { libc::kill(std::process::id() as i32, libc::SIGKILL) };
+                    }
+                    FaultKind::Stall if h.tick == f.at && !end => {
+                        eprintln!("robot {id}: injected fault: stalling {} ms at tick {}", f.duration_ms, h.tick);
+                        std::thread::sleep(Duration::from_millis(f.duration_ms));
+                    }
+                    FaultKind::Nan if active => cmd.velocity.iter_mut().for_each(|v| *v = [f64::NAN, f64::NAN]),
+                    FaultKind::Huge if active => cmd.velocity.iter_mut().for_each(|v| *v = [1e6, -1e6]),
+                    _ => {}
+                }
+            }
+            if let Some(tr) = trainee.as_mut() {
+                // notice a restarted learner within a tick, not only at the next round
+                tr.drain_weights(inputs, hidden)?;
+                tr.resend(id, stats)?;
                 if !records.is_empty() {
-                    send_transitions(tr, id, h.tick, &records)?;
+                    send_transitions(tr, id, h.tick, &records, false)?;
                     stats.transitions_sent += records.len() as u64;
+                    tr.unacked.extend_from_slice(&records);
                 }
             }
             if !end {
@@ -205,9 +308,26 @@ pub fn run(scenario: &Scenario, ns: &Namespace, names: &ServiceNames, id: usize,
     }
 }
 
-fn send_transitions(tr: &Trainee, id: usize, tick: u64, records: &[TransitionRecord]) -> Result<(), IpcError> {
+impl Trainee {
+    /// Resends every unacknowledged transition to a restarted learner, in chunks.
+    fn resend(&mut self, id: usize, stats: &mut RobotStats) -> Result<(), IpcError> {
+        if !self.resend_due {
+            return Ok(());
+        }
+        self.resend_due = false;
+        eprintln!("robot {id}: the learner restarted; resending {} transitions it had not checkpointed", self.unacked.len());
+        // in samples no longer than the publisher was made for: one record per arena
+        for chunk in self.unacked.chunks(self.open.len().max(1)) {
+            send_transitions(self, id, 0, chunk, true)?;
+            stats.transitions_resent += chunk.len() as u64;
+        }
+        Ok(())
+    }
+}
+
+fn send_transitions(tr: &Trainee, id: usize, tick: u64, records: &[TransitionRecord], resend: bool) -> Result<(), IpcError> {
     let mut sample = tr.ports.transitions.loan_slice_uninit(records.len()).map_err(ipc::err("loaning a transitions sample"))?;
-    *sample.user_header_mut() = TransitionHeader { version: MSG_VERSION, leader: id as u32, tick };
+    *sample.user_header_mut() = TransitionHeader { version: MSG_VERSION, leader: id as u32, tick, resend: u32::from(resend), reserved: 0 };
     let sample = sample.write_from_fn(|i| records[i]);
     sample.send().map_err(ipc::err("sending transitions"))?;
     tr.ports.transitions_ev.notify().map_err(ipc::err("notifying the learner"))?;

@@ -32,6 +32,122 @@ pub enum Engine {
     Ideal,
 }
 
+/// How the world paces ticks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// Every tick waits for every command (or `tick_deadline_ms`): reproducible bit for bit.
+    LockStep,
+    /// A fixed tick rate (`rate_hz`): a command that misses its tick is dropped, the robot held still.
+    RealTime,
+}
+
+/// What a leader sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Visibility {
+    /// Every robot of its arena (the paper's assumption).
+    Full,
+    /// Only followers within delta (the paper's open limitation); other leaders are always seen.
+    Delta,
+}
+
+/// When the supervisor restarts a process of a role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartKind {
+    /// A process that ends before the run fails the run.
+    Never,
+    /// Restart after a non-zero exit or a signal.
+    OnFailure,
+    /// Restart after any exit before the run's end.
+    Always,
+}
+
+/// A restart policy, as process supervisors know it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RestartPolicy {
+    /// When to restart.
+    pub policy: RestartKind,
+    /// Most restarts within `window_s`.
+    pub max: u32,
+    /// Wait before a restart, doubled after each restart in the window.
+    pub backoff_ms: u64,
+    /// The window over which `max` counts, seconds.
+    pub window_s: u64,
+}
+
+impl Default for RestartPolicy {
+    fn default() -> Self {
+        Self { policy: RestartKind::Never, max: 3, backoff_ms: 50, window_s: 60 }
+    }
+}
+
+/// Restart policies per role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Restarts {
+    /// Leaders and followers.
+    pub robot: RestartPolicy,
+    /// The learner (restarts from its last checkpoint; leaders resend what it had not saved).
+    pub learner: RestartPolicy,
+}
+
+/// What a fault does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FaultKind {
+    /// The process dies (SIGKILL) at the tick.
+    Kill,
+    /// The robot stops answering for `duration_ms`.
+    Stall,
+    /// The robot commands NaN velocities for `ticks` ticks.
+    Nan,
+    /// The robot commands 1e6 m/s for `ticks` ticks.
+    Huge,
+}
+
+/// An injected fault.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    /// `robot:ID` or `learner`.
+    pub target: String,
+    /// What happens.
+    pub kind: FaultKind,
+    /// The run tick (robots) or the episodes fitted (learner) at which it happens.
+    pub at: u64,
+    /// Stall length, milliseconds.
+    #[serde(default)]
+    pub duration_ms: u64,
+    /// Ticks of bad commands.
+    #[serde(default = "one")]
+    pub ticks: u64,
+}
+
+fn one() -> u64 {
+    1
+}
+
+impl Fault {
+    /// The robot id it targets, if it targets a robot.
+    pub fn robot(&self) -> Option<usize> {
+        self.target.strip_prefix("robot:").and_then(|i| i.parse().ok())
+    }
+
+    /// Parses `ROLE:ID@TICK` (`robot:3@100`, `learner@50`) as a kill.
+    pub fn parse_kill(s: &str) -> Result<Self, String> {
+        let (target, at) = s.split_once('@').ok_or_else(|| format!("kill `{s}`: expected ROLE:ID@TICK, e.g. robot:3@100 or learner@50"))?;
+        let at = at.parse::<u64>().map_err(|e| format!("kill `{s}`: tick `{at}`: {e}"))?;
+        let f = Self { target: target.to_string(), kind: FaultKind::Kill, at, duration_ms: 0, ticks: 1 };
+        if f.target != "learner" && f.robot().is_none() {
+            return Err(format!("kill `{s}`: unknown target `{target}`: expected robot:ID or learner"));
+        }
+        Ok(f)
+    }
+}
+
 /// How a run executes: its policy, episodes, arenas and physical world.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -52,6 +168,14 @@ pub struct RunParams {
     pub checkpoint_every: usize,
     /// The world's integrator.
     pub engine: Engine,
+    /// Lock-step or real-time ticks.
+    pub mode: Mode,
+    /// Ticks per second in real-time mode.
+    pub rate_hz: f64,
+    /// What leaders see.
+    pub visibility: Visibility,
+    /// Random robot kills per second of wall time (a fault injector of the supervisor).
+    pub kill_rate_hz: f64,
     /// Write the trace of every K-th episode and of the last round (1: every episode).
     pub trace_every: usize,
     /// Set by `swarm train`: leaders explore and stream transitions to a learner, episodes start
@@ -72,6 +196,10 @@ impl Default for RunParams {
             engine: Engine::Rapier,
             trace_every: 1,
             training: false,
+            mode: Mode::LockStep,
+            rate_hz: 20.0,
+            visibility: Visibility::Full,
+            kill_rate_hz: 0.0,
         }
     }
 }
@@ -90,11 +218,23 @@ pub struct Scenario {
     pub train: TrainParams,
     /// Execution.
     pub run: RunParams,
+    /// Restart policies per role.
+    pub restart: Restarts,
+    /// Injected faults.
+    pub faults: Vec<Fault>,
 }
 
 impl Default for Scenario {
     fn default() -> Self {
-        Self { name: "paper".into(), seed: 0, herding: HerdingParams::default(), train: TrainParams::default(), run: RunParams::default() }
+        Self {
+            name: "paper".into(),
+            seed: 0,
+            herding: HerdingParams::default(),
+            train: TrainParams::default(),
+            run: RunParams::default(),
+            restart: Restarts::default(),
+            faults: vec![],
+        }
     }
 }
 
@@ -165,6 +305,30 @@ impl Scenario {
         if r.tick_deadline_ms == 0 {
             return Err(bad("tick_deadline_ms", r.tick_deadline_ms.to_string(), "at least 1"));
         }
+        if r.mode == Mode::RealTime && !(r.rate_hz.is_finite() && r.rate_hz > 0.0 && r.rate_hz <= 10_000.0) {
+            return Err(bad("rate_hz", r.rate_hz.to_string(), "a tick rate in (0, 10000] Hz"));
+        }
+        if !(r.kill_rate_hz.is_finite() && r.kill_rate_hz >= 0.0) {
+            return Err(bad("kill_rate_hz", r.kill_rate_hz.to_string(), "a rate >= 0"));
+        }
+        if r.visibility == Visibility::Delta && matches!(r.policy, PolicySpec::QFile(_)) {
+            return Err(bad(
+                "visibility",
+                "\"delta\"".to_string(),
+                "a Q-network needs every follower: use full visibility or a baseline policy",
+            ));
+        }
+        let robots = self.herding.leaders + self.herding.followers;
+        for (i, f) in self.faults.iter().enumerate() {
+            let ok = f.target == "learner" || f.robot().is_some_and(|r| r < robots);
+            if !ok {
+                return Err(InvalidParam {
+                    field: format!("faults[{i}].target"),
+                    value: format!("{:?}", f.target),
+                    expected: "robot:ID with ID < leaders + followers, or learner",
+                });
+            }
+        }
         if r.trace_every == 0 {
             return Err(bad("trace_every", r.trace_every.to_string(), "at least 1"));
         }
@@ -178,7 +342,6 @@ impl Scenario {
                 expected: "training needs 2 * (followers + leaders) <= 64 (the transition message's input size)",
             });
         }
-        let robots = self.herding.leaders + self.herding.followers;
         if robots > crate::msg::MAX_ROBOTS {
             return Err(InvalidParam {
                 field: "herding.followers".into(),

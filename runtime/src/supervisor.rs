@@ -7,7 +7,7 @@
 //! start it also removes what dead runs left.
 
 use crate::ipc::{self, Namespace};
-use crate::scenario::Scenario;
+use crate::scenario::{RestartKind, Scenario};
 use crate::world::{Percentiles, WorldStats};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -89,6 +89,27 @@ pub struct Summary {
     pub qnet: Option<PathBuf>,
     /// The last learner checkpoint (training runs).
     pub checkpoint: Option<PathBuf>,
+    /// Processes restarted by their restart policy.
+    pub restarts: u64,
+    /// Supervisor events: restarts, injected kills.
+    pub events: Vec<String>,
+    /// Commands that arrived after their tick.
+    pub stale_commands: u64,
+    /// Mean resident set size per robot process, MiB (sampled while running).
+    pub rss_mib: Option<f64>,
+    /// Mean proportional set size per robot process, MiB (shared pages divided among sharers).
+    pub pss_mib: Option<f64>,
+    /// Transitions resent to a restarted learner.
+    pub transitions_resent: u64,
+}
+
+/// (RSS, PSS) of a process in KiB, from `/proc/<pid>/smaps_rollup`.
+pub fn memory_kib(pid: u32) -> Option<(f64, f64)> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+    let field = |name: &str| {
+        text.lines().find(|l| l.starts_with(name)).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse::<f64>().ok())
+    };
+    Some((field("Rss:")?, field("Pss:")?))
 }
 
 /// A supervisor failure.
@@ -241,7 +262,12 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
             .map_err(|e| format!("cannot start the {role} process ({}): {e}", launch.exe.display()))?;
         Ok(Proc { role, id, child, status: None })
     };
-    let world_args = vec!["--startup-timeout-ms".to_string(), launch.startup_timeout.as_millis().to_string(), "--start-round".into(), start_round.to_string()];
+    let world_args = vec![
+        "--startup-timeout-ms".to_string(),
+        launch.startup_timeout.as_millis().to_string(),
+        "--start-round".into(),
+        start_round.to_string(),
+    ];
     let mut failure: Option<String> = None;
     match spawn("world", 0, &world_args) {
         Ok(p) => procs.push(p),
@@ -272,6 +298,14 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
 
     // watch
     let names = ipc::ServiceNames::new(prefix.clone());
+    let mut restarts: std::collections::HashMap<(&'static str, usize), Vec<Instant>> = std::collections::HashMap::new();
+    let mut pending: Vec<(Instant, &'static str, usize, u32)> = vec![];
+    let mut events: Vec<String> = vec![];
+    let mut total_restarts = 0u64;
+    let mut kill_rng = agents::rng::Rng::derive(agents::rng::Stream::Policy, s.seed, u64::MAX, 0);
+    let mut next_kill = Instant::now() + Duration::from_millis(500);
+    let mut next_memory = Instant::now() + Duration::from_millis(300);
+    let mut memory: Option<(f64, f64)> = None;
     let mut progress_sub = None;
     let mut world_ended: Option<Instant> = None;
     while failure.is_none() {
@@ -293,37 +327,110 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
             failure = Some("interrupted (SIGINT/SIGTERM): every process was stopped".into());
             break;
         }
-        for p in procs.iter_mut() {
+        // reap, decide restarts
+        let now = Instant::now();
+        let mut exited: Vec<(usize, ExitStatus)> = vec![];
+        for (k, p) in procs.iter_mut().enumerate() {
             if p.status.is_none() {
                 if let Ok(Some(st)) = p.child.try_wait() {
                     p.status = Some(st);
-                    if p.role == "world" || p.role == "learner" {
-                        if p.role == "world" {
-                            world_ended = Some(Instant::now());
-                        }
-                        if !st.success() {
-                            failure = Some(format!(
-                                "the {} process (pid {}) ended with {}; see {}",
-                                p.role,
-                                p.child.id(),
-                                describe(Some(st)),
-                                dir.join(format!("logs/{}.log", p.role)).display()
-                            ));
-                        }
-                    } else if !st.success() {
-                        failure = Some(format!(
-                            "{} {} (pid {}) ended with {} before the run finished; see {}",
-                            p.role,
-                            p.id,
-                            p.child.id(),
-                            describe(Some(st)),
-                            dir.join(format!("logs/{}{}.log", p.role, p.id)).display()
-                        ));
-                    }
+                    exited.push((k, st));
                 }
             }
-            if failure.is_some() {
-                break;
+        }
+        for (k, st) in exited {
+            let (role, id, pid) = (procs[k].role, procs[k].id, procs[k].child.id());
+            if role == "world" {
+                world_ended = Some(now);
+                if !st.success() {
+                    failure = Some(format!(
+                        "the world process (pid {pid}) ended with {}; see {}",
+                        describe(Some(st)),
+                        dir.join("logs/world.log").display()
+                    ));
+                }
+                continue;
+            }
+            if world_ended.is_some() && st.success() {
+                continue; // the run's normal end
+            }
+            let policy = if role == "learner" { s.restart.learner } else { s.restart.robot };
+            // a training leader holds open transitions that a new process would not have
+            let stateful_leader = s.run.training && role == "leader";
+            let wants = !stateful_leader
+                && match policy.policy {
+                    RestartKind::Never => false,
+                    RestartKind::OnFailure => !st.success(),
+                    RestartKind::Always => true,
+                };
+            let history = restarts.entry((role, id)).or_default();
+            history.retain(|t: &Instant| now.duration_since(*t) < Duration::from_secs(policy.window_s));
+            let log = if role == "learner" { "logs/learner.log".to_string() } else { format!("logs/{role}{id}.log") };
+            if wants && (history.len() as u32) < policy.max {
+                let backoff = Duration::from_millis(policy.backoff_ms.saturating_mul(1 << history.len().min(16)));
+                history.push(now);
+                events.push(format!("{role} {id} (pid {pid}) ended with {}; restarting in {backoff:?}", describe(Some(st))));
+                eprintln!("swarm: {}", events.last().map(String::as_str).unwrap_or_default());
+                pending.push((now + backoff, role, id, history.len() as u32));
+            } else if role == "learner" || !st.success() {
+                let why = if wants {
+                    format!(" and was restarted {} times within {} s, the most allowed", history.len(), policy.window_s)
+                } else {
+                    String::new()
+                };
+                let what = if role == "learner" { "the learner process".to_string() } else { format!("{role} {id}") };
+                failure = Some(format!(
+                    "{what} (pid {pid}) ended with {}{why} before the run finished; see {}",
+                    describe(Some(st)),
+                    dir.join(log).display()
+                ));
+            }
+        }
+        // restarts that are due
+        let mut k = 0;
+        while k < pending.len() {
+            if pending[k].0 <= now && failure.is_none() {
+                let (_, role, id, incarnation) = pending.remove(k);
+                let mut args = vec!["--incarnation".to_string(), incarnation.to_string()];
+                if role != "learner" {
+                    args.extend(["--id".to_string(), id.to_string()]);
+                } else if let Some(r) = &launch.resume {
+                    // used only when this run has written no checkpoint of its own yet
+                    args.extend(["--resume".to_string(), r.display().to_string()]);
+                }
+                match spawn(role, id, &args) {
+                    Ok(p) => {
+                        events.push(format!("{role} {id} restarted as pid {} (restart {incarnation})", p.child.id()));
+                        procs.push(p);
+                        total_restarts += 1;
+                    }
+                    Err(e) => failure = Some(e),
+                }
+            } else {
+                k += 1;
+            }
+        }
+        // random kills (fault injection): a Poisson process over wall time
+        if s.run.kill_rate_hz > 0.0 && world_ended.is_none() && now >= next_kill {
+            let live: Vec<usize> =
+                (0..procs.len()).filter(|&k| procs[k].status.is_none() && procs[k].role != "world" && procs[k].role != "learner").collect();
+            if !live.is_empty() {
+                let victim = &procs[live[kill_rng.below(live.len())]];
+                events.push(format!("fault injection: SIGKILL to {} {} (pid {})", victim.role, victim.id, victim.child.id()));
+                signal(victim.child.id(), libc::SIGKILL);
+            }
+            next_kill = now + Duration::from_secs_f64(-(1.0 - kill_rng.uniform()).ln() / s.run.kill_rate_hz);
+        }
+        // memory per robot process, sampled once a second
+        if now >= next_memory {
+            next_memory = now + Duration::from_secs(1);
+            let live: Vec<u32> =
+                procs.iter().filter(|p| p.status.is_none() && p.role != "world" && p.role != "learner").map(|p| p.child.id()).collect();
+            let samples: Vec<(f64, f64)> = live.iter().filter_map(|&pid| memory_kib(pid)).collect();
+            if !samples.is_empty() {
+                let n = samples.len() as f64;
+                memory =
+                    Some((samples.iter().map(|m| m.0).sum::<f64>() / n / 1024.0, samples.iter().map(|m| m.1).sum::<f64>() / n / 1024.0));
             }
         }
         // the run is over once the world is done and (training) the learner wrote its files
@@ -343,12 +450,14 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
     drop(node);
     let stats: WorldStats =
         std::fs::read_to_string(dir.join("world-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
-    let learner: crate::learner::LearnerStats = std::fs::read_to_string(dir.join("learner-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
-    let transitions_sent: u64 = (0..s.herding.leaders)
+    let learner: crate::learner::LearnerStats =
+        std::fs::read_to_string(dir.join("learner-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
+    let leader_stats: Vec<crate::robot::RobotStats> = (0..s.herding.leaders)
         .filter_map(|i| std::fs::read_to_string(dir.join(format!("robot{i}-stats.json"))).ok())
         .filter_map(|t| serde_json::from_str::<crate::robot::RobotStats>(&t).ok())
-        .map(|r| r.transitions_sent)
-        .sum();
+        .collect();
+    let transitions_sent: u64 = leader_stats.iter().map(|r| r.transitions_sent).sum();
+    let transitions_resent: u64 = leader_stats.iter().map(|r| r.transitions_resent).sum();
     let transitions_received: u64 = learner.transitions_received.iter().sum();
     if s.run.training && failure.is_none() && transitions_sent != transitions_received {
         failure = Some(format!("TRANSITIONS LOST: leaders sent {transitions_sent}, the learner received {transitions_received}"));
@@ -389,6 +498,12 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         episodes_fitted: learner.episodes_fitted,
         qnet: learner.qnet.clone(),
         checkpoint: learner.checkpoints.last().cloned(),
+        restarts: total_restarts,
+        events,
+        stale_commands: stats.stale_commands,
+        rss_mib: memory.map(|m| m.0),
+        pss_mib: memory.map(|m| m.1),
+        transitions_resent,
     };
     let text = serde_json::to_string_pretty(&summary).map_err(|e| fail(format!("summary: {e}"), d))?;
     agents::write_atomic(&dir.join("summary.json"), text.as_bytes()).map_err(|e| fail(format!("cannot write summary.json: {e}"), d))?;

@@ -5,7 +5,7 @@
 use crate::cli::TraceLine;
 use crate::ipc::{self, IpcError, Namespace, ServiceNames, WorldPorts};
 use crate::msg::{Command, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MSG_VERSION};
-use crate::scenario::{Engine, Scenario};
+use crate::scenario::{Engine, Mode, Scenario};
 use agents::model::{self, ArenaState};
 use physics::{PhysicsConfig, RapierArena};
 
@@ -77,6 +77,23 @@ pub struct WorldStats {
     pub episodes: Vec<EpisodeMetrics>,
     /// Why the world stopped early, if it did.
     pub stopped_early: Option<String>,
+    /// Commands that arrived after their tick (dropped).
+    pub stale_commands: u64,
+    /// Real-time ticks that took longer than their period.
+    pub overruns: u64,
+    /// Refusals written to the world's log (the first 1000).
+    #[serde(skip)]
+    pub logged: u64,
+}
+
+/// Logs one refusal to the world's log (stderr), the first 1000 of a run.
+fn log_refusal(logged: &mut u64, line: impl FnOnce() -> String) {
+    *logged += 1;
+    if *logged <= 1000 {
+        eprintln!("world: {}", line());
+    } else if *logged == 1001 {
+        eprintln!("world: further refusals are counted, not logged");
+    }
 }
 
 /// Where the world writes and how long it waits.
@@ -143,7 +160,10 @@ impl Arena {
                 let cfg = PhysicsConfig { collisions: scenario.run.collisions, substeps: scenario.run.substeps };
                 Self::Rapier(Box::new(RapierArena::new(p, cfg, p.leaders, p.followers)))
             }
-            Engine::Ideal => Self::Ideal(IdealArena { p: p.clone(), state: ArenaState { leaders: vec![[0.0; 2]; p.leaders], followers: vec![[0.0; 2]; p.followers] } }),
+            Engine::Ideal => Self::Ideal(IdealArena {
+                p: p.clone(),
+                state: ArenaState { leaders: vec![[0.0; 2]; p.leaders], followers: vec![[0.0; 2]; p.followers] },
+            }),
         }
     }
 
@@ -201,7 +221,10 @@ pub fn run(
     greet(&node, &ports, robots, opts.startup_timeout, stats)?;
 
     let mut worlds: Vec<Arena> = (0..arenas).map(|_| Arena::new(scenario)).collect();
-    let deadline = Duration::from_millis(scenario.run.tick_deadline_ms);
+    let realtime = scenario.run.mode == Mode::RealTime;
+    let period = Duration::from_secs_f64(1.0 / scenario.run.rate_hz);
+    // in real time a command must arrive within its own tick; in lock-step within the deadline
+    let deadline = if realtime { period } else { Duration::from_millis(scenario.run.tick_deadline_ms) };
     let (mut lat, mut total) = (vec![], vec![]);
     let mut states: Vec<ArenaState> = vec![];
     let mut got = vec![false; robots];
@@ -256,9 +279,25 @@ pub fn run(
                             cmds[r] = c;
                             missing -= 1;
                         }
-                        Verdict::Stale => {}
+                        Verdict::Stale => {
+                            if c.tick != HELLO_TICK {
+                                stats.stale_commands += 1;
+                                log_refusal(&mut stats.logged, || {
+                                    format!("tick {tick}: dropped the late command of robot {} for tick {}", c.robot, c.tick)
+                                });
+                            }
+                        }
                         // a second command for the tick, or a malformed one
-                        Verdict::Accept(_) | Verdict::Reject => stats.rejected_commands += 1,
+                        Verdict::Accept(r) => {
+                            stats.rejected_commands += 1;
+                            log_refusal(&mut stats.logged, || format!("tick {tick}: refused a second command of robot {r}"));
+                        }
+                        Verdict::Reject => {
+                            stats.rejected_commands += 1;
+                            log_refusal(&mut stats.logged, || {
+                                format!("tick {tick}: refused a command (version {}, robot {}, tick {}, {} arenas): wrong version, unknown robot or future tick", c.version, c.robot, c.tick, c.arenas)
+                            });
+                        }
                     }
                 }
             }
@@ -278,7 +317,13 @@ pub fn run(
                         fv[r - leaders] = v;
                     }
                 }
-                stats.rejected_commands += w.step(&lv, &fv) as u64;
+                let bad = w.step(&lv, &fv) as u64;
+                if bad > 0 {
+                    stats.rejected_commands += bad;
+                    log_refusal(&mut stats.logged, || {
+                        format!("tick {tick}: arena {a}: refused {bad} non-finite velocity command(s); those robots held still")
+                    });
+                }
                 let next = w.state();
                 if traced {
                     let line = TraceLine {
@@ -302,6 +347,14 @@ pub fn run(
             tick += 1;
             stats.ticks = tick;
             total.push(t0.elapsed().as_secs_f64() * 1e6);
+            if realtime {
+                // a fixed rate: sleep (block) until the next tick is due
+                if let Some(rest) = period.checked_sub(t0.elapsed()) {
+                    std::thread::sleep(rest);
+                } else {
+                    stats.overruns += 1;
+                }
+            }
         }
         // the end of the episode: leaders close their last transition with it
         let end = StateHeader {

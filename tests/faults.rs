@@ -1,0 +1,130 @@
+//! End-to-end tests of fault handling: restarts, injected faults, real-time mode, a learner
+//! restarted mid-run. Real processes throughout.
+
+mod common;
+use common::*;
+
+fn run_json(args: &[&str]) -> serde_json::Value {
+    let out = swarm().args(args).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let last = text
+        .lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with('{'))
+        .unwrap_or_else(|| panic!("no JSON in {text}\n{}", String::from_utf8_lossy(&out.stderr)));
+    serde_json::from_str(last).unwrap()
+}
+
+#[test]
+fn a_killed_robot_is_restarted_and_the_run_completes_every_tick() {
+    let dir = temp_dir("fault-kill");
+    let run = dir.join("run");
+    let r = run_json(&[
+        "stress",
+        "--ticks",
+        "120",
+        "--kill",
+        "robot:3@40",
+        "--kill",
+        "robot:0@80",
+        "--deadline-ms",
+        "300",
+        "--out",
+        run.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(r["status"], "ok", "{r}");
+    assert_eq!(r["ticks"], 120, "every tick ran");
+    assert_eq!(r["restarts"], 2);
+    // each killed robot missed the tick it died in (and perhaps the next while restarting)
+    let misses = r["deadline_misses"].as_u64().unwrap();
+    assert!((2..=6).contains(&misses), "{misses} misses");
+    let s = summary(&run);
+    let procs = s["processes"].as_array().unwrap();
+    assert_eq!(procs.iter().filter(|p| p["id"] == 3 && p["role"] == "follower").count(), 2, "follower 3 ran twice");
+    assert!(procs.iter().any(|p| p["id"] == 3 && p["exit"] == "signal 9"));
+    let trace = json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap());
+    assert_eq!(trace.len(), 120);
+    // the leader was held still at the tick it died: action -1
+    assert_eq!(trace[80]["actions"][0], -1);
+    assert_ne!(trace[81]["actions"][0], -1, "the restarted leader rejoined");
+    assert!(std::fs::read_to_string(run.join("stress-report.json")).unwrap().contains("\"restarts\": 2"));
+    assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
+}
+
+#[test]
+fn a_robot_publishing_nan_or_huge_velocities_never_moves_a_disc_to_nan() {
+    let dir = temp_dir("fault-nan");
+    let sc = scenario(
+        &dir,
+        "[herding]\nhorizon = 60\n[run]\npolicy = \"drive\"\n[[faults]]\ntarget = \"robot:0\"\nkind = \"nan\"\nat = 10\nticks = 20\n[[faults]]\ntarget = \"robot:4\"\nkind = \"huge\"\nat = 5\nticks = 30\n",
+    );
+    let run = dir.join("run");
+    ok(&["run", sc.to_str().unwrap(), "--out", run.to_str().unwrap()]);
+    let trace = json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap());
+    let mut step_max: f64 = 0.0;
+    for w in trace.windows(2) {
+        let ((l0, f0), (l1, f1)) = (positions(&w[0]), positions(&w[1]));
+        for (a, b) in l0.iter().chain(&f0).zip(l1.iter().chain(&f1)) {
+            assert!(b[0].is_finite() && b[1].is_finite(), "a NaN position at tick {}", w[1]["tick"]);
+            step_max = step_max.max(((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt());
+        }
+        // the NaN leader is held still
+        let t = w[0]["tick"].as_u64().unwrap();
+        if (10..30).contains(&t) {
+            assert_eq!(l0[0], l1[0], "the NaN leader moved at tick {t}");
+        }
+    }
+    // 1e6 m/s is clamped to the follower cap (0.05 m per tick), contacts may add a little
+    assert!(step_max <= 0.1 + 1e-6, "a disc moved {step_max} m in one tick");
+    let s = summary(&run);
+    assert_eq!(s["rejected_commands"], 20, "every NaN command was refused and counted");
+    let log = std::fs::read_to_string(run.join("logs/world.log")).unwrap();
+    assert!(log.contains("non-finite velocity"), "refusals are logged: {log}");
+}
+
+#[test]
+fn a_stalled_robot_in_real_time_costs_deadline_misses_not_a_stalled_swarm() {
+    let dir = temp_dir("fault-stall");
+    let sc = scenario(&dir, "[[faults]]\ntarget = \"robot:2\"\nkind = \"stall\"\nat = 20\nduration_ms = 500\n");
+    let run = dir.join("run");
+    let r = run_json(&["stress", sc.to_str().unwrap(), "--ticks", "100", "--rate", "50", "--out", run.to_str().unwrap(), "--json"]);
+    assert_eq!(r["status"], "ok", "{r}");
+    assert_eq!(r["ticks"], 100);
+    let misses = r["deadline_misses"].as_u64().unwrap();
+    // 500 ms at 50 Hz is about 25 ticks of the stalled robot; the others never miss
+    assert!((15..=40).contains(&misses), "{misses} misses");
+    let s = summary(&run);
+    // the swarm kept its rate: 100 ticks at 50 Hz is 2 s, far from 100 x the stall
+    assert!(s["wall_s"].as_f64().unwrap() < 30.0);
+    let trace = json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap());
+    // the other followers kept moving during the stall while follower 2 (index 1) stood still
+    let (_, f25) = positions(&trace[25]);
+    let (_, f35) = positions(&trace[35]);
+    assert_eq!(f25[1], f35[1], "the stalled follower was held still");
+    assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
+}
+
+#[test]
+fn a_learner_killed_mid_run_restarts_from_its_checkpoint_with_nothing_counted_twice() {
+    let dir = temp_dir("fault-learner");
+    let sc = scenario(
+        &dir,
+        "name = \"relearn\"\nseed = 3\n[herding]\nhorizon = 30\n[train]\nepisodes = 20\nfit_steps = 5\n[run]\ncheckpoint_every = 5\n[restart.learner]\npolicy = \"on-failure\"\n[[faults]]\ntarget = \"learner\"\nkind = \"kill\"\nat = 13\n",
+    );
+    let run = dir.join("run");
+    ok(&["train", sc.to_str().unwrap(), "--out", run.to_str().unwrap(), "--no-eval"]);
+    let s = summary(&run);
+    assert_eq!(s["status"], "ok");
+    assert_eq!(s["restarts"], 1);
+    assert_eq!(s["episodes_fitted"], 20);
+    assert_eq!(s["transitions_sent"], 20 * 30);
+    assert_eq!(s["transitions_received"], 20 * 30, "each transition counted once");
+    // the leader resent what the dead learner had not checkpointed (episodes 10..)
+    assert!(s["transitions_resent"].as_u64().unwrap() >= 3 * 30, "{}", s["transitions_resent"]);
+    // and the weights are those of an uninterrupted run
+    let q = dir.join("inproc.json");
+    ok(&["train", sc.to_str().unwrap(), "--in-process", "--out", q.to_str().unwrap(), "--no-eval"]);
+    assert_eq!(std::fs::read(run.join("qnet.json")).unwrap(), std::fs::read(q).unwrap());
+    assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
+}
