@@ -91,12 +91,8 @@ pub fn model(episodes: usize) -> Result<(), String> {
 pub fn echo(ns: &crate::ipc::Namespace, names: &crate::ipc::ServiceNames) -> Result<(), String> {
     use crate::msg::{Command, FLAG_STOP, HELLO_TICK};
     let node = ns.node("echo").map_err(|e| e.to_string())?;
-    let ports = crate::ipc::robot_ports(&node, names, std::time::Duration::from_secs(10)).map_err(|e| e.to_string())?;
-    let send = |c: Command| -> Result<(), String> {
-        ports.cmd.send_copy(c).map_err(|e| format!("{e:?}"))?;
-        ports.cmd_ev.notify().map_err(|e| format!("{e:?}"))?;
-        Ok(())
-    };
+    let ports = crate::ipc::robot_ports(&node, names, 0, std::time::Duration::from_secs(10)).map_err(|e| e.to_string())?;
+    let send = |c: Command| -> Result<(), String> { ports.send(c).map_err(|e| e.to_string()) };
     send(Command::new(0, HELLO_TICK, 0))?;
     loop {
         ports.state_ev.timed_wait(|_| {}, std::time::Duration::from_millis(200)).map_err(|e| format!("{e:?}"))?;
@@ -129,7 +125,7 @@ fn raw_round_trip(exe: &std::path::Path, rounds: usize) -> Result<crate::world::
     let wait_for = |tick: u64| -> Result<(), String> {
         loop {
             ports.cmd_ev.timed_wait(|_| {}, Duration::from_secs(5)).map_err(|e| format!("{e:?}"))?;
-            while let Some(c) = ports.cmd.receive().map_err(|e| format!("{e:?}"))? {
+            while let Some(c) = ports.cmd[0].receive().map_err(|e| format!("{e:?}"))? {
                 if c.payload().tick == tick {
                     return Ok(());
                 }

@@ -207,6 +207,18 @@ pub fn terminated(_node: &Node<Svc>) -> bool {
     iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
 }
 
+impl WorldPorts {
+    /// Waits up to `timeout` for command notifications; returns the robots that sent some.
+    pub fn wait_commands(&self, timeout: Duration, ready: &mut Vec<usize>) -> Result<(), IpcError> {
+        ready.clear();
+        self.cmd_ev.timed_wait(|e| ready.push(e.id.as_value()), timeout).map_err(err("waiting for commands"))?;
+        ready.sort_unstable();
+        ready.dedup();
+        ready.retain(|&r| r < self.cmd.len());
+        Ok(())
+    }
+}
+
 /// Capacities of a run's services.
 #[derive(Debug, Clone, Copy)]
 pub struct Capacity {
@@ -228,9 +240,9 @@ pub struct WorldPorts {
     pub state: StatePublisher,
     /// Wakes the robots.
     pub state_ev: Notifier<Svc>,
-    /// Receives commands.
-    pub cmd: CommandSubscriber,
-    /// Wakes the world when commands arrive.
+    /// Receives commands: one subscriber per robot (`<prefix>/cmd/<id>`).
+    pub cmd: Vec<CommandSubscriber>,
+    /// Wakes the world when commands arrive; the event id is the robot's id.
     pub cmd_ev: Listener<Svc>,
 }
 
@@ -260,24 +272,31 @@ pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Res
         .create()
         .map_err(err("cannot create the state event service"))?;
     let state_ev = state_ev_svc.notifier_builder().create().map_err(err("cannot create the state notifier"))?;
-    let cmd_svc = node
-        .service_builder(&names.name("cmd")?)
-        .publish_subscribe::<Command>()
-        .max_publishers(cap.robots + 4)
-        .max_subscribers(4)
-        .max_nodes(n)
-        .history_size(0)
-        .subscriber_max_buffer_size(4)
-        .enable_safe_overflow(true)
-        .create()
-        .map_err(err("cannot create the command service"))?;
-    let cmd = cmd_svc.subscriber_builder().create().map_err(err("cannot create the command subscriber"))?;
+    // One command service per robot: a subscriber scans all of its publishers on every
+    // receive, so one shared service would cost O(robots^2) per tick; per robot, the world
+    // drains exactly the robots whose event id fired.
+    let mut cmd = Vec::with_capacity(cap.robots);
+    for r in 0..cap.robots {
+        let svc = node
+            .service_builder(&names.name(&format!("cmd/{r}"))?)
+            .publish_subscribe::<Command>()
+            .max_publishers(4)
+            .max_subscribers(4)
+            .max_nodes(8)
+            .history_size(0)
+            .subscriber_max_buffer_size(4)
+            .enable_safe_overflow(true)
+            .create()
+            .map_err(err(format!("cannot create the command service of robot {r}")))?;
+        cmd.push(svc.subscriber_builder().create().map_err(err("cannot create a command subscriber"))?);
+    }
     let cmd_ev_svc = node
         .service_builder(&names.name("cmd_ev")?)
         .event()
         .max_notifiers(cap.robots + 4)
         .max_listeners(4)
         .max_nodes(n)
+        .event_id_max_value(cap.robots.max(1))
         .create()
         .map_err(err("cannot create the command event service"))?;
     let cmd_ev = cmd_ev_svc.listener_builder().create().map_err(err("cannot create the command listener"))?;
@@ -294,6 +313,18 @@ pub struct RobotPorts {
     pub cmd: CommandPublisher,
     /// Wakes the world.
     pub cmd_ev: Notifier<Svc>,
+    /// This robot's id: the event id of its notifications.
+    pub id: usize,
+}
+
+impl RobotPorts {
+    /// Sends a command and wakes the world with this robot's event id.
+    pub fn send(&self, c: Command) -> Result<(), IpcError> {
+        let sample = self.cmd.loan_uninit().map_err(err("loaning a command"))?;
+        sample.write_payload(c).send().map_err(err("sending a command"))?;
+        self.cmd_ev.notify_with_custom_event_id(EventId::new(self.id)).map_err(err("notifying the world"))?;
+        Ok(())
+    }
 }
 
 /// Retries `f` until it succeeds or `timeout` passes (services appear when the world is up).
@@ -304,23 +335,26 @@ fn retry<T, E: std::fmt::Debug>(
     mut f: impl FnMut() -> Result<T, E>,
 ) -> Result<T, IpcError> {
     let start = Instant::now();
+    let mut pause = Duration::from_millis(5);
     loop {
         match f() {
             Ok(v) => return Ok(v),
             Err(e) if start.elapsed() >= timeout => return Err(IpcError(format!("{what} (gave up after {timeout:?}): {e:?}"))),
             Err(_) => {
                 // The services do not exist yet: the world is still starting. node.wait sleeps
-                // and notices SIGTERM.
-                if node.wait(Duration::from_millis(20)).is_err() {
+                // and notices SIGTERM; the pause grows so that a thousand waiting robots do not
+                // starve the world that is creating the services.
+                if node.wait(pause).is_err() {
                     return Err(IpcError(format!("{what}: terminated while waiting")));
                 }
+                pause = (pause * 2).min(Duration::from_millis(250));
             }
         }
     }
 }
 
 /// Opens the run's services (waiting up to `timeout` for the world) and makes a robot's ports.
-pub fn robot_ports(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<RobotPorts, IpcError> {
+pub fn robot_ports(node: &Node<Svc>, names: &ServiceNames, id: usize, timeout: Duration) -> Result<RobotPorts, IpcError> {
     let state_name = names.name("state")?;
     let state_svc = retry(node, timeout, "cannot open the state service", || {
         node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
@@ -329,14 +363,14 @@ pub fn robot_ports(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) ->
     let ev_name = names.name("state_ev")?;
     let state_ev_svc = retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
     let state_ev = state_ev_svc.listener_builder().create().map_err(err("cannot create the state listener"))?;
-    let cmd_name = names.name("cmd")?;
+    let cmd_name = names.name(&format!("cmd/{id}"))?;
     let cmd_svc =
         retry(node, timeout, "cannot open the command service", || node.service_builder(&cmd_name).publish_subscribe::<Command>().open())?;
     let cmd = cmd_svc.publisher_builder().create().map_err(err("cannot create the command publisher"))?;
     let cev_name = names.name("cmd_ev")?;
     let cmd_ev_svc = retry(node, timeout, "cannot open the command event service", || node.service_builder(&cev_name).event().open())?;
     let cmd_ev = cmd_ev_svc.notifier_builder().create().map_err(err("cannot create the command notifier"))?;
-    Ok(RobotPorts { state, state_ev, cmd, cmd_ev })
+    Ok(RobotPorts { state, state_ev, cmd, cmd_ev, id })
 }
 
 /// The names of the entries of `/dev/shm`.

@@ -8,8 +8,8 @@
 //! |--------------------|----------------|------------------------------------------|-----------|-------------|
 //! | `<prefix>/state`   | pub/sub, slice | header [`StateHeader`], payload `[Pose]` | world     | robots, recorder |
 //! | `<prefix>/state_ev`| event          | -                                        | world     | robots      |
-//! | `<prefix>/cmd`     | pub/sub        | [`Command`]                              | robots    | world       |
-//! | `<prefix>/cmd_ev`  | event          | -                                        | robots    | world       |
+//! | `<prefix>/cmd/<id>`| pub/sub        | [`Command`], one service per robot       | robot `id`| world, recorder |
+//! | `<prefix>/cmd_ev`  | event, id = robot id | -                                  | robots    | world       |
 //! | `<prefix>/transitions` | pub/sub, slice | header [`TransitionHeader`], payload `[TransitionRecord]` | leaders | learner |
 //! | `<prefix>/transitions_ev` | event   | -                                        | leaders   | learner     |
 //! | `<prefix>/weights` | pub/sub        | [`Weights`] (history 1)                  | learner   | leaders     |

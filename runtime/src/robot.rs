@@ -27,6 +27,10 @@ pub struct RobotStats {
     pub transitions_sent: u64,
     /// Transitions sent again to a restarted learner.
     pub transitions_resent: u64,
+    /// Resident set size when the world said stop, KiB.
+    pub rss_kib: Option<f64>,
+    /// Proportional set size when the world said stop, KiB.
+    pub pss_kib: Option<f64>,
 }
 
 /// The role of robot `id` under `scenario`: leader when `id < leaders`.
@@ -127,7 +131,7 @@ pub fn run(
     let mut policy: Option<Box<dyn Policy + Send>> =
         if leader && !training { Some(scenario.run.policy.build(p).map_err(IpcError)?) } else { None };
     let node = ns.node(&format!("robot{id}"))?;
-    let ports = ipc::robot_ports(&node, names, Duration::from_secs(60))?;
+    let ports = ipc::robot_ports(&node, names, id, Duration::from_secs(60))?;
     let arenas = scenario.run.arenas;
     let mut trainee = if training {
         Some(Trainee {
@@ -172,6 +176,10 @@ pub fn run(
                 continue;
             }
             if h.flags & FLAG_STOP != 0 {
+                if let Some((rss, pss)) = crate::supervisor::memory_kib(std::process::id()) {
+                    stats.rss_kib = Some(rss);
+                    stats.pss_kib = Some(pss);
+                }
                 return Ok(());
             }
             let end = h.flags & FLAG_EPISODE_END != 0;
@@ -335,8 +343,5 @@ fn send_transitions(tr: &Trainee, id: usize, tick: u64, records: &[TransitionRec
 }
 
 fn send(ports: &ipc::RobotPorts, c: Command) -> Result<(), IpcError> {
-    let sample = ports.cmd.loan_uninit().map_err(ipc::err("loaning a command"))?;
-    sample.write_payload(c).send().map_err(ipc::err("sending a command"))?;
-    ports.cmd_ev.notify().map_err(ipc::err("notifying the world"))?;
-    Ok(())
+    ports.send(c)
 }

@@ -284,6 +284,28 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
             Err(e) => failure = Some(e),
         }
     }
+    // robots start once the world has created the services: a thousand robots polling for
+    // services that do not exist yet would only slow the world down
+    let waiting = Instant::now();
+    while failure.is_none() && !dir.join("world.ready").exists() {
+        if let Some(w) = procs.iter_mut().find(|p| p.role == "world") {
+            if let Ok(Some(st)) = w.child.try_wait() {
+                w.status = Some(st);
+                failure = Some(format!(
+                    "the world process (pid {}) ended with {} while starting; see {}",
+                    w.child.id(),
+                    describe(Some(st)),
+                    dir.join("logs/world.log").display()
+                ));
+                break;
+            }
+        }
+        if waiting.elapsed() > launch.startup_timeout {
+            failure = Some(format!("the world did not create its services within {:?}", launch.startup_timeout));
+        } else if node.wait(Duration::from_millis(5)).is_err() {
+            failure = Some("interrupted (SIGINT/SIGTERM): every process was stopped".into());
+        }
+    }
     let robots = s.herding.leaders + s.herding.followers;
     for id in 0..robots {
         if failure.is_some() {
@@ -452,12 +474,19 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         std::fs::read_to_string(dir.join("world-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
     let learner: crate::learner::LearnerStats =
         std::fs::read_to_string(dir.join("learner-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
-    let leader_stats: Vec<crate::robot::RobotStats> = (0..s.herding.leaders)
+    let robot_stats: Vec<crate::robot::RobotStats> = (0..s.herding.leaders + s.herding.followers)
         .filter_map(|i| std::fs::read_to_string(dir.join(format!("robot{i}-stats.json"))).ok())
         .filter_map(|t| serde_json::from_str::<crate::robot::RobotStats>(&t).ok())
         .collect();
-    let transitions_sent: u64 = leader_stats.iter().map(|r| r.transitions_sent).sum();
-    let transitions_resent: u64 = leader_stats.iter().map(|r| r.transitions_resent).sum();
+    // memory as every robot measured it when the world said stop; else the live samples
+    let at_stop: Vec<(f64, f64)> = robot_stats.iter().filter_map(|r| Some((r.rss_kib?, r.pss_kib?))).collect();
+    if !at_stop.is_empty() {
+        let n = at_stop.len() as f64;
+        memory = Some((at_stop.iter().map(|m| m.0).sum::<f64>() / n / 1024.0, at_stop.iter().map(|m| m.1).sum::<f64>() / n / 1024.0));
+    }
+    // followers send no transitions: summing over every robot is summing over the leaders
+    let transitions_sent: u64 = robot_stats.iter().map(|r| r.transitions_sent).sum();
+    let transitions_resent: u64 = robot_stats.iter().map(|r| r.transitions_resent).sum();
     let transitions_received: u64 = learner.transitions_received.iter().sum();
     if s.run.training && failure.is_none() && transitions_sent != transitions_received {
         failure = Some(format!("TRANSITIONS LOST: leaders sent {transitions_sent}, the learner received {transitions_received}"));

@@ -212,7 +212,11 @@ pub fn run(
     let robots = leaders + followers;
     let arenas = scenario.run.arenas;
     let node = ns.node("world")?;
+    let created = Instant::now();
     let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots })?;
+    eprintln!("world: created the run's services for {robots} robots in {:.2} s", created.elapsed().as_secs_f64());
+    // the supervisor starts the robots once the services exist
+    std::fs::write(dir.join("world.ready"), b"").map_err(|e| IpcError(format!("cannot write world.ready: {e}")))?;
     let io = |what: &str| {
         let what = what.to_string();
         move |e: std::io::Error| IpcError(format!("{what}: {e}"))
@@ -228,6 +232,7 @@ pub fn run(
     let (mut lat, mut total) = (vec![], vec![]);
     let mut states: Vec<ArenaState> = vec![];
     let mut got = vec![false; robots];
+    let mut ready: Vec<usize> = Vec::with_capacity(robots);
     let mut cmds = vec![Command::new(0, 0, 0); robots];
     let mut tick: u64 = opts.start_round * p.horizon as u64;
     let rounds = if scenario.run.training { scenario.train.episodes.div_ceil(arenas) as u64 } else { scenario.run.episodes as u64 };
@@ -270,9 +275,12 @@ pub fn run(
                     stats.stopped_early = Some("terminated by signal".into());
                     break 'rounds;
                 }
-                ports.cmd_ev.timed_wait(|_| {}, (until - now).min(Duration::from_millis(100))).map_err(ipc::err("waiting for commands"))?;
-                while let Some(sample) = ports.cmd.receive().map_err(ipc::err("receiving commands"))? {
-                    let c = *sample.payload();
+                ports.wait_commands((until - now).min(Duration::from_millis(100)), &mut ready)?;
+                if ready.is_empty() {
+                    // a timeout: look at every robot once, in case a notification was lost
+                    ready.extend(0..robots);
+                }
+                for c in ready.iter().flat_map(|&r| drain(&ports.cmd[r])) {
                     match check_command(&c, tick, robots, arenas) {
                         Verdict::Accept(r) if !got[r] => {
                             got[r] = true;
@@ -397,6 +405,16 @@ pub fn run(
     Ok(())
 }
 
+/// Every command waiting in one robot's subscriber (receive errors end the drain; they are
+/// counted as missing commands by the caller's deadline).
+fn drain(sub: &ipc::CommandSubscriber) -> Vec<Command> {
+    let mut out = vec![];
+    while let Ok(Some(sample)) = sub.receive() {
+        out.push(*sample.payload());
+    }
+    out
+}
+
 enum Verdict {
     /// A command of this robot for this tick.
     Accept(usize),
@@ -437,6 +455,7 @@ fn greet(
     stats: &mut WorldStats,
 ) -> Result<(), IpcError> {
     let start = Instant::now();
+    let mut ready = vec![];
     let mut seen = vec![false; robots];
     let mut count = 0;
     while count < robots {
@@ -447,9 +466,12 @@ fn greet(
         if ipc::terminated(node) {
             return Err(IpcError("terminated while waiting for the robots".into()));
         }
-        ports.cmd_ev.timed_wait(|_| {}, Duration::from_millis(100)).map_err(ipc::err("waiting for greetings"))?;
-        while let Some(sample) = ports.cmd.receive().map_err(ipc::err("receiving greetings"))? {
-            let c = sample.payload();
+        ports.wait_commands(Duration::from_millis(100), &mut ready)?;
+        if ready.is_empty() {
+            ready.extend(0..robots);
+        }
+        for c in ready.iter().flat_map(|&r| drain(&ports.cmd[r])) {
+            let c = &c;
             if c.tick == HELLO_TICK && c.version == MSG_VERSION && (c.robot as usize) < robots {
                 if !seen[c.robot as usize] {
                     seen[c.robot as usize] = true;

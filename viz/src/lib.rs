@@ -30,7 +30,7 @@
 
 use agents::model;
 use agents::params::HerdingParams;
-use clap::Parser;
+use clap::{Parser, ValueEnum};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use rerun::external::re_uri;
@@ -78,6 +78,39 @@ pub struct Args {
     /// How long to wait for the world to create the run's services.
     #[arg(long, default_value_t = 60_000)]
     pub startup_timeout_ms: u64,
+    /// The recorder's CPU priority: `idle` runs it only when no process of the run wants the
+    /// CPU (SCHED_IDLE), `low` is nice 19, `normal` leaves it as started.
+    #[arg(long, value_enum, default_value_t = Priority::Idle)]
+    pub priority: Priority,
+}
+
+/// How the recorder shares the CPU with the run's processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Priority {
+    /// As started.
+    Normal,
+    /// Nice 19.
+    Low,
+    /// Linux SCHED_IDLE: only when a core would otherwise idle.
+    Idle,
+}
+
+/// Lowers the calling thread's CPU priority (threads started later inherit it): call it before
+/// the recording stream starts its threads.
+pub fn set_priority(p: Priority) -> Result<(), String> {
+    // SAFETY: plain system calls on the calling thread with valid arguments; no memory is shared.
+    let rc = unsafe {
+        match p {
+            Priority::Normal => 0,
+            Priority::Low => libc::setpriority(libc::PRIO_PROCESS, 0, 19),
+            Priority::Idle => libc::sched_setscheduler(0, libc::SCHED_IDLE, &libc::sched_param { sched_priority: 0 }),
+        }
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(format!("cannot set the {p:?} CPU priority: {}", std::io::Error::last_os_error()))
+    }
 }
 
 impl Args {
@@ -288,11 +321,12 @@ impl Recorder {
         episode.is_multiple_of(self.every) || round >= self.last_round
     }
 
-    /// Logs the static scene: the scenario text, per arena its placement, walls, anchor,
-    /// success circle and start regions; and the viewer layout.
-    pub fn log_static(&self, scenario_toml: &str) -> rerun::RecordingStreamResult<()> {
+    /// Logs the recording's name, the static scene (the scenario text; per arena its placement,
+    /// walls, anchor, success circle and start regions) and the viewer layout.
+    pub fn log_static(&self, name: &str, scenario_toml: &str) -> rerun::RecordingStreamResult<()> {
         let rec = &self.rec;
         let p = &self.p;
+        rec.send_recording_name(name)?;
         rec.log_static("scenario", &rerun::TextDocument::new(scenario_toml))?;
         let (w, h) = (p.width, p.height);
         for a in 0..self.arenas {
@@ -331,15 +365,23 @@ impl Recorder {
     }
 
     fn send_blueprint(&self) -> rerun::RecordingStreamResult<()> {
-        use rerun::blueprint::{Blueprint, BlueprintActivation, Horizontal, Spatial2DView, TextLogView, TimeSeriesView, Vertical};
+        use rerun::blueprint::components::PanelState;
+        use rerun::blueprint::{
+            Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView, TextLogView, TimeSeriesView,
+            Vertical,
+        };
         let plots = Vertical::new([
             TimeSeriesView::new("J(t): mean squared distance to the anchor").with_origin("metrics/J").into(),
             TimeSeriesView::new("reward J(t-1) - J(t)").with_origin("metrics/reward").into(),
             TimeSeriesView::new("chi(t): herded fraction").with_origin("metrics/chi").into(),
             TextLogView::new("log").with_origin(paths::LOG).into(),
         ]);
-        let layout = Horizontal::new([Spatial2DView::new("arenas").with_origin("arena").into(), plots.into()]).with_column_shares([0.62, 0.38]);
-        Blueprint::new(layout).send(&self.rec, BlueprintActivation { make_active: true, make_default: true })
+        let layout =
+            Horizontal::new([Spatial2DView::new("arenas").with_origin("arena").into(), plots.into()]).with_column_shares([0.62, 0.38]);
+        Blueprint::new(layout)
+            .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+            .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+            .send(&self.rec, BlueprintActivation { make_active: true, make_default: true })
     }
 
     fn set_times(&self, tick: u64, episode: u64) {
@@ -475,7 +517,10 @@ impl Recorder {
             self.set_times(h.tick, episode);
             let (leaders, followers) = self.arena_positions(s, a);
             let r = self.p.robot_radius as f32;
-            self.rec.log(paths::leaders(a), &rerun::Points2D::new(leaders.iter().copied().map(pt)).with_radii([r]).with_colors([rgb(LEADER)]))?;
+            self.rec.log(
+                paths::leaders(a),
+                &rerun::Points2D::new(leaders.iter().copied().map(pt)).with_radii([r]).with_colors([rgb(LEADER)]),
+            )?;
             self.rec.log(
                 paths::followers(a),
                 &rerun::Points2D::new(followers.iter().copied().map(pt)).with_radii([r]).with_colors([rgb(FOLLOWER)]),
@@ -542,7 +587,16 @@ impl Recorder {
                 labels.push(format!("{k}: {v:.4}"));
             }
             if !vectors.is_empty() {
-                todo.push((a, *episode, rerun::Arrows2D::from_vectors(vectors).with_origins(origins).with_colors(colours).with_radii(radii).with_labels(labels).with_show_labels(false)));
+                todo.push((
+                    a,
+                    *episode,
+                    rerun::Arrows2D::from_vectors(vectors)
+                        .with_origins(origins)
+                        .with_colors(colours)
+                        .with_radii(radii)
+                        .with_labels(labels)
+                        .with_show_labels(false),
+                ));
             }
         }
         for (a, episode, arrows) in todo {
@@ -594,7 +648,7 @@ pub struct Ports {
     /// Woken by the world.
     pub state_ev: Listener<Svc>,
     /// Every robot's commands.
-    pub cmd: CommandSubscriber,
+    pub cmd: Vec<CommandSubscriber>,
     /// The state service, to see whether the world is still there.
     state_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>,
 }
@@ -607,7 +661,12 @@ impl Ports {
 }
 
 /// Retries `f` until it succeeds or `timeout` passes; sleeps in `node.wait`, which notices SIGTERM.
-fn retry<T, E: std::fmt::Debug>(node: &Node<Svc>, timeout: Duration, what: &str, mut f: impl FnMut() -> Result<T, E>) -> Result<T, IpcError> {
+fn retry<T, E: std::fmt::Debug>(
+    node: &Node<Svc>,
+    timeout: Duration,
+    what: &str,
+    mut f: impl FnMut() -> Result<T, E>,
+) -> Result<T, IpcError> {
     let start = Instant::now();
     loop {
         match f() {
@@ -624,7 +683,10 @@ fn retry<T, E: std::fmt::Debug>(node: &Node<Svc>, timeout: Duration, what: &str,
 
 /// Opens the run's `state`, `state_ev` and `cmd` services (waiting up to `timeout` for the world
 /// to create them) as a subscriber and listener only.
-pub fn open_ports(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<Ports, IpcError> {
+///
+/// Commands come from one service per robot (`cmd/<id>`); the recorder reads the leaders' only,
+/// for their heading values.
+pub fn open_ports(node: &Node<Svc>, names: &ServiceNames, leaders: usize, timeout: Duration) -> Result<Ports, IpcError> {
     let state_name = names.name("state")?;
     let state_service = retry(node, timeout, "cannot open the state service", || {
         node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
@@ -633,9 +695,14 @@ pub fn open_ports(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> 
     let ev_name = names.name("state_ev")?;
     let ev = retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
     let state_ev = ev.listener_builder().create().map_err(ipc::err("cannot create the state listener"))?;
-    let cmd_name = names.name("cmd")?;
-    let cmd_svc = retry(node, timeout, "cannot open the command service", || node.service_builder(&cmd_name).publish_subscribe::<Command>().open())?;
-    let cmd = cmd_svc.subscriber_builder().create().map_err(ipc::err("cannot create the command subscriber"))?;
+    let mut cmd = Vec::with_capacity(leaders);
+    for id in 0..leaders {
+        let cmd_name = names.name(&format!("cmd/{id}"))?;
+        let cmd_svc = retry(node, timeout, "cannot open a command service", || {
+            node.service_builder(&cmd_name).publish_subscribe::<Command>().open()
+        })?;
+        cmd.push(cmd_svc.subscriber_builder().create().map_err(ipc::err("cannot create a command subscriber"))?);
+    }
     Ok(Ports { state, state_ev, cmd, state_service })
 }
 
@@ -644,7 +711,8 @@ fn on_path(exe: &str) -> Option<PathBuf> {
 }
 
 fn proxy_uri(url: &str) -> Result<re_uri::ProxyUri, String> {
-    url.parse::<re_uri::ProxyUri>().map_err(|e| format!("--connect {url}: not a rerun proxy URL ({e}); expected e.g. {DEFAULT_CONNECT_URL}"))
+    url.parse::<re_uri::ProxyUri>()
+        .map_err(|e| format!("--connect {url}: not a rerun proxy URL ({e}); expected e.g. {DEFAULT_CONNECT_URL}"))
 }
 
 /// The recording stream of `args`: always the file, plus a spawned or running viewer.
@@ -683,16 +751,21 @@ pub enum Ending {
 
 /// Runs the recorder of `args` to the end; returns how it ended and what it recorded.
 pub fn run(args: &Args) -> Result<(Ending, RecorderStats), String> {
+    if let Err(e) = set_priority(args.priority) {
+        eprintln!("swarm-recorder: {e}; running at the priority it was started with");
+    }
     let scenario_path = args.run_dir.join("scenario.toml");
     let scenario = Scenario::load(Some(&scenario_path)).map_err(|e| e.to_string())?;
     let scenario_toml = std::fs::read_to_string(&scenario_path).unwrap_or_default();
     let ns = Namespace::new(&args.ns).map_err(|e| e.to_string())?;
     let node = ns.node("recorder").map_err(|e| e.to_string())?;
     let names = ServiceNames::new(args.prefix.clone());
-    let ports = open_ports(&node, &names, Duration::from_millis(args.startup_timeout_ms)).map_err(|e| e.to_string())?;
+    let ports =
+        open_ports(&node, &names, scenario.herding.leaders, Duration::from_millis(args.startup_timeout_ms)).map_err(|e| e.to_string())?;
     let rec = open_stream(args, &args.prefix)?;
     let mut recorder = Recorder::new(rec, &scenario, args.trajectory_every);
-    recorder.log_static(&scenario_toml).map_err(|e| e.to_string())?;
+    let name = args.prefix.rsplit('/').next().unwrap_or(&args.prefix);
+    recorder.log_static(name, &scenario_toml).map_err(|e| e.to_string())?;
     {
         use std::io::Write;
         let mut out = std::io::stdout().lock();
@@ -728,8 +801,10 @@ fn record(node: &Node<Svc>, ports: &Ports, recorder: &mut Recorder) -> Result<En
             batch.push(State { header: *sample.user_header(), poses: sample.payload().to_vec() });
         }
         let stop = recorder.on_states(&batch).map_err(log_err)?;
-        while let Some(sample) = ports.cmd.receive().map_err(|e| format!("receiving commands: {e:?}"))? {
-            recorder.on_command(sample.payload()).map_err(log_err)?;
+        for sub in &ports.cmd {
+            while let Some(sample) = sub.receive().map_err(|e| format!("receiving commands: {e:?}"))? {
+                recorder.on_command(sample.payload()).map_err(log_err)?;
+            }
         }
         if stop {
             return Ok(Ending::Stop);

@@ -92,7 +92,7 @@ fn records_a_real_run_and_rerun_reads_it_back() {
         let mut frames = 0;
         let mut end_frames = 0;
         let mut checked = 0;
-        for a in 0..ARENAS {
+        for (a, &traced) in traced_per_arena.iter().enumerate() {
             let (lr, fr, gr) = (
                 rows(&all, &format!("/arena/{a}/leaders")),
                 rows(&all, &format!("/arena/{a}/followers")),
@@ -114,7 +114,7 @@ fn records_a_real_run_and_rerun_reads_it_back() {
                 assert_eq!(episode % ARENAS as u64, a as u64);
                 let round = episode / ARENAS as u64;
                 assert!(round < ROUNDS);
-                assert!(traced_per_arena[a] == ROUNDS || round == ROUNDS - 1, "{name}: episode {episode} should not be traced");
+                assert!(traced == ROUNDS || round == ROUNDS - 1, "{name}: episode {episode} should not be traced");
                 per_tick.insert((tick, episode), (lp.clone(), fp.clone()));
                 // the world's own trace has the state of every tick before the episode end
                 let t = tick - round * HORIZON;
@@ -122,7 +122,10 @@ fn records_a_real_run_and_rerun_reads_it_back() {
                     let (wl, wf) = (line["leaders"].as_array().unwrap(), line["followers"].as_array().unwrap());
                     for (i, p) in wl.iter().chain(wf).enumerate() {
                         let got = if i < LEADERS { &lp[2 * i..2 * i + 2] } else { &fp[2 * (i - LEADERS)..2 * (i - LEADERS) + 2] };
-                        assert!(close(got[0], p[0].as_f64().unwrap()) && close(got[1], p[1].as_f64().unwrap()), "{name}: robot {i} at {tick}");
+                        assert!(
+                            close(got[0], p[0].as_f64().unwrap()) && close(got[1], p[1].as_f64().unwrap()),
+                            "{name}: robot {i} at {tick}"
+                        );
                     }
                     checked += 1;
                 } else {
@@ -185,7 +188,8 @@ fn records_a_real_run_and_rerun_reads_it_back() {
                 let t = tick - episode / ARENAS as u64 * HORIZON;
                 if let Some(line) = trace.get(&(episode, t)) {
                     let f = line["followers"].as_array().unwrap();
-                    let want = f.iter().map(|p| p[0].as_f64().unwrap().powi(2) + p[1].as_f64().unwrap().powi(2)).sum::<f64>() / f.len() as f64;
+                    let want =
+                        f.iter().map(|p| p[0].as_f64().unwrap().powi(2) + p[1].as_f64().unwrap().powi(2)).sum::<f64>() / f.len() as f64;
                     assert!(close(numbers(&r["Scalars:scalars"])[0], want), "{name}: J at tick {tick}");
                 }
             }
@@ -199,36 +203,46 @@ fn records_a_real_run_and_rerun_reads_it_back() {
     run.clean_up();
 }
 
-/// The recorder's cost: the world's tick latency p50 with and without a recorder, same run.
+/// The recorder's cost: the world's tick latency p50 without a recorder and with one at each
+/// CPU priority, runs interleaved in one session.
 /// `cargo test --release -p viz --test record -- --ignored --nocapture recorder_overhead`
 #[test]
 #[ignore]
 fn recorder_overhead() {
     let mut s = Scenario::load(None).unwrap();
     s.run.policy = "greedy".parse().unwrap();
-    s.run.episodes = 3;
-    let mut results: Vec<(bool, f64, f64)> = vec![];
-    for (i, on) in [false, true, false, true].into_iter().enumerate() {
-        let dir = temp_dir(&format!("overhead{i}"));
-        let run = Run::new(&dir, s.clone());
-        let recs: Vec<(&str, Vec<String>)> = if on { vec![("recorder", vec![])] } else { vec![] };
-        run.run_all(&recs);
-        let ws = run.world_stats();
-        let p50 = ws["tick_latency_us"]["p50"].as_f64().unwrap();
-        let p99 = ws["tick_latency_us"]["p99"].as_f64().unwrap();
-        eprintln!("recorder {}: tick latency p50 {p50:.1} us, p99 {p99:.1} us ({} ticks)", if on { "on " } else { "off" }, ws["ticks"]);
-        results.push((on, p50, p99));
-        run.clean_up();
+    s.run.episodes = std::env::var("VIZ_OVERHEAD_EPISODES").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
+    let modes = ["off", "idle", "low", "normal"];
+    let repeats = std::env::var("VIZ_OVERHEAD_REPEATS").ok().and_then(|v| v.parse().ok()).unwrap_or(2);
+    let mut results: HashMap<&str, Vec<(f64, f64, f64)>> = HashMap::new();
+    for rep in 0..repeats {
+        for mode in modes {
+            let dir = temp_dir(&format!("overhead-{mode}-{rep}"));
+            let run = Run::new(&dir, s.clone());
+            let recs: Vec<(&str, Vec<String>)> =
+                if mode == "off" { vec![] } else { vec![("recorder", vec!["--priority".into(), mode.into()])] };
+            run.run_all(&recs);
+            let ws = run.world_stats();
+            let (p50, p99) = (ws["tick_latency_us"]["p50"].as_f64().unwrap(), ws["tick_latency_us"]["p99"].as_f64().unwrap());
+            let total = ws["tick_total_us"]["p50"].as_f64().unwrap();
+            let skipped = if mode == "off" { String::new() } else { format!(", recorder {}", stats_of(&dir.join("recording.rrd"))) };
+            eprintln!(
+                "recorder {mode:6}: tick latency p50 {p50:7.1} us, p99 {p99:7.1} us, whole tick p50 {total:7.1} us ({} ticks){skipped}",
+                ws["ticks"]
+            );
+            results.entry(mode).or_default().push((p50, p99, total));
+            run.clean_up();
+        }
     }
-    let mean = |on: bool, k: usize| {
-        let v: Vec<f64> = results.iter().filter(|r| r.0 == on).map(|r| if k == 0 { r.1 } else { r.2 }).collect();
-        v.iter().sum::<f64>() / v.len() as f64
-    };
-    eprintln!(
-        "tick latency p50: off {:.1} us, on {:.1} us; p99: off {:.1} us, on {:.1} us",
-        mean(false, 0),
-        mean(true, 0),
-        mean(false, 1),
-        mean(true, 1)
-    );
+    for mode in modes {
+        let v = &results[mode];
+        let mean = |k: fn(&(f64, f64, f64)) -> f64| v.iter().map(k).sum::<f64>() / v.len() as f64;
+        eprintln!(
+            "recorder {mode:6}: mean of {} runs: tick latency p50 {:.1} us, p99 {:.1} us, whole tick p50 {:.1} us",
+            v.len(),
+            mean(|r| r.0),
+            mean(|r| r.1),
+            mean(|r| r.2)
+        );
+    }
 }

@@ -269,7 +269,7 @@ pub fn rerun(cli: &Path, args: &[&str]) -> String {
 }
 
 fn cells(line: &str) -> Vec<String> {
-    line.trim().trim_matches('│').trim().split('┆').map(|c| c.trim().to_string()).collect()
+    line.trim_matches(|c: char| c == '│' || c.is_whitespace()).split('┆').map(|c| c.trim().to_string()).collect()
 }
 
 /// Every data row of every chunk of `rerun rrd print -vvv` output, by entity path.
