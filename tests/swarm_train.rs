@@ -93,7 +93,7 @@ fn a_killed_learner_resumes_from_its_checkpoint_and_finishes_the_same() {
     let from = std::fs::read_to_string(resumed.join("learner-stats.json")).unwrap();
     let from: serde_json::Value = serde_json::from_str(&from).unwrap();
     let start = from["resumed_from"].as_u64().unwrap();
-    assert!(start >= 12 && start % 6 == 0, "resumed from {start}");
+    assert!(start >= 12 && start.is_multiple_of(6), "resumed from {start}");
     // the resumed run re-ran only the episodes after the checkpoint, each once
     assert_eq!(r["transitions_received"].as_u64().unwrap(), (24 - start) * 40);
     assert_eq!(r["transitions_sent"], r["transitions_received"]);

@@ -38,14 +38,25 @@ pub fn is_leader(scenario: &Scenario, id: usize) -> bool {
     id < scenario.herding.leaders
 }
 
+/// A transition whose reward is known only once the next state arrives.
+#[derive(Debug, Clone)]
+struct OpenTransition {
+    episode: u64,
+    tick: u32,
+    input: Vec<f64>,
+    action: u32,
+    /// J at the start of the tick.
+    j: f64,
+}
+
 /// A training leader's state: the learner's weights, and the open transition of every arena.
 struct Trainee {
     ports: LeaderLearningPorts,
     net: Option<QNet>,
     version: u64,
     explorers: Vec<Explorer>,
-    /// Per arena: (episode, tick, input, action, J at the start of the tick).
-    open: Vec<Option<(u64, u32, Vec<f64>, u32, f64)>>,
+    /// Per arena: the transition of the current tick, closed when the next state arrives.
+    open: Vec<Option<OpenTransition>>,
     buf: Vec<f64>,
     /// Every transition sent that the learner has not checkpointed yet, in order.
     unacked: Vec<TransitionRecord>,
@@ -219,7 +230,7 @@ pub fn run(
                 state.followers.extend(arena[nl..].iter().map(|q| [q.x, q.y]));
                 if let Some(tr) = trainee.as_mut() {
                     let j = model::mean_cost(&state.followers, p.anchor);
-                    if let Some((episode, tick, input, action, j_prev)) = tr.open[a].take() {
+                    if let Some(OpenTransition { episode, tick, input, action, j: j_prev }) = tr.open[a].take() {
                         let mut r = TransitionRecord {
                             episode,
                             arena: a as u32,
@@ -248,7 +259,13 @@ pub fn run(
                         &mut tr.buf,
                     );
                     let input = agents::train::q_input(&state, scenario.train.sort_followers, p);
-                    tr.open[a] = Some((h.round * arenas as u64 + a as u64, h.episode_tick, input, k as u32, j));
+                    tr.open[a] = Some(OpenTransition {
+                        episode: h.round * arenas as u64 + a as u64,
+                        tick: h.episode_tick,
+                        input,
+                        action: k as u32,
+                        j,
+                    });
                     cmd.heading[a] = k as i32;
                     cmd.velocity[a] = model::leader_velocity(k, p);
                 } else if end {

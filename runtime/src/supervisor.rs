@@ -131,6 +131,9 @@ impl std::fmt::Display for RunError {
     }
 }
 
+/// A callback that sees the learner's progress.
+pub type ProgressFn = Box<dyn FnMut(&crate::msg::LearnerProgress)>;
+
 /// How to launch a run.
 pub struct Launch {
     /// The scenario (validated).
@@ -144,7 +147,7 @@ pub struct Launch {
     /// A training run resumed from this learner checkpoint (its episodes are not re-run).
     pub resume: Option<PathBuf>,
     /// Called with the learner's progress (training runs).
-    pub on_progress: Option<Box<dyn FnMut(&crate::msg::LearnerProgress)>>,
+    pub on_progress: Option<ProgressFn>,
 }
 
 struct Proc {

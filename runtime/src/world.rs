@@ -148,7 +148,7 @@ pub enum Arena {
     /// rapier2d.
     Rapier(Box<RapierArena>),
     /// The herding model's point masses.
-    Ideal(IdealArena),
+    Ideal(Box<IdealArena>),
 }
 
 impl Arena {
@@ -160,10 +160,10 @@ impl Arena {
                 let cfg = PhysicsConfig { collisions: scenario.run.collisions, substeps: scenario.run.substeps };
                 Self::Rapier(Box::new(RapierArena::new(p, cfg, p.leaders, p.followers)))
             }
-            Engine::Ideal => Self::Ideal(IdealArena {
+            Engine::Ideal => Self::Ideal(Box::new(IdealArena {
                 p: p.clone(),
                 state: ArenaState { leaders: vec![[0.0; 2]; p.leaders], followers: vec![[0.0; 2]; p.followers] },
-            }),
+            })),
         }
     }
 
