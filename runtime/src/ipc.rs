@@ -328,7 +328,7 @@ impl RobotPorts {
 }
 
 /// Retries `f` until it succeeds or `timeout` passes (services appear when the world is up).
-fn retry<T, E: std::fmt::Debug>(
+pub fn retry<T, E: std::fmt::Debug>(
     node: &Node<Svc>,
     timeout: Duration,
     what: &str,

@@ -376,8 +376,10 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
                 }
                 continue;
             }
-            if world_ended.is_some() && st.success() {
-                continue; // the run's normal end
+            // the run's normal end; a learner ends on its own once every episode is fitted,
+            // which may be a moment before the world does
+            if st.success() && (world_ended.is_some() || role == "learner") {
+                continue;
             }
             let policy = if role == "learner" { s.restart.learner } else { s.restart.robot };
             // a training leader holds open transitions that a new process would not have

@@ -40,7 +40,7 @@ use runtime::msg::{Command, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_ST
 use runtime::scenario::Scenario;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Where `--connect` streams to when no URL is given.
 pub const DEFAULT_CONNECT_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
@@ -660,27 +660,6 @@ impl Ports {
     }
 }
 
-/// Retries `f` until it succeeds or `timeout` passes; sleeps in `node.wait`, which notices SIGTERM.
-fn retry<T, E: std::fmt::Debug>(
-    node: &Node<Svc>,
-    timeout: Duration,
-    what: &str,
-    mut f: impl FnMut() -> Result<T, E>,
-) -> Result<T, IpcError> {
-    let start = Instant::now();
-    loop {
-        match f() {
-            Ok(v) => return Ok(v),
-            Err(e) if start.elapsed() >= timeout => return Err(IpcError(format!("{what} (gave up after {timeout:?}): {e:?}"))),
-            Err(_) => {
-                if node.wait(Duration::from_millis(20)).is_err() {
-                    return Err(IpcError(format!("{what}: terminated while waiting")));
-                }
-            }
-        }
-    }
-}
-
 /// Opens the run's `state`, `state_ev` and `cmd` services (waiting up to `timeout` for the world
 /// to create them) as a subscriber and listener only.
 ///
@@ -688,17 +667,17 @@ fn retry<T, E: std::fmt::Debug>(
 /// for their heading values.
 pub fn open_ports(node: &Node<Svc>, names: &ServiceNames, leaders: usize, timeout: Duration) -> Result<Ports, IpcError> {
     let state_name = names.name("state")?;
-    let state_service = retry(node, timeout, "cannot open the state service", || {
+    let state_service = ipc::retry(node, timeout, "cannot open the state service", || {
         node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
     })?;
     let state = state_service.subscriber_builder().create().map_err(ipc::err("cannot create the state subscriber"))?;
     let ev_name = names.name("state_ev")?;
-    let ev = retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
+    let ev = ipc::retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
     let state_ev = ev.listener_builder().create().map_err(ipc::err("cannot create the state listener"))?;
     let mut cmd = Vec::with_capacity(leaders);
     for id in 0..leaders {
         let cmd_name = names.name(&format!("cmd/{id}"))?;
-        let cmd_svc = retry(node, timeout, "cannot open a command service", || {
+        let cmd_svc = ipc::retry(node, timeout, "cannot open a command service", || {
             node.service_builder(&cmd_name).publish_subscribe::<Command>().open()
         })?;
         cmd.push(cmd_svc.subscriber_builder().create().map_err(ipc::err("cannot create a command subscriber"))?);
@@ -778,10 +757,22 @@ pub fn run(args: &Args) -> Result<(Ending, RecorderStats), String> {
     let stats_path = args.out_path().with_extension("stats.json");
     let mut json = stats.to_json();
     json["ending"] = serde_json::Value::String(format!("{ending:?}"));
+    json["cpu_ms"] = serde_json::json!(cpu_ms());
     if let Err(e) = std::fs::write(&stats_path, format!("{json:#}\n")) {
         eprintln!("swarm-recorder: cannot write {}: {e}", stats_path.display());
     }
     Ok((ending, stats))
+}
+
+/// CPU time this process used so far (every thread, user and system), milliseconds.
+pub fn cpu_ms() -> f64 {
+    // SAFETY: getrusage writes into the zeroed struct we own.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+        return f64::NAN;
+    }
+    let ms = |t: libc::timeval| t.tv_sec as f64 * 1e3 + t.tv_usec as f64 / 1e3;
+    ms(u.ru_utime) + ms(u.ru_stime)
 }
 
 /// The loop: block on the state event, drain the states, then the commands.
@@ -800,10 +791,16 @@ fn record(node: &Node<Svc>, ports: &Ports, recorder: &mut Recorder) -> Result<En
         while let Some(sample) = ports.state.receive().map_err(|e| format!("receiving the state: {e:?}"))? {
             batch.push(State { header: *sample.user_header(), poses: sample.payload().to_vec() });
         }
-        let stop = recorder.on_states(&batch).map_err(log_err)?;
+        let dry = std::env::var_os("VIZ_DRY").is_some();
+        if dry && batch.iter().any(|s| s.header.flags & FLAG_STOP != 0) {
+            return Ok(Ending::Stop);
+        }
+        let stop = if dry { false } else { recorder.on_states(&batch).map_err(log_err)? };
         for sub in &ports.cmd {
             while let Some(sample) = sub.receive().map_err(|e| format!("receiving commands: {e:?}"))? {
-                recorder.on_command(sample.payload()).map_err(log_err)?;
+                if !dry {
+                    recorder.on_command(sample.payload()).map_err(log_err)?;
+                }
             }
         }
         if stop {

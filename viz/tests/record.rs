@@ -212,11 +212,13 @@ fn recorder_overhead() {
     let mut s = Scenario::load(None).unwrap();
     s.run.policy = "greedy".parse().unwrap();
     s.run.episodes = std::env::var("VIZ_OVERHEAD_EPISODES").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
-    let modes = ["off", "idle", "low", "normal"];
+    let modes: Vec<String> =
+        std::env::var("VIZ_OVERHEAD_MODES").unwrap_or("off,idle,low,normal".into()).split(',').map(String::from).collect();
+    let modes: Vec<&str> = modes.iter().map(String::as_str).collect();
     let repeats = std::env::var("VIZ_OVERHEAD_REPEATS").ok().and_then(|v| v.parse().ok()).unwrap_or(2);
     let mut results: HashMap<&str, Vec<(f64, f64, f64)>> = HashMap::new();
     for rep in 0..repeats {
-        for mode in modes {
+        for &mode in &modes {
             let dir = temp_dir(&format!("overhead-{mode}-{rep}"));
             let run = Run::new(&dir, s.clone());
             let recs: Vec<(&str, Vec<String>)> =
@@ -234,7 +236,7 @@ fn recorder_overhead() {
             run.clean_up();
         }
     }
-    for mode in modes {
+    for &mode in &modes {
         let v = &results[mode];
         let mean = |k: fn(&(f64, f64, f64)) -> f64| v.iter().map(k).sum::<f64>() / v.len() as f64;
         eprintln!(
