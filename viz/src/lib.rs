@@ -28,9 +28,12 @@
 //! wall-clock `log_time`.
 #![warn(missing_docs)]
 
+pub mod columns;
+
 use agents::model;
 use agents::params::HerdingParams;
 use clap::{Parser, ValueEnum};
+use columns::{ArenaColumns, Arrow, At};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use rerun::external::re_uri;
@@ -40,7 +43,8 @@ use runtime::msg::{Command, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_ST
 use runtime::scenario::Scenario;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
 
 /// Where `--connect` streams to when no URL is given.
 pub const DEFAULT_CONNECT_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
@@ -131,6 +135,9 @@ pub struct RecorderStats {
     pub frames_skipped: u64,
     /// States that never reached the recorder (its buffer overflowed), from gaps in the ticks.
     pub states_lost: u64,
+    /// States the recorder received but dropped: its backlog was full (the recording thread,
+    /// at its low priority, got too little CPU).
+    pub states_dropped: u64,
     /// Leader commands drawn as heading arrows (one per leader, arena and tick).
     pub heading_sets: u64,
     /// States or commands of another version or layout, ignored.
@@ -149,6 +156,7 @@ impl RecorderStats {
             "frames": self.frames,
             "frames_skipped": self.frames_skipped,
             "states_lost": self.states_lost,
+            "states_dropped": self.states_dropped,
             "heading_sets": self.heading_sets,
             "bad_messages": self.bad_messages,
             "episodes_started": self.episodes_started,
@@ -259,11 +267,25 @@ struct ArenaMemory {
 #[derive(Debug, Clone)]
 struct Frame {
     tick: u64,
+    wall_ns: i64,
     /// Per arena: the episode and the leaders' positions, when drawn.
     leaders: Vec<Option<(u64, Vec<[f64; 2]>)>>,
 }
 
-/// Turns states and commands into rerun log calls; knows nothing of iceoryx2.
+/// Rows buffered before they are sent as one chunk per entity...
+const FLUSH_ROWS: usize = 256;
+/// ...or this long after the first of them arrived (a live viewer lags at most this much).
+const FLUSH_AFTER: Duration = Duration::from_millis(200);
+
+fn wall_ns() -> i64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0)
+}
+
+/// Turns states and commands into rerun data; knows nothing of iceoryx2.
+///
+/// Rows are buffered per entity and sent as chunks (at every episode end, every
+/// [`FLUSH_ROWS`] states, [`FLUSH_AFTER`] after the oldest buffered row, and at the end), which
+/// costs rerun a small fraction of logging row by row.
 pub struct Recorder {
     rec: RecordingStream,
     p: HerdingParams,
@@ -271,6 +293,10 @@ pub struct Recorder {
     last_round: u64,
     every: u64,
     memory: Vec<ArenaMemory>,
+    columns: Vec<ArenaColumns>,
+    buffered: usize,
+    oldest_buffered: Option<Instant>,
+    episode_ended: bool,
     recent: VecDeque<Frame>,
     last_seen: Option<(u64, u32)>,
     /// The tick of the newest state that expects commands (not an episode end).
@@ -295,6 +321,10 @@ impl Recorder {
             last_round: rounds.saturating_sub(1) as u64,
             every: every.max(1),
             memory: vec![ArenaMemory::default(); arenas],
+            columns: (0..arenas).map(|_| ArenaColumns::new(scenario.herding.leaders)).collect(),
+            buffered: 0,
+            oldest_buffered: None,
+            episode_ended: false,
             recent: VecDeque::new(),
             last_seen: None,
             newest_commanded: None,
@@ -322,13 +352,15 @@ impl Recorder {
     }
 
     /// Logs the recording's name, the static scene (the scenario text; per arena its placement,
-    /// walls, anchor, success circle and start regions) and the viewer layout.
+    /// walls, anchor, success circle and start regions, and the static looks of the robots,
+    /// graph and headings) and the viewer layout.
     pub fn log_static(&self, name: &str, scenario_toml: &str) -> rerun::RecordingStreamResult<()> {
         let rec = &self.rec;
         let p = &self.p;
         rec.send_recording_name(name)?;
         rec.log_static("scenario", &rerun::TextDocument::new(scenario_toml))?;
         let (w, h) = (p.width, p.height);
+        let r = p.robot_radius as f32;
         for a in 0..self.arenas {
             // arena frame -> view: side by side, y up (rerun's 2D views have y down)
             let dx = a as f64 * (w + ARENA_GAP);
@@ -360,6 +392,13 @@ impl Recorder {
                         .with_labels([format!("{name} start")]),
                 )?;
             }
+            // the looks that never change; the positions follow as columns
+            rec.log_static(paths::leaders(a), &rerun::Points2D::update_fields().with_radii([r]).with_colors([rgb(LEADER)]))?;
+            rec.log_static(paths::followers(a), &rerun::Points2D::update_fields().with_radii([r]).with_colors([rgb(FOLLOWER)]))?;
+            rec.log_static(paths::graph(a), &rerun::LineStrips2D::update_fields().with_colors([rgba(EDGE)]))?;
+            for id in 0..p.leaders {
+                rec.log_static(paths::headings(a, id), &rerun::Arrows2D::update_fields().with_show_labels(false))?;
+            }
         }
         self.send_blueprint()
     }
@@ -384,12 +423,15 @@ impl Recorder {
             .send(&self.rec, BlueprintActivation { make_active: true, make_default: true })
     }
 
-    fn set_times(&self, tick: u64, episode: u64) {
-        self.rec.set_time_sequence("tick", tick as i64);
-        self.rec.set_time_sequence("episode", episode as i64);
+    /// Sets the stream's time for the row-by-row logs (text, counters).
+    fn set_times(&self, at: At) {
+        self.rec.set_time_sequence("tick", at.tick as i64);
+        self.rec.set_time_sequence("episode", at.episode as i64);
+        self.rec.set_timestamp_nanos_since_epoch("wall_time", at.wall_ns);
     }
 
-    fn text(&self, level: &str, line: String) -> rerun::RecordingStreamResult<()> {
+    fn text(&self, at: At, level: &str, line: String) -> rerun::RecordingStreamResult<()> {
+        self.set_times(at);
         self.rec.log(paths::LOG, &rerun::TextLog::new(line).with_level(level))
     }
 
@@ -415,12 +457,14 @@ impl Recorder {
             && s.poses.len() >= self.arenas * (self.p.leaders + self.p.followers)
     }
 
-    /// Logs a batch of states received at one wake-up, oldest first: the metrics of every state;
-    /// the visual frames of the newest and of episode ends only (the others are counted as
-    /// skipped). Returns true once a stop state was seen.
-    pub fn on_states(&mut self, batch: &[State]) -> rerun::RecordingStreamResult<bool> {
+    /// Records a batch of states received at one wake-up, oldest first: the metrics of every
+    /// state, and the visual frames of every state of a traced episode; when `behind`, only of
+    /// the newest and of episode ends (the others are counted as skipped). Returns true once a
+    /// stop state was seen.
+    pub fn on_states(&mut self, batch: &[State], behind: bool) -> rerun::RecordingStreamResult<bool> {
         let mut stop = false;
         let newest = batch.len().saturating_sub(1);
+        let wall = wall_ns();
         for (i, s) in batch.iter().enumerate() {
             self.stats.states += 1;
             if !self.valid(s) {
@@ -428,20 +472,23 @@ impl Recorder {
                 continue;
             }
             if s.header.flags & FLAG_STOP != 0 {
-                self.on_stop(&s.header)?;
+                self.on_stop(&s.header, wall)?;
                 stop = true;
                 continue;
             }
             self.count_lost(&s.header);
             if s.header.flags & FLAG_EPISODE_END == 0 {
                 self.newest_commanded = Some(s.header.tick);
+            } else {
+                self.episode_ended = true;
             }
-            self.log_metrics(s)?;
-            // behind: only the newest frame is drawn, and every episode's end
-            self.log_frame(s, i == newest || s.header.flags & FLAG_EPISODE_END != 0)?;
+            self.record_metrics(s, wall)?;
+            self.record_frame(s, wall, !behind || i == newest || s.header.flags & FLAG_EPISODE_END != 0);
+            self.buffered += 1;
+            self.oldest_buffered.get_or_insert_with(Instant::now);
         }
         if self.stats.frames_skipped != self.logged_skipped || self.stats.states_lost != self.logged_lost {
-            self.log_drop_counts()?;
+            self.log_drop_counts(wall)?;
         }
         for c in std::mem::take(&mut self.pending) {
             self.on_command(&c)?;
@@ -449,7 +496,29 @@ impl Recorder {
         Ok(stop)
     }
 
-    fn log_drop_counts(&mut self) -> rerun::RecordingStreamResult<()> {
+    /// Sends the buffered rows when an episode ended, enough rows are buffered, or the oldest
+    /// has waited long enough.
+    pub fn maybe_flush(&mut self) -> rerun::RecordingStreamResult<()> {
+        let due = self.episode_ended || self.buffered >= FLUSH_ROWS || self.oldest_buffered.is_some_and(|t| t.elapsed() >= FLUSH_AFTER);
+        if due {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Sends every buffered row.
+    pub fn flush(&mut self) -> rerun::RecordingStreamResult<()> {
+        for (a, c) in self.columns.iter_mut().enumerate() {
+            c.flush(&self.rec, a)?;
+        }
+        self.buffered = 0;
+        self.oldest_buffered = None;
+        self.episode_ended = false;
+        Ok(())
+    }
+
+    fn log_drop_counts(&mut self, wall: i64) -> rerun::RecordingStreamResult<()> {
+        self.rec.set_timestamp_nanos_since_epoch("wall_time", wall);
         self.rec.log("recorder/frames_skipped", &rerun::Scalars::single(self.stats.frames_skipped as f64))?;
         self.rec.log("recorder/states_lost", &rerun::Scalars::single(self.stats.states_lost as f64))?;
         self.logged_skipped = self.stats.frames_skipped;
@@ -465,35 +534,36 @@ impl Recorder {
         (leaders, followers)
     }
 
-    fn log_metrics(&mut self, s: &State) -> rerun::RecordingStreamResult<()> {
+    fn record_metrics(&mut self, s: &State, wall_ns: i64) -> rerun::RecordingStreamResult<()> {
         let h = &s.header;
         let start = h.flags & FLAG_EPISODE_START != 0 || h.episode_tick == 0;
         for a in 0..self.arenas {
-            let episode = h.round * self.arenas as u64 + a as u64;
-            self.set_times(h.tick, episode);
+            let at = At { tick: h.tick, episode: h.round * self.arenas as u64 + a as u64, wall_ns };
             let (_, followers) = self.arena_positions(s, a);
             let j = model::mean_cost(&followers, self.p.anchor);
             let chi = model::herded_fraction(&followers, &self.p);
             if start {
                 self.memory[a].last_j = None;
                 self.stats.episodes_started += 1;
-                self.text(
-                    rerun::TextLogLevel::INFO,
-                    format!("episode {episode} (round {}, arena {a}) starts at tick {}: J(0) = {j:.4}, chi(0) = {chi:.2}", h.round, h.tick),
-                )?;
+                let line = format!(
+                    "episode {} (round {}, arena {a}) starts at tick {}: J(0) = {j:.4}, chi(0) = {chi:.2}",
+                    at.episode, h.round, h.tick
+                );
+                self.text(at, rerun::TextLogLevel::INFO, line)?;
             }
-            self.rec.log(paths::metric("J", a), &rerun::Scalars::single(j))?;
-            self.rec.log(paths::metric("chi", a), &rerun::Scalars::single(chi))?;
+            let cols = &mut self.columns[a];
+            cols.j.push(at, j);
+            cols.chi.push(at, chi);
             // the previous state of this episode must be the previous tick (none lost)
-            let before = self.memory[a].last_j.filter(|&(t, _)| t + 1 == h.tick);
-            if let Some((_, jb)) = before {
-                self.rec.log(paths::metric("reward", a), &rerun::Scalars::single(jb - j))?;
+            if let Some((_, before)) = self.memory[a].last_j.filter(|&(t, _)| t + 1 == h.tick) {
+                cols.reward.push(at, before - j);
             }
             if h.flags & FLAG_EPISODE_END != 0 {
-                self.text(
-                    rerun::TextLogLevel::INFO,
-                    format!("episode {episode} (round {}, arena {a}) ends at tick {}: J(T) = {j:.4}, chi(T) = {chi:.2}", h.round, h.tick),
-                )?;
+                let line = format!(
+                    "episode {} (round {}, arena {a}) ends at tick {}: J(T) = {j:.4}, chi(T) = {chi:.2}",
+                    at.episode, h.round, h.tick
+                );
+                self.text(at, rerun::TextLogLevel::INFO, line)?;
                 self.memory[a].last_j = None;
             } else {
                 self.memory[a].last_j = Some((h.tick, j));
@@ -502,37 +572,28 @@ impl Recorder {
         Ok(())
     }
 
-    fn log_frame(&mut self, s: &State, newest: bool) -> rerun::RecordingStreamResult<()> {
+    fn record_frame(&mut self, s: &State, wall_ns: i64, draw: bool) {
         let h = &s.header;
-        let mut frame = Frame { tick: h.tick, leaders: vec![None; self.arenas] };
+        let mut frame = Frame { tick: h.tick, wall_ns, leaders: vec![None; self.arenas] };
         for a in 0..self.arenas {
             if !self.traced(h.round, a) {
                 continue;
             }
-            if !newest {
+            if !draw {
                 self.stats.frames_skipped += 1;
                 continue;
             }
-            let episode = h.round * self.arenas as u64 + a as u64;
-            self.set_times(h.tick, episode);
+            let at = At { tick: h.tick, episode: h.round * self.arenas as u64 + a as u64, wall_ns };
             let (leaders, followers) = self.arena_positions(s, a);
-            let r = self.p.robot_radius as f32;
-            self.rec.log(
-                paths::leaders(a),
-                &rerun::Points2D::new(leaders.iter().copied().map(pt)).with_radii([r]).with_colors([rgb(LEADER)]),
-            )?;
-            self.rec.log(
-                paths::followers(a),
-                &rerun::Points2D::new(followers.iter().copied().map(pt)).with_radii([r]).with_colors([rgb(FOLLOWER)]),
-            )?;
             let edges = graph_edges(&leaders, &followers, self.p.delta);
-            let strips = edges.iter().map(|&(j, i)| [pt(followers[j]), pt(leaders[i])]);
-            let widths = edges.iter().map(|&(j, i)| edge_radius(followers[j], leaders[i]));
-            self.rec.log(paths::graph(a), &rerun::LineStrips2D::new(strips).with_colors([rgba(EDGE)]).with_radii(widths))?;
+            let cols = &mut self.columns[a];
+            cols.leaders.push(at, leaders.iter().copied().map(pt));
+            cols.followers.push(at, followers.iter().copied().map(pt));
+            cols.graph.push(at, edges.iter().map(|&(j, i)| ([pt(followers[j]), pt(leaders[i])], edge_radius(followers[j], leaders[i]))));
             self.stats.frames += 1;
             // the episode end expects no command: its tick belongs to the next round's start
             if h.flags & FLAG_EPISODE_END == 0 {
-                frame.leaders[a] = Some((episode, leaders));
+                frame.leaders[a] = Some((at.episode, leaders));
             }
         }
         if frame.leaders.iter().any(Option::is_some) {
@@ -542,12 +603,11 @@ impl Recorder {
                 self.recent.pop_front();
             }
         }
-        Ok(())
     }
 
-    /// Logs a leader's candidate headings for the frame of the command's tick, coloured by the
-    /// values its policy gave them. Followers' commands, greetings and commands of ticks whose
-    /// frame was not drawn are ignored.
+    /// Records a leader's candidate headings for the frame of the command's tick, coloured by
+    /// the values its policy gave them. Followers' commands, greetings and commands of ticks
+    /// whose frame was not drawn are ignored.
     pub fn on_command(&mut self, c: &Command) -> rerun::RecordingStreamResult<()> {
         if c.tick == HELLO_TICK || c.robot as usize >= self.p.leaders {
             return Ok(());
@@ -566,73 +626,63 @@ impl Recorder {
         };
         let id = c.robot as usize;
         let len = self.p.leader_speed * self.p.dt;
-        let mut todo = vec![];
         for (a, drawn) in frame.leaders.iter().enumerate() {
             let Some((episode, leaders)) = drawn else { continue };
-            let l = leaders[id];
+            let l = pt(leaders[id]);
             let values = c.values[a];
-            let finite: Vec<f32> = values.iter().copied().filter(|v| v.is_finite()).collect();
-            let (lo, hi) = finite.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-            let (mut vectors, mut origins, mut colours, mut radii, mut labels) = (vec![], vec![], vec![], vec![], vec![]);
-            for (k, &v) in values.iter().enumerate() {
-                if !v.is_finite() {
-                    continue;
-                }
+            let (lo, hi) =
+                values.iter().filter(|v| v.is_finite()).fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            let arrows = values.iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(k, &v)| {
                 let d = model::heading_dir(k);
-                vectors.push(pt([d[0] * len, d[1] * len]));
-                origins.push(pt(l));
-                let t = if hi > lo { (v - lo) / (hi - lo) } else { 0.5 };
-                colours.push(rgb(value_colour(t)));
-                radii.push(if c.heading[a] == k as i32 { 0.011f32 } else { 0.005 });
-                labels.push(format!("{k}: {v:.4}"));
+                Arrow {
+                    origin: l,
+                    vector: pt([d[0] * len, d[1] * len]),
+                    colour: value_colour(if hi > lo { (v - lo) / (hi - lo) } else { 0.5 }),
+                    radius: if c.heading[a] == k as i32 { 0.011 } else { 0.005 },
+                    label: format!("{k}: {v:.4}"),
+                }
+            });
+            let arrows: Vec<Arrow> = arrows.collect();
+            if !arrows.is_empty() {
+                self.columns[a].headings[id].push(At { tick: c.tick, episode: *episode, wall_ns: frame.wall_ns }, arrows);
+                self.stats.heading_sets += 1;
             }
-            if !vectors.is_empty() {
-                todo.push((
-                    a,
-                    *episode,
-                    rerun::Arrows2D::from_vectors(vectors)
-                        .with_origins(origins)
-                        .with_colors(colours)
-                        .with_radii(radii)
-                        .with_labels(labels)
-                        .with_show_labels(false),
-                ));
-            }
-        }
-        for (a, episode, arrows) in todo {
-            self.set_times(c.tick, episode);
-            self.rec.log(paths::headings(a, id), &arrows)?;
-            self.stats.heading_sets += 1;
         }
         Ok(())
     }
 
-    fn on_stop(&mut self, h: &StateHeader) -> rerun::RecordingStreamResult<()> {
+    fn on_stop(&mut self, h: &StateHeader, wall_ns: i64) -> rerun::RecordingStreamResult<()> {
         self.stats.stopped = true;
         // the stop header carries no round: it follows the last episode seen
         let round = self.last_seen.map_or(0, |(r, _)| r);
-        self.set_times(h.tick, round * self.arenas as u64 + self.arenas as u64 - 1);
-        self.text(rerun::TextLogLevel::INFO, format!("the world stops at tick {}", h.tick))
+        let at = At { tick: h.tick, episode: round * self.arenas as u64 + self.arenas as u64 - 1, wall_ns };
+        self.text(at, rerun::TextLogLevel::INFO, format!("the world stops at tick {}", h.tick))
     }
 
-    /// Logs the summary, flushes and closes the recording; returns the statistics.
+    /// Sends what is buffered, logs the summary, flushes and closes the recording; returns the
+    /// statistics.
     pub fn finish(mut self) -> RecorderStats {
+        if let Err(e) = self.flush() {
+            eprintln!("swarm-recorder: sending the last rows: {e}");
+        }
         let s = self.stats;
-        let level = if s.frames_skipped + s.states_lost > 0 { rerun::TextLogLevel::WARN } else { rerun::TextLogLevel::INFO };
-        let _ = self.log_drop_counts();
-        let _ = self.text(
-            level,
-            format!(
-                "recorder summary: {} states, {} frames drawn, {} frames skipped (recorder behind), {} states lost (buffer overflow), {} heading sets, {} bad messages{}",
-                s.states,
-                s.frames,
-                s.frames_skipped,
-                s.states_lost,
-                s.heading_sets,
-                s.bad_messages,
-                if s.stopped { "" } else { "; no stop state seen" }
-            ),
+        let level =
+            if s.frames_skipped + s.states_lost + s.states_dropped > 0 { rerun::TextLogLevel::WARN } else { rerun::TextLogLevel::INFO };
+        let wall = wall_ns();
+        let _ = self.log_drop_counts(wall);
+        let line = format!(
+            "recorder summary: {} states, {} frames drawn, {} frames skipped (recorder behind), {} states lost (buffer overflow), {} states dropped (backlog full), {} heading sets, {} bad messages{}",
+            s.states,
+            s.frames,
+            s.frames_skipped,
+            s.states_lost,
+            s.states_dropped,
+            s.heading_sets,
+            s.bad_messages,
+            if s.stopped { "" } else { "; no stop state seen" }
         );
+        self.rec.set_timestamp_nanos_since_epoch("wall_time", wall);
+        let _ = self.rec.log(paths::LOG, &rerun::TextLog::new(line).with_level(level));
         if let Err(e) = self.rec.flush_with_timeout(Duration::from_secs(10)) {
             eprintln!("swarm-recorder: flushing the recording: {e}");
         }
@@ -730,9 +780,6 @@ pub enum Ending {
 
 /// Runs the recorder of `args` to the end; returns how it ended and what it recorded.
 pub fn run(args: &Args) -> Result<(Ending, RecorderStats), String> {
-    if let Err(e) = set_priority(args.priority) {
-        eprintln!("swarm-recorder: {e}; running at the priority it was started with");
-    }
     let scenario_path = args.run_dir.join("scenario.toml");
     let scenario = Scenario::load(Some(&scenario_path)).map_err(|e| e.to_string())?;
     let scenario_toml = std::fs::read_to_string(&scenario_path).unwrap_or_default();
@@ -741,18 +788,31 @@ pub fn run(args: &Args) -> Result<(Ending, RecorderStats), String> {
     let names = ServiceNames::new(args.prefix.clone());
     let ports =
         open_ports(&node, &names, scenario.herding.leaders, Duration::from_millis(args.startup_timeout_ms)).map_err(|e| e.to_string())?;
-    let rec = open_stream(args, &args.prefix)?;
-    let mut recorder = Recorder::new(rec, &scenario, args.trajectory_every);
-    let name = args.prefix.rsplit('/').next().unwrap_or(&args.prefix);
-    recorder.log_static(name, &scenario_toml).map_err(|e| e.to_string())?;
+    let backlog = std::sync::Arc::new(Backlog::default());
+    let (tx, rx) = std::sync::mpsc::channel::<Wake>();
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
+    let worker = {
+        let (args, backlog) = (args.clone(), backlog.clone());
+        std::thread::Builder::new()
+            .name("recording".into())
+            .spawn(move || recording_thread(&args, &scenario, &scenario_toml, &backlog, &rx, &ready_tx))
+            .map_err(|e| format!("cannot start the recording thread: {e}"))?
+    };
+    // the recording thread opened the stream (or failed to)
+    if let Ok(Err(e)) | Err(e) = ready_rx.recv().map_err(|e| e.to_string()) {
+        drop(tx);
+        let _ = worker.join();
+        return Err(e);
+    }
     {
         use std::io::Write;
         let mut out = std::io::stdout().lock();
         let _ = writeln!(out, "{READY_LINE} to {} (recording {})", args.prefix, args.out_path().display());
         let _ = out.flush();
     }
-    let ending = record(&node, &ports, &mut recorder);
-    let stats = recorder.finish();
+    let ending = drain(&node, &ports, &backlog, &tx);
+    drop(tx);
+    let stats = worker.join().map_err(|_| "the recording thread panicked".to_string())?;
     let ending = ending?;
     let stats_path = args.out_path().with_extension("stats.json");
     let mut json = stats.to_json();
@@ -775,10 +835,33 @@ pub fn cpu_ms() -> f64 {
     ms(u.ru_utime) + ms(u.ru_stime)
 }
 
-/// The loop: block on the state event, drain the states, then the commands.
-fn record(node: &Node<Svc>, ports: &Ports, recorder: &mut Recorder) -> Result<Ending, String> {
-    let log_err = |e: rerun::RecordingStreamError| format!("logging to rerun: {e}");
-    let mut batch: Vec<State> = vec![];
+/// What one wake-up of the draining thread found.
+struct Wake {
+    states: Vec<State>,
+    commands: Vec<Command>,
+    bytes: usize,
+}
+
+/// The wake-ups handed over and not yet recorded.
+#[derive(Default)]
+struct Backlog {
+    wakes: AtomicUsize,
+    bytes: AtomicUsize,
+    /// States dropped because the backlog was full.
+    dropped: AtomicU64,
+}
+
+/// Most bytes of states and commands waiting for the recording thread; beyond it the draining
+/// thread drops what it receives (and counts it).
+const MAX_BACKLOG_BYTES: usize = 256 << 20;
+/// With more wake-ups than this waiting, the recording thread draws only the newest frame of
+/// each (and every episode end) to catch up; the metrics of every state are still recorded.
+const SKIP_BACKLOG: usize = 32;
+
+/// The draining thread (the process's main thread, at its normal priority): blocks on the state
+/// event, copies every state and leader command out of shared memory and hands them over. It
+/// does nothing else, so it keeps up with the world and the subscriber buffers never overflow.
+fn drain(node: &Node<Svc>, ports: &Ports, backlog: &Backlog, tx: &std::sync::mpsc::Sender<Wake>) -> Result<Ending, String> {
     let mut seen_world = false;
     let parent = std::os::unix::process::parent_id();
     loop {
@@ -787,19 +870,27 @@ fn record(node: &Node<Svc>, ports: &Ports, recorder: &mut Recorder) -> Result<En
             return Ok(Ending::Terminated);
         }
         waited.map_err(|e| format!("waiting for the state: {e:?}"))?;
-        batch.clear();
+        let mut wake = Wake { states: vec![], commands: vec![], bytes: 0 };
         while let Some(sample) = ports.state.receive().map_err(|e| format!("receiving the state: {e:?}"))? {
-            batch.push(State { header: *sample.user_header(), poses: sample.payload().to_vec() });
+            wake.bytes += std::mem::size_of::<State>() + std::mem::size_of_val(sample.payload());
+            wake.states.push(State { header: *sample.user_header(), poses: sample.payload().to_vec() });
         }
-        let dry = std::env::var_os("VIZ_DRY").is_some();
-        if dry && batch.iter().any(|s| s.header.flags & FLAG_STOP != 0) {
-            return Ok(Ending::Stop);
-        }
-        let stop = if dry { false } else { recorder.on_states(&batch).map_err(log_err)? };
         for sub in &ports.cmd {
             while let Some(sample) = sub.receive().map_err(|e| format!("receiving commands: {e:?}"))? {
-                if !dry {
-                    recorder.on_command(sample.payload()).map_err(log_err)?;
+                wake.bytes += std::mem::size_of::<Command>();
+                wake.commands.push(*sample.payload());
+            }
+        }
+        let stop = wake.states.iter().any(|s| s.header.flags & FLAG_STOP != 0);
+        let got_states = !wake.states.is_empty();
+        if !wake.states.is_empty() || !wake.commands.is_empty() {
+            if backlog.bytes.load(Ordering::Relaxed) + wake.bytes > MAX_BACKLOG_BYTES && !stop {
+                backlog.dropped.fetch_add(wake.states.len() as u64, Ordering::Relaxed);
+            } else {
+                backlog.wakes.fetch_add(1, Ordering::Relaxed);
+                backlog.bytes.fetch_add(wake.bytes, Ordering::Relaxed);
+                if tx.send(wake).is_err() {
+                    return Err("the recording thread stopped".into());
                 }
             }
         }
@@ -808,13 +899,70 @@ fn record(node: &Node<Svc>, ports: &Ports, recorder: &mut Recorder) -> Result<En
         }
         let alive = ports.world_alive();
         seen_world |= alive;
-        if seen_world && !alive && batch.is_empty() {
+        if seen_world && !alive && !got_states {
             return Ok(Ending::WorldGone);
         }
         if std::os::unix::process::parent_id() != parent {
             return Ok(Ending::Orphaned);
         }
     }
+}
+
+/// The recording thread (at `--priority`, and so are the threads rerun starts from it): opens
+/// the stream, records every wake-up handed over, and closes the recording when the draining
+/// thread hangs up.
+fn recording_thread(
+    args: &Args,
+    scenario: &Scenario,
+    scenario_toml: &str,
+    backlog: &Backlog,
+    rx: &std::sync::mpsc::Receiver<Wake>,
+    ready: &std::sync::mpsc::Sender<Result<(), String>>,
+) -> RecorderStats {
+    if let Err(e) = set_priority(args.priority) {
+        eprintln!("swarm-recorder: {e}; recording at the priority it was started with");
+    }
+    let opened = open_stream(args, &args.prefix).and_then(|rec| {
+        let recorder = Recorder::new(rec, scenario, args.trajectory_every);
+        let name = args.prefix.rsplit('/').next().unwrap_or(&args.prefix);
+        recorder.log_static(name, scenario_toml).map_err(|e| e.to_string())?;
+        Ok(recorder)
+    });
+    let mut recorder = match opened {
+        Ok(r) => {
+            let _ = ready.send(Ok(()));
+            r
+        }
+        Err(e) => {
+            let _ = ready.send(Err(e));
+            return RecorderStats::default();
+        }
+    };
+    loop {
+        match rx.recv_timeout(FLUSH_AFTER) {
+            Ok(wake) => {
+                let behind = backlog.wakes.fetch_sub(1, Ordering::Relaxed) > SKIP_BACKLOG;
+                backlog.bytes.fetch_sub(wake.bytes, Ordering::Relaxed);
+                let logged = recorder.on_states(&wake.states, behind).and_then(|_| {
+                    for c in &wake.commands {
+                        recorder.on_command(c)?;
+                    }
+                    Ok(())
+                });
+                if let Err(e) = logged {
+                    eprintln!("swarm-recorder: logging to rerun: {e}");
+                }
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        if let Err(e) = recorder.maybe_flush() {
+            eprintln!("swarm-recorder: logging to rerun: {e}");
+        }
+    }
+    // the draining thread has hung up: its count is final
+    recorder.stats.states_dropped = backlog.dropped.load(Ordering::Relaxed);
+    recorder.finish()
 }
 
 /// The entry point of `swarm-recorder`: parses the arguments and runs; the process exit code.
@@ -898,29 +1046,33 @@ mod tests {
     fn behind_it_logs_every_metric_but_draws_the_newest_and_the_episode_end() {
         let s = scenario(1, 2);
         let mut r = recorder(&s, 1);
-        r.on_states(&[state(&s, 0, 0, 0, FLAG_EPISODE_START)]).unwrap();
+        r.on_states(&[state(&s, 0, 0, 0, FLAG_EPISODE_START)], true).unwrap();
         assert_eq!((r.stats().frames, r.stats().frames_skipped), (1, 0));
         // three pending: 1 and 2 skipped, 3 (the newest) drawn
-        r.on_states(&[state(&s, 1, 0, 1, 0), state(&s, 2, 0, 2, 0), state(&s, 3, 0, 3, 0)]).unwrap();
+        r.on_states(&[state(&s, 1, 0, 1, 0), state(&s, 2, 0, 2, 0), state(&s, 3, 0, 3, 0)], true).unwrap();
         assert_eq!((r.stats().frames, r.stats().frames_skipped), (2, 2));
         // the episode end and the next start arrive together: both drawn
-        r.on_states(&[state(&s, 4, 0, 4, 0), state(&s, 5, 0, 5, FLAG_EPISODE_END), state(&s, 5, 1, 0, FLAG_EPISODE_START)]).unwrap();
+        r.on_states(&[state(&s, 4, 0, 4, 0), state(&s, 5, 0, 5, FLAG_EPISODE_END), state(&s, 5, 1, 0, FLAG_EPISODE_START)], true).unwrap();
         assert_eq!((r.stats().frames, r.stats().frames_skipped), (4, 3));
         assert_eq!(r.stats().states_lost, 0);
         assert_eq!(r.stats().episodes_started, 2);
         // a gap: ticks 1..3 of round 1 never arrived
-        r.on_states(&[state(&s, 9, 1, 4, 0)]).unwrap();
+        r.on_states(&[state(&s, 9, 1, 4, 0)], true).unwrap();
         assert_eq!(r.stats().states_lost, 3);
-        let stop = r.on_states(&[state(&s, 10, 0, 0, FLAG_STOP)]).unwrap();
+        // not behind: every frame is drawn
+        r.on_states(&[state(&s, 10, 1, 5, FLAG_EPISODE_END), state(&s, 10, 2, 0, FLAG_EPISODE_START), state(&s, 11, 2, 1, 0)], false)
+            .unwrap();
+        assert_eq!((r.stats().frames, r.stats().frames_skipped), (8, 3));
+        let stop = r.on_states(&[state(&s, 12, 0, 0, FLAG_STOP)], false).unwrap();
         assert!(stop);
-        assert_eq!(r.finish().states, 9);
+        assert_eq!(r.finish().states, 12);
     }
 
     #[test]
     fn commands_draw_headings_even_when_they_overtake_their_state() {
         let s = scenario(1, 1);
         let mut r = recorder(&s, 1);
-        r.on_states(&[state(&s, 0, 0, 0, FLAG_EPISODE_START)]).unwrap();
+        r.on_states(&[state(&s, 0, 0, 0, FLAG_EPISODE_START)], false).unwrap();
         let mut c = Command::new(0, 0, 1);
         c.values[0] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, f32::NAN];
         c.heading[0] = 6;
@@ -930,7 +1082,7 @@ mod tests {
         c.tick = 1;
         r.on_command(&c).unwrap();
         assert_eq!(r.stats().heading_sets, 1);
-        r.on_states(&[state(&s, 1, 0, 1, 0)]).unwrap();
+        r.on_states(&[state(&s, 1, 0, 1, 0)], false).unwrap();
         assert_eq!(r.stats().heading_sets, 2);
         // followers and greetings are not drawn
         r.on_command(&Command::new(1, 1, 1)).unwrap();
