@@ -438,19 +438,24 @@ fn run(cli: Cli) -> Result<(), CliError> {
     }
 }
 
+/// The options `run` and `train` share: arenas per tick and the seed.
+fn override_common(s: &mut Scenario, arenas: Option<usize>, seed: Option<u64>) {
+    if let Some(b) = arenas {
+        s.run.arenas = b;
+    }
+    if let Some(seed) = seed {
+        s.seed = seed;
+    }
+}
+
 fn run_swarm(a: RunArgs) -> Result<(), CliError> {
     let mut s = load(a.scenario.as_deref())?;
     if let Some(p) = a.policy {
         s.run.policy = p;
     }
+    override_common(&mut s, a.arenas, a.seed);
     if let Some(e) = a.episodes {
         s.run.episodes = e;
-    }
-    if let Some(b) = a.arenas {
-        s.run.arenas = b;
-    }
-    if let Some(seed) = a.seed {
-        s.seed = seed;
     }
     if let Some(c) = a.collisions {
         s.run.collisions = c == "on";
@@ -571,14 +576,9 @@ fn engine_of(e: EngineArg) -> crate::scenario::Engine {
 
 fn train(a: TrainArgs) -> Result<(), CliError> {
     let mut s = load(a.scenario.as_deref())?;
+    override_common(&mut s, a.arenas, a.seed);
     if let Some(e) = a.episodes {
         s.train.episodes = e;
-    }
-    if let Some(b) = a.arenas {
-        s.run.arenas = b;
-    }
-    if let Some(seed) = a.seed {
-        s.seed = seed;
     }
     s.run.training = true;
     s.run.engine = engine_of(a.engine);
