@@ -81,7 +81,9 @@ fn collisions_on_no_overlap_no_escape_own_pids_no_shm_left() {
     // the crowd really pressed discs together
     assert!(closest < 2.0 * r + 0.01, "closest approach {closest} never tested the contacts");
     let s = summary(&run);
-    let procs = s["processes"].as_array().unwrap();
+    let all = s["processes"].as_array().unwrap();
+    // the world and the robots (a recorder, when built, is there too)
+    let procs: Vec<&serde_json::Value> = all.iter().filter(|p| p["role"] != "recorder").collect();
     assert_eq!(procs.len(), 1 + 26);
     let mut pids: Vec<u64> = procs.iter().map(|p| p["pid"].as_u64().unwrap()).collect();
     pids.sort();
@@ -257,4 +259,27 @@ fn a_robot_that_dies_is_reported_and_the_run_fails_cleanly() {
         assert!(!alive(p["pid"].as_u64().unwrap()), "{p} still alive");
     }
     assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty(), "the dead robot's shared memory was not cleaned");
+}
+
+#[test]
+fn without_a_recorder_the_run_goes_on_and_says_why() {
+    let dir = temp_dir("norecorder");
+    let missing = dir.join("no-such-recorder");
+    for (args, why) in [
+        (vec!["--recorder", missing.to_str().unwrap()], format!("no recorder binary at {}", missing.display())),
+        (vec!["--no-record"], "not recorded".to_string()),
+    ] {
+        let run = dir.join(if why.starts_with("no recorder") { "missing" } else { "off" });
+        let mut all = vec!["run", "--episodes", "1", "--out", run.to_str().unwrap()];
+        all.extend(args);
+        let out = ok(&all);
+        let s = summary(&run);
+        assert_eq!(s["status"], "ok");
+        assert!(s["recording"].is_null(), "{s}");
+        assert!(s["recording_note"].as_str().unwrap().contains(&why), "{s}");
+        assert!(String::from_utf8_lossy(&out.stdout).contains(&why));
+        assert!(!run.join("recording.rrd").exists());
+        assert!(s["processes"].as_array().unwrap().iter().all(|p| p["role"] != "recorder"));
+        assert_eq!(s["ticks"], 100);
+    }
 }

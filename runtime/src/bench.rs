@@ -117,7 +117,7 @@ fn raw_round_trip(exe: &std::path::Path, rounds: usize) -> Result<crate::world::
     let ns = Namespace::new(&tag).map_err(|e| e.to_string())?;
     let names = ServiceNames::new(format!("swarm/bench-{tag}"));
     let node = ns.node("ping").map_err(|e| e.to_string())?;
-    let ports = crate::ipc::world_ports(&node, &names, Capacity { robots: 1, poses: 6 }).map_err(|e| e.to_string())?;
+    let ports = crate::ipc::world_ports(&node, &names, Capacity { robots: 1, poses: 6, arenas: 1 }).map_err(|e| e.to_string())?;
     let mut child = std::process::Command::new(exe)
         .args(["echo", "--run-dir", ".", "--ns", &tag, "--prefix", &names.prefix])
         .spawn()
@@ -160,6 +160,7 @@ fn runtime_tick(exe: &std::path::Path, arenas: usize, ticks: usize) -> Result<cr
     s.run.policy = agents::policy::PolicySpec::Drive;
     s.run.arenas = arenas;
     s.run.episodes = ticks.div_ceil(s.herding.horizon).max(1);
+    s.run.record = false;
     let out = std::env::temp_dir().join(format!("swarm-bench-{}-{arenas}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let launch = crate::supervisor::Launch {
@@ -169,6 +170,7 @@ fn runtime_tick(exe: &std::path::Path, arenas: usize, ticks: usize) -> Result<cr
         startup_timeout: std::time::Duration::from_secs(60),
         resume: None,
         on_progress: None,
+        record: Default::default(),
     };
     let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
     let _ = std::fs::remove_dir_all(&out);
@@ -265,6 +267,7 @@ pub fn train(episodes: usize) -> Result<(), String> {
         s.run.engine = crate::scenario::Engine::Ideal;
         s.run.tick_deadline_ms = 600_000;
         s.run.trace_every = 100;
+        s.run.record = false;
         let t0 = Instant::now();
         let inproc = agents::train::train_in_process(&s.herding, &s.train, s.seed, arenas, |_| {});
         let inproc_s = t0.elapsed().as_secs_f64();
@@ -277,6 +280,7 @@ pub fn train(episodes: usize) -> Result<(), String> {
             startup_timeout: std::time::Duration::from_secs(60),
             resume: None,
             on_progress: None,
+            record: Default::default(),
         };
         let sm = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
         let q = sm.qnet.as_ref().ok_or("no Q-network written")?;

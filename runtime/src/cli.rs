@@ -82,6 +82,44 @@ struct RunArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    record: RecordArgs,
+}
+
+/// How a run is recorded to rerun (shared by `run`, `train` and `stress`).
+#[derive(Debug, Clone, Args)]
+struct RecordArgs {
+    /// Do not record the run (by default the `swarm-recorder` next to this binary writes
+    /// RUN_DIR/recording.rrd; open it with `rerun RUN_DIR/recording.rrd`).
+    #[arg(long)]
+    no_record: bool,
+    /// Also stream the recording to a rerun viewer started for it (the `rerun` on PATH; the
+    /// file only when there is none).
+    #[arg(long)]
+    viewer: bool,
+    /// Also stream the recording to a running viewer (default URL rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "rerun+http://127.0.0.1:9876/proxy")]
+    connect: Option<String>,
+    /// Full trajectories (discs, graph, headings) for every K-th episode and the last round;
+    /// metrics for every tick (default: the scenario's `record_every`; `swarm train`: 100).
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    record_every: Option<u64>,
+    /// The recorder binary (default: swarm-recorder next to this binary).
+    #[arg(long, value_name = "PATH")]
+    recorder: Option<PathBuf>,
+}
+
+impl RecordArgs {
+    /// Applies the options to the scenario; the supervisor's recording options.
+    fn apply(&self, s: &mut Scenario) -> crate::supervisor::RecordOptions {
+        if self.no_record {
+            s.run.record = false;
+        }
+        if let Some(k) = self.record_every {
+            s.run.record_every = k as usize;
+        }
+        crate::supervisor::RecordOptions { recorder: self.recorder.clone(), viewer: self.viewer, connect: self.connect.clone() }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -119,6 +157,8 @@ struct StressArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    record: RecordArgs,
 }
 
 /// The figures `swarm stress` reports (and writes as `stress-report.json`).
@@ -197,7 +237,8 @@ fn stress_scenario(a: &StressArgs) -> Result<Scenario, CliError> {
 }
 
 fn stress(a: StressArgs) -> Result<(), CliError> {
-    let s = stress_scenario(&a)?;
+    let mut s = stress_scenario(&a)?;
+    let record = a.record.apply(&mut s);
     let robots = s.herding.leaders + s.herding.followers;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find the swarm binary: {e}"))?;
     let launch = crate::supervisor::Launch {
@@ -207,6 +248,7 @@ fn stress(a: StressArgs) -> Result<(), CliError> {
         startup_timeout: std::time::Duration::from_secs(300),
         resume: None,
         on_progress: None,
+        record,
     };
     let (summary, failed) = match crate::supervisor::run(launch) {
         Ok(sm) => (sm, None),
@@ -322,6 +364,8 @@ struct TrainArgs {
     /// Skip the evaluation of the trained network at the end.
     #[arg(long)]
     no_eval: bool,
+    #[command(flatten)]
+    record: RecordArgs,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -463,6 +507,8 @@ fn run_swarm(a: RunArgs) -> Result<(), CliError> {
     if let Some(e) = a.engine {
         s.run.engine = engine_of(e);
     }
+    let record = a.record.apply(&mut s);
+    s.validate().map_err(|e| e.to_string())?;
     let exe = std::env::current_exe().map_err(|e| format!("cannot find the swarm binary: {e}"))?;
     let launch = crate::supervisor::Launch {
         scenario: s,
@@ -471,6 +517,7 @@ fn run_swarm(a: RunArgs) -> Result<(), CliError> {
         startup_timeout: std::time::Duration::from_secs(60),
         resume: None,
         on_progress: None,
+        record,
     };
     let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
     if a.json {
@@ -485,8 +532,10 @@ fn run_swarm(a: RunArgs) -> Result<(), CliError> {
 pub fn print_summary(s: &crate::supervisor::Summary) {
     println!("run folder        {}", s.run_dir.display());
     println!("status            {}", s.status);
-    let robots = s.processes.iter().filter(|p| p.role != "world").count();
-    println!("processes         1 world + {robots} robots (pids {}..)", s.processes.first().map(|p| p.pid).unwrap_or(0));
+    let robots = s.processes.iter().filter(|p| p.role == "leader" || p.role == "follower").count();
+    let others: Vec<&str> = s.processes.iter().filter(|p| p.role == "learner" || p.role == "recorder").map(|p| p.role.as_str()).collect();
+    let others = if others.is_empty() { String::new() } else { format!(" + {}", others.join(" + ")) };
+    println!("processes         1 world + {robots} robots{others} (pids {}..)", s.processes.first().map(|p| p.pid).unwrap_or(0));
     println!("ticks             {} ({} rounds x {} arenas)", s.ticks, s.rounds, s.arenas);
     println!(
         "tick latency      p50 {:.0} us, p99 {:.0} us, max {:.0} us",
@@ -501,6 +550,15 @@ pub fn print_summary(s: &crate::supervisor::Summary) {
         );
     }
     println!("wall time         {:.2} s", s.wall_s);
+    print_recording(s);
+}
+
+/// Prints where the recording is and how to open it (or why there is none).
+pub fn print_recording(s: &crate::supervisor::Summary) {
+    match &s.recording {
+        Some(r) => println!("recording         {}\n                  {}", r.display(), s.recording_note),
+        None => println!("recording         {}", s.recording_note),
+    }
 }
 
 fn child(a: ChildArgs, world: bool) -> Result<(), CliError> {
@@ -586,6 +644,11 @@ fn train(a: TrainArgs) -> Result<(), CliError> {
         // a training run traces every 100th episode unless the scenario asks otherwise
         s.run.trace_every = 100;
     }
+    if s.run.record_every == 1 {
+        // and records the trajectories of every 100th
+        s.run.record_every = 100;
+    }
+    let record = a.record.apply(&mut s);
     // lock-step training waits for the learner at every round: a fit is never a missed deadline
     s.run.tick_deadline_ms = s.run.tick_deadline_ms.max(600_000);
     s.validate().map_err(|e| e.to_string())?;
@@ -632,6 +695,7 @@ fn train(a: TrainArgs) -> Result<(), CliError> {
             startup_timeout: std::time::Duration::from_secs(60),
             resume: a.resume,
             on_progress: Some(on_progress),
+            record,
         };
         let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
         println!(
@@ -644,6 +708,7 @@ fn train(a: TrainArgs) -> Result<(), CliError> {
         );
         println!("run folder        {}", summary.run_dir.display());
         println!("transitions       {} sent, {} received", summary.transitions_sent, summary.transitions_received);
+        print_recording(&summary);
         if let Some(c) = &summary.checkpoint {
             println!("checkpoint        {}", c.display());
         }

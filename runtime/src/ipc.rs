@@ -5,7 +5,10 @@
 //! retry while the world is still starting). Waiting is always blocking on an iceoryx2 event
 //! listener, never a spin.
 
-use crate::msg::{Command, LearnerProgress, Pose, StateHeader, TransitionHeader, TransitionRecord, Weights};
+use crate::msg::{
+    ArenaMetrics, Command, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent, TransitionHeader, TransitionRecord, Weights,
+    EVENTS_HISTORY, METRICS_DEPTH,
+};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -23,6 +26,16 @@ pub type StateSubscriber = Subscriber<Svc, [Pose], StateHeader>;
 pub type CommandPublisher = Publisher<Svc, Command, ()>;
 /// The world's command subscriber.
 pub type CommandSubscriber = Subscriber<Svc, Command, ()>;
+/// The world's metrics publisher.
+pub type MetricsPublisher = Publisher<Svc, [ArenaMetrics], MetricsHeader>;
+/// The recorder's metrics subscriber.
+pub type MetricsSubscriber = Subscriber<Svc, [ArenaMetrics], MetricsHeader>;
+/// The supervisor's event publisher.
+pub type EventPublisher = Publisher<Svc, SupervisorEvent, ()>;
+/// The recorder's event subscriber.
+pub type EventSubscriber = Subscriber<Svc, SupervisorEvent, ()>;
+/// The learner's progress subscriber (supervisor, recorder).
+pub type ProgressSubscriber = Subscriber<Svc, LearnerProgress, ()>;
 
 /// An IPC failure, with what was being done.
 #[derive(Debug, Clone, PartialEq)]
@@ -226,6 +239,8 @@ pub struct Capacity {
     pub robots: usize,
     /// Poses per state sample (arenas x robots per arena).
     pub poses: usize,
+    /// Arenas per tick.
+    pub arenas: usize,
 }
 
 impl Capacity {
@@ -244,6 +259,8 @@ pub struct WorldPorts {
     pub cmd: Vec<CommandSubscriber>,
     /// Wakes the world when commands arrive; the event id is the robot's id.
     pub cmd_ev: Listener<Svc>,
+    /// Publishes the task and runtime metrics of every state (for the recorder).
+    pub metrics: MetricsPublisher,
 }
 
 /// Creates the run's services and the world's ports.
@@ -300,7 +317,26 @@ pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Res
         .create()
         .map_err(err("cannot create the command event service"))?;
     let cmd_ev = cmd_ev_svc.listener_builder().create().map_err(err("cannot create the command listener"))?;
-    Ok(WorldPorts { state, state_ev, cmd, cmd_ev })
+    // deep, and overflowing rather than blocking: a recorder that falls behind never slows the
+    // tick, and only loses metrics after METRICS_DEPTH ticks
+    let metrics_svc = node
+        .service_builder(&names.name("metrics")?)
+        .publish_subscribe::<[ArenaMetrics]>()
+        .user_header::<MetricsHeader>()
+        .max_publishers(1)
+        .max_subscribers(4)
+        .max_nodes(n)
+        .history_size(0)
+        .subscriber_max_buffer_size(METRICS_DEPTH)
+        .enable_safe_overflow(true)
+        .create()
+        .map_err(err("cannot create the metrics service"))?;
+    let metrics = metrics_svc
+        .publisher_builder()
+        .initial_max_slice_len(cap.arenas.max(1))
+        .create()
+        .map_err(err("cannot create the metrics publisher"))?;
+    Ok(WorldPorts { state, state_ev, cmd, cmd_ev, metrics })
 }
 
 /// A robot's ports.
@@ -459,7 +495,7 @@ pub fn learner_ports(
         .max_subscribers(4)
         .max_nodes(n)
         .history_size(1)
-        .subscriber_max_buffer_size(4)
+        .subscriber_max_buffer_size(PROGRESS_DEPTH)
         .enable_safe_overflow(true)
         .open_or_create()
         .map_err(err("cannot open or create the progress service"))?;
@@ -510,9 +546,55 @@ pub fn leader_learning_ports(
     Ok(LeaderLearningPorts { transitions, transitions_ev, weights, weights_ev })
 }
 
+/// Progress messages (one per fitted episode) a subscriber may fall behind.
+pub const PROGRESS_DEPTH: usize = 1024;
+
 /// Opens the learner's progress service without waiting (the supervisor polls it).
-pub fn progress_subscriber(node: &Node<Svc>, names: &ServiceNames) -> Option<Subscriber<Svc, LearnerProgress, ()>> {
+pub fn progress_subscriber(node: &Node<Svc>, names: &ServiceNames) -> Option<ProgressSubscriber> {
     let name = names.name("progress").ok()?;
     let svc = node.service_builder(&name).publish_subscribe::<LearnerProgress>().open().ok()?;
     svc.subscriber_builder().create().ok()
+}
+
+/// Opens the learner's progress service, waiting up to `timeout` for the learner to create it.
+pub fn progress_subscriber_wait(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<ProgressSubscriber, IpcError> {
+    let name = names.name("progress")?;
+    let svc = retry(node, timeout, "cannot open the learner's progress service", || {
+        node.service_builder(&name).publish_subscribe::<LearnerProgress>().open()
+    })?;
+    svc.subscriber_builder().create().map_err(err("cannot create the progress subscriber"))
+}
+
+/// Opens the world's metrics service (waiting up to `timeout`).
+pub fn metrics_subscriber(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<MetricsSubscriber, IpcError> {
+    let name = names.name("metrics")?;
+    let svc = retry(node, timeout, "cannot open the metrics service", || {
+        node.service_builder(&name).publish_subscribe::<[ArenaMetrics]>().user_header::<MetricsHeader>().open()
+    })?;
+    svc.subscriber_builder().create().map_err(err("cannot create the metrics subscriber"))
+}
+
+/// Creates the supervisor's event service and its publisher (before any child starts).
+pub fn event_publisher(node: &Node<Svc>, names: &ServiceNames) -> Result<EventPublisher, IpcError> {
+    let svc = node
+        .service_builder(&names.name("events")?)
+        .publish_subscribe::<SupervisorEvent>()
+        .max_publishers(1)
+        .max_subscribers(4)
+        .max_nodes(8)
+        .history_size(EVENTS_HISTORY)
+        .subscriber_max_buffer_size(4 * EVENTS_HISTORY.max(1024))
+        .enable_safe_overflow(true)
+        .create()
+        .map_err(err("cannot create the events service"))?;
+    svc.publisher_builder().create().map_err(err("cannot create the event publisher"))
+}
+
+/// Opens the supervisor's event service (waiting up to `timeout`).
+pub fn event_subscriber(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<EventSubscriber, IpcError> {
+    let name = names.name("events")?;
+    let svc = retry(node, timeout, "cannot open the events service", || {
+        node.service_builder(&name).publish_subscribe::<SupervisorEvent>().open()
+    })?;
+    svc.subscriber_builder().create().map_err(err("cannot create the event subscriber"))
 }

@@ -213,6 +213,10 @@ pub fn run(
                             }
                             progress.last_return = f.episode_return;
                             progress.loss = f.loss;
+                            progress.episodes = f.version;
+                            progress.mean_return = recent.iter().sum::<f64>() / recent.len() as f64;
+                            // one message per fitted episode: the recorder plots every one
+                            let _ = ports.progress.send_copy(progress);
                             if f.version.is_multiple_of(every) && f.version < total {
                                 let path = dir.join(format!("checkpoint-{:06}.bin", f.version));
                                 save(&learner, scenario, &path)?;

@@ -14,7 +14,9 @@
 //! | `<prefix>/transitions_ev` | event   | -                                        | leaders   | learner     |
 //! | `<prefix>/weights` | pub/sub        | [`Weights`] (history 1)                  | learner   | leaders     |
 //! | `<prefix>/weights_ev` | event       | -                                        | learner   | leaders     |
-//! | `<prefix>/progress`| pub/sub        | [`LearnerProgress`] (history 1)          | learner   | supervisor  |
+//! | `<prefix>/progress`| pub/sub        | [`LearnerProgress`] (history 1, one per fitted episode) | learner | supervisor, recorder |
+//! | `<prefix>/metrics` | pub/sub, slice | header [`MetricsHeader`], payload `[ArenaMetrics]`, [`METRICS_DEPTH`] deep | world | recorder |
+//! | `<prefix>/events`  | pub/sub        | [`SupervisorEvent`] (history [`EVENTS_HISTORY`]) | supervisor | recorder |
 //!
 //! The `[Pose]` slice of a state holds `arenas * (leaders + followers)` poses, arena-major,
 //! leaders first: robot `r` of arena `a` is at index `a * (leaders + followers) + r`, and robot
@@ -50,6 +52,12 @@ pub const FLAG_EPISODE_END: u32 = 4;
 pub const MAX_INPUT: usize = 64;
 /// Most Q-network parameters a weights message carries.
 pub const MAX_PARAMS: usize = 4096;
+/// Metrics samples a subscriber of `metrics` may fall behind before it loses one: the
+/// recorder's metrics survive a stall of this many ticks (its visual frames, from the 4-deep
+/// state service, do not).
+pub const METRICS_DEPTH: usize = 4096;
+/// Supervisor events a subscriber that connects late still gets.
+pub const EVENTS_HISTORY: usize = 64;
 
 /// A position in metres, arena frame (anchor at the origin).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -214,4 +222,134 @@ pub struct LearnerProgress {
     pub loss: f64,
     /// Transitions refused (duplicates, malformed).
     pub refused: u64,
+}
+
+/// The header of a metrics sample. The world publishes one per state (just before the state,
+/// with the same tick, round, episode tick and flags), into a [`METRICS_DEPTH`]-deep buffer: the
+/// recorder records every one, even when it falls behind on the states.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::MetricsHeader")]
+pub struct MetricsHeader {
+    /// [`MSG_VERSION`].
+    pub version: u32,
+    /// The state's flags.
+    pub flags: u32,
+    /// The state's run tick.
+    pub tick: u64,
+    /// The state's episode round.
+    pub round: u64,
+    /// The state's tick within the episode.
+    pub episode_tick: u32,
+    /// Arenas (the payload's length).
+    pub arenas: u32,
+    /// The previous tick's exchange latency (state published to last command in), us; NaN when
+    /// there was none.
+    pub prev_latency_us: f64,
+    /// The previous tick's whole duration (exchange, physics, trace), us; NaN when none.
+    pub prev_total_us: f64,
+    /// Commands that missed their deadline so far.
+    pub deadline_misses: u64,
+    /// Commands refused so far.
+    pub rejected_commands: u64,
+    /// Commands that came after their tick so far.
+    pub stale_commands: u64,
+}
+
+/// The task metrics of one arena at one state.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::ArenaMetrics")]
+pub struct ArenaMetrics {
+    /// J(t): mean squared follower distance to the anchor.
+    pub j: f64,
+    /// chi(t): fraction of followers within the success radius.
+    pub chi: f64,
+    /// R = J(t-1) - J(t), the reward of the tick that led here; NaN at an episode's first state.
+    pub reward: f64,
+}
+
+/// How much a supervisor event matters.
+pub const EVENT_INFO: u32 = 0;
+/// Something went wrong but the run goes on (a restart, an injected fault).
+pub const EVENT_WARN: u32 = 1;
+/// The run fails.
+pub const EVENT_ERROR: u32 = 2;
+/// Bytes of an event's text.
+pub const EVENT_TEXT: usize = 232;
+
+/// Something the supervisor did or saw: a process started, exited, restarted; a fault injected.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::SupervisorEvent")]
+pub struct SupervisorEvent {
+    /// [`MSG_VERSION`].
+    pub version: u32,
+    /// [`EVENT_INFO`], [`EVENT_WARN`], [`EVENT_ERROR`].
+    pub level: u32,
+    /// The process's id (robot id; 0 for world, learner, recorder).
+    pub id: u32,
+    /// The OS process id (0 when none).
+    pub pid: u32,
+    /// Wall time, nanoseconds since the epoch.
+    pub wall_ns: i64,
+    /// `world`, `leader`, `follower`, `learner`, `recorder`, `supervisor` (NUL-padded UTF-8).
+    pub role: [u8; 16],
+    /// `started`, `exited`, `restarting`, `restarted`, `fault`, `failed`, `finished` (NUL-padded).
+    pub kind: [u8; 16],
+    /// The line a person reads (NUL-padded UTF-8, cut at a character boundary).
+    pub text: [u8; EVENT_TEXT],
+}
+
+fn padded<const N: usize>(s: &str) -> [u8; N] {
+    let mut out = [0u8; N];
+    let mut end = s.len().min(N);
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    out[..end].copy_from_slice(&s.as_bytes()[..end]);
+    out
+}
+
+fn unpadded(b: &[u8]) -> String {
+    let end = b.iter().position(|&c| c == 0).unwrap_or(b.len());
+    String::from_utf8_lossy(&b[..end]).into_owned()
+}
+
+impl SupervisorEvent {
+    /// An event of `role` `id` (pid `pid`) of `kind` at `level`, told by `text` (cut to fit).
+    pub fn new(level: u32, role: &str, id: usize, pid: u32, kind: &str, text: &str) -> Self {
+        let wall_ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0);
+        Self { version: MSG_VERSION, level, id: id as u32, pid, wall_ns, role: padded(role), kind: padded(kind), text: padded(text) }
+    }
+
+    /// The role.
+    pub fn role(&self) -> String {
+        unpadded(&self.role)
+    }
+
+    /// The kind.
+    pub fn kind(&self) -> String {
+        unpadded(&self.kind)
+    }
+
+    /// The text.
+    pub fn text(&self) -> String {
+        unpadded(&self.text)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn event_text_is_cut_at_a_character_boundary() {
+        let long = "é".repeat(200); // 400 bytes
+        let e = SupervisorEvent::new(EVENT_WARN, "follower", 3, 42, "exited", &long);
+        assert_eq!(e.text().chars().count(), EVENT_TEXT / 2);
+        assert_eq!((e.role(), e.kind(), e.id, e.pid, e.level), ("follower".to_string(), "exited".to_string(), 3, 42, EVENT_WARN));
+        let short = SupervisorEvent::new(EVENT_INFO, "world", 0, 1, "started", "world started");
+        assert_eq!(short.text(), "world started");
+    }
 }

@@ -181,6 +181,11 @@ pub struct RunParams {
     /// Set by `swarm train`: leaders explore and stream transitions to a learner, episodes start
     /// from the training stream.
     pub training: bool,
+    /// Record the run to `recording.rrd` in the run folder (the `swarm-recorder` process).
+    pub record: bool,
+    /// Full trajectories in the recording (discs, graph, headings) for every K-th episode and
+    /// the last round; metrics for every tick of every episode.
+    pub record_every: usize,
 }
 
 impl Default for RunParams {
@@ -200,6 +205,8 @@ impl Default for RunParams {
             rate_hz: 20.0,
             visibility: Visibility::Full,
             kill_rate_hz: 0.0,
+            record: true,
+            record_every: 1,
         }
     }
 }
@@ -331,6 +338,9 @@ impl Scenario {
         }
         if r.trace_every == 0 {
             return Err(bad("trace_every", r.trace_every.to_string(), "at least 1"));
+        }
+        if r.record_every == 0 {
+            return Err(bad("record_every", r.record_every.to_string(), "at least 1"));
         }
         if r.checkpoint_every == 0 {
             return Err(bad("checkpoint_every", r.checkpoint_every.to_string(), "at least 1"));

@@ -101,6 +101,13 @@ pub struct Summary {
     pub pss_mib: Option<f64>,
     /// Transitions resent to a restarted learner.
     pub transitions_resent: u64,
+    /// The rerun recording of the run, when one was written.
+    pub recording: Option<PathBuf>,
+    /// How to open the recording, or why there is none.
+    pub recording_note: String,
+    /// What the recorder counted (`recording.stats.json`): frames drawn and skipped, states
+    /// and metrics lost.
+    pub recorder: Option<serde_json::Value>,
 }
 
 /// (RSS, PSS) of a process in KiB, from `/proc/<pid>/smaps_rollup`.
@@ -148,6 +155,48 @@ pub struct Launch {
     pub resume: Option<PathBuf>,
     /// Called with the learner's progress (training runs).
     pub on_progress: Option<ProgressFn>,
+    /// How the run is recorded (when the scenario's `run.record` is on).
+    pub record: RecordOptions,
+}
+
+/// How the supervisor starts the recorder.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecordOptions {
+    /// The `swarm-recorder` binary; next to the `swarm` binary when `None`.
+    pub recorder: Option<PathBuf>,
+    /// Also stream to a viewer the recorder spawns (`rerun` on PATH; the file only without one).
+    pub viewer: bool,
+    /// Also stream to a running viewer at this URL.
+    pub connect: Option<String>,
+}
+
+/// The version of the `rerun` crate the recorder is built with: open its files with the viewer
+/// of the same version.
+pub const RERUN_VERSION: &str = "0.36.3";
+
+/// The recorder binary of `launch`.
+fn recorder_exe(launch: &Launch) -> PathBuf {
+    launch.record.recorder.clone().unwrap_or_else(|| launch.exe.with_file_name("swarm-recorder"))
+}
+
+/// The supervisor's events: published on the run's `events` service (the recorder logs them),
+/// and the warnings also kept for the summary.
+struct Events {
+    publisher: Option<ipc::EventPublisher>,
+    summary: Vec<String>,
+}
+
+impl Events {
+    fn emit(&mut self, level: u32, role: &str, id: usize, pid: u32, kind: &str, text: String) {
+        use crate::msg::{SupervisorEvent, EVENT_INFO};
+        if let Some(p) = &self.publisher {
+            let _ = p.send_copy(SupervisorEvent::new(level, role, id, pid, kind, &text));
+        }
+        if level > EVENT_INFO {
+            eprintln!("swarm: {text}");
+            self.summary.push(text);
+        }
+    }
 }
 
 struct Proc {
@@ -236,6 +285,12 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
     std::fs::write(dir.join("scenario.toml"), s.to_toml()).map_err(|e| fail(format!("cannot write scenario.toml: {e}"), d))?;
     let prefix = format!("swarm/{}", dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| tag.clone()));
     let node = ns.node("supervisor").map_err(|e| fail(e.to_string(), d))?;
+    let names = ipc::ServiceNames::new(prefix.clone());
+    let mut events = Events { publisher: None, summary: vec![] };
+    match ipc::event_publisher(&node, &names) {
+        Ok(p) => events.publisher = Some(p),
+        Err(e) => eprintln!("swarm: supervisor events will not be recorded: {e}"),
+    }
     if !cleaned.is_empty() {
         eprintln!("swarm: removed the shared memory of {} dead run(s): {}", cleaned.len(), cleaned.join(", "));
     }
@@ -272,8 +327,21 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         start_round.to_string(),
     ];
     let mut failure: Option<String> = None;
+    let started_event = |events: &mut Events, p: &Proc| {
+        events.emit(
+            crate::msg::EVENT_INFO,
+            p.role,
+            p.id,
+            p.child.id(),
+            "started",
+            format!("{} {} started as pid {}", p.role, p.id, p.child.id()),
+        );
+    };
     match spawn("world", 0, &world_args) {
-        Ok(p) => procs.push(p),
+        Ok(p) => {
+            started_event(&mut events, &p);
+            procs.push(p);
+        }
         Err(e) => failure = Some(e),
     }
     if s.run.training && failure.is_none() {
@@ -283,7 +351,10 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
             args.push(r.display().to_string());
         }
         match spawn("learner", 0, &args) {
-            Ok(p) => procs.push(p),
+            Ok(p) => {
+                started_event(&mut events, &p);
+                procs.push(p);
+            }
             Err(e) => failure = Some(e),
         }
     }
@@ -309,6 +380,25 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
             failure = Some("interrupted (SIGINT/SIGTERM): every process was stopped".into());
         }
     }
+    // the recorder connects before the robots start: it sees the first tick
+    let mut recorder: Option<Proc> = None;
+    let mut recording_note = String::new();
+    if failure.is_none() {
+        if s.run.record {
+            match start_recorder(&launch, &dir, &tag, &prefix, &node) {
+                Ok(p) => {
+                    started_event(&mut events, &p);
+                    recorder = Some(p);
+                }
+                Err(why) => {
+                    recording_note = format!("not recorded: {why}");
+                    eprintln!("swarm: {recording_note}; the run goes on");
+                }
+            }
+        } else {
+            recording_note = "not recorded (run.record = false / --no-record)".into();
+        }
+    }
     let robots = s.herding.leaders + s.herding.followers;
     for id in 0..robots {
         if failure.is_some() {
@@ -316,16 +406,17 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         }
         let role = if id < s.herding.leaders { "leader" } else { "follower" };
         match spawn(role, id, &["--id".to_string(), id.to_string()]) {
-            Ok(p) => procs.push(p),
+            Ok(p) => {
+                started_event(&mut events, &p);
+                procs.push(p);
+            }
             Err(e) => failure = Some(e),
         }
     }
 
     // watch
-    let names = ipc::ServiceNames::new(prefix.clone());
     let mut restarts: std::collections::HashMap<(&'static str, usize), Vec<Instant>> = std::collections::HashMap::new();
     let mut pending: Vec<(Instant, &'static str, usize, u32)> = vec![];
-    let mut events: Vec<String> = vec![];
     let mut total_restarts = 0u64;
     let mut kill_rng = agents::rng::Rng::derive(agents::rng::Stream::Policy, s.seed, u64::MAX, 0);
     let mut next_kill = Instant::now() + Duration::from_millis(500);
@@ -365,6 +456,8 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         }
         for (k, st) in exited {
             let (role, id, pid) = (procs[k].role, procs[k].id, procs[k].child.id());
+            let level = if st.success() { crate::msg::EVENT_INFO } else { crate::msg::EVENT_WARN };
+            events.emit(level, role, id, pid, "exited", format!("{role} {id} (pid {pid}) ended with {}", describe(Some(st))));
             if role == "world" {
                 world_ended = Some(now);
                 if !st.success() {
@@ -396,8 +489,8 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
             if wants && (history.len() as u32) < policy.max {
                 let backoff = Duration::from_millis(policy.backoff_ms.saturating_mul(1 << history.len().min(16)));
                 history.push(now);
-                events.push(format!("{role} {id} (pid {pid}) ended with {}; restarting in {backoff:?}", describe(Some(st))));
-                eprintln!("swarm: {}", events.last().map(String::as_str).unwrap_or_default());
+                let text = format!("{role} {id} (pid {pid}) ended with {}; restarting in {backoff:?}", describe(Some(st)));
+                events.emit(crate::msg::EVENT_WARN, role, id, pid, "restarting", text);
                 pending.push((now + backoff, role, id, history.len() as u32));
             } else if role == "learner" || !st.success() {
                 let why = if wants {
@@ -427,7 +520,8 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
                 }
                 match spawn(role, id, &args) {
                     Ok(p) => {
-                        events.push(format!("{role} {id} restarted as pid {} (restart {incarnation})", p.child.id()));
+                        let text = format!("{role} {id} restarted as pid {} (restart {incarnation})", p.child.id());
+                        events.emit(crate::msg::EVENT_WARN, role, id, p.child.id(), "restarted", text);
                         procs.push(p);
                         total_restarts += 1;
                     }
@@ -443,8 +537,9 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
                 (0..procs.len()).filter(|&k| procs[k].status.is_none() && procs[k].role != "world" && procs[k].role != "learner").collect();
             if !live.is_empty() {
                 let victim = &procs[live[kill_rng.below(live.len())]];
-                events.push(format!("fault injection: SIGKILL to {} {} (pid {})", victim.role, victim.id, victim.child.id()));
-                signal(victim.child.id(), libc::SIGKILL);
+                let (role, id, pid) = (victim.role, victim.id, victim.child.id());
+                events.emit(crate::msg::EVENT_WARN, role, id, pid, "fault", format!("fault injection: SIGKILL to {role} {id} (pid {pid})"));
+                signal(pid, libc::SIGKILL);
             }
             next_kill = now + Duration::from_secs_f64(-(1.0 - kill_rng.uniform()).ln() / s.run.kill_rate_hz);
         }
@@ -452,7 +547,7 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         if now >= next_memory {
             next_memory = now + Duration::from_secs(1);
             let live: Vec<u32> =
-                procs.iter().filter(|p| p.status.is_none() && p.role != "world" && p.role != "learner").map(|p| p.child.id()).collect();
+                procs.iter().filter(|p| p.status.is_none() && (p.role == "leader" || p.role == "follower")).map(|p| p.child.id()).collect();
             let samples: Vec<(f64, f64)> = live.iter().filter_map(|&pid| memory_kib(pid)).collect();
             if !samples.is_empty() {
                 let n = samples.len() as f64;
@@ -471,9 +566,24 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
             }
         }
     }
+    match &failure {
+        Some(f) => events.emit(crate::msg::EVENT_ERROR, "supervisor", 0, std::process::id(), "failed", format!("the run fails: {f}")),
+        None => events.emit(crate::msg::EVENT_INFO, "supervisor", 0, std::process::id(), "finished", "the run finished".into()),
+    }
     stop_all(&mut procs);
+    let (recording, recorder_stats) = match recorder.as_mut() {
+        Some(r) => {
+            let (recording, stats, note) = finish_recorder(r, &dir, failure.is_some());
+            recording_note = note;
+            procs.push(recorder.take().expect("the recorder is there"));
+            (recording, stats)
+        }
+        None => (None, None),
+    };
     // every port of the supervisor goes before its node: only then is the namespace unused
     drop(progress_sub);
+    let events_summary = std::mem::take(&mut events.summary);
+    drop(events);
     drop(node);
     let stats: WorldStats =
         std::fs::read_to_string(dir.join("world-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok()).unwrap_or_default();
@@ -533,11 +643,14 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         qnet: learner.qnet.clone(),
         checkpoint: learner.checkpoints.last().cloned(),
         restarts: total_restarts,
-        events,
+        events: events_summary,
         stale_commands: stats.stale_commands,
         rss_mib: memory.map(|m| m.0),
         pss_mib: memory.map(|m| m.1),
         transitions_resent,
+        recording,
+        recording_note,
+        recorder: recorder_stats,
     };
     let text = serde_json::to_string_pretty(&summary).map_err(|e| fail(format!("summary: {e}"), d))?;
     agents::write_atomic(&dir.join("summary.json"), text.as_bytes()).map_err(|e| fail(format!("cannot write summary.json: {e}"), d))?;
@@ -545,6 +658,114 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         None => Ok(summary),
         Some(m) => Err(fail(m, d)),
     }
+}
+
+/// Starts `swarm-recorder` for the run and waits until its ports are open (it writes
+/// `recorder.ready`); its output goes to `logs/recorder.log`. An error says why there is no
+/// recording (the run goes on without one).
+fn start_recorder(launch: &Launch, dir: &Path, tag: &str, prefix: &str, node: &iceoryx2::prelude::Node<ipc::Svc>) -> Result<Proc, String> {
+    let exe = recorder_exe(launch);
+    if !exe.is_file() {
+        return Err(format!(
+            "no recorder binary at {} (build it with `cargo build --release -p viz`; the first build of rerun takes ~15 min)",
+            exe.display()
+        ));
+    }
+    let log = std::fs::File::create(dir.join("logs/recorder.log")).map_err(|e| format!("cannot create logs/recorder.log: {e}"))?;
+    let log2 = log.try_clone().map_err(|e| e.to_string())?;
+    let ready = dir.join("recorder.ready");
+    let mut cmd = Command::new(&exe);
+    cmd.arg("--run-dir")
+        .arg(dir)
+        .arg("--ns")
+        .arg(tag)
+        .arg("--prefix")
+        .arg(prefix)
+        .arg("--trajectory-every")
+        .arg(launch.scenario.run.record_every.to_string())
+        .arg("--ready-file")
+        .arg(&ready);
+    if launch.record.viewer {
+        cmd.arg("--viewer");
+    }
+    if let Some(url) = &launch.record.connect {
+        cmd.arg("--connect").arg(url);
+    }
+    let child = cmd
+        .stdin(Stdio::null())
+        .stdout(log)
+        .stderr(log2)
+        .spawn()
+        .map_err(|e| format!("cannot start the recorder ({}): {e}", exe.display()))?;
+    let mut p = Proc { role: "recorder", id: 0, child, status: None };
+    let started = Instant::now();
+    while !ready.exists() {
+        if let Ok(Some(st)) = p.child.try_wait() {
+            p.status = Some(st);
+            return Err(format!(
+                "the recorder ended with {} while starting; see {}",
+                describe(Some(st)),
+                dir.join("logs/recorder.log").display()
+            ));
+        }
+        if started.elapsed() > Duration::from_secs(60) || node.wait(Duration::from_millis(5)).is_err() {
+            signal(p.child.id(), libc::SIGKILL);
+            let _ = p.child.wait();
+            return Err(format!("the recorder did not connect within 60 s; see {}", dir.join("logs/recorder.log").display()));
+        }
+    }
+    Ok(p)
+}
+
+/// Lets the recorder finish the recording once the run's processes are gone: it ends on the
+/// world's stop state (and, training, on the learner's last progress); one that is still
+/// running 10 s later (at once when the run `failed`) gets SIGTERM, on which it records what
+/// it has and closes the file properly, and is killed only after another 60 s. Returns the
+/// recording, the recorder's statistics and how to open it.
+fn finish_recorder(r: &mut Proc, dir: &Path, failed: bool) -> (Option<PathBuf>, Option<serde_json::Value>, String) {
+    let wait = |r: &mut Proc, d: Duration| {
+        let until = Instant::now() + d;
+        while Instant::now() < until {
+            if let Ok(Some(st)) = r.child.try_wait() {
+                r.status = Some(st);
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        false
+    };
+    let grace = if failed { Duration::ZERO } else { Duration::from_secs(10) };
+    if r.status.is_none() && !wait(r, grace) {
+        if !failed {
+            eprintln!("swarm: the recorder is still writing 10 s after the run; asking it to close the recording");
+        }
+        signal(r.child.id(), libc::SIGTERM);
+        if !wait(r, Duration::from_secs(60)) {
+            let _ = r.child.kill();
+            r.status = r.child.wait().ok();
+        }
+    }
+    let file = crate::supervisor::recording_path(dir);
+    let stats = std::fs::read_to_string(file.with_extension("stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+    let ok = r.status.is_some_and(|s| s.success());
+    if file.is_file() {
+        let shown = std::path::absolute(&file).unwrap_or(file.clone());
+        let mut note = format!(
+            "open it with `rerun {}` (the viewer of rerun {RERUN_VERSION}: pip install rerun-sdk=={RERUN_VERSION}, or cargo install rerun-cli --version {RERUN_VERSION} --locked)",
+            shown.display()
+        );
+        if !ok {
+            note = format!("the recorder ended with {} (see logs/recorder.log); {note}", describe(r.status));
+        }
+        (Some(file), stats, note)
+    } else {
+        (None, stats, format!("the recorder wrote no file ({}); see {}", describe(r.status), dir.join("logs/recorder.log").display()))
+    }
+}
+
+/// The recording of a run folder.
+pub fn recording_path(dir: &Path) -> PathBuf {
+    dir.join("recording.rrd")
 }
 
 /// SIGTERM to every live child, SIGKILL to those still running 2 s later, then reap all.

@@ -4,7 +4,9 @@
 
 use crate::cli::TraceLine;
 use crate::ipc::{self, IpcError, Namespace, ServiceNames, WorldPorts};
-use crate::msg::{Command, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MSG_VERSION};
+use crate::msg::{
+    ArenaMetrics, Command, MetricsHeader, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MSG_VERSION,
+};
 use crate::scenario::{Engine, Mode, Scenario};
 use agents::model::{self, ArenaState};
 use physics::{PhysicsConfig, RapierArena};
@@ -213,7 +215,7 @@ pub fn run(
     let arenas = scenario.run.arenas;
     let node = ns.node("world")?;
     let created = Instant::now();
-    let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots })?;
+    let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots, arenas })?;
     eprintln!("world: created the run's services for {robots} robots in {:.2} s", created.elapsed().as_secs_f64());
     // the supervisor starts the robots once the services exist
     std::fs::write(dir.join("world.ready"), b"").map_err(|e| IpcError(format!("cannot write world.ready: {e}")))?;
@@ -234,6 +236,7 @@ pub fn run(
     let mut got = vec![false; robots];
     let mut ready: Vec<usize> = Vec::with_capacity(robots);
     let mut cmds = vec![Command::new(0, 0, 0); robots];
+    let mut metrics = Metrics { p: p.clone(), prev_j: vec![f64::NAN; arenas], prev_tick: (f64::NAN, f64::NAN) };
     let mut tick: u64 = opts.start_round * p.horizon as u64;
     let rounds = if scenario.run.training { scenario.train.episodes.div_ceil(arenas) as u64 } else { scenario.run.episodes as u64 };
     'rounds: for round in opts.start_round..rounds {
@@ -262,6 +265,7 @@ pub fn run(
                 leaders: leaders as u32,
                 followers: followers as u32,
             };
+            metrics.publish(&ports, &header, &states, stats)?;
             publish(&ports, header, &states)?;
             got.iter_mut().for_each(|g| *g = false);
             let mut missing = robots;
@@ -309,7 +313,8 @@ pub fn run(
                     }
                 }
             }
-            lat.push(t0.elapsed().as_secs_f64() * 1e6);
+            let exchange_us = t0.elapsed().as_secs_f64() * 1e6;
+            lat.push(exchange_us);
             stats.deadline_misses += missing as u64;
             // apply, step, trace
             let mut lv = vec![[0.0; 2]; leaders];
@@ -354,7 +359,9 @@ pub fn run(
             }
             tick += 1;
             stats.ticks = tick;
-            total.push(t0.elapsed().as_secs_f64() * 1e6);
+            let total_us = t0.elapsed().as_secs_f64() * 1e6;
+            total.push(total_us);
+            metrics.prev_tick = (exchange_us, total_us);
             if realtime {
                 // a fixed rate: sleep (block) until the next tick is due
                 if let Some(rest) = period.checked_sub(t0.elapsed()) {
@@ -375,6 +382,7 @@ pub fn run(
             leaders: leaders as u32,
             followers: followers as u32,
         };
+        metrics.publish(&ports, &end, &states, stats)?;
         publish(&ports, end, &states)?;
         for (a, s) in states.iter().enumerate() {
             let chi = model::herded_fraction(&s.followers, p);
@@ -399,10 +407,55 @@ pub fn run(
         followers: followers as u32,
         ..Default::default()
     };
+    metrics.publish(&ports, &header, &states, stats)?;
     publish(&ports, header, &states)?;
     stats.tick_latency_us = Percentiles::of(&mut lat);
     stats.tick_total_us = Percentiles::of(&mut total);
     Ok(())
+}
+
+/// What the world remembers between its metrics samples.
+struct Metrics {
+    p: agents::params::HerdingParams,
+    /// J of each arena's last published state (NaN after an episode's end).
+    prev_j: Vec<f64>,
+    /// The last tick's exchange and whole duration, us.
+    prev_tick: (f64, f64),
+}
+
+impl Metrics {
+    /// Publishes the metrics of the state `h` of `states` (before the state itself: a recorder
+    /// that has the state has its metrics too). Never blocks: the service overflows.
+    fn publish(&mut self, ports: &WorldPorts, h: &StateHeader, states: &[ArenaState], stats: &WorldStats) -> Result<(), IpcError> {
+        let header = MetricsHeader {
+            version: MSG_VERSION,
+            flags: h.flags,
+            tick: h.tick,
+            round: h.round,
+            episode_tick: h.episode_tick,
+            arenas: states.len() as u32,
+            prev_latency_us: self.prev_tick.0,
+            prev_total_us: self.prev_tick.1,
+            deadline_misses: stats.deadline_misses,
+            rejected_commands: stats.rejected_commands,
+            stale_commands: stats.stale_commands,
+        };
+        let start = h.flags & FLAG_EPISODE_START != 0;
+        let stop = h.flags & FLAG_STOP != 0;
+        let mut values = Vec::with_capacity(states.len());
+        for (a, s) in states.iter().enumerate() {
+            let j = model::mean_cost(&s.followers, self.p.anchor);
+            let chi = model::herded_fraction(&s.followers, &self.p);
+            let reward = if start || stop { f64::NAN } else { self.prev_j[a] - j };
+            self.prev_j[a] = if h.flags & FLAG_EPISODE_END != 0 { f64::NAN } else { j };
+            values.push(ArenaMetrics { j, chi, reward });
+        }
+        let mut sample = ports.metrics.loan_slice_uninit(values.len().max(1)).map_err(ipc::err("loaning a metrics sample"))?;
+        *sample.user_header_mut() = header;
+        let sample = sample.write_from_fn(|a| values.get(a).copied().unwrap_or_default());
+        sample.send().map_err(ipc::err("sending the metrics"))?;
+        Ok(())
+    }
 }
 
 /// Every command waiting in one robot's subscriber (receive errors end the drain; they are

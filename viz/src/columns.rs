@@ -176,6 +176,16 @@ impl Series {
         self.times.push(at);
     }
 
+    /// Rows buffered.
+    pub fn len(&self) -> usize {
+        self.values.len()
+    }
+
+    /// True when no row is buffered.
+    pub fn is_empty(&self) -> bool {
+        self.values.is_empty()
+    }
+
     /// Sends the buffered rows to `path`.
     pub fn flush(&mut self, rec: &RecordingStream, path: &str) -> RecordingStreamResult<()> {
         if self.times.is_empty() {

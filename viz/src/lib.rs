@@ -1,11 +1,28 @@
-//! The rerun recorder of a swarm run: a process that subscribes to the run's `state` and `cmd`
-//! services and logs the arenas, the robots, the delta-disk graph, the leaders' candidate
-//! headings and the task metrics to a rerun recording.
+//! The rerun recorder of a swarm run: a process that subscribes to the run's services (`state`,
+//! the leaders' `cmd/<id>`, `metrics`, the learner's `progress` and the supervisor's `events`)
+//! and records the arenas, the robots, the delta-disk graph, the leaders' candidate headings,
+//! the task metrics, the runtime's tick latency, the learner's loss and returns and the
+//! supervisor's events in a rerun recording.
 //!
 //! The recorder is off the critical path: it only subscribes and listens, so the world never
-//! waits for it. It blocks on the `state_ev` listener (with a timeout, never spinning), drains
-//! every pending state, and stops on a state with [`FLAG_STOP`], on SIGINT/SIGTERM, or when the
-//! world is gone; then it flushes the recording so the `.rrd` file is complete.
+//! waits for it. Two threads:
+//!
+//! - the draining thread (the main thread, at the priority the process was started with) blocks
+//!   on the `state_ev` listener (with a timeout, never spinning), copies every state and leader
+//!   command out of shared memory and hands them over in batches; it does nothing else, so it
+//!   keeps up with the world and the 4-deep state buffer rarely overflows (visual frames lost
+//!   anyway are counted from the gaps in the ticks). The metrics come from a service of their
+//!   own, [`runtime::msg::METRICS_DEPTH`] samples deep: they survive a stall of that many ticks
+//!   (and any loss is counted as `metrics_lost`);
+//! - the recording thread (and the threads rerun starts from it) runs at `--priority`, by
+//!   default Linux `SCHED_IDLE`: it turns the states into rerun rows, buffers them per entity
+//!   and sends each entity's rows as one chunk ([`columns`]), which costs rerun a fraction of
+//!   logging row by row.
+//!
+//! It stops on a state with [`FLAG_STOP`] (in a training run, once the learner's last progress
+//! has come too), on SIGINT/SIGTERM, when the world is gone or when the
+//! process that started it is gone; then it records what was handed over, flushes and closes
+//! the recording so the `.rrd` file is complete, and writes `<recording>.stats.json`.
 //!
 //! # Entities
 //!
@@ -17,15 +34,20 @@
 //! | `arena/<a>/anchor` | `Points2D` | static |
 //! | `arena/<a>/success_radius` | `LineStrips2D`, the circle of radius r | static |
 //! | `arena/<a>/start/leaders`, `arena/<a>/start/followers` | `Boxes2D`, the start regions | static |
-//! | `arena/<a>/leaders`, `arena/<a>/followers` | `Points2D`, discs of the robot radius | traced episodes |
-//! | `arena/<a>/graph` | `LineStrips2D`, follower-leader pairs within delta | traced episodes |
-//! | `arena/<a>/headings/<leader id>` | `Arrows2D`, 8 candidate headings coloured by value | traced episodes |
-//! | `metrics/J/<a>`, `metrics/reward/<a>`, `metrics/chi/<a>` | `Scalars` | every state |
+//! | `arena/<a>/leaders`, `arena/<a>/followers` | `Points2D`: positions per frame; radius (the robot's) and colour static | traced episodes |
+//! | `arena/<a>/graph` | `LineStrips2D`: a segment per follower-leader pair within delta, its radius growing with 1/distance | traced episodes |
+//! | `arena/<a>/headings/<leader id>` | `Arrows2D`: the 8 candidate headings (length u_l dt) coloured by the policy's values, the chosen one thick | traced episodes |
+//! | `metrics/J/<a>`, `metrics/reward/<a>`, `metrics/chi/<a>` | `Scalars` (from `metrics`) | every state |
+//! | `episodes/J_ratio`, `episodes/chi`, `episodes/success` | `Scalars` | every episode's end |
+//! | `runtime/tick_latency_us`, `runtime/tick_total_us`, `runtime/deadline_misses`, `runtime/rejected_commands` | `Scalars` | every tick |
+//! | `learner/loss`, `learner/return`, `learner/mean_return`, `learner/weights_version` | `Scalars`, timelines `episode` (episodes fitted) and `wall_time` | every fitted episode |
 //! | `recorder/frames_skipped`, `recorder/states_lost` | `Scalars` | when they change, and at the end |
-//! | `log` | `TextLog`: episode starts, the stop, the summary | events |
+//! | `log` | `TextLog`: episode starts and ends, the stop, the summary | events |
+//! | `supervisor` | `TextLog`, timeline `wall_time`: processes started, exited, restarted, faults | events |
 //!
-//! Timelines: `tick` (the header's run tick), `episode` (round * arenas + arena) and rerun's own
-//! wall-clock `log_time`.
+//! Timelines: `tick` (the header's run tick; an episode's end and the next episode's start share
+//! a tick), `episode` (round * arenas + arena) and `wall_time` (when the state was taken out of
+//! shared memory).
 #![warn(missing_docs)]
 
 pub mod columns;
@@ -38,8 +60,14 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use rerun::external::re_uri;
 use rerun::RecordingStream;
-use runtime::ipc::{self, CommandSubscriber, IpcError, Namespace, ServiceNames, StateSubscriber, Svc};
-use runtime::msg::{Command, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MAX_ARENAS, MSG_VERSION};
+use runtime::ipc::{
+    self, CommandSubscriber, EventSubscriber, IpcError, MetricsSubscriber, Namespace, ProgressSubscriber, ServiceNames, StateSubscriber,
+    Svc,
+};
+use runtime::msg::{
+    ArenaMetrics, Command, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent, EVENT_ERROR, EVENT_WARN, FLAG_EPISODE_END,
+    FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MAX_ARENAS, MSG_VERSION,
+};
 use runtime::scenario::Scenario;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -82,10 +110,15 @@ pub struct Args {
     /// How long to wait for the world to create the run's services.
     #[arg(long, default_value_t = 60_000)]
     pub startup_timeout_ms: u64,
-    /// The recorder's CPU priority: `idle` runs it only when no process of the run wants the
-    /// CPU (SCHED_IDLE), `low` is nice 19, `normal` leaves it as started.
+    /// The CPU priority of the recording thread (and of rerun's threads; the thread that drains
+    /// shared memory keeps the process's): `idle` runs it only when no process of the run wants
+    /// a core (SCHED_IDLE), `low` is nice 19, `normal` leaves it as started.
     #[arg(long, value_enum, default_value_t = Priority::Idle)]
     pub priority: Priority,
+    /// Create this file once the ports are open (the supervisor waits for it before it starts
+    /// the robots); the same moment the `connected` line is printed.
+    #[arg(long, value_name = "FILE")]
+    pub ready_file: Option<PathBuf>,
 }
 
 /// How the recorder shares the CPU with the run's processes.
@@ -140,12 +173,24 @@ pub struct RecorderStats {
     pub states_dropped: u64,
     /// Leader commands drawn as heading arrows (one per leader, arena and tick).
     pub heading_sets: u64,
+    /// Heading sets of drawn frames never drawn: the leader's command did not reach the
+    /// recorder (its buffer overflowed) or came too late.
+    pub heading_sets_missing: u64,
     /// States or commands of another version or layout, ignored.
     pub bad_messages: u64,
-    /// Arena-episodes that started.
+    /// Arena-episodes that started (from the metrics).
     pub episodes_started: u64,
     /// A stop state was seen.
     pub stopped: bool,
+    /// Metrics samples received (one per state).
+    pub metrics: u64,
+    /// Metrics samples that never reached the recorder (gaps in the ticks): 0 unless it fell
+    /// [`runtime::msg::METRICS_DEPTH`] ticks behind.
+    pub metrics_lost: u64,
+    /// Learner progress messages recorded (one per fitted episode).
+    pub learner_updates: u64,
+    /// Supervisor events recorded.
+    pub events: u64,
 }
 
 impl RecorderStats {
@@ -158,9 +203,14 @@ impl RecorderStats {
             "states_lost": self.states_lost,
             "states_dropped": self.states_dropped,
             "heading_sets": self.heading_sets,
+            "heading_sets_missing": self.heading_sets_missing,
             "bad_messages": self.bad_messages,
             "episodes_started": self.episodes_started,
             "stopped": self.stopped,
+            "metrics": self.metrics,
+            "metrics_lost": self.metrics_lost,
+            "learner_updates": self.learner_updates,
+            "events": self.events,
         })
     }
 }
@@ -172,6 +222,20 @@ pub struct State {
     pub header: StateHeader,
     /// Every pose, arena-major, leaders first.
     pub poses: Vec<Pose>,
+    /// When it was taken out of shared memory, nanoseconds since the epoch (the `wall_time`
+    /// timeline).
+    pub received_ns: i64,
+}
+
+/// One metrics sample as received.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Metrics {
+    /// The header.
+    pub header: MetricsHeader,
+    /// Per arena.
+    pub arenas: Vec<ArenaMetrics>,
+    /// When it was taken out of shared memory, nanoseconds since the epoch.
+    pub received_ns: i64,
 }
 
 /// The entity paths the recorder logs to.
@@ -202,6 +266,8 @@ pub mod paths {
     }
     /// The event log.
     pub const LOG: &str = "log";
+    /// The supervisor's events.
+    pub const SUPERVISOR: &str = "supervisor";
 }
 
 const LEADER: [u8; 3] = [240, 130, 20];
@@ -209,10 +275,13 @@ const FOLLOWER: [u8; 3] = [50, 120, 220];
 const EDGE: [u8; 4] = [120, 120, 120, 150];
 const WALL: [u8; 3] = [60, 60, 60];
 const ANCHOR: [u8; 3] = [30, 160, 70];
+/// The candidate headings of a policy that gives them no values.
+const NO_VALUE: [u8; 3] = [150, 150, 150];
 /// Space between arenas drawn side by side, metres.
 const ARENA_GAP: f64 = 0.4;
-/// Frames of recent ticks kept for the commands that arrive after their state.
-const RECENT_FRAMES: usize = 8;
+/// Frames of recent ticks kept for the commands that arrive after their state (every command
+/// of a hand-over is recorded after its states).
+const RECENT_FRAMES: usize = 2 * HANDOFF_STATES;
 
 fn rgb(c: [u8; 3]) -> rerun::Color {
     rerun::Color::from_rgb(c[0], c[1], c[2])
@@ -256,11 +325,28 @@ pub fn edge_radius(f: [f64; 2], l: [f64; 2]) -> f32 {
     ((1.5 / d).round().clamp(1.0, 10.0) / 1000.0) as f32
 }
 
-/// Per-arena memory between states.
-#[derive(Debug, Clone, Default)]
-struct ArenaMemory {
-    /// J and the tick of the last state of the current episode.
-    last_j: Option<(u64, f64)>,
+/// The series of the whole run (not per arena).
+#[derive(Default)]
+struct RunColumns {
+    latency: columns::Series,
+    total: columns::Series,
+    misses: columns::Series,
+    rejected: columns::Series,
+    j_ratio: columns::Series,
+    chi_end: columns::Series,
+    success: columns::Series,
+}
+
+impl RunColumns {
+    fn flush(&mut self, rec: &RecordingStream) -> rerun::RecordingStreamResult<()> {
+        self.latency.flush(rec, "runtime/tick_latency_us")?;
+        self.total.flush(rec, "runtime/tick_total_us")?;
+        self.misses.flush(rec, "runtime/deadline_misses")?;
+        self.rejected.flush(rec, "runtime/rejected_commands")?;
+        self.j_ratio.flush(rec, "episodes/J_ratio")?;
+        self.chi_end.flush(rec, "episodes/chi")?;
+        self.success.flush(rec, "episodes/success")
+    }
 }
 
 /// A drawn frame, kept for the commands of its tick.
@@ -270,12 +356,22 @@ struct Frame {
     wall_ns: i64,
     /// Per arena: the episode and the leaders' positions, when drawn.
     leaders: Vec<Option<(u64, Vec<[f64; 2]>)>>,
+    /// Per leader: its command was drawn.
+    got: Vec<bool>,
+}
+
+impl Frame {
+    /// Heading sets this frame still lacks.
+    fn missing(&self) -> u64 {
+        let drawn = self.leaders.iter().filter(|l| l.is_some()).count() as u64;
+        self.got.iter().filter(|g| !**g).count() as u64 * drawn
+    }
 }
 
 /// Rows buffered before they are sent as one chunk per entity...
-const FLUSH_ROWS: usize = 256;
+pub const FLUSH_ROWS: usize = 256;
 /// ...or this long after the first of them arrived (a live viewer lags at most this much).
-const FLUSH_AFTER: Duration = Duration::from_millis(200);
+pub const FLUSH_AFTER: Duration = Duration::from_millis(200);
 
 fn wall_ns() -> i64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0)
@@ -292,8 +388,16 @@ pub struct Recorder {
     arenas: usize,
     last_round: u64,
     every: u64,
-    memory: Vec<ArenaMemory>,
+    /// J(0) of each arena's current episode.
+    j0: Vec<f64>,
     columns: Vec<ArenaColumns>,
+    run_columns: RunColumns,
+    /// (round, episode tick) of the last metrics sample.
+    last_metrics: Option<(u64, u32)>,
+    /// Episodes fitted at the last learner progress recorded.
+    learner_episodes: Option<u64>,
+    /// The learner reported that training is complete.
+    pub learner_done: bool,
     buffered: usize,
     oldest_buffered: Option<Instant>,
     episode_ended: bool,
@@ -320,8 +424,12 @@ impl Recorder {
             arenas,
             last_round: rounds.saturating_sub(1) as u64,
             every: every.max(1),
-            memory: vec![ArenaMemory::default(); arenas],
+            j0: vec![f64::NAN; arenas],
             columns: (0..arenas).map(|_| ArenaColumns::new(scenario.herding.leaders)).collect(),
+            run_columns: RunColumns::default(),
+            last_metrics: None,
+            learner_episodes: None,
+            learner_done: false,
             buffered: 0,
             oldest_buffered: None,
             episode_ended: false,
@@ -406,20 +514,31 @@ impl Recorder {
     fn send_blueprint(&self) -> rerun::RecordingStreamResult<()> {
         use rerun::blueprint::components::PanelState;
         use rerun::blueprint::{
-            Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView, TextLogView, TimeSeriesView,
-            Vertical,
+            Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView, Tabs, TextLogView, TimePanel,
+            TimeSeriesView, Vertical,
         };
         let plots = Vertical::new([
             TimeSeriesView::new("J(t): mean squared distance to the anchor").with_origin("metrics/J").into(),
-            TimeSeriesView::new("reward J(t-1) - J(t)").with_origin("metrics/reward").into(),
             TimeSeriesView::new("chi(t): herded fraction").with_origin("metrics/chi").into(),
-            TextLogView::new("log").with_origin(paths::LOG).into(),
+            Tabs::new([
+                TimeSeriesView::new("reward J(t-1) - J(t)").with_origin("metrics/reward").into(),
+                TimeSeriesView::new("tick latency (us), misses").with_origin("runtime").into(),
+                TimeSeriesView::new("learner: loss, return").with_origin("learner").into(),
+                TimeSeriesView::new("episodes: J(T)/J(0), chi(T), success").with_origin("episodes").into(),
+            ])
+            .into(),
+            Tabs::new([
+                TextLogView::new("log").with_origin(paths::LOG).into(),
+                TextLogView::new("supervisor").with_origin(paths::SUPERVISOR).into(),
+            ])
+            .into(),
         ]);
         let layout =
             Horizontal::new([Spatial2DView::new("arenas").with_origin("arena").into(), plots.into()]).with_column_shares([0.62, 0.38]);
         Blueprint::new(layout)
             .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
             .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+            .with_time_panel(TimePanel::new().with_timeline("tick"))
             .send(&self.rec, BlueprintActivation { make_active: true, make_default: true })
     }
 
@@ -464,8 +583,9 @@ impl Recorder {
     pub fn on_states(&mut self, batch: &[State], behind: bool) -> rerun::RecordingStreamResult<bool> {
         let mut stop = false;
         let newest = batch.len().saturating_sub(1);
-        let wall = wall_ns();
+        let mut wall = 0;
         for (i, s) in batch.iter().enumerate() {
+            wall = s.received_ns;
             self.stats.states += 1;
             if !self.valid(s) {
                 self.stats.bad_messages += 1;
@@ -482,7 +602,6 @@ impl Recorder {
             } else {
                 self.episode_ended = true;
             }
-            self.record_metrics(s, wall)?;
             self.record_frame(s, wall, !behind || i == newest || s.header.flags & FLAG_EPISODE_END != 0);
             self.buffered += 1;
             self.oldest_buffered.get_or_insert_with(Instant::now);
@@ -511,6 +630,7 @@ impl Recorder {
         for (a, c) in self.columns.iter_mut().enumerate() {
             c.flush(&self.rec, a)?;
         }
+        self.run_columns.flush(&self.rec)?;
         self.buffered = 0;
         self.oldest_buffered = None;
         self.episode_ended = false;
@@ -534,47 +654,138 @@ impl Recorder {
         (leaders, followers)
     }
 
-    fn record_metrics(&mut self, s: &State, wall_ns: i64) -> rerun::RecordingStreamResult<()> {
-        let h = &s.header;
-        let start = h.flags & FLAG_EPISODE_START != 0 || h.episode_tick == 0;
-        for a in 0..self.arenas {
-            let at = At { tick: h.tick, episode: h.round * self.arenas as u64 + a as u64, wall_ns };
-            let (_, followers) = self.arena_positions(s, a);
-            let j = model::mean_cost(&followers, self.p.anchor);
-            let chi = model::herded_fraction(&followers, &self.p);
-            if start {
-                self.memory[a].last_j = None;
-                self.stats.episodes_started += 1;
-                let line = format!(
-                    "episode {} (round {}, arena {a}) starts at tick {}: J(0) = {j:.4}, chi(0) = {chi:.2}",
-                    at.episode, h.round, h.tick
-                );
-                self.text(at, rerun::TextLogLevel::INFO, line)?;
+    /// Records a batch of metrics samples, oldest first: J, chi and the reward of every arena,
+    /// the episode starts and ends, the tick latency and the runtime's counters. Metrics are
+    /// never skipped; samples that never arrived are counted as `metrics_lost`.
+    pub fn on_metrics(&mut self, batch: &[Metrics]) -> rerun::RecordingStreamResult<()> {
+        for m in batch {
+            self.stats.metrics += 1;
+            let h = &m.header;
+            if h.version != MSG_VERSION {
+                self.stats.bad_messages += 1;
+                continue;
             }
-            let cols = &mut self.columns[a];
-            cols.j.push(at, j);
-            cols.chi.push(at, chi);
-            // the previous state of this episode must be the previous tick (none lost)
-            if let Some((_, before)) = self.memory[a].last_j.filter(|&(t, _)| t + 1 == h.tick) {
-                cols.reward.push(at, before - j);
+            if h.flags & FLAG_STOP != 0 {
+                continue;
+            }
+            if h.arenas as usize != self.arenas || m.arenas.len() < self.arenas {
+                self.stats.bad_messages += 1;
+                continue;
+            }
+            let per_round = self.p.horizon as u64 + 1;
+            let pos = h.round * per_round + u64::from(h.episode_tick);
+            self.stats.metrics_lost += match self.last_metrics {
+                None => u64::from(h.episode_tick),
+                Some((r, t)) => pos.saturating_sub(r * per_round + u64::from(t) + 1),
+            };
+            self.last_metrics = Some((h.round, h.episode_tick));
+            let wall_ns = m.received_ns;
+            let first = At { tick: h.tick, episode: h.round * self.arenas as u64, wall_ns };
+            // the previous tick's figures; an episode's start repeats the end's (no tick between)
+            if h.flags & FLAG_EPISODE_START == 0 && h.tick > 0 {
+                let at = At { tick: h.tick - 1, ..first };
+                let rc = &mut self.run_columns;
+                if h.prev_latency_us.is_finite() {
+                    rc.latency.push(at, h.prev_latency_us);
+                    rc.total.push(at, h.prev_total_us);
+                }
+                rc.misses.push(at, h.deadline_misses as f64);
+                rc.rejected.push(at, h.rejected_commands as f64);
+            }
+            for a in 0..self.arenas {
+                let at = At { episode: h.round * self.arenas as u64 + a as u64, ..first };
+                let v = m.arenas[a];
+                if h.flags & FLAG_EPISODE_START != 0 {
+                    self.stats.episodes_started += 1;
+                    self.j0[a] = v.j;
+                    let line = format!(
+                        "episode {} (round {}, arena {a}) starts at tick {}: J(0) = {:.4}, chi(0) = {:.2}",
+                        at.episode, h.round, h.tick, v.j, v.chi
+                    );
+                    self.text(at, rerun::TextLogLevel::INFO, line)?;
+                }
+                let cols = &mut self.columns[a];
+                cols.j.push(at, v.j);
+                cols.chi.push(at, v.chi);
+                if v.reward.is_finite() {
+                    cols.reward.push(at, v.reward);
+                }
+                if h.flags & FLAG_EPISODE_END != 0 {
+                    let rc = &mut self.run_columns;
+                    rc.j_ratio.push(at, v.j / self.j0[a]);
+                    rc.chi_end.push(at, v.chi);
+                    rc.success.push(at, if v.chi == 1.0 { 1.0 } else { 0.0 });
+                    let line = format!(
+                        "episode {} (round {}, arena {a}) ends at tick {}: J(T) = {:.4}, chi(T) = {:.2}{}",
+                        at.episode,
+                        h.round,
+                        h.tick,
+                        v.j,
+                        v.chi,
+                        if v.chi == 1.0 { ", herded" } else { "" }
+                    );
+                    self.text(at, rerun::TextLogLevel::INFO, line)?;
+                }
             }
             if h.flags & FLAG_EPISODE_END != 0 {
-                let line = format!(
-                    "episode {} (round {}, arena {a}) ends at tick {}: J(T) = {j:.4}, chi(T) = {chi:.2}",
-                    at.episode, h.round, h.tick
-                );
-                self.text(at, rerun::TextLogLevel::INFO, line)?;
-                self.memory[a].last_j = None;
-            } else {
-                self.memory[a].last_j = Some((h.tick, j));
+                self.episode_ended = true;
             }
+            self.buffered += 1;
+            self.oldest_buffered.get_or_insert_with(Instant::now);
         }
+        Ok(())
+    }
+
+    /// Records the learner's progress: its loss, the return of the episode it fitted, the mean
+    /// return of the last 100 and the weights version, on the `episode` timeline (episodes
+    /// fitted). A repeat of the last version is skipped.
+    pub fn on_progress(&mut self, p: &LearnerProgress, wall_ns: i64) -> rerun::RecordingStreamResult<()> {
+        if p.version != MSG_VERSION {
+            self.stats.bad_messages += 1;
+            return Ok(());
+        }
+        self.learner_done |= p.done != 0;
+        if p.episodes == 0 || self.learner_episodes.is_some_and(|e| e >= p.episodes) {
+            return Ok(());
+        }
+        self.learner_episodes = Some(p.episodes);
+        self.stats.learner_updates += 1;
+        let rec = &self.rec;
+        rec.reset_time();
+        rec.set_time_sequence("episode", p.episodes as i64);
+        rec.set_timestamp_nanos_since_epoch("wall_time", wall_ns);
+        rec.log("learner/loss", &rerun::Scalars::single(p.loss))?;
+        rec.log("learner/return", &rerun::Scalars::single(p.last_return))?;
+        rec.log("learner/mean_return", &rerun::Scalars::single(p.mean_return))?;
+        rec.log("learner/weights_version", &rerun::Scalars::single(p.episodes as f64))?;
+        rec.reset_time();
+        Ok(())
+    }
+
+    /// Records a supervisor event as a text line on the `wall_time` timeline.
+    pub fn on_event(&mut self, e: &SupervisorEvent) -> rerun::RecordingStreamResult<()> {
+        if e.version != MSG_VERSION {
+            self.stats.bad_messages += 1;
+            return Ok(());
+        }
+        self.stats.events += 1;
+        let level = match e.level {
+            EVENT_ERROR => rerun::TextLogLevel::ERROR,
+            EVENT_WARN => rerun::TextLogLevel::WARN,
+            _ => rerun::TextLogLevel::INFO,
+        };
+        let rec = &self.rec;
+        rec.reset_time();
+        rec.set_timestamp_nanos_since_epoch("wall_time", e.wall_ns);
+        let line = format!("[{} {} pid {}] {}: {}", e.role(), e.id, e.pid, e.kind(), e.text());
+        rec.log(paths::SUPERVISOR, &rerun::TextLog::new(line).with_level(level))?;
+        rec.reset_time();
         Ok(())
     }
 
     fn record_frame(&mut self, s: &State, wall_ns: i64, draw: bool) {
         let h = &s.header;
-        let mut frame = Frame { tick: h.tick, wall_ns, leaders: vec![None; self.arenas] };
+        let mut frame = Frame { tick: h.tick, wall_ns, leaders: vec![None; self.arenas], got: vec![false; self.p.leaders] };
         for a in 0..self.arenas {
             if !self.traced(h.round, a) {
                 continue;
@@ -600,7 +811,9 @@ impl Recorder {
             self.recent.retain(|f| f.tick != frame.tick);
             self.recent.push_back(frame);
             while self.recent.len() > RECENT_FRAMES {
-                self.recent.pop_front();
+                if let Some(old) = self.recent.pop_front() {
+                    self.stats.heading_sets_missing += old.missing();
+                }
             }
         }
     }
@@ -616,7 +829,7 @@ impl Recorder {
             self.stats.bad_messages += 1;
             return Ok(());
         }
-        let Some(frame) = self.recent.iter().find(|f| f.tick == c.tick) else {
+        let Some(frame) = self.recent.iter_mut().find(|f| f.tick == c.tick) else {
             // a command can overtake the state it answers (it arrived while the states were
             // being drained): keep it for the next batch; one whose frame was not drawn is dropped
             if self.newest_commanded.is_none_or(|t| c.tick > t) && self.pending.len() < 4 * self.p.leaders {
@@ -625,6 +838,9 @@ impl Recorder {
             return Ok(());
         };
         let id = c.robot as usize;
+        if std::mem::replace(&mut frame.got[id], true) {
+            return Ok(()); // a second command of this leader for this tick
+        }
         let len = self.p.leader_speed * self.p.dt;
         for (a, drawn) in frame.leaders.iter().enumerate() {
             let Some((episode, leaders)) = drawn else { continue };
@@ -632,14 +848,22 @@ impl Recorder {
             let values = c.values[a];
             let (lo, hi) =
                 values.iter().filter(|v| v.is_finite()).fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-            let arrows = values.iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(k, &v)| {
+            // a policy without values (drive, random, plan) still shows its eight choices and the one taken
+            let valued = lo <= hi;
+            let arrows = (0..8).filter(|&k| !valued || values[k].is_finite()).map(|k| {
                 let d = model::heading_dir(k);
+                let chosen = c.heading[a] == k as i32;
+                let v = values[k];
                 Arrow {
                     origin: l,
                     vector: pt([d[0] * len, d[1] * len]),
-                    colour: value_colour(if hi > lo { (v - lo) / (hi - lo) } else { 0.5 }),
-                    radius: if c.heading[a] == k as i32 { 0.011 } else { 0.005 },
-                    label: format!("{k}: {v:.4}"),
+                    colour: match (valued, chosen) {
+                        (true, _) => value_colour(if hi > lo { (v - lo) / (hi - lo) } else { 0.5 }),
+                        (false, true) => LEADER,
+                        (false, false) => NO_VALUE,
+                    },
+                    radius: if chosen { 0.011 } else { 0.005 },
+                    label: if valued { format!("{k}: {v:.4}") } else { format!("{k}") },
                 }
             });
             let arrows: Vec<Arrow> = arrows.collect();
@@ -665,19 +889,28 @@ impl Recorder {
         if let Err(e) = self.flush() {
             eprintln!("swarm-recorder: sending the last rows: {e}");
         }
+        self.stats.heading_sets_missing += self.recent.drain(..).map(|f| f.missing()).sum::<u64>();
         let s = self.stats;
-        let level =
-            if s.frames_skipped + s.states_lost + s.states_dropped > 0 { rerun::TextLogLevel::WARN } else { rerun::TextLogLevel::INFO };
+        let level = if s.frames_skipped + s.states_lost + s.states_dropped + s.metrics_lost > 0 {
+            rerun::TextLogLevel::WARN
+        } else {
+            rerun::TextLogLevel::INFO
+        };
         let wall = wall_ns();
         let _ = self.log_drop_counts(wall);
         let line = format!(
-            "recorder summary: {} states, {} frames drawn, {} frames skipped (recorder behind), {} states lost (buffer overflow), {} states dropped (backlog full), {} heading sets, {} bad messages{}",
+            "recorder summary: {} metrics samples, {} lost; {} states, {} frames drawn, {} frames skipped (recorder behind), {} states lost (buffer overflow), {} states dropped (backlog full), {} heading sets, {} missing, {} learner updates, {} supervisor events, {} bad messages{}",
+            s.metrics,
+            s.metrics_lost,
             s.states,
             s.frames,
             s.frames_skipped,
             s.states_lost,
             s.states_dropped,
             s.heading_sets,
+            s.heading_sets_missing,
+            s.learner_updates,
+            s.events,
             s.bad_messages,
             if s.stopped { "" } else { "; no stop state seen" }
         );
@@ -699,6 +932,12 @@ pub struct Ports {
     pub state_ev: Listener<Svc>,
     /// Every robot's commands.
     pub cmd: Vec<CommandSubscriber>,
+    /// The world's metrics of every state.
+    pub metrics: MetricsSubscriber,
+    /// The learner's progress (training runs).
+    pub progress: Option<ProgressSubscriber>,
+    /// The supervisor's events (when a supervisor started the run).
+    pub events: Option<EventSubscriber>,
     /// The state service, to see whether the world is still there.
     state_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>,
 }
@@ -710,12 +949,13 @@ impl Ports {
     }
 }
 
-/// Opens the run's `state`, `state_ev` and `cmd` services (waiting up to `timeout` for the world
-/// to create them) as a subscriber and listener only.
+/// Opens the run's `state`, `state_ev`, `cmd` and `metrics` services (waiting up to `timeout`
+/// for the world to create them), in a training run the learner's `progress` (waiting as long),
+/// and the supervisor's `events` when there is one, as a subscriber and listener only.
 ///
 /// Commands come from one service per robot (`cmd/<id>`); the recorder reads the leaders' only,
 /// for their heading values.
-pub fn open_ports(node: &Node<Svc>, names: &ServiceNames, leaders: usize, timeout: Duration) -> Result<Ports, IpcError> {
+pub fn open_ports(node: &Node<Svc>, names: &ServiceNames, leaders: usize, training: bool, timeout: Duration) -> Result<Ports, IpcError> {
     let state_name = names.name("state")?;
     let state_service = ipc::retry(node, timeout, "cannot open the state service", || {
         node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
@@ -732,7 +972,11 @@ pub fn open_ports(node: &Node<Svc>, names: &ServiceNames, leaders: usize, timeou
         })?;
         cmd.push(cmd_svc.subscriber_builder().create().map_err(ipc::err("cannot create a command subscriber"))?);
     }
-    Ok(Ports { state, state_ev, cmd, state_service })
+    let metrics = ipc::metrics_subscriber(node, names, timeout)?;
+    let progress = if training { Some(ipc::progress_subscriber_wait(node, names, timeout)?) } else { None };
+    // the supervisor creates its events before it starts any process: there or never
+    let events = ipc::event_subscriber(node, names, Duration::ZERO).ok();
+    Ok(Ports { state, state_ev, cmd, metrics, progress, events, state_service })
 }
 
 fn on_path(exe: &str) -> Option<PathBuf> {
@@ -744,22 +988,30 @@ fn proxy_uri(url: &str) -> Result<re_uri::ProxyUri, String> {
         .map_err(|e| format!("--connect {url}: not a rerun proxy URL ({e}); expected e.g. {DEFAULT_CONNECT_URL}"))
 }
 
-/// The recording stream of `args`: always the file, plus a spawned or running viewer.
-pub fn open_stream(args: &Args, recording_id: &str) -> Result<RecordingStream, String> {
+/// Where to stream besides the file: `--connect`'s URL, or the viewer `--viewer` spawns from
+/// the `rerun` on PATH (none when there is none: the file only, and how to open it is printed).
+pub fn viewer_url(args: &Args) -> Result<Option<String>, String> {
+    if !args.viewer {
+        return Ok(args.connect.clone());
+    }
+    if on_path("rerun").is_none() {
+        eprintln!(
+            "swarm-recorder: no `rerun` binary on PATH, recording to the file only; open it with: rerun {}",
+            args.out_path().display()
+        );
+        return Ok(args.connect.clone());
+    }
+    let info = rerun::spawn(&rerun::SpawnOptions::default()).map_err(|e| format!("cannot spawn the rerun viewer: {e}"))?;
+    Ok(Some(format!("rerun+http://127.0.0.1:{}/proxy", info.port)))
+}
+
+/// The recording stream of `args`: always the file, plus the viewer at `url`.
+pub fn open_stream(args: &Args, recording_id: &str, url: Option<&str>) -> Result<RecordingStream, String> {
     let out = args.out_path();
     let builder = rerun::RecordingStreamBuilder::new("swarm").recording_id(recording_id);
     let file = rerun::sink::FileSink::new(&out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
-    let mut url = args.connect.clone();
-    if args.viewer {
-        if on_path("rerun").is_some() {
-            let info = rerun::spawn(&rerun::SpawnOptions::default()).map_err(|e| format!("cannot spawn the rerun viewer: {e}"))?;
-            url = Some(format!("rerun+http://127.0.0.1:{}/proxy", info.port));
-        } else {
-            eprintln!("swarm-recorder: no `rerun` binary on PATH, recording to the file only; open it with: rerun {}", out.display());
-        }
-    }
     let rec = match url {
-        Some(url) => builder.set_sinks((file, rerun::sink::GrpcSink::new(proxy_uri(&url)?))),
+        Some(url) => builder.set_sinks((file, rerun::sink::GrpcSink::new(proxy_uri(url)?))),
         None => builder.set_sinks((file,)),
     };
     rec.map_err(|e| format!("cannot start the recording: {e}"))
@@ -786,8 +1038,11 @@ pub fn run(args: &Args) -> Result<(Ending, RecorderStats), String> {
     let ns = Namespace::new(&args.ns).map_err(|e| e.to_string())?;
     let node = ns.node("recorder").map_err(|e| e.to_string())?;
     let names = ServiceNames::new(args.prefix.clone());
-    let ports =
-        open_ports(&node, &names, scenario.herding.leaders, Duration::from_millis(args.startup_timeout_ms)).map_err(|e| e.to_string())?;
+    let training = scenario.run.training;
+    let ports = open_ports(&node, &names, scenario.herding.leaders, training, Duration::from_millis(args.startup_timeout_ms))
+        .map_err(|e| e.to_string())?;
+    // the viewer is started from this thread: the recording thread's low priority would pass to it
+    let url = viewer_url(args)?;
     let backlog = std::sync::Arc::new(Backlog::default());
     let (tx, rx) = std::sync::mpsc::channel::<Wake>();
     let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), String>>();
@@ -795,7 +1050,7 @@ pub fn run(args: &Args) -> Result<(Ending, RecorderStats), String> {
         let (args, backlog) = (args.clone(), backlog.clone());
         std::thread::Builder::new()
             .name("recording".into())
-            .spawn(move || recording_thread(&args, &scenario, &scenario_toml, &backlog, &rx, &ready_tx))
+            .spawn(move || recording_thread(&args, url.as_deref(), &scenario, &scenario_toml, &backlog, &rx, &ready_tx))
             .map_err(|e| format!("cannot start the recording thread: {e}"))?
     };
     // the recording thread opened the stream (or failed to)
@@ -810,7 +1065,12 @@ pub fn run(args: &Args) -> Result<(Ending, RecorderStats), String> {
         let _ = writeln!(out, "{READY_LINE} to {} (recording {})", args.prefix, args.out_path().display());
         let _ = out.flush();
     }
-    let ending = drain(&node, &ports, &backlog, &tx);
+    if let Some(f) = &args.ready_file {
+        if let Err(e) = std::fs::write(f, b"") {
+            eprintln!("swarm-recorder: cannot write {}: {e}", f.display());
+        }
+    }
+    let ending = drain(&node, &ports, training, &backlog, &tx);
     drop(tx);
     let stats = worker.join().map_err(|_| "the recording thread panicked".to_string())?;
     let ending = ending?;
@@ -835,17 +1095,27 @@ pub fn cpu_ms() -> f64 {
     ms(u.ru_utime) + ms(u.ru_stime)
 }
 
-/// What one wake-up of the draining thread found.
+/// What the draining thread hands over: the states and commands of one or more wake-ups.
+#[derive(Default)]
 struct Wake {
     states: Vec<State>,
     commands: Vec<Command>,
+    metrics: Vec<Metrics>,
+    progress: Vec<(LearnerProgress, i64)>,
+    events: Vec<SupervisorEvent>,
     bytes: usize,
 }
 
-/// The wake-ups handed over and not yet recorded.
+impl Wake {
+    fn is_empty(&self) -> bool {
+        self.states.is_empty() && self.commands.is_empty() && self.metrics.is_empty() && self.progress.is_empty() && self.events.is_empty()
+    }
+}
+
+/// What was handed over and not yet recorded.
 #[derive(Default)]
 struct Backlog {
-    wakes: AtomicUsize,
+    states: AtomicUsize,
     bytes: AtomicUsize,
     /// States dropped because the backlog was full.
     dropped: AtomicU64,
@@ -854,65 +1124,116 @@ struct Backlog {
 /// Most bytes of states and commands waiting for the recording thread; beyond it the draining
 /// thread drops what it receives (and counts it).
 const MAX_BACKLOG_BYTES: usize = 256 << 20;
-/// With more wake-ups than this waiting, the recording thread draws only the newest frame of
-/// each (and every episode end) to catch up; the metrics of every state are still recorded.
-const SKIP_BACKLOG: usize = 32;
+/// With more states than this waiting, the recording thread draws only the newest frame of each
+/// hand-over (and every episode end) to catch up; the metrics of every state are still recorded.
+const SKIP_BACKLOG: usize = 1024;
+/// The draining thread hands over at most this many states at once...
+const HANDOFF_STATES: usize = 32;
+/// ...and at least this often while states come in (so the recording thread, and a live viewer,
+/// lag little): one hand-over wakes the recording thread once, not once per tick.
+const HANDOFF_AFTER: Duration = Duration::from_millis(20);
 
 /// The draining thread (the process's main thread, at its normal priority): blocks on the state
 /// event, copies every state and leader command out of shared memory and hands them over. It
 /// does nothing else, so it keeps up with the world and the subscriber buffers never overflow.
-fn drain(node: &Node<Svc>, ports: &Ports, backlog: &Backlog, tx: &std::sync::mpsc::Sender<Wake>) -> Result<Ending, String> {
+fn drain(node: &Node<Svc>, ports: &Ports, training: bool, backlog: &Backlog, tx: &std::sync::mpsc::Sender<Wake>) -> Result<Ending, String> {
+    let hand_over = |wake: Wake, force: bool| -> Result<(), String> {
+        if backlog.bytes.load(Ordering::Relaxed) + wake.bytes > MAX_BACKLOG_BYTES && !force {
+            // visual frames only: the metrics, progress and events of the wake are kept
+            backlog.dropped.fetch_add(wake.states.len() as u64, Ordering::Relaxed);
+            let kept = Wake { metrics: wake.metrics, progress: wake.progress, events: wake.events, ..Wake::default() };
+            return tx.send(kept).map_err(|_| "the recording thread stopped".to_string());
+        }
+        backlog.states.fetch_add(wake.states.len(), Ordering::Relaxed);
+        backlog.bytes.fetch_add(wake.bytes, Ordering::Relaxed);
+        tx.send(wake).map_err(|_| "the recording thread stopped".to_string())
+    };
     let mut seen_world = false;
     let parent = std::os::unix::process::parent_id();
-    loop {
+    let mut out = Wake::default();
+    let mut since = Instant::now();
+    let mut stopped_at: Option<Instant> = None;
+    let mut learner_done = false;
+    let ending = loop {
         let waited = ports.state_ev.timed_wait(|_| {}, Duration::from_millis(200));
-        if ipc::terminated(node) {
-            return Ok(Ending::Terminated);
+        // a signal ends the loop after one last pass over what is waiting in shared memory
+        let terminated = ipc::terminated(node);
+        if !terminated {
+            waited.map_err(|e| format!("waiting for the state: {e:?}"))?;
         }
-        waited.map_err(|e| format!("waiting for the state: {e:?}"))?;
-        let mut wake = Wake { states: vec![], commands: vec![], bytes: 0 };
-        while let Some(sample) = ports.state.receive().map_err(|e| format!("receiving the state: {e:?}"))? {
-            wake.bytes += std::mem::size_of::<State>() + std::mem::size_of_val(sample.payload());
-            wake.states.push(State { header: *sample.user_header(), poses: sample.payload().to_vec() });
-        }
+        let before = out.states.len();
+        // the commands first: a command is sent after its state, so the state of every command
+        // taken is taken too; the metrics after the states: the world publishes a state's
+        // metrics before the state
         for sub in &ports.cmd {
             while let Some(sample) = sub.receive().map_err(|e| format!("receiving commands: {e:?}"))? {
-                wake.bytes += std::mem::size_of::<Command>();
-                wake.commands.push(*sample.payload());
+                out.bytes += std::mem::size_of::<Command>();
+                out.commands.push(*sample.payload());
             }
         }
-        let stop = wake.states.iter().any(|s| s.header.flags & FLAG_STOP != 0);
-        let got_states = !wake.states.is_empty();
-        if !wake.states.is_empty() || !wake.commands.is_empty() {
-            if backlog.bytes.load(Ordering::Relaxed) + wake.bytes > MAX_BACKLOG_BYTES && !stop {
-                backlog.dropped.fetch_add(wake.states.len() as u64, Ordering::Relaxed);
-            } else {
-                backlog.wakes.fetch_add(1, Ordering::Relaxed);
-                backlog.bytes.fetch_add(wake.bytes, Ordering::Relaxed);
-                if tx.send(wake).is_err() {
-                    return Err("the recording thread stopped".into());
-                }
+        while let Some(sample) = ports.state.receive().map_err(|e| format!("receiving the state: {e:?}"))? {
+            out.bytes += std::mem::size_of::<State>() + std::mem::size_of_val(sample.payload());
+            out.states.push(State { header: *sample.user_header(), poses: sample.payload().to_vec(), received_ns: wall_ns() });
+        }
+        while let Some(sample) = ports.metrics.receive().map_err(|e| format!("receiving the metrics: {e:?}"))? {
+            out.metrics.push(Metrics { header: *sample.user_header(), arenas: sample.payload().to_vec(), received_ns: wall_ns() });
+        }
+        if let Some(sub) = &ports.progress {
+            while let Some(sample) = sub.receive().map_err(|e| format!("receiving the learner's progress: {e:?}"))? {
+                learner_done |= sample.payload().done != 0;
+                out.progress.push((*sample.payload(), wall_ns()));
             }
         }
-        if stop {
-            return Ok(Ending::Stop);
+        if let Some(sub) = &ports.events {
+            while let Some(sample) = sub.receive().map_err(|e| format!("receiving supervisor events: {e:?}"))? {
+                out.events.push(*sample.payload());
+            }
+        }
+        let new = &out.states[before..];
+        let got_states = !new.is_empty();
+        if new.iter().any(|s| s.header.flags & FLAG_STOP != 0) {
+            stopped_at.get_or_insert_with(Instant::now);
+        }
+        // a training run's last episodes are fitted after the world's stop: wait for them
+        let done = stopped_at.is_some_and(|t| !training || learner_done || t.elapsed() > LEARNER_GRACE);
+        let episode_end = new.iter().any(|s| s.header.flags & FLAG_EPISODE_END != 0);
+        if out.is_empty() {
+            since = Instant::now();
+        } else if done || terminated || episode_end || out.states.len() >= HANDOFF_STATES || since.elapsed() >= HANDOFF_AFTER {
+            hand_over(std::mem::take(&mut out), done || terminated)?;
+            since = Instant::now();
+        }
+        if terminated {
+            break Ending::Terminated;
+        }
+        if done {
+            break Ending::Stop;
         }
         let alive = ports.world_alive();
         seen_world |= alive;
-        if seen_world && !alive && !got_states {
-            return Ok(Ending::WorldGone);
+        if seen_world && !alive && !got_states && stopped_at.is_none() {
+            break Ending::WorldGone;
         }
         if std::os::unix::process::parent_id() != parent {
-            return Ok(Ending::Orphaned);
+            break Ending::Orphaned;
         }
+    };
+    if !out.is_empty() {
+        hand_over(out, true)?;
     }
+    Ok(ending)
 }
+
+/// How long after the world's stop a training run's recorder waits for the learner's last
+/// progress.
+const LEARNER_GRACE: Duration = Duration::from_secs(120);
 
 /// The recording thread (at `--priority`, and so are the threads rerun starts from it): opens
 /// the stream, records every wake-up handed over, and closes the recording when the draining
 /// thread hangs up.
 fn recording_thread(
     args: &Args,
+    url: Option<&str>,
     scenario: &Scenario,
     scenario_toml: &str,
     backlog: &Backlog,
@@ -922,7 +1243,7 @@ fn recording_thread(
     if let Err(e) = set_priority(args.priority) {
         eprintln!("swarm-recorder: {e}; recording at the priority it was started with");
     }
-    let opened = open_stream(args, &args.prefix).and_then(|rec| {
+    let opened = open_stream(args, &args.prefix, url).and_then(|rec| {
         let recorder = Recorder::new(rec, scenario, args.trajectory_every);
         let name = args.prefix.rsplit('/').next().unwrap_or(&args.prefix);
         recorder.log_static(name, scenario_toml).map_err(|e| e.to_string())?;
@@ -941,11 +1262,17 @@ fn recording_thread(
     loop {
         match rx.recv_timeout(FLUSH_AFTER) {
             Ok(wake) => {
-                let behind = backlog.wakes.fetch_sub(1, Ordering::Relaxed) > SKIP_BACKLOG;
+                let behind = backlog.states.fetch_sub(wake.states.len(), Ordering::Relaxed) > SKIP_BACKLOG;
                 backlog.bytes.fetch_sub(wake.bytes, Ordering::Relaxed);
-                let logged = recorder.on_states(&wake.states, behind).and_then(|_| {
+                let logged = recorder.on_metrics(&wake.metrics).and_then(|_| recorder.on_states(&wake.states, behind)).and_then(|_| {
                     for c in &wake.commands {
                         recorder.on_command(c)?;
+                    }
+                    for (p, wall) in &wake.progress {
+                        recorder.on_progress(p, *wall)?;
+                    }
+                    for e in &wake.events {
+                        recorder.on_event(e)?;
                     }
                     Ok(())
                 });
@@ -1010,7 +1337,7 @@ mod tests {
             leaders: p.leaders as u32,
             followers: p.followers as u32,
         };
-        State { header, poses: (0..n).map(|i| Pose { x: 0.5 + 0.1 * i as f64, y: 0.5 }).collect() }
+        State { header, poses: (0..n).map(|i| Pose { x: 0.5 + 0.1 * i as f64, y: 0.5 }).collect(), received_ns: tick as i64 * 1000 }
     }
 
     fn recorder(s: &Scenario, every: u64) -> Recorder {
@@ -1055,7 +1382,6 @@ mod tests {
         r.on_states(&[state(&s, 4, 0, 4, 0), state(&s, 5, 0, 5, FLAG_EPISODE_END), state(&s, 5, 1, 0, FLAG_EPISODE_START)], true).unwrap();
         assert_eq!((r.stats().frames, r.stats().frames_skipped), (4, 3));
         assert_eq!(r.stats().states_lost, 0);
-        assert_eq!(r.stats().episodes_started, 2);
         // a gap: ticks 1..3 of round 1 never arrived
         r.on_states(&[state(&s, 9, 1, 4, 0)], true).unwrap();
         assert_eq!(r.stats().states_lost, 3);
@@ -1066,6 +1392,60 @@ mod tests {
         let stop = r.on_states(&[state(&s, 12, 0, 0, FLAG_STOP)], false).unwrap();
         assert!(stop);
         assert_eq!(r.finish().states, 12);
+    }
+
+    fn metrics(s: &Scenario, tick: u64, round: u64, episode_tick: u32, flags: u32, j: f64) -> Metrics {
+        let header = MetricsHeader {
+            version: MSG_VERSION,
+            flags,
+            tick,
+            round,
+            episode_tick,
+            arenas: s.run.arenas as u32,
+            prev_latency_us: if tick == 0 { f64::NAN } else { 100.0 },
+            prev_total_us: 150.0,
+            ..Default::default()
+        };
+        let reward = if flags & FLAG_EPISODE_START != 0 { f64::NAN } else { 0.01 };
+        Metrics { header, arenas: vec![ArenaMetrics { j, chi: 0.5, reward }; s.run.arenas], received_ns: 0 }
+    }
+
+    #[test]
+    fn metrics_are_all_recorded_and_gaps_counted() {
+        let s = scenario(2, 2); // horizon 5: 6 samples a round
+        let mut r = recorder(&s, 1);
+        let mut batch: Vec<Metrics> =
+            (0..5).map(|t| metrics(&s, t, 0, t as u32, if t == 0 { FLAG_EPISODE_START } else { 0 }, 1.0)).collect();
+        batch.push(metrics(&s, 5, 0, 5, FLAG_EPISODE_END, 0.5));
+        batch.push(metrics(&s, 5, 1, 0, FLAG_EPISODE_START, 1.0));
+        r.on_metrics(&batch).unwrap();
+        assert_eq!((r.stats().metrics, r.stats().metrics_lost, r.stats().episodes_started), (7, 0, 4));
+        // per arena: J every sample, the reward everywhere but the starts
+        assert_eq!((r.columns[0].j.len(), r.columns[1].chi.len(), r.columns[0].reward.len()), (7, 7, 5));
+        // the tick latency of ticks 0..4 (the starts repeat the end's), one episode end per arena
+        assert_eq!((r.run_columns.latency.len(), r.run_columns.misses.len(), r.run_columns.j_ratio.len()), (5, 5, 2));
+        // ticks 1 and 2 of round 1 never arrived
+        r.on_metrics(&[metrics(&s, 8, 1, 3, 0, 1.0)]).unwrap();
+        assert_eq!(r.stats().metrics_lost, 2);
+        // another version is refused and counted
+        let mut bad = metrics(&s, 9, 1, 4, 0, 1.0);
+        bad.header.version += 1;
+        r.on_metrics(&[bad]).unwrap();
+        assert_eq!((r.stats().bad_messages, r.stats().metrics), (1, 9));
+    }
+
+    #[test]
+    fn learner_progress_is_recorded_once_per_version() {
+        let s = scenario(1, 1);
+        let mut r = recorder(&s, 1);
+        let p = |episodes, done| LearnerProgress { version: MSG_VERSION, episodes, done, loss: 0.1, ..Default::default() };
+        for (e, d) in [(0, 0), (1, 0), (2, 0), (2, 0), (3, 1)] {
+            r.on_progress(&p(e, d), 0).unwrap();
+        }
+        assert_eq!(r.stats().learner_updates, 3);
+        assert!(r.learner_done);
+        r.on_event(&SupervisorEvent::new(EVENT_WARN, "follower", 3, 99, "exited", "follower 3 (pid 99) ended with signal 9")).unwrap();
+        assert_eq!(r.stats().events, 1);
     }
 
     #[test]

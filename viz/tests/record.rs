@@ -47,8 +47,11 @@ fn static_row(all: &HashMap<String, Vec<Row>>, entity: &str) -> Row {
     rows[0].clone()
 }
 
+/// The metrics (from the world's deep `metrics` service) are all there, exactly. The visual
+/// frames come from the 4-deep state service: on an overloaded machine the recorder's draining
+/// thread can fall behind it and lose states; those are counted (`states_lost`) and the frames
+/// are checked against what arrived.
 #[test]
-#[ignore = "flaky: a recorder that starts behind a lock-step run loses states from the 4-deep state buffer (states_lost > 0 seen in CI); needs the world's own metrics channel (issue 5). Run with --ignored"]
 fn records_a_real_run_and_rerun_reads_it_back() {
     let Some(cli) = rerun_cli() else {
         eprintln!("\n\n!!!!! SKIPPED: no rerun command line (install: python3 -m venv /root/.cache/swarm-ci/venv && /root/.cache/swarm-ci/venv/bin/pip install rerun-sdk==0.36.3) !!!!!\n\n");
@@ -78,9 +81,14 @@ fn records_a_real_run_and_rerun_reads_it_back() {
         assert!(verified.status.success(), "rerun rrd verify {name}: {}", String::from_utf8_lossy(&verified.stderr));
         let st = stats_of(file);
         assert_eq!(st["stopped"], true, "{st}");
-        assert_eq!(count(&st, "states"), states + 1, "{name}: {st}");
         let (lost, skipped) = (count(&st, "states_lost"), count(&st, "frames_skipped"));
-        assert_eq!(lost, 0, "{name}: states lost although the world waits for every robot each tick: {st}");
+        assert_eq!(count(&st, "metrics"), states + 1, "{name}: a metrics sample per state: {st}");
+        assert_eq!(count(&st, "metrics_lost"), 0, "{name}: {st}");
+        assert_eq!(count(&st, "states") + lost, states + 1, "{name}: every state received or counted as lost: {st}");
+        assert_eq!(count(&st, "states_dropped"), 0, "{name}: {st}");
+        if lost > 0 {
+            eprintln!("\n!!!!! {name}: the recorder lost {lost} of {states} states (machine overloaded?); checking what arrived !!!!!\n");
+        }
 
         let summary = row_counts(&rerun(&cli, &["rrd", "print", &name]));
         let all = rows_by_entity(&rerun(&cli, &["rrd", "print", "-vvv", &name]));
@@ -158,9 +166,15 @@ fn records_a_real_run_and_rerun_reads_it_back() {
                 assert_eq!(got, want, "{name}: graph edges at tick {tick} of episode {episode}");
             }
         }
-        // every frame of a traced episode was drawn or counted as skipped
+        // every frame of a traced episode was drawn or counted as skipped (or its state lost)
         let want_frames = (traced_per_arena.iter().sum::<u64>() * (HORIZON + 1)) as usize;
-        assert_eq!(frames + skipped, want_frames, "{name}: {frames} frames drawn + {skipped} skipped");
+        assert!(
+            frames + skipped <= want_frames && frames + skipped + lost * ARENAS >= want_frames,
+            "{name}: {frames} frames drawn + {skipped} skipped"
+        );
+        if lost == 0 {
+            assert_eq!(frames + skipped, want_frames, "{name}: {frames} frames drawn + {skipped} skipped");
+        }
         assert_eq!(frames, count(&st, "frames"));
         assert!(checked > 0);
 
@@ -181,8 +195,13 @@ fn records_a_real_run_and_rerun_reads_it_back() {
             }
         }
         assert_eq!(sets, count(&st, "heading_sets"));
-        // every drawn frame that expects commands (not an episode end) has every leader's set
-        assert_eq!(sets, (frames - end_frames) * LEADERS, "{name}: heading sets of {frames} frames, {end_frames} episode ends");
+        // every drawn frame that expects commands (not an episode end) has every leader's set,
+        // or the recorder counted it missing (the command buffer overflowed)
+        let missing = count(&st, "heading_sets_missing");
+        assert_eq!(sets + missing, (frames - end_frames) * LEADERS, "{name}: heading sets of {frames} frames, {end_frames} episode ends");
+        if missing > 0 {
+            eprintln!("\n!!!!! {name}: {missing} heading sets missing: leader commands lost (machine overloaded?) !!!!!\n");
+        }
         assert!(sets > 0, "{name}: no heading arrows");
 
         // metrics: every state of every arena, J matching the world's trace
@@ -204,7 +223,21 @@ fn records_a_real_run_and_rerun_reads_it_back() {
                     assert!(close(numbers(&r["Scalars:scalars"])[0], want), "{name}: J at tick {tick}");
                 }
             }
+            // the reward is J(t-1) - J(t)
+            let j_at: HashMap<(u64, u64), f64> =
+                j.iter().map(|r| ((int(r, "episode"), int(r, "tick")), numbers(&r["Scalars:scalars"])[0])).collect();
+            for r in &reward {
+                let (tick, episode) = (int(r, "tick"), int(r, "episode"));
+                let want = j_at[&(episode, tick - 1)] - j_at[&(episode, tick)];
+                assert!(close(numbers(&r["Scalars:scalars"])[0], want), "{name}: reward at tick {tick}");
+            }
         }
+        // the runtime's figures: the latency of every tick, the misses counted
+        assert_eq!(rows(&all, "/runtime/tick_latency_us").len(), (ROUNDS * HORIZON) as usize, "{name}");
+        let misses = rows(&all, "/runtime/deadline_misses");
+        assert!(misses.iter().all(|r| numbers(&r["Scalars:scalars"])[0] == 0.0), "{name}: deadline misses");
+        // an episode's outcome per episode
+        assert_eq!(rows(&all, "/episodes/success").len(), ARENAS * ROUNDS as usize, "{name}");
         // the event log: a start and an end line per arena-episode, the stop, the summary
         assert_eq!(summary.get("/log").copied().unwrap_or(0), 2 * ARENAS * ROUNDS as usize + 2, "{name}");
         assert!(summary.contains_key("/recorder/frames_skipped") && summary.contains_key("/recorder/states_lost"));

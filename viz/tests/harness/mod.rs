@@ -252,6 +252,14 @@ impl Run {
     }
 }
 
+impl Drop for Run {
+    /// A failed test leaves nothing in /dev/shm either (its processes are killed first: they are
+    /// dropped before the run).
+    fn drop(&mut self) {
+        let _ = self.ns.remove_all();
+    }
+}
+
 /// One data row of a chunk printed by `rerun rrd print -vvv`: column name -> cell text.
 pub type Row = HashMap<String, String>;
 

@@ -1,0 +1,120 @@
+//! Recording through the supervisor, as a user gets it: `swarm train` and `swarm run` start the
+//! real `swarm-recorder` next to the `swarm` binary, and the real `rerun` command line reads the
+//! run folder's `recording.rrd` back.
+
+mod harness;
+use harness::*;
+use std::path::Path;
+use std::process::Command;
+
+fn swarm(args: &[&str]) -> std::process::Output {
+    let out = Command::new(swarm_exe()).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "swarm {args:?} failed:\nstdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+/// Checks the recording of a run folder with `rerun rrd verify`; returns its `rrd print -vvv`.
+fn verified(cli: &Path, dir: &Path) -> (String, std::collections::HashMap<String, usize>) {
+    let s = summary(dir);
+    let file = dir.join("recording.rrd");
+    assert_eq!(s["recording"].as_str(), Some(file.to_str().unwrap()), "{s}");
+    assert!(s["recording_note"].as_str().unwrap().contains(&format!("rerun {}", std::path::absolute(&file).unwrap().display())), "{s}");
+    assert_eq!(s["recorder"]["metrics_lost"], 0, "{s}");
+    assert_eq!(s["recorder"]["stopped"], true, "{s}");
+    let name = file.display().to_string();
+    rerun(cli, &["rrd", "verify", &name]);
+    (rerun(cli, &["rrd", "print", "-vvv", &name]), row_counts(&rerun(cli, &["rrd", "print", &name])))
+}
+
+#[test]
+fn swarm_train_records_the_learner_and_the_supervisor() {
+    let Some(cli) = rerun_cli() else {
+        eprintln!("\n\n!!!!! SKIPPED: no rerun command line (pip install rerun-sdk==0.36.3) !!!!!\n\n");
+        return;
+    };
+    let dir = temp_dir("supervised-train");
+    let scenario = dir.join("train.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"viz-train\"\nseed = 5\n[herding]\nleaders = 1\nfollowers = 2\nhorizon = 10\n[train]\nepisodes = 6\nfit_steps = 5\nbatch = 8\n[run]\narenas = 2\n",
+    )
+    .unwrap();
+    let run = dir.join("run");
+    let out = swarm(&["train", scenario.to_str().unwrap(), "--no-eval", "--record-every", "2", "--out", run.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("recording") && text.contains("recording.rrd"), "{text}");
+    let (printed, rows) = verified(&cli, &run);
+    let s = summary(&run);
+    assert_eq!(s["episodes_fitted"], 6);
+    // one learner row per fitted episode, on the episode timeline
+    for e in ["loss", "return", "mean_return", "weights_version"] {
+        assert_eq!(rows.get(&format!("/learner/{e}")), Some(&6), "/learner/{e}: {rows:?}");
+    }
+    assert_eq!(s["recorder"]["learner_updates"], 6);
+    // every process's start as a supervisor event: world, learner, recorder, 3 robots
+    assert!(rows.get("/supervisor").copied().unwrap_or(0) >= 6, "{rows:?}");
+    for who in ["world 0 started", "learner 0 started", "recorder 0 started", "leader 0 started", "follower 2 started"] {
+        assert!(printed.contains(who), "no supervisor event {who:?}");
+    }
+    // trajectories of episodes 0, 2, 4 and the last round (4, 5): 4 of 6 per arena-episode
+    let states_per_episode = 10 + 1;
+    let discs: usize = (0..2).map(|a| rows.get(&format!("/arena/{a}/followers")).copied().unwrap_or(0) - 1).sum();
+    let rec = &s["recorder"];
+    assert_eq!(discs as u64, rec["frames"].as_u64().unwrap(), "{rows:?}");
+    // a frame not drawn was counted: skipped, or its state lost (the machine overloaded)
+    let accounted = rec["frames"].as_u64().unwrap() + rec["frames_skipped"].as_u64().unwrap();
+    if rec["states_lost"] == 0 {
+        assert_eq!(accounted, 4 * states_per_episode as u64, "{rec}");
+    } else {
+        assert!(accounted < 4 * states_per_episode as u64, "{rec}");
+    }
+    // metrics of every episode
+    let j: usize = (0..2).map(|a| rows[&format!("/metrics/J/{a}")]).sum();
+    assert_eq!(j, 6 * states_per_episode);
+    assert!(runtime::ipc::shm_names().iter().all(|n| !n.contains(s["namespace"].as_str().unwrap())));
+}
+
+#[test]
+fn a_killed_robot_shows_in_the_recording_as_supervisor_events() {
+    let Some(cli) = rerun_cli() else {
+        eprintln!("\n\n!!!!! SKIPPED: no rerun command line (pip install rerun-sdk==0.36.3) !!!!!\n\n");
+        return;
+    };
+    let dir = temp_dir("supervised-kill");
+    let scenario = dir.join("kill.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"viz-kill\"\n[herding]\nleaders = 1\nfollowers = 2\nhorizon = 30\n[run]\npolicy = \"drive\"\nepisodes = 2\n\
+         [restart.robot]\npolicy = \"on-failure\"\n[[faults]]\ntarget = \"robot:2\"\nkind = \"kill\"\nat = 12\n",
+    )
+    .unwrap();
+    let run = dir.join("run");
+    swarm(&["run", scenario.to_str().unwrap(), "--out", run.to_str().unwrap()]);
+    let s = summary(&run);
+    assert_eq!(s["restarts"], 1, "{s}");
+    let (printed, rows) = verified(&cli, &run);
+    for line in ["follower 2 (pid", "ended with signal 9", "restarting in", "restarted as pid"] {
+        assert!(printed.contains(line), "no supervisor event with {line:?}");
+    }
+    // the restart is a warning in the viewer's log
+    assert!(printed.contains("WARN"), "supervisor warnings");
+    // every tick's metrics, the robot's missed ticks counted
+    assert_eq!(rows["/metrics/J/0"], 2 * 31);
+    let misses: Vec<f64> = rows_by_entity(&printed)["/runtime/deadline_misses"]
+        .iter()
+        .filter(|r| r.contains_key("tick"))
+        .map(|r| numbers(&r["Scalars:scalars"])[0])
+        .collect();
+    assert_eq!(misses.len(), 60);
+    assert_eq!(misses.last().copied(), s["deadline_misses"].as_f64(), "the last count is the run's");
+    assert!(misses.windows(2).all(|w| w[0] <= w[1]), "a running count");
+}
