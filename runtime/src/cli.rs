@@ -421,9 +421,12 @@ struct BenchArgs {
     /// Training episodes for the protocol timing.
     #[arg(long, default_value_t = 4000)]
     episodes: usize,
-    /// Ticks per measured configuration (ipc).
+    /// Ticks per measured configuration (ipc, record).
     #[arg(long, default_value_t = 2000)]
     ticks: usize,
+    /// Runs per configuration, interleaved (record).
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -434,6 +437,9 @@ enum BenchWhat {
     Ipc,
     /// The paper's training protocol through the processes vs in process, B = 1 and B = 32.
     Train,
+    /// The recorder's cost: tick latency and training throughput with the recorder off and
+    /// on, interleaved in one session (`--episodes` training episodes, default 4000).
+    Record,
 }
 
 /// An error for the user: what failed, in one line.
@@ -469,6 +475,7 @@ fn run(cli: Cli) -> Result<(), CliError> {
             BenchWhat::Model => crate::bench::model(a.episodes),
             BenchWhat::Ipc => crate::bench::ipc(a.ticks),
             BenchWhat::Train => crate::bench::train(a.episodes),
+            BenchWhat::Record => crate::bench::record(a.ticks, a.episodes, a.repeats),
         },
         Command::Run(a) => run_swarm(a),
         Command::Stress(a) => stress(a),

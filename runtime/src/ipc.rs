@@ -6,8 +6,8 @@
 //! listener, never a spin.
 
 use crate::msg::{
-    ArenaMetrics, Command, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent, TransitionHeader, TransitionRecord, Weights,
-    EVENTS_HISTORY, METRICS_DEPTH,
+    ArenaMetrics, Command, LeaderHeading, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent, TransitionHeader,
+    TransitionRecord, Weights, EVENTS_HISTORY, METRICS_DEPTH,
 };
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -26,6 +26,14 @@ pub type StateSubscriber = Subscriber<Svc, [Pose], StateHeader>;
 pub type CommandPublisher = Publisher<Svc, Command, ()>;
 /// The world's command subscriber.
 pub type CommandSubscriber = Subscriber<Svc, Command, ()>;
+/// The world's frames publisher (a copy of every state, for the recorder).
+pub type FramesPublisher = Publisher<Svc, [Pose], StateHeader>;
+/// The recorder's frames subscriber.
+pub type FramesSubscriber = Subscriber<Svc, [Pose], StateHeader>;
+/// The world's headings publisher (the leaders' accepted commands, for the recorder).
+pub type HeadingsPublisher = Publisher<Svc, [LeaderHeading], StateHeader>;
+/// The recorder's headings subscriber.
+pub type HeadingsSubscriber = Subscriber<Svc, [LeaderHeading], StateHeader>;
 /// The world's metrics publisher.
 pub type MetricsPublisher = Publisher<Svc, [ArenaMetrics], MetricsHeader>;
 /// The recorder's metrics subscriber.
@@ -241,6 +249,8 @@ pub struct Capacity {
     pub poses: usize,
     /// Arenas per tick.
     pub arenas: usize,
+    /// Leaders per arena.
+    pub leaders: usize,
 }
 
 impl Capacity {
@@ -261,6 +271,10 @@ pub struct WorldPorts {
     pub cmd_ev: Listener<Svc>,
     /// Publishes the task and runtime metrics of every state (for the recorder).
     pub metrics: MetricsPublisher,
+    /// Publishes a copy of every state (for the recorder, which polls it).
+    pub frames: FramesPublisher,
+    /// Publishes the leaders' accepted commands of every tick (for the recorder).
+    pub headings: HeadingsPublisher,
 }
 
 /// Creates the run's services and the world's ports.
@@ -336,7 +350,43 @@ pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Res
         .initial_max_slice_len(cap.arenas.max(1))
         .create()
         .map_err(err("cannot create the metrics publisher"))?;
-    Ok(WorldPorts { state, state_ev, cmd, cmd_ev, metrics })
+    // what the recorder draws, deep enough for a recorder that polls every few ms
+    let depth = crate::msg::frames_depth(cap.poses);
+    let frames_svc = node
+        .service_builder(&names.name("frames")?)
+        .publish_subscribe::<[Pose]>()
+        .user_header::<StateHeader>()
+        .max_publishers(1)
+        .max_subscribers(4)
+        .max_nodes(n)
+        .history_size(0)
+        .subscriber_max_buffer_size(depth)
+        .enable_safe_overflow(true)
+        .create()
+        .map_err(err("cannot create the frames service"))?;
+    let frames = frames_svc
+        .publisher_builder()
+        .initial_max_slice_len(cap.poses.max(1))
+        .create()
+        .map_err(err("cannot create the frames publisher"))?;
+    let headings_svc = node
+        .service_builder(&names.name("headings")?)
+        .publish_subscribe::<[LeaderHeading]>()
+        .user_header::<StateHeader>()
+        .max_publishers(1)
+        .max_subscribers(4)
+        .max_nodes(n)
+        .history_size(0)
+        .subscriber_max_buffer_size(depth)
+        .enable_safe_overflow(true)
+        .create()
+        .map_err(err("cannot create the headings service"))?;
+    let headings = headings_svc
+        .publisher_builder()
+        .initial_max_slice_len((cap.leaders * cap.arenas).max(1))
+        .create()
+        .map_err(err("cannot create the headings publisher"))?;
+    Ok(WorldPorts { state, state_ev, cmd, cmd_ev, metrics, frames, headings })
 }
 
 /// A robot's ports.
@@ -563,6 +613,29 @@ pub fn progress_subscriber_wait(node: &Node<Svc>, names: &ServiceNames, timeout:
         node.service_builder(&name).publish_subscribe::<LearnerProgress>().open()
     })?;
     svc.subscriber_builder().create().map_err(err("cannot create the progress subscriber"))
+}
+
+/// Opens the world's frames service (waiting up to `timeout`).
+pub fn frames_subscriber(
+    node: &Node<Svc>,
+    names: &ServiceNames,
+    timeout: Duration,
+) -> Result<(FramesSubscriber, iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>), IpcError> {
+    let name = names.name("frames")?;
+    let svc = retry(node, timeout, "cannot open the frames service", || {
+        node.service_builder(&name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
+    })?;
+    let sub = svc.subscriber_builder().create().map_err(err("cannot create the frames subscriber"))?;
+    Ok((sub, svc))
+}
+
+/// Opens the world's headings service (waiting up to `timeout`).
+pub fn headings_subscriber(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<HeadingsSubscriber, IpcError> {
+    let name = names.name("headings")?;
+    let svc = retry(node, timeout, "cannot open the headings service", || {
+        node.service_builder(&name).publish_subscribe::<[LeaderHeading]>().user_header::<StateHeader>().open()
+    })?;
+    svc.subscriber_builder().create().map_err(err("cannot create the headings subscriber"))
 }
 
 /// Opens the world's metrics service (waiting up to `timeout`).

@@ -15,6 +15,8 @@
 //! | `<prefix>/weights` | pub/sub        | [`Weights`] (history 1)                  | learner   | leaders     |
 //! | `<prefix>/weights_ev` | event       | -                                        | learner   | leaders     |
 //! | `<prefix>/progress`| pub/sub        | [`LearnerProgress`] (history 1, one per fitted episode) | learner | supervisor, recorder |
+//! | `<prefix>/frames`  | pub/sub, slice | header [`StateHeader`], payload `[Pose]`: a copy of every state, [`frames_depth`] deep | world | recorder |
+//! | `<prefix>/headings`| pub/sub, slice | header [`StateHeader`], payload `[LeaderHeading]`: the leaders' accepted commands of a tick, as deep | world | recorder |
 //! | `<prefix>/metrics` | pub/sub, slice | header [`MetricsHeader`], payload `[ArenaMetrics]`, [`METRICS_DEPTH`] deep | world | recorder |
 //! | `<prefix>/events`  | pub/sub        | [`SupervisorEvent`] (history [`EVENTS_HISTORY`]) | supervisor | recorder |
 //!
@@ -56,6 +58,13 @@ pub const MAX_PARAMS: usize = 4096;
 /// recorder's metrics survive a stall of this many ticks (its visual frames, from the 4-deep
 /// state service, do not).
 pub const METRICS_DEPTH: usize = 4096;
+/// Frames (copies of the state) a recorder may fall behind: as many as fit in 4 MiB, between
+/// 16 and 1024. The recorder polls them (it is not woken every tick); a state service with a
+/// deep buffer would cost every robot's subscriber as much memory.
+pub fn frames_depth(poses: usize) -> usize {
+    ((4usize << 20) / (poses.max(1) * std::mem::size_of::<Pose>())).clamp(16, 1024)
+}
+
 /// Supervisor events a subscriber that connects late still gets.
 pub const EVENTS_HISTORY: usize = 64;
 
@@ -267,6 +276,24 @@ pub struct ArenaMetrics {
     pub chi: f64,
     /// R = J(t-1) - J(t), the reward of the tick that led here; NaN at an episode's first state.
     pub reward: f64,
+}
+
+/// One leader's accepted command of one tick in one arena, for the recorder: the heading it
+/// took and the values its policy gave the eight headings.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::LeaderHeading")]
+pub struct LeaderHeading {
+    /// The leader's robot id.
+    pub robot: u32,
+    /// The arena.
+    pub arena: u32,
+    /// The heading taken, 0..8 (-1: none).
+    pub heading: i32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// The policy's values of the eight headings (NaN when it has none).
+    pub values: [f32; 8],
 }
 
 /// How much a supervisor event matters.

@@ -5,7 +5,8 @@
 use crate::cli::TraceLine;
 use crate::ipc::{self, IpcError, Namespace, ServiceNames, WorldPorts};
 use crate::msg::{
-    ArenaMetrics, Command, MetricsHeader, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MSG_VERSION,
+    ArenaMetrics, Command, LeaderHeading, MetricsHeader, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK,
+    MSG_VERSION,
 };
 use crate::scenario::{Engine, Mode, Scenario};
 use agents::model::{self, ArenaState};
@@ -215,7 +216,7 @@ pub fn run(
     let arenas = scenario.run.arenas;
     let node = ns.node("world")?;
     let created = Instant::now();
-    let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots, arenas })?;
+    let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots, arenas, leaders })?;
     eprintln!("world: created the run's services for {robots} robots in {:.2} s", created.elapsed().as_secs_f64());
     // the supervisor starts the robots once the services exist
     std::fs::write(dir.join("world.ready"), b"").map_err(|e| IpcError(format!("cannot write world.ready: {e}")))?;
@@ -315,6 +316,7 @@ pub fn run(
             }
             let exchange_us = t0.elapsed().as_secs_f64() * 1e6;
             lat.push(exchange_us);
+            publish_headings(&ports, &header, &got[..leaders], &cmds[..leaders])?;
             stats.deadline_misses += missing as u64;
             // apply, step, trace
             let mut lv = vec![[0.0; 2]; leaders];
@@ -488,8 +490,33 @@ fn check_command(c: &Command, tick: u64, robots: usize, arenas: usize) -> Verdic
     Verdict::Accept(c.robot as usize)
 }
 
+/// Publishes the leaders' accepted commands of the tick (for the recorder; never blocks).
+fn publish_headings(ports: &WorldPorts, header: &StateHeader, got: &[bool], cmds: &[Command]) -> Result<(), IpcError> {
+    let arenas = header.arenas as usize;
+    let n = (cmds.len() * arenas).max(1);
+    let sample = ports.headings.loan_slice_uninit(n).map_err(ipc::err("loaning a headings sample"))?;
+    let mut sample = sample.write_from_fn(|k| {
+        let (r, a) = (k / arenas.max(1), k % arenas.max(1));
+        match cmds.get(r) {
+            Some(c) if got[r] => {
+                LeaderHeading { robot: r as u32, arena: a as u32, heading: c.heading[a], reserved: 0, values: c.values[a] }
+            }
+            _ => LeaderHeading { robot: r as u32, arena: a as u32, heading: -1, reserved: 0, values: [f32::NAN; 8] },
+        }
+    });
+    *sample.user_header_mut() = *header;
+    sample.send().map_err(ipc::err("sending the headings"))?;
+    Ok(())
+}
+
 fn publish(ports: &WorldPorts, header: StateHeader, states: &[ArenaState]) -> Result<(), IpcError> {
     let n = states.iter().map(|s| s.leaders.len() + s.followers.len()).sum::<usize>().max(1);
+    // the recorder's copy first: a recorder that has a tick's headings has its frame
+    let mut frame = ports.frames.loan_slice_uninit(n).map_err(ipc::err("loaning a frame"))?;
+    *frame.user_header_mut() = header;
+    let mut poses = states.iter().flat_map(poses_of);
+    let frame = frame.write_from_fn(|_| poses.next().unwrap_or_default());
+    frame.send().map_err(ipc::err("sending the frame"))?;
     let mut sample = ports.state.loan_slice_uninit(n).map_err(ipc::err("loaning a state sample"))?;
     *sample.user_header_mut() = header;
     let mut poses = states.iter().flat_map(poses_of);

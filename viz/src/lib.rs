@@ -37,9 +37,10 @@
 //! | `arena/<a>/leaders`, `arena/<a>/followers` | `Points2D`: positions per frame; radius (the robot's) and colour static | traced episodes |
 //! | `arena/<a>/graph` | `LineStrips2D`: a segment per follower-leader pair within delta, its radius growing with 1/distance | traced episodes |
 //! | `arena/<a>/headings/<leader id>` | `Arrows2D`: the 8 candidate headings (length u_l dt) coloured by the policy's values, the chosen one thick | traced episodes |
-//! | `metrics/J/<a>`, `metrics/reward/<a>`, `metrics/chi/<a>` | `Scalars` (from `metrics`) | every state |
+//! | `metrics/J/<a>`, `metrics/reward/<a>`, `metrics/chi/<a>` | `Scalars` (from `metrics`) | every state of a traced episode |
 //! | `episodes/J_ratio`, `episodes/chi`, `episodes/success` | `Scalars` | every episode's end |
-//! | `runtime/tick_latency_us`, `runtime/tick_total_us`, `runtime/deadline_misses`, `runtime/rejected_commands` | `Scalars` | every tick |
+//! | `runtime/tick_latency_us`, `runtime/tick_total_us`, `runtime/deadline_misses`, `runtime/rejected_commands` | `Scalars` | every tick of a round with a traced episode |
+//! | `runtime/round_max_latency_us`, `runtime/round_deadline_misses` | `Scalars` | every round's end |
 //! | `learner/loss`, `learner/return`, `learner/mean_return`, `learner/weights_version` | `Scalars`, timelines `episode` (episodes fitted) and `wall_time` | every fitted episode |
 //! | `recorder/frames_skipped`, `recorder/states_lost` | `Scalars` | when they change, and at the end |
 //! | `log` | `TextLog`: episode starts and ends, the stop, the summary | events |
@@ -56,17 +57,16 @@ use agents::model;
 use agents::params::HerdingParams;
 use clap::{Parser, ValueEnum};
 use columns::{ArenaColumns, Arrow, At};
-use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use rerun::external::re_uri;
 use rerun::RecordingStream;
 use runtime::ipc::{
-    self, CommandSubscriber, EventSubscriber, IpcError, MetricsSubscriber, Namespace, ProgressSubscriber, ServiceNames, StateSubscriber,
+    self, EventSubscriber, FramesSubscriber, HeadingsSubscriber, IpcError, MetricsSubscriber, Namespace, ProgressSubscriber, ServiceNames,
     Svc,
 };
 use runtime::msg::{
-    ArenaMetrics, Command, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent, EVENT_ERROR, EVENT_WARN, FLAG_EPISODE_END,
-    FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MAX_ARENAS, MSG_VERSION,
+    ArenaMetrics, Command, LeaderHeading, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent, EVENT_ERROR, EVENT_WARN,
+    FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MAX_ARENAS, MSG_VERSION,
 };
 use runtime::scenario::Scenario;
 use std::collections::VecDeque;
@@ -281,7 +281,7 @@ const NO_VALUE: [u8; 3] = [150, 150, 150];
 const ARENA_GAP: f64 = 0.4;
 /// Frames of recent ticks kept for the commands that arrive after their state (every command
 /// of a hand-over is recorded after its states).
-const RECENT_FRAMES: usize = 2 * HANDOFF_STATES;
+const RECENT_FRAMES: usize = 4096;
 
 fn rgb(c: [u8; 3]) -> rerun::Color {
     rerun::Color::from_rgb(c[0], c[1], c[2])
@@ -335,6 +335,8 @@ struct RunColumns {
     j_ratio: columns::Series,
     chi_end: columns::Series,
     success: columns::Series,
+    round_max: columns::Series,
+    round_misses: columns::Series,
 }
 
 impl RunColumns {
@@ -343,6 +345,8 @@ impl RunColumns {
         self.total.flush(rec, "runtime/tick_total_us")?;
         self.misses.flush(rec, "runtime/deadline_misses")?;
         self.rejected.flush(rec, "runtime/rejected_commands")?;
+        self.round_max.flush(rec, "runtime/round_max_latency_us")?;
+        self.round_misses.flush(rec, "runtime/round_deadline_misses")?;
         self.j_ratio.flush(rec, "episodes/J_ratio")?;
         self.chi_end.flush(rec, "episodes/chi")?;
         self.success.flush(rec, "episodes/success")
@@ -398,6 +402,8 @@ pub struct Recorder {
     learner_episodes: Option<u64>,
     /// The learner reported that training is complete.
     pub learner_done: bool,
+    /// The largest tick latency of the current round, us.
+    round_max_latency: f64,
     buffered: usize,
     oldest_buffered: Option<Instant>,
     episode_ended: bool,
@@ -430,6 +436,7 @@ impl Recorder {
             last_metrics: None,
             learner_episodes: None,
             learner_done: false,
+            round_max_latency: 0.0,
             buffered: 0,
             oldest_buffered: None,
             episode_ended: false,
@@ -681,16 +688,29 @@ impl Recorder {
             self.last_metrics = Some((h.round, h.episode_tick));
             let wall_ns = m.received_ns;
             let first = At { tick: h.tick, episode: h.round * self.arenas as u64, wall_ns };
-            // the previous tick's figures; an episode's start repeats the end's (no tick between)
+            // the previous tick's figures; an episode's start repeats the end's (no tick between).
+            // Every tick of a round with a traced episode; of the others, the round's largest.
+            let traced_round = (0..self.arenas).any(|a| self.traced(h.round, a));
             if h.flags & FLAG_EPISODE_START == 0 && h.tick > 0 {
                 let at = At { tick: h.tick - 1, ..first };
                 let rc = &mut self.run_columns;
                 if h.prev_latency_us.is_finite() {
-                    rc.latency.push(at, h.prev_latency_us);
-                    rc.total.push(at, h.prev_total_us);
+                    self.round_max_latency = self.round_max_latency.max(h.prev_latency_us);
+                    if traced_round {
+                        rc.latency.push(at, h.prev_latency_us);
+                        rc.total.push(at, h.prev_total_us);
+                    }
                 }
-                rc.misses.push(at, h.deadline_misses as f64);
-                rc.rejected.push(at, h.rejected_commands as f64);
+                if traced_round {
+                    rc.misses.push(at, h.deadline_misses as f64);
+                    rc.rejected.push(at, h.rejected_commands as f64);
+                }
+            }
+            if h.flags & FLAG_EPISODE_END != 0 {
+                let rc = &mut self.run_columns;
+                rc.round_max.push(first, self.round_max_latency);
+                rc.round_misses.push(first, h.deadline_misses as f64);
+                self.round_max_latency = 0.0;
             }
             for a in 0..self.arenas {
                 let at = At { episode: h.round * self.arenas as u64 + a as u64, ..first };
@@ -704,11 +724,14 @@ impl Recorder {
                     );
                     self.text(at, rerun::TextLogLevel::INFO, line)?;
                 }
-                let cols = &mut self.columns[a];
-                cols.j.push(at, v.j);
-                cols.chi.push(at, v.chi);
-                if v.reward.is_finite() {
-                    cols.reward.push(at, v.reward);
+                // per tick in traced episodes; every episode gets its outcome below
+                if self.traced(h.round, a) {
+                    let cols = &mut self.columns[a];
+                    cols.j.push(at, v.j);
+                    cols.chi.push(at, v.chi);
+                    if v.reward.is_finite() {
+                        cols.reward.push(at, v.reward);
+                    }
                 }
                 if h.flags & FLAG_EPISODE_END != 0 {
                     let rc = &mut self.run_columns;
@@ -829,7 +852,8 @@ impl Recorder {
             self.stats.bad_messages += 1;
             return Ok(());
         }
-        let Some(frame) = self.recent.iter_mut().find(|f| f.tick == c.tick) else {
+        let found = self.recent.binary_search_by_key(&c.tick, |f| f.tick).ok();
+        let Some(frame) = found.and_then(|k| self.recent.get_mut(k)) else {
             // a command can overtake the state it answers (it arrived while the states were
             // being drained): keep it for the next batch; one whose frame was not drawn is dropped
             if self.newest_commanded.is_none_or(|t| c.tick > t) && self.pending.len() < 4 * self.p.leaders {
@@ -924,59 +948,67 @@ impl Recorder {
     }
 }
 
-/// The recorder's ports.
+/// The recorder's ports: subscribers only, to services the world (and the learner and the
+/// supervisor) publish for it and that it polls; nothing of the tick's own exchange, so the
+/// world never waits for it and its wake-ups do not follow the ticks.
 pub struct Ports {
-    /// The run's states.
-    pub state: StateSubscriber,
-    /// Woken by the world.
-    pub state_ev: Listener<Svc>,
-    /// Every robot's commands.
-    pub cmd: Vec<CommandSubscriber>,
+    /// A copy of every state.
+    pub frames: FramesSubscriber,
+    /// The leaders' accepted commands of every tick.
+    pub headings: HeadingsSubscriber,
     /// The world's metrics of every state.
     pub metrics: MetricsSubscriber,
     /// The learner's progress (training runs).
     pub progress: Option<ProgressSubscriber>,
     /// The supervisor's events (when a supervisor started the run).
     pub events: Option<EventSubscriber>,
-    /// The state service, to see whether the world is still there.
-    state_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>,
+    /// The frames service, to see whether the world is still there.
+    frames_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>,
 }
 
 impl Ports {
-    /// True while the world's state publisher exists.
+    /// True while the world's frames publisher exists.
     pub fn world_alive(&self) -> bool {
-        self.state_service.dynamic_config().number_of_publishers() > 0
+        self.frames_service.dynamic_config().number_of_publishers() > 0
     }
 }
 
-/// Opens the run's `state`, `state_ev`, `cmd` and `metrics` services (waiting up to `timeout`
-/// for the world to create them), in a training run the learner's `progress` (waiting as long),
-/// and the supervisor's `events` when there is one, as a subscriber and listener only.
-///
-/// Commands come from one service per robot (`cmd/<id>`); the recorder reads the leaders' only,
-/// for their heading values.
-pub fn open_ports(node: &Node<Svc>, names: &ServiceNames, leaders: usize, training: bool, timeout: Duration) -> Result<Ports, IpcError> {
-    let state_name = names.name("state")?;
-    let state_service = ipc::retry(node, timeout, "cannot open the state service", || {
-        node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
-    })?;
-    let state = state_service.subscriber_builder().create().map_err(ipc::err("cannot create the state subscriber"))?;
-    let ev_name = names.name("state_ev")?;
-    let ev = ipc::retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
-    let state_ev = ev.listener_builder().create().map_err(ipc::err("cannot create the state listener"))?;
-    let mut cmd = Vec::with_capacity(leaders);
-    for id in 0..leaders {
-        let cmd_name = names.name(&format!("cmd/{id}"))?;
-        let cmd_svc = ipc::retry(node, timeout, "cannot open a command service", || {
-            node.service_builder(&cmd_name).publish_subscribe::<Command>().open()
-        })?;
-        cmd.push(cmd_svc.subscriber_builder().create().map_err(ipc::err("cannot create a command subscriber"))?);
-    }
+/// Opens the world's `frames`, `headings` and `metrics` services (waiting up to `timeout` for
+/// the world to create them), in a training run the learner's `progress` (waiting as long), and
+/// the supervisor's `events` when there is one.
+pub fn open_ports(node: &Node<Svc>, names: &ServiceNames, training: bool, timeout: Duration) -> Result<Ports, IpcError> {
+    let (frames, frames_service) = ipc::frames_subscriber(node, names, timeout)?;
+    let headings = ipc::headings_subscriber(node, names, timeout)?;
     let metrics = ipc::metrics_subscriber(node, names, timeout)?;
     let progress = if training { Some(ipc::progress_subscriber_wait(node, names, timeout)?) } else { None };
     // the supervisor creates its events before it starts any process: there or never
     let events = ipc::event_subscriber(node, names, Duration::ZERO).ok();
-    Ok(Ports { state, state_ev, cmd, metrics, progress, events, state_service })
+    Ok(Ports { frames, headings, metrics, progress, events, frames_service })
+}
+
+/// The leaders' commands of one headings sample, as the commands they were (a leader whose
+/// command missed the tick has none).
+pub fn commands_of(h: &StateHeader, headings: &[LeaderHeading]) -> Vec<Command> {
+    let mut out: Vec<Command> = vec![];
+    for l in headings {
+        if l.heading < 0 && l.values.iter().all(|v| !v.is_finite()) {
+            continue;
+        }
+        let a = l.arena as usize;
+        if a >= MAX_ARENAS {
+            continue;
+        }
+        let k = match out.iter().position(|c| c.robot == l.robot) {
+            Some(k) => k,
+            None => {
+                out.push(Command::new(l.robot, h.tick, h.arenas));
+                out.len() - 1
+            }
+        };
+        out[k].heading[a] = l.heading;
+        out[k].values[a] = l.values;
+    }
+    out
 }
 
 fn on_path(exe: &str) -> Option<PathBuf> {
@@ -1039,8 +1071,7 @@ pub fn run(args: &Args) -> Result<(Ending, RecorderStats), String> {
     let node = ns.node("recorder").map_err(|e| e.to_string())?;
     let names = ServiceNames::new(args.prefix.clone());
     let training = scenario.run.training;
-    let ports = open_ports(&node, &names, scenario.herding.leaders, training, Duration::from_millis(args.startup_timeout_ms))
-        .map_err(|e| e.to_string())?;
+    let ports = open_ports(&node, &names, training, Duration::from_millis(args.startup_timeout_ms)).map_err(|e| e.to_string())?;
     // the viewer is started from this thread: the recording thread's low priority would pass to it
     let url = viewer_url(args)?;
     let backlog = std::sync::Arc::new(Backlog::default());
@@ -1155,23 +1186,21 @@ fn drain(node: &Node<Svc>, ports: &Ports, training: bool, backlog: &Backlog, tx:
     let mut stopped_at: Option<Instant> = None;
     let mut learner_done = false;
     let ending = loop {
-        let waited = ports.state_ev.timed_wait(|_| {}, Duration::from_millis(200));
-        // a signal ends the loop after one last pass over what is waiting in shared memory
+        // polled, not woken by the ticks: the recorder does not compete with the robots for a
+        // core at the moment a state goes out; a signal ends the loop after one last pass over
+        // what is waiting in shared memory
+        let _ = node.wait(POLL);
         let terminated = ipc::terminated(node);
-        if !terminated {
-            waited.map_err(|e| format!("waiting for the state: {e:?}"))?;
-        }
         let before = out.states.len();
-        // the commands first: a command is sent after its state, so the state of every command
-        // taken is taken too; the metrics after the states: the world publishes a state's
-        // metrics before the state
-        for sub in &ports.cmd {
-            while let Some(sample) = sub.receive().map_err(|e| format!("receiving commands: {e:?}"))? {
-                out.bytes += std::mem::size_of::<Command>();
-                out.commands.push(*sample.payload());
-            }
+        // the headings first: the world publishes a tick's headings after its frame, so the
+        // frame of every heading taken is taken too; the metrics after the frames: the world
+        // publishes a state's metrics before the state
+        while let Some(sample) = ports.headings.receive().map_err(|e| format!("receiving the headings: {e:?}"))? {
+            let cmds = commands_of(sample.user_header(), sample.payload());
+            out.bytes += cmds.len() * std::mem::size_of::<Command>();
+            out.commands.extend(cmds);
         }
-        while let Some(sample) = ports.state.receive().map_err(|e| format!("receiving the state: {e:?}"))? {
+        while let Some(sample) = ports.frames.receive().map_err(|e| format!("receiving the frames: {e:?}"))? {
             out.bytes += std::mem::size_of::<State>() + std::mem::size_of_val(sample.payload());
             out.states.push(State { header: *sample.user_header(), poses: sample.payload().to_vec(), received_ns: wall_ns() });
         }
@@ -1223,6 +1252,9 @@ fn drain(node: &Node<Svc>, ports: &Ports, training: bool, backlog: &Backlog, tx:
     }
     Ok(ending)
 }
+
+/// How often the draining thread takes what the run published.
+pub const POLL: Duration = Duration::from_millis(10);
 
 /// How long after the world's stop a training run's recorder waits for the learner's last
 /// progress.

@@ -209,10 +209,12 @@ fn records_a_real_run_and_rerun_reads_it_back() {
             let j = rows(&all, &format!("/metrics/J/{a}"));
             let chi = rows(&all, &format!("/metrics/chi/{a}"));
             let reward = rows(&all, &format!("/metrics/reward/{a}"));
-            assert_eq!(j.len(), states, "{name}: J of arena {a}");
-            assert_eq!(chi.len(), states, "{name}: chi of arena {a}");
+            // every state of a traced episode (untraced ones have their outcome only)
+            let traced = traced_per_arena[a] as usize;
+            assert_eq!(j.len(), traced * (HORIZON as usize + 1), "{name}: J of arena {a}");
+            assert_eq!(chi.len(), j.len(), "{name}: chi of arena {a}");
             // no reward at the first state of each episode
-            assert_eq!(reward.len(), states - ROUNDS as usize, "{name}: reward of arena {a}");
+            assert_eq!(reward.len(), traced * HORIZON as usize, "{name}: reward of arena {a}");
             for r in &j {
                 let (tick, episode) = (int(r, "tick"), int(r, "episode"));
                 let t = tick - episode / ARENAS as u64 * HORIZON;
@@ -238,6 +240,7 @@ fn records_a_real_run_and_rerun_reads_it_back() {
         assert!(misses.iter().all(|r| numbers(&r["Scalars:scalars"])[0] == 0.0), "{name}: deadline misses");
         // an episode's outcome per episode
         assert_eq!(rows(&all, "/episodes/success").len(), ARENAS * ROUNDS as usize, "{name}");
+        assert_eq!(rows(&all, "/runtime/round_max_latency_us").len(), ROUNDS as usize, "{name}");
         // the event log: a start and an end line per arena-episode, the stop, the summary
         assert_eq!(summary.get("/log").copied().unwrap_or(0), 2 * ARENAS * ROUNDS as usize + 2, "{name}");
         assert!(summary.contains_key("/recorder/frames_skipped") && summary.contains_key("/recorder/states_lost"));

@@ -77,9 +77,10 @@ fn swarm_train_records_the_learner_and_the_supervisor() {
     } else {
         assert!(accounted < 4 * states_per_episode as u64, "{rec}");
     }
-    // metrics of every episode
+    // metrics of every tick of the traced episodes, the outcome of every episode
     let j: usize = (0..2).map(|a| rows[&format!("/metrics/J/{a}")]).sum();
-    assert_eq!(j, 6 * states_per_episode);
+    assert_eq!(j, 4 * states_per_episode);
+    assert_eq!(rows["/episodes/success"], 6);
     assert!(runtime::ipc::shm_names().iter().all(|n| !n.contains(s["namespace"].as_str().unwrap())));
 }
 
