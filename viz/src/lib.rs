@@ -372,6 +372,9 @@ impl Frame {
     }
 }
 
+/// The run's series (a row per episode or tick) are sent at least this often.
+pub const RUN_FLUSH_AFTER: Duration = Duration::from_secs(1);
+
 /// Rows buffered before they are sent as one chunk per entity...
 pub const FLUSH_ROWS: usize = 256;
 /// ...or this long after the first of them arrived (a live viewer lags at most this much).
@@ -404,6 +407,8 @@ pub struct Recorder {
     pub learner_done: bool,
     /// The largest tick latency of the current round, us.
     round_max_latency: f64,
+    /// When the run's series were last sent.
+    run_flushed: Instant,
     buffered: usize,
     oldest_buffered: Option<Instant>,
     episode_ended: bool,
@@ -437,6 +442,7 @@ impl Recorder {
             learner_episodes: None,
             learner_done: false,
             round_max_latency: 0.0,
+            run_flushed: Instant::now(),
             buffered: 0,
             oldest_buffered: None,
             episode_ended: false,
@@ -637,11 +643,21 @@ impl Recorder {
         for (a, c) in self.columns.iter_mut().enumerate() {
             c.flush(&self.rec, a)?;
         }
-        self.run_columns.flush(&self.rec)?;
+        // the run's series get a row per episode: sent once a second, not at every episode's
+        // end (a chunk per row would make a long training run's file ten times larger)
+        if self.run_flushed.elapsed() >= RUN_FLUSH_AFTER {
+            self.flush_run()?;
+        }
         self.buffered = 0;
         self.oldest_buffered = None;
         self.episode_ended = false;
         Ok(())
+    }
+
+    /// Sends the run's buffered series.
+    fn flush_run(&mut self) -> rerun::RecordingStreamResult<()> {
+        self.run_flushed = Instant::now();
+        self.run_columns.flush(&self.rec)
     }
 
     fn log_drop_counts(&mut self, wall: i64) -> rerun::RecordingStreamResult<()> {
@@ -910,7 +926,7 @@ impl Recorder {
     /// Sends what is buffered, logs the summary, flushes and closes the recording; returns the
     /// statistics.
     pub fn finish(mut self) -> RecorderStats {
-        if let Err(e) = self.flush() {
+        if let Err(e) = self.flush().and_then(|_| self.flush_run()) {
             eprintln!("swarm-recorder: sending the last rows: {e}");
         }
         self.stats.heading_sets_missing += self.recent.drain(..).map(|f| f.missing()).sum::<u64>();
