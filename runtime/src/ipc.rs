@@ -30,6 +30,8 @@ pub type CommandSubscriber = Subscriber<Svc, Command, ()>;
 pub type FramesPublisher = Publisher<Svc, [Pose], StateHeader>;
 /// The recorder's frames subscriber.
 pub type FramesSubscriber = Subscriber<Svc, [Pose], StateHeader>;
+/// The frames service (its publisher count tells whether the world is alive).
+pub type FramesService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>;
 /// The world's headings publisher (the leaders' accepted commands, for the recorder).
 pub type HeadingsPublisher = Publisher<Svc, [LeaderHeading], StateHeader>;
 /// The recorder's headings subscriber.
@@ -616,11 +618,7 @@ pub fn progress_subscriber_wait(node: &Node<Svc>, names: &ServiceNames, timeout:
 }
 
 /// Opens the world's frames service (waiting up to `timeout`).
-pub fn frames_subscriber(
-    node: &Node<Svc>,
-    names: &ServiceNames,
-    timeout: Duration,
-) -> Result<(FramesSubscriber, iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>), IpcError> {
+pub fn frames_subscriber(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<(FramesSubscriber, FramesService), IpcError> {
     let name = names.name("frames")?;
     let svc = retry(node, timeout, "cannot open the frames service", || {
         node.service_builder(&name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()

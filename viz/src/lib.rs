@@ -979,7 +979,7 @@ pub struct Ports {
     /// The supervisor's events (when a supervisor started the run).
     pub events: Option<EventSubscriber>,
     /// The frames service, to see whether the world is still there.
-    frames_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>,
+    frames_service: ipc::FramesService,
 }
 
 impl Ports {
@@ -1124,7 +1124,7 @@ pub fn run(args: &Args) -> Result<(Ending, RecorderStats), String> {
     let stats_path = args.out_path().with_extension("stats.json");
     let mut json = stats.to_json();
     json["ending"] = serde_json::Value::String(format!("{ending:?}"));
-    json["cpu_ms"] = serde_json::json!(cpu_ms());
+    json["cpu_ms"] = serde_json::json!((cpu_ms() * 10.0).round() / 10.0);
     if let Err(e) = std::fs::write(&stats_path, format!("{json:#}\n")) {
         eprintln!("swarm-recorder: cannot write {}: {e}", stats_path.display());
     }

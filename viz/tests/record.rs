@@ -204,13 +204,13 @@ fn records_a_real_run_and_rerun_reads_it_back() {
         }
         assert!(sets > 0, "{name}: no heading arrows");
 
-        // metrics: every state of every arena, J matching the world's trace
-        for a in 0..ARENAS {
+        // metrics: every state of every traced episode, J matching the world's trace
+        for (a, &traced) in traced_per_arena.iter().enumerate() {
             let j = rows(&all, &format!("/metrics/J/{a}"));
             let chi = rows(&all, &format!("/metrics/chi/{a}"));
             let reward = rows(&all, &format!("/metrics/reward/{a}"));
             // every state of a traced episode (untraced ones have their outcome only)
-            let traced = traced_per_arena[a] as usize;
+            let traced = traced as usize;
             assert_eq!(j.len(), traced * (HORIZON as usize + 1), "{name}: J of arena {a}");
             assert_eq!(chi.len(), j.len(), "{name}: chi of arena {a}");
             // no reward at the first state of each episode

@@ -119,3 +119,26 @@ fn a_killed_robot_shows_in_the_recording_as_supervisor_events() {
     assert_eq!(misses.last().copied(), s["deadline_misses"].as_f64(), "the last count is the run's");
     assert!(misses.windows(2).all(|w| w[0] <= w[1]), "a running count");
 }
+
+#[test]
+fn viewer_without_a_viewer_installed_still_writes_the_file() {
+    let dir = temp_dir("supervised-viewer");
+    let run = dir.join("run");
+    // a PATH without any `rerun`
+    let out = Command::new(swarm_exe())
+        .args(["run", "--episodes", "1", "--viewer", "--out", run.to_str().unwrap()])
+        .env("PATH", "/usr/bin:/bin")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s = summary(&run);
+    assert_eq!(s["status"], "ok");
+    assert!(run.join("recording.rrd").is_file());
+    assert!(s["recording_note"].as_str().unwrap().starts_with("open it with `rerun "), "{s}");
+    let log = std::fs::read_to_string(run.join("logs/recorder.log")).unwrap();
+    assert!(log.contains("no `rerun` binary on PATH, recording to the file only"), "{log}");
+    assert_eq!(s["recorder"]["metrics"], 101 + 1, "every state's metrics and the stop: {s}");
+    if let Some(cli) = rerun_cli() {
+        rerun(&cli, &["rrd", "verify", run.join("recording.rrd").to_str().unwrap()]);
+    }
+}

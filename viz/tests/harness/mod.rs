@@ -46,13 +46,21 @@ pub fn swarm_exe() -> PathBuf {
     built
 }
 
-/// The real rerun command line: the CI venv's, or `rerun` on PATH.
+/// The real rerun command line: the CI venv's, or `rerun` on PATH. None (the test is skipped,
+/// loudly) when there is none, unless `SWARM_REQUIRE_RERUN` is set (CI sets it): then the test
+/// fails.
 pub fn rerun_cli() -> Option<PathBuf> {
     let venv = PathBuf::from("/root/.cache/swarm-ci/venv/bin/rerun");
-    if venv.is_file() {
-        return Some(venv);
-    }
-    std::env::var_os("PATH").and_then(|p| std::env::split_paths(&p).map(|d| d.join("rerun")).find(|p| p.is_file()))
+    let found = if venv.is_file() {
+        Some(venv)
+    } else {
+        std::env::var_os("PATH").and_then(|p| std::env::split_paths(&p).map(|d| d.join("rerun")).find(|p| p.is_file()))
+    };
+    assert!(
+        found.is_some() || std::env::var_os("SWARM_REQUIRE_RERUN").is_none(),
+        "SWARM_REQUIRE_RERUN is set but there is no rerun command line (pip install rerun-sdk==0.36.3)"
+    );
+    found
 }
 
 /// A process of the run, killed if the test ends early.
