@@ -121,6 +121,15 @@ impl Trainee {
     }
 }
 
+/// Returns the heap's free memory to the system (glibc's `malloc_trim`).
+fn trim_heap() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only releases free heap pages; it touches no live allocation.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
+
 /// Runs robot `id` until the world says stop, the process is terminated, or its supervisor dies.
 ///
 /// `incarnation` counts restarts: injected faults hit the first incarnation only.
@@ -143,6 +152,9 @@ pub fn run(
         if leader && !training { Some(scenario.run.policy.build(p).map_err(IpcError)?) } else { None };
     let node = ns.node(&format!("robot{id}"))?;
     let ports = ipc::robot_ports(&node, names, id, Duration::from_secs(60))?;
+    // opening the services of a big run allocates and frees a lot; give it back to the system
+    // (a thousand robot processes each keeping megabytes of freed heap is gigabytes)
+    trim_heap();
     let arenas = scenario.run.arenas;
     let mut trainee = if training {
         Some(Trainee {
@@ -226,6 +238,16 @@ pub fn run(
                 let arena = &poses[a * per..(a + 1) * per];
                 state.leaders.clear();
                 state.leaders.extend(arena[..nl].iter().map(|q| [q.x, q.y]));
+                if !leader {
+                    // a follower needs the leaders and itself only (eq. 7): O(L), not O(L + F),
+                    // per follower and tick (a thousand followers copying the whole state
+                    // every tick is a million poses)
+                    if !end {
+                        let me = arena[id];
+                        cmd.velocity[a] = model::follower_velocity([me.x, me.y], &state.leaders, p);
+                    }
+                    continue;
+                }
                 state.followers.clear();
                 state.followers.extend(arena[nl..].iter().map(|q| [q.x, q.y]));
                 if let Some(tr) = trainee.as_mut() {
