@@ -17,7 +17,7 @@ rows = []
 for n in [int(x) for x in a.sizes.split(",")]:
     d = tempfile.mkdtemp(prefix=f"swarm-scale-{n}-")
     run = os.path.join(d, "run")
-    r = subprocess.run([a.swarm, "stress", "--leaders", "1", "--followers", str(n - 1), "--ticks", str(a.ticks), "--deadline-ms", "5000", "--out", run, "--json"], capture_output=True, text=True)
+    r = subprocess.run([a.swarm, "stress", "--leaders", "1", "--followers", str(n - 1), "--ticks", str(a.ticks), "--deadline-ms", "5000", "--out", run, "--json", "--no-record"], capture_output=True, text=True)
     line = [l for l in r.stdout.splitlines() if l.startswith("{")]
     if not line:
         sys.exit(f"stress with {n} robots printed no report:\n{r.stdout}\n{r.stderr}")
