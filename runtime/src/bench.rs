@@ -161,21 +161,7 @@ fn runtime_tick(exe: &std::path::Path, arenas: usize, ticks: usize) -> Result<cr
     s.run.policy = agents::policy::PolicySpec::Drive;
     s.run.arenas = arenas;
     s.run.episodes = ticks.div_ceil(s.herding.horizon).max(1);
-    s.run.record = false;
-    let out = std::env::temp_dir().join(format!("swarm-bench-{}-{arenas}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let launch = crate::supervisor::Launch {
-        scenario: s,
-        out: Some(out.clone()),
-        exe: exe.to_path_buf(),
-        startup_timeout: std::time::Duration::from_secs(60),
-        resume: None,
-        on_progress: None,
-        record: Default::default(),
-    };
-    let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
-    let _ = std::fs::remove_dir_all(&out);
-    Ok(summary)
+    Ok(supervised(exe, s, false, &format!("tick-{arenas}"))?.0)
 }
 
 /// The same work as a run's tick, in one process: B rapier arenas, the drive policy, eq. 7.

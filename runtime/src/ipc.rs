@@ -334,61 +334,42 @@ pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Res
         .map_err(err("cannot create the command event service"))?;
     let cmd_ev = cmd_ev_svc.listener_builder().create().map_err(err("cannot create the command listener"))?;
     // deep, and overflowing rather than blocking: a recorder that falls behind never slows the
-    // tick, and only loses metrics after METRICS_DEPTH ticks
-    let metrics_svc = node
-        .service_builder(&names.name("metrics")?)
-        .publish_subscribe::<[ArenaMetrics]>()
-        .user_header::<MetricsHeader>()
-        .max_publishers(1)
-        .max_subscribers(4)
-        .max_nodes(n)
-        .history_size(0)
-        .subscriber_max_buffer_size(METRICS_DEPTH)
-        .enable_safe_overflow(true)
-        .create()
-        .map_err(err("cannot create the metrics service"))?;
-    let metrics = metrics_svc
-        .publisher_builder()
-        .initial_max_slice_len(cap.arenas.max(1))
-        .create()
-        .map_err(err("cannot create the metrics publisher"))?;
-    // what the recorder draws, deep enough for a recorder that polls every few ms
+    // tick; it loses metrics only after METRICS_DEPTH ticks, frames after frames_depth
+    let metrics = recorder_publisher(node, names, "metrics", n, METRICS_DEPTH, cap.arenas)?;
     let depth = crate::msg::frames_depth(cap.poses);
-    let frames_svc = node
-        .service_builder(&names.name("frames")?)
-        .publish_subscribe::<[Pose]>()
-        .user_header::<StateHeader>()
-        .max_publishers(1)
-        .max_subscribers(4)
-        .max_nodes(n)
-        .history_size(0)
-        .subscriber_max_buffer_size(depth)
-        .enable_safe_overflow(true)
-        .create()
-        .map_err(err("cannot create the frames service"))?;
-    let frames = frames_svc
-        .publisher_builder()
-        .initial_max_slice_len(cap.poses.max(1))
-        .create()
-        .map_err(err("cannot create the frames publisher"))?;
-    let headings_svc = node
-        .service_builder(&names.name("headings")?)
-        .publish_subscribe::<[LeaderHeading]>()
-        .user_header::<StateHeader>()
-        .max_publishers(1)
-        .max_subscribers(4)
-        .max_nodes(n)
-        .history_size(0)
-        .subscriber_max_buffer_size(depth)
-        .enable_safe_overflow(true)
-        .create()
-        .map_err(err("cannot create the headings service"))?;
-    let headings = headings_svc
-        .publisher_builder()
-        .initial_max_slice_len((cap.leaders * cap.arenas).max(1))
-        .create()
-        .map_err(err("cannot create the headings publisher"))?;
+    let frames = recorder_publisher(node, names, "frames", n, depth, cap.poses)?;
+    let headings = recorder_publisher(node, names, "headings", n, depth, cap.leaders * cap.arenas)?;
     Ok(WorldPorts { state, state_ev, cmd, cmd_ev, metrics, frames, headings })
+}
+
+/// Creates one of the services the world publishes for the recorder (`leaf`: a slice of `P`
+/// with header `H`, `depth` samples deep per subscriber, overflowing rather than blocking) and
+/// its publisher for slices of up to `len`.
+fn recorder_publisher<P, H>(
+    node: &Node<Svc>,
+    names: &ServiceNames,
+    leaf: &str,
+    nodes: usize,
+    depth: usize,
+    len: usize,
+) -> Result<Publisher<Svc, [P], H>, IpcError>
+where
+    P: std::fmt::Debug + ZeroCopySend + 'static,
+    H: std::fmt::Debug + ZeroCopySend + 'static,
+{
+    let svc = node
+        .service_builder(&names.name(leaf)?)
+        .publish_subscribe::<[P]>()
+        .user_header::<H>()
+        .max_publishers(1)
+        .max_subscribers(4)
+        .max_nodes(nodes)
+        .history_size(0)
+        .subscriber_max_buffer_size(depth)
+        .enable_safe_overflow(true)
+        .create()
+        .map_err(err(format!("cannot create the {leaf} service")))?;
+    svc.publisher_builder().initial_max_slice_len(len.max(1)).create().map_err(err(format!("cannot create the {leaf} publisher")))
 }
 
 /// A robot's ports.
