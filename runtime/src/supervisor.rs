@@ -667,7 +667,7 @@ fn start_recorder(launch: &Launch, dir: &Path, tag: &str, prefix: &str, node: &i
     let exe = recorder_exe(launch);
     if !exe.is_file() {
         return Err(format!(
-            "no recorder binary at {} (build it with `cargo build --release -p viz`; the first build of rerun takes ~15 min)",
+            "no recorder binary at {} (build it with `cargo build --release --workspace`; the first build of rerun takes about 15 min)",
             exe.display()
         ));
     }

@@ -266,7 +266,7 @@ pub fn run(
                 leaders: leaders as u32,
                 followers: followers as u32,
             };
-            metrics.publish(&ports, &header, &states, stats)?;
+            for_recorder(metrics.publish(&ports, &header, &states, stats));
             publish(&ports, header, &states)?;
             got.iter_mut().for_each(|g| *g = false);
             let mut missing = robots;
@@ -316,7 +316,7 @@ pub fn run(
             }
             let exchange_us = t0.elapsed().as_secs_f64() * 1e6;
             lat.push(exchange_us);
-            publish_headings(&ports, &header, &got[..leaders], &cmds[..leaders])?;
+            for_recorder(publish_headings(&ports, &header, &got[..leaders], &cmds[..leaders]));
             stats.deadline_misses += missing as u64;
             // apply, step, trace
             let mut lv = vec![[0.0; 2]; leaders];
@@ -384,7 +384,7 @@ pub fn run(
             leaders: leaders as u32,
             followers: followers as u32,
         };
-        metrics.publish(&ports, &end, &states, stats)?;
+        for_recorder(metrics.publish(&ports, &end, &states, stats));
         publish(&ports, end, &states)?;
         for (a, s) in states.iter().enumerate() {
             let chi = model::herded_fraction(&s.followers, p);
@@ -409,7 +409,7 @@ pub fn run(
         followers: followers as u32,
         ..Default::default()
     };
-    metrics.publish(&ports, &header, &states, stats)?;
+    for_recorder(metrics.publish(&ports, &header, &states, stats));
     publish(&ports, header, &states)?;
     stats.tick_latency_us = Percentiles::of(&mut lat);
     stats.tick_total_us = Percentiles::of(&mut total);
@@ -490,6 +490,26 @@ fn check_command(c: &Command, tick: u64, robots: usize, arenas: usize) -> Verdic
     Verdict::Accept(c.robot as usize)
 }
 
+/// What the world publishes for the recorder must never stop the run: a failure is logged
+/// (the first ten) and the tick goes on.
+fn for_recorder(r: Result<(), IpcError>) {
+    static FAILED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    if let Err(e) = r {
+        if FAILED.fetch_add(1, std::sync::atomic::Ordering::Relaxed) < 10 {
+            eprintln!("world: publishing for the recorder: {e} (the run goes on)");
+        }
+    }
+}
+
+fn publish_frame(ports: &WorldPorts, header: StateHeader, states: &[ArenaState], n: usize) -> Result<(), IpcError> {
+    let mut frame = ports.frames.loan_slice_uninit(n).map_err(ipc::err("loaning a frame"))?;
+    *frame.user_header_mut() = header;
+    let mut poses = states.iter().flat_map(poses_of);
+    let frame = frame.write_from_fn(|_| poses.next().unwrap_or_default());
+    frame.send().map_err(ipc::err("sending the frame"))?;
+    Ok(())
+}
+
 /// Publishes the leaders' accepted commands of the tick (for the recorder; never blocks).
 fn publish_headings(ports: &WorldPorts, header: &StateHeader, got: &[bool], cmds: &[Command]) -> Result<(), IpcError> {
     let arenas = header.arenas as usize;
@@ -512,11 +532,7 @@ fn publish_headings(ports: &WorldPorts, header: &StateHeader, got: &[bool], cmds
 fn publish(ports: &WorldPorts, header: StateHeader, states: &[ArenaState]) -> Result<(), IpcError> {
     let n = states.iter().map(|s| s.leaders.len() + s.followers.len()).sum::<usize>().max(1);
     // the recorder's copy first: a recorder that has a tick's headings has its frame
-    let mut frame = ports.frames.loan_slice_uninit(n).map_err(ipc::err("loaning a frame"))?;
-    *frame.user_header_mut() = header;
-    let mut poses = states.iter().flat_map(poses_of);
-    let frame = frame.write_from_fn(|_| poses.next().unwrap_or_default());
-    frame.send().map_err(ipc::err("sending the frame"))?;
+    for_recorder(publish_frame(ports, header, states, n));
     let mut sample = ports.state.loan_slice_uninit(n).map_err(ipc::err("loaning a state sample"))?;
     *sample.user_header_mut() = header;
     let mut poses = states.iter().flat_map(poses_of);
