@@ -110,6 +110,9 @@ pub struct Summary {
     pub recorder: Option<serde_json::Value>,
 }
 
+/// Robot processes whose memory the supervisor samples each second while a run goes on.
+const MEMORY_SAMPLES: usize = 8;
+
 /// (RSS, PSS) of a process in KiB, from `/proc/<pid>/smaps_rollup`.
 pub fn memory_kib(pid: u32) -> Option<(f64, f64)> {
     let text = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
@@ -422,6 +425,7 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
     let mut next_kill = Instant::now() + Duration::from_millis(500);
     let mut next_memory = Instant::now() + Duration::from_millis(300);
     let mut memory: Option<(f64, f64)> = None;
+    let mut memory_turn = 0usize;
     let mut progress_sub = None;
     let mut world_ended: Option<Instant> = None;
     while failure.is_none() {
@@ -543,12 +547,17 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
             }
             next_kill = now + Duration::from_secs_f64(-(1.0 - kill_rng.uniform()).ln() / s.run.kill_rate_hz);
         }
-        // memory per robot process, sampled once a second
+        // memory per robot process, sampled once a second on a few robots in turn: the kernel
+        // walks every page table for smaps_rollup, and doing that for a thousand robots a
+        // second took 7 % of the CPU the ticks need (the summary's figure is the robots' own,
+        // taken at the stop; this is the fallback)
         if now >= next_memory {
             next_memory = now + Duration::from_secs(1);
             let live: Vec<u32> =
                 procs.iter().filter(|p| p.status.is_none() && (p.role == "leader" || p.role == "follower")).map(|p| p.child.id()).collect();
-            let samples: Vec<(f64, f64)> = live.iter().filter_map(|&pid| memory_kib(pid)).collect();
+            let picked: Vec<u32> = (0..live.len().min(MEMORY_SAMPLES)).map(|k| live[(memory_turn + k) % live.len()]).collect();
+            memory_turn += MEMORY_SAMPLES;
+            let samples: Vec<(f64, f64)> = picked.iter().filter_map(|&pid| memory_kib(pid)).collect();
             if !samples.is_empty() {
                 let n = samples.len() as f64;
                 memory =

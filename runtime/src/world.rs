@@ -87,6 +87,9 @@ pub struct WorldStats {
     /// Refusals written to the world's log (the first 1000).
     #[serde(skip)]
     pub logged: u64,
+    /// Times the world woke up to collect commands, over all ticks.
+    #[serde(default)]
+    pub exchange_wakes: u64,
 }
 
 /// Logs one refusal to the world's log (stderr), the first 1000 of a run.
@@ -281,6 +284,7 @@ pub fn run(
                     break 'rounds;
                 }
                 ports.wait_commands((until - now).min(Duration::from_millis(100)), &mut ready)?;
+                stats.exchange_wakes += 1;
                 if ready.is_empty() {
                     // a timeout: look at every robot once, in case a notification was lost
                     ready.extend(0..robots);
