@@ -142,3 +142,55 @@ fn viewer_without_a_viewer_installed_still_writes_the_file() {
         rerun(&cli, &["rrd", "verify", run.join("recording.rrd").to_str().unwrap()]);
     }
 }
+
+/// A child killed when the test ends, failed or not.
+struct Server(std::process::Child);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+fn connect_streams_the_run_to_a_running_rerun_server() {
+    let Some(cli) = rerun_cli() else {
+        eprintln!("\n\n!!!!! SKIPPED: no rerun command line (pip install rerun-sdk==0.36.3) !!!!!\n\n");
+        return;
+    };
+    let dir = temp_dir("supervised-connect");
+    let live = dir.join("live.rrd");
+    // a free port, then the real rerun gRPC server saving what it receives
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let mut server = Server(
+        Command::new(&cli)
+            .args(["--port", &port.to_string(), "--save", live.to_str().unwrap()])
+            .env("RERUN_ANALYTICS", "false")
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let up = std::time::Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(up.elapsed() < std::time::Duration::from_secs(30), "the rerun server did not listen on {port}");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let run = dir.join("run");
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    swarm(&["run", "--episodes", "1", "--connect", &url, "--out", run.to_str().unwrap()]);
+    // the server writes the file as it receives; SIGINT ends it cleanly
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    // SAFETY: kill(2) on the server process this test started.
+    unsafe { libc::kill(server.0.id() as i32, libc::SIGINT) };
+    let _ = server.0.wait();
+    // (a streamed save has no footer: `rrd verify` wants one, `rrd print` reads it)
+    let streamed = row_counts(&rerun(&cli, &["rrd", "print", live.to_str().unwrap()]));
+    let (_, file) = verified(&cli, &run);
+    // the viewer got what the file got: every frame, every metric
+    for e in ["/arena/0/followers", "/arena/0/leaders", "/metrics/J/0", "/runtime/tick_latency_us"] {
+        assert_eq!(streamed.get(e), file.get(e), "{e}: streamed {:?}, file {:?}", streamed.get(e), file.get(e));
+    }
+    assert_eq!(file["/arena/0/followers"], 101 + 1);
+}
