@@ -67,6 +67,8 @@ pub fn frames_depth(poses: usize) -> usize {
 
 /// Supervisor events a subscriber that connects late still gets.
 pub const EVENTS_HISTORY: usize = 64;
+/// Supervisor events a subscriber may fall behind (a thousand robots' starts fit).
+pub const EVENTS_DEPTH: usize = 4096;
 
 /// A position in metres, arena frame (anchor at the origin).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -240,18 +242,9 @@ pub struct LearnerProgress {
 #[repr(C)]
 #[type_name("swarm::MetricsHeader")]
 pub struct MetricsHeader {
-    /// [`MSG_VERSION`].
-    pub version: u32,
-    /// The state's flags.
-    pub flags: u32,
-    /// The state's run tick.
-    pub tick: u64,
-    /// The state's episode round.
-    pub round: u64,
-    /// The state's tick within the episode.
-    pub episode_tick: u32,
-    /// Arenas (the payload's length).
-    pub arenas: u32,
+    /// The header of the state these metrics are of ([`MSG_VERSION`], flags, tick, round,
+    /// episode tick, arenas, layout); the payload has one [`ArenaMetrics`] per arena.
+    pub state: StateHeader,
     /// The previous tick's exchange latency (state published to last command in), us; NaN when
     /// there was none.
     pub prev_latency_us: f64,

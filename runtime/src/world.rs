@@ -434,12 +434,7 @@ impl Metrics {
     /// that has the state has its metrics too). Never blocks: the service overflows.
     fn publish(&mut self, ports: &WorldPorts, h: &StateHeader, states: &[ArenaState], stats: &WorldStats) -> Result<(), IpcError> {
         let header = MetricsHeader {
-            version: MSG_VERSION,
-            flags: h.flags,
-            tick: h.tick,
-            round: h.round,
-            episode_tick: h.episode_tick,
-            arenas: states.len() as u32,
+            state: *h,
             prev_latency_us: self.prev_tick.0,
             prev_total_us: self.prev_tick.1,
             deadline_misses: stats.deadline_misses,

@@ -683,7 +683,7 @@ impl Recorder {
     pub fn on_metrics(&mut self, batch: &[Metrics]) -> rerun::RecordingStreamResult<()> {
         for m in batch {
             self.stats.metrics += 1;
-            let h = &m.header;
+            let (h, runtime) = (&m.header.state, &m.header);
             if h.version != MSG_VERSION {
                 self.stats.bad_messages += 1;
                 continue;
@@ -710,22 +710,22 @@ impl Recorder {
             if h.flags & FLAG_EPISODE_START == 0 && h.tick > 0 {
                 let at = At { tick: h.tick - 1, ..first };
                 let rc = &mut self.run_columns;
-                if h.prev_latency_us.is_finite() {
-                    self.round_max_latency = self.round_max_latency.max(h.prev_latency_us);
+                if runtime.prev_latency_us.is_finite() {
+                    self.round_max_latency = self.round_max_latency.max(runtime.prev_latency_us);
                     if traced_round {
-                        rc.latency.push(at, h.prev_latency_us);
-                        rc.total.push(at, h.prev_total_us);
+                        rc.latency.push(at, runtime.prev_latency_us);
+                        rc.total.push(at, runtime.prev_total_us);
                     }
                 }
                 if traced_round {
-                    rc.misses.push(at, h.deadline_misses as f64);
-                    rc.rejected.push(at, h.rejected_commands as f64);
+                    rc.misses.push(at, runtime.deadline_misses as f64);
+                    rc.rejected.push(at, runtime.rejected_commands as f64);
                 }
             }
             if h.flags & FLAG_EPISODE_END != 0 {
                 let rc = &mut self.run_columns;
                 rc.round_max.push(first, self.round_max_latency);
-                rc.round_misses.push(first, h.deadline_misses as f64);
+                rc.round_misses.push(first, runtime.deadline_misses as f64);
                 self.round_max_latency = 0.0;
             }
             for a in 0..self.arenas {
@@ -1443,17 +1443,10 @@ mod tests {
     }
 
     fn metrics(s: &Scenario, tick: u64, round: u64, episode_tick: u32, flags: u32, j: f64) -> Metrics {
-        let header = MetricsHeader {
-            version: MSG_VERSION,
-            flags,
-            tick,
-            round,
-            episode_tick,
-            arenas: s.run.arenas as u32,
-            prev_latency_us: if tick == 0 { f64::NAN } else { 100.0 },
-            prev_total_us: 150.0,
-            ..Default::default()
-        };
+        let state =
+            StateHeader { version: MSG_VERSION, flags, tick, round, episode_tick, arenas: s.run.arenas as u32, ..Default::default() };
+        let header =
+            MetricsHeader { state, prev_latency_us: if tick == 0 { f64::NAN } else { 100.0 }, prev_total_us: 150.0, ..Default::default() };
         let reward = if flags & FLAG_EPISODE_START != 0 { f64::NAN } else { 0.01 };
         Metrics { header, arenas: vec![ArenaMetrics { j, chi: 0.5, reward }; s.run.arenas], received_ns: 0 }
     }
@@ -1477,7 +1470,7 @@ mod tests {
         assert_eq!(r.stats().metrics_lost, 2);
         // another version is refused and counted
         let mut bad = metrics(&s, 9, 1, 4, 0, 1.0);
-        bad.header.version += 1;
+        bad.header.state.version += 1;
         r.on_metrics(&[bad]).unwrap();
         assert_eq!((r.stats().bad_messages, r.stats().metrics), (1, 9));
     }
