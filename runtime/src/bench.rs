@@ -161,7 +161,8 @@ fn runtime_tick(exe: &std::path::Path, arenas: usize, ticks: usize) -> Result<cr
     s.run.policy = agents::policy::PolicySpec::Drive;
     s.run.arenas = arenas;
     s.run.episodes = ticks.div_ceil(s.herding.horizon).max(1);
-    Ok(supervised(exe, s, false, &format!("tick-{arenas}"))?.0)
+    s.run.record = false;
+    Ok(supervised(exe, s, &format!("tick-{arenas}"), |_| Ok(()))?.0)
 }
 
 /// The same work as a run's tick, in one process: B rapier arenas, the drive policy, eq. 7.
@@ -258,20 +259,10 @@ pub fn train(episodes: usize) -> Result<(), String> {
         let t0 = Instant::now();
         let inproc = agents::train::train_in_process(&s.herding, &s.train, s.seed, arenas, |_| {});
         let inproc_s = t0.elapsed().as_secs_f64();
-        let out = std::env::temp_dir().join(format!("swarm-bench-train-{}-{arenas}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&out);
-        let launch = crate::supervisor::Launch {
-            scenario: s,
-            out: Some(out.clone()),
-            exe: exe.clone(),
-            startup_timeout: std::time::Duration::from_secs(60),
-            resume: None,
-            on_progress: None,
-            record: Default::default(),
-        };
-        let sm = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
-        let q = sm.qnet.as_ref().ok_or("no Q-network written")?;
-        let through = agents::qnet::QModel::load(q).map_err(|e| e.to_string())?;
+        let (sm, through) = supervised(&exe, s, &format!("train-{arenas}"), |sm| {
+            let q = sm.qnet.as_ref().ok_or("no Q-network written")?;
+            agents::qnet::QModel::load(q).map_err(|e| e.to_string())
+        })?;
         let same = through.net == *inproc.net();
         let rate = sm.transitions_received as f64 / sm.wall_s;
         println!(
@@ -281,7 +272,6 @@ pub fn train(episodes: usize) -> Result<(), String> {
             if same { "yes, bit for bit" } else { "NO" }
         );
         csv.push(format!("{arenas},{episodes},{inproc_s},{},{rate},{same}", sm.wall_s));
-        let _ = std::fs::remove_dir_all(&out);
     }
     eprintln!("csv: arenas,episodes,in_process_s,processes_s,transitions_per_s,same_weights");
     for c in csv {
@@ -290,16 +280,15 @@ pub fn train(episodes: usize) -> Result<(), String> {
     Ok(())
 }
 
-/// One supervised run of `s` in a temporary folder, recorded or not; its summary and the
-/// recording's size in bytes.
-fn supervised(
+/// One supervised run of `s` in a temporary folder (removed afterwards, even on failure);
+/// its summary and what `inspect` read from the folder before it went.
+fn supervised<T>(
     exe: &std::path::Path,
-    mut s: crate::scenario::Scenario,
-    record: bool,
+    s: crate::scenario::Scenario,
     tag: &str,
-) -> Result<(crate::supervisor::Summary, u64), String> {
-    s.run.record = record;
-    let out = std::env::temp_dir().join(format!("swarm-bench-record-{}-{tag}", std::process::id()));
+    inspect: impl FnOnce(&crate::supervisor::Summary) -> Result<T, String>,
+) -> Result<(crate::supervisor::Summary, T), String> {
+    let out = std::env::temp_dir().join(format!("swarm-bench-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let launch = crate::supervisor::Launch {
         scenario: s,
@@ -310,13 +299,25 @@ fn supervised(
         on_progress: None,
         record: Default::default(),
     };
-    let summary = crate::supervisor::run(launch).map_err(|e| e.to_string())?;
-    if record && summary.recording.is_none() {
-        return Err(format!("the run was not recorded: {}", summary.recording_note));
-    }
-    let bytes = summary.recording.as_ref().and_then(|r| std::fs::metadata(r).ok()).map(|m| m.len()).unwrap_or(0);
+    let result = crate::supervisor::run(launch).map_err(|e| e.to_string()).and_then(|sm| Ok((inspect(&sm)?, sm)));
     let _ = std::fs::remove_dir_all(&out);
-    Ok((summary, bytes))
+    result.map(|(t, sm)| (sm, t))
+}
+
+/// A recorded (or not) run of `s`: its summary and the recording's size in bytes.
+fn recorded(
+    exe: &std::path::Path,
+    mut s: crate::scenario::Scenario,
+    record: bool,
+    tag: &str,
+) -> Result<(crate::supervisor::Summary, u64), String> {
+    s.run.record = record;
+    supervised(exe, s, tag, |sm| {
+        if record && sm.recording.is_none() {
+            return Err(format!("the run was not recorded: {}", sm.recording_note));
+        }
+        Ok(sm.recording.as_ref().and_then(|r| std::fs::metadata(r).ok()).map(|m| m.len()).unwrap_or(0))
+    })
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -358,7 +359,7 @@ pub fn record(ticks: usize, episodes: usize, repeats: usize) -> Result<(), Strin
     let (mut off50, mut on50, mut offtot, mut ontot) = (vec![], vec![], vec![], vec![]);
     for r in 0..repeats {
         for record in [false, true] {
-            let (sm, bytes) = supervised(&exe, eval.clone(), record, &format!("eval-{r}-{record}"))?;
+            let (sm, bytes) = recorded(&exe, eval.clone(), record, &format!("eval-{r}-{record}"))?;
             let (p50, p99, tot) = (sm.tick_latency_us.p50, sm.tick_latency_us.p99, sm.tick_total_us.p50);
             let rec = sm.recorder.clone().unwrap_or_default();
             let f = |k: &str| rec.get(k).map(|v| v.to_string()).unwrap_or_else(|| "-".into());
@@ -402,7 +403,7 @@ pub fn record(ticks: usize, episodes: usize, repeats: usize) -> Result<(), Strin
     let (mut off_rate, mut on_rate) = (vec![], vec![]);
     for r in 0..repeats {
         for record in [false, true] {
-            let (sm, bytes) = supervised(&exe, train.clone(), record, &format!("train-{r}-{record}"))?;
+            let (sm, bytes) = recorded(&exe, train.clone(), record, &format!("train-{r}-{record}"))?;
             let rate = sm.transitions_received as f64 / sm.wall_s;
             let rec = sm.recorder.clone().unwrap_or_default();
             let f = |k: &str| rec.get(k).map(|v| v.to_string()).unwrap_or_else(|| "-".into());

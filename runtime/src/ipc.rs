@@ -7,7 +7,7 @@
 
 use crate::msg::{
     ArenaMetrics, Command, LeaderHeading, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent, TransitionHeader,
-    TransitionRecord, Weights, EVENTS_HISTORY, METRICS_DEPTH,
+    TransitionRecord, Weights, EVENTS_DEPTH, EVENTS_HISTORY, METRICS_DEPTH,
 };
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -582,47 +582,62 @@ pub fn leader_learning_ports(
 /// Progress messages (one per fitted episode) a subscriber may fall behind.
 pub const PROGRESS_DEPTH: usize = 1024;
 
+/// Opens the publish-subscribe service `leaf` of slices of `P` with header `H`, waiting up to
+/// `timeout` for its publisher to create it.
+fn open_slice_service<P, H>(
+    node: &Node<Svc>,
+    names: &ServiceNames,
+    leaf: &str,
+    timeout: Duration,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [P], H>, IpcError>
+where
+    P: std::fmt::Debug + ZeroCopySend + 'static,
+    H: std::fmt::Debug + ZeroCopySend + 'static,
+{
+    let name = names.name(leaf)?;
+    retry(node, timeout, &format!("cannot open the {leaf} service"), || {
+        node.service_builder(&name).publish_subscribe::<[P]>().user_header::<H>().open()
+    })
+}
+
+/// Opens the publish-subscribe service `leaf` of single `P`s (no header), waiting up to
+/// `timeout`, and subscribes to it.
+fn subscribe<P>(node: &Node<Svc>, names: &ServiceNames, leaf: &str, timeout: Duration) -> Result<Subscriber<Svc, P, ()>, IpcError>
+where
+    P: std::fmt::Debug + ZeroCopySend + 'static,
+{
+    let name = names.name(leaf)?;
+    let svc =
+        retry(node, timeout, &format!("cannot open the {leaf} service"), || node.service_builder(&name).publish_subscribe::<P>().open())?;
+    svc.subscriber_builder().create().map_err(err(format!("cannot create the {leaf} subscriber")))
+}
+
 /// Opens the learner's progress service without waiting (the supervisor polls it).
 pub fn progress_subscriber(node: &Node<Svc>, names: &ServiceNames) -> Option<ProgressSubscriber> {
-    let name = names.name("progress").ok()?;
-    let svc = node.service_builder(&name).publish_subscribe::<LearnerProgress>().open().ok()?;
-    svc.subscriber_builder().create().ok()
+    progress_subscriber_wait(node, names, Duration::ZERO).ok()
 }
 
 /// Opens the learner's progress service, waiting up to `timeout` for the learner to create it.
 pub fn progress_subscriber_wait(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<ProgressSubscriber, IpcError> {
-    let name = names.name("progress")?;
-    let svc = retry(node, timeout, "cannot open the learner's progress service", || {
-        node.service_builder(&name).publish_subscribe::<LearnerProgress>().open()
-    })?;
-    svc.subscriber_builder().create().map_err(err("cannot create the progress subscriber"))
+    subscribe(node, names, "progress", timeout)
 }
 
 /// Opens the world's frames service (waiting up to `timeout`).
 pub fn frames_subscriber(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<(FramesSubscriber, FramesService), IpcError> {
-    let name = names.name("frames")?;
-    let svc = retry(node, timeout, "cannot open the frames service", || {
-        node.service_builder(&name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
-    })?;
+    let svc = open_slice_service(node, names, "frames", timeout)?;
     let sub = svc.subscriber_builder().create().map_err(err("cannot create the frames subscriber"))?;
     Ok((sub, svc))
 }
 
 /// Opens the world's headings service (waiting up to `timeout`).
 pub fn headings_subscriber(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<HeadingsSubscriber, IpcError> {
-    let name = names.name("headings")?;
-    let svc = retry(node, timeout, "cannot open the headings service", || {
-        node.service_builder(&name).publish_subscribe::<[LeaderHeading]>().user_header::<StateHeader>().open()
-    })?;
+    let svc = open_slice_service::<LeaderHeading, StateHeader>(node, names, "headings", timeout)?;
     svc.subscriber_builder().create().map_err(err("cannot create the headings subscriber"))
 }
 
 /// Opens the world's metrics service (waiting up to `timeout`).
 pub fn metrics_subscriber(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<MetricsSubscriber, IpcError> {
-    let name = names.name("metrics")?;
-    let svc = retry(node, timeout, "cannot open the metrics service", || {
-        node.service_builder(&name).publish_subscribe::<[ArenaMetrics]>().user_header::<MetricsHeader>().open()
-    })?;
+    let svc = open_slice_service::<ArenaMetrics, MetricsHeader>(node, names, "metrics", timeout)?;
     svc.subscriber_builder().create().map_err(err("cannot create the metrics subscriber"))
 }
 
@@ -635,7 +650,7 @@ pub fn event_publisher(node: &Node<Svc>, names: &ServiceNames) -> Result<EventPu
         .max_subscribers(4)
         .max_nodes(8)
         .history_size(EVENTS_HISTORY)
-        .subscriber_max_buffer_size(4 * EVENTS_HISTORY.max(1024))
+        .subscriber_max_buffer_size(EVENTS_DEPTH)
         .enable_safe_overflow(true)
         .create()
         .map_err(err("cannot create the events service"))?;
@@ -644,9 +659,5 @@ pub fn event_publisher(node: &Node<Svc>, names: &ServiceNames) -> Result<EventPu
 
 /// Opens the supervisor's event service (waiting up to `timeout`).
 pub fn event_subscriber(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<EventSubscriber, IpcError> {
-    let name = names.name("events")?;
-    let svc = retry(node, timeout, "cannot open the events service", || {
-        node.service_builder(&name).publish_subscribe::<SupervisorEvent>().open()
-    })?;
-    svc.subscriber_builder().create().map_err(err("cannot create the event subscriber"))
+    subscribe(node, names, "events", timeout)
 }
