@@ -17,7 +17,7 @@ use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
 
 /// The iceoryx2 service type of every port of the swarm.
-pub type Svc = ipc::Service;
+pub type Svc = crate::doorbell::SwarmService;
 /// The world's state publisher.
 pub type StatePublisher = Publisher<Svc, [Pose], StateHeader>;
 /// A robot's state subscriber.
@@ -106,6 +106,14 @@ impl Namespace {
         let mut config = Config::default();
         let prefix = format!("{NAMESPACE_PREFIX}{tag}_");
         config.global.prefix = FileName::new(prefix.as_bytes()).map_err(err(format!("invalid namespace prefix {prefix:?}")))?;
+        // iceoryx2 by default looks for dead nodes whenever a node is created or dropped and
+        // whenever a service is opened: each a walk over every node of the namespace (a thousand
+        // robots: a million node lookups to start and as many to stop, minutes of CPU). A run
+        // cleans up itself instead: the supervisor removes dead nodes before it restarts a
+        // process, the learner when it starts, and everything at the end (`remove_all`).
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
+        config.global.service.cleanup_dead_nodes_on_open = false;
         Ok(Self { tag: tag.into(), config })
     }
 
@@ -302,6 +310,8 @@ pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Res
         .max_notifiers(2)
         .max_listeners(cap.robots + 4)
         .max_nodes(n)
+        // one event id: each listener's wake-up resets every id of its bit set (255 by default)
+        .event_id_max_value(1)
         .create()
         .map_err(err("cannot create the state event service"))?;
     let state_ev = state_ev_svc.notifier_builder().create().map_err(err("cannot create the state notifier"))?;

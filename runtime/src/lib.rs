@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod doorbell;
 pub mod ipc;
 pub mod learner;
 pub mod msg;

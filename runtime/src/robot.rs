@@ -187,8 +187,9 @@ pub fn run(
             // greet until the first state arrives; the world counts each robot once
             send(&ports, Command::new(id as u32, HELLO_TICK, 0))?;
         }
-        ports.state_ev.timed_wait(|_| {}, Duration::from_millis(200)).map_err(ipc::err("waiting for the state"))?;
-        if ipc::terminated(&node) || std::os::unix::process::parent_id() != parent {
+        let woken = ports.state_ev.timed_wait(|_| {}, Duration::from_millis(200)).map_err(ipc::err("waiting for the state"))?;
+        // a robot whose supervisor died stops; asking (a system call) only when no state came
+        if ipc::terminated(&node) || (woken == 0 && std::os::unix::process::parent_id() != parent) {
             return Ok(());
         }
         // every state in order: an episode's end must not be skipped

@@ -209,6 +209,72 @@ struct Proc {
     status: Option<ExitStatus>,
 }
 
+/// The processes of `procs` that ended since the last call (index, status).
+///
+/// Asking each of a thousand children with `try_wait` every 20 ms is 50 000 system calls a
+/// second; `waitid(WNOWAIT)` names a child that ended without reaping it, and only that one is
+/// asked. A child that is not in `procs` (the recorder, reaped elsewhere) makes it ask them all.
+fn reap(procs: &mut [Proc]) -> Vec<(usize, ExitStatus)> {
+    let mut exited = vec![];
+    let ask = |k: usize, procs: &mut [Proc], exited: &mut Vec<(usize, ExitStatus)>| {
+        let p = &mut procs[k];
+        if p.status.is_none() {
+            if let Ok(Some(st)) = p.child.try_wait() {
+                p.status = Some(st);
+                exited.push((k, st));
+                return true;
+            }
+        }
+        false
+    };
+    loop {
+        // SAFETY: waitid writes only into `info`; WNOWAIT leaves the child to be reaped by try_wait.
+        let pid = unsafe {
+            let mut info: libc::siginfo_t = std::mem::zeroed();
+            if libc::waitid(libc::P_ALL, 0, &mut info, libc::WEXITED | libc::WNOHANG | libc::WNOWAIT) != 0 {
+                break;
+            }
+            info.si_pid()
+        };
+        if pid <= 0 {
+            break;
+        }
+        match procs.iter().position(|p| p.status.is_none() && p.child.id() == pid as u32) {
+            Some(k) if ask(k, procs, &mut exited) => {}
+            _ => {
+                for k in 0..procs.len() {
+                    ask(k, procs, &mut exited);
+                }
+                break;
+            }
+        }
+    }
+    exited
+}
+
+/// A child that the supervisor starts gets SIGTERM when the supervisor dies, however it dies
+/// (even SIGKILL): it then stops like on Ctrl-C, and nothing of a run outlives its supervisor.
+/// (The robots no longer ask for their parent at every tick: a system call per robot and tick.)
+trait DieWithParent {
+    fn die_with_parent(&mut self) -> &mut Self;
+}
+
+impl DieWithParent for Command {
+    fn die_with_parent(&mut self) -> &mut Self {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: the closure runs in the forked child before exec and calls only prctl(2),
+        // which is async-signal-safe; it allocates nothing and touches no lock.
+        unsafe {
+            self.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            })
+        }
+    }
+}
+
 fn describe(s: Option<ExitStatus>) -> String {
     use std::os::unix::process::ExitStatusExt;
     match s {
@@ -319,6 +385,7 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
             .stdin(Stdio::null())
             .stdout(log)
             .stderr(log2)
+            .die_with_parent()
             .spawn()
             .map_err(|e| format!("cannot start the {role} process ({}): {e}", launch.exe.display()))?;
         Ok(Proc { role, id, child, status: None })
@@ -449,14 +516,13 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         }
         // reap, decide restarts
         let now = Instant::now();
-        let mut exited: Vec<(usize, ExitStatus)> = vec![];
-        for (k, p) in procs.iter_mut().enumerate() {
-            if p.status.is_none() {
-                if let Ok(Some(st)) = p.child.try_wait() {
-                    p.status = Some(st);
-                    exited.push((k, st));
-                }
-            }
+        let exited = reap(&mut procs);
+        if exited.iter().any(|(_, st)| !st.success()) {
+            // a process that died holds places in the run's services with its ports: free them
+            // (for its restart, and so that the recorder sees a dead world go). Not for the
+            // processes that ended well: they removed their own, and a walk over every node
+            // for each of a thousand robots stopping would be a million lookups.
+            ns.remove_dead_nodes();
         }
         for (k, st) in exited {
             let (role, id, pid) = (procs[k].role, procs[k].id, procs[k].child.id());
@@ -694,6 +760,7 @@ fn start_recorder(launch: &Launch, dir: &Path, tag: &str, prefix: &str, node: &i
         .arg(launch.scenario.run.record_every.to_string())
         .arg("--ready-file")
         .arg(&ready);
+    cmd.die_with_parent();
     if launch.record.viewer {
         cmd.arg("--viewer");
     }
