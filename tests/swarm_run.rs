@@ -283,3 +283,51 @@ fn without_a_recorder_the_run_goes_on_and_says_why() {
         assert_eq!(s["ticks"], 100);
     }
 }
+
+/// The processes whose command line names `run` (the world, robots, recorder of that run), with
+/// their command lines.
+fn children_of_run(run: &std::path::Path) -> Vec<(i32, String)> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            let child = cmd.contains(" --run-dir ") && cmd.contains(run.to_str()?);
+            child.then(|| Some((e.file_name().to_string_lossy().parse::<i32>().ok()?, cmd))).flatten()
+        })
+        .collect()
+}
+
+#[test]
+fn a_supervisor_killed_outright_takes_every_child_with_it() {
+    let dir = temp_dir("supkill");
+    let run = dir.join("run");
+    let mut sup = swarm().args(["run", "--policy", "drive", "--episodes", "200", "--out", run.to_str().unwrap()]).spawn().unwrap();
+    let watchdog = Instant::now();
+    while std::fs::read_to_string(run.join("trace.jsonl")).map(|t| t.lines().count()).unwrap_or(0) < 20 {
+        assert!(watchdog.elapsed() < Duration::from_secs(60), "the run never got going");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let children = children_of_run(&run);
+    // the world and six robots at least
+    assert!(children.len() >= 7, "found {children:?}");
+    let tag = children[0].1.split_whitespace().skip_while(|w| *w != "--ns").nth(1).expect("--ns in the command line").to_string();
+    let pids: Vec<i32> = children.iter().map(|c| c.0).collect();
+    // SIGKILL: the supervisor gets no chance to stop anybody
+    // SAFETY: kill(2) on the child we spawned.
+    unsafe { libc::kill(sup.id() as i32, libc::SIGKILL) };
+    sup.wait().unwrap();
+    let killed = Instant::now();
+    while pids.iter().any(|&p| alive(p as u64)) {
+        let left: Vec<i32> = pids.iter().copied().filter(|&p| alive(p as u64)).collect();
+        assert!(killed.elapsed() < Duration::from_secs(20), "still running 20 s after their supervisor died: {left:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // what the world wrote so far stays
+    assert!(json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap()).len() >= 20);
+    // nobody is left to clean the run's shared memory (the next run would, after 10 s): do it
+    let ns = runtime::ipc::Namespace::new(&tag).unwrap();
+    assert!(ns.remove_all().is_ok(), "a node of the killed run is still alive");
+    assert!(shm_of(&tag).is_empty());
+}
