@@ -92,7 +92,7 @@ pub fn echo(ns: &crate::ipc::Namespace, names: &crate::ipc::ServiceNames) -> Res
     use crate::msg::{Command, FLAG_STOP, HELLO_TICK};
     let node = ns.node("echo").map_err(|e| e.to_string())?;
     let ports = crate::ipc::robot_ports(&node, names, 0, std::time::Duration::from_secs(10)).map_err(|e| e.to_string())?;
-    let send = |c: Command| -> Result<(), String> { ports.send(c).map_err(|e| e.to_string()) };
+    let send = |c: Command| -> Result<(), String> { ports.send(&c).map_err(|e| e.to_string()) };
     send(Command::new(0, HELLO_TICK, 0))?;
     loop {
         ports.state_ev.timed_wait(|_| {}, std::time::Duration::from_millis(200)).map_err(|e| format!("{e:?}"))?;

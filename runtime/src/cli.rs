@@ -229,8 +229,14 @@ fn stress_scenario(a: &StressArgs) -> Result<Scenario, CliError> {
     let robots = (s.herding.leaders + s.herding.followers) as f64;
     let cover = robots * std::f64::consts::PI * s.herding.robot_radius.powi(2) / (s.herding.width * s.herding.height);
     if s.run.collisions && cover > 0.33 {
-        eprintln!("swarm: {robots} discs would cover {:.0} % of the arena: collisions off (points) for this stress run", cover * 100.0);
+        eprintln!(
+            "swarm: {robots} discs would cover {:.0} % of the arena: collisions off (points, one rapier step a tick) for this stress run",
+            cover * 100.0
+        );
         s.run.collisions = false;
+        // points at constant velocity through a tick: rapier's substeps would compute the same
+        // motion ten times (a millisecond of the world's serial time per tick at 1000 robots)
+        s.run.substeps = 1;
     }
     s.validate().map_err(|e| e.to_string())?;
     Ok(s)

@@ -34,7 +34,6 @@ use iceoryx2_cal::event::trigger::{Configuration, HandlerInterface, State, Waite
 use iceoryx2_cal::event::{FileName, ListenerCreateError, ListenerWaitError, NotifierNotifyError, NotifierOpenError, Path};
 use iceoryx2_cal::named_concept::{NamedConceptPathHintRemoveError, NamedConceptRemoveError};
 use std::sync::atomic::{AtomicU32, Ordering};
-use std::time::Instant;
 
 /// The futex of one listener, in the listener's shared memory: `word` is 1 while a notification
 /// is pending, `sleepers` counts the listener's threads in `futex(WAIT)` (a notifier makes the
@@ -49,12 +48,13 @@ pub struct FutexMgmt {
 // SAFETY: two atomics, no pointer: valid in every process that maps the shared memory.
 unsafe impl ZeroCopySend for FutexMgmt {}
 
-/// `futex(2)` on a word that other processes map too (no FUTEX_PRIVATE_FLAG).
+/// `futex(2)` on a word that other processes map too (no FUTEX_PRIVATE_FLAG). For
+/// FUTEX_WAIT_BITSET `timeout` is an absolute CLOCK_MONOTONIC time; the bit set matches any.
 fn futex(word: &AtomicU32, op: libc::c_int, val: u32, timeout: Option<&libc::timespec>) -> libc::c_long {
     let ts = timeout.map_or(std::ptr::null(), |t| t as *const libc::timespec);
     // SAFETY: `word` is a live, aligned u32; the kernel reads it (WAIT) or only uses its address
     // (WAKE); `ts` is null or a valid timespec for the duration of the call.
-    unsafe { libc::syscall(libc::SYS_futex, word.as_ptr(), op, val, ts, std::ptr::null::<u32>(), 0u32) }
+    unsafe { libc::syscall(libc::SYS_futex, word.as_ptr(), op, val, ts, std::ptr::null::<u32>(), libc::FUTEX_BITSET_MATCH_ANY) }
 }
 
 /// The notifier's side: bumps the word, wakes a sleeping listener.
@@ -131,36 +131,45 @@ impl<E, S> FutexWaiter<E, S> {
 
     /// Sleeps until notified, a signal, or `timeout` (None: no limit) passed.
     fn sleep(&self, timeout: Option<Duration>) -> Result<(), ListenerWaitError> {
-        let end = timeout.map(|t| Instant::now() + t);
+        if self.take() {
+            return Ok(());
+        }
+        // one clock reading per wait: the kernel takes the deadline as an absolute time on the
+        // monotonic clock (FUTEX_WAIT_BITSET), a retry after a spurious wake-up keeps it
+        let deadline = match timeout {
+            Some(t) => {
+                let mut now = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+                // SAFETY: clock_gettime writes into `now` only.
+                unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut now) };
+                let nanos = now.tv_nsec as u64 + u64::from(t.subsec_nanos());
+                Some(libc::timespec {
+                    tv_sec: now
+                        .tv_sec
+                        .saturating_add(t.as_secs().min(i32::MAX as u64) as libc::time_t + (nanos / 1_000_000_000) as libc::time_t),
+                    tv_nsec: (nanos % 1_000_000_000) as libc::c_long,
+                })
+            }
+            None => None,
+        };
         let m = self.mgmt();
         loop {
+            m.sleepers.fetch_add(1, Ordering::SeqCst);
+            let r = futex(&m.word, libc::FUTEX_WAIT_BITSET, 0, deadline.as_ref());
+            m.sleepers.fetch_sub(1, Ordering::SeqCst);
             if self.take() {
                 return Ok(());
             }
-            let left = match end {
-                Some(end) => match end.checked_duration_since(Instant::now()) {
-                    Some(d) if !d.is_zero() => Some(d),
-                    _ => return Ok(()),
-                },
-                None => None,
-            };
-            let ts = left.map(|d| libc::timespec { tv_sec: d.as_secs() as libc::time_t, tv_nsec: d.subsec_nanos() as libc::c_long });
-            m.sleepers.fetch_add(1, Ordering::SeqCst);
-            let r = futex(&m.word, libc::FUTEX_WAIT, 0, ts.as_ref());
-            m.sleepers.fetch_sub(1, Ordering::SeqCst);
             if r < 0 {
                 match std::io::Error::last_os_error().raw_os_error() {
-                    // the word was set before we slept, or a spurious wake-up: look again
+                    // the word changed before we slept: look again
                     Some(libc::EAGAIN) => continue,
-                    // timeout or a signal: a wake-up without an event (the caller checks its
-                    // deadline and its termination flag)
-                    Some(libc::ETIMEDOUT) | Some(libc::EINTR) => {
-                        self.take();
-                        return Ok(());
-                    }
+                    // the deadline or a signal: a wake-up without an event (the caller checks
+                    // its own deadline and its termination flag)
+                    Some(libc::ETIMEDOUT) | Some(libc::EINTR) => return Ok(()),
                     _ => return Err(ListenerWaitError::InternalFailure),
                 }
             }
+            // woken with nothing pending (a spurious wake-up): sleep again until the deadline
         }
     }
 }

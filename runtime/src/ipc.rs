@@ -398,9 +398,9 @@ pub struct RobotPorts {
 
 impl RobotPorts {
     /// Sends a command and wakes the world with this robot's event id.
-    pub fn send(&self, c: Command) -> Result<(), IpcError> {
+    pub fn send(&self, c: &Command) -> Result<(), IpcError> {
         let sample = self.cmd.loan_uninit().map_err(err("loaning a command"))?;
-        sample.write_payload(c).send().map_err(err("sending a command"))?;
+        sample.write_payload(*c).send().map_err(err("sending a command"))?;
         self.cmd_ev.notify_with_custom_event_id(EventId::new(self.id)).map_err(err("notifying the world"))?;
         Ok(())
     }

@@ -141,6 +141,26 @@ impl Command {
             values: [[f32::NAN; 8]; MAX_ARENAS],
         }
     }
+
+    /// Copies `src`'s header and its first `arenas` arenas (the others are left as they are).
+    pub fn copy_arenas_from(&mut self, src: &Command, arenas: usize) {
+        let n = arenas.min(MAX_ARENAS);
+        (self.version, self.robot, self.tick, self.arenas, self.reserved) = (src.version, src.robot, src.tick, src.arenas, src.reserved);
+        self.heading[..n].copy_from_slice(&src.heading[..n]);
+        self.velocity[..n].copy_from_slice(&src.velocity[..n]);
+        self.values[..n].copy_from_slice(&src.values[..n]);
+    }
+
+    /// Makes this command all-still for `robot`, `tick` and its first `arenas` arenas, in place
+    /// (the others are left as they are): a robot reuses one command from tick to tick instead
+    /// of writing a new one's few KiB every tick.
+    pub fn restart(&mut self, robot: u32, tick: u64, arenas: u32) {
+        let n = (arenas as usize).min(MAX_ARENAS);
+        (self.version, self.robot, self.tick, self.arenas, self.reserved) = (MSG_VERSION, robot, tick, arenas, 0);
+        self.heading[..n].fill(-1);
+        self.velocity[..n].fill([0.0; 2]);
+        self.values[..n].fill([f32::NAN; 8]);
+    }
 }
 
 /// The header of a leader's transitions of one tick (one record per arena follows).

@@ -182,10 +182,11 @@ pub fn run(
     let mut rngs: Vec<Rng> = vec![];
     let mut state = ArenaState { leaders: vec![], followers: vec![] };
     let mut records: Vec<TransitionRecord> = vec![];
+    let mut cmd = Command::new(id as u32, 0, arenas as u32);
     loop {
         if last_tick.is_none() {
             // greet until the first state arrives; the world counts each robot once
-            send(&ports, Command::new(id as u32, HELLO_TICK, 0))?;
+            send(&ports, &Command::new(id as u32, HELLO_TICK, 0))?;
         }
         let woken = ports.state_ev.timed_wait(|_| {}, Duration::from_millis(200)).map_err(ipc::err("waiting for the state"))?;
         // a robot whose supervisor died stops; asking (a system call) only when no state came
@@ -233,7 +234,7 @@ pub fn run(
                         .collect();
                 }
             }
-            let mut cmd = Command::new(id as u32, h.tick, arenas as u32);
+            cmd.restart(id as u32, h.tick, arenas as u32);
             records.clear();
             for a in 0..arenas {
                 let arena = &poses[a * per..(a + 1) * per];
@@ -348,7 +349,7 @@ pub fn run(
                 }
             }
             if !end {
-                send(&ports, cmd)?;
+                send(&ports, &cmd)?;
                 last_tick = Some(h.tick);
                 stats.ticks += 1;
             }
@@ -382,6 +383,6 @@ fn send_transitions(tr: &Trainee, id: usize, tick: u64, records: &[TransitionRec
     Ok(())
 }
 
-fn send(ports: &ipc::RobotPorts, c: Command) -> Result<(), IpcError> {
+fn send(ports: &ipc::RobotPorts, c: &Command) -> Result<(), IpcError> {
     ports.send(c)
 }

@@ -289,11 +289,15 @@ pub fn run(
                     // a timeout: look at every robot once, in case a notification was lost
                     ready.extend(0..robots);
                 }
-                for c in ready.iter().flat_map(|&r| drain(&ports.cmd[r])) {
-                    match check_command(&c, tick, robots, arenas) {
+                // read in place: a command is a few KiB (MAX_ARENAS arenas), of which a tick
+                // uses its arenas only
+                let subs = &ports.cmd;
+                for sample in ready.iter().flat_map(|&r| std::iter::from_fn(move || subs[r].receive().ok().flatten())) {
+                    let c = sample.payload();
+                    match check_command(c, tick, robots, arenas) {
                         Verdict::Accept(r) if !got[r] => {
                             got[r] = true;
-                            cmds[r] = c;
+                            cmds[r].copy_arenas_from(c, arenas);
                             missing -= 1;
                         }
                         Verdict::Stale => {
