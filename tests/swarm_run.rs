@@ -188,17 +188,37 @@ fn alive(pid: u64) -> bool {
     }
 }
 
+/// The processes whose command line names `run` (the world, robots, recorder of that run), with
+/// their command lines.
+fn children_of_run(run: &std::path::Path) -> Vec<(i32, String)> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            let child = cmd.contains(" --run-dir ") && cmd.contains(run.to_str()?);
+            child.then(|| Some((e.file_name().to_string_lossy().parse::<i32>().ok()?, cmd))).flatten()
+        })
+        .collect()
+}
+
+/// Waits (up to 60 s) until the run's trace has at least `lines` lines.
+fn wait_for_trace(run: &std::path::Path, lines: usize) {
+    let watchdog = Instant::now();
+    while std::fs::read_to_string(run.join("trace.jsonl")).map(|t| t.lines().count()).unwrap_or(0) < lines {
+        assert!(watchdog.elapsed() < Duration::from_secs(60), "the run never got going");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 #[test]
 fn ctrl_c_mid_run_stops_every_child_and_keeps_the_trace() {
     let dir = temp_dir("sigint");
     let run = dir.join("run");
     let mut sup = swarm().args(["run", "--policy", "drive", "--episodes", "200", "--out", run.to_str().unwrap()]).spawn().unwrap();
     let trace_path = run.join("trace.jsonl");
-    let watchdog = Instant::now();
-    while std::fs::read_to_string(&trace_path).map(|t| t.lines().count()).unwrap_or(0) < 50 {
-        assert!(watchdog.elapsed() < Duration::from_secs(60), "the run never got going");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_for_trace(&run, 50);
     // SAFETY: kill(2) on the child we spawned.
     unsafe { libc::kill(sup.id() as i32, libc::SIGINT) };
     let signalled = Instant::now();
@@ -230,24 +250,12 @@ fn a_robot_that_dies_is_reported_and_the_run_fails_cleanly() {
     let dir = temp_dir("robotdeath");
     let run = dir.join("run");
     let mut sup = swarm().args(["run", "--policy", "drive", "--episodes", "200", "--out", run.to_str().unwrap()]).spawn().unwrap();
-    let watchdog = Instant::now();
+    wait_for_trace(&run, 21);
     // find follower 3's pid from its command line
-    let pid = loop {
-        assert!(watchdog.elapsed() < Duration::from_secs(60), "no follower process found");
-        let found = std::fs::read_dir("/proc").unwrap().filter_map(|e| e.ok()).find_map(|e| {
-            let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
-            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
-            (cmd.contains(run.to_str().unwrap()) && cmd.contains(" robot ") && cmd.ends_with("--id 3 "))
-                .then(|| e.file_name().to_string_lossy().parse::<i32>().ok())
-                .flatten()
-        });
-        if let Some(p) = found {
-            if std::fs::read_to_string(run.join("trace.jsonl")).map(|t| t.lines().count()).unwrap_or(0) > 20 {
-                break p;
-            }
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let pid = children_of_run(&run)
+        .into_iter()
+        .find_map(|(pid, cmd)| (cmd.contains(" robot ") && cmd.ends_with("--id 3 ")).then_some(pid))
+        .expect("no follower 3 process");
     // SAFETY: kill(2) on a process of the run we started.
     unsafe { libc::kill(pid, libc::SIGKILL) };
     let status = sup.wait().unwrap();
@@ -284,31 +292,12 @@ fn without_a_recorder_the_run_goes_on_and_says_why() {
     }
 }
 
-/// The processes whose command line names `run` (the world, robots, recorder of that run), with
-/// their command lines.
-fn children_of_run(run: &std::path::Path) -> Vec<(i32, String)> {
-    std::fs::read_dir("/proc")
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .filter_map(|e| {
-            let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
-            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
-            let child = cmd.contains(" --run-dir ") && cmd.contains(run.to_str()?);
-            child.then(|| Some((e.file_name().to_string_lossy().parse::<i32>().ok()?, cmd))).flatten()
-        })
-        .collect()
-}
-
 #[test]
 fn a_supervisor_killed_outright_takes_every_child_with_it() {
     let dir = temp_dir("supkill");
     let run = dir.join("run");
     let mut sup = swarm().args(["run", "--policy", "drive", "--episodes", "200", "--out", run.to_str().unwrap()]).spawn().unwrap();
-    let watchdog = Instant::now();
-    while std::fs::read_to_string(run.join("trace.jsonl")).map(|t| t.lines().count()).unwrap_or(0) < 20 {
-        assert!(watchdog.elapsed() < Duration::from_secs(60), "the run never got going");
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_for_trace(&run, 20);
     let children = children_of_run(&run);
     // the world and six robots at least
     assert!(children.len() >= 7, "found {children:?}");

@@ -239,14 +239,25 @@ pub fn terminated(_node: &Node<Svc>) -> bool {
 }
 
 impl WorldPorts {
-    /// Waits up to `timeout` for command notifications; returns the robots that sent some.
+    /// Waits up to `timeout` for command notifications; returns the robots that sent some, or
+    /// after a timeout every robot (to be looked at once, in case a notification was lost).
     pub fn wait_commands(&self, timeout: Duration, ready: &mut Vec<usize>) -> Result<(), IpcError> {
         ready.clear();
         self.cmd_ev.timed_wait(|e| ready.push(e.id.as_value()), timeout).map_err(err("waiting for commands"))?;
         ready.sort_unstable();
         ready.dedup();
         ready.retain(|&r| r < self.cmd.len());
+        if ready.is_empty() {
+            ready.extend(0..self.cmd.len());
+        }
         Ok(())
+    }
+
+    /// Every command waiting in the subscribers of `robots`, read in place in shared memory (a
+    /// command is a few KiB, of which a tick uses its arenas only). A receive error ends a
+    /// robot's commands; the caller's deadline counts it as missing.
+    pub fn commands<'a>(&'a self, robots: &'a [usize]) -> impl Iterator<Item = iceoryx2::sample::Sample<Svc, Command, ()>> + 'a {
+        robots.iter().flat_map(move |&r| std::iter::from_fn(move || self.cmd[r].receive().ok().flatten()))
     }
 }
 

@@ -285,14 +285,7 @@ pub fn run(
                 }
                 ports.wait_commands((until - now).min(Duration::from_millis(100)), &mut ready)?;
                 stats.exchange_wakes += 1;
-                if ready.is_empty() {
-                    // a timeout: look at every robot once, in case a notification was lost
-                    ready.extend(0..robots);
-                }
-                // read in place: a command is a few KiB (MAX_ARENAS arenas), of which a tick
-                // uses its arenas only
-                let subs = &ports.cmd;
-                for sample in ready.iter().flat_map(|&r| std::iter::from_fn(move || subs[r].receive().ok().flatten())) {
+                for sample in ports.commands(&ready) {
                     let c = sample.payload();
                     match check_command(c, tick, robots, arenas) {
                         Verdict::Accept(r) if !got[r] => {
@@ -463,16 +456,6 @@ impl Metrics {
     }
 }
 
-/// Every command waiting in one robot's subscriber (receive errors end the drain; they are
-/// counted as missing commands by the caller's deadline).
-fn drain(sub: &ipc::CommandSubscriber) -> Vec<Command> {
-    let mut out = vec![];
-    while let Ok(Some(sample)) = sub.receive() {
-        out.push(*sample.payload());
-    }
-    out
-}
-
 enum Verdict {
     /// A command of this robot for this tick.
     Accept(usize),
@@ -566,11 +549,8 @@ fn greet(
             return Err(IpcError("terminated while waiting for the robots".into()));
         }
         ports.wait_commands(Duration::from_millis(100), &mut ready)?;
-        if ready.is_empty() {
-            ready.extend(0..robots);
-        }
-        for c in ready.iter().flat_map(|&r| drain(&ports.cmd[r])) {
-            let c = &c;
+        for sample in ports.commands(&ready) {
+            let c = sample.payload();
             if c.tick == HELLO_TICK && c.version == MSG_VERSION && (c.robot as usize) < robots {
                 if !seen[c.robot as usize] {
                     seen[c.robot as usize] = true;

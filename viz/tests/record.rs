@@ -53,8 +53,7 @@ fn static_row(all: &HashMap<String, Vec<Row>>, entity: &str) -> Row {
 /// are checked against what arrived.
 #[test]
 fn records_a_real_run_and_rerun_reads_it_back() {
-    let Some(cli) = rerun_cli() else {
-        eprintln!("\n\n!!!!! SKIPPED: no rerun command line (install: python3 -m venv /root/.cache/swarm-ci/venv && /root/.cache/swarm-ci/venv/bin/pip install rerun-sdk==0.36.3) !!!!!\n\n");
+    let Some(cli) = rerun_cli_or_skip() else {
         return;
     };
     let dir = temp_dir("record");

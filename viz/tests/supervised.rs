@@ -37,8 +37,7 @@ fn verified(cli: &Path, dir: &Path) -> (String, std::collections::HashMap<String
 
 #[test]
 fn swarm_train_records_the_learner_and_the_supervisor() {
-    let Some(cli) = rerun_cli() else {
-        eprintln!("\n\n!!!!! SKIPPED: no rerun command line (pip install rerun-sdk==0.36.3) !!!!!\n\n");
+    let Some(cli) = rerun_cli_or_skip() else {
         return;
     };
     let dir = temp_dir("supervised-train");
@@ -86,8 +85,7 @@ fn swarm_train_records_the_learner_and_the_supervisor() {
 
 #[test]
 fn a_killed_robot_shows_in_the_recording_as_supervisor_events() {
-    let Some(cli) = rerun_cli() else {
-        eprintln!("\n\n!!!!! SKIPPED: no rerun command line (pip install rerun-sdk==0.36.3) !!!!!\n\n");
+    let Some(cli) = rerun_cli_or_skip() else {
         return;
     };
     let dir = temp_dir("supervised-kill");
@@ -155,8 +153,7 @@ impl Drop for Server {
 
 #[test]
 fn connect_streams_the_run_to_a_running_rerun_server() {
-    let Some(cli) = rerun_cli() else {
-        eprintln!("\n\n!!!!! SKIPPED: no rerun command line (pip install rerun-sdk==0.36.3) !!!!!\n\n");
+    let Some(cli) = rerun_cli_or_skip() else {
         return;
     };
     let dir = temp_dir("supervised-connect");

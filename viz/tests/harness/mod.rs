@@ -63,6 +63,16 @@ pub fn rerun_cli() -> Option<PathBuf> {
     found
 }
 
+/// The `rerun` command line for a test that needs it; without one, prints the SKIPPED banner
+/// (the caller returns).
+pub fn rerun_cli_or_skip() -> Option<PathBuf> {
+    let found = rerun_cli();
+    if found.is_none() {
+        eprintln!("\n\n!!!!! SKIPPED: no rerun command line (install: python3 -m venv /root/.cache/swarm-ci/venv && /root/.cache/swarm-ci/venv/bin/pip install rerun-sdk==0.36.3) !!!!!\n\n");
+    }
+    found
+}
+
 /// A process of the run, killed if the test ends early.
 pub struct Proc {
     /// Role and id, for messages.
