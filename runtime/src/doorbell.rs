@@ -48,13 +48,13 @@ pub struct FutexMgmt {
 // SAFETY: two atomics, no pointer: valid in every process that maps the shared memory.
 unsafe impl ZeroCopySend for FutexMgmt {}
 
-/// `futex(2)` on a word that other processes map too (no FUTEX_PRIVATE_FLAG). For
-/// FUTEX_WAIT_BITSET `timeout` is an absolute CLOCK_MONOTONIC time; the bit set matches any.
+/// `futex(2)` on a word that other processes map too (no FUTEX_PRIVATE_FLAG); for FUTEX_WAIT
+/// `timeout` is relative.
 fn futex(word: &AtomicU32, op: libc::c_int, val: u32, timeout: Option<&libc::timespec>) -> libc::c_long {
     let ts = timeout.map_or(std::ptr::null(), |t| t as *const libc::timespec);
     // SAFETY: `word` is a live, aligned u32; the kernel reads it (WAIT) or only uses its address
     // (WAKE); `ts` is null or a valid timespec for the duration of the call.
-    unsafe { libc::syscall(libc::SYS_futex, word.as_ptr(), op, val, ts, std::ptr::null::<u32>(), libc::FUTEX_BITSET_MATCH_ANY) }
+    unsafe { libc::syscall(libc::SYS_futex, word.as_ptr(), op, val, ts) }
 }
 
 /// The notifier's side: bumps the word, wakes a sleeping listener.
@@ -129,47 +129,33 @@ impl<E, S> FutexWaiter<E, S> {
         self.mgmt().word.swap(0, Ordering::SeqCst) != 0
     }
 
-    /// Sleeps until notified, a signal, or `timeout` (None: no limit) passed.
+    /// Sleeps until notified, a signal, a spurious wake-up or `timeout` (None: no limit).
+    ///
+    /// Every return but a notification is a wake-up without an event: the callers (the
+    /// world's collection of commands, a robot's wait for the state) look at their own deadline
+    /// and termination flag and wait again, so this needs no clock. The timeout goes to the
+    /// kernel as a relative time (FUTEX_WAIT), which spares the clock reading a deadline would
+    /// cost on every wait of every robot in every tick.
     fn sleep(&self, timeout: Option<Duration>) -> Result<(), ListenerWaitError> {
         if self.take() {
             return Ok(());
         }
-        // one clock reading per wait: the kernel takes the deadline as an absolute time on the
-        // monotonic clock (FUTEX_WAIT_BITSET), a retry after a spurious wake-up keeps it
-        let deadline = match timeout {
-            Some(t) => {
-                let mut now = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-                // SAFETY: clock_gettime writes into `now` only.
-                unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut now) };
-                let nanos = now.tv_nsec as u64 + u64::from(t.subsec_nanos());
-                Some(libc::timespec {
-                    tv_sec: now
-                        .tv_sec
-                        .saturating_add(t.as_secs().min(i32::MAX as u64) as libc::time_t + (nanos / 1_000_000_000) as libc::time_t),
-                    tv_nsec: (nanos % 1_000_000_000) as libc::c_long,
-                })
-            }
-            None => None,
-        };
+        let rel = timeout.map(|t| libc::timespec {
+            tv_sec: t.as_secs().min(i32::MAX as u64) as libc::time_t,
+            tv_nsec: t.subsec_nanos() as libc::c_long,
+        });
         let m = self.mgmt();
-        loop {
-            m.sleepers.fetch_add(1, Ordering::SeqCst);
-            let r = futex(&m.word, libc::FUTEX_WAIT_BITSET, 0, deadline.as_ref());
-            m.sleepers.fetch_sub(1, Ordering::SeqCst);
-            if self.take() {
-                return Ok(());
-            }
-            if r < 0 {
-                match std::io::Error::last_os_error().raw_os_error() {
-                    // the word changed before we slept: look again
-                    Some(libc::EAGAIN) => continue,
-                    // the deadline or a signal: a wake-up without an event (the caller checks
-                    // its own deadline and its termination flag)
-                    Some(libc::ETIMEDOUT) | Some(libc::EINTR) => return Ok(()),
-                    _ => return Err(ListenerWaitError::InternalFailure),
-                }
-            }
-            // woken with nothing pending (a spurious wake-up): sleep again until the deadline
+        m.sleepers.fetch_add(1, Ordering::SeqCst);
+        let r = futex(&m.word, libc::FUTEX_WAIT, 0, rel.as_ref());
+        m.sleepers.fetch_sub(1, Ordering::SeqCst);
+        if self.take() || r == 0 {
+            // notified, or woken with nothing pending (a notifier that saw an earlier sleep)
+            return Ok(());
+        }
+        match std::io::Error::last_os_error().raw_os_error() {
+            // the word was set before we slept (then `take` found it), the timeout, or a signal
+            Some(libc::EAGAIN) | Some(libc::ETIMEDOUT) | Some(libc::EINTR) => Ok(()),
+            _ => Err(ListenerWaitError::InternalFailure),
         }
     }
 }

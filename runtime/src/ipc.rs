@@ -240,14 +240,17 @@ pub fn terminated(_node: &Node<Svc>) -> bool {
 
 impl WorldPorts {
     /// Waits up to `timeout` for command notifications; returns the robots that sent some, or
-    /// after a timeout every robot (to be looked at once, in case a notification was lost).
+    /// after a timeout every robot (to be looked at once, in case a notification was lost). A
+    /// wake-up without an event before the timeout (a signal, a late wake of an earlier wait)
+    /// returns no robot.
     pub fn wait_commands(&self, timeout: Duration, ready: &mut Vec<usize>) -> Result<(), IpcError> {
         ready.clear();
+        let start = Instant::now();
         self.cmd_ev.timed_wait(|e| ready.push(e.id.as_value()), timeout).map_err(err("waiting for commands"))?;
         ready.sort_unstable();
         ready.dedup();
         ready.retain(|&r| r < self.cmd.len());
-        if ready.is_empty() {
+        if ready.is_empty() && start.elapsed() >= timeout {
             ready.extend(0..self.cmd.len());
         }
         Ok(())
