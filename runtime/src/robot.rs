@@ -194,7 +194,7 @@ pub fn run(
         // behind a process-wide mutex, and the parent is a system call (a thousand robots asking
         // cost about a microsecond each per tick). A signal that arrives while the robot sleeps
         // ends its wait at once; one that arrives while it works is seen within 16 ticks.
-        if (woken == 0 || stats.ticks % 16 == 0)
+        if (woken == 0 || stats.ticks.is_multiple_of(16))
             && (ipc::terminated(&node) || (woken == 0 && std::os::unix::process::parent_id() != parent))
         {
             return Ok(());
