@@ -9,9 +9,15 @@ varies by tens of percent between runs). With --baseline, every run of --swarm i
 run of the baseline binary at the same size, and the table gets the ratio of the two medians:
 both measured in the same session, interleaved, so the machine's mood hits both alike.
 
-Writes OUT/scale.csv (every run), OUT/scale.png (needs matplotlib) and prints a markdown table.
+"tick" is the exchange: from the world publishing a state to the last robot's command (what
+`swarm stress` reports as tick_p50_us); "full tick" adds the world's physics step and trace (with
+collisions on, rapier's ten substeps of every disc, which dominate at 50 and 200 robots). Every
+run also gets the CPU time of its steady state (10 % to 90 % of its ticks): busy, idle and stolen
+CPU-milliseconds per tick; the busy time is the figure the hypervisor's steal distorts least.
+
+Writes OUT/NAME.csv (every run), OUT/NAME.png (needs matplotlib) and prints a markdown table.
 """
-import argparse, csv, json, os, subprocess, sys, tempfile, shutil, statistics
+import argparse, csv, json, os, subprocess, sys, tempfile, shutil, statistics, time
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
@@ -32,21 +38,58 @@ def ticks_for(n):
 
 
 def cpu_times():
-    """(steal, total) jiffies of all CPUs from /proc/stat."""
+    """Jiffies of all CPUs from /proc/stat: (busy, idle, steal, total)."""
     with open("/proc/stat") as f:
         v = [int(x) for x in f.readline().split()[1:]]
-    return v[7], sum(v[:8])
+    user, nice, system, idle, iowait, irq, softirq, steal = v[:8]
+    return user + nice + system + irq + softirq, idle + iowait, steal, sum(v[:8])
+
+
+class TraceCounter:
+    """Counts the lines of a run's trace.jsonl as it grows (one line per arena and tick), reading
+    only the bytes added since the last look."""
+
+    def __init__(self, path):
+        self.path, self.pos, self.lines = path, 0, 0
+
+    def poll(self):
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(self.pos)
+                chunk = f.read()
+        except FileNotFoundError:
+            return 0
+        self.pos += len(chunk)
+        self.lines += chunk.count(b"\n")
+        return self.lines
 
 
 def stress(binary, n):
+    """One run; besides its report, the CPU time of its steady state: /proc/stat is read when
+    10 % and when 90 % of the ticks are in the trace, so start-up and shutdown stay out, and the
+    busy, idle and stolen CPU-milliseconds per tick come out apart. The busy time per tick is
+    the figure the hypervisor's steal distorts least."""
     d = tempfile.mkdtemp(prefix=f"swarm-scale-{n}-")
-    steal0, total0 = cpu_times()
+    ticks = ticks_for(n)
+    _, _, steal0, total0 = cpu_times()
     run = os.path.join(d, "run")
-    r = subprocess.run([binary, "stress", "--leaders", "1", "--followers", str(n - 1), "--ticks", str(ticks_for(n)), "--deadline-ms", "5000",
-                        "--out", run, "--json", "--no-record"], capture_output=True, text=True)
-    line = [l for l in r.stdout.splitlines() if l.startswith("{")]
+    # output to files, not pipes: a pipe nobody reads until the end could fill and stall the run
+    out_f, err_f = open(os.path.join(d, "stdout"), "w+"), open(os.path.join(d, "stderr"), "w+")
+    p = subprocess.Popen([binary, "stress", "--leaders", "1", "--followers", str(n - 1), "--ticks", str(ticks), "--deadline-ms", "5000",
+                          "--out", run, "--json", "--no-record"], stdout=out_f, stderr=err_f, text=True)
+    trace, window = TraceCounter(os.path.join(run, "trace.jsonl")), []
+    for mark in (ticks // 10, ticks * 9 // 10):
+        while p.poll() is None and trace.poll() < mark:
+            time.sleep(0.02)
+        if p.poll() is None:
+            window.append((trace.lines, cpu_times()))
+    p.wait()
+    out_f.seek(0), err_f.seek(0)
+    out, err = out_f.read(), err_f.read()
+    out_f.close(), err_f.close()
+    line = [l for l in out.splitlines() if l.startswith("{")]
     if not line:
-        sys.exit(f"stress with {n} robots ({binary}) printed no report:\n{r.stdout}\n{r.stderr}")
+        sys.exit(f"stress with {n} robots ({binary}) printed no report:\n{out}\n{err}")
     rep = json.loads(line[-1])
     with open(os.path.join(run, "summary.json")) as f:
         s = json.load(f)
@@ -54,8 +97,13 @@ def stress(binary, n):
     rep["tick_total_p50_us"] = s["tick_total_us"]["p50"]
     rep["robots"] = n
     # the hypervisor's share of this machine's CPUs during the run: the noise made visible
-    steal1, total1 = cpu_times()
+    _, _, steal1, total1 = cpu_times()
     rep["steal_pct"] = 100.0 * (steal1 - steal0) / max(1, total1 - total0)
+    if len(window) == 2 and window[1][0] > window[0][0]:
+        dt = window[1][0] - window[0][0]
+        jiffy_ms = 1000.0 / os.sysconf("SC_CLK_TCK")
+        busy, idle, steal = (jiffy_ms * (b - a) / dt for a, b in zip(window[0][1][:3], window[1][1][:3]))
+        rep.update(window_ticks=dt, busy_ms_per_tick=busy, idle_ms_per_tick=idle, steal_ms_per_tick=steal)
     shutil.rmtree(d, ignore_errors=True)
     return rep
 
@@ -76,10 +124,12 @@ for n in [int(x) for x in a.sizes.split(",")]:
             rep["repeat"] = k
             rows.append(rep)
             print(f"{n} robots, {label} #{k}: tick p50 {rep['tick_p50_us']:.0f} us, p99 {rep['tick_p99_us']:.0f} us, "
-                  f"{rep['robot_steps_per_s']:.0f} robot-steps/s, PSS {rep['pss_mib']:.2f} MiB, wall {rep['wall_s']:.0f} s, steal {rep['steal_pct']:.1f} %, {rep['status']}",
+                  f"{rep['robot_steps_per_s']:.0f} robot-steps/s, PSS {rep['pss_mib']:.2f} MiB, wall {rep['wall_s']:.0f} s, steal {rep['steal_pct']:.1f} %, "
+                  f"CPU per tick busy {rep.get('busy_ms_per_tick', float('nan')):.2f} / idle {rep.get('idle_ms_per_tick', float('nan')):.2f} / stolen {rep.get('steal_ms_per_tick', float('nan')):.2f} ms, {rep['status']}",
                   file=sys.stderr)
 keys = ["robots", "binary", "repeat", "processes", "ticks", "tick_p50_us", "tick_p99_us", "tick_max_us", "tick_total_p50_us",
-        "robot_steps_per_s", "rss_mib", "pss_mib", "deadline_misses", "wall_s", "steal_pct", "status"]
+        "robot_steps_per_s", "rss_mib", "pss_mib", "deadline_misses", "wall_s", "steal_pct", "window_ticks", "busy_ms_per_tick", "idle_ms_per_tick",
+        "steal_ms_per_tick", "status"]
 with open(os.path.join(a.out, f"{a.name}.csv"), "w", newline="") as f:
     w = csv.DictWriter(f, fieldnames=keys)
     w.writeheader()
@@ -88,8 +138,8 @@ with open(os.path.join(a.out, f"{a.name}.csv"), "w", newline="") as f:
 
 sizes = sorted({r["robots"] for r in rows})
 med = {(n, b): median_run([r for r in rows if r["robots"] == n and r["binary"] == b]) for n in sizes for b, _ in binaries}
-head = "| robot processes | ticks | tick p50 (us) | tick p99 (us) | p50 per robot (us) | robot-steps/s | RSS / robot (MiB) | PSS / robot (MiB) | start + stop (s) | CPU stolen (%) |"
-sep = "|---|---|---|---|---|---|---|---|---|---|"
+head = "| robot processes | ticks | tick p50 (us) | tick p99 (us) | full tick p50 (us) | p50 per robot (us) | robot-steps/s | RSS / robot (MiB) | PSS / robot (MiB) | start + stop (s) | CPU stolen (%) | busy CPU per robot-tick (us) |"
+sep = "|---|---|---|---|---|---|---|---|---|---|---|---|"
 if a.baseline:
     head += " baseline p50 / p99 (us) | p50 ratio | baseline start + stop (s) |"
     sep += "---|---|---|"
@@ -99,8 +149,8 @@ for n in sizes:
     r = med[(n, "swarm")]
     # wall time minus the ticks: starting and stopping the processes
     overhead = r["wall_s"] - r["tick_total_p50_us"] * r["ticks"] / 1e6
-    line = (f"| {n} | {r['ticks']} | {r['tick_p50_us']:.0f} | {r['tick_p99_us']:.0f} | {r['tick_p50_us'] / n:.1f} | {r['robot_steps_per_s']:.0f} | "
-            f"{r['rss_mib']:.2f} | {r['pss_mib']:.2f} | {overhead:.0f} | {r['steal_pct']:.1f} |")
+    line = (f"| {n} | {r['ticks']} | {r['tick_p50_us']:.0f} | {r['tick_p99_us']:.0f} | {r['tick_total_p50_us']:.0f} | {r['tick_p50_us'] / n:.1f} | {r['robot_steps_per_s']:.0f} | "
+            f"{r['rss_mib']:.2f} | {r['pss_mib']:.2f} | {overhead:.0f} | {r['steal_pct']:.1f} | {1000 * r.get('busy_ms_per_tick', float('nan')) / n:.1f} |")
     if a.baseline:
         b = med[(n, "baseline")]
         bover = b["wall_s"] - b["tick_total_p50_us"] * b["ticks"] / 1e6

@@ -114,16 +114,61 @@ fn relocate(pos: &mut [Vec2], i: usize, min_d: f64, bounds: Bounds) {
     for m in 1..=rings {
         let rho = m as f64 * step;
         let around = ((std::f64::consts::TAU * rho / step).ceil() as usize).max(6);
-        for k in 0..around {
-            let a = std::f64::consts::TAU * k as f64 / around as f64;
-            let mut c = [origin[0] + rho * a.cos(), origin[1] + rho * a.sin()];
-            bounds.clamp(&mut c);
-            if is_free(pos, i, c, min_d) {
-                pos[i] = c;
-                return;
-            }
+        let free = with_ring(around, |dirs| {
+            dirs.iter().find_map(|u| {
+                let mut c = [origin[0] + rho * u[0], origin[1] + rho * u[1]];
+                bounds.clamp(&mut c);
+                is_free(pos, i, c, min_d).then_some(c)
+            })
+        });
+        if let Some(c) = free {
+            pos[i] = c;
+            return;
         }
     }
+}
+
+/// Calls `f` with the unit directions of a ring of `around` spots, `(cos a, sin a)` for
+/// `a = TAU k / around`, computed once per ring size and thread: a crowded arena relocates discs
+/// every tick, and the sines and cosines of its rings were half of the world's time at 200
+/// robots. The same expressions as computing them in place, so the same bits.
+fn with_ring<R>(around: usize, f: impl FnOnce(&[Vec2]) -> R) -> R {
+    thread_local! {
+        static RINGS: std::cell::RefCell<Vec<Vec<Vec2>>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    RINGS.with(|rings| {
+        let mut rings = rings.borrow_mut();
+        if rings.len() <= around {
+            rings.resize_with(around + 1, Vec::new);
+        }
+        if rings[around].len() != around {
+            rings[around] = (0..around)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / around as f64;
+                    [a.cos(), a.sin()]
+                })
+                .collect();
+        }
+        f(&rings[around])
+    })
+}
+
+/// `(cos a, sin a)` for `a = GOLDEN_ANGLE * n`, computed once per `n` and thread. Discs driven
+/// into a corner are clamped onto the same point, and every sweep of the pass then asks for the
+/// direction of each coincident pair: at 200 robots these sines and cosines of large angles
+/// were half of the world's time. The same expression as computing it in place, so the same bits.
+fn golden_direction(n: usize) -> Vec2 {
+    thread_local! {
+        static DIRS: std::cell::RefCell<Vec<Vec2>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    DIRS.with(|dirs| {
+        let mut dirs = dirs.borrow_mut();
+        while dirs.len() <= n {
+            let angle = GOLDEN_ANGLE * dirs.len() as f64;
+            dirs.push([angle.cos(), angle.sin()]);
+        }
+        dirs[n]
+    })
 }
 
 /// Pushes discs `i` and `j` apart along their centre line to distance `min_d` (plus slack),
@@ -143,8 +188,7 @@ fn separate_pair(pos: &mut [Vec2], i: usize, j: usize, min_d: f64, bounds: Bound
             [d[0] / dist, d[1] / dist]
         } else {
             // Coincident centres have no line between them: pick a direction from the indices.
-            let angle = GOLDEN_ANGLE * (i * 31 + j * 7 + sweep) as f64;
-            [angle.cos(), angle.sin()]
+            golden_direction(i * 31 + j * 7 + sweep)
         };
         let deficit = min_d + SEPARATION_SLACK - dist;
         let (share_i, share_j) = match (attempt, i_stuck, j_stuck) {
@@ -174,6 +218,55 @@ mod tests {
             for c in &pos[i + 1..] {
                 assert!(dist(*a, *c) >= 2.0 * r - 1e-9, "{a:?} {c:?}");
             }
+        }
+    }
+
+    /// `relocate` as it was before the ring tables: sines and cosines computed in place.
+    fn relocate_in_place(pos: &mut [Vec2], i: usize, min_d: f64, bounds: Bounds) {
+        let origin = pos[i];
+        let step = 0.25 * min_d;
+        let reach = (bounds.hi[0] - bounds.lo[0]).hypot(bounds.hi[1] - bounds.lo[1]) + min_d;
+        for m in 1..=(reach / step).ceil() as usize {
+            let rho = m as f64 * step;
+            let around = ((std::f64::consts::TAU * rho / step).ceil() as usize).max(6);
+            for k in 0..around {
+                let a = std::f64::consts::TAU * k as f64 / around as f64;
+                let mut c = [origin[0] + rho * a.cos(), origin[1] + rho * a.sin()];
+                bounds.clamp(&mut c);
+                if is_free(pos, i, c, min_d) {
+                    pos[i] = c;
+                    return;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn relocating_with_ring_tables_gives_the_same_bits_as_computing_in_place() {
+        // a pile in a corner: every disc of it needs rings further out
+        let (r, w, h) = (0.05, 3.0, 2.0);
+        let bounds = Bounds::for_discs(w, h, r);
+        let mut pos: Vec<Vec2> = (0..150).map(|k| [0.06 + 0.013 * (k % 13) as f64, 0.06 + 0.011 * (k / 13) as f64]).collect();
+        let mut reference = pos.clone();
+        let mut farthest: f64 = 0.0;
+        for i in 0..pos.len() {
+            let before = pos[i];
+            relocate(&mut pos, i, 2.0 * r, bounds);
+            relocate_in_place(&mut reference, i, 2.0 * r, bounds);
+            assert_eq!(pos[i].map(f64::to_bits), reference[i].map(f64::to_bits), "disc {i}");
+            farthest = farthest.max(dist(before, pos[i]));
+        }
+        // rings far out, so tables of many sizes were used
+        assert!(farthest > 0.3, "the farthest move was {farthest} m: the pile was not crowded");
+        assert_valid(&pos, r, w, h);
+    }
+
+    #[test]
+    fn golden_directions_from_the_table_are_the_bits_computed_in_place() {
+        // out of order, so that the table grows in jumps and is read back below its end
+        for n in [7000, 3, 0, 6999, 128, 31 * 199 + 7 * 198 + 127] {
+            let angle = GOLDEN_ANGLE * n as f64;
+            assert_eq!(golden_direction(n).map(f64::to_bits), [angle.cos().to_bits(), angle.sin().to_bits()], "n = {n}");
         }
     }
 
