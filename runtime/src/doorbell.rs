@@ -16,8 +16,9 @@
 //! The waits stay blocking waits in the kernel, never a spin: a listener sleeps in `futex(WAIT)`
 //! until a notifier bumps the word or its timeout passes.
 //!
-//! A listener sleeping in the kernel is woken by a signal too (EINTR): that returns as a wake-up
-//! with no event, and the caller looks at its termination flag, as after a timeout.
+//! A listener sleeping in the kernel is woken by a signal too (EINTR): that, the timeout and a
+//! spurious wake-up return as a wake-up with no event, and the caller looks at its own deadline
+//! and termination flag.
 
 use core::fmt::Debug;
 use core::marker::PhantomData;
