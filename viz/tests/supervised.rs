@@ -142,11 +142,46 @@ fn viewer_without_a_viewer_installed_still_writes_the_file() {
 }
 
 /// A child killed when the test ends, failed or not.
+/// The rerun server of a test, in a process group of its own: `rerun` is a Python wrapper that
+/// starts the real server as its child, and a signal must reach both.
 struct Server(std::process::Child);
+
+impl Server {
+    fn spawn(cmd: &mut Command) -> Self {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: signal(2) is async-signal-safe; between fork and exec it only resets SIGINT,
+        // which a parent started in the background (a shell without job control) ignores, and
+        // an ignored SIGINT is inherited through exec: the server would never stop.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::signal(libc::SIGINT, libc::SIG_DFL);
+                Ok(())
+            });
+        }
+        Self(cmd.process_group(0).spawn().expect("cannot start the rerun server"))
+    }
+
+    /// Sends `sig` to the server's process group.
+    fn signal(&self, sig: libc::c_int) {
+        // SAFETY: kill(2) on the process group this test started.
+        unsafe { libc::kill(-(self.0.id() as i32), sig) };
+    }
+
+    /// Stops the server with SIGINT (it then writes out what it received); fails the test if it
+    /// is still running after `limit`.
+    fn stop(&mut self, limit: std::time::Duration) {
+        self.signal(libc::SIGINT);
+        let start = std::time::Instant::now();
+        while self.0.try_wait().expect("waiting for the rerun server").is_none() {
+            assert!(start.elapsed() < limit, "the rerun server did not stop within {limit:?} of SIGINT");
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+    }
+}
 
 impl Drop for Server {
     fn drop(&mut self) {
-        let _ = self.0.kill();
+        self.signal(libc::SIGKILL);
         let _ = self.0.wait();
     }
 }
@@ -160,14 +195,12 @@ fn connect_streams_the_run_to_a_running_rerun_server() {
     let live = dir.join("live.rrd");
     // a free port, then the real rerun gRPC server saving what it receives
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-    let mut server = Server(
+    let mut server = Server::spawn(
         Command::new(&cli)
             .args(["--port", &port.to_string(), "--save", live.to_str().unwrap()])
             .env("RERUN_ANALYTICS", "false")
             .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .unwrap(),
+            .stderr(std::process::Stdio::null()),
     );
     let up = std::time::Instant::now();
     while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
@@ -179,9 +212,7 @@ fn connect_streams_the_run_to_a_running_rerun_server() {
     swarm(&["run", "--episodes", "1", "--connect", &url, "--out", run.to_str().unwrap()]);
     // the server writes the file as it receives; SIGINT ends it cleanly
     std::thread::sleep(std::time::Duration::from_millis(500));
-    // SAFETY: kill(2) on the server process this test started.
-    unsafe { libc::kill(server.0.id() as i32, libc::SIGINT) };
-    let _ = server.0.wait();
+    server.stop(std::time::Duration::from_secs(30));
     // (a streamed save has no footer: `rrd verify` wants one, `rrd print` reads it)
     let streamed = row_counts(&rerun(&cli, &["rrd", "print", live.to_str().unwrap()]));
     let (_, file) = verified(&cli, &run);
