@@ -46,8 +46,8 @@ def cpu_times():
 
 
 class TraceCounter:
-    """Counts the lines of a run's trace.jsonl as it grows (one line per arena and tick), reading
-    only the bytes added since the last look."""
+    """Counts the lines of a run's trace.jsonl as it grows, reading only the bytes added since
+    the last look: one line per tick, as `swarm stress` without a scenario runs one arena."""
 
     def __init__(self, path):
         self.path, self.pos, self.lines = path, 0, 0
