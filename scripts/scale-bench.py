@@ -17,7 +17,7 @@ CPU-milliseconds per tick; the busy time is the figure the hypervisor's steal di
 
 Writes OUT/NAME.csv (every run), OUT/NAME.png (needs matplotlib) and prints a markdown table.
 """
-import argparse, csv, json, os, subprocess, sys, tempfile, shutil, statistics, time
+import argparse, csv, json, os, subprocess, sys, tempfile, shutil, time
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
@@ -67,8 +67,7 @@ class TraceCounter:
 def stress(binary, n):
     """One run; besides its report, the CPU time of its steady state: /proc/stat is read when
     10 % and when 90 % of the ticks are in the trace, so start-up and shutdown stay out, and the
-    busy, idle and stolen CPU-milliseconds per tick come out apart. The busy time per tick is
-    the figure the hypervisor's steal distorts least."""
+    busy, idle and stolen CPU-milliseconds per tick come out apart."""
     d = tempfile.mkdtemp(prefix=f"swarm-scale-{n}-")
     ticks = ticks_for(n)
     _, _, steal0, total0 = cpu_times()

@@ -203,6 +203,15 @@ fn children_of_run(run: &std::path::Path) -> Vec<(i32, String)> {
         .collect()
 }
 
+/// Starts a 200-episode drive run in a fresh folder `name` and waits until its trace has
+/// `lines` lines; the run's folder and its supervisor.
+fn start_long_run(name: &str, lines: usize) -> (std::path::PathBuf, std::process::Child) {
+    let run = temp_dir(name).join("run");
+    let sup = swarm().args(["run", "--policy", "drive", "--episodes", "200", "--out", run.to_str().unwrap()]).spawn().unwrap();
+    wait_for_trace(&run, lines);
+    (run, sup)
+}
+
 /// Waits (up to 60 s) until the run's trace has at least `lines` lines.
 fn wait_for_trace(run: &std::path::Path, lines: usize) {
     let watchdog = Instant::now();
@@ -214,11 +223,8 @@ fn wait_for_trace(run: &std::path::Path, lines: usize) {
 
 #[test]
 fn ctrl_c_mid_run_stops_every_child_and_keeps_the_trace() {
-    let dir = temp_dir("sigint");
-    let run = dir.join("run");
-    let mut sup = swarm().args(["run", "--policy", "drive", "--episodes", "200", "--out", run.to_str().unwrap()]).spawn().unwrap();
+    let (run, mut sup) = start_long_run("sigint", 50);
     let trace_path = run.join("trace.jsonl");
-    wait_for_trace(&run, 50);
     // SAFETY: kill(2) on the child we spawned.
     unsafe { libc::kill(sup.id() as i32, libc::SIGINT) };
     let signalled = Instant::now();
@@ -247,10 +253,7 @@ fn ctrl_c_mid_run_stops_every_child_and_keeps_the_trace() {
 
 #[test]
 fn a_robot_that_dies_is_reported_and_the_run_fails_cleanly() {
-    let dir = temp_dir("robotdeath");
-    let run = dir.join("run");
-    let mut sup = swarm().args(["run", "--policy", "drive", "--episodes", "200", "--out", run.to_str().unwrap()]).spawn().unwrap();
-    wait_for_trace(&run, 21);
+    let (run, mut sup) = start_long_run("robotdeath", 21);
     // find follower 3's pid from its command line
     let pid = children_of_run(&run)
         .into_iter()
@@ -294,10 +297,7 @@ fn without_a_recorder_the_run_goes_on_and_says_why() {
 
 #[test]
 fn a_supervisor_killed_outright_takes_every_child_with_it() {
-    let dir = temp_dir("supkill");
-    let run = dir.join("run");
-    let mut sup = swarm().args(["run", "--policy", "drive", "--episodes", "200", "--out", run.to_str().unwrap()]).spawn().unwrap();
-    wait_for_trace(&run, 20);
+    let (run, mut sup) = start_long_run("supkill", 20);
     let children = children_of_run(&run);
     // the world and six robots at least
     assert!(children.len() >= 7, "found {children:?}");

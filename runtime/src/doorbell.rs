@@ -58,36 +58,38 @@ fn futex(word: &AtomicU32, op: libc::c_int, val: u32, timeout: Option<&libc::tim
     unsafe { libc::syscall(libc::SYS_futex, word.as_ptr(), op, val, ts) }
 }
 
-/// The notifier's side: bumps the word, wakes a sleeping listener.
-pub struct FutexHandle<E, S> {
+/// A listener's futex as seen from one port: the notifier's side (bumps the word, wakes a
+/// sleeping listener) and the listener's (sleeps on the word) are the same pointer into the
+/// listener's shared memory, so one type plays both roles.
+pub struct Futex<E, S> {
     mgmt: NonNull<FutexMgmt>,
     _p: PhantomData<(E, S)>,
 }
 
-impl<E, S> Debug for FutexHandle<E, S> {
+impl<E, S> Debug for Futex<E, S> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("FutexHandle")
+        f.write_str("Futex")
     }
 }
 
-// SAFETY: the pointee is two atomics in shared memory that the owning Handle keeps mapped.
-unsafe impl<E, S> Send for FutexHandle<E, S> {}
+// SAFETY: the pointee is two atomics in shared memory that iceoryx2's Handle or Waiter, which
+// owns this value next to the storage, keeps mapped.
+unsafe impl<E, S> Send for Futex<E, S> {}
 // SAFETY: as above; every access is atomic.
-unsafe impl<E, S> Sync for FutexHandle<E, S> {}
+unsafe impl<E, S> Sync for Futex<E, S> {}
 
-impl<E, S> Abandonable for FutexHandle<E, S> {
+impl<E, S> Abandonable for Futex<E, S> {
     unsafe fn abandon_in_place(_this: NonNull<Self>) {}
 }
 
-impl<E: EventState, S: DynamicStorage<State<E, FutexMgmt>>> HandlerInterface<E, FutexMgmt, S> for FutexHandle<E, S> {
+impl<E: EventState, S: DynamicStorage<State<E, FutexMgmt>>> HandlerInterface<E, FutexMgmt, S> for Futex<E, S> {
     fn open(_name: &FileName, _config: &Configuration, mgmt: &FutexMgmt) -> Result<Self, NotifierOpenError> {
         // the management data lives in the storage that iceoryx2's Handle owns next to this one
         Ok(Self { mgmt: NonNull::from(mgmt), _p: PhantomData })
     }
 
     fn notify(&self) -> Result<(), NotifierNotifyError> {
-        // SAFETY: see the type: mapped for as long as this handle lives.
-        let m = unsafe { self.mgmt.as_ref() };
+        let m = self.mgmt();
         // SeqCst on both sides: either the listener sees the word set before it sleeps (the
         // kernel checks it atomically in WAIT), or this load sees it sleeping and wakes it
         m.word.store(1, Ordering::SeqCst);
@@ -98,30 +100,9 @@ impl<E: EventState, S: DynamicStorage<State<E, FutexMgmt>>> HandlerInterface<E, 
     }
 }
 
-/// The listener's side: sleeps on the word.
-pub struct FutexWaiter<E, S> {
-    mgmt: NonNull<FutexMgmt>,
-    _p: PhantomData<(E, S)>,
-}
-
-impl<E, S> Debug for FutexWaiter<E, S> {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str("FutexWaiter")
-    }
-}
-
-// SAFETY: as for FutexHandle.
-unsafe impl<E, S> Send for FutexWaiter<E, S> {}
-// SAFETY: as for FutexHandle.
-unsafe impl<E, S> Sync for FutexWaiter<E, S> {}
-
-impl<E, S> Abandonable for FutexWaiter<E, S> {
-    unsafe fn abandon_in_place(_this: NonNull<Self>) {}
-}
-
-impl<E, S> FutexWaiter<E, S> {
+impl<E, S> Futex<E, S> {
     fn mgmt(&self) -> &FutexMgmt {
-        // SAFETY: the storage that holds it outlives this waiter (iceoryx2's Waiter owns both).
+        // SAFETY: see the type: mapped for as long as this value lives.
         unsafe { self.mgmt.as_ref() }
     }
 
@@ -161,7 +142,7 @@ impl<E, S> FutexWaiter<E, S> {
     }
 }
 
-impl<E: EventState, S: DynamicStorage<State<E, FutexMgmt>>> WaiterInterface<E, FutexMgmt, S> for FutexWaiter<E, S> {
+impl<E: EventState, S: DynamicStorage<State<E, FutexMgmt>>> WaiterInterface<E, FutexMgmt, S> for Futex<E, S> {
     const IS_FILE_DESCRIPTOR_BASED: bool = false;
 
     unsafe fn remove(_name: &FileName, _config: &Configuration) -> Result<bool, NamedConceptRemoveError> {
@@ -205,8 +186,8 @@ pub type FutexEvent = EventImpl<
     RelocatableCountingBitSet,
     FutexMgmt,
     FutexStorage,
-    FutexHandle<RelocatableCountingBitSet, FutexStorage>,
-    FutexWaiter<RelocatableCountingBitSet, FutexStorage>,
+    Futex<RelocatableCountingBitSet, FutexStorage>,
+    Futex<RelocatableCountingBitSet, FutexStorage>,
 >;
 
 /// The service type of every port of a swarm run: `iceoryx2::service::ipc::Service` with the

@@ -186,7 +186,7 @@ pub fn run(
     loop {
         if last_tick.is_none() {
             // greet until the first state arrives; the world counts each robot once
-            send(&ports, &Command::new(id as u32, HELLO_TICK, 0))?;
+            ports.send(&Command::new(id as u32, HELLO_TICK, 0))?;
         }
         let woken = ports.state_ev.timed_wait(|_| {}, Duration::from_millis(200)).map_err(ipc::err("waiting for the state"))?;
         // a robot told to stop (SIGTERM) or whose supervisor died stops. Asked when no state
@@ -355,7 +355,7 @@ pub fn run(
                 }
             }
             if !end {
-                send(&ports, &cmd)?;
+                ports.send(&cmd)?;
                 last_tick = Some(h.tick);
                 stats.ticks += 1;
             }
@@ -387,8 +387,4 @@ fn send_transitions(tr: &Trainee, id: usize, tick: u64, records: &[TransitionRec
     sample.send().map_err(ipc::err("sending transitions"))?;
     tr.ports.transitions_ev.notify().map_err(ipc::err("notifying the learner"))?;
     Ok(())
-}
-
-fn send(ports: &ipc::RobotPorts, c: &Command) -> Result<(), IpcError> {
-    ports.send(c)
 }

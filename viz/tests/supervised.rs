@@ -141,9 +141,9 @@ fn viewer_without_a_viewer_installed_still_writes_the_file() {
     }
 }
 
-/// A child killed when the test ends, failed or not.
 /// The rerun server of a test, in a process group of its own: `rerun` is a Python wrapper that
-/// starts the real server as its child, and a signal must reach both.
+/// starts the real server as its child, and a signal must reach both. Killed when the test
+/// ends, failed or not.
 struct Server(std::process::Child);
 
 impl Server {
