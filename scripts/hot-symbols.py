@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
-"""Writes link/hot-symbols.txt: the functions a robot, the world and the supervisor run every tick,
-hottest first, for the linker to pack together (build.rs passes the file to lld as
---symbol-ordering-file).
+"""Writes link/hot-text.ld: a linker script that packs the functions a robot, the world and the
+supervisor run every tick, hottest first, into one output section `.text.hot` placed before
+`.text` (build.rs passes it to the linker with -T).
 
-Usage: scripts/hot-symbols.py [--swarm PATH] [--robots 1000] [--seconds 4] [--out link/hot-symbols.txt]
+Usage: scripts/hot-symbols.py [--swarm PATH] [--robots 1000] [--seconds 4] [--out link/hot-text.ld]
 
 Why: at 1000 robot processes on 2 cores every robot's tick starts cold; after 999 other address
 spaces ran, each distinct page it touches is a TLB miss with a page walk through cold page tables,
@@ -12,12 +12,16 @@ default order, the 50-odd functions of a robot's tick sit on 36 pages of the bin
 packed, on 10.
 
 How: runs `swarm stress` with --robots robot processes, samples every CPU with `perf record` for
---seconds in the steady state, and keeps the leaf symbols (mangled, as the linker knows them) that
-fell in the swarm binary: the robots' first, by samples, then the world's, then the rest's. A
-function too short to be sampled stays where the linker puts it. Needs perf and the permission
-to sample the whole system (root, or kernel.perf_event_paranoid <= 0). The names carry the hash
-of their crate's build; a toolchain or dependency update changes them, and the test
-`hot_symbols_are_packed_in_the_binary` then asks for this script to be run again.
+--seconds in the steady state, and keeps the leaf symbols that fell in the swarm binary: the
+robots' first, by samples, then the world's, then the rest's. A function too short to be sampled
+stays where the linker puts it. Needs perf and the permission to sample the whole system (root,
+or kernel.perf_event_paranoid <= 0).
+
+The script names input sections (`.text.<mangled name>`, one per function) by patterns: the
+hashes in mangled names (`17h<16 hex>E`, `.llvm.<n>`, v0's crate disambiguators `Cs<..>_`) depend
+on the build (its path, the toolchain) and become `*`; a pattern may then also take another
+instantiation of the same generic function. A renamed function no longer matches; the test
+`hot_functions_are_packed_in_the_binary` then asks for this script to be run again.
 """
 import argparse, collections, os, re, shutil, signal, subprocess, sys, tempfile, time
 
@@ -25,7 +29,7 @@ ap = argparse.ArgumentParser()
 ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
 ap.add_argument("--robots", type=int, default=1000)
 ap.add_argument("--seconds", type=float, default=4.0)
-ap.add_argument("--out", default="link/hot-symbols.txt")
+ap.add_argument("--out", default="link/hot-text.ld")
 a = ap.parse_args()
 
 if shutil.which("perf") is None:
@@ -88,16 +92,29 @@ for line in script.splitlines():
     role = roles[pid] if roles[pid] in ("robot", "world") else "other"
     counts[role][sym] += 1
 
-order, seen = [], set()
-for role in ("robot", "world", "other"):
-    for sym, _ in counts[role].most_common():
-        if sym not in seen:
-            seen.add(sym)
-            order.append(sym)
+
+
+def pattern(sym):
+    """The build-independent part of a mangled name, its hashes as `*`."""
+    p = re.sub(r"17h[0-9a-f]{16}E(\.llvm\.\d+)?$", "17h*", sym)
+    p = re.sub(r"\.llvm\.\d+$", "*", p)
+    return re.sub(r"Cs[0-9A-Za-z]+_", "Cs*_", p) if p.startswith("_R") else p
+
+
 if sum(counts["robot"].values()) < 1000:
     sys.exit(f"hot-symbols: only {sum(counts['robot'].values())} samples in robot processes; is perf allowed to sample the system?")
+seen, body = set(), []
+for role in ("robot", "world", "other"):
+    body.append(f"    /* {role} */")
+    for sym, _ in counts[role].most_common():
+        p = pattern(sym)
+        if p not in seen:
+            seen.add(p)
+            body.append(f"    *(.text.{p})")
 os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
 with open(a.out, "w") as f:
-    f.write("".join(s + "\n" for s in order))
-print(f"hot-symbols: {len(order)} symbols ({len(counts['robot'])} of the robots', "
+    f.write("/* Written by scripts/hot-symbols.py from a profile of a {}-robot run: the functions of a tick,\n"
+            "   a robot's first, hottest first. build.rs gives this script to the linker. */\n".format(a.robots))
+    f.write("SECTIONS\n{\n  .text.hot : {\n" + "\n".join(body) + "\n  }\n}\nINSERT BEFORE .text;\n")
+print(f"hot-symbols: {len(seen)} patterns ({len(counts['robot'])} functions of the robots', "
       f"{sum(counts['robot'].values())} robot samples) -> {a.out}")

@@ -1,7 +1,7 @@
-//! The binary's code layout: the functions of a tick listed in `link/hot-symbols.txt` sit
-//! together, in the listed order, at the start of the code (build.rs gives the list to the
-//! linker). Fails when the list no longer names this build's functions: a toolchain or
-//! dependency update changed their mangled names, and `scripts/hot-symbols.py` must be run again.
+//! The binary's code layout: the functions of a tick named in `link/hot-text.ld` sit together,
+//! in the listed order, at the start of the code (build.rs gives the script to the linker).
+//! Fails when the script no longer names this build's functions (a renamed function, a changed
+//! dependency): `scripts/hot-symbols.py` must then be run again.
 
 use std::collections::HashMap;
 
@@ -34,39 +34,80 @@ fn functions(elf: &[u8]) -> HashMap<String, (u64, u64)> {
     out
 }
 
+/// Whether `name` matches `pattern`, whose only wildcard is `*` (the linker script's patterns
+/// replace the build-dependent hashes of mangled names by `*`).
+fn glob(pattern: &str, name: &str) -> bool {
+    let parts: Vec<&str> = pattern.split('*').collect();
+    let (first, last) = (parts[0], parts[parts.len() - 1]);
+    if parts.len() == 1 {
+        return pattern == name;
+    }
+    if !name.starts_with(first) || name.len() < first.len() + last.len() || !name.ends_with(last) {
+        return false;
+    }
+    let mut rest = &name[first.len()..name.len() - last.len()];
+    for mid in &parts[1..parts.len() - 1] {
+        match rest.find(mid) {
+            Some(i) => rest = &rest[i + mid.len()..],
+            None => return false,
+        }
+    }
+    true
+}
+
+/// The robot's section patterns of the linker script, in order (the functions between the
+/// `/* robot */` and the `/* world */` comment).
+fn robot_patterns(script: &str) -> Vec<&str> {
+    let from = script.find("/* robot */").expect("no /* robot */ part in link/hot-text.ld");
+    let to = script.find("/* world */").expect("no /* world */ part in link/hot-text.ld");
+    script[from..to].lines().filter_map(|l| l.trim().strip_prefix("*(.text.").and_then(|p| p.strip_suffix(')'))).collect()
+}
+
 #[test]
-fn hot_symbols_are_packed_in_the_binary() {
+fn glob_matches_like_the_linker() {
+    assert!(glob("_ZN7runtime5robot3run17h*", "_ZN7runtime5robot3run17he13434955b14981cE"));
+    assert!(!glob("_ZN7runtime5robot3run17h*", "_ZN7runtime5world3run17h80914fbc9fbd6239E"));
+    assert!(glob("_RNvCs*_7___rustc12___rdl_alloc", "_RNvCsfLfy6EI15iL_7___rustc12___rdl_alloc"));
+    assert!(!glob("_RNvCs*_7___rustc12___rdl_alloc", "_RNvCsfLfy6EI15iL_7___rustc14___rdl_dealloc"));
+    assert!(glob("a*b*c", "aXbYc") && !glob("a*b*c", "aXcYb") && glob("abc", "abc") && !glob("abc", "abcd"));
+}
+
+#[test]
+fn hot_functions_are_packed_in_the_binary() {
     if option_env!("SWARM_HOT_LAYOUT") == Some("0") {
         eprintln!("SWARM_HOT_LAYOUT=0: the binary is linked in the default order; nothing to check");
         return;
     }
-    let list = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/link/hot-symbols.txt")).unwrap();
-    let listed: Vec<&str> = list.lines().map(str::trim).filter(|l| !l.is_empty()).collect();
-    assert!(listed.len() >= 50, "link/hot-symbols.txt lists {} functions", listed.len());
+    let script = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/link/hot-text.ld")).unwrap();
+    let patterns = robot_patterns(&script);
+    assert!(patterns.len() >= 30, "link/hot-text.ld names {} functions of the robot", patterns.len());
     let elf = std::fs::read(env!("CARGO_BIN_EXE_swarm")).unwrap();
     let funcs = functions(&elf);
     assert!(funcs.len() > 2_000, "the symbol table of the swarm binary has {} functions (stripped?)", funcs.len());
-    let found: Vec<(&str, u64, u64)> = listed.iter().filter_map(|n| funcs.get(*n).map(|&(a, s)| (*n, a, s))).collect();
-    // the robot's tick is the head of the list; a few names of the world's and the supervisor's
-    // (ThinLTO's .llvm.<hash> suffixes) may change with any edit
-    let head = &listed[..40];
-    let missing: Vec<&&str> = head.iter().filter(|n| !funcs.contains_key(**n)).collect();
-    assert!(
-        missing.len() <= 2 && found.len() * 10 >= listed.len() * 9,
-        "link/hot-symbols.txt names functions this build does not have ({} of the first 40 missing, {} of {} found): \
-         run scripts/hot-symbols.py again. Missing: {missing:?}",
-        missing.len(),
-        found.len(),
-        listed.len()
-    );
-    // in the listed order (identical functions folded into one share an address)
-    for w in found.windows(2) {
-        assert!(w[0].1 <= w[1].1, "{} at {:#x} comes after {} at {:#x}: the ordering file was not applied", w[0].0, w[0].1, w[1].0, w[1].1);
+    // every pattern's functions, in the script's order
+    let mut placed: Vec<(&str, u64, u64)> = vec![];
+    let mut missing = vec![];
+    for p in &patterns {
+        let mut m: Vec<(u64, u64)> = funcs.iter().filter(|(n, _)| glob(p, n)).map(|(_, &v)| v).collect();
+        if m.is_empty() {
+            missing.push(*p);
+        }
+        m.sort_unstable();
+        placed.extend(m.into_iter().map(|(a, s)| (*p, a, s)));
     }
-    // and together: the first 40 found span little more than their own sizes
-    let first = &found[..40.min(found.len())];
-    let span = first.last().map(|l| l.1 + l.2).unwrap_or(0) - first[0].1;
-    let sizes: u64 = first.iter().map(|f| f.2).sum();
-    assert!(span <= sizes + 4096 * 2, "the first {} hot functions span {span} bytes for {sizes} bytes of code", first.len());
+    assert!(
+        missing.len() <= 2,
+        "link/hot-text.ld names functions this build does not have: run scripts/hot-symbols.py again. Missing: {missing:?}"
+    );
+    // in the script's order (identical functions folded into one share an address)
+    for w in placed.windows(2) {
+        assert!(w[0].1 <= w[1].1, "{} at {:#x} comes after {} at {:#x}: the linker script was not applied", w[0].0, w[0].1, w[1].0, w[1].1);
+    }
+    // and together: the robot's functions span little more than their own code
+    let span = placed.last().map(|l| l.1 + l.2).unwrap_or(0) - placed[0].1;
+    let mut code: Vec<(u64, u64)> = placed.iter().map(|p| (p.1, p.2)).collect();
+    code.dedup();
+    let sizes: u64 = code.iter().map(|c| c.1).sum();
+    assert!(span <= sizes + 2 * 4096, "the robot's {} functions span {span} bytes for {sizes} bytes of code", placed.len());
     assert!(span <= 96 * 1024, "the robot's tick code spans {span} bytes");
 }
