@@ -128,3 +128,36 @@ fn a_learner_killed_mid_run_restarts_from_its_checkpoint_with_nothing_counted_tw
     assert_eq!(std::fs::read(run.join("qnet.json")).unwrap(), std::fs::read(q).unwrap());
     assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
 }
+
+#[test]
+fn a_supervisor_stopped_and_continued_finishes_its_run() {
+    // iceoryx2's signal handler catches SIGCONT (and SIGTSTP, SIGUSR1, ...): the supervisor's
+    // sleeps end early then, which once read as SIGINT and stopped the whole run
+    let run = temp_dir("fault-sigcont").join("run");
+    let mut sup = swarm()
+        .args(["stress", "--leaders", "1", "--followers", "4", "--ticks", "300", "--rate", "100", "--out", run.to_str().unwrap(), "--json"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let watchdog = std::time::Instant::now();
+    while std::fs::read_to_string(run.join("trace.jsonl")).map(|t| t.lines().count()).unwrap_or(0) < 20 {
+        assert!(watchdog.elapsed() < std::time::Duration::from_secs(60), "the run never got going");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let pid = sup.id() as i32;
+    for sig in [libc::SIGSTOP, libc::SIGCONT, libc::SIGCONT, libc::SIGSTOP, libc::SIGCONT] {
+        // SAFETY: kill(2) on the child we spawned.
+        unsafe { libc::kill(pid, sig) };
+        std::thread::sleep(std::time::Duration::from_millis(150));
+    }
+    let out = sup.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    let r: serde_json::Value = serde_json::from_str(text.lines().rev().find(|l| l.starts_with('{')).unwrap()).unwrap();
+    assert_eq!(r["status"], "ok", "{r}");
+    assert_eq!(r["ticks"], 300);
+    let s = summary(&run);
+    assert_eq!(s["status"], "ok");
+    assert_eq!(json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap()).len(), 300);
+    assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
+}

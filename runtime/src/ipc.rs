@@ -238,6 +238,15 @@ pub fn terminated(_node: &Node<Svc>) -> bool {
     iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
 }
 
+/// Sleeps `d` (less when a signal arrives); false when the process was asked to terminate
+/// (SIGINT, SIGTERM). iceoryx2's handler also catches SIGCONT, SIGTSTP, SIGUSR1 and others, and
+/// `Node::wait` reports any of them as an interrupt: a process stopped and continued (`kill
+/// -STOP`/`-CONT`, a debugger) would read that as a request to stop.
+pub fn pause(node: &Node<Svc>, d: Duration) -> bool {
+    let _ = node.wait(d);
+    !terminated(node)
+}
+
 impl WorldPorts {
     /// Waits up to `timeout` for command notifications; returns the robots that sent some, or
     /// after a timeout every robot (to be looked at once, in case a notification was lost). A
@@ -434,10 +443,10 @@ pub fn retry<T, E: std::fmt::Debug>(
             Ok(v) => return Ok(v),
             Err(e) if start.elapsed() >= timeout => return Err(IpcError(format!("{what} (gave up after {timeout:?}): {e:?}"))),
             Err(_) => {
-                // The services do not exist yet: the world is still starting. node.wait sleeps
-                // and notices SIGTERM; the pause grows so that a thousand waiting robots do not
-                // starve the world that is creating the services.
-                if node.wait(pause).is_err() {
+                // The services do not exist yet: the world is still starting. The pause notices
+                // SIGTERM, and grows so that a thousand waiting robots do not starve the world
+                // that is creating the services.
+                if !self::pause(node, pause) {
                     return Err(IpcError(format!("{what}: terminated while waiting")));
                 }
                 pause = (pause * 2).min(Duration::from_millis(250));

@@ -446,7 +446,7 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         }
         if waiting.elapsed() > launch.startup_timeout {
             failure = Some(format!("the world did not create its services within {:?}", launch.startup_timeout));
-        } else if node.wait(Duration::from_millis(5)).is_err() {
+        } else if !ipc::pause(&node, Duration::from_millis(5)) {
             failure = Some("interrupted (SIGINT/SIGTERM): every process was stopped".into());
         }
     }
@@ -510,7 +510,7 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
                 }
             }
         }
-        if node.wait(Duration::from_millis(20)).is_err() {
+        if !ipc::pause(&node, Duration::from_millis(20)) {
             failure = Some("interrupted (SIGINT/SIGTERM): every process was stopped".into());
             break;
         }
@@ -784,7 +784,7 @@ fn start_recorder(launch: &Launch, dir: &Path, tag: &str, prefix: &str, node: &i
                 dir.join("logs/recorder.log").display()
             ));
         }
-        if started.elapsed() > Duration::from_secs(60) || node.wait(Duration::from_millis(5)).is_err() {
+        if started.elapsed() > Duration::from_secs(60) || !ipc::pause(node, Duration::from_millis(5)) {
             signal(p.child.id(), libc::SIGKILL);
             let _ = p.child.wait();
             return Err(format!("the recorder did not connect within 60 s; see {}", dir.join("logs/recorder.log").display()));
