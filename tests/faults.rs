@@ -134,7 +134,7 @@ fn a_supervisor_stopped_and_continued_finishes_its_run() {
     // iceoryx2's signal handler catches SIGCONT (and SIGTSTP, SIGUSR1, ...): the supervisor's
     // sleeps end early then, which once read as SIGINT and stopped the whole run
     let run = temp_dir("fault-sigcont").join("run");
-    let mut sup = swarm()
+    let sup = swarm()
         .args(["stress", "--leaders", "1", "--followers", "4", "--ticks", "300", "--rate", "100", "--out", run.to_str().unwrap(), "--json"])
         .stdout(std::process::Stdio::piped())
         .spawn()
