@@ -91,7 +91,7 @@ pub fn model(episodes: usize) -> Result<(), String> {
 pub fn echo(ns: &crate::ipc::Namespace, names: &crate::ipc::ServiceNames) -> Result<(), String> {
     use crate::msg::{Command, FLAG_STOP, HELLO_TICK};
     let node = ns.node("echo").map_err(|e| e.to_string())?;
-    let ports = crate::ipc::robot_ports(&node, names, 0, std::time::Duration::from_secs(10)).map_err(|e| e.to_string())?;
+    let ports = crate::ipc::robot_ports(&node, names, 0, 1, std::time::Duration::from_secs(10)).map_err(|e| e.to_string())?;
     let send = |c: Command| -> Result<(), String> { ports.send(&c).map_err(|e| e.to_string()) };
     send(Command::new(0, HELLO_TICK, 0))?;
     loop {
@@ -127,7 +127,7 @@ fn raw_round_trip(exe: &std::path::Path, rounds: usize) -> Result<crate::world::
         loop {
             ports.cmd_ev.timed_wait(|_| {}, Duration::from_secs(5)).map_err(|e| format!("{e:?}"))?;
             while let Some(c) = ports.cmd[0].receive().map_err(|e| format!("{e:?}"))? {
-                if c.payload().tick == tick {
+                if c.user_header().tick == tick {
                     return Ok(());
                 }
             }

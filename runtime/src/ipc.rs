@@ -6,8 +6,8 @@
 //! listener, never a spin.
 
 use crate::msg::{
-    ArenaMetrics, Command, LeaderHeading, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent, TransitionHeader,
-    TransitionRecord, Weights, EVENTS_DEPTH, EVENTS_HISTORY, METRICS_DEPTH,
+    ArenaCommand, ArenaMetrics, Command, CommandHeader, LeaderHeading, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent,
+    TransitionHeader, TransitionRecord, Weights, EVENTS_DEPTH, EVENTS_HISTORY, METRICS_DEPTH,
 };
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -23,9 +23,9 @@ pub type StatePublisher = Publisher<Svc, [Pose], StateHeader>;
 /// A robot's state subscriber.
 pub type StateSubscriber = Subscriber<Svc, [Pose], StateHeader>;
 /// A robot's command publisher.
-pub type CommandPublisher = Publisher<Svc, Command, ()>;
+pub type CommandPublisher = Publisher<Svc, [ArenaCommand], CommandHeader>;
 /// The world's command subscriber.
-pub type CommandSubscriber = Subscriber<Svc, Command, ()>;
+pub type CommandSubscriber = Subscriber<Svc, [ArenaCommand], CommandHeader>;
 /// The world's frames publisher (a copy of every state, for the recorder).
 pub type FramesPublisher = Publisher<Svc, [Pose], StateHeader>;
 /// The recorder's frames subscriber.
@@ -268,7 +268,10 @@ impl WorldPorts {
     /// Every command waiting in the subscribers of `robots`, read in place in shared memory (a
     /// command is a few KiB, of which a tick uses its arenas only). A receive error ends a
     /// robot's commands; the caller's deadline counts it as missing.
-    pub fn commands<'a>(&'a self, robots: &'a [usize]) -> impl Iterator<Item = iceoryx2::sample::Sample<Svc, Command, ()>> + 'a {
+    pub fn commands<'a>(
+        &'a self,
+        robots: &'a [usize],
+    ) -> impl Iterator<Item = iceoryx2::sample::Sample<Svc, [ArenaCommand], CommandHeader>> + 'a {
         robots.iter().flat_map(move |&r| std::iter::from_fn(move || self.cmd[r].receive().ok().flatten()))
     }
 }
@@ -345,7 +348,8 @@ pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Res
     for r in 0..cap.robots {
         let svc = node
             .service_builder(&names.name(&format!("cmd/{r}"))?)
-            .publish_subscribe::<Command>()
+            .publish_subscribe::<[ArenaCommand]>()
+            .user_header::<CommandHeader>()
             .max_publishers(4)
             .max_subscribers(4)
             .max_nodes(8)
@@ -417,13 +421,18 @@ pub struct RobotPorts {
     pub cmd_ev: Notifier<Svc>,
     /// This robot's id: the event id of its notifications.
     pub id: usize,
+    /// Arenas per command (the run's).
+    pub arenas: usize,
 }
 
 impl RobotPorts {
     /// Sends a command and wakes the world with this robot's event id.
     pub fn send(&self, c: &Command) -> Result<(), IpcError> {
-        let sample = self.cmd.loan_uninit().map_err(err("loaning a command"))?;
-        sample.write_payload(*c).send().map_err(err("sending a command"))?;
+        // the arenas filled in (at least one: a greeting fills in none)
+        let n = (c.arenas as usize).clamp(1, self.arenas);
+        let mut sample = self.cmd.loan_slice_uninit(n).map_err(err("loaning a command"))?;
+        *sample.user_header_mut() = c.header();
+        sample.write_from_fn(|a| c.arena(a)).send().map_err(err("sending a command"))?;
         self.cmd_ev.notify_with_custom_event_id(EventId::new(self.id)).map_err(err("notifying the world"))?;
         Ok(())
     }
@@ -456,7 +465,7 @@ pub fn retry<T, E: std::fmt::Debug>(
 }
 
 /// Opens the run's services (waiting up to `timeout` for the world) and makes a robot's ports.
-pub fn robot_ports(node: &Node<Svc>, names: &ServiceNames, id: usize, timeout: Duration) -> Result<RobotPorts, IpcError> {
+pub fn robot_ports(node: &Node<Svc>, names: &ServiceNames, id: usize, arenas: usize, timeout: Duration) -> Result<RobotPorts, IpcError> {
     let state_name = names.name("state")?;
     let state_svc = retry(node, timeout, "cannot open the state service", || {
         node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
@@ -466,13 +475,15 @@ pub fn robot_ports(node: &Node<Svc>, names: &ServiceNames, id: usize, timeout: D
     let state_ev_svc = retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
     let state_ev = state_ev_svc.listener_builder().create().map_err(err("cannot create the state listener"))?;
     let cmd_name = names.name(&format!("cmd/{id}"))?;
-    let cmd_svc =
-        retry(node, timeout, "cannot open the command service", || node.service_builder(&cmd_name).publish_subscribe::<Command>().open())?;
-    let cmd = cmd_svc.publisher_builder().create().map_err(err("cannot create the command publisher"))?;
+    let cmd_svc = retry(node, timeout, "cannot open the command service", || {
+        node.service_builder(&cmd_name).publish_subscribe::<[ArenaCommand]>().user_header::<CommandHeader>().open()
+    })?;
+    let arenas = arenas.clamp(1, crate::msg::MAX_ARENAS);
+    let cmd = cmd_svc.publisher_builder().initial_max_slice_len(arenas).create().map_err(err("cannot create the command publisher"))?;
     let cev_name = names.name("cmd_ev")?;
     let cmd_ev_svc = retry(node, timeout, "cannot open the command event service", || node.service_builder(&cev_name).event().open())?;
     let cmd_ev = cmd_ev_svc.notifier_builder().create().map_err(err("cannot create the command notifier"))?;
-    Ok(RobotPorts { state, state_ev, cmd, cmd_ev, id })
+    Ok(RobotPorts { state, state_ev, cmd, cmd_ev, id, arenas })
 }
 
 /// The names of the entries of `/dev/shm`.

@@ -8,7 +8,7 @@
 //! |--------------------|----------------|------------------------------------------|-----------|-------------|
 //! | `<prefix>/state`   | pub/sub, slice | header [`StateHeader`], payload `[Pose]` | world     | robots, recorder |
 //! | `<prefix>/state_ev`| event          | -                                        | world     | robots      |
-//! | `<prefix>/cmd/<id>`| pub/sub        | [`Command`], one service per robot       | robot `id`| world, recorder |
+//! | `<prefix>/cmd/<id>`| pub/sub, slice | header [`CommandHeader`], payload `[ArenaCommand]` (one per arena), one service per robot | robot `id`| world |
 //! | `<prefix>/cmd_ev`  | event, id = robot id | -                                  | robots    | world       |
 //! | `<prefix>/transitions` | pub/sub, slice | header [`TransitionHeader`], payload `[TransitionRecord]` | leaders | learner |
 //! | `<prefix>/transitions_ev` | event   | -                                        | leaders   | learner     |
@@ -24,6 +24,9 @@
 //! leaders first: robot `r` of arena `a` is at index `a * (leaders + followers) + r`, and robot
 //! ids are `0..leaders` for leaders, `leaders..leaders + followers` for followers.
 //!
+//! A [`Command`] is the whole of a robot's command with room for [`MAX_ARENAS`] arenas, as the
+//! world keeps it; it goes out as its header and the arenas it fills in.
+//!
 //! ```
 //! use runtime::msg::{Command, MSG_VERSION};
 //! let c = Command::new(3, 17, 2);
@@ -35,7 +38,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The layout version of every payload below; a reader refuses other versions.
-pub const MSG_VERSION: u32 = 1;
+pub const MSG_VERSION: u32 = 2;
 /// Most arenas one tick carries.
 pub const MAX_ARENAS: usize = 64;
 /// Most robots (leaders + followers) of one arena.
@@ -142,13 +145,14 @@ impl Command {
         }
     }
 
-    /// Copies `src`'s header and its first `arenas` arenas (the others are left as they are).
-    pub fn copy_arenas_from(&mut self, src: &Command, arenas: usize) {
-        let n = arenas.min(MAX_ARENAS);
-        (self.version, self.robot, self.tick, self.arenas, self.reserved) = (src.version, src.robot, src.tick, src.arenas, src.reserved);
-        self.heading[..n].copy_from_slice(&src.heading[..n]);
-        self.velocity[..n].copy_from_slice(&src.velocity[..n]);
-        self.values[..n].copy_from_slice(&src.values[..n]);
+    /// The header this command goes out with.
+    pub fn header(&self) -> CommandHeader {
+        CommandHeader { version: self.version, robot: self.robot, tick: self.tick, arenas: self.arenas, reserved: self.reserved }
+    }
+
+    /// Arena `a`'s part of this command as it goes out.
+    pub fn arena(&self, a: usize) -> ArenaCommand {
+        ArenaCommand { heading: self.heading[a], reserved: 0, velocity: self.velocity[a], values: self.values[a] }
     }
 
     /// Makes this command all-still for `robot`, `tick` and its first `arenas` arenas, in place
@@ -161,6 +165,40 @@ impl Command {
         self.velocity[..n].fill([0.0; 2]);
         self.values[..n].fill([f32::NAN; 8]);
     }
+}
+
+/// The header of a command as robots send it (`<prefix>/cmd/<id>`): one [`ArenaCommand`] per
+/// arena follows, so that a tick writes a few dozen bytes to shared memory, not a [`Command`]'s
+/// room for [`MAX_ARENAS`] arenas.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::CommandHeader")]
+pub struct CommandHeader {
+    /// [`MSG_VERSION`].
+    pub version: u32,
+    /// Robot id (leaders first).
+    pub robot: u32,
+    /// The run tick this command answers ([`HELLO_TICK`] for the greeting).
+    pub tick: u64,
+    /// Arenas filled in.
+    pub arenas: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+}
+
+/// One arena's part of a command as robots send it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::ArenaCommand")]
+pub struct ArenaCommand {
+    /// Heading index 0..8 a leader chose; -1 for followers.
+    pub heading: i32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Commanded velocity, m/s.
+    pub velocity: [f64; 2],
+    /// The values the leader's policy gave each heading (NaN when it has none).
+    pub values: [f32; 8],
 }
 
 /// The header of a leader's transitions of one tick (one record per arena follows).
@@ -382,6 +420,19 @@ impl SupervisorEvent {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_command_goes_out_as_its_header_and_arenas() {
+        let mut c = Command::new(7, 42, 3);
+        c.heading[1] = 5;
+        c.velocity[2] = [0.25, -1.5];
+        c.values[0] = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0];
+        assert_eq!(c.header(), CommandHeader { version: MSG_VERSION, robot: 7, tick: 42, arenas: 3, reserved: 0 });
+        assert_eq!((c.arena(1).heading, c.arena(0).heading, c.arena(2).velocity), (5, -1, [0.25, -1.5]));
+        assert_eq!(c.arena(0).values, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
+        assert!(c.arena(1).values.iter().all(|v| v.is_nan()));
+        assert_eq!(std::mem::size_of::<ArenaCommand>(), 56);
+    }
 
     #[test]
     fn event_text_is_cut_at_a_character_boundary() {

@@ -151,7 +151,7 @@ pub fn run(
     let mut policy: Option<Box<dyn Policy + Send>> =
         if leader && !training { Some(scenario.run.policy.build(p).map_err(IpcError)?) } else { None };
     let node = ns.node(&format!("robot{id}"))?;
-    let ports = ipc::robot_ports(&node, names, id, Duration::from_secs(60))?;
+    let ports = ipc::robot_ports(&node, names, id, scenario.run.arenas, Duration::from_secs(60))?;
     // opening the services of a big run allocates and frees a lot; give it back to the system
     // (a thousand robot processes each keeping megabytes of freed heap is gigabytes)
     trim_heap();

@@ -5,8 +5,8 @@
 use crate::cli::TraceLine;
 use crate::ipc::{self, IpcError, Namespace, ServiceNames, WorldPorts};
 use crate::msg::{
-    ArenaMetrics, Command, LeaderHeading, MetricsHeader, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK,
-    MSG_VERSION,
+    ArenaCommand, ArenaMetrics, CommandHeader, LeaderHeading, MetricsHeader, Pose, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START,
+    FLAG_STOP, HELLO_TICK, MSG_VERSION,
 };
 use crate::scenario::{Engine, Mode, Scenario};
 use agents::model::{self, ArenaState};
@@ -239,7 +239,9 @@ pub fn run(
     let mut states: Vec<ArenaState> = vec![];
     let mut got = vec![false; robots];
     let mut ready: Vec<usize> = Vec::with_capacity(robots);
-    let mut cmds = vec![Command::new(0, 0, 0); robots];
+    // the accepted commands of the tick, robot-major (robot r's arena a at r * arenas + a): a
+    // few dozen bytes per robot, not a whole Command's room for MAX_ARENAS arenas
+    let mut cmds = vec![ArenaCommand::default(); robots * arenas];
     let mut metrics = Metrics { p: p.clone(), prev_j: vec![f64::NAN; arenas], prev_tick: (f64::NAN, f64::NAN) };
     let mut tick: u64 = opts.start_round * p.horizon as u64;
     let rounds = if scenario.run.training { scenario.train.episodes.div_ceil(arenas) as u64 } else { scenario.run.episodes as u64 };
@@ -286,11 +288,11 @@ pub fn run(
                 ports.wait_commands((until - now).min(Duration::from_millis(100)), &mut ready)?;
                 stats.exchange_wakes += 1;
                 for sample in ports.commands(&ready) {
-                    let c = sample.payload();
-                    match check_command(c, tick, robots, arenas) {
+                    let c = sample.user_header();
+                    match check_command(c, sample.payload().len(), tick, robots, arenas) {
                         Verdict::Accept(r) if !got[r] => {
                             got[r] = true;
-                            cmds[r].copy_arenas_from(c, arenas);
+                            cmds[r * arenas..(r + 1) * arenas].copy_from_slice(&sample.payload()[..arenas]);
                             missing -= 1;
                         }
                         Verdict::Stale => {
@@ -317,7 +319,7 @@ pub fn run(
             }
             let exchange_us = t0.elapsed().as_secs_f64() * 1e6;
             lat.push(exchange_us);
-            for_recorder(publish_headings(&ports, &header, &got[..leaders], &cmds[..leaders]));
+            for_recorder(publish_headings(&ports, &header, &got[..leaders], &cmds[..leaders * arenas]));
             stats.deadline_misses += missing as u64;
             // apply, step, trace
             let mut lv = vec![[0.0; 2]; leaders];
@@ -325,10 +327,10 @@ pub fn run(
             for (a, w) in worlds.iter_mut().enumerate() {
                 let mut actions = vec![-1i64; leaders];
                 for r in 0..robots {
-                    let v = if got[r] { cmds[r].velocity[a] } else { [0.0, 0.0] };
+                    let v = if got[r] { cmds[r * arenas + a].velocity } else { [0.0, 0.0] };
                     if r < leaders {
                         lv[r] = v;
-                        actions[r] = if got[r] { cmds[r].heading[a] as i64 } else { -1 };
+                        actions[r] = if got[r] { cmds[r * arenas + a].heading as i64 } else { -1 };
                     } else {
                         fv[r - leaders] = v;
                     }
@@ -456,6 +458,7 @@ impl Metrics {
     }
 }
 
+#[derive(Debug, PartialEq)]
 enum Verdict {
     /// A command of this robot for this tick.
     Accept(usize),
@@ -465,12 +468,12 @@ enum Verdict {
     Reject,
 }
 
-/// Checks a command against the tick.
-fn check_command(c: &Command, tick: u64, robots: usize, arenas: usize) -> Verdict {
+/// Checks a command (its header and the number of arenas that came with it) against the tick.
+fn check_command(c: &CommandHeader, sent: usize, tick: u64, robots: usize, arenas: usize) -> Verdict {
     if c.tick == HELLO_TICK || c.tick < tick {
         return Verdict::Stale;
     }
-    if c.version != MSG_VERSION || c.robot as usize >= robots || c.tick != tick || (c.arenas as usize) < arenas {
+    if c.version != MSG_VERSION || c.robot as usize >= robots || c.tick != tick || (c.arenas as usize) < arenas || sent < arenas {
         return Verdict::Reject;
     }
     Verdict::Accept(c.robot as usize)
@@ -496,16 +499,17 @@ fn publish_frame(ports: &WorldPorts, header: StateHeader, states: &[ArenaState],
     Ok(())
 }
 
-/// Publishes the leaders' accepted commands of the tick (for the recorder; never blocks).
-fn publish_headings(ports: &WorldPorts, header: &StateHeader, got: &[bool], cmds: &[Command]) -> Result<(), IpcError> {
-    let arenas = header.arenas as usize;
-    let n = (cmds.len() * arenas).max(1);
+/// Publishes the leaders' accepted commands of the tick (for the recorder; never blocks);
+/// `cmds` holds each leader's arenas in turn.
+fn publish_headings(ports: &WorldPorts, header: &StateHeader, got: &[bool], cmds: &[ArenaCommand]) -> Result<(), IpcError> {
+    let n = cmds.len().max(1);
+    let arenas = (header.arenas as usize).max(1);
     let sample = ports.headings.loan_slice_uninit(n).map_err(ipc::err("loaning a headings sample"))?;
     let mut sample = sample.write_from_fn(|k| {
-        let (r, a) = (k / arenas.max(1), k % arenas.max(1));
-        match cmds.get(r) {
-            Some(c) if got[r] => {
-                LeaderHeading { robot: r as u32, arena: a as u32, heading: c.heading[a], reserved: 0, values: c.values[a] }
+        let (r, a) = (k / arenas, k % arenas);
+        match cmds.get(k) {
+            Some(c) if got.get(r).copied().unwrap_or(false) => {
+                LeaderHeading { robot: r as u32, arena: a as u32, heading: c.heading, reserved: 0, values: c.values }
             }
             _ => LeaderHeading { robot: r as u32, arena: a as u32, heading: -1, reserved: 0, values: [f32::NAN; 8] },
         }
@@ -550,7 +554,7 @@ fn greet(
         }
         ports.wait_commands(Duration::from_millis(100), &mut ready)?;
         for sample in ports.commands(&ready) {
-            let c = sample.payload();
+            let c = sample.user_header();
             if c.tick == HELLO_TICK && c.version == MSG_VERSION && (c.robot as usize) < robots {
                 if !seen[c.robot as usize] {
                     seen[c.robot as usize] = true;
@@ -562,4 +566,24 @@ fn greet(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn commands_are_checked_against_the_tick_the_robots_and_the_arenas() {
+        let h = |robot, tick, arenas| CommandHeader { version: MSG_VERSION, robot, tick, arenas, reserved: 0 };
+        // robot 3 of 10, tick 5, 2 arenas
+        assert_eq!(check_command(&h(3, 5, 2), 2, 5, 10, 2), Verdict::Accept(3));
+        assert_eq!(check_command(&h(3, 4, 2), 2, 5, 10, 2), Verdict::Stale);
+        assert_eq!(check_command(&h(3, HELLO_TICK, 0), 1, 5, 10, 2), Verdict::Stale);
+        assert_eq!(check_command(&h(3, 6, 2), 2, 5, 10, 2), Verdict::Reject);
+        assert_eq!(check_command(&h(10, 5, 2), 2, 5, 10, 2), Verdict::Reject);
+        assert_eq!(check_command(&CommandHeader { version: MSG_VERSION + 1, ..h(3, 5, 2) }, 2, 5, 10, 2), Verdict::Reject);
+        // a header that claims more arenas than came with it, or too few of either
+        assert_eq!(check_command(&h(3, 5, 2), 1, 5, 10, 2), Verdict::Reject);
+        assert_eq!(check_command(&h(3, 5, 1), 2, 5, 10, 2), Verdict::Reject);
+    }
 }

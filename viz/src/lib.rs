@@ -1,5 +1,5 @@
-//! The rerun recorder of a swarm run: a process that subscribes to the run's services (`state`,
-//! the leaders' `cmd/<id>`, `metrics`, the learner's `progress` and the supervisor's `events`)
+//! The rerun recorder of a swarm run: a process that subscribes to the run's services (the
+//! world's `frames`, `headings` and `metrics`, the learner's `progress` and the supervisor's `events`)
 //! and records the arenas, the robots, the delta-disk graph, the leaders' candidate headings,
 //! the task metrics, the runtime's tick latency, the learner's loss and returns and the
 //! supervisor's events in a rerun recording.
