@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# A/B of two swarm binaries (or environments) at N robot processes on a noisy shared host.
+#
+#   scripts/ab-alternate.sh BIN_A BIN_B [ROUNDS] [SECONDS]     (env: N=1000, ENV_A=, ENV_B=)
+#
+# Both swarms are started (`swarm stress`, lock-step, recorder off), each in a session of its own,
+# but only one runs at a time: the other's whole process group is SIGSTOPped. Every SECONDS the
+# two swap, ROUNDS times, and the ticks each made in its windows are counted from its trace. Back
+# to back runs on this machine differ by up to 2x within minutes (its neighbours); windows a few
+# seconds apart see the same host, so the ratio B/A is what the binaries differ by. Run it both
+# ways round: B has had a 0 to 3 % edge in A/A runs.
+set -euo pipefail
+A=${1:?usage: ab-alternate.sh BIN_A BIN_B [ROUNDS] [SECONDS]}; B=${2:?usage: ab-alternate.sh BIN_A BIN_B [ROUNDS] [SECONDS]}
+R=${3:-5}; S=${4:-3}; N=${N:-1000}
+dir=$(mktemp -d /tmp/ab-alternate.XXXXXX)
+pids=()
+cleanup() { for p in "${pids[@]}"; do kill -CONT -- "-$p" 2>/dev/null || true; kill -TERM "$p" 2>/dev/null || true; done; rm -rf "$dir"; }
+trap cleanup EXIT
+start() {  # start BIN ENV NAME: runs a swarm in its own session, waits for its first tick, stops it
+  setsid env $2 "$1" stress --leaders 1 --followers $((N - 1)) --ticks 100000000 --deadline-ms 600000 \
+    --out "$dir/$3" --json --no-record >/dev/null 2>&1 &
+  local p=$!; pids+=("$p")
+  until [ -s "$dir/$3/trace.jsonl" ]; do kill -0 "$p" 2>/dev/null || { echo "swarm $3 ($1) ended before its first tick" >&2; exit 1; }; sleep 0.5; done
+  sleep 1; kill -STOP -- "-$p"
+}
+lines() { wc -l < "$dir/$1/trace.jsonl"; }
+start "$A" "${ENV_A:-}" a; start "$B" "${ENV_B:-}" b
+ta=0; tb=0; windows=""
+for _ in $(seq "$R"); do
+  for w in a b; do
+    if [ $w = a ]; then p=${pids[0]}; o=b; else p=${pids[1]}; o=a; fi
+    kill -CONT -- "-$p"; sleep 0.5
+    l0=$(lines $w); m0=$(lines $o); sleep "$S"; l1=$(lines $w); m1=$(lines $o)
+    kill -STOP -- "-$p"
+    [ "$m1" = "$m0" ] || echo "warning: the stopped swarm made $((m1 - m0)) ticks" >&2
+    n=$((l1 - l0)); windows="$windows $w$n"
+    if [ $w = a ]; then ta=$((ta + n)); else tb=$((tb + n)); fi
+  done
+done
+for p in "${pids[@]}"; do kill -CONT -- "-$p"; done
+sleep 1
+for p in "${pids[@]}"; do kill -INT "$p"; done
+for p in "${pids[@]}"; do wait "$p" 2>/dev/null || true; done
+pids=()
+echo "windows (ticks in ${S} s):$windows"
+python3 -c "print('A %s: %d ticks   B %s: %d ticks   B/A %.3f' % ('$A', $ta, '$B', $tb, $tb / max($ta, 1)))"
