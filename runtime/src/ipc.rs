@@ -265,9 +265,9 @@ impl WorldPorts {
         Ok(())
     }
 
-    /// Every command waiting in the subscribers of `robots`, read in place in shared memory (a
-    /// command is a few KiB, of which a tick uses its arenas only). A receive error ends a
-    /// robot's commands; the caller's deadline counts it as missing.
+    /// Every command waiting in the subscribers of `robots`, read in place in shared memory (its
+    /// header and one `ArenaCommand` per arena). A receive error ends a robot's commands; the
+    /// caller's deadline counts it as missing.
     pub fn commands<'a>(
         &'a self,
         robots: &'a [usize],
