@@ -17,7 +17,13 @@ fn main() {
     }
     let Some(dir) = std::env::var_os("CARGO_MANIFEST_DIR") else { return };
     let script = PathBuf::from(dir).join("link").join("hot-text.ld");
-    if script.exists() {
-        println!("cargo:rustc-link-arg-bins=-Wl,-T,{}", script.display());
+    if !script.exists() {
+        return;
     }
+    // -Wl, splits its argument at commas
+    if script.to_string_lossy().contains(',') {
+        println!("cargo:warning=linking in the default order: the path of link/hot-text.ld contains a comma ({})", script.display());
+        return;
+    }
+    println!("cargo:rustc-link-arg-bins=-Wl,-T,{}", script.display());
 }
