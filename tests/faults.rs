@@ -5,14 +5,7 @@ mod common;
 use common::*;
 
 fn run_json(args: &[&str]) -> serde_json::Value {
-    let out = swarm().args(args).output().unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    let last = text
-        .lines()
-        .rev()
-        .find(|l| l.trim_start().starts_with('{'))
-        .unwrap_or_else(|| panic!("no JSON in {text}\n{}", String::from_utf8_lossy(&out.stderr)));
-    serde_json::from_str(last).unwrap()
+    last_json(&swarm().args(args).output().unwrap())
 }
 
 #[test]
@@ -139,11 +132,7 @@ fn a_supervisor_stopped_and_continued_finishes_its_run() {
         .stdout(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let watchdog = std::time::Instant::now();
-    while std::fs::read_to_string(run.join("trace.jsonl")).map(|t| t.lines().count()).unwrap_or(0) < 20 {
-        assert!(watchdog.elapsed() < std::time::Duration::from_secs(60), "the run never got going");
-        std::thread::sleep(std::time::Duration::from_millis(10));
-    }
+    wait_for_trace(&run, 20);
     let pid = sup.id() as i32;
     for sig in [libc::SIGSTOP, libc::SIGCONT, libc::SIGCONT, libc::SIGSTOP, libc::SIGCONT] {
         // SAFETY: kill(2) on the child we spawned.
@@ -151,9 +140,8 @@ fn a_supervisor_stopped_and_continued_finishes_its_run() {
         std::thread::sleep(std::time::Duration::from_millis(150));
     }
     let out = sup.wait_with_output().unwrap();
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{text}");
-    let r: serde_json::Value = serde_json::from_str(text.lines().rev().find(|l| l.starts_with('{')).unwrap()).unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
+    let r = last_json(&out);
     assert_eq!(r["status"], "ok", "{r}");
     assert_eq!(r["ticks"], 300);
     let s = summary(&run);

@@ -212,15 +212,6 @@ fn start_long_run(name: &str, lines: usize) -> (std::path::PathBuf, std::process
     (run, sup)
 }
 
-/// Waits (up to 60 s) until the run's trace has at least `lines` lines.
-fn wait_for_trace(run: &std::path::Path, lines: usize) {
-    let watchdog = Instant::now();
-    while std::fs::read_to_string(run.join("trace.jsonl")).map(|t| t.lines().count()).unwrap_or(0) < lines {
-        assert!(watchdog.elapsed() < Duration::from_secs(60), "the run never got going");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
 #[test]
 fn ctrl_c_mid_run_stops_every_child_and_keeps_the_trace() {
     let (run, mut sup) = start_long_run("sigint", 50);

@@ -37,6 +37,26 @@ pub fn json_lines(text: &str) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// Waits (up to 60 s) until the run's trace has at least `lines` lines.
+pub fn wait_for_trace(run: &Path, lines: usize) {
+    let watchdog = std::time::Instant::now();
+    while std::fs::read_to_string(run.join("trace.jsonl")).map(|t| t.lines().count()).unwrap_or(0) < lines {
+        assert!(watchdog.elapsed() < std::time::Duration::from_secs(60), "the run never got going");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+}
+
+/// The last JSON object line of a command's standard output (`--json` prints one).
+pub fn last_json(out: &Output) -> serde_json::Value {
+    let text = String::from_utf8_lossy(&out.stdout);
+    let last = text
+        .lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with('{'))
+        .unwrap_or_else(|| panic!("no JSON in {text}\n{}", String::from_utf8_lossy(&out.stderr)));
+    serde_json::from_str(last).unwrap()
+}
+
 /// The parsed `summary.json` of a run folder.
 pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
