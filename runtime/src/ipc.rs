@@ -429,9 +429,9 @@ impl RobotPorts {
     /// Sends a command and wakes the world with this robot's event id.
     pub fn send(&self, c: &Command) -> Result<(), IpcError> {
         // the arenas filled in (at least one: a greeting fills in none)
-        let n = (c.arenas as usize).clamp(1, self.arenas);
+        let n = (c.header.arenas as usize).clamp(1, self.arenas);
         let mut sample = self.cmd.loan_slice_uninit(n).map_err(err("loaning a command"))?;
-        *sample.user_header_mut() = c.header();
+        *sample.user_header_mut() = c.header;
         sample.write_from_fn(|a| c.arena(a)).send().map_err(err("sending a command"))?;
         self.cmd_ev.notify_with_custom_event_id(EventId::new(self.id)).map_err(err("notifying the world"))?;
         Ok(())

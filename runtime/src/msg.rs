@@ -25,12 +25,12 @@
 //! ids are `0..leaders` for leaders, `leaders..leaders + followers` for followers.
 //!
 //! A [`Command`] is the whole of a robot's command with room for [`MAX_ARENAS`] arenas, as the
-//! world keeps it; it goes out as its header and the arenas it fills in.
+//! robots and the recorder keep it; it goes out as its header and the arenas it fills in.
 //!
 //! ```
 //! use runtime::msg::{Command, MSG_VERSION};
 //! let c = Command::new(3, 17, 2);
-//! assert_eq!(c.version, MSG_VERSION);
+//! assert_eq!(c.header.version, MSG_VERSION);
 //! assert_eq!(c.heading[0], -1);
 //! assert!(std::mem::size_of::<Command>() < 4096);
 //! ```
@@ -107,21 +107,13 @@ pub struct StateHeader {
     pub followers: u32,
 }
 
-/// One robot's command for one tick, for every arena.
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+/// One robot's command for one tick, with room for every arena: how robots and the recorder
+/// keep it. It goes out as its header and the arenas it fills in ([`Command::arena`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C)]
-#[type_name("swarm::Command")]
 pub struct Command {
-    /// [`MSG_VERSION`].
-    pub version: u32,
-    /// Robot id (leaders first).
-    pub robot: u32,
-    /// The run tick this command answers ([`HELLO_TICK`] for the greeting).
-    pub tick: u64,
-    /// Arenas filled in.
-    pub arenas: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// Version, robot, tick and the arenas filled in.
+    pub header: CommandHeader,
     /// Heading index 0..8 a leader chose per arena; -1 for followers.
     pub heading: [i32; MAX_ARENAS],
     /// Commanded velocity per arena, m/s.
@@ -134,20 +126,11 @@ impl Command {
     /// An all-still command of `robot` for `tick` over `arenas` arenas.
     pub fn new(robot: u32, tick: u64, arenas: u32) -> Self {
         Self {
-            version: MSG_VERSION,
-            robot,
-            tick,
-            arenas,
-            reserved: 0,
+            header: CommandHeader::new(robot, tick, arenas),
             heading: [-1; MAX_ARENAS],
             velocity: [[0.0; 2]; MAX_ARENAS],
             values: [[f32::NAN; 8]; MAX_ARENAS],
         }
-    }
-
-    /// The header this command goes out with.
-    pub fn header(&self) -> CommandHeader {
-        CommandHeader { version: self.version, robot: self.robot, tick: self.tick, arenas: self.arenas, reserved: self.reserved }
     }
 
     /// Arena `a`'s part of this command as it goes out.
@@ -160,7 +143,7 @@ impl Command {
     /// of writing a new one's few KiB every tick.
     pub fn restart(&mut self, robot: u32, tick: u64, arenas: u32) {
         let n = (arenas as usize).min(MAX_ARENAS);
-        (self.version, self.robot, self.tick, self.arenas, self.reserved) = (MSG_VERSION, robot, tick, arenas, 0);
+        self.header = CommandHeader::new(robot, tick, arenas);
         self.heading[..n].fill(-1);
         self.velocity[..n].fill([0.0; 2]);
         self.values[..n].fill([f32::NAN; 8]);
@@ -184,6 +167,13 @@ pub struct CommandHeader {
     pub arenas: u32,
     /// Reserved, zero.
     pub reserved: u32,
+}
+
+impl CommandHeader {
+    /// The header of `robot`'s command for `tick` over `arenas` arenas.
+    pub fn new(robot: u32, tick: u64, arenas: u32) -> Self {
+        Self { version: MSG_VERSION, robot, tick, arenas, reserved: 0 }
+    }
 }
 
 /// One arena's part of a command as robots send it.
@@ -427,7 +417,7 @@ mod tests {
         c.heading[1] = 5;
         c.velocity[2] = [0.25, -1.5];
         c.values[0] = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0];
-        assert_eq!(c.header(), CommandHeader { version: MSG_VERSION, robot: 7, tick: 42, arenas: 3, reserved: 0 });
+        assert_eq!(c.header, CommandHeader { version: MSG_VERSION, robot: 7, tick: 42, arenas: 3, reserved: 0 });
         assert_eq!((c.arena(1).heading, c.arena(0).heading, c.arena(2).velocity), (5, -1, [0.25, -1.5]));
         assert_eq!(c.arena(0).values, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
         assert!(c.arena(1).values.iter().all(|v| v.is_nan()));

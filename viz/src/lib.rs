@@ -861,23 +861,23 @@ impl Recorder {
     /// the values its policy gave them. Followers' commands, greetings and commands of ticks
     /// whose frame was not drawn are ignored.
     pub fn on_command(&mut self, c: &Command) -> rerun::RecordingStreamResult<()> {
-        if c.tick == HELLO_TICK || c.robot as usize >= self.p.leaders {
+        if c.header.tick == HELLO_TICK || c.header.robot as usize >= self.p.leaders {
             return Ok(());
         }
-        if c.version != MSG_VERSION || (c.arenas as usize) < self.arenas || self.arenas > MAX_ARENAS {
+        if c.header.version != MSG_VERSION || (c.header.arenas as usize) < self.arenas || self.arenas > MAX_ARENAS {
             self.stats.bad_messages += 1;
             return Ok(());
         }
-        let found = self.recent.binary_search_by_key(&c.tick, |f| f.tick).ok();
+        let found = self.recent.binary_search_by_key(&c.header.tick, |f| f.tick).ok();
         let Some(frame) = found.and_then(|k| self.recent.get_mut(k)) else {
             // a command can overtake the state it answers (it arrived while the states were
             // being drained): keep it for the next batch; one whose frame was not drawn is dropped
-            if self.newest_commanded.is_none_or(|t| c.tick > t) && self.pending.len() < 4 * self.p.leaders {
+            if self.newest_commanded.is_none_or(|t| c.header.tick > t) && self.pending.len() < 4 * self.p.leaders {
                 self.pending.push(*c);
             }
             return Ok(());
         };
-        let id = c.robot as usize;
+        let id = c.header.robot as usize;
         if std::mem::replace(&mut frame.got[id], true) {
             return Ok(()); // a second command of this leader for this tick
         }
@@ -908,7 +908,7 @@ impl Recorder {
             });
             let arrows: Vec<Arrow> = arrows.collect();
             if !arrows.is_empty() {
-                self.columns[a].headings[id].push(At { tick: c.tick, episode: *episode, wall_ns: frame.wall_ns }, arrows);
+                self.columns[a].headings[id].push(At { tick: c.header.tick, episode: *episode, wall_ns: frame.wall_ns }, arrows);
                 self.stats.heading_sets += 1;
             }
         }
@@ -1014,7 +1014,7 @@ pub fn commands_of(h: &StateHeader, headings: &[LeaderHeading]) -> Vec<Command> 
         if a >= MAX_ARENAS {
             continue;
         }
-        let k = match out.iter().position(|c| c.robot == l.robot) {
+        let k = match out.iter().position(|c| c.header.robot == l.robot) {
             Some(k) => k,
             None => {
                 out.push(Command::new(l.robot, h.tick, h.arenas));
@@ -1500,7 +1500,7 @@ mod tests {
         r.on_command(&c).unwrap();
         assert_eq!(r.stats().heading_sets, 1);
         // the command of tick 1 before its state
-        c.tick = 1;
+        c.header.tick = 1;
         r.on_command(&c).unwrap();
         assert_eq!(r.stats().heading_sets, 1);
         r.on_states(&[state(&s, 1, 0, 1, 0)], false).unwrap();
