@@ -35,10 +35,13 @@ pub struct Checkpoint {
 }
 
 impl Checkpoint {
-    /// Writes it atomically.
-    pub fn save(&self, path: &Path) -> Result<(), String> {
+    /// Writes it atomically to each of `paths`, in order (encoded once).
+    pub fn save(&self, paths: &[&Path]) -> Result<(), String> {
         let bytes = bincode::serialize(self).map_err(|e| format!("cannot encode the checkpoint: {e}"))?;
-        agents::write_atomic(path, &bytes).map_err(|e| format!("cannot write checkpoint {}: {e}", path.display()))
+        for path in paths {
+            agents::write_atomic(path, &bytes).map_err(|e| format!("cannot write checkpoint {}: {e}", path.display()))?;
+        }
+        Ok(())
     }
 
     /// Reads one, checking its format.
@@ -218,9 +221,11 @@ pub fn run(
                             // one message per fitted episode: the recorder plots every one
                             let _ = ports.progress.send_copy(progress);
                             if f.version.is_multiple_of(every) && f.version < total {
+                                // the run's own checkpoint.bin first, so that a numbered
+                                // checkpoint is never newer than it; both atomically (a learner
+                                // killed mid-copy left a torn checkpoint.bin to restart from)
                                 let path = dir.join(format!("checkpoint-{:06}.bin", f.version));
-                                save(&learner, scenario, &path)?;
-                                let _ = std::fs::copy(&path, dir.join("checkpoint.bin"));
+                                save(&learner, scenario, &[&own, &path])?;
                                 // keep the newest two: a training set grows to tens of MB
                                 if stats.checkpoints.len() >= 2 {
                                     let old = stats.checkpoints.remove(0);
@@ -257,9 +262,8 @@ pub fn run(
         progress.mean_return = if recent.is_empty() { 0.0 } else { recent.iter().sum::<f64>() / recent.len() as f64 };
         let _ = ports.progress.send_copy(progress);
     }
-    let path = dir.join("checkpoint.bin");
-    save(&learner, scenario, &path)?;
-    stats.checkpoints.push(path);
+    save(&learner, scenario, &[&own])?;
+    stats.checkpoints.push(own);
     let q = dir.join("qnet.json");
     learner.model().save(&q).map_err(|e| IpcError(e.to_string()))?;
     stats.qnet = Some(q);
@@ -268,8 +272,8 @@ pub fn run(
     Ok(())
 }
 
-fn save(learner: &Learner, s: &Scenario, path: &Path) -> Result<(), IpcError> {
+fn save(learner: &Learner, s: &Scenario, paths: &[&Path]) -> Result<(), IpcError> {
     Checkpoint { format: CHECKPOINT_FORMAT.into(), version: 1, seed: s.seed, arenas: s.run.arenas, learner: learner.clone() }
-        .save(path)
+        .save(paths)
         .map_err(IpcError)
 }
