@@ -123,6 +123,49 @@ fn a_learner_killed_mid_run_restarts_from_its_checkpoint_with_nothing_counted_tw
 }
 
 #[test]
+fn a_supervisor_terminated_while_stopped_stops_its_run_when_continued() {
+    // SIGTERM sent to a stopped process stays pending; SIGCONT resumes it, and both handlers
+    // run: the request must survive the SIGCONT that comes with it (iceoryx2's handler keeps
+    // only the last signal of any kind; the swarm's keeps the request, see ipc::terminated)
+    let run = temp_dir("fault-sigterm-stopped").join("run");
+    let sup = swarm()
+        .args([
+            "stress",
+            "--leaders",
+            "1",
+            "--followers",
+            "4",
+            "--ticks",
+            "3000",
+            "--rate",
+            "100",
+            "--out",
+            run.to_str().unwrap(),
+            "--json",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_trace(&run, 20);
+    let pid = sup.id() as i32;
+    let t0 = std::time::Instant::now();
+    for sig in [libc::SIGSTOP, libc::SIGTERM, libc::SIGCONT] {
+        // SAFETY: kill(2) on the child we spawned.
+        unsafe { libc::kill(pid, sig) };
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let out = sup.wait_with_output().unwrap();
+    let s = summary(&run);
+    assert!(s["status"].as_str().unwrap().starts_with("interrupted"), "{s}");
+    let ticks = json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap()).len();
+    // 3000 ticks at 100 Hz take 30 s; the run stopped within moments of the signal
+    assert!(ticks < 3000 && ticks > 0, "{ticks} ticks");
+    assert!(t0.elapsed() < std::time::Duration::from_secs(25), "the run went on for {:?} after SIGTERM", t0.elapsed());
+    assert!(!out.status.success());
+    assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
+}
+
+#[test]
 fn a_supervisor_stopped_and_continued_finishes_its_run() {
     // iceoryx2's signal handler catches SIGCONT (and SIGTSTP, SIGUSR1, ...): the supervisor's
     // sleeps end early then, which once read as SIGINT and stopped the whole run

@@ -189,14 +189,11 @@ pub fn run(
             ports.send(&Command::new(id as u32, HELLO_TICK, 0))?;
         }
         let woken = ports.state_ev.timed_wait(|_| {}, Duration::from_millis(200)).map_err(ipc::err("waiting for the state"))?;
-        // a robot told to stop (SIGTERM) or whose supervisor died stops. Asked when no state
-        // came and every 16th tick, not at every wake-up: iceoryx2's termination flag sits
-        // behind a process-wide mutex, and the parent is a system call (a thousand robots asking
-        // cost about a microsecond each per tick). A signal that arrives while the robot sleeps
-        // ends its wait at once; one that arrives while it works is seen within 16 ticks.
-        if (woken == 0 || stats.ticks.is_multiple_of(16))
-            && (ipc::terminated(&node) || (woken == 0 && std::os::unix::process::parent_id() != parent))
-        {
+        // a robot told to stop (SIGTERM) or whose supervisor died stops. The termination flag
+        // is an atomic load; the parent is a system call (a thousand robots asking cost about a
+        // microsecond each per tick), asked only when no state came. A signal that arrives while
+        // the robot sleeps ends its wait at once.
+        if ipc::terminated(&node) || (woken == 0 && std::os::unix::process::parent_id() != parent) {
             return Ok(());
         }
         // every state in order: an episode's end must not be skipped
