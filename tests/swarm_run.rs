@@ -311,3 +311,50 @@ fn a_supervisor_killed_outright_takes_every_child_with_it() {
     assert!(ns.remove_all().is_ok(), "a node of the killed run is still alive");
     assert!(shm_of(&tag).is_empty());
 }
+
+/// Whether this process may run a thread at SCHED_FIFO (asked on a thread of its own, which
+/// ends with the answer).
+fn fifo_permitted() -> bool {
+    std::thread::spawn(|| {
+        // SAFETY: sched_setscheduler(2) on this short-lived thread.
+        unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &libc::sched_param { sched_priority: 1 }) == 0 }
+    })
+    .join()
+    .unwrap()
+}
+
+#[test]
+fn the_world_wakes_the_robots_at_sched_fifo_when_it_may_and_the_trace_is_the_same_either_way() {
+    let base = temp_dir("fanout-fifo");
+    let run = |name: &str, fifo: &str| {
+        let dir = base.join(name);
+        let out = swarm()
+            .args([
+                "stress",
+                "--leaders",
+                "2",
+                "--followers",
+                "30",
+                "--ticks",
+                "120",
+                "--no-record",
+                "--json",
+                "--out",
+                dir.to_str().unwrap(),
+            ])
+            .env("SWARM_WORLD_FIFO", fifo)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let stats: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("world-stats.json")).unwrap()).unwrap();
+        let log = std::fs::read_to_string(dir.join("logs/world.log")).unwrap();
+        (std::fs::read(dir.join("trace.jsonl")).unwrap(), stats["fanout_fifo"].as_bool().unwrap(), log)
+    };
+    let (trace_on, fifo_on, log_on) = run("on", "1");
+    let (trace_off, fifo_off, log_off) = run("off", "0");
+    assert_eq!(fifo_on, fifo_permitted(), "{log_on}");
+    assert!(log_on.contains(if fifo_on { "wake-up runs at SCHED_FIFO 1" } else { "SCHED_FIFO: " }), "{log_on}");
+    assert!(!fifo_off && log_off.contains("SWARM_WORLD_FIFO=0"), "{log_off}");
+    assert_eq!(trace_on.iter().filter(|&&b| b == b'\n').count(), 120);
+    assert!(trace_on == trace_off, "lock-step traces differ with the world's scheduling");
+}

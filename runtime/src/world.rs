@@ -90,6 +90,75 @@ pub struct WorldStats {
     /// Times the world woke up to collect commands, over all ticks.
     #[serde(default)]
     pub exchange_wakes: u64,
+    /// Whether the world woke the robots at SCHED_FIFO ([`FanOut`]).
+    #[serde(default)]
+    pub fanout_fifo: bool,
+}
+
+/// The world's scheduling while it wakes the robots. A lock-step tick starts with the world
+/// waking every robot, one `futex(WAKE)` each; at the normal priority the robots it has woken on
+/// its own core preempt it, and it wakes the rest a few at a time between them while the other
+/// core idles (`perf sched timehist` of a 1000-robot tick: 5 wake-ups, then 20-50 us off the
+/// CPU, again and again). For the wake-up only, the world raises itself to SCHED_FIFO 1, and
+/// returns to its own policy for everything else: at SCHED_FIFO throughout, every command's
+/// notification would preempt a robot to wake the world (measured 0.69x the ticks/s), while
+/// at its normal priority the world wakes a few times per tick to collect commands.
+///
+/// SCHED_FIFO needs root, CAP_SYS_NICE or an RLIMIT_RTPRIO of 1 or more; without, the world
+/// stays at its normal priority (and says so in its log). `SWARM_WORLD_FIFO=0` turns it off.
+/// Only when processes run changes, never what they compute: lock-step traces are the same.
+pub struct FanOut {
+    /// The policy to return to after the wake-up; None when not raising.
+    normal: Option<libc::c_int>,
+}
+
+impl FanOut {
+    /// Decides once, at the world's start, whether the wake-ups run at SCHED_FIFO; the reason
+    /// goes to the world's log.
+    pub fn probe() -> Self {
+        let off = std::env::var("SWARM_WORLD_FIFO").is_ok_and(|v| v == "0");
+        // SAFETY: sched_getscheduler(2) on this process.
+        let policy = unsafe { libc::sched_getscheduler(0) };
+        let normal = if off {
+            eprintln!("world: the robots' wake-up runs at the normal priority (SWARM_WORLD_FIFO=0)");
+            None
+        } else if ![libc::SCHED_OTHER, libc::SCHED_BATCH, libc::SCHED_IDLE].contains(&policy) {
+            eprintln!("world: already real-time (policy {policy}); the robots' wake-up runs as the rest");
+            None
+        } else if let Err(e) = set_policy(libc::SCHED_FIFO, 1) {
+            eprintln!("world: the robots' wake-up runs at the normal priority (SCHED_FIFO: {e})");
+            None
+        } else {
+            let _ = set_policy(policy, 0);
+            eprintln!("world: the robots' wake-up runs at SCHED_FIFO 1");
+            Some(policy)
+        };
+        Self { normal }
+    }
+
+    /// True when the wake-ups run at SCHED_FIFO.
+    pub fn fifo(&self) -> bool {
+        self.normal.is_some()
+    }
+
+    /// Runs `wake` at SCHED_FIFO (if this world may), then returns to the normal policy.
+    fn run<T>(&self, wake: impl FnOnce() -> T) -> T {
+        let Some(policy) = self.normal else { return wake() };
+        let _ = set_policy(libc::SCHED_FIFO, 1);
+        let out = wake();
+        let _ = set_policy(policy, 0);
+        out
+    }
+}
+
+/// sched_setscheduler(2) of this process.
+fn set_policy(policy: libc::c_int, priority: libc::c_int) -> Result<(), std::io::Error> {
+    // SAFETY: sched_setscheduler(2) on this process with a valid sched_param.
+    if unsafe { libc::sched_setscheduler(0, policy, &libc::sched_param { sched_priority: priority }) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
 }
 
 /// Logs one refusal to the world's log (stderr), the first 1000 of a run.
@@ -218,6 +287,8 @@ pub fn run(
     let robots = leaders + followers;
     let arenas = scenario.run.arenas;
     let node = ns.node("world")?;
+    let fan = FanOut::probe();
+    stats.fanout_fifo = fan.fifo();
     let created = Instant::now();
     let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots, arenas, leaders })?;
     eprintln!("world: created the run's services for {robots} robots in {:.2} s", created.elapsed().as_secs_f64());
@@ -272,7 +343,7 @@ pub fn run(
                 followers: followers as u32,
             };
             for_recorder(metrics.publish(&ports, &header, &states, stats));
-            publish(&ports, header, &states)?;
+            publish(&ports, &fan, header, &states)?;
             got.iter_mut().for_each(|g| *g = false);
             let mut missing = robots;
             let until = t0 + deadline;
@@ -388,7 +459,7 @@ pub fn run(
             followers: followers as u32,
         };
         for_recorder(metrics.publish(&ports, &end, &states, stats));
-        publish(&ports, end, &states)?;
+        publish(&ports, &fan, end, &states)?;
         for (a, s) in states.iter().enumerate() {
             let chi = model::herded_fraction(&s.followers, p);
             stats.episodes.push(EpisodeMetrics {
@@ -413,7 +484,7 @@ pub fn run(
         ..Default::default()
     };
     for_recorder(metrics.publish(&ports, &header, &states, stats));
-    publish(&ports, header, &states)?;
+    publish(&ports, &fan, header, &states)?;
     stats.tick_latency_us = Percentiles::of(&mut lat);
     stats.tick_total_us = Percentiles::of(&mut total);
     Ok(())
@@ -519,7 +590,7 @@ fn publish_headings(ports: &WorldPorts, header: &StateHeader, got: &[bool], cmds
     Ok(())
 }
 
-fn publish(ports: &WorldPorts, header: StateHeader, states: &[ArenaState]) -> Result<(), IpcError> {
+fn publish(ports: &WorldPorts, fan: &FanOut, header: StateHeader, states: &[ArenaState]) -> Result<(), IpcError> {
     let n = states.iter().map(|s| s.leaders.len() + s.followers.len()).sum::<usize>().max(1);
     // the recorder's copy first: a recorder that has a tick's headings has its frame
     for_recorder(publish_frame(ports, header, states, n));
@@ -528,7 +599,7 @@ fn publish(ports: &WorldPorts, header: StateHeader, states: &[ArenaState]) -> Re
     let mut poses = states.iter().flat_map(poses_of);
     let sample = sample.write_from_fn(|_| poses.next().unwrap_or_default());
     sample.send().map_err(ipc::err("sending the state"))?;
-    ports.state_ev.notify().map_err(ipc::err("notifying the robots"))?;
+    fan.run(|| ports.state_ev.notify()).map_err(ipc::err("notifying the robots"))?;
     Ok(())
 }
 
