@@ -146,13 +146,14 @@ print(head)
 print(sep)
 for n in sizes:
     r = med[(n, "swarm")]
-    # wall time minus the ticks: starting and stopping the processes
-    overhead = r["wall_s"] - r["tick_total_p50_us"] * r["ticks"] / 1e6
+    # wall time minus the ticks: starting and stopping the processes (estimated with the median
+    # tick, so a short run of a small swarm can come out below zero: shown as 0)
+    overhead = max(0.0, r["wall_s"] - r["tick_total_p50_us"] * r["ticks"] / 1e6)
     line = (f"| {n} | {r['ticks']} | {r['tick_p50_us']:.0f} | {r['tick_p99_us']:.0f} | {r['tick_total_p50_us']:.0f} | {r['tick_p50_us'] / n:.1f} | {r['robot_steps_per_s']:.0f} | "
             f"{r['rss_mib']:.2f} | {r['pss_mib']:.2f} | {overhead:.0f} | {r['steal_pct']:.1f} | {1000 * r.get('busy_ms_per_tick', float('nan')) / n:.1f} |")
     if a.baseline:
         b = med[(n, "baseline")]
-        bover = b["wall_s"] - b["tick_total_p50_us"] * b["ticks"] / 1e6
+        bover = max(0.0, b["wall_s"] - b["tick_total_p50_us"] * b["ticks"] / 1e6)
         line += f" {b['tick_p50_us']:.0f} / {b['tick_p99_us']:.0f} | {r['tick_p50_us'] / b['tick_p50_us']:.2f} | {bover:.0f} |"
     print(line)
 try:
