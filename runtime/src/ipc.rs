@@ -250,9 +250,9 @@ extern "C" fn on_termination(signal: libc::c_int) {
 
 /// Installs the swarm's own handler for SIGINT and SIGTERM (once per process; every node is
 /// created after it). iceoryx2's handler keeps only the last signal of any kind, and reading its
-/// flag clears it: a SIGCONT right after a SIGTERM (signals pending together arrive in number
-/// order, 15 before 18) overwrote the request, and `Node::wait` consumed a request that came
-/// while the process was not asleep, so the caller that asked next saw none. iceoryx2 installs
+/// flag clears it: a SIGCONT that came after a SIGTERM, before anything read the flag, overwrote
+/// the request, and `Node::wait` consumed a request that came while the process was not asleep,
+/// so the caller that asked next saw none. iceoryx2 installs
 /// its handler for every non-fatal signal the first time anything asks it for one; that is done
 /// first here, so that it cannot replace this one later.
 fn install_termination_handler() {
