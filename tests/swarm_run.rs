@@ -323,38 +323,65 @@ fn fifo_permitted() -> bool {
     .unwrap()
 }
 
+/// The CPUs this process may run on.
+fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is the empty set; sched_getaffinity(2) fills it.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: as above, with the set's size.
+    assert_eq!(unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) }, 0);
+    // SAFETY: indices below CPU_SETSIZE.
+    (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect()
+}
+
 #[test]
-fn the_world_wakes_the_robots_at_sched_fifo_when_it_may_and_the_trace_is_the_same_either_way() {
-    let base = temp_dir("fanout-fifo");
-    let run = |name: &str, fifo: &str| {
+fn the_worlds_scheduling_follows_what_it_may_and_is_told_and_the_trace_is_the_same_either_way() {
+    let base = temp_dir("world-sched");
+    let run = |name: &str, fifo: &str, cpu: Option<&str>| {
         let dir = base.join(name);
-        let out = swarm()
-            .args([
-                "stress",
-                "--leaders",
-                "2",
-                "--followers",
-                "30",
-                "--ticks",
-                "120",
-                "--no-record",
-                "--json",
-                "--out",
-                dir.to_str().unwrap(),
-            ])
-            .env("SWARM_WORLD_FIFO", fifo)
-            .output()
-            .unwrap();
+        let mut cmd = swarm();
+        cmd.args([
+            "stress",
+            "--leaders",
+            "2",
+            "--followers",
+            "30",
+            "--ticks",
+            "120",
+            "--no-record",
+            "--json",
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .env("SWARM_WORLD_FIFO", fifo);
+        match cpu {
+            Some(c) => cmd.env("SWARM_WORLD_CPU", c),
+            None => cmd.env_remove("SWARM_WORLD_CPU"),
+        };
+        let out = cmd.output().unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let stats: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("world-stats.json")).unwrap()).unwrap();
         let log = std::fs::read_to_string(dir.join("logs/world.log")).unwrap();
-        (std::fs::read(dir.join("trace.jsonl")).unwrap(), stats["fanout_fifo"].as_bool().unwrap(), log)
+        (std::fs::read(dir.join("trace.jsonl")).unwrap(), stats, log)
     };
-    let (trace_on, fifo_on, log_on) = run("on", "1");
-    let (trace_off, fifo_off, log_off) = run("off", "0");
-    assert_eq!(fifo_on, fifo_permitted(), "{log_on}");
-    assert!(log_on.contains(if fifo_on { "wake-up runs at SCHED_FIFO 1" } else { "SCHED_FIFO: " }), "{log_on}");
-    assert!(!fifo_off && log_off.contains("SWARM_WORLD_FIFO=0"), "{log_off}");
+    let cpus = allowed_cpus();
+    let (trace_on, on, log_on) = run("on", "1", None);
+    assert_eq!(on["fanout_fifo"].as_bool().unwrap(), fifo_permitted(), "{log_on}");
+    let fifo_line = if fifo_permitted() { "wake-up runs at SCHED_FIFO 1" } else { "SCHED_FIFO: " };
+    assert!(log_on.contains(fifo_line), "{log_on}");
+    // unset: the first CPU this process may use, when it may use more than one
+    let expected = if cpus.len() > 1 { serde_json::json!(cpus[0]) } else { serde_json::Value::Null };
+    assert_eq!(on["world_cpu"], expected, "{log_on}");
+    let (trace_off, off, log_off) = run("off", "0", Some("none"));
+    assert_eq!(off["fanout_fifo"], false);
+    assert!(
+        off["world_cpu"].is_null() && log_off.contains("SWARM_WORLD_FIFO=0") && log_off.contains("not pinned (SWARM_WORLD_CPU=none)"),
+        "{log_off}"
+    );
+    let last = *cpus.last().unwrap();
+    let (_, chosen, _) = run("last", "1", Some(&last.to_string()));
+    assert_eq!(chosen["world_cpu"], serde_json::json!(last));
+    let (_, bad, log_bad) = run("bad", "1", Some("99999"));
+    assert!(bad["world_cpu"].is_null() && log_bad.contains("SWARM_WORLD_CPU=\"99999\" is not one of the CPUs"), "{log_bad}");
     assert_eq!(trace_on.iter().filter(|&&b| b == b'\n').count(), 120);
     assert!(trace_on == trace_off, "lock-step traces differ with the world's scheduling");
 }

@@ -93,6 +93,54 @@ pub struct WorldStats {
     /// Whether the world woke the robots at SCHED_FIFO ([`FanOut`]).
     #[serde(default)]
     pub fanout_fifo: bool,
+    /// The CPU the world ran on when it pinned itself ([`pin_world`]).
+    #[serde(default)]
+    pub world_cpu: Option<usize>,
+}
+
+/// Pins the world to one CPU: `SWARM_WORLD_CPU=N` that one, `none` none, unset the first CPU
+/// this process may run on (when it may run on more than one). The robots stay free. Why: a
+/// robot the world wakes goes back to the CPU it last ran on unless that CPU is busy and the
+/// waker runs elsewhere, and with a world that wanders across the cores the robots that last
+/// ran beside it queue up behind it while the other core idles; a world that stays on one core
+/// wakes half of them from the other one, where the kernel places them by load (A/B at 1000
+/// robots, one binary with and without: 1.040, 1.049, 1.127, 1.032 ticks/s). Returns the CPU.
+pub fn pin_world() -> Option<usize> {
+    // SAFETY: a zeroed cpu_set_t is the empty set; sched_getaffinity(2) fills it for this process.
+    let mut allowed: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: as above, with the set's true size.
+    if unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut allowed) } != 0 {
+        eprintln!("world: not pinned: sched_getaffinity failed: {}", std::io::Error::last_os_error());
+        return None;
+    }
+    // SAFETY: CPU_ISSET reads the set for an index below CPU_SETSIZE.
+    let cpus: Vec<usize> = (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &allowed) }).collect();
+    let cpu = match std::env::var("SWARM_WORLD_CPU").ok().as_deref() {
+        Some("none") => {
+            eprintln!("world: not pinned (SWARM_WORLD_CPU=none)");
+            return None;
+        }
+        Some(v) => match v.parse::<usize>() {
+            Ok(c) if cpus.contains(&c) => c,
+            _ => {
+                eprintln!("world: not pinned: SWARM_WORLD_CPU={v:?} is not one of the CPUs this process may use ({cpus:?})");
+                return None;
+            }
+        },
+        None if cpus.len() < 2 => return None,
+        None => cpus[0],
+    };
+    // SAFETY: as above: the set with the one CPU, passed with its size.
+    let mut one: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: `cpu` is below CPU_SETSIZE (it came from the set).
+    unsafe { libc::CPU_SET(cpu, &mut one) };
+    // SAFETY: sched_setaffinity(2) on this process with a valid set.
+    if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &one) } != 0 {
+        eprintln!("world: not pinned to CPU {cpu}: {}", std::io::Error::last_os_error());
+        return None;
+    }
+    eprintln!("world: pinned to CPU {cpu} of {cpus:?}");
+    Some(cpu)
 }
 
 /// The world's scheduling while it wakes the robots. A lock-step tick starts with the world
@@ -289,6 +337,7 @@ pub fn run(
     let node = ns.node("world")?;
     let fan = FanOut::probe();
     stats.fanout_fifo = fan.fifo();
+    stats.world_cpu = pin_world();
     let created = Instant::now();
     let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots, arenas, leaders })?;
     eprintln!("world: created the run's services for {robots} robots in {:.2} s", created.elapsed().as_secs_f64());
