@@ -3,6 +3,7 @@
 
 mod common;
 use common::*;
+use std::time::Duration;
 
 fn run_json(args: &[&str]) -> serde_json::Value {
     last_json(&swarm().args(args).output().unwrap())
@@ -122,12 +123,11 @@ fn a_learner_killed_mid_run_restarts_from_its_checkpoint_with_nothing_counted_tw
     assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
 }
 
-#[test]
-fn a_supervisor_terminated_while_stopped_stops_its_run_when_continued() {
-    // SIGTERM sent to a stopped process stays pending; SIGCONT resumes it, and both handlers
-    // run: the request must survive the SIGCONT that comes with it (iceoryx2's handler keeps
-    // only the last signal of any kind; the swarm's keeps the request, see ipc::terminated)
-    let run = temp_dir("fault-sigterm-stopped").join("run");
+/// Starts a 1 + 4 robot stress run of `ticks` ticks at 100 Hz in a fresh folder `name`, waits
+/// for its 20th tick, sends the supervisor `signals` (`gap_ms` apart) and waits for it to end.
+/// Returns the run folder, the supervisor's output and the time from the first signal to its end.
+fn signalled_stress(name: &str, ticks: u32, signals: &[libc::c_int], gap_ms: u64) -> (std::path::PathBuf, std::process::Output, Duration) {
+    let run = temp_dir(name).join("run");
     let sup = swarm()
         .args([
             "stress",
@@ -136,7 +136,7 @@ fn a_supervisor_terminated_while_stopped_stops_its_run_when_continued() {
             "--followers",
             "4",
             "--ticks",
-            "3000",
+            &ticks.to_string(),
             "--rate",
             "100",
             "--out",
@@ -149,18 +149,27 @@ fn a_supervisor_terminated_while_stopped_stops_its_run_when_continued() {
     wait_for_trace(&run, 20);
     let pid = sup.id() as i32;
     let t0 = std::time::Instant::now();
-    for sig in [libc::SIGSTOP, libc::SIGTERM, libc::SIGCONT] {
+    for &sig in signals {
         // SAFETY: kill(2) on the child we spawned.
         unsafe { libc::kill(pid, sig) };
-        std::thread::sleep(std::time::Duration::from_millis(100));
+        std::thread::sleep(Duration::from_millis(gap_ms));
     }
     let out = sup.wait_with_output().unwrap();
+    (run, out, t0.elapsed())
+}
+
+#[test]
+fn a_supervisor_terminated_while_stopped_stops_its_run_when_continued() {
+    // SIGTERM sent to a stopped process stays pending; SIGCONT resumes it, and both handlers
+    // run: the request must survive the SIGCONT that comes with it (iceoryx2's handler keeps
+    // only the last signal of any kind; the swarm's keeps the request, see ipc::terminated)
+    let (run, out, took) = signalled_stress("fault-sigterm-stopped", 3000, &[libc::SIGSTOP, libc::SIGTERM, libc::SIGCONT], 100);
     let s = summary(&run);
     assert!(s["status"].as_str().unwrap().starts_with("interrupted"), "{s}");
     let ticks = json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap()).len();
     // 3000 ticks at 100 Hz take 30 s; the run stopped within moments of the signal
     assert!(ticks < 3000 && ticks > 0, "{ticks} ticks");
-    assert!(t0.elapsed() < std::time::Duration::from_secs(25), "the run went on for {:?} after SIGTERM", t0.elapsed());
+    assert!(took < Duration::from_secs(25), "the run went on for {took:?} after SIGTERM");
     assert!(!out.status.success());
     assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
 }
@@ -169,20 +178,8 @@ fn a_supervisor_terminated_while_stopped_stops_its_run_when_continued() {
 fn a_supervisor_stopped_and_continued_finishes_its_run() {
     // iceoryx2's signal handler catches SIGCONT (and SIGTSTP, SIGUSR1, ...): the supervisor's
     // sleeps end early then, which once read as SIGINT and stopped the whole run
-    let run = temp_dir("fault-sigcont").join("run");
-    let sup = swarm()
-        .args(["stress", "--leaders", "1", "--followers", "4", "--ticks", "300", "--rate", "100", "--out", run.to_str().unwrap(), "--json"])
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    wait_for_trace(&run, 20);
-    let pid = sup.id() as i32;
-    for sig in [libc::SIGSTOP, libc::SIGCONT, libc::SIGCONT, libc::SIGSTOP, libc::SIGCONT] {
-        // SAFETY: kill(2) on the child we spawned.
-        unsafe { libc::kill(pid, sig) };
-        std::thread::sleep(std::time::Duration::from_millis(150));
-    }
-    let out = sup.wait_with_output().unwrap();
+    let signals = [libc::SIGSTOP, libc::SIGCONT, libc::SIGCONT, libc::SIGSTOP, libc::SIGCONT];
+    let (run, out, _) = signalled_stress("fault-sigcont", 300, &signals, 150);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
     let r = last_json(&out);
     assert_eq!(r["status"], "ok", "{r}");
