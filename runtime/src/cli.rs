@@ -583,15 +583,9 @@ fn child(a: ChildArgs, world: bool) -> Result<(), CliError> {
             startup_timeout: std::time::Duration::from_millis(a.startup_timeout_ms),
             start_round: a.start_round,
         };
+        // the world writes world-stats.json itself, before it closes its services
         let mut stats = crate::world::WorldStats::default();
-        let result = crate::world::run(&s, &ns, &names, &a.run_dir, &opts, &mut stats);
-        if let Err(e) = &result {
-            stats.stopped_early = Some(e.to_string());
-        }
-        let text = serde_json::to_string_pretty(&stats).map_err(|e| e.to_string())?;
-        agents::write_atomic(&a.run_dir.join("world-stats.json"), text.as_bytes())
-            .map_err(|e| format!("cannot write world-stats.json: {e}"))?;
-        result.map_err(|e| e.to_string())
+        crate::world::run(&s, &ns, &names, &a.run_dir, &opts, &mut stats).map_err(|e| e.to_string())
     } else {
         let id = a.id.ok_or("a robot needs --id")?;
         let mut stats = crate::robot::RobotStats::default();

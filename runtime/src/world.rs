@@ -330,6 +330,41 @@ pub fn run(
     opts: &WorldOptions,
     stats: &mut WorldStats,
 ) -> Result<(), IpcError> {
+    let mut held = None;
+    let result = serve(scenario, ns, names, dir, opts, stats, &mut held);
+    if let Err(e) = &result {
+        stats.stopped_early = Some(e.to_string());
+    }
+    // written before the ports go: closing a thousand robots' services takes seconds, and a
+    // supervisor that stops the run kills a world still closing them 2 s after its SIGTERM
+    let written = write_stats(dir, stats);
+    if let Some((node, ports)) = held {
+        let closing = Instant::now();
+        drop(ports);
+        drop(node);
+        eprintln!("world: closed the run's services in {:.2} s", closing.elapsed().as_secs_f64());
+    }
+    result.and(written)
+}
+
+/// Writes `world-stats.json` into the run folder.
+fn write_stats(dir: &Path, stats: &WorldStats) -> Result<(), IpcError> {
+    let text = serde_json::to_string_pretty(stats).map_err(|e| IpcError(format!("cannot encode the world's statistics: {e}")))?;
+    agents::write_atomic(&dir.join("world-stats.json"), text.as_bytes())
+        .map_err(|e| IpcError(format!("cannot write world-stats.json: {e}")))
+}
+
+/// The world's part of [`run`]: its node and ports end up in `held`, so that they outlive the
+/// statistics being written.
+fn serve(
+    scenario: &Scenario,
+    ns: &Namespace,
+    names: &ServiceNames,
+    dir: &Path,
+    opts: &WorldOptions,
+    stats: &mut WorldStats,
+    held: &mut Option<(iceoryx2::prelude::Node<ipc::Svc>, WorldPorts)>,
+) -> Result<(), IpcError> {
     let p = &scenario.herding;
     let (leaders, followers) = (p.leaders, p.followers);
     let robots = leaders + followers;
@@ -341,6 +376,8 @@ pub fn run(
     let created = Instant::now();
     let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots, arenas, leaders })?;
     eprintln!("world: created the run's services for {robots} robots in {:.2} s", created.elapsed().as_secs_f64());
+    let (node, ports) = held.insert((node, ports));
+    let (node, ports) = (&*node, &*ports);
     // the supervisor starts the robots once the services exist
     std::fs::write(dir.join("world.ready"), b"").map_err(|e| IpcError(format!("cannot write world.ready: {e}")))?;
     let io = |what: &str| {
@@ -348,7 +385,7 @@ pub fn run(
         move |e: std::io::Error| IpcError(format!("{what}: {e}"))
     };
     let mut trace = std::io::BufWriter::new(std::fs::File::create(dir.join("trace.jsonl")).map_err(io("cannot create trace.jsonl"))?);
-    greet(&node, &ports, robots, opts.startup_timeout, stats)?;
+    greet(node, ports, robots, opts.startup_timeout, stats)?;
 
     let mut worlds: Vec<Arena> = (0..arenas).map(|_| Arena::new(scenario)).collect();
     let realtime = scenario.run.mode == Mode::RealTime;
@@ -391,8 +428,8 @@ pub fn run(
                 leaders: leaders as u32,
                 followers: followers as u32,
             };
-            for_recorder(metrics.publish(&ports, &header, &states, stats));
-            publish(&ports, &fan, header, &states)?;
+            for_recorder(metrics.publish(ports, &header, &states, stats));
+            publish(ports, &fan, header, &states)?;
             got.iter_mut().for_each(|g| *g = false);
             let mut missing = robots;
             let until = t0 + deadline;
@@ -401,7 +438,7 @@ pub fn run(
                 if now >= until {
                     break;
                 }
-                if ipc::terminated(&node) {
+                if ipc::terminated(node) {
                     stats.stopped_early = Some("terminated by signal".into());
                     break 'rounds;
                 }
@@ -439,7 +476,7 @@ pub fn run(
             }
             let exchange_us = t0.elapsed().as_secs_f64() * 1e6;
             lat.push(exchange_us);
-            for_recorder(publish_headings(&ports, &header, &got[..leaders], &cmds[..leaders * arenas]));
+            for_recorder(publish_headings(ports, &header, &got[..leaders], &cmds[..leaders * arenas]));
             stats.deadline_misses += missing as u64;
             // apply, step, trace
             let mut lv = vec![[0.0; 2]; leaders];
@@ -507,8 +544,8 @@ pub fn run(
             leaders: leaders as u32,
             followers: followers as u32,
         };
-        for_recorder(metrics.publish(&ports, &end, &states, stats));
-        publish(&ports, &fan, end, &states)?;
+        for_recorder(metrics.publish(ports, &end, &states, stats));
+        publish(ports, &fan, end, &states)?;
         for (a, s) in states.iter().enumerate() {
             let chi = model::herded_fraction(&s.followers, p);
             stats.episodes.push(EpisodeMetrics {
@@ -532,8 +569,8 @@ pub fn run(
         followers: followers as u32,
         ..Default::default()
     };
-    for_recorder(metrics.publish(&ports, &header, &states, stats));
-    publish(&ports, &fan, header, &states)?;
+    for_recorder(metrics.publish(ports, &header, &states, stats));
+    publish(ports, &fan, header, &states)?;
     stats.tick_latency_us = Percentiles::of(&mut lat);
     stats.tick_total_us = Percentiles::of(&mut total);
     Ok(())
