@@ -96,6 +96,12 @@ pub struct WorldStats {
     /// The CPU the world ran on when it pinned itself ([`pin_world`]).
     #[serde(default)]
     pub world_cpu: Option<usize>,
+    /// Whether the world balanced the robots across CPUs ([`crate::balance`]).
+    #[serde(default)]
+    pub balanced: bool,
+    /// Robots its helpers moved to an idle CPU, over the run.
+    #[serde(default)]
+    pub balance_steals: u64,
 }
 
 /// Pins the world to one CPU: `SWARM_WORLD_CPU=N` that one, `none` none, unset the first CPU
@@ -372,7 +378,10 @@ fn serve(
     let node = ns.node("world")?;
     let fan = FanOut::probe();
     stats.fanout_fifo = fan.fifo();
+    let cpus = crate::balance::allowed_cpus();
     stats.world_cpu = pin_world();
+    let mut bal = crate::balance::Balancer::start(robots, cpus);
+    stats.balanced = bal.is_some();
     let created = Instant::now();
     let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots, arenas, leaders })?;
     eprintln!("world: created the run's services for {robots} robots in {:.2} s", created.elapsed().as_secs_f64());
@@ -385,7 +394,9 @@ fn serve(
         move |e: std::io::Error| IpcError(format!("{what}: {e}"))
     };
     let mut trace = std::io::BufWriter::new(std::fs::File::create(dir.join("trace.jsonl")).map_err(io("cannot create trace.jsonl"))?);
-    greet(node, ports, robots, opts.startup_timeout, stats)?;
+    let greeted = greet(node, ports, robots, opts.startup_timeout, stats, bal.as_mut());
+    stats.balance_steals = bal.as_ref().map_or(0, |b| b.steals());
+    greeted?;
 
     let mut worlds: Vec<Arena> = (0..arenas).map(|_| Arena::new(scenario)).collect();
     let realtime = scenario.run.mode == Mode::RealTime;
@@ -430,6 +441,9 @@ fn serve(
             };
             for_recorder(metrics.publish(ports, &header, &states, stats));
             publish(ports, &fan, header, &states)?;
+            if let Some(b) = bal.as_mut() {
+                b.begin();
+            }
             got.iter_mut().for_each(|g| *g = false);
             let mut missing = robots;
             let until = t0 + deadline;
@@ -449,6 +463,10 @@ fn serve(
                     match check_command(c, sample.payload().len(), tick, robots, arenas) {
                         Verdict::Accept(r) if !got[r] => {
                             got[r] = true;
+                            if let Some(b) = bal.as_mut() {
+                                b.answered(r);
+                                b.seen(r, c.pid);
+                            }
                             cmds[r * arenas..(r + 1) * arenas].copy_from_slice(&sample.payload()[..arenas]);
                             missing -= 1;
                         }
@@ -476,6 +494,10 @@ fn serve(
             }
             let exchange_us = t0.elapsed().as_secs_f64() * 1e6;
             lat.push(exchange_us);
+            if let Some(b) = bal.as_mut() {
+                b.end();
+                stats.balance_steals = b.steals();
+            }
             for_recorder(publish_headings(ports, &header, &got[..leaders], &cmds[..leaders * arenas]));
             stats.deadline_misses += missing as u64;
             // apply, step, trace
@@ -696,6 +718,7 @@ fn greet(
     robots: usize,
     timeout: Duration,
     stats: &mut WorldStats,
+    mut bal: Option<&mut crate::balance::Balancer>,
 ) -> Result<(), IpcError> {
     let start = Instant::now();
     let mut ready = vec![];
@@ -713,6 +736,9 @@ fn greet(
         for sample in ports.commands(&ready) {
             let c = sample.user_header();
             if c.tick == HELLO_TICK && c.version == MSG_VERSION && (c.robot as usize) < robots {
+                if let Some(b) = bal.as_deref_mut() {
+                    b.seen(c.robot as usize, c.pid);
+                }
                 if !seen[c.robot as usize] {
                     seen[c.robot as usize] = true;
                     count += 1;
@@ -731,7 +757,7 @@ mod tests {
 
     #[test]
     fn commands_are_checked_against_the_tick_the_robots_and_the_arenas() {
-        let h = |robot, tick, arenas| CommandHeader { version: MSG_VERSION, robot, tick, arenas, reserved: 0 };
+        let h = |robot, tick, arenas| CommandHeader::new(robot, tick, arenas);
         // robot 3 of 10, tick 5, 2 arenas
         assert_eq!(check_command(&h(3, 5, 2), 2, 5, 10, 2), Verdict::Accept(3));
         assert_eq!(check_command(&h(3, 4, 2), 2, 5, 10, 2), Verdict::Stale);
