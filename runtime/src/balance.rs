@@ -243,7 +243,7 @@ fn helper(s: &Shared, c: usize) {
 }
 
 /// Pins process (or thread, 0 = this one) `pid` to `cpu`.
-fn pin(pid: u32, cpu: usize) -> Result<(), std::io::Error> {
+pub(crate) fn pin(pid: u32, cpu: usize) -> Result<(), std::io::Error> {
     // SAFETY: a zeroed cpu_set_t is the empty set.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
     // SAFETY: callers pass CPUs this process may use, below CPU_SETSIZE.
@@ -264,7 +264,7 @@ fn parent_of(pid: u32) -> Option<u32> {
     rest.split_whitespace().nth(1)?.parse().ok()
 }
 
-/// The CPUs this process may run on.
+/// The CPUs this process may run on (none when the kernel does not say).
 pub fn allowed_cpus() -> Vec<usize> {
     // SAFETY: a zeroed cpu_set_t is the empty set; sched_getaffinity(2) fills it for this process.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };

@@ -105,22 +105,19 @@ pub struct WorldStats {
 }
 
 /// Pins the world to one CPU: `SWARM_WORLD_CPU=N` that one, `none` none, unset the first CPU
-/// this process may run on (when it may run on more than one). The robots stay free. Why: a
+/// this process may run on (when it may run on more than one). The robots are placed by
+/// [`crate::balance`] (from [`crate::balance::AUTO_ROBOTS`] robots) or by the kernel. Why: a
 /// robot the world wakes goes back to the CPU it last ran on unless that CPU is busy and the
 /// waker runs elsewhere, and with a world that wanders across the cores the robots that last
 /// ran beside it queue up behind it while the other core idles; a world that stays on one core
 /// wakes half of them from the other one, where the kernel places them by load (A/B at 1000
 /// robots, one binary with and without: 1.040, 1.049, 1.127, 1.032 ticks/s). Returns the CPU.
 pub fn pin_world() -> Option<usize> {
-    // SAFETY: a zeroed cpu_set_t is the empty set; sched_getaffinity(2) fills it for this process.
-    let mut allowed: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    // SAFETY: as above, with the set's true size.
-    if unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut allowed) } != 0 {
+    let cpus = crate::balance::allowed_cpus();
+    if cpus.is_empty() {
         eprintln!("world: not pinned: sched_getaffinity failed: {}", std::io::Error::last_os_error());
         return None;
     }
-    // SAFETY: CPU_ISSET reads the set for an index below CPU_SETSIZE.
-    let cpus: Vec<usize> = (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &allowed) }).collect();
     let cpu = match std::env::var("SWARM_WORLD_CPU").ok().as_deref() {
         Some("none") => {
             eprintln!("world: not pinned (SWARM_WORLD_CPU=none)");
@@ -136,13 +133,8 @@ pub fn pin_world() -> Option<usize> {
         None if cpus.len() < 2 => return None,
         None => cpus[0],
     };
-    // SAFETY: as above: the set with the one CPU, passed with its size.
-    let mut one: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    // SAFETY: `cpu` is below CPU_SETSIZE (it came from the set).
-    unsafe { libc::CPU_SET(cpu, &mut one) };
-    // SAFETY: sched_setaffinity(2) on this process with a valid set.
-    if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &one) } != 0 {
-        eprintln!("world: not pinned to CPU {cpu}: {}", std::io::Error::last_os_error());
+    if let Err(e) = crate::balance::pin(0, cpu) {
+        eprintln!("world: not pinned to CPU {cpu}: {e}");
         return None;
     }
     eprintln!("world: pinned to CPU {cpu} of {cpus:?}");
