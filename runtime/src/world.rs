@@ -386,9 +386,7 @@ fn serve(
         move |e: std::io::Error| IpcError(format!("{what}: {e}"))
     };
     let mut trace = std::io::BufWriter::new(std::fs::File::create(dir.join("trace.jsonl")).map_err(io("cannot create trace.jsonl"))?);
-    let greeted = greet(node, ports, robots, opts.startup_timeout, stats, bal.as_mut());
-    stats.balance_steals = bal.as_ref().map_or(0, |b| b.steals());
-    greeted?;
+    greet(node, ports, robots, opts.startup_timeout, stats, bal.as_mut())?;
 
     let mut worlds: Vec<Arena> = (0..arenas).map(|_| Arena::new(scenario)).collect();
     let realtime = scenario.run.mode == Mode::RealTime;
