@@ -118,8 +118,9 @@ impl Balancer {
         self.known[r] = pid;
         let s = &self.shared;
         let old = s.cpu[r].swap(UNPLACED, AcqRel);
+        // (a helper may have moved it since the loads were counted at the exchange's start)
         if let Some(l) = self.load.get_mut(old as usize) {
-            *l -= 1;
+            *l = l.saturating_sub(1);
         }
         s.pid[r].store(0, Release);
         if pid == 0 || parent_of(pid) != Some(self.supervisor) {
