@@ -468,3 +468,14 @@ fn a_balanced_world_pins_every_robot_to_one_of_its_cpus_restarted_ones_too() {
     }
     assert_eq!((stats["balanced"].as_bool(), stats["balance_steals"].as_u64()), (Some(false), Some(0)));
 }
+
+#[test]
+fn stress_help_names_the_worlds_scheduling_variables_and_the_balancing_default() {
+    let out = ok(&["stress", "--help"]);
+    let help = String::from_utf8_lossy(&out.stdout);
+    for var in ["SWARM_WORLD_CPU=N|none", "SWARM_WORLD_FIFO=0", "SWARM_WORLD_BALANCE=0|1"] {
+        assert!(help.contains(var), "swarm stress --help does not name {var}:\n{help}");
+    }
+    let default = format!("on from {} robots", runtime::balance::AUTO_ROBOTS);
+    assert!(help.contains(&default), "swarm stress --help does not say the balancing default ({default}):\n{help}");
+}
