@@ -24,7 +24,11 @@ start() {  # start BIN ENV NAME: runs a swarm in its own session, waits for its 
   until [ -s "$dir/$3/trace.jsonl" ]; do kill -0 "$p" 2>/dev/null || { echo "swarm $3 ($1) ended before its first tick" >&2; exit 1; }; sleep 0.5; done
   sleep 1; kill -STOP -- "-$p"
 }
-lines() { wc -l < "$dir/$1/trace.jsonl"; }
+# A window's ticks are the lines appended to the running swarm's trace: its size before and after,
+# then the newlines in between, counted after the window (a 1000-robot trace line is 40 KB: a
+# `wc -l` of the whole file inside the window took seconds of CPU from the swarm it measured).
+size() { stat -c %s "$dir/$1/trace.jsonl"; }
+count() { { tail -c +$(($2 + 1)) "$dir/$1/trace.jsonl" || true; } | head -c $(($3 - $2)) | wc -l; }
 cpu() { awk '/^cpu /{print $2+$3+$4+$7+$8, $5+$6, $9}' /proc/stat; }  # busy idle steal, in jiffies
 jiffies() { # jiffies SIDE "C0" "C1": adds the window's busy, idle and steal to SIDE's sums
   set -- $1 $2 $3
@@ -37,10 +41,10 @@ for _ in $(seq "$R"); do
   for w in a b; do
     if [ $w = a ]; then p=${pids[0]}; o=b; else p=${pids[1]}; o=a; fi
     kill -CONT -- "-$p"; sleep 0.5
-    c0=$(cpu); l0=$(lines $w); m0=$(lines $o); sleep "$S"; l1=$(lines $w); m1=$(lines $o); c1=$(cpu)
+    c0=$(cpu); l0=$(size $w); m0=$(size $o); sleep "$S"; l1=$(size $w); m1=$(size $o); c1=$(cpu)
     kill -STOP -- "-$p"
-    [ "$m1" = "$m0" ] || echo "warning: the stopped swarm made $((m1 - m0)) ticks" >&2
-    n=$((l1 - l0)); windows="$windows $w$n"; jiffies $w "$c0" "$c1"
+    [ "$m1" = "$m0" ] || echo "warning: the stopped swarm wrote $((m1 - m0)) bytes of trace" >&2
+    n=$(count $w "$l0" "$l1"); windows="$windows $w$n"; jiffies $w "$c0" "$c1"
     if [ $w = a ]; then ta=$((ta + n)); else tb=$((tb + n)); fi
   done
 done

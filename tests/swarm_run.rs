@@ -336,7 +336,7 @@ fn allowed_cpus() -> Vec<usize> {
 #[test]
 fn the_worlds_scheduling_follows_what_it_may_and_is_told_and_the_trace_is_the_same_either_way() {
     let base = temp_dir("world-sched");
-    let run = |name: &str, fifo: &str, cpu: Option<&str>, balance: &str| {
+    let run = |name: &str, fifo: &str, cpu: Option<&str>| {
         let dir = base.join(name);
         let mut cmd = swarm();
         cmd.args([
@@ -352,8 +352,7 @@ fn the_worlds_scheduling_follows_what_it_may_and_is_told_and_the_trace_is_the_sa
             "--out",
             dir.to_str().unwrap(),
         ])
-        .env("SWARM_WORLD_FIFO", fifo)
-        .env("SWARM_WORLD_BALANCE", balance);
+        .env("SWARM_WORLD_FIFO", fifo);
         match cpu {
             Some(c) => cmd.env("SWARM_WORLD_CPU", c),
             None => cmd.env_remove("SWARM_WORLD_CPU"),
@@ -365,117 +364,33 @@ fn the_worlds_scheduling_follows_what_it_may_and_is_told_and_the_trace_is_the_sa
         (std::fs::read(dir.join("trace.jsonl")).unwrap(), stats, log)
     };
     let cpus = allowed_cpus();
-    let (trace_on, on, log_on) = run("on", "1", None, "1");
+    let (trace_on, on, log_on) = run("on", "1", None);
     assert_eq!(on["fanout_fifo"].as_bool().unwrap(), fifo_permitted(), "{log_on}");
     let fifo_line = if fifo_permitted() { "wake-up runs at SCHED_FIFO 1" } else { "SCHED_FIFO: " };
     assert!(log_on.contains(fifo_line), "{log_on}");
     // unset: the first CPU this process may use, when it may use more than one
     let expected = if cpus.len() > 1 { serde_json::json!(cpus[0]) } else { serde_json::Value::Null };
     assert_eq!(on["world_cpu"], expected, "{log_on}");
-    // told to balance: whenever there are CPUs to balance across
-    assert_eq!(on["balanced"].as_bool().unwrap(), cpus.len() > 1, "{log_on}");
-    let balance_line = if cpus.len() > 1 { "balancing 32 robots across CPUs" } else { "no balancing of the robots" };
-    assert!(log_on.contains(balance_line), "{log_on}");
-    let (trace_off, off, log_off) = run("off", "0", Some("none"), "0");
+    let (trace_off, off, log_off) = run("off", "0", Some("none"));
     assert_eq!(off["fanout_fifo"], false);
-    assert!(!off["balanced"].as_bool().unwrap() && off["balance_steals"] == 0 && log_off.contains("(SWARM_WORLD_BALANCE=0)"), "{log_off}");
     assert!(
         off["world_cpu"].is_null() && log_off.contains("SWARM_WORLD_FIFO=0") && log_off.contains("not pinned (SWARM_WORLD_CPU=none)"),
         "{log_off}"
     );
     let last = *cpus.last().unwrap();
-    // by default: not for 32 robots
-    let (_, chosen, log_chosen) = run("last", "1", Some(&last.to_string()), "");
-    assert!(!chosen["balanced"].as_bool().unwrap() && log_chosen.contains("no balancing of the robots"), "{log_chosen}");
+    let (_, chosen, _) = run("last", "1", Some(&last.to_string()));
     assert_eq!(chosen["world_cpu"], serde_json::json!(last));
-    let (_, bad, log_bad) = run("bad", "1", Some("99999"), "1");
+    let (_, bad, log_bad) = run("bad", "1", Some("99999"));
     assert!(bad["world_cpu"].is_null() && log_bad.contains("SWARM_WORLD_CPU=\"99999\" is not one of the CPUs"), "{log_bad}");
     assert_eq!(trace_on.iter().filter(|&&b| b == b'\n').count(), 120);
     assert!(trace_on == trace_off, "lock-step traces differ with the world's scheduling");
 }
 
-/// The robot processes of supervisor `sup` by robot id, with the CPUs each may run on (from /proc).
-fn robot_cpus(sup: u32) -> std::collections::BTreeMap<usize, (u32, Vec<usize>)> {
-    let mut robots = std::collections::BTreeMap::new();
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else { continue };
-        let (Ok(status), Ok(cmdline)) = (std::fs::read_to_string(entry.path().join("status")), std::fs::read(entry.path().join("cmdline")))
-        else {
-            continue;
-        };
-        let field = |name: &str| status.lines().find_map(|l| l.strip_prefix(name)).map(|v| v.trim().to_string());
-        if field("PPid:").and_then(|p| p.parse::<u32>().ok()) != Some(sup) {
-            continue;
-        }
-        let args: Vec<String> = cmdline.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
-        if args.get(1).map(String::as_str) != Some("robot") {
-            continue;
-        }
-        let Some(id) = args.iter().position(|a| a == "--id").and_then(|i| args.get(i + 1)).and_then(|v| v.parse().ok()) else { continue };
-        let list = field("Cpus_allowed_list:").unwrap_or_default();
-        let mut cpus = vec![];
-        for part in list.split(',').filter(|p| !p.is_empty()) {
-            let (a, b) = part.split_once('-').unwrap_or((part, part));
-            cpus.extend(a.parse::<usize>().unwrap()..=b.parse::<usize>().unwrap());
-        }
-        robots.insert(id, (pid, cpus));
-    }
-    robots
-}
-
 #[test]
-fn a_balanced_world_pins_every_robot_to_one_of_its_cpus_restarted_ones_too() {
-    let cpus = allowed_cpus();
-    if cpus.len() < 2 {
-        eprintln!("SKIPPED: one CPU, nothing to balance across");
-        return;
-    }
-    let base = temp_dir("balance");
-    let watch = |balance: &str| {
-        let dir = base.join(format!("balance-{balance}"));
-        // 20 robots at 25 Hz for 150 ticks (6 s), robot 5 killed at tick 20 and restarted
-        let child = swarm()
-            .args(["stress", "--leaders", "2", "--followers", "18", "--ticks", "150", "--rate", "25", "--kill", "robot:5@20"])
-            .args(["--no-record", "--json", "--out", dir.to_str().unwrap()])
-            .env("SWARM_WORLD_BALANCE", balance)
-            .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
-        wait_for_trace(&dir, 5);
-        let before = robot_cpus(child.id());
-        wait_for_trace(&dir, 60);
-        let seen = robot_cpus(child.id());
-        let restarted: Vec<usize> =
-            seen.iter().filter(|(id, (pid, _))| before.get(id).map(|b| b.0) != Some(*pid)).map(|(id, _)| *id).collect();
-        assert_eq!(restarted, [5], "robots with a new process by tick 60");
-        let out = child.wait_with_output().unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-        let stats: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("world-stats.json")).unwrap()).unwrap();
-        (seen, stats, last_json(&out))
-    };
-    let (pinned, stats, report) = watch("1");
-    assert_eq!(pinned.len(), 20, "{pinned:?}");
-    assert_eq!(report["restarts"], 1, "{report}");
-    for (id, (pid, allowed)) in &pinned {
-        assert!(allowed.len() == 1 && cpus.contains(&allowed[0]), "robot {id} (pid {pid}) may run on {allowed:?}");
-    }
-    assert!(stats["balanced"].as_bool().unwrap(), "{stats}");
-    let (free, stats, _) = watch("0");
-    assert_eq!(free.len(), 20);
-    for (id, (_, allowed)) in &free {
-        assert_eq!(allowed, &cpus, "robot {id} was pinned by a world told not to balance");
-    }
-    assert_eq!((stats["balanced"].as_bool(), stats["balance_steals"].as_u64()), (Some(false), Some(0)));
-}
-
-#[test]
-fn stress_help_names_the_worlds_scheduling_variables_and_the_balancing_default() {
+fn stress_help_names_the_worlds_scheduling_variables() {
     let out = ok(&["stress", "--help"]);
     let help = String::from_utf8_lossy(&out.stdout);
-    for var in ["SWARM_WORLD_CPU=N|none", "SWARM_WORLD_FIFO=0", "SWARM_WORLD_BALANCE=0|1"] {
+    for var in ["SWARM_WORLD_CPU=N|none", "SWARM_WORLD_FIFO=0"] {
         assert!(help.contains(var), "swarm stress --help does not name {var}:\n{help}");
     }
-    let default = format!("on from {} robots", runtime::balance::AUTO_ROBOTS);
-    assert!(help.contains(&default), "swarm stress --help does not say the balancing default ({default}):\n{help}");
 }

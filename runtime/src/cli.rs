@@ -125,9 +125,8 @@ impl RecordArgs {
 #[derive(Debug, Args)]
 #[command(after_help = "Scheduling of the world process (any run; none of it changes what a run computes): \
 SWARM_WORLD_CPU=N|none pins the world to CPU N or to none (default: the first it may use); \
-SWARM_WORLD_FIFO=0 keeps its wake-up of the robots at the normal priority (default: SCHED_FIFO 1 when permitted); \
-SWARM_WORLD_BALANCE=0|1 turns off or on its pinning of the robots to CPUs and its moving of waiting robots to idle CPUs \
-(default: on from 100 robots). RUN/logs/world.log says what it did.")]
+SWARM_WORLD_FIFO=0 keeps its wake-up of the robots at the normal priority (default: SCHED_FIFO 1 when permitted). \
+RUN/logs/world.log says what it did.")]
 struct StressArgs {
     /// Scenario file (TOML); the embedded paper setup when omitted.
     #[arg(value_name = "SCENARIO.toml")]

@@ -2,7 +2,6 @@
 //! and the process loops of the world, the robots and the learner; and the `swarm` command line.
 #![warn(missing_docs)]
 
-pub mod balance;
 pub mod bench;
 pub mod cli;
 pub mod doorbell;

@@ -123,10 +123,10 @@ pub struct Command {
 }
 
 impl Command {
-    /// An all-still command of `robot` for `tick` over `arenas` arenas, from this process.
+    /// An all-still command of `robot` for `tick` over `arenas` arenas.
     pub fn new(robot: u32, tick: u64, arenas: u32) -> Self {
         Self {
-            header: CommandHeader { pid: std::process::id(), ..CommandHeader::new(robot, tick, arenas) },
+            header: CommandHeader::new(robot, tick, arenas),
             heading: [-1; MAX_ARENAS],
             velocity: [[0.0; 2]; MAX_ARENAS],
             values: [[f32::NAN; 8]; MAX_ARENAS],
@@ -143,7 +143,7 @@ impl Command {
     /// of writing a new one's few KiB every tick.
     pub fn restart(&mut self, robot: u32, tick: u64, arenas: u32) {
         let n = (arenas as usize).min(MAX_ARENAS);
-        self.header = CommandHeader { pid: self.header.pid, ..CommandHeader::new(robot, tick, arenas) };
+        self.header = CommandHeader::new(robot, tick, arenas);
         self.heading[..n].fill(-1);
         self.velocity[..n].fill([0.0; 2]);
         self.values[..n].fill([f32::NAN; 8]);
@@ -165,16 +165,14 @@ pub struct CommandHeader {
     pub tick: u64,
     /// Arenas filled in.
     pub arenas: u32,
-    /// The sending process's id (0: not told). The world only uses it to place the robot on a
-    /// CPU ([`crate::balance`]), and only for a child of its own supervisor.
-    pub pid: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
 }
 
 impl CommandHeader {
-    /// The header of `robot`'s command for `tick` over `arenas` arenas, from no process in
-    /// particular (`pid` 0).
+    /// The header of `robot`'s command for `tick` over `arenas` arenas.
     pub fn new(robot: u32, tick: u64, arenas: u32) -> Self {
-        Self { version: MSG_VERSION, robot, tick, arenas, pid: 0 }
+        Self { version: MSG_VERSION, robot, tick, arenas, reserved: 0 }
     }
 }
 
@@ -419,15 +417,11 @@ mod tests {
         c.heading[1] = 5;
         c.velocity[2] = [0.25, -1.5];
         c.values[0] = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0];
-        assert_eq!(c.header, CommandHeader { version: MSG_VERSION, robot: 7, tick: 42, arenas: 3, pid: std::process::id() });
+        assert_eq!(c.header, CommandHeader { version: MSG_VERSION, robot: 7, tick: 42, arenas: 3, reserved: 0 });
         assert_eq!((c.arena(1).heading, c.arena(0).heading, c.arena(2).velocity), (5, -1, [0.25, -1.5]));
         assert_eq!(c.arena(0).values, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]);
         assert!(c.arena(1).values.iter().all(|v| v.is_nan()));
         assert_eq!(std::mem::size_of::<ArenaCommand>(), 56);
-        // the next tick's command is still from this process
-        c.restart(7, 43, 3);
-        assert_eq!(c.header, CommandHeader { version: MSG_VERSION, robot: 7, tick: 43, arenas: 3, pid: std::process::id() });
-        assert_eq!(CommandHeader::new(7, 43, 3).pid, 0);
     }
 
     #[test]

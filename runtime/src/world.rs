@@ -96,28 +96,25 @@ pub struct WorldStats {
     /// The CPU the world ran on when it pinned itself ([`pin_world`]).
     #[serde(default)]
     pub world_cpu: Option<usize>,
-    /// Whether the world balanced the robots across CPUs ([`crate::balance`]).
-    #[serde(default)]
-    pub balanced: bool,
-    /// Robots its helpers moved to an idle CPU, over the run.
-    #[serde(default)]
-    pub balance_steals: u64,
 }
 
 /// Pins the world to one CPU: `SWARM_WORLD_CPU=N` that one, `none` none, unset the first CPU
-/// this process may run on (when it may run on more than one). The robots are placed by
-/// [`crate::balance`] (from [`crate::balance::AUTO_ROBOTS`] robots) or by the kernel. Why: a
+/// this process may run on (when it may run on more than one). The robots stay free. Why: a
 /// robot the world wakes goes back to the CPU it last ran on unless that CPU is busy and the
 /// waker runs elsewhere, and with a world that wanders across the cores the robots that last
 /// ran beside it queue up behind it while the other core idles; a world that stays on one core
 /// wakes half of them from the other one, where the kernel places them by load (A/B at 1000
 /// robots, one binary with and without: 1.040, 1.049, 1.127, 1.032 ticks/s). Returns the CPU.
 pub fn pin_world() -> Option<usize> {
-    let cpus = crate::balance::allowed_cpus();
-    if cpus.is_empty() {
+    // SAFETY: a zeroed cpu_set_t is the empty set; sched_getaffinity(2) fills it for this process.
+    let mut allowed: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: as above, with the set's true size.
+    if unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut allowed) } != 0 {
         eprintln!("world: not pinned: sched_getaffinity failed: {}", std::io::Error::last_os_error());
         return None;
     }
+    // SAFETY: CPU_ISSET reads the set for an index below CPU_SETSIZE.
+    let cpus: Vec<usize> = (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &allowed) }).collect();
     let cpu = match std::env::var("SWARM_WORLD_CPU").ok().as_deref() {
         Some("none") => {
             eprintln!("world: not pinned (SWARM_WORLD_CPU=none)");
@@ -133,8 +130,13 @@ pub fn pin_world() -> Option<usize> {
         None if cpus.len() < 2 => return None,
         None => cpus[0],
     };
-    if let Err(e) = crate::balance::pin(0, cpu) {
-        eprintln!("world: not pinned to CPU {cpu}: {e}");
+    // SAFETY: as above: the set with the one CPU, passed with its size.
+    let mut one: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: `cpu` is below CPU_SETSIZE (it came from the set).
+    unsafe { libc::CPU_SET(cpu, &mut one) };
+    // SAFETY: sched_setaffinity(2) on this process with a valid set.
+    if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &one) } != 0 {
+        eprintln!("world: not pinned to CPU {cpu}: {}", std::io::Error::last_os_error());
         return None;
     }
     eprintln!("world: pinned to CPU {cpu} of {cpus:?}");
@@ -370,10 +372,7 @@ fn serve(
     let node = ns.node("world")?;
     let fan = FanOut::probe();
     stats.fanout_fifo = fan.fifo();
-    let cpus = crate::balance::allowed_cpus();
     stats.world_cpu = pin_world();
-    let mut bal = crate::balance::Balancer::start(robots, cpus);
-    stats.balanced = bal.is_some();
     let created = Instant::now();
     let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots, arenas, leaders })?;
     eprintln!("world: created the run's services for {robots} robots in {:.2} s", created.elapsed().as_secs_f64());
@@ -386,7 +385,7 @@ fn serve(
         move |e: std::io::Error| IpcError(format!("{what}: {e}"))
     };
     let mut trace = std::io::BufWriter::new(std::fs::File::create(dir.join("trace.jsonl")).map_err(io("cannot create trace.jsonl"))?);
-    greet(node, ports, robots, opts.startup_timeout, stats, bal.as_mut())?;
+    greet(node, ports, robots, opts.startup_timeout, stats)?;
 
     let mut worlds: Vec<Arena> = (0..arenas).map(|_| Arena::new(scenario)).collect();
     let realtime = scenario.run.mode == Mode::RealTime;
@@ -431,9 +430,6 @@ fn serve(
             };
             for_recorder(metrics.publish(ports, &header, &states, stats));
             publish(ports, &fan, header, &states)?;
-            if let Some(b) = bal.as_mut() {
-                b.begin();
-            }
             got.iter_mut().for_each(|g| *g = false);
             let mut missing = robots;
             let until = t0 + deadline;
@@ -453,10 +449,6 @@ fn serve(
                     match check_command(c, sample.payload().len(), tick, robots, arenas) {
                         Verdict::Accept(r) if !got[r] => {
                             got[r] = true;
-                            if let Some(b) = bal.as_mut() {
-                                b.answered(r);
-                                b.seen(r, c.pid);
-                            }
                             cmds[r * arenas..(r + 1) * arenas].copy_from_slice(&sample.payload()[..arenas]);
                             missing -= 1;
                         }
@@ -484,10 +476,6 @@ fn serve(
             }
             let exchange_us = t0.elapsed().as_secs_f64() * 1e6;
             lat.push(exchange_us);
-            if let Some(b) = bal.as_mut() {
-                b.end();
-                stats.balance_steals = b.steals();
-            }
             for_recorder(publish_headings(ports, &header, &got[..leaders], &cmds[..leaders * arenas]));
             stats.deadline_misses += missing as u64;
             // apply, step, trace
@@ -708,7 +696,6 @@ fn greet(
     robots: usize,
     timeout: Duration,
     stats: &mut WorldStats,
-    mut bal: Option<&mut crate::balance::Balancer>,
 ) -> Result<(), IpcError> {
     let start = Instant::now();
     let mut ready = vec![];
@@ -726,9 +713,6 @@ fn greet(
         for sample in ports.commands(&ready) {
             let c = sample.user_header();
             if c.tick == HELLO_TICK && c.version == MSG_VERSION && (c.robot as usize) < robots {
-                if let Some(b) = bal.as_deref_mut() {
-                    b.seen(c.robot as usize, c.pid);
-                }
                 if !seen[c.robot as usize] {
                     seen[c.robot as usize] = true;
                     count += 1;
@@ -747,7 +731,7 @@ mod tests {
 
     #[test]
     fn commands_are_checked_against_the_tick_the_robots_and_the_arenas() {
-        let h = |robot, tick, arenas| CommandHeader::new(robot, tick, arenas);
+        let h = |robot, tick, arenas| CommandHeader { version: MSG_VERSION, robot, tick, arenas, reserved: 0 };
         // robot 3 of 10, tick 5, 2 arenas
         assert_eq!(check_command(&h(3, 5, 2), 2, 5, 10, 2), Verdict::Accept(3));
         assert_eq!(check_command(&h(3, 4, 2), 2, 5, 10, 2), Verdict::Stale);
