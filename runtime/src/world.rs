@@ -330,15 +330,17 @@ pub fn run(
     opts: &WorldOptions,
     stats: &mut WorldStats,
 ) -> Result<(), IpcError> {
-    let mut held = None;
-    let result = serve(scenario, ns, names, dir, opts, stats, &mut held);
+    let (result, opened) = match open(scenario, ns, names, stats) {
+        Ok((node, fan, ports)) => (serve(scenario, dir, opts, stats, &node, &fan, &ports), Some((node, ports))),
+        Err(e) => (Err(e), None),
+    };
     if let Err(e) = &result {
         stats.stopped_early = Some(e.to_string());
     }
     // written before the ports go: closing a thousand robots' services takes seconds, and a
     // supervisor that stops the run kills a world still closing them 2 s after its SIGTERM
     let written = write_stats(dir, stats);
-    if let Some((node, ports)) = held {
+    if let Some((node, ports)) = opened {
         let closing = Instant::now();
         drop(ports);
         drop(node);
@@ -354,21 +356,16 @@ fn write_stats(dir: &Path, stats: &WorldStats) -> Result<(), IpcError> {
         .map_err(|e| IpcError(format!("cannot write world-stats.json: {e}")))
 }
 
-/// The world's part of [`run`]: its node and ports end up in `held`, so that they outlive the
-/// statistics being written.
-fn serve(
+/// The world's node, how it wakes the robots ([`FanOut`], [`pin_world`]) and its ports: the
+/// run's services, which [`run`] closes only after the statistics are written.
+fn open(
     scenario: &Scenario,
     ns: &Namespace,
     names: &ServiceNames,
-    dir: &Path,
-    opts: &WorldOptions,
     stats: &mut WorldStats,
-    held: &mut Option<(iceoryx2::prelude::Node<ipc::Svc>, WorldPorts)>,
-) -> Result<(), IpcError> {
+) -> Result<(iceoryx2::prelude::Node<ipc::Svc>, FanOut, WorldPorts), IpcError> {
     let p = &scenario.herding;
-    let (leaders, followers) = (p.leaders, p.followers);
-    let robots = leaders + followers;
-    let arenas = scenario.run.arenas;
+    let (leaders, robots, arenas) = (p.leaders, p.leaders + p.followers, scenario.run.arenas);
     let node = ns.node("world")?;
     let fan = FanOut::probe();
     stats.fanout_fifo = fan.fifo();
@@ -376,8 +373,23 @@ fn serve(
     let created = Instant::now();
     let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots, arenas, leaders })?;
     eprintln!("world: created the run's services for {robots} robots in {:.2} s", created.elapsed().as_secs_f64());
-    let (node, ports) = held.insert((node, ports));
-    let (node, ports) = (&*node, &*ports);
+    Ok((node, fan, ports))
+}
+
+/// The world's part of [`run`] on the opened services: greets the robots, runs every tick.
+fn serve(
+    scenario: &Scenario,
+    dir: &Path,
+    opts: &WorldOptions,
+    stats: &mut WorldStats,
+    node: &iceoryx2::prelude::Node<ipc::Svc>,
+    fan: &FanOut,
+    ports: &WorldPorts,
+) -> Result<(), IpcError> {
+    let p = &scenario.herding;
+    let (leaders, followers) = (p.leaders, p.followers);
+    let robots = leaders + followers;
+    let arenas = scenario.run.arenas;
     // the supervisor starts the robots once the services exist
     std::fs::write(dir.join("world.ready"), b"").map_err(|e| IpcError(format!("cannot write world.ready: {e}")))?;
     let io = |what: &str| {
@@ -429,7 +441,7 @@ fn serve(
                 followers: followers as u32,
             };
             for_recorder(metrics.publish(ports, &header, &states, stats));
-            publish(ports, &fan, header, &states)?;
+            publish(ports, fan, header, &states)?;
             got.iter_mut().for_each(|g| *g = false);
             let mut missing = robots;
             let until = t0 + deadline;
@@ -545,7 +557,7 @@ fn serve(
             followers: followers as u32,
         };
         for_recorder(metrics.publish(ports, &end, &states, stats));
-        publish(ports, &fan, end, &states)?;
+        publish(ports, fan, end, &states)?;
         for (a, s) in states.iter().enumerate() {
             let chi = model::herded_fraction(&s.followers, p);
             stats.episodes.push(EpisodeMetrics {
@@ -570,7 +582,7 @@ fn serve(
         ..Default::default()
     };
     for_recorder(metrics.publish(ports, &header, &states, stats));
-    publish(ports, &fan, header, &states)?;
+    publish(ports, fan, header, &states)?;
     stats.tick_latency_us = Percentiles::of(&mut lat);
     stats.tick_total_us = Percentiles::of(&mut total);
     Ok(())
