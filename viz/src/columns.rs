@@ -9,6 +9,9 @@ use rerun::{RecordingStream, RecordingStreamResult, TimeColumn};
 pub struct At {
     /// The run tick.
     pub tick: u64,
+    /// Every published state its own position: round * (T + 1) + episode tick (an episode's end
+    /// shares its run tick with the next episode's start, not its step).
+    pub step: u64,
     /// round * arenas + arena.
     pub episode: u64,
     /// When the state arrived, nanoseconds since the epoch.
@@ -19,6 +22,7 @@ pub struct At {
 #[derive(Debug, Clone, Default)]
 pub struct Times {
     tick: Vec<i64>,
+    step: Vec<i64>,
     episode: Vec<i64>,
     wall: Vec<i64>,
 }
@@ -26,6 +30,7 @@ pub struct Times {
 impl Times {
     fn push(&mut self, at: At) {
         self.tick.push(at.tick as i64);
+        self.step.push(at.step as i64);
         self.episode.push(at.episode as i64);
         self.wall.push(at.wall_ns);
     }
@@ -40,9 +45,10 @@ impl Times {
         self.tick.is_empty()
     }
 
-    fn take(&mut self) -> [TimeColumn; 3] {
+    fn take(&mut self) -> [TimeColumn; 4] {
         [
             TimeColumn::new_sequence("tick", std::mem::take(&mut self.tick)),
+            TimeColumn::new_sequence("step", std::mem::take(&mut self.step)),
             TimeColumn::new_sequence("episode", std::mem::take(&mut self.episode)),
             TimeColumn::new_timestamp_nanos_since_epoch("wall_time", std::mem::take(&mut self.wall)),
         ]

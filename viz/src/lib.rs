@@ -46,9 +46,11 @@
 //! | `log` | `TextLog`: episode starts and ends, the stop, the summary | events |
 //! | `supervisor` | `TextLog`, timeline `wall_time`: processes started, exited, restarted, faults | events |
 //!
-//! Timelines: `tick` (the header's run tick; an episode's end and the next episode's start share
-//! a tick), `episode` (round * arenas + arena) and `wall_time` (when the state was taken out of
-//! shared memory).
+//! Timelines: `step` (the viewer's default: every state the world published has its own, round *
+//! (T + 1) + episode tick, so an episode's end state is the step before the next episode's start),
+//! `tick` (the header's run tick, as in the world's statistics; an episode's end and the next
+//! episode's start share a tick, and on this timeline the start hides the end), `episode` (round *
+//! arenas + arena) and `wall_time` (when the state was taken out of shared memory).
 #![warn(missing_docs)]
 
 pub mod columns;
@@ -357,6 +359,7 @@ impl RunColumns {
 #[derive(Debug, Clone)]
 struct Frame {
     tick: u64,
+    step: u64,
     wall_ns: i64,
     /// Per arena: the episode and the leaders' positions, when drawn.
     leaders: Vec<Option<(u64, Vec<[f64; 2]>)>>,
@@ -551,13 +554,14 @@ impl Recorder {
         Blueprint::new(layout)
             .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
             .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
-            .with_time_panel(TimePanel::new().with_timeline("tick"))
+            .with_time_panel(TimePanel::new().with_timeline("step"))
             .send(&self.rec, BlueprintActivation { make_active: true, make_default: true })
     }
 
     /// Sets the stream's time for the row-by-row logs (text, counters).
     fn set_times(&self, at: At) {
         self.rec.set_time_sequence("tick", at.tick as i64);
+        self.rec.set_time_sequence("step", at.step as i64);
         self.rec.set_time_sequence("episode", at.episode as i64);
         self.rec.set_timestamp_nanos_since_epoch("wall_time", at.wall_ns);
     }
@@ -567,13 +571,18 @@ impl Recorder {
         self.rec.log(paths::LOG, &rerun::TextLog::new(line).with_level(level))
     }
 
+    /// The `step` of a state of `round` at `episode_tick`: each round has T + 1 states (ticks
+    /// 0..T-1 and the episode's end), so an episode's end is one step before the next start.
+    fn step(&self, round: u64, episode_tick: u32) -> u64 {
+        round * (self.p.horizon as u64 + 1) + u64::from(episode_tick)
+    }
+
     /// Counts the states missing between the last one seen and `h`.
     fn count_lost(&mut self, h: &StateHeader) {
-        let per_round = self.p.horizon as u64 + 1; // ticks 0..T-1 and the episode end
-        let pos = h.round * per_round + u64::from(h.episode_tick);
+        let pos = self.step(h.round, h.episode_tick);
         let lost = match self.last_seen {
             None => u64::from(h.episode_tick),
-            Some((r, t)) => pos.saturating_sub(r * per_round + u64::from(t) + 1),
+            Some((r, t)) => pos.saturating_sub(self.step(r, t) + 1),
         };
         self.stats.states_lost += lost;
         self.last_seen = Some((h.round, h.episode_tick));
@@ -695,20 +704,19 @@ impl Recorder {
                 self.stats.bad_messages += 1;
                 continue;
             }
-            let per_round = self.p.horizon as u64 + 1;
-            let pos = h.round * per_round + u64::from(h.episode_tick);
+            let pos = self.step(h.round, h.episode_tick);
             self.stats.metrics_lost += match self.last_metrics {
                 None => u64::from(h.episode_tick),
-                Some((r, t)) => pos.saturating_sub(r * per_round + u64::from(t) + 1),
+                Some((r, t)) => pos.saturating_sub(self.step(r, t) + 1),
             };
             self.last_metrics = Some((h.round, h.episode_tick));
             let wall_ns = m.received_ns;
-            let first = At { tick: h.tick, episode: h.round * self.arenas as u64, wall_ns };
+            let first = At { tick: h.tick, step: pos, episode: h.round * self.arenas as u64, wall_ns };
             // the previous tick's figures; an episode's start repeats the end's (no tick between).
             // Every tick of a round with a traced episode; of the others, the round's largest.
             let traced_round = (0..self.arenas).any(|a| self.traced(h.round, a));
             if h.flags & FLAG_EPISODE_START == 0 && h.tick > 0 {
-                let at = At { tick: h.tick - 1, ..first };
+                let at = At { tick: h.tick - 1, step: pos.saturating_sub(1), ..first };
                 let rc = &mut self.run_columns;
                 if runtime.prev_latency_us.is_finite() {
                     self.round_max_latency = self.round_max_latency.max(runtime.prev_latency_us);
@@ -824,7 +832,8 @@ impl Recorder {
 
     fn record_frame(&mut self, s: &State, wall_ns: i64, draw: bool) {
         let h = &s.header;
-        let mut frame = Frame { tick: h.tick, wall_ns, leaders: vec![None; self.arenas], got: vec![false; self.p.leaders] };
+        let step = self.step(h.round, h.episode_tick);
+        let mut frame = Frame { tick: h.tick, step, wall_ns, leaders: vec![None; self.arenas], got: vec![false; self.p.leaders] };
         for a in 0..self.arenas {
             if !self.traced(h.round, a) {
                 continue;
@@ -833,7 +842,7 @@ impl Recorder {
                 self.stats.frames_skipped += 1;
                 continue;
             }
-            let at = At { tick: h.tick, episode: h.round * self.arenas as u64 + a as u64, wall_ns };
+            let at = At { tick: h.tick, step, episode: h.round * self.arenas as u64 + a as u64, wall_ns };
             let (leaders, followers) = self.arena_positions(s, a);
             let edges = graph_edges(&leaders, &followers, self.p.delta);
             let cols = &mut self.columns[a];
@@ -908,7 +917,7 @@ impl Recorder {
             });
             let arrows: Vec<Arrow> = arrows.collect();
             if !arrows.is_empty() {
-                self.columns[a].headings[id].push(At { tick: c.header.tick, episode: *episode, wall_ns: frame.wall_ns }, arrows);
+                self.columns[a].headings[id].push(At { tick: c.header.tick, step: frame.step, episode: *episode, wall_ns: frame.wall_ns }, arrows);
                 self.stats.heading_sets += 1;
             }
         }
@@ -918,8 +927,8 @@ impl Recorder {
     fn on_stop(&mut self, h: &StateHeader, wall_ns: i64) -> rerun::RecordingStreamResult<()> {
         self.stats.stopped = true;
         // the stop header carries no round: it follows the last episode seen
-        let round = self.last_seen.map_or(0, |(r, _)| r);
-        let at = At { tick: h.tick, episode: round * self.arenas as u64 + self.arenas as u64 - 1, wall_ns };
+        let (round, step) = self.last_seen.map_or((0, 0), |(r, t)| (r, self.step(r, t) + 1));
+        let at = At { tick: h.tick, step, episode: round * self.arenas as u64 + self.arenas as u64 - 1, wall_ns };
         self.text(at, rerun::TextLogLevel::INFO, format!("the world stops at tick {}", h.tick))
     }
 

@@ -92,7 +92,7 @@ fn records_a_real_run_and_rerun_reads_it_back() {
         let summary = row_counts(&rerun(&cli, &["rrd", "print", &name]));
         let all = rows_by_entity(&rerun(&cli, &["rrd", "print", "-vvv", &name]));
         let stats = rerun(&cli, &["rrd", "stats", &name]);
-        for timeline in ["tick:", "episode:", "wall_time:"] {
+        for timeline in ["tick:", "step:", "episode:", "wall_time:"] {
             assert!(stats.lines().any(|l| l.trim().starts_with(timeline)), "{name}: no timeline {timeline} in rrd stats:\n{stats}");
         }
 
@@ -122,6 +122,7 @@ fn records_a_real_run_and_rerun_reads_it_back() {
             }
             frames += lr.len();
             let mut per_tick: HashMap<(u64, u64), (Vec<f64>, Vec<f64>)> = HashMap::new();
+            let mut steps = std::collections::HashSet::new();
             for (l, f) in lr.iter().zip(&fr) {
                 let (lp, fp) = (numbers(&l["Points2D:positions"]), numbers(&f["Points2D:positions"]));
                 assert_eq!(lp.len(), 2 * LEADERS, "{name}: leader discs in {l:?}");
@@ -135,6 +136,12 @@ fn records_a_real_run_and_rerun_reads_it_back() {
                 per_tick.insert((tick, episode), (lp.clone(), fp.clone()));
                 // the world's own trace has the state of every tick before the episode end
                 let t = tick - round * HORIZON;
+                // on the step timeline every state has its own place: an episode's end (t = T)
+                // is not hidden behind the next episode's start, which has the same tick
+                let step = int(l, "step");
+                assert_eq!(step, round * (HORIZON + 1) + t, "{name}: step of tick {tick}, episode {episode}");
+                assert_eq!(int(f, "step"), step);
+                assert!(steps.insert(step), "{name}: two frames of arena {a} at step {step}");
                 if let Some(line) = trace.get(&(episode, t)) {
                     let (wl, wf) = (line["leaders"].as_array().unwrap(), line["followers"].as_array().unwrap());
                     for (i, p) in wl.iter().chain(wf).enumerate() {
@@ -217,6 +224,7 @@ fn records_a_real_run_and_rerun_reads_it_back() {
             for r in &j {
                 let (tick, episode) = (int(r, "tick"), int(r, "episode"));
                 let t = tick - episode / ARENAS as u64 * HORIZON;
+                assert_eq!(int(r, "step"), episode / ARENAS as u64 * (HORIZON + 1) + t, "{name}: step of J at tick {tick}");
                 if let Some(line) = trace.get(&(episode, t)) {
                     let f = line["followers"].as_array().unwrap();
                     let want =
