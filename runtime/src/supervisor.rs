@@ -833,6 +833,11 @@ fn finish_recorder(r: &mut Proc, dir: &Path, failed: bool) -> (Option<PathBuf>, 
         if !ok {
             note = format!("the recorder ended with {} (see logs/recorder.log); {note}", describe(r.status));
         }
+        // a viewer that never came up or went away (`--viewer` where no window can open, a
+        // closed viewer): the file is complete, the stream is not
+        if let Some(e) = stats.as_ref().and_then(|s: &serde_json::Value| s["flush_error"].as_str()) {
+            note = format!("{note}; the live stream to the viewer failed: {e}");
+        }
         (Some(file), stats, note)
     } else {
         (None, stats, format!("the recorder wrote no file ({}); see {}", describe(r.status), dir.join("logs/recorder.log").display()))

@@ -160,7 +160,7 @@ impl Args {
 }
 
 /// What the recorder saw and did.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct RecorderStats {
     /// States received (including the stop).
     pub states: u64,
@@ -193,6 +193,9 @@ pub struct RecorderStats {
     pub learner_updates: u64,
     /// Supervisor events recorded.
     pub events: u64,
+    /// rerun's error when the last flush did not reach every sink: a viewer (`--viewer`,
+    /// `--connect`) that is gone or never listened. The file is written all the same.
+    pub flush_error: Option<String>,
 }
 
 impl RecorderStats {
@@ -213,6 +216,7 @@ impl RecorderStats {
             "metrics_lost": self.metrics_lost,
             "learner_updates": self.learner_updates,
             "events": self.events,
+            "flush_error": self.flush_error,
         })
     }
 }
@@ -461,7 +465,7 @@ impl Recorder {
 
     /// What was recorded so far.
     pub fn stats(&self) -> RecorderStats {
-        self.stats
+        self.stats.clone()
     }
 
     /// The recording stream.
@@ -917,7 +921,8 @@ impl Recorder {
             });
             let arrows: Vec<Arrow> = arrows.collect();
             if !arrows.is_empty() {
-                self.columns[a].headings[id].push(At { tick: c.header.tick, step: frame.step, episode: *episode, wall_ns: frame.wall_ns }, arrows);
+                self.columns[a].headings[id]
+                    .push(At { tick: c.header.tick, step: frame.step, episode: *episode, wall_ns: frame.wall_ns }, arrows);
                 self.stats.heading_sets += 1;
             }
         }
@@ -939,7 +944,7 @@ impl Recorder {
             eprintln!("swarm-recorder: sending the last rows: {e}");
         }
         self.stats.heading_sets_missing += self.recent.drain(..).map(|f| f.missing()).sum::<u64>();
-        let s = self.stats;
+        let mut s = self.stats.clone();
         let level = if s.frames_skipped + s.states_lost + s.states_dropped + s.metrics_lost > 0 {
             rerun::TextLogLevel::WARN
         } else {
@@ -967,6 +972,7 @@ impl Recorder {
         let _ = self.rec.log(paths::LOG, &rerun::TextLog::new(line).with_level(level));
         if let Err(e) = self.rec.flush_with_timeout(Duration::from_secs(10)) {
             eprintln!("swarm-recorder: flushing the recording: {e}");
+            s.flush_error = Some(e.to_string());
         }
         self.rec.disconnect();
         s

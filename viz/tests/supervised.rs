@@ -141,6 +141,45 @@ fn viewer_without_a_viewer_installed_still_writes_the_file() {
     }
 }
 
+/// `--viewer` with the real `rerun` on PATH, on a machine where it cannot open a window (no
+/// display): the viewer starts and dies, the run still succeeds with its whole file, and the
+/// summary says that the live stream failed. Skipped when something already listens on the
+/// viewer's port (a viewer of the user's would get the stream).
+#[test]
+fn viewer_that_cannot_open_a_window_still_gets_the_file_written() {
+    let Some(cli) = rerun_cli_or_skip() else {
+        return;
+    };
+    if std::net::TcpStream::connect(("127.0.0.1", 9876)).is_ok() {
+        eprintln!("\n!!!!! SKIPPED: something listens on 127.0.0.1:9876, the port a spawned viewer takes !!!!!\n");
+        return;
+    }
+    let dir = temp_dir("supervised-viewer-headless");
+    let run = dir.join("run");
+    let bin = cli.parent().expect("the rerun command line's folder");
+    let out = Command::new(swarm_exe())
+        .args(["run", "--episodes", "1", "--viewer", "--out", run.to_str().unwrap()])
+        .env("PATH", format!("{}:/usr/bin:/bin", bin.display()))
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .env_remove("WAYLAND_SOCKET")
+        .env("RERUN_ANALYTICS", "false")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let log = std::fs::read_to_string(run.join("logs/recorder.log")).unwrap();
+    assert!(!log.contains("no `rerun` binary on PATH"), "the viewer was not spawned: {log}");
+    let s = summary(&run);
+    assert_eq!(s["status"], "ok", "{s}");
+    let note = s["recording_note"].as_str().unwrap();
+    assert!(note.contains("the live stream to the viewer failed"), "{note}\n{log}");
+    assert!(s["recorder"]["flush_error"].is_string(), "{s}");
+    // the file has every frame all the same
+    let (_, rows) = verified(&cli, &run);
+    assert_eq!(rows["/arena/0/followers"], 101 + 1, "{s}");
+    assert_eq!(s["recorder"]["metrics"], 101 + 1, "{s}");
+}
+
 /// The rerun server of a test, in a process group of its own: `rerun` is a Python wrapper that
 /// starts the real server as its child, and a signal must reach both. Killed when the test
 /// ends, failed or not.
