@@ -323,16 +323,6 @@ fn fifo_permitted() -> bool {
     .unwrap()
 }
 
-/// The CPUs this process may run on.
-fn allowed_cpus() -> Vec<usize> {
-    // SAFETY: a zeroed cpu_set_t is the empty set; sched_getaffinity(2) fills it.
-    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    // SAFETY: as above, with the set's size.
-    assert_eq!(unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) }, 0);
-    // SAFETY: indices below CPU_SETSIZE.
-    (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect()
-}
-
 #[test]
 fn the_worlds_scheduling_follows_what_it_may_and_is_told_and_the_trace_is_the_same_either_way() {
     let base = temp_dir("world-sched");
@@ -363,7 +353,7 @@ fn the_worlds_scheduling_follows_what_it_may_and_is_told_and_the_trace_is_the_sa
         let log = std::fs::read_to_string(dir.join("logs/world.log")).unwrap();
         (std::fs::read(dir.join("trace.jsonl")).unwrap(), stats, log)
     };
-    let cpus = allowed_cpus();
+    let cpus = runtime::world::allowed_cpus().expect("sched_getaffinity");
     let (trace_on, on, log_on) = run("on", "1", None);
     assert_eq!(on["fanout_fifo"].as_bool().unwrap(), fifo_permitted(), "{log_on}");
     let fifo_line = if fifo_permitted() { "wake-up runs at SCHED_FIFO 1" } else { "SCHED_FIFO: " };

@@ -106,15 +106,13 @@ pub struct WorldStats {
 /// wakes half of them from the other one, where the kernel places them by load (A/B at 1000
 /// robots, one binary with and without: 1.040, 1.049, 1.127, 1.032 ticks/s). Returns the CPU.
 pub fn pin_world() -> Option<usize> {
-    // SAFETY: a zeroed cpu_set_t is the empty set; sched_getaffinity(2) fills it for this process.
-    let mut allowed: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-    // SAFETY: as above, with the set's true size.
-    if unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut allowed) } != 0 {
-        eprintln!("world: not pinned: sched_getaffinity failed: {}", std::io::Error::last_os_error());
-        return None;
-    }
-    // SAFETY: CPU_ISSET reads the set for an index below CPU_SETSIZE.
-    let cpus: Vec<usize> = (0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &allowed) }).collect();
+    let cpus = match allowed_cpus() {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("world: not pinned: sched_getaffinity failed: {e}");
+            return None;
+        }
+    };
     let cpu = match std::env::var("SWARM_WORLD_CPU").ok().as_deref() {
         Some("none") => {
             eprintln!("world: not pinned (SWARM_WORLD_CPU=none)");
@@ -141,6 +139,18 @@ pub fn pin_world() -> Option<usize> {
     }
     eprintln!("world: pinned to CPU {cpu} of {cpus:?}");
     Some(cpu)
+}
+
+/// The CPUs this process may run on (sched_getaffinity(2)), in ascending order.
+pub fn allowed_cpus() -> Result<Vec<usize>, std::io::Error> {
+    // SAFETY: a zeroed cpu_set_t is the empty set; sched_getaffinity(2) fills it for this process.
+    let mut allowed: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: as above, with the set's true size.
+    if unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut allowed) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    // SAFETY: CPU_ISSET reads the set for an index below CPU_SETSIZE.
+    Ok((0..libc::CPU_SETSIZE as usize).filter(|&c| unsafe { libc::CPU_ISSET(c, &allowed) }).collect())
 }
 
 /// The world's scheduling while it wakes the robots. A lock-step tick starts with the world

@@ -581,14 +581,18 @@ impl Recorder {
         round * (self.p.horizon as u64 + 1) + u64::from(episode_tick)
     }
 
+    /// The states missing between `last` (round, episode tick) and `h`: before the first one
+    /// seen, those of its round before it.
+    fn missed_since(&self, last: Option<(u64, u32)>, h: &StateHeader) -> u64 {
+        match last {
+            None => u64::from(h.episode_tick),
+            Some((r, t)) => self.step(h.round, h.episode_tick).saturating_sub(self.step(r, t) + 1),
+        }
+    }
+
     /// Counts the states missing between the last one seen and `h`.
     fn count_lost(&mut self, h: &StateHeader) {
-        let pos = self.step(h.round, h.episode_tick);
-        let lost = match self.last_seen {
-            None => u64::from(h.episode_tick),
-            Some((r, t)) => pos.saturating_sub(self.step(r, t) + 1),
-        };
-        self.stats.states_lost += lost;
+        self.stats.states_lost += self.missed_since(self.last_seen, h);
         self.last_seen = Some((h.round, h.episode_tick));
     }
 
@@ -709,10 +713,7 @@ impl Recorder {
                 continue;
             }
             let pos = self.step(h.round, h.episode_tick);
-            self.stats.metrics_lost += match self.last_metrics {
-                None => u64::from(h.episode_tick),
-                Some((r, t)) => pos.saturating_sub(self.step(r, t) + 1),
-            };
+            self.stats.metrics_lost += self.missed_since(self.last_metrics, h);
             self.last_metrics = Some((h.round, h.episode_tick));
             let wall_ns = m.received_ns;
             let first = At { tick: h.tick, step: pos, episode: h.round * self.arenas as u64, wall_ns };
