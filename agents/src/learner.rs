@@ -1,6 +1,11 @@
-//! The paper's learner: it consumes transitions one at a time, in any interleaving of episodes
-//! and leaders, builds the lambda-step labels when an episode is complete, and fits the Q-network
-//! after every episode, in episode order. It knows nothing of where transitions come from.
+//! The learner: it consumes transitions one at a time, in any interleaving of episodes and
+//! leaders, builds the labels when an episode is complete, and fits the Q-network after every
+//! episode, in episode order. It knows nothing of where transitions come from.
+//!
+//! Two methods share this bookkeeping: the paper's (lambda-step Monte Carlo labels on the
+//! 2F+2L network, every sample kept) and the project's default ([`crate::dqn`]: n-step double
+//! Q-learning on the set network, a bounded replay, validation and selection of the best
+//! network).
 //!
 //! ```
 //! use agents::learner::{Learner, Transition};
@@ -8,15 +13,16 @@
 //! let h = HerdingParams { horizon: 3, ..Default::default() };
 //! let mut l = Learner::new(h.clone(), TrainParams::default(), 1);
 //! for tick in 0..3 {
-//!     let t = Transition { episode: 0, leader: 0, tick, input: vec![1.0; h.input_len()], reward: 0.1 };
+//!     let t = Transition { episode: 0, leader: 0, tick, action: 0, input: vec![1.0; h.input_len()], reward: 0.1 };
 //!     let fits = l.observe(t).unwrap();
 //!     assert_eq!(fits.len(), usize::from(tick == 2)); // the fit happens once the episode is whole
 //! }
 //! assert_eq!(l.episodes_fitted(), 1);
 //! ```
 
+use crate::dqn::{DeepQ, Validation};
 use crate::params::{HerdingParams, TargetKind, TrainParams};
-use crate::qnet::{Optimiser, QModel, QNet};
+use crate::qnet::{Optimiser, QFunction, QModel, QNet};
 use crate::rng::{Rng, Stream};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -32,9 +38,13 @@ pub struct Transition {
     pub leader: usize,
     /// Tick within the episode, 0..T.
     pub tick: usize,
-    /// The Q input at the start of the tick (2F + 2L numbers).
+    /// The heading taken.
+    #[serde(default)]
+    pub action: usize,
+    /// The Q input at the start of the tick (2F + 2L numbers): the paper's network's input,
+    /// also the raw state the set network encodes.
     pub input: Vec<f64>,
-    /// R_t = J(t) - J(t+1).
+    /// The tick's reward ([`crate::train::reward`]): R_t = J(t) - J(t+1) for the paper.
     pub reward: f64,
 }
 
@@ -51,6 +61,9 @@ pub struct FitReport {
     pub samples: usize,
     /// Weight version after it (= episodes fitted).
     pub version: u64,
+    /// The validation taken after this fit, if one was due.
+    #[serde(default)]
+    pub validation: Option<Validation>,
 }
 
 /// A transition the learner cannot take.
@@ -99,8 +112,8 @@ pub struct Sample {
     pub bootstrap: Option<Vec<f64>>,
 }
 
-/// The input at a tick and its reward.
-type Step = (Vec<f64>, f64);
+/// The input at a tick, its reward and the heading taken.
+type Step = (Vec<f64>, f64, usize);
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 struct EpisodeBuffer {
@@ -109,11 +122,9 @@ struct EpisodeBuffer {
     received: usize,
 }
 
-/// The learner's whole state: it can be saved and resumed exactly.
+/// The paper's method's state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Learner {
-    herding: HerdingParams,
-    train: TrainParams,
+struct Paper {
     #[serde(with = "net_serde")]
     net: QNet,
     #[serde(with = "opt_net_serde")]
@@ -121,6 +132,22 @@ pub struct Learner {
     opt: Optimiser,
     samples: Vec<Sample>,
     next_slot: usize,
+}
+
+/// Which method, with its state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+enum Method {
+    Paper(Paper),
+    Deep(Box<DeepQ>),
+}
+
+/// The learner's whole state: it can be saved and resumed exactly.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Learner {
+    herding: HerdingParams,
+    train: TrainParams,
+    method: Method,
+    seed: u64,
     rng: Rng,
     pending: BTreeMap<u64, EpisodeBuffer>,
     next_episode: u64,
@@ -157,18 +184,21 @@ mod opt_net_serde {
 impl Learner {
     /// A learner with random initial weights drawn from `seed`.
     pub fn new(herding: HerdingParams, train: TrainParams, seed: u64) -> Self {
-        let net = QNet::random(herding.input_len(), train.hidden, &mut Rng::derive(Stream::Weights, seed, 0, 0));
-        let opt = Optimiser::new(train.optimiser, train.learning_rate, net.param_count());
-        let target = (train.target == TargetKind::Bootstrapped).then(|| net.clone());
+        let q = QFunction::random(&herding, &train, &mut Rng::derive(Stream::Weights, seed, 0, 0));
+        let method = match q {
+            QFunction::Paper(net) => {
+                let opt = Optimiser::new(train.optimiser, train.learning_rate, net.param_count());
+                let target = (train.target == TargetKind::Bootstrapped).then(|| net.clone());
+                Method::Paper(Paper { net, target, opt, samples: vec![], next_slot: 0 })
+            }
+            QFunction::Sets(net) => Method::Deep(Box::new(DeepQ::new(net, &herding, &train))),
+        };
         let received = vec![0; herding.leaders];
         Self {
             herding,
             train,
-            net,
-            target,
-            opt,
-            samples: vec![],
-            next_slot: 0,
+            method,
+            seed,
             rng: Rng::derive(Stream::Learner, seed, 0, 0),
             pending: BTreeMap::new(),
             next_episode: 0,
@@ -176,19 +206,38 @@ impl Learner {
         }
     }
 
-    /// The network and its layout, as a Q-file would hold them.
+    /// The network to keep, with its layout, as a Q-file holds it: the paper's last network,
+    /// or the learner's best validated one (its last when it validates nothing).
     pub fn model(&self) -> QModel {
-        QModel {
-            net: self.net.clone(),
-            followers: self.herding.followers,
-            leaders: self.herding.leaders,
-            sort_followers: self.train.sort_followers,
+        let net = match &self.method {
+            Method::Paper(m) => QFunction::Paper(m.net.clone()),
+            Method::Deep(d) => QFunction::Sets(d.chosen().clone()),
+        };
+        QModel { net, followers: self.herding.followers, leaders: self.herding.leaders, sort_followers: self.train.sort_followers }
+    }
+
+    /// The online network: what the leaders act on while training.
+    pub fn net(&self) -> QFunction {
+        match &self.method {
+            Method::Paper(m) => QFunction::Paper(m.net.clone()),
+            Method::Deep(d) => QFunction::Sets(d.net.clone()),
         }
     }
 
-    /// The current network.
-    pub fn net(&self) -> &QNet {
-        &self.net
+    /// Every validation so far (the learner's method only).
+    pub fn validations(&self) -> &[Validation] {
+        match &self.method {
+            Method::Paper(_) => &[],
+            Method::Deep(d) => &d.history,
+        }
+    }
+
+    /// The best validation so far, that of the network [`Learner::model`] returns.
+    pub fn best_validation(&self) -> Option<Validation> {
+        match &self.method {
+            Method::Paper(_) => None,
+            Method::Deep(d) => d.best_validation(),
+        }
     }
 
     /// Episodes fitted so far; also the weight version.
@@ -203,7 +252,10 @@ impl Learner {
 
     /// Samples in the training set.
     pub fn samples(&self) -> usize {
-        self.samples.len()
+        match &self.method {
+            Method::Paper(m) => m.samples.len(),
+            Method::Deep(d) => d.samples(),
+        }
     }
 
     /// Episodes with some but not all transitions in.
@@ -246,7 +298,10 @@ impl Learner {
         if slot.is_some() {
             return Err(LearnerError::Duplicate { episode: t.episode, leader: t.leader, tick: t.tick });
         }
-        *slot = Some((t.input, t.reward));
+        if t.action >= crate::model::HEADINGS {
+            return Err(LearnerError::Malformed(format!("heading {} in episode {} tick {}", t.action, t.episode, t.tick)));
+        }
+        *slot = Some((t.input, t.reward, t.action));
         buf.received += 1;
         self.received[t.leader] += 1;
         let mut fits = vec![];
@@ -260,8 +315,60 @@ impl Learner {
         Ok(fits)
     }
 
-    fn push_sample(&mut self, s: Sample) {
-        let cap = self.train.replay_capacity;
+    fn fit_episode(&mut self, buf: EpisodeBuffer) -> FitReport {
+        let mut returns = 0.0;
+        let leaders = buf.steps.len();
+        let (h, t) = (&self.herding, &self.train);
+        let mut validation = None;
+        let loss = match &mut self.method {
+            Method::Paper(m) => {
+                for steps in buf.steps {
+                    let steps: Vec<Step> = steps.into_iter().flatten().collect();
+                    returns += steps.iter().map(|s| s.1).sum::<f64>();
+                    m.add_episode(steps, h.lambda, t);
+                }
+                let loss = m.fit(t, &mut self.rng);
+                if let Some(target) = &mut m.target {
+                    if (self.next_episode + 1).is_multiple_of(t.target_sync_episodes as u64) {
+                        *target = m.net.clone();
+                    }
+                }
+                loss
+            }
+            Method::Deep(d) => {
+                for (leader, steps) in buf.steps.into_iter().enumerate() {
+                    let steps: Vec<Step> = steps.into_iter().flatten().collect();
+                    let rewards: Vec<f64> = steps.iter().map(|s| s.1).collect();
+                    let actions: Vec<usize> = steps.iter().map(|s| s.2).collect();
+                    let inputs: Vec<Vec<f64>> = steps.into_iter().map(|s| s.0).collect();
+                    returns += rewards.iter().sum::<f64>();
+                    d.add_episode(leader, &inputs, &actions, &rewards, t);
+                }
+                let loss = d.fit(h, t, &mut self.rng);
+                let done = self.next_episode + 1;
+                if done.is_multiple_of(t.target_sync_episodes as u64) {
+                    d.sync_target();
+                }
+                if t.validate_every > 0 && (done.is_multiple_of(t.validate_every as u64) || done == t.episodes as u64) {
+                    validation = Some(d.validate(h, t, self.seed, done));
+                }
+                loss
+            }
+        };
+        self.next_episode += 1;
+        FitReport {
+            episode: self.next_episode - 1,
+            episode_return: returns / leaders as f64,
+            loss,
+            samples: self.samples(),
+            version: self.next_episode,
+            validation,
+        }
+    }
+}
+
+impl Paper {
+    fn push_sample(&mut self, s: Sample, cap: usize) {
         if cap == 0 || self.samples.len() < cap {
             self.samples.push(s);
         } else {
@@ -270,49 +377,29 @@ impl Learner {
         }
     }
 
-    fn fit_episode(&mut self, buf: EpisodeBuffer) -> FitReport {
-        let lambda = self.herding.lambda;
-        let mut returns = 0.0;
-        let leaders = buf.steps.len();
-        for steps in buf.steps {
-            let steps: Vec<(Vec<f64>, f64)> = steps.into_iter().flatten().collect();
-            let rewards: Vec<f64> = steps.iter().map(|s| s.1).collect();
-            returns += rewards.iter().sum::<f64>();
-            let labels = crate::model::lambda_labels(&rewards, lambda);
-            let t_end = steps.len();
-            let bootstrapped = self.train.target == TargetKind::Bootstrapped;
-            let inputs: Vec<Vec<f64>> = steps.into_iter().map(|s| s.0).collect();
-            for (t, (input, partial)) in inputs.iter().zip(labels).enumerate() {
-                let bootstrap = (bootstrapped && t + lambda < t_end).then(|| inputs[t + lambda].clone());
-                self.push_sample(Sample { input: input.clone(), partial, bootstrap });
-            }
-        }
-        let loss = self.fit();
-        self.next_episode += 1;
-        if let Some(target) = &mut self.target {
-            if self.next_episode.is_multiple_of(self.train.target_sync_episodes as u64) {
-                *target = self.net.clone();
-            }
-        }
-        FitReport {
-            episode: self.next_episode - 1,
-            episode_return: returns / leaders as f64,
-            loss,
-            samples: self.samples.len(),
-            version: self.next_episode,
+    /// The lambda-step labels of one leader's episode into the training set.
+    fn add_episode(&mut self, steps: Vec<Step>, lambda: usize, t: &TrainParams) {
+        let rewards: Vec<f64> = steps.iter().map(|s| s.1).collect();
+        let labels = crate::model::lambda_labels(&rewards, lambda);
+        let t_end = steps.len();
+        let bootstrapped = t.target == TargetKind::Bootstrapped;
+        let inputs: Vec<Vec<f64>> = steps.into_iter().map(|s| s.0).collect();
+        for (tick, (input, partial)) in inputs.iter().zip(labels).enumerate() {
+            let bootstrap = (bootstrapped && tick + lambda < t_end).then(|| inputs[tick + lambda].clone());
+            self.push_sample(Sample { input: input.clone(), partial, bootstrap }, t.replay_capacity);
         }
     }
 
-    fn fit(&mut self) -> f64 {
+    fn fit(&mut self, t: &TrainParams, rng: &mut Rng) -> f64 {
         let n = self.samples.len();
-        let inputs = self.herding.input_len();
-        let batch = self.train.batch;
+        let inputs = self.net.inputs();
+        let batch = t.batch;
         let mut xs = DMatrix::zeros(inputs, batch);
         let mut ys = vec![0.0; batch];
         let mut total = 0.0;
-        for _ in 0..self.train.fit_steps {
+        for _ in 0..t.fit_steps {
             for (j, y) in ys.iter_mut().enumerate() {
-                let s = &self.samples[self.rng.below(n)];
+                let s = &self.samples[rng.below(n)];
                 xs.column_mut(j).copy_from_slice(&s.input);
                 *y = s.partial
                     + match (&s.bootstrap, &self.target) {
@@ -324,7 +411,7 @@ impl Learner {
             self.opt.step(&mut self.net, &g);
             total += loss;
         }
-        total / self.train.fit_steps.max(1) as f64
+        total / t.fit_steps.max(1) as f64
     }
 }
 
@@ -333,7 +420,7 @@ mod tests {
     use super::*;
 
     fn small() -> (HerdingParams, TrainParams) {
-        (HerdingParams { horizon: 12, ..Default::default() }, TrainParams { fit_steps: 5, batch: 8, ..Default::default() })
+        (HerdingParams { horizon: 12, ..Default::default() }, TrainParams { fit_steps: 5, batch: 8, ..TrainParams::paper() })
     }
 
     fn episode(h: &HerdingParams, e: u64, leader: usize) -> Vec<Transition> {
@@ -342,6 +429,7 @@ mod tests {
                 episode: e,
                 leader,
                 tick,
+                action: tick % 8,
                 input: vec![e as f64 + tick as f64 * 0.01; h.input_len()],
                 reward: 0.01 * tick as f64,
             })
@@ -398,10 +486,11 @@ mod tests {
         }
         // rewards 0.00, 0.01, ... 0.11; lambda 10
         let want: f64 = (0..10).map(|k| 0.01 * k as f64).sum();
-        assert!((l.samples[0].partial - want).abs() < 1e-12);
+        let Method::Paper(m) = &l.method else { panic!("the paper's method") };
+        assert!((m.samples[0].partial - want).abs() < 1e-12);
         let want_last: f64 = 0.11;
-        assert!((l.samples[11].partial - want_last).abs() < 1e-12);
-        assert!(l.samples.iter().all(|s| s.bootstrap.is_none()));
+        assert!((m.samples[11].partial - want_last).abs() < 1e-12);
+        assert!(m.samples.iter().all(|s| s.bootstrap.is_none()));
         assert!(matches!(l.observe(episode(&h, 0, 0).remove(0)), Err(LearnerError::Stale { episode: 0 })));
     }
 
@@ -417,7 +506,8 @@ mod tests {
             }
         }
         assert_eq!(l.samples(), 20);
-        assert!(l.samples.iter().any(|s| s.bootstrap.is_some()));
+        let Method::Paper(m) = &l.method else { panic!("the paper's method") };
+        assert!(m.samples.iter().any(|s| s.bootstrap.is_some()));
     }
 
     #[test]

@@ -1,8 +1,9 @@
-//! The herding core every process of the swarm runs: the model of the spec, the Q-network, the
-//! paper's learner, the policies and baselines, and the evaluator. Plain Rust: no IPC, no physics
+//! The herding core every process of the swarm runs: the model of the spec, the Q-networks, the
+//! learners, the policies and baselines, and the evaluator. Plain Rust: no IPC, no physics
 //! engine, no rerun, so that tests, benchmarks and the robot processes share one implementation.
 #![warn(missing_docs)]
 
+pub mod dqn;
 pub mod eval;
 pub mod learner;
 pub mod model;
@@ -10,6 +11,7 @@ pub mod params;
 pub mod policy;
 pub mod qnet;
 pub mod rng;
+pub mod setnet;
 pub mod train;
 
 use std::io::Write;

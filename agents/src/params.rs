@@ -190,9 +190,29 @@ pub enum TargetKind {
     LambdaReturn,
     /// Beyond the paper: the n-step sum plus the target network's value at t+n (bootstrapped).
     Bootstrapped,
+    /// Off-policy n-step Q-learning: the discounted sum of `n_step` rewards plus the target
+    /// network's value of the heading the online network prefers at t+n (double DQN), through
+    /// the time limit. Needs `network = "sets"`.
+    GreedyNStep,
+}
+
+/// The Q-function's architecture and input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NetworkKind {
+    /// The paper's: 2F + 2L raw coordinates, one tanh hidden layer, one output evaluated at each
+    /// candidate leader position (eq. 5).
+    Paper,
+    /// A permutation-invariant, leader-centric encoder (a shared layer per follower, mean and
+    /// max pooling; the arena mirrored so that the anchor lies in its lower-left quarter) and one
+    /// output per heading.
+    Sets,
 }
 
 /// How the training protocol runs (paper section 2.3 and the spec's choices).
+///
+/// The defaults are this project's learner (`network = "sets"`, `target = "greedy-n-step"`);
+/// [`TrainParams::paper`] is the paper's protocol exactly.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrainParams {
@@ -200,8 +220,13 @@ pub struct TrainParams {
     pub episodes: usize,
     /// Probability that every action of an episode is random.
     pub random_episode_prob: f64,
-    /// Per-tick exploration probability of the epsilon-greedy episodes.
+    /// Per-tick exploration probability of the epsilon-greedy episodes (after the decay).
     pub epsilon: f64,
+    /// Exploration probability of episode 0; it falls linearly to `epsilon` over
+    /// `epsilon_decay_episodes` episodes (0: `epsilon` throughout, the paper).
+    pub epsilon_start: f64,
+    /// Episodes over which the exploration falls from `epsilon_start` to `epsilon`.
+    pub epsilon_decay_episodes: usize,
     /// Minibatch updates after every episode.
     pub fit_steps: usize,
     /// Minibatch size.
@@ -210,41 +235,109 @@ pub struct TrainParams {
     pub learning_rate: f64,
     /// Which optimiser.
     pub optimiser: OptimiserKind,
-    /// Hidden tanh units of the Q-network.
+    /// The Q-function's architecture.
+    pub network: NetworkKind,
+    /// Hidden units: the paper's tanh layer, or the layer after the pooling of `sets`.
     pub hidden: usize,
+    /// Units of the per-follower layer of `sets`.
+    pub embed: usize,
     /// Regression target (the paper: `lambda-return`).
     pub target: TargetKind,
-    /// Episodes between target-network refreshes (bootstrapped target only).
+    /// Episodes between target-network refreshes (bootstrapped targets only).
     pub target_sync_episodes: usize,
     /// Bound on the training set; 0 keeps every sample (the paper).
     pub replay_capacity: usize,
-    /// Feed followers to the Q-network sorted by distance to the anchor (beyond the paper).
+    /// Feed followers to the paper's Q-network sorted by distance to the anchor (beyond the paper).
     pub sort_followers: bool,
+    /// Rewards summed before bootstrapping (`greedy-n-step`).
+    pub n_step: usize,
+    /// Discount per tick (`greedy-n-step`).
+    pub discount: f64,
+    /// Width of the Huber loss's quadratic part (`greedy-n-step`; the paper: squared error).
+    pub huber: f64,
+    /// Weight of the farthest follower's squared distance in the potential of the shaped reward
+    /// (`greedy-n-step`): r = Phi(s) - discount Phi(s') + bonus, Phi = J + w max_j C(f_j).
+    pub shaping_max: f64,
+    /// Reward for every tick that ends with every follower within the success radius.
+    pub success_bonus: f64,
+    /// Episodes between validations of the online network (0: none; the last network is kept).
+    /// The learner keeps the network that validated best and writes it as the Q-network.
+    pub validate_every: usize,
+    /// Validation episodes, from a stream disjoint from training and evaluation starts.
+    pub validation_episodes: usize,
+    /// Ticks of each validation episode (success is counted at `herding.horizon` and here).
+    pub validation_horizon: usize,
 }
 
 impl Default for TrainParams {
     fn default() -> Self {
         Self {
             episodes: 4000,
-            random_episode_prob: 0.25,
-            epsilon: 0.25,
-            fit_steps: 50,
+            random_episode_prob: 0.0,
+            epsilon: 0.05,
+            epsilon_start: 1.0,
+            epsilon_decay_episodes: 1000,
+            fit_steps: 25,
             batch: 64,
-            learning_rate: 1e-3,
+            learning_rate: 5e-4,
             optimiser: OptimiserKind::Adam,
-            hidden: 10,
-            target: TargetKind::LambdaReturn,
-            target_sync_episodes: 50,
-            replay_capacity: 0,
+            network: NetworkKind::Sets,
+            hidden: 64,
+            embed: 32,
+            target: TargetKind::GreedyNStep,
+            target_sync_episodes: 10,
+            replay_capacity: 100_000,
             sort_followers: false,
+            n_step: 5,
+            discount: 0.97,
+            huber: 1.0,
+            shaping_max: 1.0,
+            success_bonus: 0.05,
+            validate_every: 100,
+            validation_episodes: 100,
+            validation_horizon: 300,
         }
     }
 }
 
 impl TrainParams {
+    /// The paper's protocol (section 2.3 and the spec): Monte Carlo lambda-return labels of the
+    /// exploring behaviour, every sample kept, the 2F+2L-10-1 network.
+    pub fn paper() -> Self {
+        Self {
+            random_episode_prob: 0.25,
+            epsilon: 0.25,
+            epsilon_start: 0.25,
+            epsilon_decay_episodes: 0,
+            fit_steps: 50,
+            learning_rate: 1e-3,
+            network: NetworkKind::Paper,
+            hidden: 10,
+            target: TargetKind::LambdaReturn,
+            target_sync_episodes: 50,
+            replay_capacity: 0,
+            validate_every: 0,
+            ..Self::default()
+        }
+    }
+
+    /// The exploration probability of training episode `episode`.
+    pub fn epsilon_at(&self, episode: u64) -> f64 {
+        if self.epsilon_decay_episodes == 0 {
+            return self.epsilon;
+        }
+        let f = (episode as f64 / self.epsilon_decay_episodes as f64).min(1.0);
+        self.epsilon_start + (self.epsilon - self.epsilon_start) * f
+    }
+
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), InvalidParam> {
-        for (name, p) in [("random_episode_prob", self.random_episode_prob), ("epsilon", self.epsilon)] {
+        for (name, p) in [
+            ("random_episode_prob", self.random_episode_prob),
+            ("epsilon", self.epsilon),
+            ("epsilon_start", self.epsilon_start),
+            ("discount", self.discount),
+        ] {
             if !(0.0..=1.0).contains(&p) {
                 return Err(bad(name, p, "a probability in [0, 1]"));
             }
@@ -256,8 +349,36 @@ impl TrainParams {
         if self.hidden == 0 {
             return Err(bad("hidden", self.hidden, "at least 1"));
         }
-        if self.target == TargetKind::Bootstrapped && self.target_sync_episodes == 0 {
+        if self.target != TargetKind::LambdaReturn && self.target_sync_episodes == 0 {
             return Err(bad("target_sync_episodes", self.target_sync_episodes, "at least 1"));
+        }
+        let deep = self.network == NetworkKind::Sets;
+        if deep != (self.target == TargetKind::GreedyNStep) {
+            return Err(bad(
+                "target",
+                self.target,
+                "network = \"sets\" learns with target = \"greedy-n-step\", the paper's network with lambda-return or bootstrapped",
+            ));
+        }
+        if deep {
+            if self.embed == 0 {
+                return Err(bad("embed", self.embed, "at least 1"));
+            }
+            if self.n_step == 0 {
+                return Err(bad("n_step", self.n_step, "at least 1"));
+            }
+            positive("huber", self.huber)?;
+            for (name, v) in [("shaping_max", self.shaping_max), ("success_bonus", self.success_bonus)] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(bad(name, v, "must be a finite number >= 0"));
+                }
+            }
+            if self.replay_capacity == 0 {
+                return Err(bad("replay_capacity", self.replay_capacity, "greedy-n-step needs a bounded replay (>= 1)"));
+            }
+        }
+        if self.validate_every > 0 && (self.validation_episodes == 0 || self.validation_horizon == 0) {
+            return Err(bad("validation_episodes", self.validation_episodes, "validation needs episodes >= 1 and validation_horizon >= 1"));
         }
         Ok(())
     }

@@ -124,8 +124,9 @@ impl Policy for Greedy {
     }
 }
 
-/// The training exploration of the spec for one leader in one episode: with probability
-/// `random_episode_prob` the whole episode is random, otherwise epsilon-greedy per tick.
+/// The training exploration for one leader in one episode: with probability
+/// `random_episode_prob` the whole episode is random, otherwise epsilon-greedy per tick with the
+/// episode's epsilon ([`TrainParams::epsilon_at`]).
 ///
 /// Its randomness is a pure function of (seed, episode, leader), so a leader process and the
 /// in-process driver make the same choices.
@@ -141,7 +142,7 @@ impl Explorer {
     pub fn new(t: &TrainParams, seed: u64, episode: u64, leader: usize) -> Self {
         let mut rng = Rng::derive(Stream::Explore, seed, episode, leader as u64);
         let random_episode = rng.chance(t.random_episode_prob);
-        Self { rng, random_episode, epsilon: t.epsilon }
+        Self { rng, random_episode, epsilon: t.epsilon_at(episode) }
     }
 
     /// True when every action of this episode is random.
@@ -367,7 +368,7 @@ mod tests {
 
     #[test]
     fn explorer_is_a_function_of_its_key() {
-        let t = TrainParams::default();
+        let t = TrainParams::paper();
         let mut a = Explorer::new(&t, 1, 7, 0);
         let mut b = Explorer::new(&t, 1, 7, 0);
         let xs: Vec<usize> = (0..50).map(|_| a.choose(|| 99)).collect();

@@ -1,5 +1,6 @@
 //! The Q-network of the paper: 2F+2L inputs, one hidden layer of tanh units, one linear output;
-//! forward, backward, SGD and Adam, and a small self-describing JSON file.
+//! forward, backward, SGD and Adam; [`QFunction`], either it or the learner's [`SetNet`]; and a
+//! small self-describing, checksummed JSON file.
 //!
 //! ```
 //! use agents::qnet::QNet;
@@ -10,8 +11,9 @@
 //! ```
 
 use crate::model::{self, ArenaState, HEADINGS};
-use crate::params::{HerdingParams, OptimiserKind};
+use crate::params::{HerdingParams, NetworkKind, OptimiserKind, TrainParams};
 use crate::rng::Rng;
+use crate::setnet::{SetNet, FOLLOWER_FEATURES};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -262,7 +264,97 @@ impl Optimiser {
     }
 }
 
-/// The JSON form of a saved network: the layout it expects and its parameters.
+/// A Q-function of either architecture: the paper's network evaluated at each candidate leader
+/// position (eq. 5), or the learner's set network with one output per heading.
+#[derive(Debug, Clone, PartialEq)]
+pub enum QFunction {
+    /// The paper's 2F+2L-hidden-1 network.
+    Paper(QNet),
+    /// The permutation-invariant, leader-centric network ([`crate::setnet`]).
+    Sets(SetNet),
+}
+
+/// What it takes to rebuild a [`QFunction`] from its flat parameters (the weights message).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Layout {
+    /// The architecture.
+    pub network: NetworkKind,
+    /// Inputs: 2F + 2L for the paper's network, numbers per follower for the set network.
+    pub inputs: usize,
+    /// Hidden units.
+    pub hidden: usize,
+    /// Units of the per-follower layer (set network; 0 for the paper's).
+    pub embed: usize,
+}
+
+impl Layout {
+    /// The layout that `t` trains for the world `h`.
+    pub fn of(h: &HerdingParams, t: &TrainParams) -> Self {
+        match t.network {
+            NetworkKind::Paper => Self { network: NetworkKind::Paper, inputs: h.input_len(), hidden: t.hidden, embed: 0 },
+            NetworkKind::Sets => Self { network: NetworkKind::Sets, inputs: FOLLOWER_FEATURES, hidden: t.hidden, embed: t.embed },
+        }
+    }
+}
+
+impl QFunction {
+    /// Random initial weights of the layout `t` trains for `h`.
+    pub fn random(h: &HerdingParams, t: &TrainParams, rng: &mut Rng) -> Self {
+        match t.network {
+            NetworkKind::Paper => Self::Paper(QNet::random(h.input_len(), t.hidden, rng)),
+            NetworkKind::Sets => Self::Sets(SetNet::random(t.embed, t.hidden, rng)),
+        }
+    }
+
+    /// Its layout.
+    pub fn layout(&self) -> Layout {
+        match self {
+            Self::Paper(n) => Layout { network: NetworkKind::Paper, inputs: n.inputs(), hidden: n.hidden(), embed: 0 },
+            Self::Sets(n) => Layout { network: NetworkKind::Sets, inputs: FOLLOWER_FEATURES, hidden: n.hidden, embed: n.embed },
+        }
+    }
+
+    /// Every parameter as f64 (the set network's f32 are exact in f64).
+    pub fn flat(&self) -> Vec<f64> {
+        match self {
+            Self::Paper(n) => n.flat(),
+            Self::Sets(n) => n.params.iter().map(|&x| x as f64).collect(),
+        }
+    }
+
+    /// The inverse of [`QFunction::flat`]; `None` when `v` does not fit `layout`.
+    pub fn from_flat(layout: Layout, v: &[f64]) -> Option<Self> {
+        match layout.network {
+            NetworkKind::Paper => QNet::from_flat(layout.inputs, layout.hidden, v).map(Self::Paper),
+            NetworkKind::Sets if layout.inputs == FOLLOWER_FEATURES => {
+                // f32 parameters travel as f64: anything else is not a set network's
+                if v.iter().any(|&x| x as f32 as f64 != x && x.is_finite()) {
+                    return None;
+                }
+                SetNet::from_params(layout.embed, layout.hidden, v.iter().map(|&x| x as f32).collect()).map(Self::Sets)
+            }
+            NetworkKind::Sets => None,
+        }
+    }
+
+    /// Q of each heading of leader `leader` in `s` (the input `s` as the network sees it).
+    pub fn heading_values(&self, s: &ArenaState, leader: usize, p: &HerdingParams, buf: &mut Vec<f64>) -> [f64; HEADINGS] {
+        match self {
+            Self::Paper(n) => n.heading_values(s, leader, p, buf),
+            Self::Sets(n) => n.heading_values(s, leader, p),
+        }
+    }
+
+    /// Number of parameters.
+    pub fn param_count(&self) -> usize {
+        match self {
+            Self::Paper(n) => n.param_count(),
+            Self::Sets(n) => n.params.len(),
+        }
+    }
+}
+
+/// The JSON form of a saved network: the layout it expects, its parameters and their checksum.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct QFile {
@@ -270,19 +362,48 @@ pub struct QFile {
     pub format: String,
     /// Always [`FORMAT_VERSION`].
     pub version: u32,
-    /// Followers F the input was laid out for.
+    /// The architecture (files without it are the paper's).
+    #[serde(default = "paper_network")]
+    pub network: NetworkKind,
+    /// Followers F the input was laid out for (the set network takes any number).
     pub followers: usize,
     /// Leaders L the input was laid out for.
     pub leaders: usize,
-    /// Inputs, 2F + 2L.
+    /// Inputs: 2F + 2L (paper), numbers per follower (sets).
     pub inputs: usize,
     /// Hidden units.
     pub hidden: usize,
+    /// Units of the per-follower layer (sets).
+    #[serde(default)]
+    pub embed: usize,
     /// Followers were sorted by distance to the anchor in the input.
     #[serde(default)]
     pub sort_followers: bool,
-    /// Parameters in [`QNet::flat`] order.
+    /// Parameters in [`QFunction::flat`] order.
     pub params: Vec<f64>,
+    /// FNV-1a of the layout and the parameters' bits ([`QFile::digest`]), in hex; files
+    /// written before it existed have none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checksum: Option<String>,
+}
+
+fn paper_network() -> NetworkKind {
+    NetworkKind::Paper
+}
+
+/// FNV-1a, 64 bits: a checksum of bytes (not a defence against tampering).
+pub fn fnv1a(bytes: impl IntoIterator<Item = u8>) -> u64 {
+    bytes.into_iter().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+}
+
+impl QFile {
+    /// The checksum of what the file says: its layout numbers and its parameters' bits.
+    pub fn digest(&self) -> String {
+        let head =
+            [self.followers, self.leaders, self.inputs, self.hidden, self.embed, self.sort_followers as usize, self.network as usize];
+        let bytes = head.iter().flat_map(|v| (*v as u64).to_le_bytes()).chain(self.params.iter().flat_map(|v| v.to_bits().to_le_bytes()));
+        format!("{:016x}", fnv1a(bytes))
+    }
 }
 
 /// Why a Q-file could not be used.
@@ -292,7 +413,9 @@ pub enum QFileError {
     Io(String, std::io::Error),
     /// The file is not valid JSON of a Q-file.
     Parse(String, serde_json::Error),
-    /// The file is a Q-file, but for another layout or format.
+    /// The file's contents do not match its checksum: it was damaged after it was written.
+    Corrupted(String, String),
+    /// The file is a Q-file, but for another layout or format, or its values are unusable.
     Layout(String, String),
 }
 
@@ -301,6 +424,7 @@ impl fmt::Display for QFileError {
         match self {
             Self::Io(p, e) => write!(f, "Q-file {p}: {e}"),
             Self::Parse(p, e) => write!(f, "Q-file {p} is not a swarm Q-network file: {e}"),
+            Self::Corrupted(p, why) => write!(f, "Q-file {p} is corrupted: {why}"),
             Self::Layout(p, why) => write!(f, "Q-file {p}: {why}"),
         }
     }
@@ -312,7 +436,7 @@ impl std::error::Error for QFileError {}
 #[derive(Debug, Clone, PartialEq)]
 pub struct QModel {
     /// The network.
-    pub net: QNet,
+    pub net: QFunction,
     /// Followers F of the layout.
     pub followers: usize,
     /// Leaders L of the layout.
@@ -324,16 +448,22 @@ pub struct QModel {
 impl QModel {
     /// The file form.
     pub fn to_file(&self) -> QFile {
-        QFile {
+        let layout = self.net.layout();
+        let mut f = QFile {
             format: FORMAT.into(),
             version: FORMAT_VERSION,
+            network: layout.network,
             followers: self.followers,
             leaders: self.leaders,
-            inputs: self.net.inputs(),
-            hidden: self.net.hidden(),
+            inputs: layout.inputs,
+            hidden: layout.hidden,
+            embed: layout.embed,
             sort_followers: self.sort_followers,
             params: self.net.flat(),
-        }
+            checksum: None,
+        };
+        f.checksum = Some(f.digest());
+        f
     }
 
     /// Writes the JSON file.
@@ -357,22 +487,48 @@ impl QModel {
         if f.format != FORMAT || f.version != FORMAT_VERSION {
             return Err(layout(format!("format {:?} version {}, expected {FORMAT:?} version {FORMAT_VERSION}", f.format, f.version)));
         }
-        if f.inputs != 2 * (f.followers + f.leaders) {
-            return Err(layout(format!("inputs = {} but 2F + 2L = {}", f.inputs, 2 * (f.followers + f.leaders))));
+        if let Some(sum) = &f.checksum {
+            let actual = f.digest();
+            if *sum != actual {
+                return Err(QFileError::Corrupted(name.to_string(), format!("checksum {sum} written, {actual} read")));
+            }
         }
+        let expected = match f.network {
+            NetworkKind::Paper => {
+                if f.inputs != 2 * (f.followers + f.leaders) {
+                    return Err(layout(format!("inputs = {} but 2F + 2L = {}", f.inputs, 2 * (f.followers + f.leaders))));
+                }
+                f.inputs * f.hidden + 2 * f.hidden + 1
+            }
+            NetworkKind::Sets => {
+                if f.inputs != FOLLOWER_FEATURES {
+                    return Err(layout(format!("inputs = {} but the set network takes {FOLLOWER_FEATURES} per follower", f.inputs)));
+                }
+                SetNet::param_count(f.embed, f.hidden)
+            }
+        };
         if f.params.iter().any(|v| !v.is_finite()) {
             return Err(layout("a parameter is not finite".into()));
         }
-        let expected = f.inputs * f.hidden + 2 * f.hidden + 1;
-        let net = QNet::from_flat(f.inputs, f.hidden, &f.params).ok_or_else(|| {
+        let l = Layout { network: f.network, inputs: f.inputs, hidden: f.hidden, embed: f.embed };
+        let net = QFunction::from_flat(l, &f.params).ok_or_else(|| {
             layout(format!("{} parameters, expected {expected} for {} inputs x {} hidden", f.params.len(), f.inputs, f.hidden))
         })?;
-        Ok(Self { net, followers: f.followers, leaders: f.leaders, sort_followers: f.sort_followers })
+        let model = Self { net, followers: f.followers, leaders: f.leaders, sort_followers: f.sort_followers };
+        // parameters each finite can still overflow: the values of a start state must be
+        let p = HerdingParams { followers: f.followers.max(1), leaders: f.leaders.max(1), ..Default::default() };
+        let probe = ArenaState::random(&p, &mut Rng::new(0));
+        let q = model.net.heading_values(&probe, 0, &p, &mut vec![]);
+        if q.iter().any(|v| !v.is_finite()) {
+            return Err(layout(format!("its Q-values are not finite ({:?} for a start state)", q[0])));
+        }
+        Ok(model)
     }
 
-    /// Errs when this model was trained for another number of followers or leaders than `p`.
+    /// Errs when this model cannot drive the world `p`: the paper's network was laid out for one
+    /// number of followers and leaders; the set network takes any.
     pub fn check_layout(&self, p: &HerdingParams) -> Result<(), String> {
-        if self.followers != p.followers || self.leaders != p.leaders {
+        if matches!(self.net, QFunction::Paper(_)) && (self.followers != p.followers || self.leaders != p.leaders) {
             return Err(format!(
                 "the Q-network was trained for {} followers and {} leaders, the scenario has {} followers and {} leaders",
                 self.followers, self.leaders, p.followers, p.leaders
@@ -464,7 +620,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("swarm-qnet-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("q.json");
-        let m = QModel { net: QNet::random(12, 10, &mut Rng::new(2)), followers: 5, leaders: 1, sort_followers: false };
+        let m = QModel { net: QFunction::Paper(QNet::random(12, 10, &mut Rng::new(2))), followers: 5, leaders: 1, sort_followers: false };
         m.save(&path).unwrap();
         let back = QModel::load(&path).unwrap();
         assert_eq!(back, m);
@@ -476,12 +632,30 @@ mod tests {
         // a file whose inputs disagree with F and L
         let mut f = m.to_file();
         f.inputs = 14;
+        f.checksum = Some(f.digest());
         let e = QModel::from_file("x", f).unwrap_err().to_string();
         assert!(e.contains("inputs = 14"), "{e}");
         let mut f = m.to_file();
         f.params.pop();
+        f.checksum = None;
         let e = QModel::from_file("x", f).unwrap_err().to_string();
         assert!(e.contains("140 parameters, expected 141"), "{e}");
+        // one parameter changed after writing: corrupted, not incompatible
+        let mut f = m.to_file();
+        f.params[7] = f64::from_bits(f.params[7].to_bits() ^ 1);
+        assert!(matches!(QModel::from_file("x", f), Err(QFileError::Corrupted(..))));
+        // every parameter 1e308, consistently written: finite numbers whose Q-values are not
+        let mut f = m.to_file();
+        f.params.iter_mut().for_each(|v| *v = 1e308);
+        f.checksum = Some(f.digest());
+        let e = QModel::from_file("x", f).unwrap_err().to_string();
+        assert!(e.contains("Q-values are not finite"), "{e}");
+        // a set network saves and loads too, and drives any number of followers
+        let sets = QModel { net: QFunction::Sets(SetNet::random(4, 6, &mut Rng::new(3))), followers: 5, leaders: 1, sort_followers: false };
+        sets.save(&path).unwrap();
+        let back = QModel::load(&path).unwrap();
+        assert_eq!(back, sets);
+        assert!(back.check_layout(&HerdingParams { followers: 9, ..Default::default() }).is_ok());
         std::fs::write(&path, "{\"format\": 3}").unwrap();
         assert!(matches!(QModel::load(&path), Err(QFileError::Parse(..))));
         std::fs::remove_dir_all(&dir).unwrap();

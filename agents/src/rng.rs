@@ -36,6 +36,8 @@ pub enum Stream {
     Weights = 5,
     /// Random-policy choices.
     Policy = 6,
+    /// Starts of the learner's validation episodes (disjoint from training and evaluation).
+    Validation = 7,
 }
 
 /// xoshiro256** (Blackman & Vigna).

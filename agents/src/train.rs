@@ -9,7 +9,7 @@
 //! use agents::params::{HerdingParams, TrainParams};
 //! use agents::train::train_in_process;
 //! let h = HerdingParams { horizon: 20, ..Default::default() };
-//! let t = TrainParams { episodes: 4, fit_steps: 2, ..Default::default() };
+//! let t = TrainParams { episodes: 4, fit_steps: 2, validation_episodes: 4, ..Default::default() };
 //! let a = train_in_process(&h, &t, 9, 2, |_| {});
 //! let b = train_in_process(&h, &t, 9, 2, |_| {});
 //! assert_eq!(a.net(), b.net());
@@ -18,7 +18,7 @@
 
 use crate::learner::{FitReport, Learner, Transition};
 use crate::model::{self, ArenaState};
-use crate::params::{HerdingParams, TrainParams};
+use crate::params::{HerdingParams, TargetKind, TrainParams};
 use crate::policy::{q_view, Explorer};
 use crate::rng::{Rng, Stream};
 
@@ -27,10 +27,10 @@ pub fn train_start(p: &HerdingParams, seed: u64, episode: u64) -> ArenaState {
     ArenaState::random(p, &mut Rng::derive(Stream::TrainInit, seed, episode, 0))
 }
 
-/// The heading a training leader takes: the spec's exploration around greedy-on-`net`.
+/// The heading a training leader takes: the exploration around greedy-on-`net`.
 pub fn training_heading(
     explorer: &mut Explorer,
-    learner_net: &crate::qnet::QNet,
+    learner_net: &crate::qnet::QFunction,
     s: &ArenaState,
     leader: usize,
     p: &HerdingParams,
@@ -50,7 +50,16 @@ pub fn q_input(s: &ArenaState, sort: bool, p: &HerdingParams) -> Vec<f64> {
     v
 }
 
-/// Trains with the spec's protocol in this process; `progress` sees every fit.
+/// The reward a training leader reports for the tick from `before` to `after`: the paper's
+/// R_t = J(t) - J(t+1), or the learner's shaped reward ([`crate::dqn::shaped_reward`]).
+pub fn reward(before: &ArenaState, after: &ArenaState, h: &HerdingParams, t: &TrainParams) -> f64 {
+    match t.target {
+        TargetKind::GreedyNStep => crate::dqn::shaped_reward(before, after, h, t),
+        TargetKind::LambdaReturn | TargetKind::Bootstrapped => model::reward(before, after, h),
+    }
+}
+
+/// Trains with the scenario's protocol in this process; `progress` sees every fit.
 pub fn train_in_process(h: &HerdingParams, t: &TrainParams, seed: u64, arenas: usize, progress: impl FnMut(&FitReport)) -> Learner {
     let learner = Learner::new(h.clone(), t.clone(), seed);
     continue_in_process(learner, t.episodes as u64, seed, arenas, progress)
@@ -66,7 +75,7 @@ pub fn continue_in_process(mut learner: Learner, episodes: u64, seed: u64, arena
     let mut transitions = Vec::with_capacity(h.horizon * h.leaders);
     while learner.episodes_fitted() < episodes {
         let first = learner.episodes_fitted();
-        let net = learner.net().clone();
+        let net = learner.net();
         for episode in first..(first + arenas).min(episodes) {
             let mut s = train_start(&h, seed, episode);
             let mut explorers: Vec<Explorer> = (0..h.leaders).map(|i| Explorer::new(&t, seed, episode, i)).collect();
@@ -76,10 +85,10 @@ pub fn continue_in_process(mut learner: Learner, episodes: u64, seed: u64, arena
                     *hd = training_heading(&mut explorers[i], &net, &s, i, &h, t.sort_followers, &mut buf);
                 }
                 let next = model::step(&s, &headings, &h);
-                let reward = model::reward(&s, &next, &h);
+                let reward = reward(&s, &next, &h, &t);
                 let input = q_input(&s, t.sort_followers, &h);
-                for leader in 0..h.leaders {
-                    transitions.push(Transition { episode, leader, tick, input: input.clone(), reward });
+                for (leader, &action) in headings.iter().enumerate() {
+                    transitions.push(Transition { episode, leader, tick, action, input: input.clone(), reward });
                 }
                 s = next;
             }

@@ -64,7 +64,7 @@ pub fn model(episodes: usize) -> Result<(), String> {
     let secs = t0.elapsed().as_secs_f64();
     println!("Q forward+backward, batch 64            {}  ({} samples/s)", rate(n, secs), rate(64 * n, secs));
     // the whole protocol
-    let t = TrainParams { episodes, ..Default::default() };
+    let t = TrainParams { episodes, ..TrainParams::paper() };
     let t0 = Instant::now();
     let learner = agents::train::train_in_process(&p, &t, 0, 1, |_| {});
     let total = t0.elapsed().as_secs_f64();
@@ -75,7 +75,7 @@ pub fn model(episodes: usize) -> Result<(), String> {
     );
     // where the time goes: the same protocol without its fits is episodes + decisions only
     // (its exploration acts on the initial weights, so the greedy share is about the same)
-    let t_nofit = TrainParams { episodes, fit_steps: 0, ..Default::default() };
+    let t_nofit = TrainParams { episodes, fit_steps: 0, ..TrainParams::paper() };
     let t0 = Instant::now();
     black_box(agents::train::train_in_process(&p, &t_nofit, 0, 1, |_| {}).samples());
     let sim = t0.elapsed().as_secs_f64();
@@ -263,7 +263,7 @@ pub fn train(episodes: usize) -> Result<(), String> {
             let q = sm.qnet.as_ref().ok_or("no Q-network written")?;
             agents::qnet::QModel::load(q).map_err(|e| e.to_string())
         })?;
-        let same = through.net == *inproc.net();
+        let same = through == inproc.model();
         let rate = sm.transitions_received as f64 / sm.wall_s;
         println!(
             "| {arenas} | {inproc_s:.2} | {:.2} | {:.2} | {rate:.0} | {} |",
@@ -343,7 +343,7 @@ pub fn record(ticks: usize, episodes: usize, repeats: usize) -> Result<(), Strin
     let qfile = std::env::temp_dir().join(format!("swarm-bench-record-{}-q.json", std::process::id()));
     let p = HerdingParams::default();
     let model = agents::qnet::QModel {
-        net: QNet::random(p.input_len(), 10, &mut Rng::new(3)),
+        net: agents::qnet::QFunction::Paper(QNet::random(p.input_len(), 10, &mut Rng::new(3))),
         followers: p.followers,
         leaders: p.leaders,
         sort_followers: false,

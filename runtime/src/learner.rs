@@ -103,6 +103,7 @@ pub struct LearnerStats {
 
 fn publish_weights(ports: &LearnerPorts, learner: &Learner, checkpointed: u64, incarnation: u64) -> Result<(), IpcError> {
     let net = learner.net();
+    let layout = net.layout();
     let flat = net.flat();
     if flat.len() > MAX_PARAMS {
         return Err(IpcError(format!("{} parameters do not fit the weights message ({MAX_PARAMS})", flat.len())));
@@ -110,8 +111,10 @@ fn publish_weights(ports: &LearnerPorts, learner: &Learner, checkpointed: u64, i
     let sample = ports.weights.loan_uninit().map_err(ipc::err("loaning weights"))?;
     let mut w = Weights {
         version: MSG_VERSION,
-        inputs: net.inputs() as u32,
-        hidden: net.hidden() as u32,
+        network: Weights::network_code(layout.network),
+        inputs: layout.inputs as u32,
+        hidden: layout.hidden as u32,
+        embed: layout.embed as u32,
         len: flat.len() as u32,
         weights_version: learner.episodes_fitted(),
         checkpointed,
@@ -197,6 +200,7 @@ pub fn run(
                     episode: r.episode,
                     leader: head.leader as usize,
                     tick: r.tick as usize,
+                    action: r.action as usize,
                     input: r.input[..n].to_vec(),
                     reward: r.reward,
                 };

@@ -38,7 +38,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The layout version of every payload below; a reader refuses other versions.
-pub const MSG_VERSION: u32 = 2;
+pub const MSG_VERSION: u32 = 3;
 /// Most arenas one tick carries.
 pub const MAX_ARENAS: usize = 64;
 /// Most robots (leaders + followers) of one arena.
@@ -56,7 +56,7 @@ pub const FLAG_EPISODE_END: u32 = 4;
 /// Most Q-network inputs a transition carries (2F + 2L).
 pub const MAX_INPUT: usize = 64;
 /// Most Q-network parameters a weights message carries.
-pub const MAX_PARAMS: usize = 4096;
+pub const MAX_PARAMS: usize = 8192;
 /// Metrics samples a subscriber of `metrics` may fall behind before it loses one: the
 /// recorder's metrics survive a stall of this many ticks (its visual frames, from the 4-deep
 /// state service, do not).
@@ -230,6 +230,26 @@ pub struct TransitionRecord {
     pub input: [f64; MAX_INPUT],
 }
 
+impl Weights {
+    /// The layout these weights say they have; `None` for an unknown architecture.
+    pub fn layout(&self) -> Option<agents::qnet::Layout> {
+        let network = match self.network {
+            0 => agents::params::NetworkKind::Paper,
+            1 => agents::params::NetworkKind::Sets,
+            _ => return None,
+        };
+        Some(agents::qnet::Layout { network, inputs: self.inputs as usize, hidden: self.hidden as usize, embed: self.embed as usize })
+    }
+
+    /// The wire code of an architecture.
+    pub fn network_code(n: agents::params::NetworkKind) -> u32 {
+        match n {
+            agents::params::NetworkKind::Paper => 0,
+            agents::params::NetworkKind::Sets => 1,
+        }
+    }
+}
+
 impl Default for TransitionRecord {
     fn default() -> Self {
         Self { episode: 0, arena: 0, tick: 0, action: 0, input_len: 0, reward: 0.0, input: [0.0; MAX_INPUT] }
@@ -243,11 +263,15 @@ impl Default for TransitionRecord {
 pub struct Weights {
     /// [`MSG_VERSION`].
     pub version: u32,
-    /// Network inputs.
+    /// The architecture: 0 the paper's network, 1 the set network.
+    pub network: u32,
+    /// Network inputs (`agents::qnet::Layout::inputs`).
     pub inputs: u32,
     /// Hidden units.
     pub hidden: u32,
-    /// Parameters in use, in `agents::qnet::QNet::flat` order.
+    /// Units of the set network's per-follower layer (0 for the paper's).
+    pub embed: u32,
+    /// Parameters in use, in `agents::qnet::QFunction::flat` order.
     pub len: u32,
     /// Episodes fitted when these weights were made.
     pub weights_version: u64,

@@ -11,7 +11,7 @@ use crate::msg::{
 use crate::scenario::{Fault, FaultKind, Scenario, Visibility};
 use agents::model::{self, ArenaState};
 use agents::policy::{Explorer, Policy};
-use agents::qnet::QNet;
+use agents::qnet::{Layout, QFunction};
 use agents::rng::{Rng, Stream};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
@@ -45,14 +45,14 @@ struct OpenTransition {
     tick: u32,
     input: Vec<f64>,
     action: u32,
-    /// J at the start of the tick.
-    j: f64,
+    /// The state at the start of the tick (the reward needs it and the next).
+    before: ArenaState,
 }
 
 /// A training leader's state: the learner's weights, and the open transition of every arena.
 struct Trainee {
     ports: LeaderLearningPorts,
-    net: Option<QNet>,
+    net: Option<QFunction>,
     version: u64,
     explorers: Vec<Explorer>,
     /// Per arena: the transition of the current tick, closed when the next state arrives.
@@ -68,13 +68,13 @@ struct Trainee {
 
 impl Trainee {
     /// Takes every weights sample waiting; keeps the newest.
-    fn drain_weights(&mut self, inputs: usize, hidden: usize) -> Result<(), IpcError> {
+    fn drain_weights(&mut self, layout: Layout) -> Result<(), IpcError> {
         while let Some(w) = self.ports.weights.receive().map_err(ipc::err("receiving weights"))? {
             let w = w.payload();
-            if w.version != MSG_VERSION || w.inputs as usize != inputs || w.hidden as usize != hidden {
+            if w.version != MSG_VERSION || w.layout() != Some(layout) {
                 return Err(IpcError(format!(
-                    "weights of layout {}x{} (message version {}), expected {inputs}x{hidden}",
-                    w.inputs, w.hidden, w.version
+                    "weights of layout {} {}x{}x{} (message version {}), expected {layout:?}",
+                    w.network, w.inputs, w.embed, w.hidden, w.version
                 )));
             }
             // forget what the learner has safely checkpointed
@@ -86,7 +86,7 @@ impl Trainee {
             self.incarnation = Some(w.incarnation);
             if self.net.is_none() || w.weights_version > self.version {
                 let len = (w.len as usize).min(w.params.len());
-                self.net = QNet::from_flat(inputs, hidden, &w.params[..len]);
+                self.net = QFunction::from_flat(layout, &w.params[..len]);
                 self.version = w.weights_version;
             }
         }
@@ -99,13 +99,12 @@ impl Trainee {
         node: &iceoryx2::prelude::Node<ipc::Svc>,
         id: usize,
         version: u64,
-        inputs: usize,
-        hidden: usize,
+        layout: Layout,
         stats: &mut RobotStats,
     ) -> Result<bool, IpcError> {
         let start = Instant::now();
         loop {
-            self.drain_weights(inputs, hidden)?;
+            self.drain_weights(layout)?;
             self.resend(id, stats)?;
             if self.net.is_some() && self.version >= version {
                 return Ok(true);
@@ -171,7 +170,7 @@ pub fn run(
     } else {
         None
     };
-    let (inputs, hidden) = (p.input_len(), scenario.train.hidden);
+    let layout = Layout::of(p, &scenario.train);
     let total_episodes = scenario.train.episodes as u64;
     let faults: Vec<Fault> =
         if incarnation == 0 { scenario.faults.iter().filter(|f| f.robot() == Some(id)).cloned().collect() } else { vec![] };
@@ -229,7 +228,7 @@ pub fn run(
                 if let Some(tr) = trainee.as_mut() {
                     // round r acts on the weights fitted after every episode of rounds < r
                     let need = (h.round * arenas as u64).min(total_episodes);
-                    if !tr.wait_for(&node, id, need, inputs, hidden, stats)? {
+                    if !tr.wait_for(&node, id, need, layout, stats)? {
                         return Ok(());
                     }
                     tr.explorers = (0..arenas)
@@ -256,15 +255,14 @@ pub fn run(
                 state.followers.clear();
                 state.followers.extend(arena[nl..].iter().map(|q| [q.x, q.y]));
                 if let Some(tr) = trainee.as_mut() {
-                    let j = model::mean_cost(&state.followers, p.anchor);
-                    if let Some(OpenTransition { episode, tick, input, action, j: j_prev }) = tr.open[a].take() {
+                    if let Some(OpenTransition { episode, tick, input, action, before }) = tr.open[a].take() {
                         let mut r = TransitionRecord {
                             episode,
                             arena: a as u32,
                             tick,
                             action,
                             input_len: input.len() as u32,
-                            reward: j_prev - j,
+                            reward: agents::train::reward(&before, &state, p, &scenario.train),
                             ..Default::default()
                         };
                         r.input[..input.len().min(MAX_INPUT)].copy_from_slice(&input[..input.len().min(MAX_INPUT)]);
@@ -291,7 +289,7 @@ pub fn run(
                         tick: h.episode_tick,
                         input,
                         action: k as u32,
-                        j,
+                        before: state.clone(),
                     });
                     cmd.heading[a] = k as i32;
                     cmd.velocity[a] = model::leader_velocity(k, p);
@@ -343,7 +341,7 @@ pub fn run(
             }
             if let Some(tr) = trainee.as_mut() {
                 // notice a restarted learner within a tick, not only at the next round
-                tr.drain_weights(inputs, hidden)?;
+                tr.drain_weights(layout)?;
                 tr.resend(id, stats)?;
                 if !records.is_empty() {
                     send_transitions(tr, id, h.tick, &records, false)?;

@@ -1,7 +1,7 @@
 //! Scenario files: the herding world, the training protocol and how a run is executed, in TOML.
 //!
-//! Every field is optional and defaults to the paper's setup ([`DEFAULT_SCENARIO`], embedded in
-//! the binary). Unknown keys and bad values are errors that name the field, its value, and (for
+//! Every field is optional and defaults to [`DEFAULT_SCENARIO`], embedded in the binary: the
+//! paper's task with this project's learner. Unknown keys and bad values are errors that name the field, its value, and (for
 //! syntax and type errors) the line and column.
 //!
 //! ```
@@ -19,7 +19,7 @@ use std::fmt;
 use std::path::Path;
 
 /// The paper's scenario, as shipped.
-pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/paper.toml");
+pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/default.toml");
 
 /// Which world integrates the robots' commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -234,7 +234,7 @@ pub struct Scenario {
 impl Default for Scenario {
     fn default() -> Self {
         Self {
-            name: "paper".into(),
+            name: "herding".into(),
             seed: 0,
             herding: HerdingParams::default(),
             train: TrainParams::default(),
@@ -378,6 +378,21 @@ mod tests {
         assert_eq!(s.herding, HerdingParams::default());
         assert_eq!(s.train, TrainParams::default());
         assert_eq!(s, Scenario::default());
+    }
+
+    #[test]
+    fn the_paper_scenarios_are_the_papers_protocol() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+        let paper = Scenario::load(Some(&dir.join("paper.toml"))).unwrap();
+        assert_eq!((paper.herding, paper.train), (HerdingParams::default(), TrainParams::paper()));
+        // each variant of the paper differs from it in its one field
+        for (file, change) in [
+            ("sorted.toml", TrainParams { sort_followers: true, ..TrainParams::paper() }),
+            ("replay.toml", TrainParams { replay_capacity: 50_000, ..TrainParams::paper() }),
+            ("bootstrapped.toml", TrainParams { target: agents::params::TargetKind::Bootstrapped, ..TrainParams::paper() }),
+        ] {
+            assert_eq!(Scenario::load(Some(&dir.join(file))).unwrap().train, change, "{file}");
+        }
     }
 
     #[test]

@@ -1,0 +1,29 @@
+//! Trains in process and evaluates on the held-out stream, for quick sweeps of the learner's
+//! settings: `cargo run --release -p agents --example train_eval -- SEED [TRAIN-TOML]`, where
+//! TRAIN-TOML is the body of a `[train]` table (for example `n_step = 10`). Prints one JSON line.
+use agents::eval::{evaluate, EvalConfig};
+use agents::params::{HerdingParams, TrainParams};
+use agents::policy::Greedy;
+use std::time::Instant;
+
+fn main() -> Result<(), String> {
+    let args: Vec<String> = std::env::args().collect();
+    let seed: u64 = args.get(1).ok_or("usage: train_eval SEED [TRAIN-TOML]")?.parse().map_err(|e| format!("seed: {e}"))?;
+    let t: TrainParams = toml::from_str(args.get(2).map(String::as_str).unwrap_or("")).map_err(|e| e.to_string())?;
+    t.validate().map_err(|e| e.to_string())?;
+    let h = HerdingParams::default();
+    let started = Instant::now();
+    let learner = agents::train::train_in_process(&h, &t, seed, 1, |_| {});
+    let train_s = started.elapsed().as_secs_f64();
+    let mut out = serde_json::json!({ "seed": seed, "train_s": train_s, "best": learner.best_validation() });
+    for horizon in [100, 300] {
+        let mut g = Greedy::new(learner.model(), h.clone(), "q")?;
+        let r = evaluate(&h, &mut g, &EvalConfig { episodes: 1000, horizon, seed: 0 });
+        out[format!("success{horizon}")] = r.success.into();
+        out[format!("j{horizon}")] = r.j_ratio.into();
+    }
+    let curve: Vec<(u64, f64, f64)> = learner.validations().iter().map(|v| (v.episodes, v.success, v.success_long)).collect();
+    out["curve"] = serde_json::to_value(curve).map_err(|e| e.to_string())?;
+    println!("{out}");
+    Ok(())
+}

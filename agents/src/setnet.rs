@@ -1,0 +1,575 @@
+//! The learner's Q-network: a leader-centric, permutation-invariant encoder of what a leader
+//! sees and one value per heading.
+//!
+//! Each follower becomes [`FOLLOWER_FEATURES`] numbers relative to the leader and the anchor;
+//! one shared ReLU layer embeds every follower, the embeddings are pooled by mean and by max
+//! (so the value does not depend on the followers' order or number), the pooled vector and
+//! [`GLOBAL_FEATURES`] numbers about the leader go through a ReLU layer to eight outputs, one
+//! per heading. The arena is mirrored first so that the anchor lies in its lower-left quarter;
+//! the headings are mirrored back ([`Frame`]): a network trained for one corner herds to all four.
+//!
+//! Minibatches are matrix products (`matrixmultiply`'s f32 GEMM); a single decision is a few
+//! thousand multiply-adds in plain loops.
+//!
+//! ```
+//! use agents::setnet::SetNet;
+//! use agents::model::ArenaState;
+//! use agents::params::HerdingParams;
+//! use agents::rng::Rng;
+//! let p = HerdingParams::default();
+//! let net = SetNet::random(32, 64, &mut Rng::new(1));
+//! let s = ArenaState { leaders: vec![[2.8, 1.8]], followers: vec![[1.5, 1.0], [1.2, 0.7]] };
+//! let q = net.heading_values(&s, 0, &p);
+//! let mut t = s.clone();
+//! t.followers.reverse();
+//! assert_eq!(q, net.heading_values(&t, 0, &p)); // the followers' order does not matter
+//! ```
+
+use crate::model::{ArenaState, Vec2, HEADINGS};
+use crate::params::HerdingParams;
+use crate::rng::Rng;
+use serde::{Deserialize, Serialize};
+
+/// Numbers per follower: f - l (2), |f - l|, f - anchor (2), |f - anchor|, within delta of the
+/// leader (0/1), outside the success radius (0/1); all in the mirrored frame.
+pub const FOLLOWER_FEATURES: usize = 8;
+/// Numbers about the leader: l - anchor (2), |l - anchor|, its distances to the four walls,
+/// the anchor's distances to its two nearest walls.
+pub const GLOBAL_FEATURES: usize = 9;
+
+/// The mirroring that brings the anchor into the arena's lower-left quarter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame {
+    flip_x: bool,
+    flip_y: bool,
+    width: f64,
+    height: f64,
+}
+
+impl Frame {
+    /// The frame of the world `p`.
+    pub fn of(p: &HerdingParams) -> Self {
+        Self { flip_x: p.anchor[0] > 0.5 * p.width, flip_y: p.anchor[1] > 0.5 * p.height, width: p.width, height: p.height }
+    }
+
+    /// A point in the mirrored frame (the map is its own inverse).
+    pub fn point(&self, q: Vec2) -> Vec2 {
+        [if self.flip_x { self.width - q[0] } else { q[0] }, if self.flip_y { self.height - q[1] } else { q[1] }]
+    }
+
+    /// Heading `k` in the other frame (its own inverse): a flip of x maps phi to pi - phi, a
+    /// flip of y maps phi to -phi.
+    pub fn heading(&self, k: usize) -> usize {
+        let mut k = k % HEADINGS;
+        if self.flip_x {
+            k = (HEADINGS + 4 - k) % HEADINGS;
+        }
+        if self.flip_y {
+            k = (HEADINGS - k) % HEADINGS;
+        }
+        k
+    }
+}
+
+fn norm(v: Vec2) -> f64 {
+    (v[0] * v[0] + v[1] * v[1]).sqrt()
+}
+
+/// Writes leader `leader`'s view of `s` into `followers` (F rows of [`FOLLOWER_FEATURES`]) and
+/// `global` ([`GLOBAL_FEATURES`]).
+pub fn encode(s: &ArenaState, leader: usize, p: &HerdingParams, followers: &mut [f32], global: &mut [f32]) {
+    let frame = Frame::of(p);
+    let a = frame.point(p.anchor);
+    let l = frame.point(s.leaders[leader]);
+    for (f, row) in s.followers.iter().zip(followers.chunks_exact_mut(FOLLOWER_FEATURES)) {
+        let f = frame.point(*f);
+        let d = [f[0] - l[0], f[1] - l[1]];
+        let g = [f[0] - a[0], f[1] - a[1]];
+        let (dn, gn) = (norm(d), norm(g));
+        let inside = if dn <= p.delta { 1.0 } else { 0.0 };
+        let out = if gn > p.success_radius { 1.0 } else { 0.0 };
+        for (x, v) in row.iter_mut().zip([d[0], d[1], dn, g[0], g[1], gn, inside, out]) {
+            *x = v as f32;
+        }
+    }
+    let la = [l[0] - a[0], l[1] - a[1]];
+    let values = [la[0], la[1], norm(la), l[0], p.width - l[0], l[1], p.height - l[1], a[0], a[1]];
+    for (x, v) in global.iter_mut().zip(values) {
+        *x = v as f32;
+    }
+}
+
+/// A batch of encoded views: `n` views of `followers` followers each.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Views {
+    /// Views in the batch.
+    pub n: usize,
+    /// Followers per view.
+    pub followers: usize,
+    /// n x F x [`FOLLOWER_FEATURES`], row-major.
+    pub follower_rows: Vec<f32>,
+    /// n x [`GLOBAL_FEATURES`], row-major.
+    pub global_rows: Vec<f32>,
+}
+
+impl Views {
+    /// An empty batch for views of `followers` followers.
+    pub fn new(followers: usize) -> Self {
+        Self { n: 0, followers, follower_rows: vec![], global_rows: vec![] }
+    }
+
+    /// Empties the batch, keeping its memory.
+    pub fn clear(&mut self) {
+        self.n = 0;
+        self.follower_rows.clear();
+        self.global_rows.clear();
+    }
+
+    /// Appends leader `leader`'s view of `s`.
+    pub fn push(&mut self, s: &ArenaState, leader: usize, p: &HerdingParams) {
+        debug_assert_eq!(s.followers.len(), self.followers);
+        let (fo, go) = (self.follower_rows.len(), self.global_rows.len());
+        self.follower_rows.resize(fo + self.followers * FOLLOWER_FEATURES, 0.0);
+        self.global_rows.resize(go + GLOBAL_FEATURES, 0.0);
+        encode(s, leader, p, &mut self.follower_rows[fo..], &mut self.global_rows[go..]);
+        self.n += 1;
+    }
+}
+
+/// Where each parameter block starts in [`SetNet::params`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Offsets {
+    we: usize,
+    be: usize,
+    wh: usize,
+    bh: usize,
+    wo: usize,
+    bo: usize,
+    end: usize,
+}
+
+fn offsets(embed: usize, hidden: usize) -> Offsets {
+    let we = 0;
+    let be = we + FOLLOWER_FEATURES * embed;
+    let wh = be + embed;
+    let bh = wh + (2 * embed + GLOBAL_FEATURES) * hidden;
+    let wo = bh + hidden;
+    let bo = wo + hidden * HEADINGS;
+    Offsets { we, be, wh, bh, wo, bo, end: bo + HEADINGS }
+}
+
+/// The network: embedding layer (features x embed), pooled layer ((2 embed + globals) x
+/// hidden), output layer (hidden x 8); every matrix row-major, inputs along the rows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SetNet {
+    /// Units of the per-follower layer.
+    pub embed: usize,
+    /// Units of the layer after the pooling.
+    pub hidden: usize,
+    /// Every parameter: W_e, b_e, W_h, b_h, W_o, b_o.
+    pub params: Vec<f32>,
+}
+
+/// What a forward pass over a batch keeps for the backward pass.
+#[derive(Debug, Clone, Default)]
+pub struct Activations {
+    /// Per-follower embeddings after the ReLU, (n F) x embed.
+    embedded: Vec<f32>,
+    /// Which follower gave each max, n x embed.
+    argmax: Vec<u32>,
+    /// Pooled mean, pooled max and globals, n x (2 embed + globals).
+    pooled: Vec<f32>,
+    /// The hidden layer after the ReLU, n x hidden.
+    hidden: Vec<f32>,
+    /// The outputs, n x 8, in the mirrored frame.
+    pub q: Vec<f32>,
+}
+
+/// C (m x n) = beta C + A B with A m x k and B k x n, each given with its row and column strides.
+#[allow(clippy::too_many_arguments)]
+fn gemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    a_strides: (usize, usize),
+    b: &[f32],
+    b_strides: (usize, usize),
+    beta: f32,
+    c: &mut [f32],
+) {
+    let last =
+        |rows: usize, cols: usize, (rs, cs): (usize, usize)| if rows == 0 || cols == 0 { 0 } else { (rows - 1) * rs + (cols - 1) * cs + 1 };
+    assert!(a.len() >= last(m, k, a_strides) && b.len() >= last(k, n, b_strides) && c.len() >= m * n, "gemm operands too short");
+    // SAFETY: the assertion above checks that every element the strides address lies inside
+    // the three slices; `c` does not alias `a` or `b` (it is borrowed mutably).
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            a_strides.0 as isize,
+            a_strides.1 as isize,
+            b.as_ptr(),
+            b_strides.0 as isize,
+            b_strides.1 as isize,
+            beta,
+            c.as_mut_ptr(),
+            n as isize,
+            1,
+        );
+    }
+}
+
+/// Fills each of `rows` rows of `out` (width `bias.len()`) with `bias`.
+fn fill_rows(out: &mut Vec<f32>, rows: usize, bias: &[f32]) {
+    out.clear();
+    for _ in 0..rows {
+        out.extend_from_slice(bias);
+    }
+}
+
+fn relu(v: &mut [f32]) {
+    for x in v {
+        *x = x.max(0.0);
+    }
+}
+
+/// Adds the column sums of `m` (rows of width `g.len()`) to `g`.
+fn column_sums(m: &[f32], g: &mut [f32]) {
+    for row in m.chunks_exact(g.len()) {
+        for (gi, x) in g.iter_mut().zip(row) {
+            *gi += x;
+        }
+    }
+}
+
+impl SetNet {
+    /// Parameters of a network of this size.
+    pub fn param_count(embed: usize, hidden: usize) -> usize {
+        offsets(embed, hidden).end
+    }
+
+    /// Random initial weights (He normal for the ReLU layers, a tenth of that for the outputs),
+    /// zero biases.
+    pub fn random(embed: usize, hidden: usize, rng: &mut Rng) -> Self {
+        let o = offsets(embed, hidden);
+        let mut params = vec![0.0f32; o.end];
+        let mut fill = |from: usize, to: usize, fan_in: usize, gain: f64| {
+            let s = gain * (2.0 / fan_in as f64).sqrt();
+            for x in &mut params[from..to] {
+                *x = (s * rng.normal()) as f32;
+            }
+        };
+        fill(o.we, o.be, FOLLOWER_FEATURES, 1.0);
+        fill(o.wh, o.bh, 2 * embed + GLOBAL_FEATURES, 1.0);
+        fill(o.wo, o.bo, hidden, 0.1);
+        Self { embed, hidden, params }
+    }
+
+    /// The network of this size with these parameters; `None` when the count is wrong.
+    pub fn from_params(embed: usize, hidden: usize, params: Vec<f32>) -> Option<Self> {
+        (params.len() == Self::param_count(embed, hidden)).then_some(Self { embed, hidden, params })
+    }
+
+    fn offsets(&self) -> Offsets {
+        offsets(self.embed, self.hidden)
+    }
+
+    fn pooled_width(&self) -> usize {
+        2 * self.embed + GLOBAL_FEATURES
+    }
+
+    /// The eight outputs for one encoded view, in the mirrored frame (plain loops: no batch).
+    pub fn forward_one(&self, followers: &[f32], global: &[f32]) -> [f32; HEADINGS] {
+        let (e, h, o) = (self.embed, self.hidden, self.offsets());
+        let p = &self.params;
+        let nf = followers.len() / FOLLOWER_FEATURES;
+        let mut pooled = vec![0.0f32; self.pooled_width()];
+        let mut z = vec![0.0f32; e];
+        for (j, row) in followers.chunks_exact(FOLLOWER_FEATURES).enumerate() {
+            z.copy_from_slice(&p[o.be..o.be + e]);
+            for (i, &x) in row.iter().enumerate() {
+                for (zk, w) in z.iter_mut().zip(&p[o.we + i * e..o.we + (i + 1) * e]) {
+                    *zk += x * w;
+                }
+            }
+            for (k, &zk) in z.iter().enumerate() {
+                let a = zk.max(0.0);
+                pooled[k] += a;
+                if j == 0 || a > pooled[e + k] {
+                    pooled[e + k] = a;
+                }
+            }
+        }
+        let inv = 1.0 / nf.max(1) as f32;
+        for x in &mut pooled[..e] {
+            *x *= inv;
+        }
+        pooled[2 * e..].copy_from_slice(global);
+        let mut hid = p[o.bh..o.bh + h].to_vec();
+        for (i, &x) in pooled.iter().enumerate() {
+            for (hk, w) in hid.iter_mut().zip(&p[o.wh + i * h..o.wh + (i + 1) * h]) {
+                *hk += x * w;
+            }
+        }
+        let mut q = [0.0f32; HEADINGS];
+        q.copy_from_slice(&p[o.bo..o.bo + HEADINGS]);
+        for (i, &x) in hid.iter().enumerate() {
+            let x = x.max(0.0);
+            for (qk, w) in q.iter_mut().zip(&p[o.wo + i * HEADINGS..o.wo + (i + 1) * HEADINGS]) {
+                *qk += x * w;
+            }
+        }
+        q
+    }
+
+    /// Q of each heading of leader `leader` in `s`, in the world's heading order.
+    pub fn heading_values(&self, s: &ArenaState, leader: usize, p: &HerdingParams) -> [f64; HEADINGS] {
+        let mut followers = vec![0.0f32; s.followers.len() * FOLLOWER_FEATURES];
+        let mut global = [0.0f32; GLOBAL_FEATURES];
+        encode(s, leader, p, &mut followers, &mut global);
+        let q = self.forward_one(&followers, &global);
+        let frame = Frame::of(p);
+        std::array::from_fn(|k| q[frame.heading(k)] as f64)
+    }
+
+    /// The forward pass over a batch; the outputs are in `act.q` (n x 8, mirrored frame).
+    pub fn forward(&self, v: &Views, act: &mut Activations) {
+        let (e, h, o, w) = (self.embed, self.hidden, self.offsets(), self.pooled_width());
+        let p = &self.params;
+        let (n, nf) = (v.n, v.followers);
+        let rows = n * nf;
+        fill_rows(&mut act.embedded, rows, &p[o.be..o.wh]);
+        gemm(rows, FOLLOWER_FEATURES, e, &v.follower_rows, (FOLLOWER_FEATURES, 1), &p[o.we..o.be], (e, 1), 1.0, &mut act.embedded);
+        relu(&mut act.embedded);
+        act.pooled.clear();
+        act.pooled.resize(n * w, 0.0);
+        act.argmax.clear();
+        act.argmax.resize(n * e, 0);
+        let inv = 1.0 / nf.max(1) as f32;
+        for b in 0..n {
+            let out = &mut act.pooled[b * w..(b + 1) * w];
+            let arg = &mut act.argmax[b * e..(b + 1) * e];
+            for j in 0..nf {
+                let row = &act.embedded[(b * nf + j) * e..(b * nf + j + 1) * e];
+                for k in 0..e {
+                    out[k] += row[k] * inv;
+                    if j == 0 || row[k] > out[e + k] {
+                        out[e + k] = row[k];
+                        arg[k] = j as u32;
+                    }
+                }
+            }
+            out[2 * e..].copy_from_slice(&v.global_rows[b * GLOBAL_FEATURES..(b + 1) * GLOBAL_FEATURES]);
+        }
+        fill_rows(&mut act.hidden, n, &p[o.bh..o.wo]);
+        gemm(n, w, h, &act.pooled, (w, 1), &p[o.wh..o.bh], (h, 1), 1.0, &mut act.hidden);
+        relu(&mut act.hidden);
+        fill_rows(&mut act.q, n, &p[o.bo..o.end]);
+        gemm(n, h, HEADINGS, &act.hidden, (h, 1), &p[o.wo..o.bo], (HEADINGS, 1), 1.0, &mut act.q);
+    }
+
+    /// The gradient of sum over the batch of dq . q with respect to every parameter, given the
+    /// forward pass `act` of the same batch; written (not added) into `grad`.
+    pub fn backward(&self, v: &Views, act: &Activations, dq: &[f32], grad: &mut [f32], scratch: &mut Scratch) {
+        let (e, h, o, w) = (self.embed, self.hidden, self.offsets(), self.pooled_width());
+        let p = &self.params;
+        let (n, nf) = (v.n, v.followers);
+        let rows = n * nf;
+        grad.fill(0.0);
+        // output layer
+        gemm(h, n, HEADINGS, &act.hidden, (1, h), dq, (HEADINGS, 1), 0.0, &mut grad[o.wo..o.bo]);
+        column_sums(dq, &mut grad[o.bo..o.end]);
+        scratch.d_hidden.clear();
+        scratch.d_hidden.resize(n * h, 0.0);
+        gemm(n, HEADINGS, h, dq, (HEADINGS, 1), &p[o.wo..o.bo], (1, HEADINGS), 0.0, &mut scratch.d_hidden);
+        for (d, a) in scratch.d_hidden.iter_mut().zip(&act.hidden) {
+            if *a <= 0.0 {
+                *d = 0.0;
+            }
+        }
+        // pooled layer
+        gemm(w, n, h, &act.pooled, (1, w), &scratch.d_hidden, (h, 1), 0.0, &mut grad[o.wh..o.bh]);
+        column_sums(&scratch.d_hidden, &mut grad[o.bh..o.wo]);
+        scratch.d_pooled.clear();
+        scratch.d_pooled.resize(n * w, 0.0);
+        gemm(n, h, w, &scratch.d_hidden, (h, 1), &p[o.wh..o.bh], (1, h), 0.0, &mut scratch.d_pooled);
+        // through the pooling to every follower's embedding
+        scratch.d_embedded.clear();
+        scratch.d_embedded.resize(rows * e, 0.0);
+        let inv = 1.0 / nf.max(1) as f32;
+        for b in 0..n {
+            let dp = &scratch.d_pooled[b * w..(b + 1) * w];
+            let arg = &act.argmax[b * e..(b + 1) * e];
+            for j in 0..nf {
+                let r = b * nf + j;
+                let d = &mut scratch.d_embedded[r * e..(r + 1) * e];
+                let a = &act.embedded[r * e..(r + 1) * e];
+                for k in 0..e {
+                    let mut g = dp[k] * inv;
+                    if arg[k] as usize == j {
+                        g += dp[e + k];
+                    }
+                    d[k] = if a[k] > 0.0 { g } else { 0.0 };
+                }
+            }
+        }
+        gemm(FOLLOWER_FEATURES, rows, e, &v.follower_rows, (1, FOLLOWER_FEATURES), &scratch.d_embedded, (e, 1), 0.0, &mut grad[o.we..o.be]);
+        column_sums(&scratch.d_embedded, &mut grad[o.be..o.wh]);
+    }
+}
+
+/// Buffers of the backward pass, kept between calls.
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    d_hidden: Vec<f32>,
+    d_pooled: Vec<f32>,
+    d_embedded: Vec<f32>,
+}
+
+/// Adam (Kingma & Ba; beta1 0.9, beta2 0.999, eps 1e-8) over a flat f32 parameter vector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Adam {
+    /// Step size.
+    pub learning_rate: f64,
+    /// Steps taken.
+    pub t: u64,
+    m: Vec<f32>,
+    v: Vec<f32>,
+}
+
+impl Adam {
+    /// A fresh optimiser for `params` parameters.
+    pub fn new(learning_rate: f64, params: usize) -> Self {
+        Self { learning_rate, t: 0, m: vec![0.0; params], v: vec![0.0; params] }
+    }
+
+    /// One update of `params` along `grad`.
+    pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
+        const B1: f32 = 0.9;
+        const B2: f32 = 0.999;
+        const EPS: f32 = 1e-8;
+        self.t += 1;
+        let c1 = 1.0 - 0.9f64.powi(self.t.min(i32::MAX as u64) as i32);
+        let c2 = 1.0 - 0.999f64.powi(self.t.min(i32::MAX as u64) as i32);
+        let lr = (self.learning_rate * c2.sqrt() / c1) as f32;
+        for (((p, &g), m), v) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v) {
+            *m = B1 * *m + (1.0 - B1) * g;
+            *v = B2 * *v + (1.0 - B2) * g * g;
+            *p -= lr * *m / (v.sqrt() + EPS);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_state(p: &HerdingParams, rng: &mut Rng) -> ArenaState {
+        ArenaState::random(p, rng)
+    }
+
+    #[test]
+    fn shuffled_followers_give_the_same_values() {
+        let p = HerdingParams { followers: 7, ..Default::default() };
+        let mut rng = Rng::new(3);
+        let net = SetNet::random(16, 24, &mut rng);
+        for _ in 0..50 {
+            let s = random_state(&p, &mut rng);
+            let mut t = s.clone();
+            for i in (1..t.followers.len()).rev() {
+                let j = rng.below(i + 1);
+                t.followers.swap(i, j);
+            }
+            let (a, b) = (net.heading_values(&s, 0, &p), net.heading_values(&t, 0, &p));
+            for k in 0..HEADINGS {
+                assert!((a[k] - b[k]).abs() < 1e-6, "{a:?} {b:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn mirrored_worlds_give_mirrored_values() {
+        // the anchor in the upper-right corner and every robot mirrored through the centre:
+        // heading k there is heading k + 4 (pi further) here, with the same value
+        let p = HerdingParams::default();
+        let q = HerdingParams { anchor: [3.0, 2.0], ..Default::default() };
+        let mut rng = Rng::new(8);
+        let net = SetNet::random(8, 16, &mut rng);
+        let s = random_state(&p, &mut rng);
+        let m = |v: Vec2| [3.0 - v[0], 2.0 - v[1]];
+        let t = ArenaState { leaders: s.leaders.iter().map(|&v| m(v)).collect(), followers: s.followers.iter().map(|&v| m(v)).collect() };
+        let (a, b) = (net.heading_values(&s, 0, &p), net.heading_values(&t, 0, &q));
+        for k in 0..HEADINGS {
+            assert!((a[k] - b[(k + 4) % HEADINGS]).abs() < 1e-5, "{a:?} {b:?}");
+        }
+        let f = Frame::of(&HerdingParams { anchor: [3.0, 0.0], ..Default::default() });
+        assert_eq!((0..8).map(|k| f.heading(k)).collect::<Vec<_>>(), vec![4, 3, 2, 1, 0, 7, 6, 5]);
+        let f = Frame::of(&HerdingParams { anchor: [0.0, 2.0], ..Default::default() });
+        assert_eq!((0..8).map(|k| f.heading(k)).collect::<Vec<_>>(), vec![0, 7, 6, 5, 4, 3, 2, 1]);
+    }
+
+    #[test]
+    fn the_batched_forward_matches_the_single_one() {
+        let p = HerdingParams::default();
+        let mut rng = Rng::new(5);
+        let net = SetNet::random(32, 64, &mut rng);
+        let mut views = Views::new(p.followers);
+        let states: Vec<ArenaState> = (0..37).map(|_| random_state(&p, &mut rng)).collect();
+        for s in &states {
+            views.push(s, 0, &p);
+        }
+        let mut act = Activations::default();
+        net.forward(&views, &mut act);
+        for (b, _) in states.iter().enumerate() {
+            let one = net.forward_one(
+                &views.follower_rows[b * 5 * FOLLOWER_FEATURES..(b + 1) * 5 * FOLLOWER_FEATURES],
+                &views.global_rows[b * GLOBAL_FEATURES..(b + 1) * GLOBAL_FEATURES],
+            );
+            for k in 0..HEADINGS {
+                assert!((one[k] - act.q[b * HEADINGS + k]).abs() < 1e-4, "{one:?}");
+            }
+        }
+    }
+
+    /// The gradient of the batched backward pass against per-sample finite differences of the
+    /// single forward (in f64 around the f32 parameters).
+    #[test]
+    fn gradients_match_finite_differences() {
+        let p = HerdingParams { followers: 3, ..Default::default() };
+        let mut rng = Rng::new(11);
+        let net = SetNet::random(6, 10, &mut rng);
+        let mut views = Views::new(p.followers);
+        for _ in 0..4 {
+            views.push(&random_state(&p, &mut rng), 0, &p);
+        }
+        let dq: Vec<f32> = (0..4 * HEADINGS).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let mut act = Activations::default();
+        net.forward(&views, &mut act);
+        let mut grad = vec![0.0; net.params.len()];
+        net.backward(&views, &act, &dq, &mut grad, &mut Scratch::default());
+        let objective = |n: &SetNet| -> f64 {
+            let mut a = Activations::default();
+            n.forward(&views, &mut a);
+            a.q.iter().zip(&dq).map(|(q, d)| *q as f64 * *d as f64).sum()
+        };
+        let h = 1e-2f32;
+        // a ReLU that changes side within +-h spoils a difference quotient: allow a few of those,
+        // a wrong block of the backward pass spoils dozens
+        let mut checked = 0;
+        for k in 0..net.params.len() {
+            let mut plus = net.clone();
+            plus.params[k] += h;
+            let mut minus = net.clone();
+            minus.params[k] -= h;
+            let numeric = (objective(&plus) - objective(&minus)) / (2.0 * h as f64);
+            if (numeric - grad[k] as f64).abs() <= 1e-2 * (1.0 + numeric.abs()) {
+                checked += 1;
+            }
+        }
+        assert!(checked >= net.params.len() * 97 / 100, "{checked} of {}", net.params.len());
+    }
+}
