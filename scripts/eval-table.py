@@ -1,20 +1,26 @@
 #!/usr/bin/env python3
 """Measures the README's policy table with `swarm eval` (1000 held-out episodes, T = 100 and 300).
 
-Usage: scripts/eval-table.py [--swarm PATH] [--seeds 0,1,2] [--episodes 1000] [--out DIR]
-Trains the paper's Q with each training seed (in process unless --processes), evaluates every
-baseline and every trained Q, writes DIR/eval-table.csv (raw numbers) and prints a markdown table.
+Usage: scripts/eval-table.py [--swarm PATH] [--scenario S.toml] [--label L] [--seeds 0,1,2,3,4]
+                             [--episodes 1000] [--out DIR] [--models DIR] [--jobs 2]
+Trains a Q-network of the scenario (default: the embedded one) with each training seed (in process
+unless --processes; both give the same weights bit for bit), evaluates every baseline and every
+trained network, writes DIR/eval-table-L.csv (raw numbers), keeps the networks as
+MODELS/L-seedS.json and prints a markdown table: one row per baseline, one per training seed,
+the mean and the worst seed.
 """
-import argparse, csv, json, os, statistics, subprocess, sys
+import argparse, concurrent.futures as cf, csv, json, os, statistics, subprocess, sys
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
-ap.add_argument("--seeds", default="0,1,2")
+ap.add_argument("--seeds", default="0,1,2,3,4")
+ap.add_argument("--models", default=None, help="folder for the trained networks (default: --out)")
+ap.add_argument("--jobs", type=int, default=2, help="trainings run at once")
 ap.add_argument("--episodes", type=int, default=1000)
 ap.add_argument("--out", default="bench-results")
 ap.add_argument("--processes", action="store_true", help="train through the robot and learner processes")
 ap.add_argument("--train-args", default="", help="extra arguments for swarm train")
-ap.add_argument("--label", default="paper Q")
+ap.add_argument("--label", default="default")
 ap.add_argument("--baselines", default="random,greedy,drive,plan")
 ap.add_argument("--scenario", default=None, help="scenario file for training (its [train] options)")
 a = ap.parse_args()
@@ -29,14 +35,23 @@ for b in [x for x in a.baselines.split(",") if x]:
     for T in (100, 300):
         r = ev(b, T); r["policy"] = b; r["train_seed"] = ""; rows.append(r)
         print(f"{b} T={T}: {r['success']:.3f}", file=sys.stderr)
-for seed in [s for s in a.seeds.split(",") if s]:
+
+def trained(seed):
+    tag = a.label.replace(" ", "_")
+    scenario = [a.scenario] if a.scenario else []
     if a.processes:
-        d = os.path.join(a.out, f"train-{a.label.replace(' ', '_')}-{seed}")
-        subprocess.run([a.swarm, "train"] + ([a.scenario] if a.scenario else []) + ["--seed", seed, "--out", d, "--no-eval"] + a.train_args.split(), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        q = os.path.join(d, "qnet.json")
-    else:
-        q = os.path.join(a.out, f"q-{a.label.replace(' ', '_')}-{seed}.json")
-        subprocess.run([a.swarm, "train"] + ([a.scenario] if a.scenario else []) + ["--in-process", "--seed", seed, "--out", q, "--no-eval"] + a.train_args.split(), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        d = os.path.join(a.out, f"train-{tag}-{seed}")
+        subprocess.run([a.swarm, "train"] + scenario + ["--seed", seed, "--out", d, "--no-eval", "--no-record"] + a.train_args.split(), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return os.path.join(d, "qnet.json")
+    q = os.path.join(a.models or a.out, f"{tag}-seed{seed}.json")
+    os.makedirs(os.path.dirname(q), exist_ok=True)
+    subprocess.run([a.swarm, "train"] + scenario + ["--in-process", "--seed", seed, "--out", q, "--no-eval"] + a.train_args.split(), check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return q
+
+seeds = [s for s in a.seeds.split(",") if s]
+with cf.ThreadPoolExecutor(a.jobs) as ex:
+    qs = list(ex.map(trained, seeds))
+for seed, q in zip(seeds, qs):
     for T in (100, 300):
         r = ev(q, T); r["policy"] = a.label; r["train_seed"] = seed; rows.append(r)
         print(f"{a.label} seed {seed} T={T}: {r['success']:.3f}", file=sys.stderr)
@@ -66,6 +81,15 @@ for r in rows:
     if r["policy"] not in names: names.append(r["policy"])
 for n in names:
     rs = [r for r in rows if r["policy"] == n]
-    label = n if n != a.label else f"{a.label} ({len(set(r['train_seed'] for r in rs))} training seeds, mean ± sd)"
-    print(f"| {label} | {fmt(rs, 100)} | {fmt(rs, 300)} |")
+    if n != a.label:
+        print(f"| {n} | {fmt(rs, 100)} | {fmt(rs, 300)} |")
+        continue
+    for seed in seeds:
+        one = [r for r in rs if r["train_seed"] == seed]
+        print(f"| {a.label}, training seed {seed} | {fmt(one, 100)} | {fmt(one, 300)} |")
+    if len(seeds) > 1:
+        print(f"| {a.label}, mean ± sd of {len(seeds)} seeds | {fmt(rs, 100)} | {fmt(rs, 300)} |")
+        worst = min(seeds, key=lambda s: tuple(r["success"] for r in sorted(rs, key=lambda r: r["horizon"]) if r["train_seed"] == s))
+        one = [r for r in rs if r["train_seed"] == worst]
+        print(f"| **{a.label}, worst seed ({worst})** | {fmt(one, 100)} | {fmt(one, 300)} |")
 print(f"\nraw numbers: {path}", file=sys.stderr)

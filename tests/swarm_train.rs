@@ -14,18 +14,27 @@ fn train_in_process(dir: &std::path::Path, sc: &std::path::Path, arenas: &str, n
 const SHORT: &str =
     "name = \"short\"\nseed = 7\n[herding]\nhorizon = 40\n[train]\nepisodes = 24\nfit_steps = 10\n[run]\ncheckpoint_every = 6\n";
 
+/// [`SHORT`] with the paper's protocol instead of the learner's.
+fn short_paper() -> String {
+    let paper = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper.toml")).unwrap();
+    let train = paper.split("[train]").nth(1).unwrap().replace("episodes = 4000", "episodes = 24").replace("fit_steps = 50", "fit_steps = 10");
+    format!("name = \"short-paper\"\nseed = 7\n[herding]\nhorizon = 40\n[run]\ncheckpoint_every = 6\n[train]{train}")
+}
+
 #[test]
 fn training_through_processes_equals_in_process_bit_for_bit() {
     let dir = temp_dir("train-equal");
+    let paper = scenario_named(&dir, "paper.toml", &short_paper());
     let sc = scenario(&dir, SHORT);
-    for arenas in ["1", "3"] {
-        let run = dir.join(format!("run-b{arenas}"));
+    for (sc, arenas) in [(&sc, "1"), (&sc, "3"), (&paper, "1"), (&paper, "3")] {
+        let name = sc.file_stem().unwrap().to_string_lossy().to_string();
+        let run = dir.join(format!("run-{name}-b{arenas}"));
         let out = ok(&["train", sc.to_str().unwrap(), "--arenas", arenas, "--out", run.to_str().unwrap(), "--no-eval"]);
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(stdout.contains("checkpoint"), "{stdout}");
         let through = std::fs::read(run.join("qnet.json")).unwrap();
-        let inproc = train_in_process(&dir, &sc, arenas, &format!("inproc-b{arenas}"));
-        assert_eq!(through, inproc, "B = {arenas}: the weights differ");
+        let inproc = train_in_process(&dir, sc, arenas, &format!("inproc-{name}-b{arenas}"));
+        assert_eq!(through, inproc, "{name}, B = {arenas}: the weights differ");
         let s = summary(&run);
         assert_eq!(s["status"], "ok");
         assert_eq!(s["episodes_fitted"], 24);
@@ -38,7 +47,7 @@ fn training_through_processes_equals_in_process_bit_for_bit() {
     // a different seed really gives different weights (the comparison above can fail)
     let other = dir.join("seed8.json");
     ok(&["train", sc.to_str().unwrap(), "--in-process", "--seed", "8", "--out", other.to_str().unwrap(), "--no-eval"]);
-    assert_ne!(std::fs::read(other).unwrap(), std::fs::read(dir.join("inproc-b1.json")).unwrap());
+    assert_ne!(std::fs::read(other).unwrap(), std::fs::read(dir.join("inproc-scenario-b1.json")).unwrap());
 }
 
 #[test]
@@ -129,4 +138,14 @@ fn a_checkpoint_of_another_scenario_is_refused() {
     std::fs::write(&junk, b"not a checkpoint").unwrap();
     let out = swarm().args(["train", sc.to_str().unwrap(), "--resume", junk.to_str().unwrap()]).output().unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("is not a swarm learner checkpoint"));
+    // one flipped byte anywhere in the body: corrupted, not "another scenario"
+    let mut bytes = std::fs::read(run.join("checkpoint.bin")).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x10;
+    let flipped = dir.join("flipped.bin");
+    std::fs::write(&flipped, &bytes).unwrap();
+    let out = swarm().args(["train", sc.to_str().unwrap(), "--resume", flipped.to_str().unwrap()]).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("is corrupted: checksum") && !err.contains("settings"), "{err}");
 }

@@ -1,6 +1,9 @@
-//! Trains in process and evaluates on the held-out stream, for quick sweeps of the learner's
-//! settings: `cargo run --release -p agents --example train_eval -- SEED [TRAIN-TOML]`, where
-//! TRAIN-TOML is the body of a `[train]` table (for example `n_step = 10`). Prints one JSON line.
+//! Trains in process and evaluates on the held-out stream (1000 episodes, T = 100 and 300), for
+//! sweeps of the learner's settings: `cargo run --release -p agents --example train_eval -- SEED
+//! [TRAIN-TOML]`, where TRAIN-TOML is the body of a `[train]` table on top of the defaults (for
+//! example `n_step = 10`). Prints one JSON line: the network the learner kept (`selected`) and
+//! its last online network (`last`), each at both horizons, and the validation curve.
+//! `scripts/learner-table.py` runs it over seeds and variants.
 use agents::eval::{evaluate, EvalConfig};
 use agents::params::{HerdingParams, TrainParams};
 use agents::policy::Greedy;
@@ -16,11 +19,13 @@ fn main() -> Result<(), String> {
     let learner = agents::train::train_in_process(&h, &t, seed, 1, |_| {});
     let train_s = started.elapsed().as_secs_f64();
     let mut out = serde_json::json!({ "seed": seed, "train_s": train_s, "best": learner.best_validation() });
-    for horizon in [100, 300] {
-        let mut g = Greedy::new(learner.model(), h.clone(), "q")?;
-        let r = evaluate(&h, &mut g, &EvalConfig { episodes: 1000, horizon, seed: 0 });
-        out[format!("success{horizon}")] = r.success.into();
-        out[format!("j{horizon}")] = r.j_ratio.into();
+    let last = agents::qnet::QModel { net: learner.net(), ..learner.model() };
+    for (name, model) in [("selected", learner.model()), ("last", last)] {
+        for horizon in [100, 300] {
+            let mut g = Greedy::new(model.clone(), h.clone(), "q")?;
+            let r = evaluate(&h, &mut g, &EvalConfig { episodes: 1000, horizon, seed: 0 });
+            out[format!("{name}_T{horizon}")] = serde_json::to_value(&r).map_err(|e| e.to_string())?;
+        }
     }
     let curve: Vec<(u64, f64, f64)> = learner.validations().iter().map(|v| (v.episodes, v.success, v.success_long)).collect();
     out["curve"] = serde_json::to_value(curve).map_err(|e| e.to_string())?;

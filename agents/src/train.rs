@@ -102,3 +102,80 @@ pub fn continue_in_process(mut learner: Learner, episodes: u64, seed: u64, arena
     }
     learner
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::{eval_start, evaluate, EvalConfig};
+    use crate::policy::{Greedy, RandomPolicy};
+    use crate::qnet::QFunction;
+
+    #[test]
+    fn the_kept_network_is_the_best_on_the_validation_stream() {
+        let h = HerdingParams { horizon: 30, ..Default::default() };
+        let t = TrainParams {
+            episodes: 12,
+            fit_steps: 4,
+            validate_every: 3,
+            validation_episodes: 8,
+            validation_horizon: 40,
+            epsilon_decay_episodes: 6,
+            ..Default::default()
+        };
+        let mut nets = vec![];
+        let mut learner = Learner::new(h.clone(), t.clone(), 4);
+        let mut s_buf = vec![];
+        for episode in 0..t.episodes as u64 {
+            let net = learner.net();
+            let mut s = train_start(&h, 4, episode);
+            let mut x = Explorer::new(&t, 4, episode, 0);
+            for tick in 0..h.horizon {
+                let k = training_heading(&mut x, &net, &s, 0, &h, false, &mut s_buf);
+                let next = model::step(&s, &[k], &h);
+                let tr = Transition { episode, leader: 0, tick, action: k, input: q_input(&s, false, &h), reward: reward(&s, &next, &h, &t) };
+                for fit in learner.observe(tr).unwrap() {
+                    if let Some(v) = fit.validation {
+                        nets.push((v, learner.net()));
+                    }
+                }
+                s = next;
+            }
+        }
+        // a validation after every third episode and after the last
+        assert_eq!(nets.iter().map(|(v, _)| v.episodes).collect::<Vec<_>>(), vec![3, 6, 9, 12]);
+        let mut best = 0;
+        for (i, (v, _)) in nets.iter().enumerate() {
+            if v.beats(&nets[best].0) {
+                best = i;
+            }
+        }
+        assert_eq!(learner.best_validation(), Some(nets[best].0));
+        assert_eq!(learner.model().net, nets[best].1);
+        // each validation is the network's own greedy run on the validation stream, recomputed
+        let QFunction::Sets(kept) = &nets[best].1 else { panic!("the learner's network") };
+        assert_eq!(crate::dqn::validate(kept, &h, &t, 4, nets[best].0.episodes), nets[best].0);
+    }
+
+    #[test]
+    fn validation_starts_are_neither_training_nor_evaluation_starts() {
+        let h = HerdingParams::default();
+        for e in 0..300 {
+            let v = crate::dqn::validation_start(&h, 0, e);
+            for other in 0..300 {
+                assert_ne!(v, train_start(&h, 0, other));
+                assert_ne!(v, eval_start(&h, 0, other));
+            }
+        }
+    }
+
+    #[test]
+    fn two_hundred_episodes_of_training_beat_random() {
+        let h = HerdingParams::default();
+        let t = TrainParams { episodes: 200, validate_every: 100, validation_episodes: 20, epsilon_decay_episodes: 150, ..Default::default() };
+        let learner = train_in_process(&h, &t, 0, 1, |_| {});
+        let cfg = EvalConfig { episodes: 100, horizon: 100, seed: 0 };
+        let trained = evaluate(&h, &mut Greedy::new(learner.model(), h.clone(), "q").unwrap(), &cfg);
+        let random = evaluate(&h, &mut RandomPolicy, &cfg);
+        assert!(trained.j_ratio < random.j_ratio, "trained {trained:?} random {random:?}");
+    }
+}

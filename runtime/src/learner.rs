@@ -18,8 +18,14 @@ use std::time::Duration;
 
 /// The checkpoint file's format tag.
 pub const CHECKPOINT_FORMAT: &str = "swarm-learner-checkpoint";
+/// The checkpoint file's version.
+pub const CHECKPOINT_VERSION: u32 = 2;
+/// The first bytes of a checkpoint file.
+const MAGIC: &[u8; 8] = b"SWARMCKP";
 
-/// A learner checkpoint, as written to disk (bincode).
+/// A learner checkpoint, as written to disk: [`MAGIC`], the version (u32), the FNV-1a checksum
+/// of the body (u64), then the body (bincode), so that a loader can tell a file that is not a
+/// checkpoint, one of another version, a damaged one and one of another scenario apart.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Checkpoint {
     /// [`CHECKPOINT_FORMAT`].
@@ -37,25 +43,38 @@ pub struct Checkpoint {
 impl Checkpoint {
     /// Writes it atomically to each of `paths`, in order (encoded once).
     pub fn save(&self, paths: &[&Path]) -> Result<(), String> {
-        let bytes = bincode::serialize(self).map_err(|e| format!("cannot encode the checkpoint: {e}"))?;
+        let body = bincode::serialize(self).map_err(|e| format!("cannot encode the checkpoint: {e}"))?;
+        let mut bytes = Vec::with_capacity(body.len() + 20);
+        bytes.extend_from_slice(MAGIC);
+        bytes.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
+        bytes.extend_from_slice(&agents::qnet::fnv1a(body.iter().copied()).to_le_bytes());
+        bytes.extend_from_slice(&body);
         for path in paths {
             agents::write_atomic(path, &bytes).map_err(|e| format!("cannot write checkpoint {}: {e}", path.display()))?;
         }
         Ok(())
     }
 
-    /// Reads one, checking its format.
+    /// Reads one, checking its format, version and checksum.
     pub fn load(path: &Path) -> Result<Self, String> {
-        let bytes = std::fs::read(path).map_err(|e| format!("cannot read checkpoint {}: {e}", path.display()))?;
-        let c: Checkpoint =
-            bincode::deserialize(&bytes).map_err(|e| format!("{} is not a swarm learner checkpoint: {e}", path.display()))?;
-        if c.format != CHECKPOINT_FORMAT || c.version != 1 {
-            return Err(format!(
-                "{}: format {:?} version {}, expected {CHECKPOINT_FORMAT:?} version 1",
-                path.display(),
-                c.format,
-                c.version
-            ));
+        let name = path.display();
+        let bytes = std::fs::read(path).map_err(|e| format!("cannot read checkpoint {name}: {e}"))?;
+        if bytes.len() < 20 || &bytes[..8] != MAGIC {
+            return Err(format!("{name} is not a swarm learner checkpoint (it does not start with {:?})", String::from_utf8_lossy(MAGIC)));
+        }
+        let word = |at: usize, n: usize| bytes[at..at + n].iter().rev().fold(0u64, |v, &b| (v << 8) | b as u64);
+        let version = word(8, 4) as u32;
+        if version != CHECKPOINT_VERSION {
+            return Err(format!("{name}: checkpoint version {version}, this swarm reads version {CHECKPOINT_VERSION}"));
+        }
+        let body = &bytes[20..];
+        let (written, actual) = (word(12, 8), agents::qnet::fnv1a(body.iter().copied()));
+        if written != actual {
+            return Err(format!("{name} is corrupted: checksum {written:016x} written, {actual:016x} read"));
+        }
+        let c: Checkpoint = bincode::deserialize(body).map_err(|e| format!("{name} is corrupted: its checksum matches but it does not decode: {e}"))?;
+        if c.format != CHECKPOINT_FORMAT || c.version != CHECKPOINT_VERSION {
+            return Err(format!("{name}: format {:?} version {}, expected {CHECKPOINT_FORMAT:?} version {CHECKPOINT_VERSION}", c.format, c.version));
         }
         Ok(c)
     }
@@ -277,7 +296,7 @@ pub fn run(
 }
 
 fn save(learner: &Learner, s: &Scenario, paths: &[&Path]) -> Result<(), IpcError> {
-    Checkpoint { format: CHECKPOINT_FORMAT.into(), version: 1, seed: s.seed, arenas: s.run.arenas, learner: learner.clone() }
+    Checkpoint { format: CHECKPOINT_FORMAT.into(), version: CHECKPOINT_VERSION, seed: s.seed, arenas: s.run.arenas, learner: learner.clone() }
         .save(paths)
         .map_err(IpcError)
 }

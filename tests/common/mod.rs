@@ -81,7 +81,12 @@ pub fn positions(v: &serde_json::Value) -> (Vec<[f64; 2]>, Vec<[f64; 2]>) {
 
 /// Writes a scenario file and returns its path.
 pub fn scenario(dir: &Path, text: &str) -> PathBuf {
-    let p = dir.join("scenario.toml");
+    scenario_named(dir, "scenario.toml", text)
+}
+
+/// Writes a scenario file `name` into `dir`.
+pub fn scenario_named(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
     p
 }
