@@ -257,12 +257,13 @@ impl DeepQ {
         }
     }
 
-    /// `fit_steps` minibatch updates; returns the mean Huber loss.
-    pub fn fit(&mut self, h: &HerdingParams, t: &TrainParams, rng: &mut Rng) -> f64 {
+    /// `fit_steps` minibatch updates after episode `episode`; returns the mean Huber loss.
+    pub fn fit(&mut self, h: &HerdingParams, t: &TrainParams, episode: u64, rng: &mut Rng) -> f64 {
         let n = self.replay.len();
         if n == 0 {
             return 0.0;
         }
+        self.adam.learning_rate = t.learning_rate_at(episode);
         let frame = Frame::of(h);
         let batch = t.batch;
         let w = &mut self.work;
@@ -377,7 +378,7 @@ mod tests {
         s.write_input(&mut raw);
         let mut q = DeepQ::new(SetNet::random(8, 16, &mut Rng::new(2)), &h, &t);
         q.add_episode(0, &[raw.clone(), raw.clone()], &[3, 3], &[0.7, 0.0], &t);
-        q.fit(&h, &t, &mut Rng::new(3));
+        q.fit(&h, &t, 0, &mut Rng::new(3));
         let v = q.net.heading_values(&s, 0, &h)[3];
         assert!((v - 0.7).abs() < 0.02, "{v}");
     }

@@ -344,7 +344,7 @@ impl Learner {
                     returns += rewards.iter().sum::<f64>();
                     d.add_episode(leader, &inputs, &actions, &rewards, t);
                 }
-                let loss = d.fit(h, t, &mut self.rng);
+                let loss = d.fit(h, t, self.next_episode, &mut self.rng);
                 let done = self.next_episode + 1;
                 if done.is_multiple_of(t.target_sync_episodes as u64) {
                     d.sync_target();

@@ -233,6 +233,8 @@ pub struct TrainParams {
     pub batch: usize,
     /// Optimiser step size.
     pub learning_rate: f64,
+    /// Step size of the last episode (`greedy-n-step`): it falls linearly from `learning_rate`.
+    pub learning_rate_end: f64,
     /// Which optimiser.
     pub optimiser: OptimiserKind,
     /// The Q-function's architecture.
@@ -280,6 +282,7 @@ impl Default for TrainParams {
             fit_steps: 25,
             batch: 64,
             learning_rate: 5e-4,
+            learning_rate_end: 5e-5,
             optimiser: OptimiserKind::Adam,
             network: NetworkKind::Sets,
             hidden: 64,
@@ -294,7 +297,7 @@ impl Default for TrainParams {
             shaping_max: 1.0,
             success_bonus: 0.05,
             validate_every: 100,
-            validation_episodes: 100,
+            validation_episodes: 200,
             validation_horizon: 300,
         }
     }
@@ -311,6 +314,7 @@ impl TrainParams {
             epsilon_decay_episodes: 0,
             fit_steps: 50,
             learning_rate: 1e-3,
+            learning_rate_end: 1e-3,
             network: NetworkKind::Paper,
             hidden: 10,
             target: TargetKind::LambdaReturn,
@@ -330,6 +334,12 @@ impl TrainParams {
         self.epsilon_start + (self.epsilon - self.epsilon_start) * f
     }
 
+    /// The step size of training episode `episode` (`greedy-n-step`).
+    pub fn learning_rate_at(&self, episode: u64) -> f64 {
+        let f = (episode as f64 / self.episodes.max(1) as f64).min(1.0);
+        self.learning_rate + (self.learning_rate_end - self.learning_rate) * f
+    }
+
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), InvalidParam> {
         for (name, p) in [
@@ -343,6 +353,7 @@ impl TrainParams {
             }
         }
         positive("learning_rate", self.learning_rate)?;
+        positive("learning_rate_end", self.learning_rate_end)?;
         if self.batch == 0 {
             return Err(bad("batch", self.batch, "at least 1"));
         }

@@ -175,8 +175,6 @@ pub struct SetNet {
 pub struct Activations {
     /// Per-follower embeddings after the ReLU, (n F) x embed.
     embedded: Vec<f32>,
-    /// Which follower gave each max, n x embed.
-    argmax: Vec<u32>,
     /// Pooled mean, pooled max and globals, n x (2 embed + globals).
     pooled: Vec<f32>,
     /// The hidden layer after the ReLU, n x hidden.
@@ -347,23 +345,21 @@ impl SetNet {
         relu(&mut act.embedded);
         act.pooled.clear();
         act.pooled.resize(n * w, 0.0);
-        act.argmax.clear();
-        act.argmax.resize(n * e, 0);
         let inv = 1.0 / nf.max(1) as f32;
-        for b in 0..n {
-            let out = &mut act.pooled[b * w..(b + 1) * w];
-            let arg = &mut act.argmax[b * e..(b + 1) * e];
-            for j in 0..nf {
-                let row = &act.embedded[(b * nf + j) * e..(b * nf + j + 1) * e];
-                for k in 0..e {
-                    out[k] += row[k] * inv;
-                    if j == 0 || row[k] > out[e + k] {
-                        out[e + k] = row[k];
-                        arg[k] = j as u32;
-                    }
+        for (b, (out, global)) in act.pooled.chunks_exact_mut(w).zip(v.global_rows.chunks_exact(GLOBAL_FEATURES)).enumerate() {
+            let rows = &act.embedded[b * nf * e..(b + 1) * nf * e];
+            let (mean, rest) = out.split_at_mut(e);
+            let (max, glob) = rest.split_at_mut(e);
+            for row in rows.chunks_exact(e) {
+                for ((m, x), r) in mean.iter_mut().zip(max.iter_mut()).zip(row) {
+                    *m += r;
+                    *x = x.max(*r); // embeddings are >= 0: a max from 0 is the max
                 }
             }
-            out[2 * e..].copy_from_slice(&v.global_rows[b * GLOBAL_FEATURES..(b + 1) * GLOBAL_FEATURES]);
+            for m in mean.iter_mut() {
+                *m *= inv;
+            }
+            glob.copy_from_slice(global);
         }
         fill_rows(&mut act.hidden, n, &p[o.bh..o.wo]);
         gemm(n, w, h, &act.pooled, (w, 1), &p[o.wh..o.bh], (h, 1), 1.0, &mut act.hidden);
@@ -397,23 +393,29 @@ impl SetNet {
         scratch.d_pooled.clear();
         scratch.d_pooled.resize(n * w, 0.0);
         gemm(n, h, w, &scratch.d_hidden, (h, 1), &p[o.wh..o.bh], (1, h), 0.0, &mut scratch.d_pooled);
-        // through the pooling to every follower's embedding
+        // through the pooling to every follower's embedding: the mean's share to all, the max's
+        // to the first follower that holds it (as the forward pass of one view takes it)
         scratch.d_embedded.clear();
         scratch.d_embedded.resize(rows * e, 0.0);
         let inv = 1.0 / nf.max(1) as f32;
-        for b in 0..n {
-            let dp = &scratch.d_pooled[b * w..(b + 1) * w];
-            let arg = &act.argmax[b * e..(b + 1) * e];
-            for j in 0..nf {
-                let r = b * nf + j;
-                let d = &mut scratch.d_embedded[r * e..(r + 1) * e];
-                let a = &act.embedded[r * e..(r + 1) * e];
-                for k in 0..e {
-                    let mut g = dp[k] * inv;
-                    if arg[k] as usize == j {
-                        g += dp[e + k];
+        let block = nf.max(1) * e;
+        for ((dp, a), d) in
+            scratch.d_pooled.chunks_exact(w).zip(act.embedded.chunks_exact(block)).zip(scratch.d_embedded.chunks_exact_mut(block))
+        {
+            for (ar, dr) in a.chunks_exact(e).zip(d.chunks_exact_mut(e)) {
+                for ((x, g), dm) in ar.iter().zip(dr.iter_mut()).zip(&dp[..e]) {
+                    *g = if *x > 0.0 { dm * inv } else { 0.0 };
+                }
+            }
+            for k in 0..e {
+                let mut best = 0;
+                for j in 1..nf {
+                    if a[j * e + k] > a[best * e + k] {
+                        best = j;
                     }
-                    d[k] = if a[k] > 0.0 { g } else { 0.0 };
+                }
+                if a[best * e + k] > 0.0 {
+                    d[best * e + k] += dp[e + k];
                 }
             }
         }
@@ -456,9 +458,13 @@ impl Adam {
         let c1 = 1.0 - 0.9f64.powi(self.t.min(i32::MAX as u64) as i32);
         let c2 = 1.0 - 0.999f64.powi(self.t.min(i32::MAX as u64) as i32);
         let lr = (self.learning_rate * c2.sqrt() / c1) as f32;
+        // moments of a parameter whose gradient stays 0 (a dead unit) decay towards the
+        // subnormal range, where every operation on them is a hundred times slower: they are
+        // flushed to 0 below 1e-30 instead
+        let flush = |x: f32| if x.abs() < 1e-30 { 0.0 } else { x };
         for (((p, &g), m), v) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v) {
-            *m = B1 * *m + (1.0 - B1) * g;
-            *v = B2 * *v + (1.0 - B2) * g * g;
+            *m = flush(B1 * *m + (1.0 - B1) * g);
+            *v = flush(B2 * *v + (1.0 - B2) * g * g);
             *p -= lr * *m / (v.sqrt() + EPS);
         }
     }
