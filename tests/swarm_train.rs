@@ -17,7 +17,8 @@ const SHORT: &str =
 /// [`SHORT`] with the paper's protocol instead of the learner's.
 fn short_paper() -> String {
     let paper = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper.toml")).unwrap();
-    let train = paper.split("[train]").nth(1).unwrap().replace("episodes = 4000", "episodes = 24").replace("fit_steps = 50", "fit_steps = 10");
+    let train =
+        paper.split("[train]").nth(1).unwrap().replace("episodes = 4000", "episodes = 24").replace("fit_steps = 50", "fit_steps = 10");
     format!("name = \"short-paper\"\nseed = 7\n[herding]\nhorizon = 40\n[run]\ncheckpoint_every = 6\n[train]{train}")
 }
 

@@ -132,7 +132,8 @@ mod tests {
             for tick in 0..h.horizon {
                 let k = training_heading(&mut x, &net, &s, 0, &h, false, &mut s_buf);
                 let next = model::step(&s, &[k], &h);
-                let tr = Transition { episode, leader: 0, tick, action: k, input: q_input(&s, false, &h), reward: reward(&s, &next, &h, &t) };
+                let tr =
+                    Transition { episode, leader: 0, tick, action: k, input: q_input(&s, false, &h), reward: reward(&s, &next, &h, &t) };
                 for fit in learner.observe(tr).unwrap() {
                     if let Some(v) = fit.validation {
                         nets.push((v, learner.net()));
@@ -171,7 +172,8 @@ mod tests {
     #[test]
     fn two_hundred_episodes_of_training_beat_random() {
         let h = HerdingParams::default();
-        let t = TrainParams { episodes: 200, validate_every: 100, validation_episodes: 20, epsilon_decay_episodes: 150, ..Default::default() };
+        let t =
+            TrainParams { episodes: 200, validate_every: 100, validation_episodes: 20, epsilon_decay_episodes: 150, ..Default::default() };
         let learner = train_in_process(&h, &t, 0, 1, |_| {});
         let cfg = EvalConfig { episodes: 100, horizon: 100, seed: 0 };
         let trained = evaluate(&h, &mut Greedy::new(learner.model(), h.clone(), "q").unwrap(), &cfg);

@@ -72,9 +72,13 @@ impl Checkpoint {
         if written != actual {
             return Err(format!("{name} is corrupted: checksum {written:016x} written, {actual:016x} read"));
         }
-        let c: Checkpoint = bincode::deserialize(body).map_err(|e| format!("{name} is corrupted: its checksum matches but it does not decode: {e}"))?;
+        let c: Checkpoint =
+            bincode::deserialize(body).map_err(|e| format!("{name} is corrupted: its checksum matches but it does not decode: {e}"))?;
         if c.format != CHECKPOINT_FORMAT || c.version != CHECKPOINT_VERSION {
-            return Err(format!("{name}: format {:?} version {}, expected {CHECKPOINT_FORMAT:?} version {CHECKPOINT_VERSION}", c.format, c.version));
+            return Err(format!(
+                "{name}: format {:?} version {}, expected {CHECKPOINT_FORMAT:?} version {CHECKPOINT_VERSION}",
+                c.format, c.version
+            ));
         }
         Ok(c)
     }
@@ -296,7 +300,13 @@ pub fn run(
 }
 
 fn save(learner: &Learner, s: &Scenario, paths: &[&Path]) -> Result<(), IpcError> {
-    Checkpoint { format: CHECKPOINT_FORMAT.into(), version: CHECKPOINT_VERSION, seed: s.seed, arenas: s.run.arenas, learner: learner.clone() }
-        .save(paths)
-        .map_err(IpcError)
+    Checkpoint {
+        format: CHECKPOINT_FORMAT.into(),
+        version: CHECKPOINT_VERSION,
+        seed: s.seed,
+        arenas: s.run.arenas,
+        learner: learner.clone(),
+    }
+    .save(paths)
+    .map_err(IpcError)
 }
