@@ -30,7 +30,7 @@ for path in files:
             b = d["best"]
             ax.plot([b["episodes"]], [b["success" if T == 100 else "success_long"]], "o", color=line.get_color())
 for ax, T in ((axes[0], 100), (axes[1], 300)):
-    ax.set_title(f"success@{T} on the validation stream (100 starts)")
+    ax.set_title(f"success@{T} on the validation stream (held-out starts)")
     ax.set_xlabel("episodes trained")
     ax.grid(alpha=0.3)
     ax.set_ylim(-0.02, 1.02)

@@ -276,6 +276,22 @@ impl SetNet {
         offsets(self.embed, self.hidden)
     }
 
+    /// Floating-point operations (a multiply-add is two) of one forward pass over one view of
+    /// `followers` followers.
+    pub fn forward_flops(&self, followers: usize) -> f64 {
+        let (e, h) = (self.embed as f64, self.hidden as f64);
+        2.0 * (followers as f64 * FOLLOWER_FEATURES as f64 * e + (2.0 * e + GLOBAL_FEATURES as f64) * h + h * HEADINGS as f64)
+    }
+
+    /// Floating-point operations per sample of one training update of the learner
+    /// ([`crate::dqn`]): three forward passes (online and target network at the bootstrap
+    /// state, online at the state) and one backward pass (the weight gradients of every layer,
+    /// the input gradients of all but the first).
+    pub fn update_flops(&self, followers: usize) -> f64 {
+        let first = 2.0 * followers as f64 * FOLLOWER_FEATURES as f64 * self.embed as f64;
+        3.0 * self.forward_flops(followers) + 2.0 * self.forward_flops(followers) - first
+    }
+
     fn pooled_width(&self) -> usize {
         2 * self.embed + GLOBAL_FEATURES
     }
