@@ -104,7 +104,7 @@ fn a_learner_killed_mid_run_restarts_from_its_checkpoint_with_nothing_counted_tw
     let dir = temp_dir("fault-learner");
     let sc = scenario(
         &dir,
-        "name = \"relearn\"\nseed = 3\n[herding]\nhorizon = 30\n[train]\nepisodes = 20\nfit_steps = 5\n[run]\ncheckpoint_every = 5\n[restart.learner]\npolicy = \"on-failure\"\n[[faults]]\ntarget = \"learner\"\nkind = \"kill\"\nat = 13\n",
+        "name = \"relearn\"\nseed = 3\n[herding]\nhorizon = 30\n[train]\nepisodes = 20\narenas = 1\nfit_steps = 5\n[run]\ncheckpoint_every = 5\n[restart.learner]\npolicy = \"on-failure\"\n[[faults]]\ntarget = \"learner\"\nkind = \"kill\"\nat = 13\n",
     );
     let run = dir.join("run");
     ok(&["train", sc.to_str().unwrap(), "--out", run.to_str().unwrap(), "--no-eval"]);

@@ -12,7 +12,7 @@ fn train_in_process(dir: &std::path::Path, sc: &std::path::Path, arenas: &str, n
 }
 
 const SHORT: &str =
-    "name = \"short\"\nseed = 7\n[herding]\nhorizon = 40\n[train]\nepisodes = 24\nfit_steps = 10\n[run]\ncheckpoint_every = 6\n";
+    "name = \"short\"\nseed = 7\n[herding]\nhorizon = 40\n[train]\nepisodes = 24\narenas = 1\nfit_steps = 10\n[run]\ncheckpoint_every = 6\n";
 
 /// [`SHORT`] with the paper's protocol instead of the learner's.
 fn short_paper() -> String {

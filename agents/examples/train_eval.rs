@@ -1,6 +1,6 @@
 //! Trains in process and evaluates on the held-out stream (1000 episodes, T = 100 and 300), for
 //! sweeps of the learner's settings: `cargo run --release -p agents --example train_eval -- SEED
-//! [TRAIN-TOML]`, where TRAIN-TOML is the body of a `[train]` table on top of the defaults (for
+//! [TRAIN-TOML [ARENAS]]` (ARENAS: the `[train]` table's by default), where TRAIN-TOML is the body of a `[train]` table on top of the defaults (for
 //! example `n_step = 10`). Prints one JSON line: the network the learner kept (`selected`) and
 //! its last online network (`last`), each at both horizons, and the validation curve.
 //! `scripts/learner-table.py` runs it over seeds and variants.
@@ -14,11 +14,12 @@ fn main() -> Result<(), String> {
     let seed: u64 = args.get(1).ok_or("usage: train_eval SEED [TRAIN-TOML]")?.parse().map_err(|e| format!("seed: {e}"))?;
     let t: TrainParams = toml::from_str(args.get(2).map(String::as_str).unwrap_or("")).map_err(|e| e.to_string())?;
     t.validate().map_err(|e| e.to_string())?;
+    let arenas: usize = args.get(3).map(|a| a.parse()).transpose().map_err(|e| format!("arenas: {e}"))?.unwrap_or(t.arenas);
     let h = HerdingParams::default();
     let started = Instant::now();
-    let learner = agents::train::train_in_process(&h, &t, seed, 1, |_| {});
+    let learner = agents::train::train_in_process(&h, &t, seed, arenas, |_| {});
     let train_s = started.elapsed().as_secs_f64();
-    let mut out = serde_json::json!({ "seed": seed, "train_s": train_s, "best": learner.best_validation() });
+    let mut out = serde_json::json!({ "seed": seed, "arenas": arenas, "train_s": train_s, "best": learner.best_validation() });
     let last = agents::qnet::QModel { net: learner.net(), ..learner.model() };
     for (name, model) in [("selected", learner.model()), ("last", last)] {
         for horizon in [100, 300] {

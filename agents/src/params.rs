@@ -218,6 +218,10 @@ pub enum NetworkKind {
 pub struct TrainParams {
     /// Number of training episodes.
     pub episodes: usize,
+    /// Episodes played side by side per round (`swarm train` runs this many arenas; `run.arenas`
+    /// is what `swarm run` and `swarm stress` use). The leaders of a round act on the network
+    /// fitted after every episode of the rounds before.
+    pub arenas: usize,
     /// Probability that every action of an episode is random.
     pub random_episode_prob: f64,
     /// Per-tick exploration probability of the epsilon-greedy episodes (after the decay).
@@ -275,6 +279,7 @@ impl Default for TrainParams {
     fn default() -> Self {
         Self {
             episodes: 4000,
+            arenas: 4,
             random_episode_prob: 0.0,
             epsilon: 0.05,
             epsilon_start: 1.0,
@@ -308,6 +313,7 @@ impl TrainParams {
     /// exploring behaviour, every sample kept, the 2F+2L-10-1 network.
     pub fn paper() -> Self {
         Self {
+            arenas: 1,
             random_episode_prob: 0.25,
             epsilon: 0.25,
             epsilon_start: 0.25,
@@ -351,6 +357,9 @@ impl TrainParams {
             if !(0.0..=1.0).contains(&p) {
                 return Err(bad(name, p, "a probability in [0, 1]"));
             }
+        }
+        if self.arenas == 0 {
+            return Err(bad("arenas", self.arenas, "at least 1"));
         }
         positive("learning_rate", self.learning_rate)?;
         positive("learning_rate_end", self.learning_rate_end)?;

@@ -178,6 +178,7 @@ mod tests {
         let cfg = EvalConfig { episodes: 100, horizon: 100, seed: 0 };
         let trained = evaluate(&h, &mut Greedy::new(learner.model(), h.clone(), "q").unwrap(), &cfg);
         let random = evaluate(&h, &mut RandomPolicy, &cfg);
-        assert!(trained.j_ratio < random.j_ratio, "trained {trained:?} random {random:?}");
+        // more followers brought in at T (chi), and no fewer episodes with all of them in
+        assert!(trained.chi > random.chi && trained.success >= random.success, "trained {trained:?} random {random:?}");
     }
 }

@@ -645,7 +645,10 @@ fn engine_of(e: EngineArg) -> crate::scenario::Engine {
 
 fn train(a: TrainArgs) -> Result<(), CliError> {
     let mut s = load(a.scenario.as_deref())?;
-    override_common(&mut s, a.arenas, a.seed);
+    // a training run plays the training's arenas; --arenas sets both
+    s.run.arenas = a.arenas.unwrap_or(s.train.arenas);
+    s.train.arenas = s.run.arenas;
+    override_common(&mut s, None, a.seed);
     if let Some(e) = a.episodes {
         s.train.episodes = e;
     }

@@ -44,7 +44,7 @@ fn swarm_train_records_the_learner_and_the_supervisor() {
     let scenario = dir.join("train.toml");
     std::fs::write(
         &scenario,
-        "name = \"viz-train\"\nseed = 5\n[herding]\nleaders = 1\nfollowers = 2\nhorizon = 10\n[train]\nepisodes = 6\nfit_steps = 5\nbatch = 8\n[run]\narenas = 2\n",
+        "name = \"viz-train\"\nseed = 5\n[herding]\nleaders = 1\nfollowers = 2\nhorizon = 10\n[train]\nepisodes = 6\narenas = 2\nfit_steps = 5\nbatch = 8\n",
     )
     .unwrap();
     let run = dir.join("run");
