@@ -3,7 +3,8 @@
 
 Usage: scripts/learner-table.py [--seeds 0,1,2,3,4] [--jobs 2] [--out bench-results/learner]
                                 NAME=TRAIN-TOML ...
-Each variant is a name and the body of a [train] table on top of the embedded default, e.g.
+Each variant is a name and the body of a [train] table on top of the embedded default (its
+arenas per round included, 4), e.g.
   default=  'n1=n_step = 1'  'noshape=shaping_max = 0.0
 success_bonus = 0.0'
 Trains every (variant, seed) in process with the `train_eval` example of the agents crate
@@ -45,6 +46,6 @@ for name, _ in variants:
             r1, r3 = d[f"{which}_T100"], d[f"{which}_T300"]
             kept = d["best"]["episodes"] if which == "selected" and d.get("best") else "-"
             print(f"| {name} | {which} | {s} | {r1['success']:.3f} | {r1['j_ratio']:.3f} | {r3['success']:.3f} | {r3['j_ratio']:.3f} | {kept} | {d['train_s']:.0f} |")
-        worst = min(rows, key=lambda sd: (sd[1][f"{which}_T100"]["success"], sd[1][f"{which}_T300"]["success"]))
-        w1, w3 = worst[1][f"{which}_T100"]["success"], worst[1][f"{which}_T300"]["success"]
-        print(f"| {name} | {which} | **worst: seed {worst[0]}** | **{w1:.3f}** | | **{w3:.3f}** | | | |")
+        w1 = min(rows, key=lambda sd: sd[1][f"{which}_T100"]["success"])
+        w3 = min(rows, key=lambda sd: sd[1][f"{which}_T300"]["success"])
+        print(f"| {name} | {which} | **worst (seed {w1[0]} @100, seed {w3[0]} @300)** | **{w1[1][f'{which}_T100']['success']:.3f}** | | **{w3[1][f'{which}_T300']['success']:.3f}** | | | |")

@@ -21,10 +21,10 @@
 //! ```
 
 use crate::dqn::{DeepQ, Validation};
+use crate::mlp32::Mlp32Batch;
 use crate::params::{HerdingParams, TargetKind, TrainParams};
 use crate::qnet::{Optimiser, QFunction, QModel, QNet};
 use crate::rng::{Rng, Stream};
-use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -137,7 +137,7 @@ struct Paper {
 /// Which method, with its state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 enum Method {
-    Paper(Paper),
+    Paper(Box<Paper>),
     Deep(Box<DeepQ>),
 }
 
@@ -189,7 +189,7 @@ impl Learner {
             QFunction::Paper(net) => {
                 let opt = Optimiser::new(train.optimiser, train.learning_rate, net.param_count());
                 let target = (train.target == TargetKind::Bootstrapped).then(|| net.clone());
-                Method::Paper(Paper { net, target, opt, samples: vec![], next_slot: 0 })
+                Method::Paper(Box::new(Paper { net, target, opt, samples: vec![], next_slot: 0 }))
             }
             QFunction::Sets(net) => Method::Deep(Box::new(DeepQ::new(net, &herding, &train))),
         };
@@ -390,25 +390,31 @@ impl Paper {
         }
     }
 
+    /// `fit_steps` minibatch updates. The loss and gradient of each minibatch come from the f32
+    /// batch kernel ([`crate::mlp32`]); the parameters and Adam's moments stay f64.
     fn fit(&mut self, t: &TrainParams, rng: &mut Rng) -> f64 {
         let n = self.samples.len();
         let inputs = self.net.inputs();
         let batch = t.batch;
-        let mut xs = DMatrix::zeros(inputs, batch);
-        let mut ys = vec![0.0; batch];
+        let mut xs = vec![0.0f32; inputs * batch];
+        let mut ys = vec![0.0f32; batch];
+        let mut fast = Mlp32Batch::from_qnet(&self.net);
         let mut total = 0.0;
         for _ in 0..t.fit_steps {
             for (j, y) in ys.iter_mut().enumerate() {
                 let s = &self.samples[rng.below(n)];
-                xs.column_mut(j).copy_from_slice(&s.input);
-                *y = s.partial
+                for (i, x) in s.input.iter().enumerate() {
+                    xs[i * batch + j] = *x as f32;
+                }
+                *y = (s.partial
                     + match (&s.bootstrap, &self.target) {
                         (Some(b), Some(target)) => target.forward(b),
                         _ => 0.0,
-                    };
+                    }) as f32;
             }
-            let (loss, g) = self.net.loss_and_grads(&xs, &ys);
-            self.opt.step(&mut self.net, &g);
+            fast.load_qnet(&self.net);
+            let (loss, _) = fast.loss_and_grads(&xs, &ys);
+            self.opt.step(&mut self.net, &fast.grads_f64());
             total += loss;
         }
         total / t.fit_steps.max(1) as f64

@@ -6,8 +6,10 @@
 pub mod dqn;
 pub mod eval;
 pub mod learner;
+pub mod mlp32;
 pub mod model;
 pub mod params;
+pub mod peak;
 pub mod policy;
 pub mod qnet;
 pub mod rng;

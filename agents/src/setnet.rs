@@ -582,13 +582,13 @@ mod tests {
         // a ReLU that changes side within +-h spoils a difference quotient: allow a few of those,
         // a wrong block of the backward pass spoils dozens
         let mut checked = 0;
-        for k in 0..net.params.len() {
+        for (k, &analytic) in grad.iter().enumerate() {
             let mut plus = net.clone();
             plus.params[k] += h;
             let mut minus = net.clone();
             minus.params[k] -= h;
             let numeric = (objective(&plus) - objective(&minus)) / (2.0 * h as f64);
-            if (numeric - grad[k] as f64).abs() <= 1e-2 * (1.0 + numeric.abs()) {
+            if (numeric - analytic as f64).abs() <= 1e-2 * (1.0 + numeric.abs()) {
                 checked += 1;
             }
         }

@@ -53,16 +53,37 @@ pub fn model(episodes: usize) -> Result<(), String> {
         black_box(net.heading_values(black_box(&s), 0, &p, &mut buf));
     }
     println!("greedy decision (8 headings)            {}", rate(n, t0.elapsed().as_secs_f64()));
-    // backward on a minibatch of 64
+    // backward on a minibatch of 64: the f64 reference (nalgebra) and the f32 batch kernel the
+    // paper's learner fits with, interleaved in rounds so that both meet the same load
     let xs = DMatrix::from_fn(p.input_len(), 64, |_, _| rng.uniform());
     let ys: Vec<f64> = (0..64).map(|_| rng.uniform()).collect();
-    let n = 100_000u64;
-    let t0 = Instant::now();
-    for _ in 0..n {
-        black_box(net.loss_and_grads(black_box(&xs), &ys));
+    let xs32: Vec<f32> = (0..p.input_len()).flat_map(|i| (0..64).map(move |j| (i, j))).map(|(i, j)| xs[(i, j)] as f32).collect();
+    let ys32: Vec<f32> = ys.iter().map(|&y| y as f32).collect();
+    let mut fast = agents::mlp32::Mlp32Batch::from_qnet(&net);
+    let (mut reference, mut batched) = ((0u64, 0.0), (0u64, 0.0));
+    for _ in 0..8 {
+        let t0 = Instant::now();
+        for _ in 0..10_000 {
+            black_box(net.loss_and_grads(black_box(&xs), &ys));
+        }
+        reference = (reference.0 + 10_000, reference.1 + t0.elapsed().as_secs_f64());
+        let t0 = Instant::now();
+        for _ in 0..100_000 {
+            black_box(fast.loss_and_grads(black_box(&xs32), &ys32).0);
+        }
+        batched = (batched.0 + 100_000, batched.1 + t0.elapsed().as_secs_f64());
     }
-    let secs = t0.elapsed().as_secs_f64();
-    println!("Q forward+backward, batch 64            {}  ({} samples/s)", rate(n, secs), rate(64 * n, secs));
+    let per = |(n, secs): (u64, f64)| 64.0 * n as f64 / secs;
+    let flops = 6.0 * (p.input_len() * 10 + 10) as f64;
+    println!("Q forward+backward, batch 64, f64 reference  {} samples/s", rate(64 * reference.0, reference.1));
+    println!(
+        "Q forward+backward, batch 64, f32 kernel ({:?})  {} samples/s, {:.1} x the reference, {:.1} GFLOP/s ({flops:.0} FLOP per sample)",
+        fast.kernel(),
+        rate(64 * batched.0, batched.1),
+        per(batched) / per(reference),
+        per(batched) * flops / 1e9
+    );
+    set_network_fit(&p, &mut rng);
     // the whole protocol
     let t = TrainParams { episodes, ..TrainParams::paper() };
     let t0 = Instant::now();
@@ -85,6 +106,61 @@ pub fn model(episodes: usize) -> Result<(), String> {
         total - sim
     );
     Ok(())
+}
+
+/// The learner's set network: minibatch updates of the default size from a filled replay, in
+/// samples/s and FLOP/s, next to this core's measured FMA peak; then the default protocol.
+fn set_network_fit(p: &HerdingParams, rng: &mut Rng) {
+    use agents::dqn::DeepQ;
+    use agents::setnet::SetNet;
+    let t = TrainParams { fit_steps: 500, ..TrainParams::default() };
+    let net = SetNet::random(t.embed, t.hidden, rng);
+    let flops = net.update_flops(p.followers);
+    let mut q = DeepQ::new(net, p, &t);
+    for e in 0..200 {
+        let mut s = agents::train::train_start(p, 1, e);
+        let (mut inputs, mut actions, mut rewards) = (vec![], vec![], vec![]);
+        for _ in 0..p.horizon {
+            let k = rng.below(8);
+            let next = model::step(&s, &[k], p);
+            inputs.push(agents::train::q_input(&s, false, p));
+            actions.push(k);
+            rewards.push(agents::dqn::shaped_reward(&s, &next, p, &t));
+            s = next;
+        }
+        q.add_episode(0, &inputs, &actions, &rewards, &t);
+    }
+    q.fit(p, &t, 0, rng); // warm
+    let rounds = 6;
+    let t0 = Instant::now();
+    for _ in 0..rounds {
+        black_box(q.fit(p, &t, 0, rng));
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let samples = (rounds * t.fit_steps * t.batch) as f64 / secs;
+    let gflops = samples * flops / 1e9;
+    let (avx2, avx512) = agents::peak::fma_peak_gflops(0.5);
+    let peak = avx512.unwrap_or(avx2).max(avx2);
+    println!(
+        "set network fit ({}-{}-{}, {} followers, batch {})  {:.3} M samples/s, {gflops:.1} GFLOP/s ({:.0} kFLOP per sample: 3 forward + 1 backward)",
+        agents::setnet::FOLLOWER_FEATURES,
+        t.embed,
+        t.hidden,
+        p.followers,
+        t.batch,
+        samples / 1e6,
+        flops / 1e3
+    );
+    println!(
+        "  this core's f32 FMA peak: {avx2:.1} GFLOP/s (AVX2), {}; the fit runs at {:.1} % of {peak:.1}",
+        avx512.map(|g| format!("{g:.1} GFLOP/s (AVX-512)")).unwrap_or_else(|| "no AVX-512".into()),
+        100.0 * gflops / peak
+    );
+    let t = TrainParams::default();
+    let t0 = Instant::now();
+    let learner = agents::train::train_in_process(p, &t, 0, 1, |_| {});
+    black_box(learner.model());
+    println!("default protocol, {} episodes, in process  {:.2} s wall", t.episodes, t0.elapsed().as_secs_f64());
 }
 
 /// The echo side of the raw round trip: answers every state with a command, no work done.
@@ -250,6 +326,7 @@ pub fn train(episodes: usize) -> Result<(), String> {
     for arenas in [1usize, 32] {
         let mut s = crate::scenario::Scenario { name: format!("bench-train-b{arenas}"), ..Default::default() };
         s.train.episodes = episodes;
+        s.train.arenas = arenas;
         s.run.arenas = arenas;
         s.run.training = true;
         s.run.engine = crate::scenario::Engine::Ideal;
