@@ -3,7 +3,8 @@
 //! [TRAIN-TOML [ARENAS]]` (ARENAS: the `[train]` table's by default), where TRAIN-TOML is the body of a `[train]` table on top of the defaults (for
 //! example `n_step = 10`). Prints one JSON line: the network the learner kept (`selected`) and
 //! its last online network (`last`), each at both horizons, and the validation curve.
-//! `scripts/learner-table.py` runs it over seeds and variants.
+//! `scripts/learner-table.py` runs it over seeds and variants. With `TRAIN_EVAL_SAVE=FILE` it also
+//! writes the kept network to FILE.
 use agents::eval::{evaluate, EvalConfig};
 use agents::params::{HerdingParams, TrainParams};
 use agents::policy::Greedy;
@@ -27,6 +28,9 @@ fn main() -> Result<(), String> {
             let r = evaluate(&h, &mut g, &EvalConfig { episodes: 1000, horizon, seed: 0 });
             out[format!("{name}_T{horizon}")] = serde_json::to_value(&r).map_err(|e| e.to_string())?;
         }
+    }
+    if let Ok(path) = std::env::var("TRAIN_EVAL_SAVE") {
+        learner.model().save(std::path::Path::new(&path)).map_err(|e| e.to_string())?;
     }
     let curve: Vec<(u64, f64, f64)> = learner.validations().iter().map(|v| (v.episodes, v.success, v.success_long)).collect();
     out["curve"] = serde_json::to_value(curve).map_err(|e| e.to_string())?;

@@ -224,6 +224,9 @@ pub struct TrainParams {
     pub arenas: usize,
     /// Probability that every action of an episode is random.
     pub random_episode_prob: f64,
+    /// Probability that a training episode starts with every robot uniform over the arena
+    /// instead of in the start regions ([`crate::train::train_start`]).
+    pub wide_start_prob: f64,
     /// Per-tick exploration probability of the epsilon-greedy episodes (after the decay).
     pub epsilon: f64,
     /// Exploration probability of episode 0; it falls linearly to `epsilon` over
@@ -281,6 +284,7 @@ impl Default for TrainParams {
             episodes: 4000,
             arenas: 4,
             random_episode_prob: 0.0,
+            wide_start_prob: 0.0,
             epsilon: 0.05,
             epsilon_start: 1.0,
             epsilon_decay_episodes: 1000,
@@ -352,6 +356,7 @@ impl TrainParams {
             ("random_episode_prob", self.random_episode_prob),
             ("epsilon", self.epsilon),
             ("epsilon_start", self.epsilon_start),
+            ("wide_start_prob", self.wide_start_prob),
             ("discount", self.discount),
         ] {
             if !(0.0..=1.0).contains(&p) {

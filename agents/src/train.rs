@@ -22,9 +22,20 @@ use crate::params::{HerdingParams, TargetKind, TrainParams};
 use crate::policy::{q_view, Explorer};
 use crate::rng::{Rng, Stream};
 
-/// The start state of training episode `episode` of the run seeded `seed`.
-pub fn train_start(p: &HerdingParams, seed: u64, episode: u64) -> ArenaState {
-    ArenaState::random(p, &mut Rng::derive(Stream::TrainInit, seed, episode, 0))
+/// The start state of training episode `episode` of the run seeded `seed`: from the start
+/// regions, or with probability `wide_start_prob` with every robot uniform over the whole arena
+/// (a curriculum of the states the start regions never give: a leader away from the flock,
+/// stragglers along the walls). The coin has a stream of its own, so without it the starts are
+/// those of the paper's protocol.
+pub fn train_start(h: &HerdingParams, t: &TrainParams, seed: u64, episode: u64) -> ArenaState {
+    let mut rng = Rng::derive(Stream::TrainInit, seed, episode, 0);
+    if t.wide_start_prob > 0.0 && Rng::derive(Stream::TrainInit, seed, episode, 1).chance(t.wide_start_prob) {
+        let m = h.robot_radius.min(0.25 * h.width.min(h.height));
+        let arena = crate::params::Region { min: [m, m], max: [h.width - m, h.height - m] };
+        let wide = HerdingParams { follower_start: arena, leader_start: arena, ..h.clone() };
+        return ArenaState::random(&wide, &mut rng);
+    }
+    ArenaState::random(h, &mut rng)
 }
 
 /// The heading a training leader takes: the exploration around greedy-on-`net`.
@@ -77,7 +88,7 @@ pub fn continue_in_process(mut learner: Learner, episodes: u64, seed: u64, arena
         let first = learner.episodes_fitted();
         let net = learner.net();
         for episode in first..(first + arenas).min(episodes) {
-            let mut s = train_start(&h, seed, episode);
+            let mut s = train_start(&h, &t, seed, episode);
             let mut explorers: Vec<Explorer> = (0..h.leaders).map(|i| Explorer::new(&t, seed, episode, i)).collect();
             transitions.clear();
             for tick in 0..h.horizon {
@@ -127,7 +138,7 @@ mod tests {
         let mut s_buf = vec![];
         for episode in 0..t.episodes as u64 {
             let net = learner.net();
-            let mut s = train_start(&h, 4, episode);
+            let mut s = train_start(&h, &t, 4, episode);
             let mut x = Explorer::new(&t, 4, episode, 0);
             for tick in 0..h.horizon {
                 let k = training_heading(&mut x, &net, &s, 0, &h, false, &mut s_buf);
@@ -163,7 +174,7 @@ mod tests {
         for e in 0..300 {
             let v = crate::dqn::validation_start(&h, 0, e);
             for other in 0..300 {
-                assert_ne!(v, train_start(&h, 0, other));
+                assert_ne!(v, train_start(&h, &TrainParams::default(), 0, other));
                 assert_ne!(v, eval_start(&h, 0, other));
             }
         }

@@ -118,7 +118,7 @@ fn set_network_fit(p: &HerdingParams, rng: &mut Rng) {
     let flops = net.update_flops(p.followers);
     let mut q = DeepQ::new(net, p, &t);
     for e in 0..200 {
-        let mut s = agents::train::train_start(p, 1, e);
+        let mut s = agents::train::train_start(p, &t, 1, e);
         let (mut inputs, mut actions, mut rewards) = (vec![], vec![], vec![]);
         for _ in 0..p.horizon {
             let k = rng.below(8);

@@ -429,7 +429,7 @@ fn serve(
         for (a, w) in worlds.iter_mut().enumerate() {
             let episode = round * arenas as u64 + a as u64;
             let start = if scenario.run.training {
-                agents::train::train_start(p, scenario.seed, episode)
+                agents::train::train_start(p, &scenario.train, scenario.seed, episode)
             } else {
                 agents::eval::eval_start(p, scenario.seed, episode)
             };
