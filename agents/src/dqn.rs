@@ -5,8 +5,9 @@
 //! from, with the target network's value of the heading the online network prefers there
 //! (double DQN). The episode's time limit is not an end: the world goes on, so the label
 //! bootstraps through it. Samples live in a bounded replay; minibatches are drawn uniformly;
-//! the loss is Huber. Every `validate_every` episodes the online network is run greedily on a
-//! validation stream of starts (disjoint from training and evaluation) and the best one is kept.
+//! the loss is Huber. Every `validate_every` episodes the online network and the moving average
+//! of its parameters are run greedily on a validation stream of starts (disjoint from training
+//! and evaluation) and the best network seen is kept.
 //!
 //! ```
 //! use agents::dqn::n_step_label;
@@ -172,15 +173,6 @@ impl Replay {
     }
 }
 
-/// Fills `s` from a raw state (followers then leaders, x and y).
-fn unpack(raw: &[f32], followers: usize, s: &mut ArenaState) {
-    let point = |c: &[f32]| [c[0] as f64, c[1] as f64];
-    s.followers.clear();
-    s.followers.extend(raw[..2 * followers].chunks_exact(2).map(point));
-    s.leaders.clear();
-    s.leaders.extend(raw[2 * followers..].chunks_exact(2).map(point));
-}
-
 /// Buffers of a fit, kept between fits; not part of the learner's state.
 #[derive(Debug, Clone, Default)]
 struct Work {
@@ -192,7 +184,9 @@ struct Work {
     scratch: Scratch,
     grad: Vec<f32>,
     dq: Vec<f32>,
-    state: Option<ArenaState>,
+    /// Replay entries of the current update and of the next one.
+    picks: Vec<usize>,
+    ahead: Vec<usize>,
 }
 
 impl PartialEq for Work {
@@ -209,10 +203,14 @@ pub struct DeepQ {
     target: SetNet,
     adam: Adam,
     replay: Replay,
+    /// The exponential moving average of the online network's parameters (`average_rate`).
+    average: SetNet,
     /// The network that validated best so far, and its validation.
     best: Option<(SetNet, Validation)>,
-    /// Every validation so far.
+    /// Every validation of the online network so far.
     pub history: Vec<Validation>,
+    /// Every validation of the averaged network so far.
+    pub average_history: Vec<Validation>,
     #[serde(skip)]
     work: Work,
 }
@@ -223,11 +221,13 @@ impl DeepQ {
         let adam = Adam::new(t.learning_rate, net.params.len());
         Self {
             target: net.clone(),
+            average: net.clone(),
             net,
             adam,
             replay: Replay::new(h.input_len(), t.replay_capacity),
             best: None,
             history: vec![],
+            average_history: vec![],
             work: Work::default(),
         }
     }
@@ -267,24 +267,40 @@ impl DeepQ {
         let frame = Frame::of(h);
         let batch = t.batch;
         let w = &mut self.work;
-        let mut state = w.state.take().unwrap_or(ArenaState { leaders: vec![], followers: vec![] });
-        let mut picks = Vec::with_capacity(batch);
+        // the picks of each update are drawn (in the same order from `rng`) one update ahead, so
+        // that their replay entries can be fetched into the cache while the update before runs
+        let replay = &self.replay;
+        let draw = |picks: &mut Vec<usize>, rng: &mut Rng| {
+            picks.clear();
+            picks.extend((0..batch).map(|_| rng.below(n)));
+            let stride = replay.stride;
+            for &i in picks.iter() {
+                crate::setnet_kernels::prefetch(&replay.state[i * stride..(i + 1) * stride]);
+                crate::setnet_kernels::prefetch(&replay.next_state[i * stride..(i + 1) * stride]);
+                crate::setnet_kernels::prefetch(&replay.leader[i..=i]);
+                crate::setnet_kernels::prefetch(&replay.action[i..=i]);
+                crate::setnet_kernels::prefetch(&replay.label[i..=i]);
+                crate::setnet_kernels::prefetch(&replay.discount[i..=i]);
+            }
+        };
+        let (mut picks, mut ahead) = (std::mem::take(&mut w.picks), std::mem::take(&mut w.ahead));
+        if t.fit_steps > 0 {
+            draw(&mut picks, rng);
+        }
         let mut total = 0.0;
-        for _ in 0..t.fit_steps {
+        for step in 0..t.fit_steps {
+            if step + 1 < t.fit_steps {
+                draw(&mut ahead, rng);
+            }
             w.now.followers = h.followers;
             w.next.followers = h.followers;
             w.now.clear();
             w.next.clear();
-            picks.clear();
             let stride = self.replay.stride;
-            for _ in 0..batch {
-                let i = rng.below(n);
-                picks.push(i);
+            for &i in &picks {
                 let leader = self.replay.leader[i] as usize;
-                unpack(&self.replay.state[i * stride..(i + 1) * stride], h.followers, &mut state);
-                w.now.push(&state, leader, h);
-                unpack(&self.replay.next_state[i * stride..(i + 1) * stride], h.followers, &mut state);
-                w.next.push(&state, leader, h);
+                w.now.push_raw(&self.replay.state[i * stride..(i + 1) * stride], leader, h, frame);
+                w.next.push_raw(&self.replay.next_state[i * stride..(i + 1) * stride], leader, h, frame);
             }
             self.net.forward(&w.next, &mut w.act_next);
             self.target.forward(&w.next, &mut w.act_target);
@@ -305,9 +321,14 @@ impl DeepQ {
             w.grad.resize(self.net.params.len(), 0.0);
             self.net.backward(&w.now, &w.act, &w.dq, &mut w.grad, &mut w.scratch);
             self.adam.step(&mut self.net.params, &w.grad);
+            let rate = t.average_rate as f32;
+            for (a, p) in self.average.params.iter_mut().zip(&self.net.params) {
+                *a += rate * (p - *a);
+            }
             total += loss / batch as f64;
+            std::mem::swap(&mut picks, &mut ahead);
         }
-        w.state = Some(state);
+        (w.picks, w.ahead) = (picks, ahead);
         total / t.fit_steps.max(1) as f64
     }
 
@@ -316,12 +337,20 @@ impl DeepQ {
         self.target.clone_from(&self.net);
     }
 
-    /// Validates the online network and keeps it if it is the best so far.
+    /// Validates the online network and the averaged one and keeps either if it is the best so
+    /// far; returns the online network's validation.
     pub fn validate(&mut self, h: &HerdingParams, t: &TrainParams, seed: u64, episodes_fitted: u64) -> Validation {
         let v = validate(&self.net, h, t, seed, episodes_fitted);
         self.history.push(v);
         if self.best.as_ref().is_none_or(|(_, b)| v.beats(b)) {
             self.best = Some((self.net.clone(), v));
+        }
+        if t.average_rate > 0.0 {
+            let a = validate(&self.average, h, t, seed, episodes_fitted);
+            self.average_history.push(a);
+            if self.best.as_ref().is_none_or(|(_, b)| a.beats(b)) {
+                self.best = Some((self.average.clone(), a));
+            }
         }
         v
     }
@@ -381,5 +410,67 @@ mod tests {
         q.fit(&h, &t, 0, &mut Rng::new(3));
         let v = q.net.heading_values(&s, 0, &h)[3];
         assert!((v - 0.7).abs() < 0.02, "{v}");
+    }
+
+    /// FNV-1a over the bits of every parameter of the online and target networks, the fits'
+    /// losses and Adam's state (its moments, through their exact JSON).
+    fn fingerprint(q: &DeepQ, losses: &[f64]) -> u64 {
+        let mut bytes: Vec<u8> = q.net.params.iter().chain(&q.target.params).flat_map(|x| x.to_bits().to_le_bytes()).collect();
+        bytes.extend(losses.iter().flat_map(|l| l.to_bits().to_le_bytes()));
+        bytes.extend(serde_json::to_vec(&q.adam).unwrap());
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+    }
+
+    /// A small training: a replay from a few random episodes (every leader's), then two fits of
+    /// `t.fit_steps` updates with a target sync after each.
+    fn trained_fingerprint(h: &HerdingParams, t: &TrainParams, seed: u64) -> u64 {
+        let mut rng = Rng::new(seed);
+        let mut q = DeepQ::new(SetNet::random(t.embed, t.hidden, &mut rng), h, t);
+        for _ in 0..8 {
+            let mut s = ArenaState::random(h, &mut rng);
+            let (mut inputs, mut actions, mut rewards) = (vec![], vec![], vec![]);
+            for _ in 0..30 {
+                let headings: Vec<usize> = (0..h.leaders).map(|_| rng.below(HEADINGS)).collect();
+                let next = model::step(&s, &headings, h);
+                let mut raw = vec![];
+                s.write_input(&mut raw);
+                inputs.push(raw);
+                actions.push(headings);
+                rewards.push(shaped_reward(&s, &next, h, t));
+                s = next;
+            }
+            for leader in 0..h.leaders {
+                let a: Vec<usize> = actions.iter().map(|k| k[leader]).collect();
+                q.add_episode(leader, &inputs, &a, &rewards, t);
+            }
+        }
+        let mut losses = vec![];
+        for episode in 0..2 {
+            losses.push(q.fit(h, t, episode, &mut rng));
+            q.sync_target();
+        }
+        fingerprint(&q, &losses)
+    }
+
+    /// The learner's updates are bit for bit those the recorded trainings were run with: the
+    /// constants were computed with the code before the fit was optimised (on x86-64 with FMA,
+    /// where `matrixmultiply` runs a fused kernel: its order of operations defines the bits).
+    #[test]
+    fn fits_are_bit_for_bit_those_of_the_reference() {
+        #[cfg(target_arch = "x86_64")]
+        if !(is_x86_feature_detected!("fma") && is_x86_feature_detected!("avx2")) {
+            eprintln!("no FMA: the reference bits are those of matrixmultiply's fused kernels, skipped");
+            return;
+        }
+        // the default network and minibatch (5 followers: 320 rows, two of matrixmultiply's
+        // k-blocks in the embedding's weight gradient), 2 x 25 updates
+        let h = HerdingParams::default();
+        let t = TrainParams { fit_steps: 25, ..Default::default() };
+        assert_eq!(trained_fingerprint(&h, &t, 1), 17422571006650854973, "default shapes");
+        // odd shapes: 7 followers and 2 leaders with the anchor in the opposite corner (both
+        // mirrorings), batch 45 (315 rows), 20 embedding and 24 hidden units: partial tiles
+        let h = HerdingParams { followers: 7, leaders: 2, anchor: [3.0, 2.0], ..Default::default() };
+        let t = TrainParams { fit_steps: 25, batch: 45, embed: 20, hidden: 24, ..Default::default() };
+        assert_eq!(trained_fingerprint(&h, &t, 2), 13269136489627370796, "odd shapes");
     }
 }

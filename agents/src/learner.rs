@@ -232,6 +232,14 @@ impl Learner {
         }
     }
 
+    /// Every validation of the averaged network so far (the learner's method only).
+    pub fn average_validations(&self) -> &[Validation] {
+        match &self.method {
+            Method::Paper(_) => &[],
+            Method::Deep(d) => &d.average_history,
+        }
+    }
+
     /// The best validation so far, that of the network [`Learner::model`] returns.
     pub fn best_validation(&self) -> Option<Validation> {
         match &self.method {

@@ -14,6 +14,7 @@ pub mod policy;
 pub mod qnet;
 pub mod rng;
 pub mod setnet;
+mod setnet_kernels;
 pub mod train;
 
 use std::io::Write;

@@ -269,6 +269,10 @@ pub struct TrainParams {
     pub shaping_max: f64,
     /// Reward for every tick that ends with every follower within the success radius.
     pub success_bonus: f64,
+    /// Step of the exponential moving average of the online network's parameters, per update
+    /// (`greedy-n-step`; 0: none). The averaged network is validated beside the online one
+    /// and may be the one kept.
+    pub average_rate: f64,
     /// Episodes between validations of the online network (0: none; the last network is kept).
     /// The learner keeps the network that validated best and writes it as the Q-network.
     pub validate_every: usize,
@@ -305,6 +309,7 @@ impl Default for TrainParams {
             huber: 1.0,
             shaping_max: 1.0,
             success_bonus: 0.05,
+            average_rate: 0.002,
             validate_every: 100,
             validation_episodes: 200,
             validation_horizon: 300,
@@ -358,6 +363,7 @@ impl TrainParams {
             ("epsilon_start", self.epsilon_start),
             ("wide_start_prob", self.wide_start_prob),
             ("discount", self.discount),
+            ("average_rate", self.average_rate),
         ] {
             if !(0.0..=1.0).contains(&p) {
                 return Err(bad(name, p, "a probability in [0, 1]"));

@@ -28,6 +28,7 @@
 use crate::model::{ArenaState, Vec2, HEADINGS};
 use crate::params::HerdingParams;
 use crate::rng::Rng;
+use crate::setnet_kernels::{self as kernels, Finish, Init, Strided};
 use serde::{Deserialize, Serialize};
 
 /// Numbers per follower: f - l (2), |f - l|, f - anchor (2), |f - anchor|, within delta of the
@@ -78,11 +79,23 @@ fn norm(v: Vec2) -> f64 {
 /// Writes leader `leader`'s view of `s` into `followers` (F rows of [`FOLLOWER_FEATURES`]) and
 /// `global` ([`GLOBAL_FEATURES`]).
 pub fn encode(s: &ArenaState, leader: usize, p: &HerdingParams, followers: &mut [f32], global: &mut [f32]) {
-    let frame = Frame::of(p);
+    encode_points(s.followers.iter().copied(), s.leaders[leader], p, Frame::of(p), followers, global);
+}
+
+/// [`encode`] of the leader at `leader` and the followers at `points`, `frame` being
+/// `Frame::of(p)`.
+fn encode_points(
+    points: impl Iterator<Item = Vec2>,
+    leader: Vec2,
+    p: &HerdingParams,
+    frame: Frame,
+    followers: &mut [f32],
+    global: &mut [f32],
+) {
     let a = frame.point(p.anchor);
-    let l = frame.point(s.leaders[leader]);
-    for (f, row) in s.followers.iter().zip(followers.chunks_exact_mut(FOLLOWER_FEATURES)) {
-        let f = frame.point(*f);
+    let l = frame.point(leader);
+    for (f, row) in points.zip(followers.chunks_exact_mut(FOLLOWER_FEATURES)) {
+        let f = frame.point(f);
         let d = [f[0] - l[0], f[1] - l[1]];
         let g = [f[0] - a[0], f[1] - a[1]];
         let (dn, gn) = (norm(d), norm(g));
@@ -134,6 +147,20 @@ impl Views {
         encode(s, leader, p, &mut self.follower_rows[fo..], &mut self.global_rows[go..]);
         self.n += 1;
     }
+
+    /// Appends leader `leader`'s view of the raw state `raw` (followers then leaders, x and y,
+    /// as the learner's replay keeps them), `frame` being `Frame::of(p)`: the same numbers as
+    /// [`Views::push`] of that state, without building it.
+    pub fn push_raw(&mut self, raw: &[f32], leader: usize, p: &HerdingParams, frame: Frame) {
+        let point = |c: &[f32]| [c[0] as f64, c[1] as f64];
+        let (followers, leaders) = raw.split_at(2 * self.followers);
+        let (fo, go) = (self.follower_rows.len(), self.global_rows.len());
+        self.follower_rows.resize(fo + self.followers * FOLLOWER_FEATURES, 0.0);
+        self.global_rows.resize(go + GLOBAL_FEATURES, 0.0);
+        let points = followers.chunks_exact(2).map(point);
+        encode_points(points, point(&leaders[2 * leader..]), p, frame, &mut self.follower_rows[fo..], &mut self.global_rows[go..]);
+        self.n += 1;
+    }
 }
 
 /// Where each parameter block starts in [`SetNet::params`].
@@ -181,6 +208,9 @@ pub struct Activations {
     hidden: Vec<f32>,
     /// The outputs, n x 8, in the mirrored frame.
     pub q: Vec<f32>,
+    /// Scratch space of the kernels' output layer: the hidden rows in pairs, W_o doubled.
+    pairs: Vec<f32>,
+    wo_pairs: Vec<f32>,
 }
 
 /// C (m x n) = beta C + A B with A m x k and B k x n, each given with its row and column strides.
@@ -350,8 +380,45 @@ impl SetNet {
         std::array::from_fn(|k| q[frame.heading(k)] as f64)
     }
 
+    /// True when the batch passes can run on [`kernels`] (bit for bit the `sgemm` ones).
+    fn kernels_for(&self, v: &Views) -> bool {
+        let consistent = v.follower_rows.len() == v.n * v.followers * FOLLOWER_FEATURES && v.global_rows.len() == v.n * GLOBAL_FEATURES;
+        consistent && v.n > 0 && v.followers > 0 && self.embed > 0 && self.hidden > 0 && kernels::available()
+    }
+
     /// The forward pass over a batch; the outputs are in `act.q` (n x 8, mirrored frame).
     pub fn forward(&self, v: &Views, act: &mut Activations) {
+        if self.kernels_for(v) {
+            self.forward_kernels(v, act);
+        } else {
+            self.forward_sgemm(v, act);
+        }
+    }
+
+    /// [`SetNet::forward`] on [`kernels`].
+    fn forward_kernels(&self, v: &Views, act: &mut Activations) {
+        let (e, h, o, w) = (self.embed, self.hidden, self.offsets(), self.pooled_width());
+        let p = &self.params;
+        let (n, nf) = (v.n, v.followers);
+        let rows = n * nf;
+        act.embedded.resize(rows * e, 0.0);
+        let x = Strided { data: &v.follower_rows, rs: FOLLOWER_FEATURES, cs: 1 };
+        kernels::gemm(rows, FOLLOWER_FEATURES, e, x, &p[o.we..o.be], e, &mut act.embedded, e, Init::Bias(&p[o.be..o.wh]), Finish::Relu);
+        act.pooled.resize(n * w, 0.0);
+        let inv = 1.0 / nf.max(1) as f32;
+        kernels::pool(n, nf, e, &act.embedded, inv, &mut act.pooled, w);
+        for (out, global) in act.pooled.chunks_exact_mut(w).zip(v.global_rows.chunks_exact(GLOBAL_FEATURES)) {
+            out[2 * e..].copy_from_slice(global);
+        }
+        act.hidden.resize(n * h, 0.0);
+        let pooled = Strided { data: &act.pooled, rs: w, cs: 1 };
+        kernels::gemm(n, w, h, pooled, &p[o.wh..o.bh], h, &mut act.hidden, h, Init::Bias(&p[o.bh..o.wo]), Finish::Relu);
+        act.q.resize(n * HEADINGS, 0.0);
+        kernels::output_layer(n, h, &act.hidden, &p[o.wo..o.bo], &p[o.bo..o.end], &mut act.q, &mut act.pairs, &mut act.wo_pairs);
+    }
+
+    /// [`SetNet::forward`] on `matrixmultiply::sgemm` and scalar loops: the reference.
+    fn forward_sgemm(&self, v: &Views, act: &mut Activations) {
         let (e, h, o, w) = (self.embed, self.hidden, self.offsets(), self.pooled_width());
         let p = &self.params;
         let (n, nf) = (v.n, v.followers);
@@ -387,6 +454,61 @@ impl SetNet {
     /// The gradient of sum over the batch of dq . q with respect to every parameter, given the
     /// forward pass `act` of the same batch; written (not added) into `grad`.
     pub fn backward(&self, v: &Views, act: &Activations, dq: &[f32], grad: &mut [f32], scratch: &mut Scratch) {
+        if self.kernels_for(v) {
+            self.backward_kernels(v, act, dq, grad, scratch);
+        } else {
+            self.backward_sgemm(v, act, dq, grad, scratch);
+        }
+    }
+
+    /// [`SetNet::backward`] on [`kernels`].
+    fn backward_kernels(&self, v: &Views, act: &Activations, dq: &[f32], grad: &mut [f32], scratch: &mut Scratch) {
+        let (e, h, o, w) = (self.embed, self.hidden, self.offsets(), self.pooled_width());
+        let p = &self.params;
+        let (n, nf) = (v.n, v.followers);
+        let rows = n * nf;
+        grad[o.end..].fill(0.0);
+        // output layer
+        kernels::output_gradient(n, h, &act.hidden, dq, &mut grad[o.wo..o.bo]);
+        kernels::column_sums(dq, &mut grad[o.bo..o.end]);
+        scratch.wo_t.resize(HEADINGS * h, 0.0);
+        kernels::transpose(h, HEADINGS, &p[o.wo..o.bo], HEADINGS, &mut scratch.wo_t, h);
+        scratch.d_hidden.resize(n * h, 0.0);
+        let mask = Finish::ZeroWhereNotPositive(&act.hidden, h);
+        kernels::gemm(
+            n,
+            HEADINGS,
+            h,
+            Strided { data: dq, rs: HEADINGS, cs: 1 },
+            &scratch.wo_t,
+            h,
+            &mut scratch.d_hidden,
+            h,
+            Init::Zero,
+            mask,
+        );
+        // pooled layer
+        let pooled_t = Strided { data: &act.pooled, rs: 1, cs: w };
+        kernels::gemm(w, n, h, pooled_t, &scratch.d_hidden, h, &mut grad[o.wh..o.bh], h, Init::Zero, Finish::Keep);
+        kernels::column_sums(&scratch.d_hidden, &mut grad[o.bh..o.wo]);
+        // the gradient of the pooled mean and max only (not of the globals)
+        let pw = 2 * e;
+        scratch.wh_t.resize(h * pw, 0.0);
+        kernels::transpose(pw, h, &p[o.wh..o.bh], h, &mut scratch.wh_t, pw);
+        scratch.d_pooled.resize(n * pw, 0.0);
+        let d_hidden = Strided { data: &scratch.d_hidden, rs: h, cs: 1 };
+        kernels::gemm(n, h, pw, d_hidden, &scratch.wh_t, pw, &mut scratch.d_pooled, pw, Init::Zero, Finish::Keep);
+        // through the pooling to every follower's embedding
+        scratch.d_embedded.resize(rows * e, 0.0);
+        let inv = 1.0 / nf.max(1) as f32;
+        kernels::pool_backward(n, nf, e, &act.embedded, &scratch.d_pooled, pw, inv, &mut scratch.d_embedded);
+        let x_t = Strided { data: &v.follower_rows, rs: 1, cs: FOLLOWER_FEATURES };
+        kernels::gemm(FOLLOWER_FEATURES, rows, e, x_t, &scratch.d_embedded, e, &mut grad[o.we..o.be], e, Init::Zero, Finish::Keep);
+        kernels::column_sums(&scratch.d_embedded, &mut grad[o.be..o.wh]);
+    }
+
+    /// [`SetNet::backward`] on `matrixmultiply::sgemm` and scalar loops: the reference.
+    fn backward_sgemm(&self, v: &Views, act: &Activations, dq: &[f32], grad: &mut [f32], scratch: &mut Scratch) {
         let (e, h, o, w) = (self.embed, self.hidden, self.offsets(), self.pooled_width());
         let p = &self.params;
         let (n, nf) = (v.n, v.followers);
@@ -446,6 +568,10 @@ pub struct Scratch {
     d_hidden: Vec<f32>,
     d_pooled: Vec<f32>,
     d_embedded: Vec<f32>,
+    /// W_o transposed (8 x hidden), for the kernels.
+    wo_t: Vec<f32>,
+    /// The pooled mean's and max's rows of W_h transposed (hidden x 2 embed), for the kernels.
+    wh_t: Vec<f32>,
 }
 
 /// Adam (Kingma & Ba; beta1 0.9, beta2 0.999, eps 1e-8) over a flat f32 parameter vector.
@@ -467,13 +593,23 @@ impl Adam {
 
     /// One update of `params` along `grad`.
     pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
-        const B1: f32 = 0.9;
-        const B2: f32 = 0.999;
-        const EPS: f32 = 1e-8;
         self.t += 1;
         let c1 = 1.0 - 0.9f64.powi(self.t.min(i32::MAX as u64) as i32);
         let c2 = 1.0 - 0.999f64.powi(self.t.min(i32::MAX as u64) as i32);
         let lr = (self.learning_rate * c2.sqrt() / c1) as f32;
+        let same = params.len() == grad.len() && params.len() == self.m.len() && params.len() == self.v.len();
+        if same && kernels::available() {
+            kernels::adam(params, grad, &mut self.m, &mut self.v, ADAM_B1, ADAM_B2, ADAM_EPS, lr);
+        } else {
+            self.update(params, grad, lr);
+        }
+    }
+
+    /// The update at step size `lr`, in plain loops: the reference of [`kernels::adam`].
+    fn update(&mut self, params: &mut [f32], grad: &[f32], lr: f32) {
+        const B1: f32 = ADAM_B1;
+        const B2: f32 = ADAM_B2;
+        const EPS: f32 = ADAM_EPS;
         // moments of a parameter whose gradient stays 0 (a dead unit) decay towards the
         // subnormal range, where every operation on them is a hundred times slower: they are
         // flushed to 0 below 1e-30 instead
@@ -485,6 +621,11 @@ impl Adam {
         }
     }
 }
+
+/// Adam's beta1, beta2 and epsilon.
+const ADAM_B1: f32 = 0.9;
+const ADAM_B2: f32 = 0.999;
+const ADAM_EPS: f32 = 1e-8;
 
 #[cfg(test)]
 mod tests {
@@ -553,6 +694,120 @@ mod tests {
             );
             for k in 0..HEADINGS {
                 assert!((one[k] - act.q[b * HEADINGS + k]).abs() < 1e-4, "{one:?}");
+            }
+        }
+    }
+
+    fn bits(x: &[f32]) -> Vec<u32> {
+        x.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// Every pass on the kernels against the one on `sgemm` and loops, bit for bit: shapes with
+    /// partial vectors and tiles, odd counts of views and hidden units, and more than one
+    /// k-block of `sgemm` (256) in each product.
+    #[test]
+    fn the_kernels_give_the_bits_of_sgemm() {
+        #[cfg(target_arch = "x86_64")]
+        if is_x86_feature_detected!("avx512f") {
+            assert!(kernels::available(), "avx512f but the probe against sgemm disagreed");
+        }
+        if !kernels::available() {
+            eprintln!("no AVX-512 kernels here: nothing to compare");
+            return;
+        }
+        // (embed, hidden, followers, views)
+        for (case, (e, h, nf, n)) in
+            [(32, 64, 5, 64), (20, 24, 7, 45), (7, 13, 3, 5), (130, 9, 2, 3), (16, 300, 1, 300), (33, 65, 4, 1)].into_iter().enumerate()
+        {
+            let mut rng = Rng::new(100 + case as u64);
+            let mut net = SetNet::random(e, h, &mut rng);
+            let o = net.offsets();
+            for range in [o.be..o.wh, o.bh..o.wo, o.bo..o.end] {
+                for x in &mut net.params[range] {
+                    *x = rng.range(-0.3, 0.3) as f32;
+                }
+            }
+            let anchor = if case % 2 == 0 { [0.0, 0.0] } else { [3.0, 2.0] };
+            let p = HerdingParams { followers: nf, anchor, ..Default::default() };
+            let mut views = Views::new(nf);
+            for _ in 0..n {
+                views.push(&random_state(&p, &mut rng), 0, &p);
+            }
+            assert!(net.kernels_for(&views));
+            let (mut fast, mut slow) = (Activations::default(), Activations::default());
+            net.forward_kernels(&views, &mut fast);
+            net.forward_sgemm(&views, &mut slow);
+            assert_eq!(bits(&fast.embedded), bits(&slow.embedded), "case {case}: embeddings");
+            assert_eq!(bits(&fast.pooled), bits(&slow.pooled), "case {case}: pooled");
+            assert_eq!(bits(&fast.hidden), bits(&slow.hidden), "case {case}: hidden");
+            assert_eq!(bits(&fast.q), bits(&slow.q), "case {case}: q");
+            // dense and sparse output gradients, with exact zeros
+            for dense in [true, false] {
+                let dq: Vec<f32> = (0..n * HEADINGS)
+                    .map(|i| if dense || i % HEADINGS == i / HEADINGS % HEADINGS { rng.range(-1.0, 1.0) as f32 } else { 0.0 })
+                    .collect();
+                let (mut g_fast, mut g_slow) = (vec![1.0; net.params.len()], vec![2.0; net.params.len()]);
+                net.backward_kernels(&views, &fast, &dq, &mut g_fast, &mut Scratch::default());
+                net.backward_sgemm(&views, &slow, &dq, &mut g_slow, &mut Scratch::default());
+                assert_eq!(bits(&g_fast), bits(&g_slow), "case {case}: gradient (dense {dense})");
+            }
+        }
+    }
+
+    /// Adam on the kernels against its loop, bit for bit, moments flushed to 0 included.
+    #[test]
+    fn the_adam_kernel_gives_the_bits_of_the_loop() {
+        if !kernels::available() {
+            return;
+        }
+        let mut rng = Rng::new(9);
+        let len = 1000 + 7;
+        let mut params: Vec<f32> = (0..len).map(|_| rng.range(-1.0, 1.0) as f32).collect();
+        let mut adam = Adam::new(1e-3, len);
+        let (mut p2, mut adam2) = (params.clone(), adam.clone());
+        for step in 0..20 {
+            // exact zeros, tiny gradients (whose moments are flushed) and ordinary ones
+            let grad: Vec<f32> = (0..len)
+                .map(|i| match (i % 5, (i + step) % 3) {
+                    (0, _) => 0.0,
+                    (1, _) => rng.range(-1e-32, 1e-32) as f32,
+                    (_, 0) => rng.range(-1e-16, 1e-16) as f32,
+                    _ => rng.range(-2.0, 2.0) as f32,
+                })
+                .collect();
+            let lr = 1e-3 * (1.0 + step as f32);
+            kernels::adam(&mut params, &grad, &mut adam.m, &mut adam.v, ADAM_B1, ADAM_B2, ADAM_EPS, lr);
+            adam2.update(&mut p2, &grad, lr);
+            assert_eq!(bits(&params), bits(&p2), "step {step}");
+            assert_eq!((bits(&adam.m), bits(&adam.v)), (bits(&adam2.m), bits(&adam2.v)), "step {step}");
+        }
+        // the moments of the tiny gradients were flushed (unflushed they would be ~1e-33)
+        assert!(adam.m.iter().skip(1).step_by(5).all(|&m| m == 0.0) && adam.m.iter().skip(2).step_by(5).all(|&m| m != 0.0));
+    }
+
+    /// A view pushed from the replay's raw f32 state is the view of that state.
+    #[test]
+    fn raw_views_are_the_views_of_their_states() {
+        let mut rng = Rng::new(4);
+        for anchor in [[0.0, 0.0], [3.0, 0.0], [0.0, 2.0], [3.0, 2.0]] {
+            for followers in [1, 5, 8, 11] {
+                // followers over the whole arena: inside and outside delta and the success radius
+                let region = crate::params::Region { min: [0.0, 0.0], max: [3.0, 2.0] };
+                let p = HerdingParams { followers, leaders: 3, anchor, follower_start: region, ..Default::default() };
+                let (mut a, mut b) = (Views::new(followers), Views::new(followers));
+                for leader in 0..3 {
+                    let mut raw = vec![];
+                    random_state(&p, &mut rng).write_input(&mut raw);
+                    let raw: Vec<f32> = raw.iter().map(|&x| x as f32).collect();
+                    let point = |c: &[f32]| [c[0] as f64, c[1] as f64];
+                    let (f, l) = raw.split_at(2 * followers);
+                    let s = ArenaState { followers: f.chunks(2).map(point).collect(), leaders: l.chunks(2).map(point).collect() };
+                    a.push(&s, leader, &p);
+                    b.push_raw(&raw, leader, &p, Frame::of(&p));
+                }
+                assert_eq!((bits(&a.follower_rows), bits(&a.global_rows), a.n), (bits(&b.follower_rows), bits(&b.global_rows), b.n));
+                let flags: Vec<f32> = a.follower_rows.iter().skip(6).step_by(FOLLOWER_FEATURES).copied().collect();
+                assert!(followers < 5 || (flags.contains(&0.0) && flags.contains(&1.0)), "{flags:?}");
             }
         }
     }

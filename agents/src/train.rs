@@ -131,6 +131,7 @@ mod tests {
             validation_episodes: 8,
             validation_horizon: 40,
             epsilon_decay_episodes: 6,
+            average_rate: 0.0,
             ..Default::default()
         };
         let mut nets = vec![];
@@ -166,6 +167,13 @@ mod tests {
         // each validation is the network's own greedy run on the validation stream, recomputed
         let QFunction::Sets(kept) = &nets[best].1 else { panic!("the learner's network") };
         assert_eq!(crate::dqn::validate(kept, &h, &t, 4, nets[best].0.episodes), nets[best].0);
+        // with the moving average as a candidate too, the kept one is the best of both histories
+        let t = TrainParams { average_rate: 0.05, ..t };
+        let learner = train_in_process(&h, &t, 4, 1, |_| {});
+        let all: Vec<_> = learner.validations().iter().chain(learner.average_validations()).copied().collect();
+        assert_eq!(all.len(), 8);
+        let best = all.iter().skip(1).fold(all[0], |b, v| if v.beats(&b) { *v } else { b });
+        assert_eq!(learner.best_validation(), Some(best));
     }
 
     #[test]

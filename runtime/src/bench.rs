@@ -293,7 +293,7 @@ pub fn ipc(ticks: usize) -> Result<(), String> {
     println!("| config | tick p50 (us) | tick p99 (us) | p50 / raw p50 | robot-steps/s | vs in-process |");
     println!("|---|---|---|---|---|---|");
     let mut rows = vec![];
-    for arenas in [1usize, 32] {
+    for arenas in [1usize, 4, 32] {
         let sm = runtime_tick(&exe, arenas, ticks)?;
         let steps = (sm.ticks as f64) * 6.0 * arenas as f64;
         let per_s = steps / (sm.tick_total_us.p50 * sm.ticks as f64 / 1e6);
@@ -317,13 +317,14 @@ pub fn ipc(ticks: usize) -> Result<(), String> {
     Ok(())
 }
 
-/// The paper's protocol through the processes beside the in-process driver, B = 1 and B = 32.
+/// The default protocol through the processes beside the in-process driver, B = 1, 4 (the
+/// default) and 32.
 pub fn train(episodes: usize) -> Result<(), String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     println!("| arenas B | in process (s) | through processes (s) | ratio | transitions/s through processes | same weights |");
     println!("|---|---|---|---|---|---|");
     let mut csv = vec![];
-    for arenas in [1usize, 32] {
+    for arenas in [1usize, 4, 32] {
         let mut s = crate::scenario::Scenario { name: format!("bench-train-b{arenas}"), ..Default::default() };
         s.train.episodes = episodes;
         s.train.arenas = arenas;
