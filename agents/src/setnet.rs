@@ -402,11 +402,9 @@ impl SetNet {
         let (n, nf) = (v.n, v.followers);
         let rows = n * nf;
         act.embedded.resize(rows * e, 0.0);
-        let x = Strided { data: &v.follower_rows, rs: FOLLOWER_FEATURES, cs: 1 };
-        kernels::gemm(rows, FOLLOWER_FEATURES, e, x, &p[o.we..o.be], e, &mut act.embedded, e, Init::Bias(&p[o.be..o.wh]), Finish::Relu);
         act.pooled.resize(n * w, 0.0);
         let inv = 1.0 / nf.max(1) as f32;
-        kernels::pool(n, nf, e, &act.embedded, inv, &mut act.pooled, w);
+        kernels::embed_pool(n, nf, &v.follower_rows, &p[o.we..o.be], &p[o.be..o.wh], inv, &mut act.embedded, &mut act.pooled, w);
         for (out, global) in act.pooled.chunks_exact_mut(w).zip(v.global_rows.chunks_exact(GLOBAL_FEATURES)) {
             out[2 * e..].copy_from_slice(global);
         }
@@ -716,8 +714,18 @@ mod tests {
             return;
         }
         // (embed, hidden, followers, views)
-        for (case, (e, h, nf, n)) in
-            [(32, 64, 5, 64), (20, 24, 7, 45), (7, 13, 3, 5), (130, 9, 2, 3), (16, 300, 1, 300), (33, 65, 4, 1)].into_iter().enumerate()
+        for (case, (e, h, nf, n)) in [
+            (32, 64, 5, 64),
+            (20, 24, 7, 45),
+            (7, 13, 3, 5),
+            (130, 9, 2, 3),
+            (16, 300, 1, 300),
+            (33, 65, 4, 1),
+            (24, 40, 11, 30),
+            (48, 16, 8, 17),
+        ]
+        .into_iter()
+        .enumerate()
         {
             let mut rng = Rng::new(100 + case as u64);
             let mut net = SetNet::random(e, h, &mut rng);

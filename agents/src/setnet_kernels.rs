@@ -100,6 +100,43 @@ pub(crate) fn gemm(m: usize, k: usize, n: usize, a: Strided, b: &[f32], ldb: usi
     }
 }
 
+/// The embedding layer, its ReLU and the pooling of a batch of `n` views of `nf` followers
+/// (`x`: (n nf) x 8): E = relu(b_e + X W_e) ((n nf) x e, written to `embedded`: the chains of
+/// `sgemm` with beta 1 on rows of b_e, then the ReLU) and [`pool`] of E into `pooled`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn embed_pool(
+    n: usize,
+    nf: usize,
+    x: &[f32],
+    we: &[f32],
+    be: &[f32],
+    inv: f32,
+    embedded: &mut [f32],
+    pooled: &mut [f32],
+    ldp: usize,
+) {
+    use crate::setnet::FOLLOWER_FEATURES as NF;
+    let e = be.len();
+    if nf == 0 || nf > 8 || e == 0 {
+        // the general path: the product, then the pooling
+        let xs = Strided { data: x, rs: NF, cs: 1 };
+        gemm(n * nf, NF, e, xs, we, e, embedded, e, Init::Bias(be), Finish::Relu);
+        return pool(n, nf, e, embedded, inv, pooled, ldp);
+    }
+    assert!(available(), "the AVX-512 kernels are not available");
+    assert!(x.len() >= n * nf * NF && we.len() >= NF * e && embedded.len() >= n * nf * e, "operands too short");
+    assert!(2 * e <= ldp && pooled.len() >= extent(n, 2 * e, ldp, 1), "pooled too short");
+    if n == 0 {
+        return;
+    }
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: avx512f is there (`available()`); 1 <= nf <= 8; the assertions bound every
+    // access.
+    unsafe {
+        x86::embed_pool(n, nf, e, x, we, be, inv, embedded, pooled, ldp)
+    }
+}
+
 /// The pooling of a batch of `n` views of `nf` followers from their embeddings E ((n nf) x e):
 /// per view, the mean of its rows (summed from +0 in row order, then times `inv`) and their
 /// maximum (from +0) into the first 2 e entries of its row of `pooled` (row stride `ldp`); the
@@ -503,6 +540,93 @@ mod x86 {
                 }
                 (mean, max) = ([zero; NV], [zero; NV]);
                 (b, f) = (b + 1, 0);
+            }
+        }
+    }
+
+    /// # Safety
+    /// avx512f must be there, 1 <= nf <= 8 and the operands as `super::embed_pool` checks them.
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx512f")]
+    pub(super) unsafe fn embed_pool(
+        n: usize,
+        nf: usize,
+        e: usize,
+        x: &[f32],
+        we: &[f32],
+        be: &[f32],
+        inv: f32,
+        embedded: &mut [f32],
+        pooled: &mut [f32],
+        ldp: usize,
+    ) {
+        let args = (n, e, x.as_ptr(), we.as_ptr(), be.as_ptr(), inv, embedded.as_mut_ptr(), pooled.as_mut_ptr(), ldp);
+        let mut j0 = 0;
+        while j0 < e {
+            let cols = (e - j0).min(32);
+            macro_rules! go {
+                ($($r:literal)*) => {
+                    match (nf, cols > 16, cols % 16 == 0) {
+                        $(
+                            ($r, false, false) => embed_pool_panel::<$r, 1, false>(j0, masks::<1>(j0, e), args),
+                            ($r, false, true) => embed_pool_panel::<$r, 1, true>(j0, masks::<1>(j0, e), args),
+                            ($r, true, false) => embed_pool_panel::<$r, 2, false>(j0, masks::<2>(j0, e), args),
+                            ($r, true, true) => embed_pool_panel::<$r, 2, true>(j0, masks::<2>(j0, e), args),
+                        )*
+                        _ => unreachable!("1 <= nf <= 8"),
+                    }
+                };
+            }
+            go!(1 2 3 4 5 6 7 8);
+            j0 += 32;
+        }
+    }
+
+    /// Columns j0 .. j0 + 16 NV of [`embed_pool`] for views of R followers: each view's R rows
+    /// in registers, then their ReLU, their stores and their pooling.
+    #[allow(clippy::type_complexity)]
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn embed_pool_panel<const R: usize, const NV: usize, const FULL: bool>(
+        j0: usize,
+        masks: [__mmask16; NV],
+        (n, e, x, we, be, inv, out, pool, ldp): (usize, usize, *const f32, *const f32, *const f32, f32, *mut f32, *mut f32, usize),
+    ) {
+        let zero = _mm512_setzero_ps();
+        let invv = _mm512_set1_ps(inv);
+        let mut bias = [zero; NV];
+        for v in 0..NV {
+            bias[v] = _mm512_maskz_loadu_ps(masks[v], be.add(j0 + 16 * v));
+        }
+        for b in 0..n {
+            let xs = x.add(b * R * NF);
+            let mut acc = [[zero; NV]; R];
+            for p in 0..NF {
+                let mut w = [zero; NV];
+                for v in 0..NV {
+                    w[v] = load::<FULL>(masks[v], we.add(p * e + j0 + 16 * v));
+                }
+                for (r, acc) in acc.iter_mut().enumerate() {
+                    let a = _mm512_set1_ps(*xs.add(r * NF + p));
+                    for v in 0..NV {
+                        acc[v] = _mm512_fmadd_ps(a, w[v], acc[v]);
+                    }
+                }
+            }
+            let (mut mean, mut max) = ([zero; NV], [zero; NV]);
+            for (r, acc) in acc.iter().enumerate() {
+                let row = out.add((b * R + r) * e + j0);
+                for v in 0..NV {
+                    let y = _mm512_max_ps(_mm512_add_ps(acc[v], bias[v]), zero);
+                    store::<FULL>(masks[v], row.add(16 * v), y);
+                    mean[v] = _mm512_add_ps(mean[v], y);
+                    max[v] = _mm512_max_ps(max[v], y); // no NaN and no -0 after the ReLU: the max
+                }
+            }
+            let to = pool.add(b * ldp + j0);
+            for v in 0..NV {
+                _mm512_mask_storeu_ps(to.add(16 * v), masks[v], _mm512_mul_ps(mean[v], invv));
+                _mm512_mask_storeu_ps(to.add(e + 16 * v), masks[v], max[v]);
             }
         }
     }
