@@ -404,7 +404,7 @@ mod x86 {
                 let row = op.b.add(p * op.ldb + j0);
                 let mut bv = [zero; NV];
                 for v in 0..NV {
-                    bv[v] = if FULL { _mm512_loadu_ps(row.add(16 * v)) } else { _mm512_maskz_loadu_ps(masks[v], row.add(16 * v)) };
+                    bv[v] = load::<FULL>(masks[v], row.add(16 * v));
                 }
                 for (r, acc) in acc.iter_mut().enumerate() {
                     let av = _mm512_set1_ps(*op.a.add((i0 + r) * op.rsa + p * op.csa));
@@ -421,22 +421,22 @@ mod x86 {
                     let mut x = if first {
                         match op.init {
                             Init::Zero => acc[v],
-                            Init::Bias(bias) => _mm512_add_ps(acc[v], _mm512_maskz_loadu_ps(masks[v], bias.as_ptr().add(j))),
+                            Init::Bias(bias) => _mm512_add_ps(acc[v], load::<FULL>(masks[v], bias.as_ptr().add(j))),
                         }
                     } else {
-                        _mm512_add_ps(acc[v], _mm512_maskz_loadu_ps(masks[v], cp))
+                        _mm512_add_ps(acc[v], load::<FULL>(masks[v], cp))
                     };
                     if last {
                         match op.finish {
                             Finish::Keep => {}
                             Finish::Relu => x = _mm512_max_ps(x, zero),
                             Finish::ZeroWhereNotPositive(mask, stride) => {
-                                let g = _mm512_maskz_loadu_ps(masks[v], mask.as_ptr().add((i0 + r) * stride + j));
+                                let g = load::<FULL>(masks[v], mask.as_ptr().add((i0 + r) * stride + j));
                                 x = _mm512_mask_mov_ps(x, _mm512_cmp_ps_mask::<_CMP_LE_OQ>(g, zero), zero);
                             }
                         }
                     }
-                    _mm512_mask_storeu_ps(cp, masks[v], x);
+                    store::<FULL>(masks[v], cp, x);
                 }
             }
             p0 += kc;
@@ -790,11 +790,19 @@ mod x86 {
             for c0 in (0..cols).step_by(16) {
                 let (nr, nc) = ((rows - r0).min(16), (cols - c0).min(16));
                 let mut x = [_mm512_setzero_ps(); 16];
+                if nr == 16 && nc == 16 {
+                    for (r, x) in x.iter_mut().enumerate() {
+                        *x = _mm512_loadu_ps(s.add((r0 + r) * lds + c0));
+                    }
+                    for (c, y) in transpose16(x).iter().enumerate() {
+                        _mm512_storeu_ps(d.add((c0 + c) * ldd + r0), *y);
+                    }
+                    continue;
+                }
                 for (r, x) in x.iter_mut().enumerate().take(nr) {
                     *x = _mm512_maskz_loadu_ps(lanes(0, nc), s.add((r0 + r) * lds + c0));
                 }
-                let y = transpose16(x);
-                for (c, y) in y.iter().enumerate().take(nc) {
+                for (c, y) in transpose16(x).iter().enumerate().take(nc) {
                     _mm512_mask_storeu_ps(d.add((c0 + c) * ldd + r0), lanes(0, nr), *y);
                 }
             }

@@ -14,8 +14,9 @@ use std::time::Instant;
 ///
 /// Every robot is its own OS process; robots exchange poses over iceoryx2 shared memory, a
 /// rapier2d world enforces walls and collisions, a learner process trains the leader's
-/// Q-function. Without a scenario file every command uses the embedded paper setup
-/// (1 leader, 5 followers, 3 m x 2 m arena); `swarm scenario` prints it.
+/// Q-function. Without a scenario file every command uses the embedded default: the paper's
+/// task (1 leader, 5 followers, 3 m x 2 m arena) with this project's learner; `swarm scenario`
+/// prints it.
 #[derive(Debug, Parser)]
 #[command(name = "swarm", version, propagate_version = true)]
 pub struct Cli {
@@ -55,7 +56,7 @@ enum Command {
 
 #[derive(Debug, Args)]
 struct RunArgs {
-    /// Scenario file (TOML); the embedded paper setup when omitted.
+    /// Scenario file (TOML); the embedded default (`swarm scenario`) when omitted.
     #[arg(value_name = "SCENARIO.toml")]
     scenario: Option<PathBuf>,
     /// The leaders' policy: random, greedy, one-step, drive, plan, plan:DEPTHxHOLD or a Q-file.
@@ -128,7 +129,7 @@ SWARM_WORLD_CPU=N|none pins the world to CPU N or to none (default: the first it
 SWARM_WORLD_FIFO=0 keeps its wake-up of the robots at the normal priority (default: SCHED_FIFO 1 when permitted). \
 RUN/logs/world.log says what it did.")]
 struct StressArgs {
-    /// Scenario file (TOML); the embedded paper setup when omitted.
+    /// Scenario file (TOML); the embedded default (`swarm scenario`) when omitted.
     #[arg(value_name = "SCENARIO.toml")]
     scenario: Option<PathBuf>,
     /// Leaders (each its own process).
@@ -337,23 +338,23 @@ struct ChildArgs {
 
 #[derive(Debug, Args)]
 struct ScenarioArg {
-    /// Scenario file (TOML); the embedded paper setup when omitted.
+    /// Scenario file (TOML); the embedded default (`swarm scenario`) when omitted.
     #[arg(long = "scenario", value_name = "SCENARIO.toml")]
     scenario: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
 struct TrainArgs {
-    /// Scenario file (TOML); the embedded paper setup when omitted.
+    /// Scenario file (TOML); the embedded default (`swarm scenario`) when omitted.
     #[arg(value_name = "SCENARIO.toml")]
     scenario: Option<PathBuf>,
     /// Train in this process, without robot or learner processes.
     #[arg(long)]
     in_process: bool,
-    /// Training episodes, all arenas together (default: the scenario's, 4000 in the paper).
+    /// Training episodes, all arenas together (default: the scenario's, 4000).
     #[arg(long)]
     episodes: Option<usize>,
-    /// Arenas run side by side per round (default: the scenario's).
+    /// Arenas run side by side per round (default: the scenario's `train.arenas`, 4).
     #[arg(long)]
     arenas: Option<usize>,
     /// Seed of every random choice (default: the scenario's).
