@@ -8,7 +8,9 @@
 //! per heading. The arena is mirrored first so that the anchor lies in its lower-left quarter;
 //! the headings are mirrored back ([`Frame`]): a network trained for one corner herds to all four.
 //!
-//! Minibatches are matrix products (`matrixmultiply`'s f32 GEMM); a single decision is a few
+//! Minibatches are matrix products: `matrixmultiply`'s f32 GEMM and plain loops, or where the
+//! CPU has AVX-512 the kernels of `setnet_kernels.rs`, which give the same bits (the same
+//! operations in the same order per element) several times faster; a single decision is a few
 //! thousand multiply-adds in plain loops.
 //!
 //! ```
