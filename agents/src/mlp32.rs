@@ -1,5 +1,5 @@
 //! A fast f32 minibatch fit of the paper's network ([`QNet`]): loss and gradient of a batch,
-//! batch-major, and a matching Adam step.
+//! batch-major (the parameters and Adam stay in [`QNet`] and its f64 optimiser).
 //!
 //! The kernel keeps the batch in the vector lanes: inputs come input-major (`x[i * n + j]` is
 //! input `i` of sample `j`), every hidden unit's pre-activation, activation and back-propagated
@@ -206,12 +206,6 @@ impl Mlp32Batch {
         QNet::from_flat(self.inputs, self.hidden, &flat).expect("params has param_count entries")
     }
 
-    /// Writes the parameters back into `net` (same shape).
-    pub fn write_qnet(&self, net: &mut QNet) {
-        assert_eq!((net.inputs(), net.hidden()), (self.inputs, self.hidden), "network shape");
-        *net = self.to_qnet();
-    }
-
     /// The last gradient as the f64 [`Grads`] of [`QNet::loss_and_grads`], for its optimiser.
     pub fn grads_f64(&self) -> Grads {
         let (h, n1) = (self.hidden, self.inputs * self.hidden);
@@ -222,11 +216,6 @@ impl Mlp32Batch {
             w2: DVector::from_column_slice(&g[n1 + h..n1 + 2 * h]),
             b2: g[n1 + 2 * h],
         }
-    }
-
-    /// One Adam update of the parameters along the last gradient.
-    pub fn adam_step(&mut self, adam: &mut Adam32) {
-        adam.step(&mut self.params, &self.grads);
     }
 
     /// Mean squared error of the batch and its gradient, as [`QNet::loss_and_grads`] (eq. 3).
@@ -303,45 +292,6 @@ fn aligned(v: &mut [f32], len: usize) -> &mut [f32] {
     // align_offset may give up (usize::MAX): then any start is correct, only slower
     let at = v.as_ptr().align_offset(64).min(ALIGN_SLACK);
     &mut v[at..at + len]
-}
-
-/// Adam (Kingma & Ba; beta1 0.9, beta2 0.999, eps 1e-8) over flat f32 parameters, the update
-/// of [`crate::qnet::Optimiser`]: p -= lr (m / c1) / (sqrt(v / c2) + eps).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Adam32 {
-    /// Step size.
-    pub learning_rate: f64,
-    /// Steps taken.
-    pub t: u64,
-    /// First moments.
-    pub m: Vec<f32>,
-    /// Second moments.
-    pub v: Vec<f32>,
-}
-
-impl Adam32 {
-    /// A fresh optimiser for `params` parameters.
-    pub fn new(learning_rate: f64, params: usize) -> Self {
-        Self { learning_rate, t: 0, m: vec![0.0; params], v: vec![0.0; params] }
-    }
-
-    /// One update of `params` along `grad` (a plain loop: it vectorises at any target width).
-    pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
-        const B1: f32 = 0.9;
-        const B2: f32 = 0.999;
-        const EPS: f32 = 1e-8;
-        assert!(params.len() == self.m.len() && grad.len() == self.m.len(), "one moment per parameter");
-        self.t += 1;
-        let t = self.t.min(i32::MAX as u64) as i32;
-        let inv_c1 = (1.0 / (1.0 - 0.9f64.powi(t))) as f32;
-        let inv_c2 = (1.0 / (1.0 - 0.999f64.powi(t))) as f32;
-        let lr = self.learning_rate as f32;
-        for (((p, &g), m), v) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v) {
-            *m = B1 * *m + (1.0 - B1) * g;
-            *v = B2 * *v + (1.0 - B2) * g * g;
-            *p -= lr * (*m * inv_c1) / ((*v * inv_c2).sqrt() + EPS);
-        }
-    }
 }
 
 /// tanh of every value of `v`, with `kernel` (or the portable one if this CPU cannot run it):
@@ -1060,7 +1010,6 @@ fn dot_block<S: Simd, const NH: usize>(s: S, rows: &[S::A], hidden: usize, h0: u
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::qnet::Optimiser;
     use crate::rng::Rng;
 
     /// A random batch, input-major in f32, and the same values column-per-sample in f64.
@@ -1212,47 +1161,8 @@ mod tests {
         let fit = Mlp32Batch::from_qnet(&net);
         let back = fit.to_qnet();
         assert!(net.flat().iter().zip(back.flat()).all(|(a, b)| (a - b).abs() <= 1e-7 * a.abs()));
-        let mut other = QNet::random(12, 10, &mut Rng::new(4));
-        fit.write_qnet(&mut other);
-        assert_eq!(other, back);
         let mut again = Mlp32Batch::from_qnet(&QNet::random(12, 10, &mut Rng::new(5)));
         again.load_qnet(&back);
         assert_eq!(again.params(), fit.params());
-    }
-
-    #[test]
-    fn adam_matches_the_f64_optimiser() {
-        let mut rng = Rng::new(11);
-        let net = QNet::random(12, 10, &mut rng);
-        let (xs, ys, _, _) = batch(&mut rng, 12, 64);
-        let mut fit = Mlp32Batch::from_qnet(&net);
-        let mut net64 = fit.to_qnet();
-        let mut adam = Adam32::new(0.01, net.param_count());
-        let mut opt = Optimiser::new(crate::params::OptimiserKind::Adam, 0.01, net.param_count());
-        for _ in 0..3 {
-            fit.loss_and_grads(&xs, &ys);
-            // both take the same (f32) gradient: only the update rule is compared
-            opt.step(&mut net64, &fit.grads_f64());
-            fit.adam_step(&mut adam);
-        }
-        for (a, b) in fit.params().iter().zip(net64.flat()) {
-            assert!((*a as f64 - b).abs() < 1e-6, "{a} vs {b}");
-        }
-    }
-
-    #[test]
-    fn adam_fits_a_linear_target() {
-        let mut rng = Rng::new(9);
-        let mut fit = Mlp32Batch::from_qnet(&QNet::random(4, 6, &mut rng));
-        let xs: Vec<f32> = (0..4 * 64).map(|_| rng.range(-1.0, 1.0) as f32).collect();
-        let ys: Vec<f32> = (0..64).map(|j| xs[j] - 0.5 * xs[2 * 64 + j]).collect();
-        let mut adam = Adam32::new(0.01, fit.params().len());
-        let first = fit.loss_and_grads(&xs, &ys).0;
-        for _ in 0..500 {
-            fit.loss_and_grads(&xs, &ys);
-            fit.adam_step(&mut adam);
-        }
-        let last = fit.loss_and_grads(&xs, &ys).0;
-        assert!(last < 0.1 * first, "{first} -> {last}");
     }
 }
