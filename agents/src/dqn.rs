@@ -418,7 +418,7 @@ mod tests {
         let mut bytes: Vec<u8> = q.net.params.iter().chain(&q.target.params).flat_map(|x| x.to_bits().to_le_bytes()).collect();
         bytes.extend(losses.iter().flat_map(|l| l.to_bits().to_le_bytes()));
         bytes.extend(serde_json::to_vec(&q.adam).unwrap());
-        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+        crate::qnet::fnv1a(bytes)
     }
 
     /// A small training: a replay from a few random episodes (every leader's), then two fits of
