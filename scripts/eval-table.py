@@ -27,7 +27,7 @@ a = ap.parse_args()
 os.makedirs(a.out, exist_ok=True)
 
 def ev(policy, horizon):
-    scenario = ["--scenario", a.scenario] if a.scenario else []
+    scenario = [a.scenario] if a.scenario else []
     r = subprocess.run([a.swarm, "eval"] + scenario + ["--policy", policy, "--episodes", str(a.episodes), "--horizon", str(horizon), "--json"], check=True, capture_output=True, text=True)
     return json.loads(r.stdout)
 

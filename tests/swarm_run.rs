@@ -307,7 +307,7 @@ fn a_supervisor_killed_outright_takes_every_child_with_it() {
     // what the world wrote so far stays
     assert!(json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap()).len() >= 20);
     // nobody is left to clean the run's shared memory (the next run would, after 10 s): do it
-    let ns = runtime::ipc::Namespace::new(&tag).unwrap();
+    let ns = runtime::transport::Namespace::new(&tag).unwrap();
     assert!(ns.remove_all().is_ok(), "a node of the killed run is still alive");
     assert!(shm_of(&tag).is_empty());
 }

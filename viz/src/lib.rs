@@ -62,15 +62,15 @@ use columns::{ArenaColumns, Arrow, At};
 use iceoryx2::prelude::*;
 use rerun::external::re_uri;
 use rerun::RecordingStream;
-use runtime::ipc::{
-    self, EventSubscriber, FramesSubscriber, HeadingsSubscriber, IpcError, MetricsSubscriber, Namespace, ProgressSubscriber, ServiceNames,
-    Svc,
-};
 use runtime::msg::{
     ArenaMetrics, Command, LeaderHeading, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent, EVENT_ERROR, EVENT_WARN,
     FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MAX_ARENAS, MSG_VERSION,
 };
 use runtime::scenario::Scenario;
+use runtime::transport::{
+    self as ipc, EventSubscriber, FramesSubscriber, HeadingsSubscriber, IpcError, MetricsSubscriber, Namespace, ProgressSubscriber,
+    ServiceNames, Svc,
+};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};

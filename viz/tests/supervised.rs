@@ -80,7 +80,7 @@ fn swarm_train_records_the_learner_and_the_supervisor() {
     let j: usize = (0..2).map(|a| rows[&format!("/metrics/J/{a}")]).sum();
     assert_eq!(j, 4 * states_per_episode);
     assert_eq!(rows["/episodes/success"], 6);
-    assert!(runtime::ipc::shm_names().iter().all(|n| !n.contains(s["namespace"].as_str().unwrap())));
+    assert!(runtime::transport::shm_names().iter().all(|n| !n.contains(s["namespace"].as_str().unwrap())));
 }
 
 #[test]

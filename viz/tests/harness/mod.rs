@@ -4,7 +4,7 @@
 //! `.rrd` files back through the real `rerun` command line.
 #![allow(dead_code)]
 
-use runtime::ipc::Namespace;
+use runtime::transport::Namespace;
 use runtime::scenario::Scenario;
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
@@ -236,7 +236,7 @@ impl Run {
         let removed = self.ns.remove_all();
         assert!(removed.is_ok(), "nodes of namespace {} are still alive: {removed:?}", self.ns.tag);
         let prefix = format!("swarm_{}_", self.ns.tag);
-        let left: Vec<String> = runtime::ipc::shm_names().into_iter().filter(|n| n.starts_with(&prefix)).collect();
+        let left: Vec<String> = runtime::transport::shm_names().into_iter().filter(|n| n.starts_with(&prefix)).collect();
         assert!(left.is_empty(), "files of the run left in /dev/shm: {left:?}");
     }
 

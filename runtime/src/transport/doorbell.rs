@@ -220,7 +220,7 @@ impl iceoryx2::service::internal::ServiceInternal<SwarmService> for SwarmService
 
 #[cfg(test)]
 mod tests {
-    use crate::ipc::{Namespace, ServiceNames};
+    use crate::transport::{Namespace, ServiceNames};
     use iceoryx2::port::listener::Listener;
     use iceoryx2::port::notifier::Notifier;
     use iceoryx2::prelude::*;

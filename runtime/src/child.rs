@@ -1,0 +1,158 @@
+//! The command line of a child process: the one type the supervisor builds it from and the
+//! child parses it into, so that the two cannot drift apart.
+
+use std::ffi::OsString;
+use std::path::PathBuf;
+
+/// What a child process is: the hidden `swarm` subcommand it runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChildRole {
+    /// `swarm world`: the world process.
+    World,
+    /// `swarm robot`: a leader or follower process.
+    Robot,
+    /// `swarm learner`: the learner process of a training run.
+    Learner,
+    /// `swarm echo`: the echo process of `swarm bench ipc`.
+    Echo,
+}
+
+impl ChildRole {
+    /// The subcommand.
+    pub fn subcommand(self) -> &'static str {
+        match self {
+            ChildRole::World => "world",
+            ChildRole::Robot => "robot",
+            ChildRole::Learner => "learner",
+            ChildRole::Echo => "echo",
+        }
+    }
+}
+
+/// Where a child finds its run, and what it is within it.
+#[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
+pub struct ChildArgs {
+    /// The run folder (holds scenario.toml).
+    #[arg(long)]
+    pub run_dir: PathBuf,
+    /// The run's iceoryx2 namespace tag.
+    #[arg(long)]
+    pub ns: String,
+    /// The run's service prefix.
+    #[arg(long)]
+    pub prefix: String,
+    /// Robot id.
+    #[arg(long)]
+    pub id: Option<usize>,
+    /// How long the world waits for the robots.
+    #[arg(long, default_value_t = 60_000)]
+    pub startup_timeout_ms: u64,
+    /// The world's first episode round.
+    #[arg(long, default_value_t = 0)]
+    pub start_round: u64,
+    /// The learner's checkpoint to resume from.
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// How many times this process was restarted.
+    #[arg(long, default_value_t = 0)]
+    pub incarnation: u32,
+}
+
+impl ChildArgs {
+    /// The arguments of a child of the run in `run_dir` (namespace `ns`, services under `prefix`).
+    pub fn new(run_dir: impl Into<PathBuf>, ns: impl Into<String>, prefix: impl Into<String>) -> Self {
+        Self {
+            run_dir: run_dir.into(),
+            ns: ns.into(),
+            prefix: prefix.into(),
+            id: None,
+            startup_timeout_ms: 60_000,
+            start_round: 0,
+            resume: None,
+            incarnation: 0,
+        }
+    }
+
+    /// The command line after the binary: the subcommand of `role`, then the flags that differ
+    /// from their defaults.
+    pub fn to_args(&self, role: ChildRole) -> Vec<OsString> {
+        let mut a: Vec<OsString> = vec![role.subcommand().into()];
+        let mut flag = |name: &str, value: OsString| {
+            a.push(format!("--{name}").into());
+            a.push(value);
+        };
+        flag("run-dir", self.run_dir.clone().into());
+        flag("ns", self.ns.clone().into());
+        flag("prefix", self.prefix.clone().into());
+        if let Some(id) = self.id {
+            flag("id", id.to_string().into());
+        }
+        if self.startup_timeout_ms != 60_000 {
+            flag("startup-timeout-ms", self.startup_timeout_ms.to_string().into());
+        }
+        if self.start_round != 0 {
+            flag("start-round", self.start_round.to_string().into());
+        }
+        if let Some(r) = &self.resume {
+            flag("resume", r.clone().into());
+        }
+        if self.incarnation != 0 {
+            flag("incarnation", self.incarnation.to_string().into());
+        }
+        a
+    }
+
+    /// A process command of `exe` running `role` with these arguments.
+    pub fn command(&self, exe: &std::path::Path, role: ChildRole) -> std::process::Command {
+        let mut c = std::process::Command::new(exe);
+        c.args(self.to_args(role));
+        c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Wrapper {
+        #[command(subcommand)]
+        child: Sub,
+    }
+    #[derive(Debug, clap::Subcommand)]
+    enum Sub {
+        World(ChildArgs),
+        Robot(ChildArgs),
+        Learner(ChildArgs),
+        Echo(ChildArgs),
+    }
+
+    fn parse(args: Vec<OsString>) -> (ChildRole, ChildArgs) {
+        let w =
+            Wrapper::try_parse_from(std::iter::once(OsString::from("swarm")).chain(args)).expect("the child parses its own command line");
+        match w.child {
+            Sub::World(a) => (ChildRole::World, a),
+            Sub::Robot(a) => (ChildRole::Robot, a),
+            Sub::Learner(a) => (ChildRole::Learner, a),
+            Sub::Echo(a) => (ChildRole::Echo, a),
+        }
+    }
+
+    #[test]
+    fn what_the_supervisor_builds_the_child_parses_back() {
+        let mut a = ChildArgs::new("runs/a b", "3f9a", "swarm/a b");
+        assert_eq!(parse(a.to_args(ChildRole::World)), (ChildRole::World, a.clone()));
+        a.id = Some(17);
+        a.incarnation = 2;
+        assert_eq!(parse(a.to_args(ChildRole::Robot)), (ChildRole::Robot, a.clone()));
+        a.id = None;
+        a.resume = Some("old/checkpoint.bin".into());
+        a.start_round = 12;
+        a.startup_timeout_ms = 5;
+        assert_eq!(parse(a.to_args(ChildRole::Learner)), (ChildRole::Learner, a.clone()));
+        let args = a.to_args(ChildRole::Echo);
+        assert_eq!(args[0], "echo");
+        assert_eq!(parse(args).1.start_round, 12);
+    }
+}

@@ -1,0 +1,181 @@
+//! The `swarm` command line: a thin layer that parses arguments and calls into the library,
+//! one file per command ([`run`], [`train`], [`eval`], [`rollout`], [`stress`], [`bench`]; the
+//! hidden subcommands of the children in [`child`]); what they print in [`print`]. Errors reach
+//! the user as one line (`swarm: error: ...`).
+
+pub mod bench;
+pub mod child;
+pub mod eval;
+pub mod print;
+pub mod rollout;
+pub mod run;
+pub mod stress;
+pub mod train;
+
+use crate::child::ChildArgs;
+use crate::scenario::Scenario;
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+/// An error for the user: what failed, in one line.
+pub type CliError = anyhow::Error;
+
+/// swarm: a multi-process robot swarm runtime, and the herding task of Kimball & Zia.
+///
+/// Every robot is its own OS process; robots exchange poses over iceoryx2 shared memory, a
+/// rapier2d world enforces walls and collisions, a learner process trains the leader's
+/// Q-function. Without a scenario file every command uses the embedded default: the paper's
+/// task (1 leader, 5 followers, 3 m x 2 m arena) with this project's learner; `swarm scenario`
+/// prints it.
+#[derive(Debug, Parser)]
+#[command(name = "swarm", version, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Train the leader's Q-function with the paper's protocol.
+    Train(train::TrainArgs),
+    /// Evaluate a policy with the spec's protocol (held-out starts, greedy, no exploration).
+    Eval(eval::EvalArgs),
+    /// Run one episode in process and print it as JSON lines, one tick a line.
+    Rollout(rollout::RolloutArgs),
+    /// Print the embedded default scenario (a template for your own).
+    Scenario,
+    /// Launch a swarm: a world process, one process per robot, over iceoryx2.
+    Run(run::RunArgs),
+    /// Stress-test a swarm: many robots, real-time ticks, injected faults; reports figures.
+    Stress(stress::StressArgs),
+    /// Measure speed: `model` (the herding core in process), `ipc` (the multi-process tick).
+    Bench(bench::BenchArgs),
+    /// (internal) The world process of a run; started by the supervisor.
+    #[command(hide = true)]
+    World(ChildArgs),
+    /// (internal) A robot process of a run; started by the supervisor.
+    #[command(hide = true)]
+    Robot(ChildArgs),
+    /// (internal) The learner process of a training run; started by the supervisor.
+    #[command(hide = true)]
+    Learner(ChildArgs),
+    /// (internal) The echo process of `swarm bench ipc`.
+    #[command(hide = true)]
+    Echo(ChildArgs),
+}
+
+/// How a run is recorded to rerun (shared by `run`, `train` and `stress`).
+#[derive(Debug, Clone, Args)]
+pub struct RecordArgs {
+    /// Do not record the run (by default the `swarm-recorder` next to this binary writes
+    /// RUN_DIR/recording.rrd; open it with `rerun RUN_DIR/recording.rrd`).
+    #[arg(long)]
+    no_record: bool,
+    /// Also stream the recording to a rerun viewer started for it (the `rerun` on PATH; the
+    /// file only when there is none).
+    #[arg(long)]
+    viewer: bool,
+    /// Also stream the recording to a running viewer (default URL rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "rerun+http://127.0.0.1:9876/proxy")]
+    connect: Option<String>,
+    /// Full trajectories (discs, graph, headings) for every K-th episode and the last round;
+    /// metrics for every tick (default: the scenario's `record_every`; `swarm train`: 100).
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    record_every: Option<u64>,
+    /// The recorder binary (default: swarm-recorder next to this binary).
+    #[arg(long, value_name = "PATH")]
+    recorder: Option<PathBuf>,
+}
+
+impl RecordArgs {
+    /// Applies the options to the scenario; the supervisor's recording options.
+    pub fn apply(&self, s: &mut Scenario) -> crate::supervisor::RecordOptions {
+        if self.no_record {
+            s.run.record = false;
+        }
+        if let Some(k) = self.record_every {
+            s.run.record_every = k as usize;
+        }
+        crate::supervisor::RecordOptions { recorder: self.recorder.clone(), viewer: self.viewer, connect: self.connect.clone() }
+    }
+}
+
+/// The scenario argument every command takes first: a TOML file, or the embedded default.
+#[derive(Debug, Clone, Args)]
+pub struct ScenarioArg {
+    /// Scenario file (TOML); the embedded default (`swarm scenario`) when omitted.
+    #[arg(value_name = "SCENARIO.toml")]
+    pub scenario: Option<PathBuf>,
+}
+
+impl ScenarioArg {
+    /// The scenario it names (validated).
+    pub fn load(&self) -> Result<Scenario, CliError> {
+        Ok(Scenario::load(self.scenario.as_deref())?)
+    }
+}
+
+/// The world's integrator on the command line.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum EngineArg {
+    /// The paper's point masses.
+    Ideal,
+    /// rapier2d discs and walls.
+    Rapier,
+}
+
+impl From<EngineArg> for crate::scenario::Engine {
+    fn from(e: EngineArg) -> Self {
+        match e {
+            EngineArg::Ideal => crate::scenario::Engine::Ideal,
+            EngineArg::Rapier => crate::scenario::Engine::Rapier,
+        }
+    }
+}
+
+/// Parses the process arguments and runs the command; returns the exit code.
+pub fn main() -> i32 {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    let cli = Cli::parse();
+    match dispatch(cli) {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("swarm: error: {e}");
+            1
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<(), CliError> {
+    match cli.command {
+        Command::Train(a) => train::train(a),
+        Command::Eval(a) => eval::eval(a),
+        Command::Rollout(a) => rollout::rollout(a),
+        Command::Scenario => {
+            print!("{}", crate::scenario::DEFAULT_SCENARIO);
+            Ok(())
+        }
+        Command::Bench(a) => bench::bench(a),
+        Command::Run(a) => run::run(a),
+        Command::Stress(a) => stress::stress(a),
+        Command::World(a) => child::world(a),
+        Command::Robot(a) => child::robot(a),
+        Command::Learner(a) => child::learner(a),
+        Command::Echo(a) => child::echo(a),
+    }
+}
+
+/// The options `run` and `train` share: arenas per tick and the seed.
+fn override_common(s: &mut Scenario, arenas: Option<usize>, seed: Option<u64>) {
+    if let Some(b) = arenas {
+        s.run.arenas = b;
+    }
+    if let Some(seed) = seed {
+        s.seed = seed;
+    }
+}
+
+/// The `swarm` binary that is running (the children run from it).
+fn current_exe() -> Result<PathBuf, CliError> {
+    std::env::current_exe().map_err(|e| anyhow::anyhow!("cannot find the swarm binary: {e}"))
+}

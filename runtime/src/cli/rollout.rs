@@ -1,0 +1,72 @@
+//! `swarm rollout`: one episode in process, a JSON line per tick.
+
+use super::{CliError, ScenarioArg};
+use crate::rundir::TraceLine;
+use crate::scenario::Scenario;
+use agents::model::{self, ArenaState};
+use agents::policy::PolicySpec;
+use agents::rng::{Rng, Stream};
+use clap::Args;
+use std::io::Write;
+
+/// The arguments of `swarm rollout`.
+#[derive(Debug, Args)]
+pub struct RolloutArgs {
+    /// The scenario.
+    #[command(flatten)]
+    pub scenario: ScenarioArg,
+    /// random, greedy, one-step, drive, plan, plan:DEPTHxHOLD, or a Q-file path.
+    #[arg(long)]
+    policy: PolicySpec,
+    /// Seed: the episode starts from evaluation start `episode` of this stream.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Which episode of the stream.
+    #[arg(long, default_value_t = 0)]
+    episode: u64,
+    /// Ticks (default: the scenario's horizon).
+    #[arg(long)]
+    horizon: Option<usize>,
+}
+
+/// Runs one in-process episode and returns its trace (the reference that runs are checked against).
+pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, horizon: usize) -> Result<Vec<TraceLine>, CliError> {
+    let p = &s.herding;
+    let mut policy = spec.build(p).map_err(anyhow::Error::msg)?;
+    let mut state: ArenaState = agents::eval::eval_start(p, seed, episode);
+    // one random stream per leader, as every leader process has its own
+    let mut rngs: Vec<Rng> = (0..p.leaders).map(|i| Rng::derive(Stream::Policy, seed, episode, i as u64)).collect();
+    let mut out = vec![];
+    for tick in 0..horizon {
+        let actions: Vec<usize> = (0..p.leaders).map(|i| policy.heading(&state, i, &mut rngs[i])).collect();
+        let next = model::step(&state, &actions, p);
+        let reward = model::reward(&state, &next, p);
+        let actions = actions.iter().map(|&k| k as i64).collect();
+        out.push(TraceLine {
+            arena: None,
+            episode,
+            tick,
+            leaders: state.leaders.clone(),
+            followers: state.followers.clone(),
+            actions,
+            reward,
+        });
+        state = next;
+    }
+    Ok(out)
+}
+
+/// `swarm rollout`.
+pub fn rollout(a: RolloutArgs) -> Result<(), CliError> {
+    let s = a.scenario.load()?;
+    let horizon = a.horizon.unwrap_or(s.herding.horizon);
+    let trace = rollout_trace(&s, &a.policy, a.seed, a.episode, horizon)?;
+    let mut out = std::io::stdout().lock();
+    for line in trace {
+        let text = serde_json::to_string(&line)?;
+        if writeln!(out, "{text}").is_err() {
+            break; // a closed pipe (e.g. `| head`) ends the output quietly
+        }
+    }
+    Ok(())
+}
