@@ -1,0 +1,127 @@
+//! The command line of `swarm-recorder` and the CPU priority of its recording thread.
+
+use crate::error::RecorderError;
+use clap::{Parser, ValueEnum};
+use std::path::{Path, PathBuf};
+
+/// Where `--connect` streams to when no URL is given.
+pub const DEFAULT_CONNECT_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
+
+/// swarm-recorder: logs a running swarm to rerun (a `.rrd` file, a spawned viewer, or a running one).
+#[derive(Debug, Clone, Parser)]
+#[command(name = "swarm-recorder", version)]
+pub struct Args {
+    /// The run folder (holds scenario.toml; the recording goes there by default).
+    #[arg(long)]
+    pub run_dir: PathBuf,
+    /// The run's iceoryx2 namespace tag.
+    #[arg(long)]
+    pub ns: String,
+    /// The run's service prefix (e.g. swarm/paper-20250101-120000-abc).
+    #[arg(long)]
+    pub prefix: String,
+    /// Also stream to a viewer spawned from the `rerun` binary on PATH (file only if there is none).
+    #[arg(long)]
+    pub viewer: bool,
+    /// Also stream to a running viewer at URL.
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_CONNECT_URL)]
+    pub connect: Option<String>,
+    /// Full trajectories (discs, graph, headings) only for every K-th episode and the last round;
+    /// metrics for every tick.
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub trajectory_every: u64,
+    /// The recording file (default: RUN_DIR/recording.rrd).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub out: Option<PathBuf>,
+    /// How long to wait for the world to create the run's services.
+    #[arg(long, default_value_t = 60_000)]
+    pub startup_timeout_ms: u64,
+    /// The CPU priority of the recording thread (and of rerun's threads; the thread that drains
+    /// shared memory keeps the process's): `idle` runs it only when no process of the run wants
+    /// a core (SCHED_IDLE), `low` is nice 19, `normal` leaves it as started.
+    #[arg(long, value_enum, default_value_t = Priority::Idle)]
+    pub priority: Priority,
+    /// Create this file once the ports are open (the supervisor waits for it before it starts
+    /// the robots); the same moment the `connected` line is printed.
+    #[arg(long, value_name = "FILE")]
+    pub ready_file: Option<PathBuf>,
+}
+
+impl Args {
+    /// The recording file.
+    pub fn out_path(&self) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| default_recording(&self.run_dir))
+    }
+
+    /// The statistics file next to the recording: `<recording>.stats.json`.
+    pub fn stats_path(&self) -> PathBuf {
+        self.out_path().with_extension("stats.json")
+    }
+}
+
+/// The default recording file of a run folder.
+pub fn default_recording(run_dir: &Path) -> PathBuf {
+    run_dir.join("recording.rrd")
+}
+
+/// How the recorder shares the CPU with the run's processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Priority {
+    /// As started.
+    Normal,
+    /// Nice 19.
+    Low,
+    /// Linux SCHED_IDLE: only when a core would otherwise idle.
+    Idle,
+}
+
+/// Lowers the calling thread's CPU priority (threads started later inherit it): call it before
+/// the recording stream starts its threads.
+pub fn set_priority(p: Priority) -> Result<(), RecorderError> {
+    // SAFETY: plain system calls on the calling thread with valid arguments; no memory is shared.
+    let rc = unsafe {
+        match p {
+            Priority::Normal => 0,
+            Priority::Low => libc::setpriority(libc::PRIO_PROCESS, 0, 19),
+            Priority::Idle => libc::sched_setscheduler(0, libc::SCHED_IDLE, &libc::sched_param { sched_priority: 0 }),
+        }
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(RecorderError::Priority { priority: p, source: std::io::Error::last_os_error() })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(extra: &[&str]) -> Args {
+        let base = ["swarm-recorder", "--run-dir", "/runs/r", "--ns", "tag", "--prefix", "swarm/r"];
+        Args::try_parse_from(base.iter().chain(extra)).expect("valid arguments")
+    }
+
+    #[test]
+    fn defaults_and_file_names() {
+        let a = parse(&[]);
+        assert_eq!((a.viewer, a.connect.as_deref(), a.trajectory_every), (false, None, 1));
+        assert_eq!((a.startup_timeout_ms, a.priority, a.ready_file.as_deref()), (60_000, Priority::Idle, None));
+        assert_eq!(a.out_path(), PathBuf::from("/runs/r/recording.rrd"));
+        assert_eq!(a.stats_path(), PathBuf::from("/runs/r/recording.stats.json"));
+        let a = parse(&["--out", "/tmp/x.rrd", "--priority", "low", "--trajectory-every", "5"]);
+        assert_eq!((a.stats_path(), a.priority, a.trajectory_every), (PathBuf::from("/tmp/x.stats.json"), Priority::Low, 5));
+    }
+
+    #[test]
+    fn connect_without_a_url_takes_the_default() {
+        assert_eq!(parse(&["--connect"]).connect.as_deref(), Some(DEFAULT_CONNECT_URL));
+        assert_eq!(parse(&["--connect", "rerun+http://h:1/proxy"]).connect.as_deref(), Some("rerun+http://h:1/proxy"));
+    }
+
+    #[test]
+    fn trajectory_every_is_at_least_one() {
+        let base = ["swarm-recorder", "--run-dir", "d", "--ns", "t", "--prefix", "p", "--trajectory-every", "0"];
+        assert!(Args::try_parse_from(base).is_err());
+    }
+}

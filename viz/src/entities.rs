@@ -1,0 +1,272 @@
+//! What the recording holds besides its rows: the entity paths, the colours and the geometry
+//! helpers of the drawings, the static scene (the scenario text, each arena's placement, walls,
+//! anchor, success circle and start regions, the robots' looks) and the viewer layout.
+
+use agents::params::HerdingParams;
+use rerun::RecordingStream;
+
+/// The entity paths the recorder logs to.
+pub mod paths {
+    /// The run's `scenario.toml`.
+    pub const SCENARIO: &str = "scenario";
+    /// The arena's root (its transform).
+    pub fn arena(a: usize) -> String {
+        format!("arena/{a}")
+    }
+    /// The arena's walls.
+    pub fn walls(a: usize) -> String {
+        format!("arena/{a}/walls")
+    }
+    /// The anchor the followers are herded to.
+    pub fn anchor(a: usize) -> String {
+        format!("arena/{a}/anchor")
+    }
+    /// The circle of the success radius around the anchor.
+    pub fn success_radius(a: usize) -> String {
+        format!("arena/{a}/success_radius")
+    }
+    /// The start region of `who` (`leaders`, `followers`).
+    pub fn start(a: usize, who: &str) -> String {
+        format!("arena/{a}/start/{who}")
+    }
+    /// The leaders' discs.
+    pub fn leaders(a: usize) -> String {
+        format!("arena/{a}/leaders")
+    }
+    /// The followers' discs.
+    pub fn followers(a: usize) -> String {
+        format!("arena/{a}/followers")
+    }
+    /// The delta-disk graph.
+    pub fn graph(a: usize) -> String {
+        format!("arena/{a}/graph")
+    }
+    /// Leader `id`'s candidate headings.
+    pub fn headings(a: usize, id: usize) -> String {
+        format!("arena/{a}/headings/{id}")
+    }
+    /// A metric (`J`, `reward`, `chi`) of an arena.
+    pub fn metric(name: &str, a: usize) -> String {
+        format!("metrics/{name}/{a}")
+    }
+    /// The event log.
+    pub const LOG: &str = "log";
+    /// The supervisor's events.
+    pub const SUPERVISOR: &str = "supervisor";
+    /// Visual frames skipped so far.
+    pub const FRAMES_SKIPPED: &str = "recorder/frames_skipped";
+    /// States lost so far.
+    pub const STATES_LOST: &str = "recorder/states_lost";
+}
+
+/// The leaders' colour.
+pub(crate) const LEADER: [u8; 3] = [240, 130, 20];
+/// The followers' colour.
+pub(crate) const FOLLOWER: [u8; 3] = [50, 120, 220];
+const EDGE: [u8; 4] = [120, 120, 120, 150];
+const WALL: [u8; 3] = [60, 60, 60];
+const ANCHOR: [u8; 3] = [30, 160, 70];
+const SUCCESS: [u8; 4] = [30, 160, 70, 160];
+/// The alpha of the start regions (in their robots' colour).
+const START_ALPHA: u8 = 90;
+/// The candidate headings of a policy that gives them no values.
+pub(crate) const NO_VALUE: [u8; 3] = [150, 150, 150];
+/// Space between arenas drawn side by side, metres.
+const ARENA_GAP: f64 = 0.4;
+/// Points of the success circle (before the parts outside the arena are cut).
+const CIRCLE_POINTS: usize = 96;
+
+fn rgb(c: [u8; 3]) -> rerun::Color {
+    rerun::Color::from_rgb(c[0], c[1], c[2])
+}
+
+fn rgba(c: [u8; 4]) -> rerun::Color {
+    rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3])
+}
+
+/// A point as rerun takes it.
+pub(crate) fn pt(p: [f64; 2]) -> [f32; 2] {
+    [p[0] as f32, p[1] as f32]
+}
+
+/// A colour for `t` in [0, 1] (low: dark violet, middle: teal, high: yellow).
+pub fn value_colour(t: f32) -> [u8; 3] {
+    const STOPS: [[f32; 3]; 3] = [[68.0, 1.0, 84.0], [33.0, 145.0, 140.0], [253.0, 231.0, 37.0]];
+    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.5 };
+    let (i, f) = if t < 0.5 { (0, t * 2.0) } else { (1, (t - 0.5) * 2.0) };
+    let mix = |k: usize| (STOPS[i][k] + (STOPS[i + 1][k] - STOPS[i][k]) * f).round() as u8;
+    [mix(0), mix(1), mix(2)]
+}
+
+/// The delta-disk graph of one arena: (follower index, leader index) for every pair within delta.
+pub fn graph_edges(leaders: &[[f64; 2]], followers: &[[f64; 2]], delta: f64) -> Vec<(usize, usize)> {
+    let mut edges = vec![];
+    for (j, f) in followers.iter().enumerate() {
+        for (i, l) in leaders.iter().enumerate() {
+            let (dx, dy) = (f[0] - l[0], f[1] - l[1]);
+            if dx * dx + dy * dy <= delta * delta {
+                edges.push((j, i));
+            }
+        }
+    }
+    edges
+}
+
+/// The drawn radius of a graph edge: proportional to the repulsion 1/|f - l| the follower feels
+/// from that leader (eq. 7), in whole millimetres from 1 to 10.
+pub fn edge_radius(f: [f64; 2], l: [f64; 2]) -> f32 {
+    let d = ((f[0] - l[0]).powi(2) + (f[1] - l[1]).powi(2)).sqrt().max(1e-9);
+    ((1.5 / d).round().clamp(1.0, 10.0) / 1000.0) as f32
+}
+
+/// The success circle around the anchor, as a closed strip of [`CIRCLE_POINTS`] segments
+/// without the points outside the arena.
+pub(crate) fn success_circle(p: &HerdingParams) -> Vec<[f32; 2]> {
+    (0..=CIRCLE_POINTS)
+        .map(|i| {
+            let phi = i as f64 / CIRCLE_POINTS as f64 * std::f64::consts::TAU;
+            pt([p.anchor[0] + p.success_radius * phi.cos(), p.anchor[1] + p.success_radius * phi.sin()])
+        })
+        .filter(|q| q[0] >= 0.0 && q[1] >= 0.0 && f64::from(q[0]) <= p.width && f64::from(q[1]) <= p.height)
+        .collect()
+}
+
+/// Logs the recording's name, the static scene of `arenas` arenas of `p` and the viewer layout.
+pub(crate) fn log_static(
+    rec: &RecordingStream,
+    p: &HerdingParams,
+    arenas: usize,
+    name: &str,
+    scenario_toml: &str,
+) -> rerun::RecordingStreamResult<()> {
+    rec.send_recording_name(name)?;
+    rec.log_static(paths::SCENARIO, &rerun::TextDocument::new(scenario_toml))?;
+    for a in 0..arenas {
+        log_arena(rec, p, a)?;
+    }
+    send_blueprint(rec)
+}
+
+/// Logs arena `a`'s placement, walls, anchor, success circle and start regions, and the looks
+/// of its robots, graph and headings that never change (their positions follow as columns).
+fn log_arena(rec: &RecordingStream, p: &HerdingParams, a: usize) -> rerun::RecordingStreamResult<()> {
+    let (w, h) = (p.width, p.height);
+    // arena frame -> view: side by side, y up (rerun's 2D views have y down)
+    let dx = a as f64 * (w + ARENA_GAP);
+    rec.log_static(paths::arena(a), &rerun::Transform3D::from_translation_scale([dx as f32, h as f32, 0.0], [1.0, -1.0, 1.0]))?;
+    let rect = [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h], [0.0, 0.0]].map(pt);
+    rec.log_static(paths::walls(a), &rerun::LineStrips2D::new([rect]).with_colors([rgb(WALL)]).with_radii([0.012f32]))?;
+    rec.log_static(paths::anchor(a), &rerun::Points2D::new([pt(p.anchor)]).with_colors([rgb(ANCHOR)]).with_radii([0.035f32]))?;
+    rec.log_static(
+        paths::success_radius(a),
+        &rerun::LineStrips2D::new([success_circle(p)]).with_colors([rgba(SUCCESS)]).with_radii([0.005f32]),
+    )?;
+    for (who, region, c) in [("leaders", &p.leader_start, LEADER), ("followers", &p.follower_start, FOLLOWER)] {
+        let size = [region.max[0] - region.min[0], region.max[1] - region.min[1]];
+        rec.log_static(
+            paths::start(a, who),
+            &rerun::Boxes2D::from_mins_and_sizes([pt(region.min)], [pt(size)])
+                .with_colors([rgba([c[0], c[1], c[2], START_ALPHA])])
+                .with_radii([0.004f32])
+                .with_labels([format!("{who} start")]),
+        )?;
+    }
+    let r = p.robot_radius as f32;
+    rec.log_static(paths::leaders(a), &rerun::Points2D::update_fields().with_radii([r]).with_colors([rgb(LEADER)]))?;
+    rec.log_static(paths::followers(a), &rerun::Points2D::update_fields().with_radii([r]).with_colors([rgb(FOLLOWER)]))?;
+    rec.log_static(paths::graph(a), &rerun::LineStrips2D::update_fields().with_colors([rgba(EDGE)]))?;
+    for id in 0..p.leaders {
+        rec.log_static(paths::headings(a, id), &rerun::Arrows2D::update_fields().with_show_labels(false))?;
+    }
+    Ok(())
+}
+
+/// Sends the viewer layout (active and default): the arenas on the left; on the right J, chi,
+/// tabs of the other series and tabs of the two text logs; the time panel on `step`.
+fn send_blueprint(rec: &RecordingStream) -> rerun::RecordingStreamResult<()> {
+    use rerun::blueprint::components::PanelState;
+    use rerun::blueprint::{
+        Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView, Tabs, TextLogView, TimePanel,
+        TimeSeriesView, Vertical,
+    };
+    let plots = Vertical::new([
+        TimeSeriesView::new("J(t): mean squared distance to the anchor").with_origin("metrics/J").into(),
+        TimeSeriesView::new("chi(t): herded fraction").with_origin("metrics/chi").into(),
+        Tabs::new([
+            TimeSeriesView::new("reward J(t-1) - J(t)").with_origin("metrics/reward").into(),
+            TimeSeriesView::new("tick latency (us), misses").with_origin("runtime").into(),
+            TimeSeriesView::new("learner: loss, return").with_origin("learner").into(),
+            TimeSeriesView::new("episodes: J(T)/J(0), chi(T), success").with_origin("episodes").into(),
+        ])
+        .into(),
+        Tabs::new([
+            TextLogView::new("log").with_origin(paths::LOG).into(),
+            TextLogView::new("supervisor").with_origin(paths::SUPERVISOR).into(),
+        ])
+        .into(),
+    ]);
+    let layout = Horizontal::new([Spatial2DView::new("arenas").with_origin("arena").into(), plots.into()]).with_column_shares([0.62, 0.38]);
+    Blueprint::new(layout)
+        .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
+        .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
+        .with_time_panel(TimePanel::new().with_timeline("step"))
+        .send(rec, BlueprintActivation { make_active: true, make_default: true })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn entity_paths() {
+        assert_eq!(
+            [paths::arena(2), paths::walls(2), paths::anchor(2), paths::success_radius(2)],
+            ["arena/2", "arena/2/walls", "arena/2/anchor", "arena/2/success_radius"]
+        );
+        assert_eq!([paths::start(0, "leaders"), paths::start(1, "followers")], ["arena/0/start/leaders", "arena/1/start/followers"]);
+        assert_eq!([paths::leaders(3), paths::followers(3), paths::graph(3)], ["arena/3/leaders", "arena/3/followers", "arena/3/graph"]);
+        assert_eq!(paths::headings(1, 4), "arena/1/headings/4");
+        assert_eq!(
+            [paths::metric("J", 0), paths::metric("reward", 5), paths::metric("chi", 12)],
+            ["metrics/J/0", "metrics/reward/5", "metrics/chi/12"]
+        );
+        assert_eq!([paths::SCENARIO, paths::LOG, paths::SUPERVISOR], ["scenario", "log", "supervisor"]);
+        assert_eq!([paths::FRAMES_SKIPPED, paths::STATES_LOST], ["recorder/frames_skipped", "recorder/states_lost"]);
+    }
+
+    #[test]
+    fn colours_run_from_low_to_high() {
+        assert_eq!(value_colour(0.0), [68, 1, 84]);
+        assert_eq!(value_colour(0.25), [51, 73, 112]);
+        assert_eq!(value_colour(0.5), [33, 145, 140]);
+        assert_eq!(value_colour(0.75), [143, 188, 89]);
+        assert_eq!(value_colour(1.0), [253, 231, 37]);
+        assert_eq!(value_colour(f32::NAN), value_colour(0.5));
+        assert_eq!(value_colour(f32::INFINITY), value_colour(0.5));
+        assert_eq!((value_colour(-3.0), value_colour(7.0)), (value_colour(0.0), value_colour(1.0)));
+    }
+
+    #[test]
+    fn graph_links_pairs_within_delta() {
+        let e = graph_edges(&[[0.0, 0.0], [3.0, 0.0]], &[[1.0, 0.0], [2.9, 0.0]], 1.5);
+        assert_eq!(e, vec![(0, 0), (1, 1)]);
+        assert_eq!(graph_edges(&[[0.0, 0.0]], &[[1.5, 0.0], [1.5, 0.1]], 1.5), vec![(0, 0)]);
+        assert_eq!(edge_radius([0.0, 0.0], [1.5, 0.0]), 0.001);
+        assert_eq!(edge_radius([0.0, 0.0], [0.1, 0.0]), 0.01);
+        assert_eq!(edge_radius([0.0, 0.0], [0.3, 0.0]), 0.005);
+        assert_eq!(edge_radius([1.0, 1.0], [1.0, 1.0]), 0.01);
+    }
+
+    #[test]
+    fn the_success_circle_is_cut_at_the_walls() {
+        let mut p = HerdingParams { width: 4.0, height: 4.0, anchor: [2.0, 2.0], success_radius: 1.0, ..HerdingParams::default() };
+        let whole = success_circle(&p);
+        assert_eq!(whole.len(), CIRCLE_POINTS + 1);
+        assert_eq!((whole[0], whole[CIRCLE_POINTS / 4]), ([3.0, 2.0], [2.0, 3.0]));
+        // in a corner only the quarter inside the arena is left
+        p.anchor = [0.0, 0.0];
+        let corner = success_circle(&p);
+        assert_eq!(corner.len(), CIRCLE_POINTS / 4 + 1);
+        assert!(corner.iter().all(|q| q[0] >= 0.0 && q[1] >= 0.0));
+    }
+}
