@@ -26,8 +26,8 @@ pub struct Args {
     /// Also stream to a running viewer at URL.
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_CONNECT_URL)]
     pub connect: Option<String>,
-    /// Full trajectories (discs, graph, headings) only for every K-th episode and the last round;
-    /// metrics for every tick.
+    /// Full trajectories (discs, graph, headings) and per-tick metrics only for every K-th
+    /// episode and the last round; every episode's outcome is recorded.
     #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub trajectory_every: u64,
     /// The recording file (default: RUN_DIR/recording.rrd).
@@ -41,8 +41,8 @@ pub struct Args {
     /// a core (SCHED_IDLE), `low` is nice 19, `normal` leaves it as started.
     #[arg(long, value_enum, default_value_t = Priority::Idle)]
     pub priority: Priority,
-    /// Create this file once the ports are open (the supervisor waits for it before it starts
-    /// the robots); the same moment the `connected` line is printed.
+    /// Create this file once the ports and the recording are open (the supervisor waits for it
+    /// before it starts the robots), right after the `connected` line is printed.
     #[arg(long, value_name = "FILE")]
     pub ready_file: Option<PathBuf>,
 }

@@ -89,7 +89,8 @@ pub(crate) fn pt(p: [f64; 2]) -> [f32; 2] {
     [p[0] as f32, p[1] as f32]
 }
 
-/// A colour for `t` in [0, 1] (low: dark violet, middle: teal, high: yellow).
+/// A colour for `t` in [0, 1] (low: dark violet, middle: teal, high: yellow); outside [0, 1]
+/// the nearest end, not a number the middle.
 pub fn value_colour(t: f32) -> [u8; 3] {
     const STOPS: [[f32; 3]; 3] = [[68.0, 1.0, 84.0], [33.0, 145.0, 140.0], [253.0, 231.0, 37.0]];
     let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.5 };

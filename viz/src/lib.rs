@@ -4,25 +4,43 @@
 //! the task metrics, the runtime's tick latency, the learner's loss and returns and the
 //! supervisor's events in a rerun recording.
 //!
-//! The recorder is off the critical path: it only subscribes and listens, so the world never
-//! waits for it. Two threads:
+//! The recorder is off the critical path: it only subscribes and polls, so the world never
+//! waits for it. Two threads ([`threads`]):
 //!
-//! - the draining thread (the main thread, at the priority the process was started with) blocks
-//!   on the `state_ev` listener (with a timeout, never spinning), copies every state and leader
-//!   command out of shared memory and hands them over in batches; it does nothing else, so it
-//!   keeps up with the world and the 4-deep state buffer rarely overflows (visual frames lost
-//!   anyway are counted from the gaps in the ticks). The metrics come from a service of their
+//! - the draining thread (the main thread, at the priority the process was started with) wakes
+//!   every [`POLL`] (it is not woken by the ticks, so it does not compete with the robots for a
+//!   core when a state goes out), copies every headings, frames, metrics, progress and events
+//!   sample waiting in shared memory out of it ([`ports`]) and hands them over in batches; it
+//!   does nothing else, so it keeps up with the world and the `frames` buffer
+//!   ([`runtime::msg::frames_depth`] states deep) rarely overflows (states lost anyway are
+//!   counted from the gaps in the episode ticks). The metrics come from a service of their
 //!   own, [`runtime::msg::METRICS_DEPTH`] samples deep: they survive a stall of that many ticks
 //!   (and any loss is counted as `metrics_lost`);
 //! - the recording thread (and the threads rerun starts from it) runs at `--priority`, by
-//!   default Linux `SCHED_IDLE`: it turns the states into rerun rows, buffers them per entity
-//!   and sends each entity's rows as one chunk ([`columns`]), which costs rerun a fraction of
-//!   logging row by row.
+//!   default Linux `SCHED_IDLE`: it turns what was handed over into rerun rows ([`record`]),
+//!   buffers the rows of the frames, the headings, the metrics and the runtime's series per
+//!   entity and sends each entity's rows as one chunk ([`columns`]), which costs rerun a
+//!   fraction of logging row by row (text lines, the learner's progress and the recorder's own
+//!   counters go row by row).
 //!
-//! It stops on a state with [`FLAG_STOP`](runtime::msg::FLAG_STOP) (in a training run, once the learner's last progress
-//! has come too), on SIGINT/SIGTERM, when the world is gone or when the
-//! process that started it is gone; then it records what was handed over, flushes and closes
-//! the recording so the `.rrd` file is complete, and writes `<recording>.stats.json`.
+//! It stops on a state with [`FLAG_STOP`](runtime::msg::FLAG_STOP) (in a training run, once the
+//! learner's last progress has come too, or two minutes after the stop at the latest), on
+//! SIGINT/SIGTERM, when the world's frames publisher is gone without a stop state or when the process
+//! that started it is gone; then it records what was handed over, flushes and closes the
+//! recording so the `.rrd` file is complete, and writes `<recording>.stats.json`
+//! ([`StatsFile`]).
+//!
+//! # Modules
+//!
+//! - [`args`]: the command line, the CPU priority;
+//! - [`ports`]: the iceoryx2 subscriptions, and taking what waits in them;
+//! - [`threads`]: the draining and the recording thread, what passes between them;
+//! - [`record`]: the [`Recorder`], turning states, commands, metrics, progress and events into rows;
+//! - [`columns`]: the rows of one entity buffered and sent as one chunk;
+//! - [`entities`]: the entity paths, colours and geometry, the static scene, the viewer layout;
+//! - [`viewer`]: the recording's sinks (the file, a spawned or a running viewer);
+//! - [`stats`]: what the recorder counts, and the statistics file;
+//! - [`error`]: why it fails.
 //!
 //! # Entities
 //!
@@ -32,12 +50,12 @@
 //! | `arena/<a>` | `Transform3D`: arenas side by side, y up | static |
 //! | `arena/<a>/walls` | `LineStrips2D`, the arena rectangle | static |
 //! | `arena/<a>/anchor` | `Points2D` | static |
-//! | `arena/<a>/success_radius` | `LineStrips2D`, the circle of radius r | static |
+//! | `arena/<a>/success_radius` | `LineStrips2D`, the circle of radius r (inside the arena) | static |
 //! | `arena/<a>/start/leaders`, `arena/<a>/start/followers` | `Boxes2D`, the start regions | static |
 //! | `arena/<a>/leaders`, `arena/<a>/followers` | `Points2D`: positions per frame; radius (the robot's) and colour static | traced episodes |
 //! | `arena/<a>/graph` | `LineStrips2D`: a segment per follower-leader pair within delta, its radius growing with 1/distance | traced episodes |
-//! | `arena/<a>/headings/<leader id>` | `Arrows2D`: the 8 candidate headings (length u_l dt) coloured by the policy's values, the chosen one thick | traced episodes |
-//! | `metrics/J/<a>`, `metrics/reward/<a>`, `metrics/chi/<a>` | `Scalars` (from `metrics`) | every state of a traced episode |
+//! | `arena/<a>/headings/<leader id>` | `Arrows2D`: the candidate headings (length u_l dt) the policy gave a value, coloured by it; all 8 in grey for a policy without values, the chosen one in the leaders' colour; the chosen one thick | traced episodes |
+//! | `metrics/J/<a>`, `metrics/reward/<a>`, `metrics/chi/<a>` | `Scalars` (from `metrics`; no reward at an episode's start) | every state of a traced episode |
 //! | `episodes/J_ratio`, `episodes/chi`, `episodes/success` | `Scalars` | every episode's end |
 //! | `runtime/tick_latency_us`, `runtime/tick_total_us`, `runtime/deadline_misses`, `runtime/rejected_commands` | `Scalars` | every tick of a round with a traced episode |
 //! | `runtime/round_max_latency_us`, `runtime/round_deadline_misses` | `Scalars` | every round's end |
@@ -50,7 +68,8 @@
 //! (T + 1) + episode tick, so an episode's end state is the step before the next episode's start),
 //! `tick` (the header's run tick, as in the world's statistics; an episode's end and the next
 //! episode's start share a tick, and on this timeline the start hides the end), `episode` (round *
-//! arenas + arena) and `wall_time` (when the state was taken out of shared memory).
+//! arenas + arena; the runtime's series are on the round's first) and `wall_time` (when the state
+//! was taken out of shared memory).
 #![warn(missing_docs)]
 
 pub mod args;
@@ -78,8 +97,8 @@ use runtime::scenario::Scenario;
 use std::sync::Arc;
 use std::time::Duration;
 
-/// The line the recorder prints on stdout once its ports are open: states published from then
-/// on reach it.
+/// The line the recorder prints on stdout once its ports and the recording are open: states
+/// published from then on reach it.
 pub const READY_LINE: &str = "swarm-recorder: connected";
 
 /// Now, nanoseconds since the epoch (0 before it).

@@ -84,8 +84,9 @@ pub fn open_ports(node: &Node<Svc>, names: &ServiceNames, training: bool, timeou
     Ok(Ports { frames, headings, metrics, progress, events, frames_service })
 }
 
-/// The leaders' commands of one headings sample, as the commands they were (a leader whose
-/// command missed the tick has none).
+/// The leaders' commands of one headings sample, as the commands they were: one per leader
+/// with an entry, its arenas filled in. A leader whose command missed the tick (no heading and
+/// no value) has none; entries of an arena beyond [`MAX_ARENAS`] are ignored.
 pub fn commands_of(h: &StateHeader, headings: &[LeaderHeading]) -> Vec<Command> {
     let mut out: Vec<Command> = vec![];
     for l in headings {

@@ -44,16 +44,21 @@ pub struct Metrics {
 /// The run's series (a row per episode or tick) are sent at least this often.
 pub const RUN_FLUSH_AFTER: Duration = Duration::from_secs(1);
 
-/// Rows buffered before they are sent as one chunk per entity...
+/// States and metrics samples buffered before the buffered rows are sent as one chunk per
+/// entity...
 pub const FLUSH_ROWS: usize = 256;
 /// ...or this long after the first of them arrived (a live viewer lags at most this much).
 pub const FLUSH_AFTER: Duration = Duration::from_millis(200);
 
-/// Turns states and commands into rerun data; knows nothing of iceoryx2.
+/// Turns states, commands, metrics, learner progress and supervisor events into rerun data;
+/// knows nothing of iceoryx2.
 ///
-/// Rows are buffered per entity and sent as chunks (at every episode end, every
-/// [`FLUSH_ROWS`] states, [`FLUSH_AFTER`] after the oldest buffered row, and at the end), which
-/// costs rerun a small fraction of logging row by row.
+/// The rows of frames, headings and per-arena metrics are buffered per entity and sent as
+/// chunks by [`Recorder::maybe_flush`] (after an episode end, once [`FLUSH_ROWS`] states and
+/// metrics samples are buffered, or [`FLUSH_AFTER`] after the oldest of them) and at the end;
+/// the run's series (a row per tick or episode) at most every [`RUN_FLUSH_AFTER`] and at the
+/// end. This costs rerun a small fraction of logging row by row. Text lines, the learner's
+/// progress and the drop counters are logged row by row.
 pub struct Recorder {
     rec: RecordingStream,
     p: HerdingParams,
@@ -192,8 +197,8 @@ impl Recorder {
         self.oldest_buffered.get_or_insert_with(Instant::now);
     }
 
-    /// Sends the buffered rows when an episode ended, enough rows are buffered, or the oldest
-    /// has waited long enough.
+    /// Sends the buffered rows when an episode ended, enough states and metrics samples are
+    /// buffered, or the oldest has waited long enough.
     pub fn maybe_flush(&mut self) -> rerun::RecordingStreamResult<()> {
         let due = self.episode_ended || self.buffered >= FLUSH_ROWS || self.oldest_buffered.is_some_and(|t| t.elapsed() >= FLUSH_AFTER);
         if due {
@@ -202,7 +207,8 @@ impl Recorder {
         Ok(())
     }
 
-    /// Sends every buffered row.
+    /// Sends every buffered row of the arenas, and the run's series when they were last sent
+    /// [`RUN_FLUSH_AFTER`] ago or longer.
     pub fn flush(&mut self) -> rerun::RecordingStreamResult<()> {
         for (a, c) in self.columns.iter_mut().enumerate() {
             c.flush(&self.rec, a)?;

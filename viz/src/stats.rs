@@ -12,9 +12,11 @@ pub struct RecorderStats {
     pub states: u64,
     /// Visual frames logged (one per arena and state of a traced episode).
     pub frames: u64,
-    /// Visual frames of traced episodes not drawn because newer states were already pending.
+    /// Visual frames of traced episodes not drawn because the recording thread was behind and
+    /// newer states of the same hand-over were pending.
     pub frames_skipped: u64,
-    /// States that never reached the recorder (its buffer overflowed), from gaps in the ticks.
+    /// States that never reached the recorder (its buffer overflowed), from gaps in the episode
+    /// ticks.
     pub states_lost: u64,
     /// States the recorder received but dropped: its backlog was full (the recording thread,
     /// at its low priority, got too little CPU).
@@ -24,7 +26,8 @@ pub struct RecorderStats {
     /// Heading sets of drawn frames never drawn: the leader's command did not reach the
     /// recorder (its buffer overflowed) or came too late.
     pub heading_sets_missing: u64,
-    /// States or commands of another version or layout, ignored.
+    /// States, commands, metrics, learner progress or supervisor events of another version
+    /// or layout, ignored.
     pub bad_messages: u64,
     /// Arena-episodes that started (from the metrics).
     pub episodes_started: u64,

@@ -26,18 +26,20 @@ pub const POLL: Duration = Duration::from_millis(10);
 const LEARNER_GRACE: Duration = Duration::from_secs(120);
 
 /// Most bytes of states and commands waiting for the recording thread; beyond it the draining
-/// thread drops what it receives (and counts it).
+/// thread drops the states and commands of a hand-over (and counts the states), keeping its
+/// metrics, progress and events. The last hand-over is never dropped.
 const MAX_BACKLOG_BYTES: usize = 256 << 20;
 /// With more states than this waiting, the recording thread draws only the newest frame of each
 /// hand-over (and every episode end) to catch up; the metrics of every state are still recorded.
 const SKIP_BACKLOG: usize = 1024;
-/// The draining thread hands over at most this many states at once...
+/// The draining thread hands over once this many states are waiting...
 const HANDOFF_STATES: usize = 32;
-/// ...and at least this often while states come in (so the recording thread, and a live viewer,
-/// lag little): one hand-over wakes the recording thread once, not once per tick.
+/// ...and at least this often while anything comes in (so the recording thread, and a live
+/// viewer, lag little): one hand-over wakes the recording thread once, not once per tick.
 const HANDOFF_AFTER: Duration = Duration::from_millis(20);
 
-/// What the draining thread hands over: the states and commands of one or more wake-ups.
+/// What the draining thread hands over: the states, leader commands, metrics, learner progress
+/// (with the time it was taken) and supervisor events of one or more passes over shared memory.
 #[derive(Default)]
 pub(crate) struct Wake {
     pub(crate) states: Vec<State>,
@@ -78,9 +80,15 @@ fn hand_over(backlog: &Backlog, tx: &Sender<Wake>, wake: Wake, force: bool) -> R
     tx.send(wake).map_err(|_| RecorderError::RecordingStopped)
 }
 
-/// The draining thread (the process's main thread, at its normal priority): blocks on the state
-/// event, copies every state and leader command out of shared memory and hands them over. It
-/// does nothing else, so it keeps up with the world and the subscriber buffers never overflow.
+/// The draining thread (the process's main thread, at its normal priority): every [`POLL`]
+/// (not woken by the ticks, so it does not compete with the robots for a core at the moment a
+/// state goes out) it copies everything waiting in shared memory out ([`Ports::take_waiting`])
+/// and hands it over at every episode end, once [`HANDOFF_STATES`] states are waiting,
+/// [`HANDOFF_AFTER`] after the last hand-over, and at the end. It does nothing else, so it keeps
+/// up with the world and the frames buffer rarely overflows. It ends on the world's stop (in a
+/// training run once the learner said it is done, or [`LEARNER_GRACE`] later), on SIGINT or
+/// SIGTERM (after one last pass), when the world's frames publisher is gone without a stop, or
+/// when the process that started it is gone.
 pub(crate) fn drain(
     node: &Node<Svc>,
     ports: &Ports,

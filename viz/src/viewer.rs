@@ -23,7 +23,8 @@ fn local_viewer_url(port: u16) -> String {
 }
 
 /// Where to stream besides the file: `--connect`'s URL, or the viewer `--viewer` spawns from
-/// the `rerun` on PATH (none when there is none: the file only, and how to open it is printed).
+/// the `rerun` on PATH (when there is none, `--connect`'s URL or none: the file only, and how
+/// to open it is printed on stderr).
 pub fn viewer_url(args: &Args) -> Result<Option<String>, RecorderError> {
     if !args.viewer {
         return Ok(args.connect.clone());

@@ -65,10 +65,11 @@ pub(crate) fn heading_arrows(values: &[f32; 8], chosen: i32, origin: [f32; 2], l
 }
 
 impl Recorder {
-    /// Records a batch of states received at one wake-up, oldest first: the metrics of every
-    /// state, and the visual frames of every state of a traced episode; when `behind`, only of
-    /// the newest and of episode ends (the others are counted as skipped). Returns true once a
-    /// stop state was seen.
+    /// Records a batch of states handed over at once, oldest first: the visual frames of every
+    /// state of a traced episode; when `behind`, only of the newest and of episode ends (the
+    /// others are counted as skipped). Counts the states lost before each, logs the drop
+    /// counters when they changed, then records the commands that came before their state.
+    /// Returns true when the batch holds a stop state.
     pub fn on_states(&mut self, batch: &[State], behind: bool) -> rerun::RecordingStreamResult<bool> {
         let mut stop = false;
         let newest = batch.len().saturating_sub(1);
@@ -173,8 +174,10 @@ impl Recorder {
     }
 
     /// Records a leader's candidate headings for the frame of the command's tick, coloured by
-    /// the values its policy gave them. Followers' commands, greetings and commands of ticks
-    /// whose frame was not drawn are ignored.
+    /// the values its policy gave them (see `heading_arrows`). A command that comes before the
+    /// state of its tick is kept for the next batch of states. Followers' commands, greetings,
+    /// a leader's second command of a tick and commands of ticks whose frame was not drawn are
+    /// ignored.
     pub fn on_command(&mut self, c: &Command) -> rerun::RecordingStreamResult<()> {
         if c.header.tick == HELLO_TICK || c.header.robot as usize >= self.p.leaders {
             return Ok(());

@@ -41,8 +41,9 @@ impl RunColumns {
 }
 
 impl Recorder {
-    /// Records a batch of metrics samples, oldest first: J, chi and the reward of every arena,
-    /// the episode starts and ends, the tick latency and the runtime's counters. Metrics are never skipped; samples that never arrived are counted
+    /// Records a batch of metrics samples, oldest first: J, chi and the reward of every arena
+    /// (per tick in traced episodes), the episode starts and ends, the tick latency and the
+    /// runtime's counters. Metrics are never skipped; samples that never arrived are counted
     /// as `metrics_lost`.
     pub fn on_metrics(&mut self, batch: &[Metrics]) -> rerun::RecordingStreamResult<()> {
         for m in batch {
@@ -153,8 +154,9 @@ impl Recorder {
     }
 
     /// Records the learner's progress: its loss, the return of the episode it fitted, the mean
-    /// return of the last 100 and the weights version, on the `episode` timeline (episodes
-    /// fitted). A repeat of the last version is skipped.
+    /// return of the last 100 and the weights version, on the `episode` (episodes fitted) and
+    /// `wall_time` timelines. Progress of no fitted episode, or of no more episodes than the
+    /// last recorded, is skipped (it still tells whether training is complete).
     pub fn on_progress(&mut self, p: &LearnerProgress, wall_ns: i64) -> rerun::RecordingStreamResult<()> {
         if p.version != MSG_VERSION {
             self.stats.bad_messages += 1;
