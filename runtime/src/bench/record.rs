@@ -45,7 +45,7 @@ pub fn record(ticks: usize, episodes: usize, repeats: usize) -> anyhow::Result<(
                 "| {r} | {} | {p50:.1} | {p99:.1} | {tot:.1} | {:.2} | {} | {} | {} | {} |",
                 if record { "on" } else { "off" },
                 bytes as f64 / (1 << 20) as f64,
-                f(|r| r.cpu_ms.to_string()),
+                f(|r| r.cpu_ms.map_or("-".into(), |c| c.to_string())),
                 f(|r| r.frames_skipped.to_string()),
                 f(|r| r.states_lost.to_string()),
                 f(|r| r.metrics_lost.to_string())

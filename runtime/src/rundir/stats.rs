@@ -178,10 +178,11 @@ pub struct RecordingStats {
     /// rerun's error when the last flush did not reach every sink: a viewer (`--viewer`,
     /// `--connect`) that is gone or never listened. The file is written all the same.
     pub flush_error: Option<String>,
-    /// Why the recorder stopped (the stop state, a signal, the world gone).
+    /// Why the recorder stopped: `Stop` (the world's stop state), `Terminated` (a signal),
+    /// `WorldGone`, `Orphaned` (its parent died).
     #[serde(default)]
     pub ending: String,
-    /// CPU time the recorder used, milliseconds.
+    /// CPU time the recorder used, milliseconds; `null` when the system did not tell.
     #[serde(default)]
-    pub cpu_ms: f64,
+    pub cpu_ms: Option<f64>,
 }

@@ -4,8 +4,8 @@
 //! `.rrd` files back through the real `rerun` command line.
 #![allow(dead_code)]
 
-use runtime::transport::Namespace;
 use runtime::scenario::Scenario;
+use runtime::transport::Namespace;
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
