@@ -12,6 +12,7 @@ use std::time::Instant;
 
 /// The herding core in process: model ticks, Q forward and backward, the paper's protocol.
 pub fn model(episodes: usize) -> anyhow::Result<()> {
+    // long: one measurement after another, each printed as it is taken
     let p = HerdingParams::default();
     let mut rng = Rng::new(1);
     // model ticks (1 leader, 5 followers)

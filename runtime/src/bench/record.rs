@@ -11,6 +11,7 @@ use anyhow::anyhow;
 /// latency of an evaluation run (the paper's arena, greedy on a Q-network so that every tick
 /// draws eight valued arrows) and the throughput of a training run through the processes.
 pub fn record(ticks: usize, episodes: usize, repeats: usize) -> anyhow::Result<()> {
+    // long: two interleaved series (evaluation, training) and their table, printed in order
     let exe = std::env::current_exe().map_err(|e| anyhow!("cannot find the swarm binary: {e}"))?;
     let recorder = exe.with_file_name("swarm-recorder");
     if !recorder.is_file() {

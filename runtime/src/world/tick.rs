@@ -26,6 +26,8 @@ pub(super) fn serve(
     fan: &FanOut,
     ports: &WorldPorts,
 ) -> Result<(), WorldError> {
+    // 89 lines: the loop is the tick protocol of ARCHITECTURE.md ("The tick") in its order,
+    // top to bottom; what is not the sequence itself is in the functions below
     let p = &scenario.herding;
     let (leaders, robots, arenas) = (p.leaders, p.leaders + p.followers, scenario.run.arenas);
     // the supervisor starts the robots once the services exist
