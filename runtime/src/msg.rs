@@ -2,7 +2,7 @@
 //!
 //! All payloads are `#[repr(C)]`, self-contained (no heap, no pointers) and carry
 //! [`MSG_VERSION`], so that a process written by somebody else can subscribe by service name
-//! alone (see [`crate::transport::ServiceNames`] for the names):
+//! alone (see `transport::ServiceNames` for the names):
 //!
 //! | service            | pattern        | payload                                  | publisher | subscribers |
 //! |--------------------|----------------|------------------------------------------|-----------|-------------|

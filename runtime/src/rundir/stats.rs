@@ -76,10 +76,10 @@ pub struct WorldStats {
     /// Times the world woke up to collect commands, over all ticks.
     #[serde(default)]
     pub exchange_wakes: u64,
-    /// Whether the world woke the robots at SCHED_FIFO ([`crate::world::wake::FanOut`]).
+    /// Whether the world woke the robots at SCHED_FIFO (the world's `FanOut`).
     #[serde(default)]
     pub fanout_fifo: bool,
-    /// The CPU the world ran on when it pinned itself ([`crate::world::wake::pin_world`]).
+    /// The CPU the world ran on when it pinned itself (the world's `pin_world`).
     #[serde(default)]
     pub world_cpu: Option<usize>,
 }
