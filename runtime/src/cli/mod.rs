@@ -179,3 +179,53 @@ fn override_common(s: &mut Scenario, arenas: Option<usize>, seed: Option<u64>) {
 fn current_exe() -> Result<PathBuf, CliError> {
     std::env::current_exe().map_err(|e| anyhow::anyhow!("cannot find the swarm binary: {e}"))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(args: &str) -> Command {
+        Cli::try_parse_from(std::iter::once("swarm").chain(args.split_whitespace())).expect("parses").command
+    }
+
+    #[test]
+    fn every_command_takes_the_scenario_as_its_first_argument() {
+        let path = Some(PathBuf::from("s.toml"));
+        match parse("eval s.toml --policy drive") {
+            Command::Eval(a) => assert_eq!(a.scenario.scenario, path),
+            c => panic!("{c:?}"),
+        }
+        match parse("rollout s.toml --policy greedy --episode 3") {
+            Command::Rollout(a) => assert_eq!(a.scenario.scenario, path),
+            c => panic!("{c:?}"),
+        }
+        for cmd in ["run s.toml", "train s.toml", "stress s.toml"] {
+            let got = match parse(cmd) {
+                Command::Run(a) => a.scenario.scenario,
+                Command::Train(a) => a.scenario.scenario,
+                Command::Stress(a) => a.scenario.scenario,
+                c => panic!("{c:?}"),
+            };
+            assert_eq!(got, path, "{cmd}");
+        }
+        assert!(Cli::try_parse_from(["swarm", "eval", "--scenario", "s.toml", "--policy", "drive"]).is_err(), "one form only");
+    }
+
+    #[test]
+    fn a_stress_run_with_kills_restarts_its_robots_and_a_crowd_has_no_collisions() {
+        let Command::Stress(a) = parse("stress --leaders 2 --followers 300 --ticks 50 --kill robot:3@10 --rate 20") else { panic!() };
+        let s = stress::stress_scenario(&a).expect("a valid stress scenario");
+        assert_eq!((s.herding.leaders, s.herding.followers, s.herding.horizon, s.run.episodes), (2, 300, 50, 1));
+        assert_eq!(s.faults, [crate::scenario::Fault::parse_kill("robot:3@10").unwrap()]);
+        assert_eq!(s.restart.robot.policy, crate::scenario::RestartKind::OnFailure);
+        assert_eq!((s.run.mode, s.run.rate_hz), (crate::scenario::Mode::RealTime, 20.0));
+        // 302 discs of 5.5 cm cover more than a third of 6 m^2
+        assert!(!s.run.collisions && s.run.substeps == 1);
+        let Command::Stress(few) = parse("stress --ticks 10") else { panic!() };
+        let s = stress::stress_scenario(&few).unwrap();
+        assert!(s.run.collisions && s.faults.is_empty());
+        assert_eq!(s.restart.robot.policy, crate::scenario::RestartKind::Never);
+        let Command::Stress(bad) = parse("stress --kill robot3@10") else { panic!() };
+        assert!(stress::stress_scenario(&bad).unwrap_err().to_string().contains("unknown target `robot3`"));
+    }
+}
