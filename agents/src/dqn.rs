@@ -118,16 +118,16 @@ pub fn validate(net: &SetNet, h: &HerdingParams, t: &TrainParams, seed: u64, epi
 /// The bounded replay: raw states (the transitions' inputs, followers then leaders), as f32.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Replay {
-    stride: usize,
+    pub(crate) stride: usize,
     capacity: usize,
     next: usize,
     len: usize,
-    state: Vec<f32>,
-    next_state: Vec<f32>,
-    leader: Vec<u16>,
-    action: Vec<u8>,
-    label: Vec<f32>,
-    discount: Vec<f32>,
+    pub(crate) state: Vec<f32>,
+    pub(crate) next_state: Vec<f32>,
+    pub(crate) leader: Vec<u16>,
+    pub(crate) action: Vec<u8>,
+    pub(crate) label: Vec<f32>,
+    pub(crate) discount: Vec<f32>,
 }
 
 impl Replay {

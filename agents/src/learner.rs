@@ -21,6 +21,7 @@
 //! ```
 
 use crate::dqn::{DeepQ, Validation};
+use crate::teamq::TeamQ;
 use crate::mlp32::Mlp32Batch;
 use crate::params::{HerdingParams, TargetKind, TrainParams};
 use crate::qnet::{Optimiser, QFunction, QModel, QNet};
@@ -139,6 +140,7 @@ struct Paper {
 enum Method {
     Paper(Box<Paper>),
     Deep(Box<DeepQ>),
+    Team(Box<TeamQ>),
 }
 
 /// The learner's whole state: it can be saved and resumed exactly.
@@ -192,6 +194,7 @@ impl Learner {
                 Method::Paper(Box::new(Paper { net, target, opt, samples: vec![], next_slot: 0 }))
             }
             QFunction::Sets(net) => Method::Deep(Box::new(DeepQ::new(net, &herding, &train))),
+            QFunction::Team(net) => Method::Team(Box::new(TeamQ::new(net, &herding, &train))),
         };
         let received = vec![0; herding.leaders];
         Self {
@@ -212,6 +215,7 @@ impl Learner {
         let net = match &self.method {
             Method::Paper(m) => QFunction::Paper(m.net.clone()),
             Method::Deep(d) => QFunction::Sets(d.chosen().clone()),
+            Method::Team(d) => QFunction::Team(d.chosen().clone()),
         };
         QModel { net, followers: self.herding.followers, leaders: self.herding.leaders, sort_followers: self.train.sort_followers }
     }
@@ -221,6 +225,7 @@ impl Learner {
         match &self.method {
             Method::Paper(m) => QFunction::Paper(m.net.clone()),
             Method::Deep(d) => QFunction::Sets(d.net.clone()),
+            Method::Team(d) => QFunction::Team(d.net.clone()),
         }
     }
 
@@ -229,6 +234,7 @@ impl Learner {
         match &self.method {
             Method::Paper(_) => &[],
             Method::Deep(d) => &d.history,
+            Method::Team(d) => &d.history,
         }
     }
 
@@ -237,6 +243,7 @@ impl Learner {
         match &self.method {
             Method::Paper(_) => &[],
             Method::Deep(d) => &d.average_history,
+            Method::Team(d) => &d.average_history,
         }
     }
 
@@ -245,6 +252,7 @@ impl Learner {
         match &self.method {
             Method::Paper(_) => None,
             Method::Deep(d) => d.best_validation(),
+            Method::Team(d) => d.best_validation(),
         }
     }
 
@@ -263,6 +271,7 @@ impl Learner {
         match &self.method {
             Method::Paper(m) => m.samples.len(),
             Method::Deep(d) => d.samples(),
+            Method::Team(d) => d.samples(),
         }
     }
 
@@ -344,6 +353,25 @@ impl Learner {
                 loss
             }
             Method::Deep(d) => {
+                for (leader, steps) in buf.steps.into_iter().enumerate() {
+                    let steps: Vec<Step> = steps.into_iter().flatten().collect();
+                    let rewards: Vec<f64> = steps.iter().map(|s| s.1).collect();
+                    let actions: Vec<usize> = steps.iter().map(|s| s.2).collect();
+                    let inputs: Vec<Vec<f64>> = steps.into_iter().map(|s| s.0).collect();
+                    returns += rewards.iter().sum::<f64>();
+                    d.add_episode(leader, &inputs, &actions, &rewards, t);
+                }
+                let loss = d.fit(h, t, self.next_episode, &mut self.rng);
+                let done = self.next_episode + 1;
+                if done.is_multiple_of(t.target_sync_episodes as u64) {
+                    d.sync_target();
+                }
+                if t.validate_every > 0 && (done.is_multiple_of(t.validate_every as u64) || done == t.episodes as u64) {
+                    validation = Some(d.validate(h, t, self.seed, done));
+                }
+                loss
+            }
+            Method::Team(d) => {
                 for (leader, steps) in buf.steps.into_iter().enumerate() {
                     let steps: Vec<Step> = steps.into_iter().flatten().collect();
                     let rewards: Vec<f64> = steps.iter().map(|s| s.1).collect();

@@ -15,6 +15,8 @@ pub mod qnet;
 pub mod rng;
 pub mod setnet;
 mod setnet_kernels;
+pub mod team;
+pub mod teamq;
 pub mod train;
 
 use std::io::Write;

@@ -192,7 +192,7 @@ pub enum TargetKind {
     Bootstrapped,
     /// Off-policy n-step Q-learning: the discounted sum of `n_step` rewards plus the target
     /// network's value of the heading the online network prefers at t+n (double DQN), through
-    /// the time limit. Needs `network = "sets"`.
+    /// the time limit. Needs `network = "sets"` or `"team"`.
     GreedyNStep,
 }
 
@@ -207,6 +207,10 @@ pub enum NetworkKind {
     /// max pooling; the arena mirrored so that the anchor lies in its lower-left quarter) and one
     /// output per heading.
     Sets,
+    /// Several leaders, one network shared by all (parameter sharing), each leader deciding
+    /// from its own view: the followers and the other leaders within delta of it, each as a
+    /// permutation-invariant set ([`crate::team`]); the team's reward; one output per heading.
+    Team,
 }
 
 /// How the training protocol runs (paper section 2.3 and the spec's choices).
@@ -383,12 +387,12 @@ impl TrainParams {
         if self.target != TargetKind::LambdaReturn && self.target_sync_episodes == 0 {
             return Err(bad("target_sync_episodes", self.target_sync_episodes, "at least 1"));
         }
-        let deep = self.network == NetworkKind::Sets;
+        let deep = self.network != NetworkKind::Paper;
         if deep != (self.target == TargetKind::GreedyNStep) {
             return Err(bad(
                 "target",
                 self.target,
-                "network = \"sets\" learns with target = \"greedy-n-step\", the paper's network with lambda-return or bootstrapped",
+                "network = \"sets\" or \"team\" learns with target = \"greedy-n-step\", the paper's network with lambda-return or bootstrapped",
             ));
         }
         if deep {

@@ -14,6 +14,7 @@ use crate::model::{self, ArenaState, HEADINGS};
 use crate::params::{HerdingParams, NetworkKind, OptimiserKind, TrainParams};
 use crate::rng::Rng;
 use crate::setnet::{SetNet, FOLLOWER_FEATURES};
+use crate::team::{LeaderView, TeamNet, TEAM_FOLLOWER_FEATURES};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -272,6 +273,8 @@ pub enum QFunction {
     Paper(QNet),
     /// The permutation-invariant, leader-centric network ([`crate::setnet`]).
     Sets(SetNet),
+    /// The team network: each leader on its own view ([`crate::team`]).
+    Team(TeamNet),
 }
 
 /// What it takes to rebuild a [`QFunction`] from its flat parameters (the weights message).
@@ -279,11 +282,12 @@ pub enum QFunction {
 pub struct Layout {
     /// The architecture.
     pub network: NetworkKind,
-    /// Inputs: 2F + 2L for the paper's network, numbers per follower for the set network.
+    /// Inputs: 2F + 2L for the paper's network, numbers per follower for the set and team networks.
     pub inputs: usize,
     /// Hidden units.
     pub hidden: usize,
-    /// Units of the per-follower layer (set network; 0 for the paper's).
+    /// Units of the per-follower layer (set network; each per-robot layer of the team network;
+    /// 0 for the paper's).
     pub embed: usize,
 }
 
@@ -293,6 +297,7 @@ impl Layout {
         match t.network {
             NetworkKind::Paper => Self { network: NetworkKind::Paper, inputs: h.input_len(), hidden: t.hidden, embed: 0 },
             NetworkKind::Sets => Self { network: NetworkKind::Sets, inputs: FOLLOWER_FEATURES, hidden: t.hidden, embed: t.embed },
+            NetworkKind::Team => Self { network: NetworkKind::Team, inputs: TEAM_FOLLOWER_FEATURES, hidden: t.hidden, embed: t.embed },
         }
     }
 }
@@ -303,6 +308,7 @@ impl QFunction {
         match t.network {
             NetworkKind::Paper => Self::Paper(QNet::random(h.input_len(), t.hidden, rng)),
             NetworkKind::Sets => Self::Sets(SetNet::random(t.embed, t.hidden, rng)),
+            NetworkKind::Team => Self::Team(TeamNet::random(t.embed, t.hidden, rng)),
         }
     }
 
@@ -311,6 +317,7 @@ impl QFunction {
         match self {
             Self::Paper(n) => Layout { network: NetworkKind::Paper, inputs: n.inputs(), hidden: n.hidden(), embed: 0 },
             Self::Sets(n) => Layout { network: NetworkKind::Sets, inputs: FOLLOWER_FEATURES, hidden: n.hidden, embed: n.embed },
+            Self::Team(n) => Layout { network: NetworkKind::Team, inputs: TEAM_FOLLOWER_FEATURES, hidden: n.hidden, embed: n.embed },
         }
     }
 
@@ -319,6 +326,7 @@ impl QFunction {
         match self {
             Self::Paper(n) => n.flat(),
             Self::Sets(n) => n.params.iter().map(|&x| x as f64).collect(),
+            Self::Team(n) => n.params.iter().map(|&x| x as f64).collect(),
         }
     }
 
@@ -334,6 +342,13 @@ impl QFunction {
                 SetNet::from_params(layout.embed, layout.hidden, v.iter().map(|&x| x as f32).collect()).map(Self::Sets)
             }
             NetworkKind::Sets => None,
+            NetworkKind::Team if layout.inputs == TEAM_FOLLOWER_FEATURES => {
+                if v.iter().any(|&x| x as f32 as f64 != x && x.is_finite()) {
+                    return None;
+                }
+                TeamNet::from_params(layout.embed, layout.hidden, v.iter().map(|&x| x as f32).collect()).map(Self::Team)
+            }
+            NetworkKind::Team => None,
         }
     }
 
@@ -342,6 +357,16 @@ impl QFunction {
         match self {
             Self::Paper(n) => n.heading_values(s, leader, p, buf),
             Self::Sets(n) => n.heading_values(s, leader, p),
+            Self::Team(n) => n.heading_values(s, leader, p),
+        }
+    }
+
+    /// Q of each heading of the leader whose view is `view`: the team network's values; `None`
+    /// for the other architectures, which need the whole state.
+    pub fn view_values(&self, view: &LeaderView, p: &HerdingParams) -> Option<[f64; HEADINGS]> {
+        match self {
+            Self::Team(n) => Some(n.view_values(view, p)),
+            Self::Paper(_) | Self::Sets(_) => None,
         }
     }
 
@@ -350,6 +375,7 @@ impl QFunction {
         match self {
             Self::Paper(n) => n.param_count(),
             Self::Sets(n) => n.params.len(),
+            Self::Team(n) => n.params.len(),
         }
     }
 }
@@ -369,7 +395,7 @@ pub struct QFile {
     pub followers: usize,
     /// Leaders L the input was laid out for.
     pub leaders: usize,
-    /// Inputs: 2F + 2L (paper), numbers per follower (sets).
+    /// Inputs: 2F + 2L (paper), numbers per follower (sets, team).
     pub inputs: usize,
     /// Hidden units.
     pub hidden: usize,
@@ -505,6 +531,12 @@ impl QModel {
                     return Err(layout(format!("inputs = {} but the set network takes {FOLLOWER_FEATURES} per follower", f.inputs)));
                 }
                 SetNet::param_count(f.embed, f.hidden)
+            }
+            NetworkKind::Team => {
+                if f.inputs != TEAM_FOLLOWER_FEATURES {
+                    return Err(layout(format!("inputs = {} but the team network takes {TEAM_FOLLOWER_FEATURES} per follower", f.inputs)));
+                }
+                TeamNet::param_count(f.embed, f.hidden)
             }
         };
         if f.params.iter().any(|v| !v.is_finite()) {

@@ -217,7 +217,7 @@ pub struct Activations {
 
 /// C (m x n) = beta C + A B with A m x k and B k x n, each given with its row and column strides.
 #[allow(clippy::too_many_arguments)]
-fn gemm(
+pub(crate) fn gemm(
     m: usize,
     k: usize,
     n: usize,
@@ -254,21 +254,21 @@ fn gemm(
 }
 
 /// Fills each of `rows` rows of `out` (width `bias.len()`) with `bias`.
-fn fill_rows(out: &mut Vec<f32>, rows: usize, bias: &[f32]) {
+pub(crate) fn fill_rows(out: &mut Vec<f32>, rows: usize, bias: &[f32]) {
     out.clear();
     for _ in 0..rows {
         out.extend_from_slice(bias);
     }
 }
 
-fn relu(v: &mut [f32]) {
+pub(crate) fn relu(v: &mut [f32]) {
     for x in v {
         *x = x.max(0.0);
     }
 }
 
 /// Adds the column sums of `m` (rows of width `g.len()`) to `g`.
-fn column_sums(m: &[f32], g: &mut [f32]) {
+pub(crate) fn column_sums(m: &[f32], g: &mut [f32]) {
     for row in m.chunks_exact(g.len()) {
         for (gi, x) in g.iter_mut().zip(row) {
             *gi += x;
