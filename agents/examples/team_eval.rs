@@ -45,11 +45,16 @@ fn policy(name: &str, h: &HerdingParams) -> Result<Box<dyn Policy>, String> {
         "drive-view" => Box::new(Decentralised::new(InView::new(Drive::new(h.clone()), h.clone()), h.clone())),
         path => {
             let model = QModel::load(std::path::Path::new(path)).map_err(|e| e.to_string())?;
-            match model.net {
-                QFunction::Team(net) => Box::new(Decentralised::new(TeamGreedy::new(net, h.clone()), h.clone())),
-                _ => Box::new(Greedy::new(model, h.clone(), path)?),
-            }
+            model_policy(model, h)?
         }
+    })
+}
+
+/// A team network with every leader on its own view; any other network greedy on the whole state.
+fn model_policy(model: QModel, h: &HerdingParams) -> Result<Box<dyn Policy>, String> {
+    Ok(match model.net {
+        QFunction::Team(net) => Box::new(Decentralised::new(TeamGreedy::new(net, h.clone()), h.clone())),
+        _ => Box::new(Greedy::new(model, h.clone(), "q")?),
     })
 }
 
@@ -71,9 +76,8 @@ fn main() -> Result<(), String> {
             let last = QModel { net: learner.net(), ..learner.model() };
             for (name, model) in [("selected", learner.model()), ("last", last)] {
                 for horizon in [100, 300] {
-                    let QFunction::Team(net) = &model.net else { return Err("not a team network: set network = \"team\"".into()) };
-                    let mut g = Decentralised::new(TeamGreedy::new(net.clone(), h.clone()), h.clone());
-                    out[format!("{name}_T{horizon}")] = serde_json::to_value(eval(&h, &mut g, horizon)).map_err(|e| e.to_string())?;
+                    let mut g = model_policy(model.clone(), &h)?;
+                    out[format!("{name}_T{horizon}")] = serde_json::to_value(eval(&h, g.as_mut(), horizon)).map_err(|e| e.to_string())?;
                 }
             }
             if let Ok(file) = std::env::var("TEAM_EVAL_SAVE") {
@@ -88,8 +92,11 @@ fn main() -> Result<(), String> {
         (Some("eval"), Some(path)) => {
             let (h, _) = scenario(path, "")?;
             let name = args.get(3).ok_or(usage)?;
-            let horizons: Vec<usize> =
-                if args.len() > 4 { args[4..].iter().map(|a| a.parse().map_err(|e| format!("horizon {a}: {e}"))).collect::<Result<_, _>>()? } else { vec![100, 300] };
+            let horizons: Vec<usize> = if args.len() > 4 {
+                args[4..].iter().map(|a| a.parse().map_err(|e| format!("horizon {a}: {e}"))).collect::<Result<_, _>>()?
+            } else {
+                vec![100, 300]
+            };
             for horizon in horizons {
                 let mut p = policy(name, &h)?;
                 let started = Instant::now();

@@ -21,11 +21,11 @@
 //! ```
 
 use crate::dqn::{DeepQ, Validation};
-use crate::teamq::TeamQ;
 use crate::mlp32::Mlp32Batch;
 use crate::params::{HerdingParams, TargetKind, TrainParams};
 use crate::qnet::{Optimiser, QFunction, QModel, QNet};
 use crate::rng::{Rng, Stream};
+use crate::teamq::TeamQ;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;

@@ -13,9 +13,9 @@
 //! use agents::rng::Rng;
 //! use agents::team::{leader_view, TeamNet};
 //! let p = HerdingParams { leaders: 2, followers: 3, ..Default::default() };
-//! let s = ArenaState { leaders: vec![[2.8, 1.8], [0.2, 0.2]], followers: vec![[1.5, 1.0], [2.5, 1.5], [0.1, 1.9]] };
+//! let s = ArenaState { leaders: vec![[2.8, 1.8], [0.2, 0.2]], followers: vec![[1.6, 1.0], [2.5, 1.5], [0.1, 1.9]] };
 //! let v = leader_view(&s, 0, &p);
-//! assert_eq!(v.followers, vec![[1.5, 1.0], [2.5, 1.5]]); // (0.1, 1.9) is 2.7 m away
+//! assert_eq!(v.followers, vec![[1.6, 1.0], [2.5, 1.5]]); // (0.1, 1.9) is 2.7 m away
 //! assert!(v.leaders.is_empty()); // the other leader is 3.1 m away
 //! let net = TeamNet::random(8, 16, &mut Rng::new(1));
 //! // the values from the view alone are those from the whole state, bit for bit
@@ -82,7 +82,14 @@ fn norm(v: Vec2) -> f64 {
 }
 
 /// Appends the encoding of `view` (in the mirrored `frame`) to the three row buffers.
-fn encode_view(view: &LeaderView, p: &HerdingParams, frame: Frame, followers: &mut Vec<f32>, leaders: &mut Vec<f32>, global: &mut Vec<f32>) {
+fn encode_view(
+    view: &LeaderView,
+    p: &HerdingParams,
+    frame: Frame,
+    followers: &mut Vec<f32>,
+    leaders: &mut Vec<f32>,
+    global: &mut Vec<f32>,
+) {
     let a = frame.point(p.anchor);
     let l = frame.point(view.me);
     for &f in &view.followers {
@@ -331,10 +338,7 @@ impl TeamNet {
         let p = &self.params;
         let mut pooled = vec![0.0f32; self.pooled_width()];
         let mut z = vec![0.0f32; e];
-        let sets = [
-            (followers, TEAM_FOLLOWER_FEATURES, o.wf, o.bf, 0),
-            (leaders, TEAM_LEADER_FEATURES, o.wl, o.bl, 2 * e),
-        ];
+        let sets = [(followers, TEAM_FOLLOWER_FEATURES, o.wf, o.bf, 0), (leaders, TEAM_LEADER_FEATURES, o.wl, o.bl, 2 * e)];
         for (rows, features, w, b, at) in sets {
             let count = rows.len() / features;
             for row in rows.chunks_exact(features) {
@@ -726,7 +730,12 @@ mod tests {
 
     #[test]
     fn values_depend_neither_on_order_nor_on_the_source_of_the_view() {
-        let p = HerdingParams { leaders: 4, followers: 12, follower_start: crate::params::Region { min: [0.5, 0.3], max: [2.5, 1.7] }, ..Default::default() };
+        let p = HerdingParams {
+            leaders: 4,
+            followers: 12,
+            follower_start: crate::params::Region { min: [0.5, 0.3], max: [2.5, 1.7] },
+            ..Default::default()
+        };
         let mut rng = Rng::new(3);
         let net = TeamNet::random(12, 20, &mut rng);
         for _ in 0..30 {
@@ -777,7 +786,10 @@ mod tests {
         let mut rng = Rng::new(11);
         let net = TeamNet::random(6, 10, &mut rng);
         let mut views = TeamViews::default();
-        let s = ArenaState { leaders: vec![[1.0, 1.0], [1.5, 1.2], [2.9, 0.1]], followers: vec![[1.2, 0.8], [0.5, 0.5], [2.0, 1.5], [0.1, 1.9], [2.5, 0.3]] };
+        let s = ArenaState {
+            leaders: vec![[1.0, 1.0], [1.5, 1.2], [2.9, 0.1]],
+            followers: vec![[1.2, 0.8], [0.5, 0.5], [2.0, 1.5], [0.1, 1.9], [2.5, 0.3]],
+        };
         for leader in 0..3 {
             views.push(&s, leader, &p, Frame::of(&p));
         }

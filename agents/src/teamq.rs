@@ -230,4 +230,51 @@ mod tests {
         let v1 = q.net.heading_values(&s, 1, &h)[5];
         assert!((v0 - 0.7).abs() < 0.03 && (v1 + 0.4).abs() < 0.03, "{v0} {v1}");
     }
+
+    /// A short training of two leaders: the same seed gives the same network bit for bit, the
+    /// Q-file says it is a team network, loads back, and drives any team size.
+    #[test]
+    fn team_training_is_reproducible_and_its_file_loads() {
+        use crate::params::NetworkKind;
+        use crate::qnet::{QFunction, QModel};
+        let h = HerdingParams { leaders: 2, followers: 6, horizon: 20, ..Default::default() };
+        let t = TrainParams {
+            network: NetworkKind::Team,
+            episodes: 8,
+            fit_steps: 3,
+            embed: 8,
+            hidden: 12,
+            validate_every: 4,
+            validation_episodes: 3,
+            validation_horizon: 25,
+            ..Default::default()
+        };
+        t.validate().unwrap();
+        let a = crate::train::train_in_process(&h, &t, 5, 2, |_| {});
+        let b = crate::train::train_in_process(&h, &t, 5, 2, |_| {});
+        assert_eq!(a.model(), b.model());
+        assert_eq!(a.received(), &[160, 160]);
+        assert_eq!(a.validations().len(), 2);
+        let QFunction::Team(net) = &a.model().net else { panic!("a team network") };
+        assert_eq!(net.params.len(), TeamNet::param_count(8, 12));
+        let dir = std::env::temp_dir().join(format!("swarm-team-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("team.json");
+        a.model().save(&path).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains("\"network\": \"team\""), "{text:.200}");
+        let back = QModel::load(&path).unwrap();
+        assert_eq!(back, a.model());
+        for leaders in [1, 3] {
+            assert!(back.check_layout(&HerdingParams { leaders, followers: 5 * leaders, ..Default::default() }).is_ok());
+        }
+        // a damaged team file is corrupted, not another layout
+        let mut f = back.to_file();
+        f.params[3] += 1.0;
+        assert!(matches!(QModel::from_file("x", f), Err(crate::qnet::QFileError::Corrupted(..))));
+        // the layout round-trips through the weights' flat form
+        let l = back.net.layout();
+        assert_eq!(QFunction::from_flat(l, &back.net.flat()), Some(back.net.clone()));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
