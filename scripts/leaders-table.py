@@ -25,6 +25,9 @@ ap.add_argument("--models", default="models")
 ap.add_argument("--jobs", type=int, default=1, help="evaluations run at once (trainings always one at a time)")
 ap.add_argument("--baselines", default="drive,split,greedy,greedy-view,drive-view")
 ap.add_argument("--bin", default=os.path.join(os.environ.get("CARGO_TARGET_DIR", "target"), "release/examples/team_eval"))
+ap.add_argument("--variant", action="append", default=[], metavar="NAME=TOML",
+                help="instead of the tables: train this variant (a [train] body on top of the scenario's) for every size and seed "
+                     "and write OUT/leaders-variants.md (one row per variant, size and seed; repeatable)")
 a = ap.parse_args()
 cache = os.path.join(a.out, "leaders")
 os.makedirs(cache, exist_ok=True)
@@ -65,6 +68,26 @@ def add(size, policy, seed, run_on, r):
     rows.append({"trained_leaders": size, "policy": policy, "train_seed": seed, "run_leaders": run_on, "horizon": r["horizon"],
                  "episodes": r["episodes"], "success": r["success"], "success_low": r["success_low"], "success_high": r["success_high"],
                  "chi": r["chi"], "j_ratio": r["j_ratio"], "median_first_success": r["median_first_success"], "ever_success": r["ever_success"]})
+
+if a.variant:
+    lines = ["| variant | leaders | seed | kept @100 | kept @300 | last @100 | last @300 | kept at episode | train s |", "|---|---|---|---|---|---|---|---|---|"]
+    for v in a.variant:
+        name, body = v.split("=", 1)
+        for n in sizes:
+            got = []
+            for s in seeds:
+                d = cached(f"variant-{name}-{n}-{s}.json", [a.bin, "train", scenario(n), s, body])[0]
+                got.append((s, d))
+                kept = (d.get("best") or {}).get("episodes", "-")
+                lines.append(f"| {name} | {n} | {s} | {d['selected_T100']['success']:.3f} | {d['selected_T300']['success']:.3f} | "
+                             f"{d['last_T100']['success']:.3f} | {d['last_T300']['success']:.3f} | {kept} | {d['train_s']:.0f} |")
+            w = min(got, key=lambda sd: sd[1]["selected_T100"]["success"])
+            lines.append(f"| {name} | {n} | **worst (seed {w[0]})** | **{w[1]['selected_T100']['success']:.3f}** | {w[1]['selected_T300']['success']:.3f} | | | | |")
+    text = "\n".join(lines) + "\n"
+    with open(os.path.join(a.out, "leaders-variants.md"), "w") as f:
+        f.write(text)
+    print(text)
+    sys.exit(0)
 
 trainings = {}
 for n in sizes:

@@ -9,13 +9,15 @@
 //! leader drives the whole flock, full sight), `split` (the followers split by angle around the
 //! anchor, each leader drives its share, full sight), `greedy` (one-step with the known model,
 //! full sight), `greedy-view` and `drive-view` (the same on each leader's view), `random`, or a
-//! Q-file (a team network: every leader on its own view; another network: greedy on it).
+//! Q-file (a team network: every leader on its own view; another network: greedy on it);
+//! `FILE.json:blind` is the team network with the other leaders taken out of every view.
 //! `scripts/leaders-table.py` runs it over team sizes, seeds and baselines.
 use agents::eval::{evaluate, EvalConfig, EvalReport};
 use agents::params::{HerdingParams, TrainParams};
 use agents::policy::{Drive, Greedy, OneStep, Policy, RandomPolicy};
 use agents::qnet::{QFunction, QModel};
-use agents::team::{Decentralised, InView, Split, TeamGreedy};
+use agents::rng::Rng;
+use agents::team::{Decentralised, InView, LeaderView, Split, TeamGreedy, ViewPolicy};
 use std::time::Instant;
 
 fn scenario(path: &str, extra: &str) -> Result<(HerdingParams, TrainParams), String> {
@@ -43,11 +45,31 @@ fn policy(name: &str, h: &HerdingParams) -> Result<Box<dyn Policy>, String> {
         "greedy" => Box::new(OneStep::new(h.clone())),
         "greedy-view" => Box::new(Decentralised::new(InView::new(OneStep::new(h.clone()), h.clone()), h.clone())),
         "drive-view" => Box::new(Decentralised::new(InView::new(Drive::new(h.clone()), h.clone()), h.clone())),
+        path if path.ends_with(":blind") => {
+            // the team network with every view's other leaders taken out: what the leader set adds
+            let file = &path[..path.len() - ":blind".len()];
+            let model = QModel::load(std::path::Path::new(file)).map_err(|e| e.to_string())?;
+            let QFunction::Team(net) = model.net else { return Err(format!("{file}: not a team network")) };
+            Box::new(Decentralised::new(Blind(TeamGreedy::new(net, h.clone())), h.clone()))
+        }
         path => {
             let model = QModel::load(std::path::Path::new(path)).map_err(|e| e.to_string())?;
             model_policy(model, h)?
         }
     })
+}
+
+/// A policy of views that is not shown the other leaders.
+struct Blind<P>(P);
+
+impl<P: ViewPolicy> ViewPolicy for Blind<P> {
+    fn name(&self) -> String {
+        format!("{}:blind", self.0.name())
+    }
+    fn heading_from_view(&mut self, view: &LeaderView, rng: &mut Rng) -> usize {
+        let alone = LeaderView { leaders: vec![], ..view.clone() };
+        self.0.heading_from_view(&alone, rng)
+    }
 }
 
 /// A team network with every leader on its own view; any other network greedy on the whole state.

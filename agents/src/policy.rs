@@ -428,6 +428,13 @@ pub enum PolicySpec {
     },
     /// Greedy on the Q-network in this file.
     QFile(std::path::PathBuf),
+    /// Several leaders: the followers split by angle around the anchor, each leader drives its
+    /// share ([`crate::team::Split`], full sight).
+    Split,
+    /// One-step greedy on each leader's own view ([`crate::team::InView`]).
+    GreedyView,
+    /// Drive on each leader's own view.
+    DriveView,
 }
 
 /// The planner's default search: 3 macro-steps of 3 ticks.
@@ -435,12 +442,15 @@ pub const PLAN_DEFAULT: (usize, usize) = (3, 3);
 
 impl std::str::FromStr for PolicySpec {
     type Err = String;
-    /// `random`, `greedy` / `one-step`, `drive`, `plan`, `plan:DEPTHxHOLD` (e.g. `plan:4x2`), or a path.
+    /// `random`, `greedy` / `one-step`, `drive`, `split`, `greedy-view`, `drive-view`, `plan`, `plan:DEPTHxHOLD` (e.g. `plan:4x2`), or a path.
     fn from_str(s: &str) -> Result<Self, String> {
         Ok(match s {
             "random" => Self::Random,
             "greedy" | "one-step" => Self::OneStep,
             "drive" => Self::Drive,
+            "split" => Self::Split,
+            "greedy-view" => Self::GreedyView,
+            "drive-view" => Self::DriveView,
             "plan" => Self::Plan { depth: PLAN_DEFAULT.0, hold: PLAN_DEFAULT.1 },
             _ if s.starts_with("plan:") => {
                 let rest = &s[5..];
@@ -453,7 +463,7 @@ impl std::str::FromStr for PolicySpec {
                 Self::Plan { depth, hold }
             }
             _ if s.ends_with(".json") || s.contains('/') => Self::QFile(s.into()),
-            _ => return Err(format!("unknown policy `{s}`: expected random, greedy, one-step, drive, plan, plan:DEPTHxHOLD or the path of a Q-network .json file")),
+            _ => return Err(format!("unknown policy `{s}`: expected random, greedy, one-step, drive, split, greedy-view, drive-view, plan, plan:DEPTHxHOLD or the path of a Q-network .json file")),
         })
     }
 }
@@ -479,6 +489,9 @@ impl std::fmt::Display for PolicySpec {
             Self::Drive => write!(f, "drive"),
             Self::Plan { depth, hold } => write!(f, "plan:{depth}x{hold}"),
             Self::QFile(p) => write!(f, "{}", p.display()),
+            Self::Split => write!(f, "split"),
+            Self::GreedyView => write!(f, "greedy-view"),
+            Self::DriveView => write!(f, "drive-view"),
         }
     }
 }
@@ -491,6 +504,15 @@ impl PolicySpec {
             Self::OneStep => Box::new(OneStep::new(p.clone())),
             Self::Drive => Box::new(Drive::new(p.clone())),
             Self::Plan { depth, hold } => Box::new(Planner::new(p.clone(), *depth, *hold)),
+            Self::Split => Box::new(crate::team::Split::new(p.clone())),
+            Self::GreedyView => {
+                let view = crate::team::InView::new(OneStep::new(p.clone()), p.clone());
+                Box::new(crate::team::Decentralised::new(view, p.clone()))
+            }
+            Self::DriveView => {
+                let view = crate::team::InView::new(Drive::new(p.clone()), p.clone());
+                Box::new(crate::team::Decentralised::new(view, p.clone()))
+            }
             Self::QFile(path) => {
                 let model = QModel::load(path).map_err(|e| e.to_string())?;
                 Box::new(Greedy::new(model, p.clone(), format!("q:{}", path.display()))?)

@@ -826,6 +826,23 @@ mod tests {
     }
 
     #[test]
+    fn the_team_baselines_are_policy_specs() {
+        use crate::policy::PolicySpec;
+        let p = team(2, 10);
+        let s = ArenaState::random(&p, &mut Rng::new(4));
+        for name in ["split", "greedy-view", "drive-view"] {
+            let spec: PolicySpec = name.parse().unwrap();
+            assert_eq!(spec.to_string(), name);
+            let mut pol = spec.build(&p).unwrap();
+            assert!(pol.heading(&s, 1, &mut Rng::new(0)) < HEADINGS);
+        }
+        // greedy on each view is greedy of the view as a state of its own
+        let mut pol = PolicySpec::GreedyView.build(&p).unwrap();
+        let v = leader_view(&s, 1, &p);
+        assert_eq!(pol.heading(&s, 1, &mut Rng::new(0)), OneStep::new(p.clone()).heading(&v.to_state(), 0, &mut Rng::new(0)));
+    }
+
+    #[test]
     fn split_gives_every_follower_to_one_leader() {
         let p = team(3, 10);
         let mut rng = Rng::new(2);
