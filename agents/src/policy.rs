@@ -31,6 +31,19 @@ pub trait Policy {
     }
 }
 
+/// A boxed policy is a policy (so that the wrappers of [`crate::team`] take any built policy).
+impl<P: Policy + ?Sized> Policy for Box<P> {
+    fn name(&self) -> String {
+        (**self).name()
+    }
+    fn heading(&mut self, s: &ArenaState, leader: usize, rng: &mut Rng) -> usize {
+        (**self).heading(s, leader, rng)
+    }
+    fn last_values(&self) -> Option<[f64; HEADINGS]> {
+        (**self).last_values()
+    }
+}
+
 /// Index of the largest value; ties go to the lowest index.
 pub fn argmax(v: &[f64]) -> usize {
     let mut best = 0;

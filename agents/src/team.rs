@@ -620,6 +620,32 @@ pub fn team_reward(before: &ArenaState, after: &ArenaState, h: &HerdingParams, t
     crate::dqn::shaped_reward(before, after, h, t)
 }
 
+/// The policy of `spec` with every leader deciding from its own view only: the view is built
+/// first ([`leader_view`]) and it is all the policy is given ([`Decentralised`]). A team
+/// Q-network acts on the view as it is ([`TeamGreedy`], an empty view included); any other
+/// policy of whole states acts on the view as a state of its own, and heads for the arena's
+/// centre while it sees no follower ([`InView`]). A Q-network of another kind needs every
+/// follower and is refused.
+pub fn decentralised(spec: &crate::policy::PolicySpec, p: &HerdingParams) -> Result<Box<dyn Policy + Send>, String> {
+    use crate::policy::PolicySpec;
+    match spec {
+        // already a leader's view, inside
+        PolicySpec::GreedyView | PolicySpec::DriveView => spec.build(p),
+        PolicySpec::QFile(path) => {
+            let model = crate::qnet::QModel::load(path).map_err(|e| e.to_string())?;
+            match model.net {
+                crate::qnet::QFunction::Team(net) => Ok(Box::new(Decentralised::new(TeamGreedy::new(net, p.clone()), p.clone()))),
+                other => Err(format!(
+                    "{}: a Q-network of kind {:?} acts on every follower; a leader that sees only what is within delta needs a team network (network = \"team\")",
+                    path.display(),
+                    other.layout().network
+                )),
+            }
+        }
+        _ => Ok(Box::new(Decentralised::new(InView::new(spec.build(p)?, p.clone()), p.clone()))),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

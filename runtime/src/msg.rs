@@ -6,19 +6,19 @@
 //!
 //! | service            | pattern        | payload                                  | publisher | subscribers |
 //! |--------------------|----------------|------------------------------------------|-----------|-------------|
-//! | `<prefix>/state`   | pub/sub, slice | header [`StateHeader`], payload `[Pose]` | world     | robots, recorder |
+//! | `<prefix>/state`   | pub/sub, slice, 4 deep | header [`StateHeader`], payload `[Pose]` | world     | robots      |
 //! | `<prefix>/state_ev`| event          | -                                        | world     | robots      |
 //! | `<prefix>/cmd/<id>`| pub/sub, slice | header [`CommandHeader`], payload `[ArenaCommand]` (one per arena), one service per robot | robot `id`| world |
 //! | `<prefix>/cmd_ev`  | event, id = robot id | -                                  | robots    | world       |
-//! | `<prefix>/transitions` | pub/sub, slice | header [`TransitionHeader`], payload `[TransitionRecord]` | leaders | learner |
+//! | `<prefix>/transitions` | pub/sub, slice, never overflows | header [`TransitionHeader`], payload `[TransitionRecord]` | leaders | learner |
 //! | `<prefix>/transitions_ev` | event   | -                                        | leaders   | learner     |
 //! | `<prefix>/weights` | pub/sub        | [`Weights`] (history 1)                  | learner   | leaders     |
 //! | `<prefix>/weights_ev` | event       | -                                        | learner   | leaders     |
-//! | `<prefix>/progress`| pub/sub        | [`LearnerProgress`] (history 1, one per fitted episode) | learner | supervisor, recorder |
+//! | `<prefix>/progress`| pub/sub        | [`LearnerProgress`] (history 1, `transport::PROGRESS_DEPTH` deep, one per fitted episode) | learner | supervisor, recorder |
 //! | `<prefix>/frames`  | pub/sub, slice | header [`StateHeader`], payload `[Pose]`: a copy of every state, [`frames_depth`] deep | world | recorder |
 //! | `<prefix>/headings`| pub/sub, slice | header [`StateHeader`], payload `[LeaderHeading]`: the leaders' accepted commands of a tick, as deep | world | recorder |
 //! | `<prefix>/metrics` | pub/sub, slice | header [`MetricsHeader`], payload `[ArenaMetrics]`, [`METRICS_DEPTH`] deep | world | recorder |
-//! | `<prefix>/events`  | pub/sub        | [`SupervisorEvent`] (history [`EVENTS_HISTORY`]) | supervisor | recorder |
+//! | `<prefix>/events`  | pub/sub        | [`SupervisorEvent`] (history [`EVENTS_HISTORY`], [`EVENTS_DEPTH`] deep) | supervisor | recorder |
 //!
 //! The `[Pose]` slice of a state holds `arenas * (leaders + followers)` poses, arena-major,
 //! leaders first: robot `r` of arena `a` is at index `a * (leaders + followers) + r`, and robot
@@ -58,8 +58,8 @@ pub const MAX_INPUT: usize = 64;
 /// Most Q-network parameters a weights message carries.
 pub const MAX_PARAMS: usize = 8192;
 /// Metrics samples a subscriber of `metrics` may fall behind before it loses one: the
-/// recorder's metrics survive a stall of this many ticks (its visual frames, from the 4-deep
-/// state service, do not).
+/// recorder's metrics survive a stall of this many ticks (its visual frames, from the `frames`
+/// service, [`frames_depth`] deep, do not).
 pub const METRICS_DEPTH: usize = 4096;
 /// Frames (copies of the state) a recorder may fall behind: as many as fit in 4 MiB, between
 /// 16 and 1024. The recorder polls them (it is not woken every tick); a state service with a
@@ -91,7 +91,7 @@ pub struct Pose {
 pub struct StateHeader {
     /// [`MSG_VERSION`].
     pub version: u32,
-    /// [`FLAG_STOP`], [`FLAG_EPISODE_START`].
+    /// [`FLAG_STOP`], [`FLAG_EPISODE_START`], [`FLAG_EPISODE_END`].
     pub flags: u32,
     /// Tick counter of the run, from 0, over all episodes.
     pub tick: u64,
@@ -191,7 +191,8 @@ pub struct ArenaCommand {
     pub values: [f32; 8],
 }
 
-/// The header of a leader's transitions of one tick (one record per arena follows).
+/// The header of a leader's transitions closed by one state (one record per arena follows; a
+/// resend to a restarted learner carries up to as many records of earlier ticks).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("swarm::TransitionHeader")]
@@ -200,7 +201,8 @@ pub struct TransitionHeader {
     pub version: u32,
     /// The leader that sent them.
     pub leader: u32,
-    /// Run tick at which the transitions started.
+    /// The run tick of the state that closed these transitions (they started a tick earlier);
+    /// 0 in a resend.
     pub tick: u64,
     /// 1 when these are resent to a restarted learner (duplicates are then expected and dropped).
     pub resend: u32,
@@ -209,7 +211,8 @@ pub struct TransitionHeader {
 }
 
 /// One transition of one leader in one arena: the Q input at the start of tick `tick`, the
-/// heading taken, and R_t = J(t) - J(t+1).
+/// heading taken, and the reward R_t of the tick (`agents::train::reward`: J(t) - J(t+1) for the
+/// paper's targets, the shaped reward for `target = "greedy-n-step"`).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("swarm::TransitionRecord")]
@@ -224,7 +227,7 @@ pub struct TransitionRecord {
     pub action: u32,
     /// Numbers of `input` in use (2F + 2L).
     pub input_len: u32,
-    /// R_t.
+    /// R_t (`agents::train::reward`).
     pub reward: f64,
     /// The Q input at the start of the tick.
     pub input: [f64; MAX_INPUT],
@@ -236,6 +239,7 @@ impl Weights {
         let network = match self.network {
             0 => agents::params::NetworkKind::Paper,
             1 => agents::params::NetworkKind::Sets,
+            2 => agents::params::NetworkKind::Team,
             _ => return None,
         };
         Some(agents::qnet::Layout { network, inputs: self.inputs as usize, hidden: self.hidden as usize, embed: self.embed as usize })
@@ -246,6 +250,7 @@ impl Weights {
         match n {
             agents::params::NetworkKind::Paper => 0,
             agents::params::NetworkKind::Sets => 1,
+            agents::params::NetworkKind::Team => 2,
         }
     }
 }
@@ -256,7 +261,7 @@ impl Default for TransitionRecord {
     }
 }
 
-/// The learner's newest weights: version = episodes fitted.
+/// The learner's newest weights: `weights_version` = episodes fitted.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("swarm::Weights")]
@@ -303,13 +308,13 @@ pub struct LearnerProgress {
     pub mean_return: f64,
     /// Loss of the last fit.
     pub loss: f64,
-    /// Transitions refused (duplicates, malformed).
+    /// Transitions refused (of another version, duplicates, stale, malformed).
     pub refused: u64,
 }
 
-/// The header of a metrics sample. The world publishes one per state (just before the state,
-/// with the same tick, round, episode tick and flags), into a [`METRICS_DEPTH`]-deep buffer: the
-/// recorder records every one, even when it falls behind on the states.
+/// The header of a metrics sample. The world publishes one per state (before the state's frame
+/// and the state, with the state's header), into a [`METRICS_DEPTH`]-deep buffer: the recorder
+/// records every one, even when it falls behind on the frames.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("swarm::MetricsHeader")]
@@ -339,7 +344,8 @@ pub struct ArenaMetrics {
     pub j: f64,
     /// chi(t): fraction of followers within the success radius.
     pub chi: f64,
-    /// R = J(t-1) - J(t), the reward of the tick that led here; NaN at an episode's first state.
+    /// R = J(t-1) - J(t), the reward of the tick that led here; NaN at an episode's first state
+    /// and at the stop.
     pub reward: f64,
 }
 
@@ -379,7 +385,7 @@ pub struct SupervisorEvent {
     pub version: u32,
     /// [`EVENT_INFO`], [`EVENT_WARN`], [`EVENT_ERROR`].
     pub level: u32,
-    /// The process's id (robot id; 0 for world, learner, recorder).
+    /// The process's id (robot id; 0 for world, learner, recorder, supervisor).
     pub id: u32,
     /// The OS process id (0 when none).
     pub pid: u32,

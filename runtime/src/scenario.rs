@@ -318,11 +318,11 @@ impl Scenario {
         if !(r.kill_rate_hz.is_finite() && r.kill_rate_hz >= 0.0) {
             return Err(bad("kill_rate_hz", r.kill_rate_hz.to_string(), "a rate >= 0"));
         }
-        if r.visibility == Visibility::Delta && matches!(r.policy, PolicySpec::QFile(_)) {
+        if r.visibility == Visibility::Delta && r.training && self.train.network != agents::params::NetworkKind::Team {
             return Err(bad(
                 "visibility",
                 "\"delta\"".to_string(),
-                "a Q-network needs every follower: use full visibility or a baseline policy",
+                "a leader that sees only what is within delta learns with network = \"team\" in [train] (this network needs every follower)",
             ));
         }
         let robots = self.herding.leaders + self.herding.followers;
@@ -360,6 +360,16 @@ impl Scenario {
             });
         }
         Ok(())
+    }
+
+    /// The leaders' policy as a run of this scenario plays it: with `visibility = "delta"`
+    /// each leader decides from its own view only (`agents::team::decentralised`: the view is
+    /// built first and is all the policy is given), else from the whole state.
+    pub fn leader_policy(&self) -> Result<Box<dyn agents::policy::Policy + Send>, String> {
+        match self.run.visibility {
+            Visibility::Delta => agents::team::decentralised(&self.run.policy, &self.herding),
+            Visibility::Full => self.run.policy.build(&self.herding),
+        }
     }
 
     /// The scenario as TOML, for the run folder.

@@ -31,11 +31,12 @@ pub struct EvalArgs {
 
 /// `swarm eval`.
 pub fn eval(a: EvalArgs) -> Result<(), CliError> {
-    let s = a.scenario.load()?;
+    let mut s = a.scenario.load()?;
     if a.episodes == 0 || a.horizon == 0 {
         anyhow::bail!("--episodes and --horizon must be at least 1");
     }
-    let mut policy = a.policy.build(&s.herding).map_err(anyhow::Error::msg)?;
+    s.run.policy = a.policy.clone();
+    let mut policy = s.leader_policy().map_err(anyhow::Error::msg)?;
     let r = evaluate(&s.herding, policy.as_mut(), &EvalConfig { episodes: a.episodes, horizon: a.horizon, seed: a.seed });
     if a.json {
         println!("{}", serde_json::to_string(&r)?);

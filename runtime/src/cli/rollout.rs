@@ -32,7 +32,9 @@ pub struct RolloutArgs {
 /// Runs one in-process episode and returns its trace (the reference that runs are checked against).
 pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, horizon: usize) -> Result<Vec<TraceLine>, CliError> {
     let p = &s.herding;
-    let mut policy = spec.build(p).map_err(anyhow::Error::msg)?;
+    let mut s = s.clone();
+    s.run.policy = spec.clone();
+    let mut policy = s.leader_policy().map_err(anyhow::Error::msg)?;
     let mut state: ArenaState = agents::eval::eval_start(p, seed, episode);
     // one random stream per leader, as every leader process has its own
     let mut rngs: Vec<Rng> = (0..p.leaders).map(|i| Rng::derive(Stream::Policy, seed, episode, i as u64)).collect();

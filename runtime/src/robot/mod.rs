@@ -59,7 +59,7 @@ pub fn run(
     let p = &scenario.herding;
     let robots = p.leaders + p.followers;
     let role = Role::of(scenario, id).ok_or(RobotError::UnknownRobot { id, robots })?;
-    let policy = if role == Role::Leader { Some(scenario.run.policy.build(p).map_err(RobotError::Policy)?) } else { None };
+    let policy = if role == Role::Leader { Some(scenario.leader_policy().map_err(RobotError::Policy)?) } else { None };
     let node = ns.node(&format!("robot{id}"))?;
     let ports = ipc::robot_ports(&node, names, id, scenario.run.arenas, Duration::from_secs(60))?;
     // opening the services of a big run allocates and frees a lot; give it back to the system
@@ -78,8 +78,7 @@ pub fn run(
         trainee,
         faults: faults_of(scenario, id, incarnation),
         layout: Layout::of(p, &scenario.train),
-        delta_view: role == Role::Leader && scenario.run.visibility == Visibility::Delta,
-        seen: ArenaState { leaders: vec![], followers: vec![] },
+        delta_view: scenario.run.visibility == Visibility::Delta,
         last_tick: None,
         rngs: vec![],
         state: ArenaState { leaders: vec![], followers: vec![] },
@@ -118,9 +117,8 @@ struct Robot<'a> {
     trainee: Option<Trainee>,
     faults: Vec<Fault>,
     layout: Layout,
+    /// Leaders decide from their own view only (`visibility = "delta"`).
     delta_view: bool,
-    /// A delta-view leader's view of the arena at hand.
-    seen: ArenaState,
     last_tick: Option<u64>,
     /// One random stream per arena, for the episode at hand.
     rngs: Vec<Rng>,
@@ -236,13 +234,9 @@ impl Robot<'_> {
             return Ok(());
         }
         if let Some(pol) = self.policy.as_mut() {
-            let view = if self.delta_view {
-                view::delta_view(&self.state, id, p, &mut self.seen);
-                &self.seen
-            } else {
-                &self.state
-            };
-            let k = pol.heading(view, id, &mut self.rngs[a]);
+            // with delta visibility the policy builds this leader's view first and sees nothing
+            // else (`Scenario::leader_policy`)
+            let k = pol.heading(&self.state, id, &mut self.rngs[a]);
             self.cmd.heading[a] = k as i32;
             self.cmd.velocity[a] = model::leader_velocity(k, p);
             if let Some(v) = pol.last_values() {
@@ -277,7 +271,14 @@ impl Robot<'_> {
             return Ok(());
         }
         let net = tr.net.as_ref().ok_or_else(|| RobotError::Weights("no weights yet".into()))?;
-        let k = agents::train::training_heading(&mut tr.explorers[a], net, &self.state, id, p, s.train.sort_followers, &mut tr.buf);
+        let k = if self.delta_view {
+            // the leader's own view, as a state of its own (the leader first): the team network
+            // gives it the values it gives the whole state for this leader, bit for bit
+            let seen = agents::team::leader_view(&self.state, id, p).to_state();
+            agents::train::training_heading(&mut tr.explorers[a], net, &seen, 0, p, s.train.sort_followers, &mut tr.buf)
+        } else {
+            agents::train::training_heading(&mut tr.explorers[a], net, &self.state, id, p, s.train.sort_followers, &mut tr.buf)
+        };
         let input = agents::train::q_input(&self.state, s.train.sort_followers, p);
         tr.open[a] = Some(OpenTransition {
             episode: h.round * arenas + a as u64,

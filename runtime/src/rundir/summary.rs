@@ -71,6 +71,12 @@ pub struct Summary {
     pub transitions_sent: u64,
     /// Transitions the learner received (training runs).
     pub transitions_received: u64,
+    /// Transitions each leader sent, by leader id (training runs).
+    #[serde(default)]
+    pub transitions_sent_per_leader: Vec<u64>,
+    /// Transitions the learner received from each leader, by leader id (training runs).
+    #[serde(default)]
+    pub transitions_received_per_leader: Vec<u64>,
     /// Transitions the learner refused (duplicates, malformed).
     pub transitions_refused: u64,
     /// Episodes the learner had fitted at the end (training runs).

@@ -61,8 +61,10 @@ pub enum Failure {
     #[error("the learner did not finish within 120 s of the world's end")]
     LearnerLate,
     /// The leaders sent transitions that the learner never received.
-    #[error("TRANSITIONS LOST: leaders sent {sent}, the learner received {received}")]
+    #[error("TRANSITIONS LOST: {}sent {sent}, the learner received {received}", if *.leader == usize::MAX { "the leaders ".to_string() } else { format!("leader {} ", .leader) })]
     TransitionsLost {
+        /// The leader whose count differs (`usize::MAX`: the totals).
+        leader: usize,
         /// Sent by the leaders.
         sent: u64,
         /// Received by the learner.

@@ -132,7 +132,7 @@ fn preflight(launch: &Launch) -> Result<u64, Failure> {
     let s = &launch.scenario;
     s.validate().map_err(|e| Failure::Scenario(e.to_string()))?;
     // a policy that cannot be built (a missing Q-file) fails before any process starts
-    s.run.policy.build(&s.herding).map_err(Failure::Policy)?;
+    s.leader_policy().map_err(Failure::Policy)?;
     match &launch.resume {
         Some(path) => {
             let c = crate::learner::Checkpoint::load(path).map_err(Failure::Checkpoint)?;

@@ -24,6 +24,11 @@ impl Running {
         let learner: LearnerStats = RunDir::read_or_default(&dir.learner_stats());
         let robot_stats: Vec<RobotStats> =
             (0..s.herding.leaders + s.herding.followers).filter_map(|i| RunDir::read_json(&dir.robot_stats(i)).ok()).collect();
+        // per leader: what each leader process wrote (0 for one that wrote nothing), what the
+        // learner counted from it
+        let sent_per_leader: Vec<u64> = (0..s.herding.leaders)
+            .map(|i| RunDir::read_json::<RobotStats>(&dir.robot_stats(i)).map_or(0, |r| r.transitions_sent))
+            .collect();
         // memory as every robot measured it when the world said stop; else the live samples
         let at_stop: Vec<(f64, f64)> = robot_stats.iter().filter_map(|r| Some((r.rss_kib?, r.pss_kib?))).collect();
         let memory = memory::mean_mib(&at_stop).or(self.memory.mean_mib);
@@ -31,8 +36,14 @@ impl Running {
         let transitions_sent: u64 = robot_stats.iter().map(|r| r.transitions_sent).sum();
         let transitions_resent: u64 = robot_stats.iter().map(|r| r.transitions_resent).sum();
         let transitions_received: u64 = learner.transitions_received.iter().sum();
-        if s.run.training && self.failure.is_none() && transitions_sent != transitions_received {
-            self.failure = Some(Failure::TransitionsLost { sent: transitions_sent, received: transitions_received });
+        if s.run.training && self.failure.is_none() {
+            let received_per_leader = |i: usize| learner.transitions_received.get(i).copied().unwrap_or(0);
+            if let Some(i) = (0..s.herding.leaders).find(|&i| sent_per_leader[i] != received_per_leader(i)) {
+                self.failure = Some(Failure::TransitionsLost { leader: i, sent: sent_per_leader[i], received: received_per_leader(i) });
+            } else if transitions_sent != transitions_received {
+                self.failure =
+                    Some(Failure::TransitionsLost { leader: usize::MAX, sent: transitions_sent, received: transitions_received });
+            }
         }
         let shm_left = match ns.remove_all() {
             Ok(_) => ns.shm_files(),
@@ -67,6 +78,8 @@ impl Running {
             shm_left,
             transitions_sent,
             transitions_received,
+            transitions_sent_per_leader: sent_per_leader,
+            transitions_received_per_leader: learner.transitions_received.clone(),
             transitions_refused: learner.refused,
             episodes_fitted: learner.episodes_fitted,
             qnet: learner.qnet.clone(),
