@@ -268,7 +268,7 @@ impl Default for TransitionRecord {
 pub struct Weights {
     /// [`MSG_VERSION`].
     pub version: u32,
-    /// The architecture: 0 the paper's network, 1 the set network.
+    /// The architecture: 0 the paper's network, 1 the set network, 2 the team network.
     pub network: u32,
     /// Network inputs (`agents::qnet::Layout::inputs`).
     pub inputs: u32,

@@ -56,7 +56,8 @@ pub enum Visibility {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum RestartKind {
-    /// A process that ends before the run fails the run.
+    /// Never restarted: a process that fails (or a learner that ends) before the run is over
+    /// fails the run.
     Never,
     /// Restart after a non-zero exit or a signal.
     OnFailure,
@@ -176,7 +177,7 @@ pub struct RunParams {
     pub visibility: Visibility,
     /// Random robot kills per second of wall time (a fault injector of the supervisor).
     pub kill_rate_hz: f64,
-    /// Write the trace of every K-th episode and of the last round (1: every episode).
+    /// Write the trace of every K-th round (all its arenas) and of the last round (1: every round).
     pub trace_every: usize,
     /// Set by `swarm train`: leaders explore and stream transitions to a learner, episodes start
     /// from the training stream.

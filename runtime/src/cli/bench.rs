@@ -35,9 +35,9 @@ pub struct BenchArgs {
 pub enum BenchWhat {
     /// Model steps, Q forward/backward, and the whole paper protocol in process.
     Model,
-    /// Raw iceoryx2 round trip between two processes vs the runtime's tick, B = 1 and B = 32.
+    /// Raw iceoryx2 round trip between two processes vs the runtime's tick, B = 1, 4 and 32.
     Ipc,
-    /// The paper's training protocol through the processes vs in process, B = 1 and B = 32.
+    /// The default training through the processes vs in process, B = 1, 4 and 32, the weights compared.
     Train,
     /// The recorder's cost: tick latency and training throughput with the recorder off and
     /// on, interleaved in one session (`--episodes` training episodes, default 4000).

@@ -36,7 +36,7 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Train the leader's Q-function with the paper's protocol.
+    /// Train the leaders' Q-function (the scenario's learner; `scenarios/paper.toml` is the paper's protocol).
     Train(train::TrainArgs),
     /// Evaluate a policy with the spec's protocol (held-out starts, greedy, no exploration).
     Eval(eval::EvalArgs),
@@ -48,7 +48,7 @@ enum Command {
     Run(run::RunArgs),
     /// Stress-test a swarm: many robots, real-time ticks, injected faults; reports figures.
     Stress(stress::StressArgs),
-    /// Measure speed: `model` (the herding core in process), `ipc` (the multi-process tick).
+    /// Measure speed: `model` (the herding core in process), `ipc` (the multi-process tick), `train` (training through processes), `record` (the recorder's cost).
     Bench(bench::BenchArgs),
     /// (internal) The world process of a run; started by the supervisor.
     #[command(hide = true)]

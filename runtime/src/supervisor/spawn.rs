@@ -85,7 +85,7 @@ impl Spawner {
 
 /// A child that the supervisor starts gets SIGTERM when the supervisor dies, however it dies
 /// (even SIGKILL): it then stops like on Ctrl-C, and nothing of a run outlives its supervisor.
-/// (The robots no longer ask for their parent at every tick: a system call per robot and tick.)
+/// (So a robot asks for its parent only after a wait that brought no state, not every tick.)
 fn die_with_parent(cmd: &mut Command) {
     use std::os::unix::process::CommandExt;
     // SAFETY: the closure runs in the forked child before exec and calls only prctl(2), which
