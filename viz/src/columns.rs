@@ -118,6 +118,41 @@ impl Segments {
     }
 }
 
+/// Polylines (`LineStrips2D` of any number of points, one radius each; colour static).
+#[derive(Debug, Clone, Default)]
+pub struct Polylines {
+    times: Times,
+    strips: Vec<Vec<[f32; 2]>>,
+    radii: Vec<f32>,
+    lengths: Vec<usize>,
+}
+
+impl Polylines {
+    /// Buffers one row.
+    pub fn push(&mut self, at: At, strips: impl IntoIterator<Item = (Vec<[f32; 2]>, f32)>) {
+        let before = self.strips.len();
+        for (s, r) in strips {
+            self.strips.push(s);
+            self.radii.push(r);
+        }
+        self.lengths.push(self.strips.len() - before);
+        self.times.push(at);
+    }
+
+    /// Sends the buffered rows to `path`.
+    pub fn flush(&mut self, rec: &RecordingStream, path: &str) -> RecordingStreamResult<()> {
+        if self.times.is_empty() {
+            return Ok(());
+        }
+        let lengths = std::mem::take(&mut self.lengths);
+        let columns = rerun::LineStrips2D::update_fields()
+            .with_strips(std::mem::take(&mut self.strips))
+            .with_radii(std::mem::take(&mut self.radii))
+            .columns(lengths)?;
+        rec.send_columns(path, self.times.take(), columns)
+    }
+}
+
 /// One arrow of a row.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Arrow {
@@ -211,6 +246,8 @@ pub struct ArenaColumns {
     pub followers: Discs,
     /// `arena/<a>/graph`.
     pub graph: Segments,
+    /// `arena/<a>/delta`: every leader's delta-disk.
+    pub delta: Polylines,
     /// `arena/<a>/headings/<id>`, per leader.
     pub headings: Vec<Arrows>,
     /// `metrics/J/<a>`.
@@ -233,6 +270,7 @@ impl ArenaColumns {
         self.leaders.flush(rec, &paths::leaders(a))?;
         self.followers.flush(rec, &paths::followers(a))?;
         self.graph.flush(rec, &paths::graph(a))?;
+        self.delta.flush(rec, &paths::delta(a))?;
         for (id, h) in self.headings.iter_mut().enumerate() {
             h.flush(rec, &paths::headings(a, id))?;
         }

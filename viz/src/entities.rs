@@ -41,6 +41,10 @@ pub mod paths {
     pub fn graph(a: usize) -> String {
         format!("arena/{a}/graph")
     }
+    /// Every leader's delta-disk (the circle of radius delta around it: what it sees and repels).
+    pub fn delta(a: usize) -> String {
+        format!("arena/{a}/delta")
+    }
     /// Leader `id`'s candidate headings.
     pub fn headings(a: usize, id: usize) -> String {
         format!("arena/{a}/headings/{id}")
@@ -64,6 +68,10 @@ pub(crate) const LEADER: [u8; 3] = [240, 130, 20];
 /// The followers' colour.
 pub(crate) const FOLLOWER: [u8; 3] = [50, 120, 220];
 const EDGE: [u8; 4] = [120, 120, 120, 150];
+/// The leaders' delta-disks: the leaders' colour, faint.
+const DELTA: [u8; 4] = [240, 130, 20, 90];
+/// Segments of a drawn delta-disk.
+pub(crate) const DELTA_SEGMENTS: usize = 48;
 const WALL: [u8; 3] = [60, 60, 60];
 const ANCHOR: [u8; 3] = [30, 160, 70];
 const SUCCESS: [u8; 4] = [30, 160, 70, 160];
@@ -118,6 +126,16 @@ pub fn graph_edges(leaders: &[[f64; 2]], followers: &[[f64; 2]], delta: f64) -> 
 pub fn edge_radius(f: [f64; 2], l: [f64; 2]) -> f32 {
     let d = ((f[0] - l[0]).powi(2) + (f[1] - l[1]).powi(2)).sqrt().max(1e-9);
     ((1.5 / d).round().clamp(1.0, 10.0) / 1000.0) as f32
+}
+
+/// The circle of radius `delta` around `l`: a closed strip of [`DELTA_SEGMENTS`] segments.
+pub(crate) fn delta_circle(l: [f64; 2], delta: f64) -> Vec<[f32; 2]> {
+    (0..=DELTA_SEGMENTS)
+        .map(|i| {
+            let phi = i as f64 / DELTA_SEGMENTS as f64 * std::f64::consts::TAU;
+            pt([l[0] + delta * phi.cos(), l[1] + delta * phi.sin()])
+        })
+        .collect()
 }
 
 /// The success circle around the anchor, as a closed strip of [`CIRCLE_POINTS`] segments
@@ -176,6 +194,7 @@ fn log_arena(rec: &RecordingStream, p: &HerdingParams, a: usize) -> rerun::Recor
     rec.log_static(paths::leaders(a), &rerun::Points2D::update_fields().with_radii([r]).with_colors([rgb(LEADER)]))?;
     rec.log_static(paths::followers(a), &rerun::Points2D::update_fields().with_radii([r]).with_colors([rgb(FOLLOWER)]))?;
     rec.log_static(paths::graph(a), &rerun::LineStrips2D::update_fields().with_colors([rgba(EDGE)]))?;
+    rec.log_static(paths::delta(a), &rerun::LineStrips2D::update_fields().with_colors([rgba(DELTA)]).with_radii([0.003f32]))?;
     for id in 0..p.leaders {
         rec.log_static(paths::headings(a, id), &rerun::Arrows2D::update_fields().with_show_labels(false))?;
     }
@@ -245,6 +264,18 @@ mod tests {
         assert_eq!(value_colour(f32::NAN), value_colour(0.5));
         assert_eq!(value_colour(f32::INFINITY), value_colour(0.5));
         assert_eq!((value_colour(-3.0), value_colour(7.0)), (value_colour(0.0), value_colour(1.0)));
+    }
+
+    #[test]
+    fn a_delta_disk_is_a_closed_circle_of_radius_delta_around_its_leader() {
+        let strip = delta_circle([2.0, 1.0], 1.5);
+        assert_eq!(strip.len(), DELTA_SEGMENTS + 1);
+        for q in &strip {
+            let r = ((f64::from(q[0]) - 2.0).powi(2) + (f64::from(q[1]) - 1.0).powi(2)).sqrt();
+            assert!((r - 1.5).abs() < 1e-5, "{r}");
+        }
+        assert!((strip[0][0] - strip[DELTA_SEGMENTS][0]).abs() < 1e-6 && (strip[0][1] - strip[DELTA_SEGMENTS][1]).abs() < 1e-6, "closed");
+        assert_eq!(paths::delta(2), "arena/2/delta");
     }
 
     #[test]

@@ -54,6 +54,7 @@
 //! | `arena/<a>/start/leaders`, `arena/<a>/start/followers` | `Boxes2D`, the start regions | static |
 //! | `arena/<a>/leaders`, `arena/<a>/followers` | `Points2D`: positions per frame; radius (the robot's) and colour static | traced episodes |
 //! | `arena/<a>/graph` | `LineStrips2D`: a segment per follower-leader pair within delta, its radius growing with 1/distance | traced episodes |
+//! | `arena/<a>/delta` | `LineStrips2D`: every leader's delta-disk, the circle of radius delta around it | traced episodes |
 //! | `arena/<a>/headings/<leader id>` | `Arrows2D`: the candidate headings (length u_l dt) the policy gave a value, coloured by it; all 8 in grey for a policy without values, the chosen one in the leaders' colour; the chosen one thick | traced episodes |
 //! | `metrics/J/<a>`, `metrics/reward/<a>`, `metrics/chi/<a>` | `Scalars` (from `metrics`; no reward at an episode's start) | every state of a traced episode |
 //! | `episodes/J_ratio`, `episodes/chi`, `episodes/success` | `Scalars` | every episode's end |

@@ -157,6 +157,13 @@ fn records_a_real_run_and_rerun_reads_it_back() {
                     end_frames += 1;
                 }
             }
+            // every leader's delta-disk in every drawn frame: a strip per leader
+            let dr = rows(&all, &format!("/arena/{a}/delta"));
+            assert_eq!(dr.len(), lr.len(), "{name}: arena {a}: a delta-disk row per frame");
+            for d in &dr {
+                let leaders = per_tick[&(int(d, "tick"), int(d, "episode"))].0.len() / 2;
+                assert_eq!(d.get("LineStrips2D:radii").map(|c| numbers(c).len()), Some(leaders), "{name}: delta-disks");
+            }
             // the delta-disk graph: one strip per follower-leader pair within delta
             for g in &gr {
                 let (tick, episode) = (int(g, "tick"), int(g, "episode"));

@@ -4,7 +4,7 @@
 
 use super::{Recorder, State};
 use crate::columns::{Arrow, At};
-use crate::entities::{edge_radius, graph_edges, pt, value_colour, LEADER, NO_VALUE};
+use crate::entities::{delta_circle, edge_radius, graph_edges, pt, value_colour, LEADER, NO_VALUE};
 use agents::model;
 use runtime::msg::{Command, StateHeader, FLAG_EPISODE_END, FLAG_STOP, HELLO_TICK, MAX_ARENAS, MSG_VERSION};
 
@@ -150,6 +150,8 @@ impl Recorder {
             cols.leaders.push(at, leaders.iter().copied().map(pt));
             cols.followers.push(at, followers.iter().copied().map(pt));
             cols.graph.push(at, edges.iter().map(|&(j, i)| ([pt(followers[j]), pt(leaders[i])], edge_radius(followers[j], leaders[i]))));
+            let delta = self.p.delta;
+            cols.delta.push(at, leaders.iter().map(|&l| (delta_circle(l, delta), 0.003)));
             self.stats.frames += 1;
             // the episode end expects no command: its tick belongs to the next round's start
             if h.flags & FLAG_EPISODE_END == 0 {
