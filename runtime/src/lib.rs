@@ -8,6 +8,7 @@ pub mod bench;
 pub mod child;
 pub mod cli;
 pub mod learner;
+pub mod live;
 pub mod msg;
 pub mod os;
 pub mod robot;
@@ -30,10 +31,11 @@ mod layers {
         ("scenario", &["msg"]),
         ("transport", &["msg"]),
         ("rundir", &["msg", "scenario"]),
+        ("live", &["msg", "os", "rundir", "scenario", "transport"]),
         ("world", &["msg", "os", "rundir", "scenario", "transport"]),
         ("robot", &["msg", "os", "rundir", "scenario", "transport"]),
         ("learner", &["msg", "os", "rundir", "scenario", "transport"]),
-        ("supervisor", &["child", "learner", "msg", "os", "robot", "rundir", "scenario", "transport"]),
+        ("supervisor", &["child", "learner", "live", "msg", "os", "robot", "rundir", "scenario", "transport"]),
         ("bench", &["child", "msg", "os", "rundir", "scenario", "supervisor", "transport"]),
     ];
 

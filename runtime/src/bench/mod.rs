@@ -38,6 +38,7 @@ fn supervised<T>(
         resume: None,
         on_progress: None,
         record: Default::default(),
+        command: "bench".into(),
     };
     let result = crate::supervisor::run(launch).map_err(anyhow::Error::from).and_then(|sm| Ok((inspect(&sm)?, sm)));
     let _ = std::fs::remove_dir_all(&out);

@@ -67,6 +67,7 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
         resume: None,
         on_progress: None,
         record,
+        command: "run".into(),
     };
     let summary = crate::supervisor::run(launch)?;
     if a.json {

@@ -146,6 +146,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
         resume: None,
         on_progress: None,
         record,
+        command: "stress".into(),
     };
     let (summary, failed) = match crate::supervisor::run(launch).map_err(Box::new) {
         Ok(sm) => (sm, None),

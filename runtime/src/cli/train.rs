@@ -134,6 +134,7 @@ fn through_processes(s: &Scenario, out: Option<PathBuf>, resume: Option<PathBuf>
         resume,
         on_progress: Some(on_progress),
         record,
+        command: "train".into(),
     };
     let summary = crate::supervisor::run(launch)?;
     println!(

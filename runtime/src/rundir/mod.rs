@@ -127,6 +127,10 @@ impl RunDir {
     pub fn recording_stats(&self) -> PathBuf {
         self.recording().with_extension("stats.json")
     }
+    /// `processes.json`: the run's children while it runs (`live::ProcessTable`).
+    pub fn processes(&self) -> PathBuf {
+        self.root.join("processes.json")
+    }
     /// `summary.json`.
     pub fn summary(&self) -> PathBuf {
         self.root.join("summary.json")

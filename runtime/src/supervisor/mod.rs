@@ -27,7 +27,7 @@ use crate::scenario::Scenario;
 use crate::transport::{self as ipc, Namespace, ServiceNames};
 use events::Events;
 use memory::MemorySampler;
-use running::Running;
+use running::{Running, TableWriter};
 use spawn::{stop_all, Spawner};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -51,6 +51,8 @@ pub struct Launch {
     pub on_progress: Option<ProgressFn>,
     /// How the run is recorded (when the scenario's `run.record` is on).
     pub record: RecordOptions,
+    /// The command that launched it (`run`, `train`, `stress`, `bench`), for `swarm ps`.
+    pub command: String,
 }
 
 /// How the supervisor starts the recorder.
@@ -74,6 +76,7 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
     let start_round = preflight(&launch).map_err(RunError::before_start)?;
     let s = launch.scenario.clone();
     let cleaned = ipc::remove_dead_runs();
+    crate::live::registry::remove_stale();
     let tag = Namespace::fresh_tag();
     let ns = Namespace::new(&tag).map_err(|e| RunError::before_start(e.into()))?;
     let root = launch.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}-{tag}", s.name, crate::os::timestamp())));
@@ -91,6 +94,19 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
     if !cleaned.is_empty() {
         eprintln!("swarm: removed the shared memory of {} dead run(s): {}", cleaned.len(), cleaned.join(", "));
     }
+    let info = crate::live::RunInfo {
+        pid: std::process::id(),
+        run_dir: std::path::absolute(dir.path()).unwrap_or_else(|_| dir.path().to_path_buf()),
+        namespace: tag.clone(),
+        prefix: prefix.clone(),
+        scenario: s.name.clone(),
+        started: crate::os::timestamp(),
+        started_unix: std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs()),
+        command: launch.command.clone(),
+    };
+    if let Err(e) = crate::live::registry::register(&info) {
+        eprintln!("swarm: `swarm ps` will not list this run: {e}");
+    }
     let spawner = Spawner { exe: launch.exe.clone(), dir: dir.clone(), base: ChildArgs::new(dir.path(), tag.clone(), prefix.clone()) };
     let mut r = Running {
         procs: vec![],
@@ -100,6 +116,7 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         recording_note: String::new(),
         restarts: 0,
         memory: MemorySampler::default(),
+        table: TableWriter::default(),
     };
     r.start(&launch, &spawner, start_round, &node);
     let progress = r.watch(&mut launch, &spawner, &ns, &node, &names);
@@ -108,6 +125,7 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         None => r.events.emit(EVENT_INFO, "supervisor", 0, std::process::id(), "finished", "the run finished".into()),
     }
     stop_all(&mut r.procs);
+    r.write_table(&dir);
     let (recording, recorder_stats) = r.finish_recorder(&dir);
     // every port of the supervisor goes before its node: only then is the namespace unused
     drop(progress);
@@ -119,11 +137,17 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
     summary.namespace = tag;
     summary.events = events_summary;
     summary.wall_s = started.elapsed().as_secs_f64();
-    RunDir::write_json(&dir.summary(), &summary).map_err(|e| in_dir(e.into()))?;
+    let written = RunDir::write_json(&dir.summary(), &summary);
+    crate::live::registry::unregister(&tag_of(&summary));
+    written.map_err(|e| in_dir(e.into()))?;
     match r.failure {
         None => Ok(summary),
         Some(failure) => Err(RunError { failure: Box::new(failure), run_dir: Some(root), summary: Some(Box::new(summary)) }),
     }
+}
+
+fn tag_of(s: &Summary) -> String {
+    s.namespace.clone()
 }
 
 /// What fails before any process starts: the scenario, the policy, the checkpoint to resume

@@ -8,6 +8,7 @@ use super::restarts::{Decision, Exit, RestartBook};
 use super::spawn::{describe, reap, Proc, Spawner};
 use super::{recorder, Failure, Launch};
 use crate::child::ChildArgs;
+use crate::live::{LiveProcess, ProcessTable};
 use crate::msg::{EVENT_INFO, EVENT_WARN};
 use crate::robot::role_name;
 use crate::rundir::{RecordingStats, RunDir};
@@ -25,10 +26,46 @@ pub(super) struct Running {
     pub(super) recording_note: String,
     pub(super) restarts: u64,
     pub(super) memory: MemorySampler,
+    /// When `processes.json` was last written, and whether it is behind.
+    pub(super) table: TableWriter,
+}
+
+/// Rewrites `processes.json` when the children changed, at most twice a second.
+#[derive(Debug, Default)]
+pub(super) struct TableWriter {
+    dirty: bool,
+    written: Option<Instant>,
 }
 
 impl Running {
+    /// The children as `processes.json` has them.
+    fn table(&self) -> ProcessTable {
+        let processes = self
+            .procs
+            .iter()
+            .chain(self.recorder.iter())
+            .map(|p| LiveProcess { role: p.role.into(), id: p.id, pid: p.child.id(), alive: p.status.is_none() })
+            .collect();
+        ProcessTable { processes, restarts: self.restarts }
+    }
+
+    /// Writes `processes.json` now (a failure is only said: the table is for the observers).
+    pub(super) fn write_table(&mut self, dir: &RunDir) {
+        if let Err(e) = RunDir::write_json(&dir.processes(), &self.table()) {
+            eprintln!("swarm: {e}");
+        }
+        self.table = TableWriter { dirty: false, written: Some(Instant::now()) };
+    }
+
+    /// Writes `processes.json` when the children changed and the last write is 500 ms old.
+    fn refresh_table(&mut self, dir: &RunDir) {
+        if self.table.dirty && self.table.written.is_none_or(|t| t.elapsed() >= Duration::from_millis(500)) {
+            self.write_table(dir);
+        }
+    }
+
     fn started(&mut self, p: Proc) {
+        self.table.dirty = true;
         let text = format!("{} {} started as pid {}", p.role, p.id, p.child.id());
         self.events.emit(EVENT_INFO, p.role, p.id, p.child.id(), "started", text);
         self.procs.push(p);
@@ -149,6 +186,7 @@ impl Running {
                 self.failure = Some(Failure::Interrupted);
                 break;
             }
+            self.refresh_table(&spawner.dir);
             let now = Instant::now();
             self.reap_and_decide(&s, spawner, ns, &mut book, &mut pending, &mut world_ended, now);
             self.restart_due(spawner, launch.resume.as_ref(), &mut pending, now);
@@ -208,6 +246,7 @@ impl Running {
             // for each of a thousand robots stopping would be a million lookups.
             ns.remove_dead_nodes();
         }
+        self.table.dirty |= !exited.is_empty();
         for (k, st) in exited {
             let (role, id, pid) = (self.procs[k].role, self.procs[k].id, self.procs[k].child.id());
             let level = if st.success() { EVENT_INFO } else { EVENT_WARN };
@@ -281,6 +320,7 @@ impl Running {
                     self.events.emit(EVENT_WARN, role, id, p.child.id(), "restarted", text);
                     self.procs.push(p);
                     self.restarts += 1;
+                    self.table.dirty = true;
                 }
                 Err(e) => self.failure = Some(e.into()),
             }

@@ -1,0 +1,46 @@
+//! What a terminal sees of the swarms running on this host: the runs' registry
+//! ([`registry`]: one small file per running supervisor), each run's live process table
+//! (`processes.json` in its folder, [`ProcessTable`]) and the observers' subscriptions, which
+//! only ever read what the run publishes anyway (they never block it: every service they open
+//! overflows rather than waits).
+
+pub mod registry;
+
+pub use registry::{find, running, RunInfo};
+
+use serde::{Deserialize, Serialize};
+
+/// One child of a run as the supervisor sees it now.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LiveProcess {
+    /// `world`, `learner`, `leader`, `follower`, `recorder`.
+    pub role: String,
+    /// Robot id (0 for the others).
+    pub id: usize,
+    /// OS process id.
+    pub pid: u32,
+    /// Still running.
+    pub alive: bool,
+}
+
+/// `processes.json`: the run's children, rewritten by the supervisor when one starts, ends or
+/// is restarted (at most twice a second).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ProcessTable {
+    /// Every child, restarted ones with each incarnation.
+    pub processes: Vec<LiveProcess>,
+    /// Processes restarted so far.
+    pub restarts: u64,
+}
+
+impl ProcessTable {
+    /// Children alive.
+    pub fn alive(&self) -> usize {
+        self.processes.iter().filter(|p| p.alive).count()
+    }
+}
+
+/// True when process `pid` exists (it may be a zombie not reaped yet).
+pub fn pid_alive(pid: u32) -> bool {
+    std::path::Path::new(&format!("/proc/{pid}")).exists()
+}
