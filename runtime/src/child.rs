@@ -13,7 +13,7 @@ pub enum ChildRole {
     Robot,
     /// `swarm learner`: the learner process of a training run.
     Learner,
-    /// `swarm echo`: the echo process of `swarm bench ipc`.
+    /// `swarm bench-echo`: the echo process of `swarm bench ipc`.
     Echo,
 }
 
@@ -24,7 +24,7 @@ impl ChildRole {
             ChildRole::World => "world",
             ChildRole::Robot => "robot",
             ChildRole::Learner => "learner",
-            ChildRole::Echo => "echo",
+            ChildRole::Echo => "bench-echo",
         }
     }
 }
@@ -125,6 +125,7 @@ mod tests {
         World(ChildArgs),
         Robot(ChildArgs),
         Learner(ChildArgs),
+        #[command(name = "bench-echo")]
         Echo(ChildArgs),
     }
 
@@ -152,7 +153,7 @@ mod tests {
         a.startup_timeout_ms = 5;
         assert_eq!(parse(a.to_args(ChildRole::Learner)), (ChildRole::Learner, a.clone()));
         let args = a.to_args(ChildRole::Echo);
-        assert_eq!(args[0], "echo");
+        assert_eq!(args[0], "bench-echo");
         assert_eq!(parse(args).1.start_round, 12);
     }
 }

@@ -5,10 +5,14 @@
 
 pub mod bench;
 pub mod child;
+pub mod echo;
 pub mod eval;
+pub mod logs;
 pub mod print;
+pub mod ps;
 pub mod rollout;
 pub mod run;
+pub mod stop;
 pub mod stress;
 pub mod train;
 
@@ -50,6 +54,16 @@ enum Command {
     Stress(stress::StressArgs),
     /// Measure speed: `model` (the herding core in process), `ipc` (the multi-process tick), `train` (training through processes), `record` (the recorder's cost).
     Bench(bench::BenchArgs),
+    /// The swarms running on this host: folder, scenario, start, tick, processes alive, restarts.
+    Ps(ps::PsArgs),
+    /// Prints a running swarm's messages as JSON lines: state, cmd/ID, metrics, transitions, weights, events.
+    Echo(echo::EchoArgs),
+    /// The rate of a running swarm's messages on a service, each second.
+    Hz(echo::EchoArgs),
+    /// A run's process logs merged by time; `--follow` while it runs.
+    Logs(logs::LogsArgs),
+    /// Ends a running swarm as Ctrl-C at its supervisor would.
+    Stop(stop::StopArgs),
     /// (internal) The world process of a run; started by the supervisor.
     #[command(hide = true)]
     World(ChildArgs),
@@ -60,8 +74,8 @@ enum Command {
     #[command(hide = true)]
     Learner(ChildArgs),
     /// (internal) The echo process of `swarm bench ipc`.
-    #[command(hide = true)]
-    Echo(ChildArgs),
+    #[command(hide = true, name = "bench-echo")]
+    BenchEcho(ChildArgs),
 }
 
 /// How a run is recorded to rerun (shared by `run`, `train` and `stress`).
@@ -161,7 +175,12 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::World(a) => child::world(a),
         Command::Robot(a) => child::robot(a),
         Command::Learner(a) => child::learner(a),
-        Command::Echo(a) => child::echo(a),
+        Command::BenchEcho(a) => child::echo(a),
+        Command::Ps(a) => ps::ps(a),
+        Command::Echo(a) => echo::echo(a),
+        Command::Hz(a) => echo::hz(a),
+        Command::Stop(a) => stop::stop(a),
+        Command::Logs(a) => logs::logs(a),
     }
 }
 

@@ -90,6 +90,7 @@ pub fn run(
         let mut fitted = false;
         while let Some(sample) = ports.transitions.receive().map_err(ipc::err("receiving transitions"))? {
             fitted |= session.receive(&ports, sample.user_header(), sample.payload(), stats)?;
+            tap(&ports, sample.user_header(), sample.payload());
         }
         stats.transitions_received = session.learner.received().iter().zip(&session.base_received).map(|(a, b)| a - b).collect();
         stats.episodes_fitted = session.learner.episodes_fitted();
@@ -107,6 +108,16 @@ pub fn run(
     session.progress.done = 1;
     let _ = ports.progress.send_copy(session.progress);
     Ok(())
+}
+
+/// Copies a transitions sample to the observers' tap; a failure (no room, no observer) is
+/// nothing to the learner.
+fn tap(ports: &LearnerPorts, head: &TransitionHeader, records: &[TransitionRecord]) {
+    if let Ok(sample) = ports.transitions_tap.loan_slice_uninit(records.len().max(1)) {
+        let mut sample = sample.write_from_fn(|i| records.get(i).copied().unwrap_or_default());
+        *sample.user_header_mut() = *head;
+        let _ = sample.send();
+    }
 }
 
 /// The learner process at work: the learner, what it published, and when it checkpoints.
@@ -186,7 +197,7 @@ impl<'a> Session<'a> {
                 Err(e) => {
                     stats.refused += 1;
                     if stats.refusals.len() < 10 {
-                        eprintln!("learner: refused: {e}");
+                        tracing::warn!("learner: refused: {e}");
                         stats.refusals.push(e.to_string());
                     }
                 }
@@ -222,7 +233,7 @@ impl<'a> Session<'a> {
             self.checkpointed = f.version;
         }
         if self.kill_at == Some(f.version) {
-            eprintln!("learner: injected fault: killing myself after {} episodes", f.version);
+            tracing::warn!("learner: injected fault: killing myself after {} episodes", f.version);
             crate::os::signal(std::process::id(), libc::SIGKILL);
         }
         Ok(())

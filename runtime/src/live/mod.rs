@@ -4,6 +4,7 @@
 //! only ever read what the run publishes anyway (they never block it: every service they open
 //! overflows rather than waits).
 
+pub mod observe;
 pub mod registry;
 
 pub use registry::{find, running, RunInfo};

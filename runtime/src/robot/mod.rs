@@ -298,11 +298,11 @@ impl Robot<'_> {
             match fault_action(f, tick, end) {
                 FaultAction::None => {}
                 FaultAction::Kill => {
-                    eprintln!("robot {}: injected fault: killing myself at tick {tick}", self.id);
+                    tracing::warn!("robot {}: injected fault: killing myself at tick {tick}", self.id);
                     crate::os::signal(std::process::id(), libc::SIGKILL);
                 }
                 FaultAction::Stall(ms) => {
-                    eprintln!("robot {}: injected fault: stalling {ms} ms at tick {tick}", self.id);
+                    tracing::warn!("robot {}: injected fault: stalling {ms} ms at tick {tick}", self.id);
                     std::thread::sleep(Duration::from_millis(ms));
                 }
                 FaultAction::Velocity(v) => self.cmd.velocity.iter_mut().for_each(|x| *x = v),

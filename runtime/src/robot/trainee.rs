@@ -117,7 +117,7 @@ impl Trainee {
             return Ok(());
         }
         self.resend_due = false;
-        eprintln!("robot {id}: the learner restarted; resending {} transitions it had not checkpointed", self.unacked.len());
+        tracing::warn!("robot {id}: the learner restarted; resending {} transitions it had not checkpointed", self.unacked.len());
         // in samples no longer than the publisher was made for: one record per arena
         for chunk in self.unacked.chunks(self.open.len().max(1)) {
             self.send(id, 0, chunk, true)?;

@@ -21,7 +21,14 @@ pub struct LearnerPorts {
     pub weights_ev: Notifier<Svc>,
     /// Publishes progress.
     pub progress: Publisher<Svc, LearnerProgress, ()>,
+    /// Publishes a copy of every transitions sample it received, for observers (`swarm echo
+    /// RUN transitions`): the leaders' own service never overflows and would make a stopped
+    /// observer stall them; this one overflows.
+    pub transitions_tap: Publisher<Svc, [TransitionRecord], TransitionHeader>,
 }
+
+/// Transitions samples an observer of `transitions_tap` may fall behind.
+pub const TAP_DEPTH: usize = 256;
 
 /// Buffered transition samples per leader: a leader sends one per tick, the learner drains
 /// them between fits; an episode (T + 1 samples) always fits, twice over.
@@ -93,8 +100,25 @@ pub fn learner_ports(
         .open_or_create()
         .map_err(err("cannot open or create the progress service"))?;
     let progress = psvc.publisher_builder().create().map_err(err("cannot create the progress publisher"))?;
-    let _ = arenas;
-    Ok(LearnerPorts { transitions, transitions_ev, weights, weights_ev, progress })
+    let tap = node
+        .service_builder(&names.name("transitions_tap")?)
+        .publish_subscribe::<[TransitionRecord]>()
+        .user_header::<TransitionHeader>()
+        .max_publishers(1)
+        .max_subscribers(4)
+        .max_nodes(n)
+        .history_size(0)
+        .subscriber_max_buffer_size(TAP_DEPTH)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(err("cannot open or create the transitions tap"))?;
+    // a leader's sample holds one record per arena (a resend too: it goes in such chunks)
+    let transitions_tap = tap
+        .publisher_builder()
+        .initial_max_slice_len(arenas.max(1))
+        .create()
+        .map_err(err("cannot create the transitions tap publisher"))?;
+    Ok(LearnerPorts { transitions, transitions_ev, weights, weights_ev, progress, transitions_tap })
 }
 
 /// A training leader's extra ports.

@@ -6,9 +6,9 @@ use crate::msg::{CommandHeader, HELLO_TICK, MSG_VERSION};
 pub(super) fn log_refusal(logged: &mut u64, line: impl FnOnce() -> String) {
     *logged += 1;
     if *logged <= 1000 {
-        eprintln!("world: {}", line());
+        tracing::info!("world: {}", line());
     } else if *logged == 1001 {
-        eprintln!("world: further refusals are counted, not logged");
+        tracing::warn!("world: further refusals are counted, not logged");
     }
 }
 

@@ -78,7 +78,7 @@ pub fn run(
         let closing = Instant::now();
         drop(ports);
         drop(node);
-        eprintln!("world: closed the run's services in {:.2} s", closing.elapsed().as_secs_f64());
+        tracing::info!("world: closed the run's services in {:.2} s", closing.elapsed().as_secs_f64());
     }
     result?;
     Ok(written?)
@@ -100,6 +100,6 @@ fn open(
     stats.world_cpu = pin_world();
     let created = Instant::now();
     let ports = ipc::world_ports(&node, names, ipc::Capacity { robots, poses: arenas * robots, arenas, leaders })?;
-    eprintln!("world: created the run's services for {robots} robots in {:.2} s", created.elapsed().as_secs_f64());
+    tracing::info!("world: created the run's services for {robots} robots in {:.2} s", created.elapsed().as_secs_f64());
     Ok((node, fan, ports))
 }

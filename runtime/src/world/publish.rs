@@ -64,7 +64,7 @@ pub(super) fn for_recorder(r: Result<(), IpcError>) {
     static FAILED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     if let Err(e) = r {
         if FAILED.fetch_add(1, std::sync::atomic::Ordering::Relaxed) < 10 {
-            eprintln!("world: publishing for the recorder: {e} (the run goes on)");
+            tracing::warn!("world: publishing for the recorder: {e} (the run goes on)");
         }
     }
 }

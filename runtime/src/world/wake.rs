@@ -12,19 +12,19 @@ pub fn pin_world() -> Option<usize> {
     let cpus = match allowed_cpus() {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("world: not pinned: sched_getaffinity failed: {e}");
+            tracing::warn!("world: not pinned: sched_getaffinity failed: {e}");
             return None;
         }
     };
     let cpu = match std::env::var("SWARM_WORLD_CPU").ok().as_deref() {
         Some("none") => {
-            eprintln!("world: not pinned (SWARM_WORLD_CPU=none)");
+            tracing::warn!("world: not pinned (SWARM_WORLD_CPU=none)");
             return None;
         }
         Some(v) => match v.parse::<usize>() {
             Ok(c) if cpus.contains(&c) => c,
             _ => {
-                eprintln!("world: not pinned: SWARM_WORLD_CPU={v:?} is not one of the CPUs this process may use ({cpus:?})");
+                tracing::warn!("world: not pinned: SWARM_WORLD_CPU={v:?} is not one of the CPUs this process may use ({cpus:?})");
                 return None;
             }
         },
@@ -37,10 +37,10 @@ pub fn pin_world() -> Option<usize> {
     unsafe { libc::CPU_SET(cpu, &mut one) };
     // SAFETY: sched_setaffinity(2) on this process with a valid set.
     if unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &one) } != 0 {
-        eprintln!("world: not pinned to CPU {cpu}: {}", std::io::Error::last_os_error());
+        tracing::warn!("world: not pinned to CPU {cpu}: {}", std::io::Error::last_os_error());
         return None;
     }
-    eprintln!("world: pinned to CPU {cpu} of {cpus:?}");
+    tracing::info!("world: pinned to CPU {cpu} of {cpus:?}");
     Some(cpu)
 }
 
@@ -81,17 +81,17 @@ impl FanOut {
         // SAFETY: sched_getscheduler(2) on this process.
         let policy = unsafe { libc::sched_getscheduler(0) };
         let normal = if off {
-            eprintln!("world: the robots' wake-up runs at the normal priority (SWARM_WORLD_FIFO=0)");
+            tracing::info!("world: the robots' wake-up runs at the normal priority (SWARM_WORLD_FIFO=0)");
             None
         } else if ![libc::SCHED_OTHER, libc::SCHED_BATCH, libc::SCHED_IDLE].contains(&policy) {
-            eprintln!("world: already real-time (policy {policy}); the robots' wake-up runs as the rest");
+            tracing::info!("world: already real-time (policy {policy}); the robots' wake-up runs as the rest");
             None
         } else if let Err(e) = set_policy(libc::SCHED_FIFO, 1) {
-            eprintln!("world: the robots' wake-up runs at the normal priority (SCHED_FIFO: {e})");
+            tracing::info!("world: the robots' wake-up runs at the normal priority (SCHED_FIFO: {e})");
             None
         } else {
             let _ = set_policy(policy, 0);
-            eprintln!("world: the robots' wake-up runs at SCHED_FIFO 1");
+            tracing::info!("world: the robots' wake-up runs at SCHED_FIFO 1");
             Some(policy)
         };
         Self { normal }
