@@ -113,6 +113,11 @@ pub fn run_episode(p: &HerdingParams, policy: &mut dyn Policy, start: ArenaState
 
 /// Runs the protocol with `policy` and returns its metrics.
 pub fn evaluate(p: &HerdingParams, policy: &mut dyn Policy, cfg: &EvalConfig) -> EvalReport {
+    evaluate_with(p, policy, cfg, |_| {})
+}
+
+/// [`evaluate`], calling `done` with the episodes done after each one (a progress display).
+pub fn evaluate_with(p: &HerdingParams, policy: &mut dyn Policy, cfg: &EvalConfig, mut done: impl FnMut(usize)) -> EvalReport {
     let mut successes = 0;
     let (mut chi, mut ratio) = (0.0, 0.0);
     let mut firsts = vec![];
@@ -128,6 +133,7 @@ pub fn evaluate(p: &HerdingParams, policy: &mut dyn Policy, cfg: &EvalConfig) ->
         if let Some(t) = o.first_success {
             firsts.push(t as f64);
         }
+        done(e as usize + 1);
     }
     let n = cfg.episodes.max(1) as f64;
     let (lo, hi) = wilson(successes, cfg.episodes);

@@ -11,6 +11,7 @@ pub mod learner;
 pub mod live;
 pub mod msg;
 pub mod os;
+pub mod progress;
 pub mod robot;
 pub mod rundir;
 pub mod scenario;
@@ -27,6 +28,7 @@ mod layers {
     const ALLOWED: &[(&str, &[&str])] = &[
         ("msg", &[]),
         ("os", &[]),
+        ("progress", &[]),
         ("child", &[]),
         ("scenario", &["msg"]),
         ("transport", &["msg"]),
@@ -36,7 +38,7 @@ mod layers {
         ("robot", &["msg", "os", "rundir", "scenario", "transport"]),
         ("learner", &["msg", "os", "rundir", "scenario", "transport"]),
         ("supervisor", &["child", "learner", "live", "msg", "os", "robot", "rundir", "scenario", "transport"]),
-        ("bench", &["child", "msg", "os", "rundir", "scenario", "supervisor", "transport"]),
+        ("bench", &["child", "msg", "os", "progress", "rundir", "scenario", "supervisor", "transport"]),
     ];
 
     /// Every `crate::<module>` a source file names outside comments.

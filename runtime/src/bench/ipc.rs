@@ -139,7 +139,9 @@ pub fn ipc(ticks: usize) -> anyhow::Result<()> {
     println!("| config | tick p50 (us) | tick p99 (us) | p50 / raw p50 | robot-steps/s | vs in-process |");
     println!("|---|---|---|---|---|---|");
     let mut rows = vec![];
-    for arenas in [1usize, 4, 32] {
+    let mut bar = crate::progress::Progress::new(3, "configurations");
+    for (done, arenas) in [1usize, 4, 32].into_iter().enumerate() {
+        bar.update(done as u64, &format!("B = {arenas}"));
         let sm = runtime_tick(&exe, arenas, ticks)?;
         let steps = (sm.ticks as f64) * 6.0 * arenas as f64;
         let per_s = steps / (sm.tick_total_us.p50 * sm.ticks as f64 / 1e6);
@@ -155,6 +157,7 @@ pub fn ipc(ticks: usize) -> anyhow::Result<()> {
             per_s / inproc_world
         );
         rows.push(format!("{arenas},{},{},{},{},{},{}", raw.p50, raw.p99, sm.tick_latency_us.p50, sm.tick_latency_us.p99, per_s, inproc));
+        bar.update(done as u64 + 1, "");
     }
     eprintln!("csv: arenas,raw_p50_us,raw_p99_us,tick_p50_us,tick_p99_us,robot_steps_per_s,inprocess_robot_steps_per_s");
     for r in rows {

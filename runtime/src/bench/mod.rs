@@ -37,6 +37,7 @@ fn supervised<T>(
         startup_timeout: std::time::Duration::from_secs(60),
         resume: None,
         on_progress: None,
+        on_tick: None,
         record: Default::default(),
         command: "bench".into(),
     };

@@ -36,8 +36,10 @@ pub fn record(ticks: usize, episodes: usize, repeats: usize) -> anyhow::Result<(
     println!("| run | recorder | tick p50 (us) | tick p99 (us) | whole tick p50 (us) | recording (MiB) | recorder CPU (ms) | frames skipped | states lost | metrics lost |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
     let (mut off50, mut on50, mut offtot, mut ontot) = (vec![], vec![], vec![], vec![]);
+    let mut bar = crate::progress::Progress::new(2 * repeats as u64, "runs");
     for r in 0..repeats {
         for record in [false, true] {
+            bar.update((2 * r + usize::from(record)) as u64, "evaluation");
             let (sm, bytes) = recorded(&exe, eval.clone(), record, &format!("eval-{r}-{record}"))?;
             let (p50, p99, tot) = (sm.tick_latency_us.p50, sm.tick_latency_us.p99, sm.tick_total_us.p50);
             let rec = sm.recorder.clone();
@@ -80,8 +82,10 @@ pub fn record(ticks: usize, episodes: usize, repeats: usize) -> anyhow::Result<(
     println!("| run | recorder | wall (s) | transitions/s | recording (MiB) | learner rows | metrics lost |");
     println!("|---|---|---|---|---|---|---|");
     let (mut off_rate, mut on_rate) = (vec![], vec![]);
+    let mut bar = crate::progress::Progress::new(2 * repeats as u64, "runs");
     for r in 0..repeats {
         for record in [false, true] {
+            bar.update((2 * r + usize::from(record)) as u64, "training");
             let (sm, bytes) = recorded(&exe, train.clone(), record, &format!("train-{r}-{record}"))?;
             let rate = sm.transitions_received as f64 / sm.wall_s;
             let rec = sm.recorder.clone();

@@ -11,7 +11,9 @@ pub fn train(episodes: usize) -> anyhow::Result<()> {
     println!("| arenas B | in process (s) | through processes (s) | ratio | transitions/s through processes | same weights |");
     println!("|---|---|---|---|---|---|");
     let mut csv = vec![];
-    for arenas in [1usize, 4, 32] {
+    let mut bar = crate::progress::Progress::new(3, "configurations");
+    for (done, arenas) in [1usize, 4, 32].into_iter().enumerate() {
+        bar.update(done as u64, &format!("B = {arenas}"));
         let mut s = crate::scenario::Scenario { name: format!("bench-train-b{arenas}"), ..Default::default() };
         s.train.episodes = episodes;
         s.train.arenas = arenas;
@@ -37,6 +39,7 @@ pub fn train(episodes: usize) -> anyhow::Result<()> {
             if same { "yes, bit for bit" } else { "NO" }
         );
         csv.push(format!("{arenas},{episodes},{inproc_s},{},{rate},{same}", sm.wall_s));
+        bar.update(done as u64 + 1, "");
     }
     eprintln!("csv: arenas,episodes,in_process_s,processes_s,transitions_per_s,same_weights");
     for c in csv {

@@ -2,7 +2,8 @@
 
 use super::print::print_report;
 use super::{CliError, ScenarioArg};
-use agents::eval::{evaluate, EvalConfig};
+use crate::progress::Progress;
+use agents::eval::{evaluate_with, EvalConfig};
 use agents::policy::PolicySpec;
 use clap::Args;
 
@@ -37,7 +38,12 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     }
     s.run.policy = a.policy.clone();
     let mut policy = s.leader_policy().map_err(anyhow::Error::msg)?;
-    let r = evaluate(&s.herding, policy.as_mut(), &EvalConfig { episodes: a.episodes, horizon: a.horizon, seed: a.seed });
+    let mut bar = Progress::new(a.episodes as u64, "episodes");
+    let r = evaluate_with(&s.herding, policy.as_mut(), &EvalConfig { episodes: a.episodes, horizon: a.horizon, seed: a.seed }, |n| {
+        if !a.json && (n % 10 == 0 || n == a.episodes) {
+            bar.update(n as u64, "");
+        }
+    });
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
     } else {

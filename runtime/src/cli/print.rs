@@ -2,8 +2,6 @@
 
 use crate::rundir::Summary;
 use agents::eval::EvalReport;
-use std::io::{IsTerminal, Write};
-use std::time::Instant;
 
 /// Prints a run summary for a person.
 pub fn print_summary(s: &Summary) {
@@ -35,41 +33,6 @@ pub fn print_recording(s: &Summary) {
     match &s.recording {
         Some(r) => println!("recording         {}\n                  {}", r.display(), s.recording_note),
         None => println!("recording         {}", s.recording_note),
-    }
-}
-
-/// A progress display: a bar redrawn in place on a terminal, a plain line every 5 % otherwise.
-pub struct Progress {
-    total: u64,
-    tty: bool,
-    last_line: u64,
-    start: Instant,
-}
-
-impl Progress {
-    /// A display for `total` units of work on stderr.
-    pub fn new(total: u64) -> Self {
-        Self { total: total.max(1), tty: std::io::stderr().is_terminal(), last_line: 0, start: Instant::now() }
-    }
-
-    /// Shows that `done` units are done, with a free-form status.
-    pub fn update(&mut self, done: u64, status: &str) {
-        let mut err = std::io::stderr().lock();
-        if self.tty {
-            let width = 30;
-            let filled = (done * width / self.total) as usize;
-            let bar: String = "=".repeat(filled) + &" ".repeat(width as usize - filled);
-            let _ = write!(err, "\r[{bar}] {done}/{} {status} ({:.1} s)  ", self.total, self.start.elapsed().as_secs_f64());
-            if done == self.total {
-                let _ = writeln!(err);
-            }
-        } else {
-            let step = (self.total / 20).max(1);
-            if done / step > self.last_line || done == self.total {
-                self.last_line = done / step;
-                let _ = writeln!(err, "{done}/{} {status} ({:.1} s)", self.total, self.start.elapsed().as_secs_f64());
-            }
-        }
     }
 }
 

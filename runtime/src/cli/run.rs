@@ -66,6 +66,7 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
         startup_timeout: std::time::Duration::from_secs(60),
         resume: None,
         on_progress: None,
+        on_tick: None,
         record,
         command: "run".into(),
     };

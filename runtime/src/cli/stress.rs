@@ -138,6 +138,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
     let record = a.record.apply(&mut s);
     let robots = s.herding.leaders + s.herding.followers;
     let exe = super::current_exe()?;
+    let mut bar = crate::progress::Progress::new(s.herding.horizon as u64, "ticks");
     let launch = crate::supervisor::Launch {
         scenario: s,
         out: a.out,
@@ -145,6 +146,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
         startup_timeout: std::time::Duration::from_secs(300),
         resume: None,
         on_progress: None,
+        on_tick: Some(Box::new(move |t: u64| bar.update(t, ""))),
         record,
         command: "stress".into(),
     };

@@ -1,8 +1,9 @@
 //! `swarm train`: train the leaders' Q-function, through the processes or in process.
 
-use super::print::{print_recording, print_report, Progress};
+use super::print::{print_recording, print_report};
 use super::{override_common, CliError, EngineArg, RecordArgs, ScenarioArg};
 use crate::msg::LearnerProgress;
+use crate::progress::Progress;
 use crate::scenario::Scenario;
 use crate::supervisor::{Launch, RecordOptions};
 use agents::eval::{evaluate, EvalConfig};
@@ -100,7 +101,7 @@ fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<PathBuf, CliError> {
         std::fs::create_dir_all(d).map_err(|e| anyhow!("cannot create {}: {e}", d.display()))?;
     }
     let total = s.train.episodes as u64;
-    let mut bar = Progress::new(total);
+    let mut bar = Progress::new(total, "episodes");
     let started = Instant::now();
     let mut recent = std::collections::VecDeque::new();
     let learner = agents::train::train_in_process(&s.herding, &s.train, s.seed, s.run.arenas, |fit| {
@@ -120,7 +121,7 @@ fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<PathBuf, CliError> {
 /// Trains through the processes (a world, a process per robot, the learner); the Q-network
 /// the learner wrote.
 fn through_processes(s: &Scenario, out: Option<PathBuf>, resume: Option<PathBuf>, record: RecordOptions) -> Result<PathBuf, CliError> {
-    let mut bar = Progress::new(s.train.episodes as u64);
+    let mut bar = Progress::new(s.train.episodes as u64, "episodes");
     let started = Instant::now();
     let on_progress = Box::new(move |p: &LearnerProgress| {
         let rate = p.transitions as f64 / started.elapsed().as_secs_f64().max(1e-9);
@@ -133,6 +134,7 @@ fn through_processes(s: &Scenario, out: Option<PathBuf>, resume: Option<PathBuf>
         startup_timeout: std::time::Duration::from_secs(60),
         resume,
         on_progress: Some(on_progress),
+        on_tick: None,
         record,
         command: "train".into(),
     };

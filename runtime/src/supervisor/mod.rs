@@ -34,6 +34,8 @@ use std::time::{Duration, Instant};
 
 /// A callback that sees the learner's progress.
 pub type ProgressFn = Box<dyn FnMut(&LearnerProgress)>;
+/// A callback that sees the world's newest tick.
+pub type TickFn = Box<dyn FnMut(u64)>;
 
 /// How to launch a run.
 pub struct Launch {
@@ -49,6 +51,8 @@ pub struct Launch {
     pub resume: Option<PathBuf>,
     /// Called with the learner's progress (training runs).
     pub on_progress: Option<ProgressFn>,
+    /// Called with the newest tick the world published, a few times a second.
+    pub on_tick: Option<TickFn>,
     /// How the run is recorded (when the scenario's `run.record` is on).
     pub record: RecordOptions,
     /// The command that launched it (`run`, `train`, `stress`, `bench`), for `swarm ps`.

@@ -30,6 +30,34 @@ pub(super) struct Running {
     pub(super) table: TableWriter,
 }
 
+/// The world's metrics as the supervisor follows them for a progress display: subscribed once
+/// the world created them, the newest tick handed on five times a second.
+#[derive(Default)]
+struct TickWatch {
+    sub: Option<crate::transport::MetricsSubscriber>,
+    shown: Option<Instant>,
+}
+
+impl TickWatch {
+    fn poll(&mut self, node: &iceoryx2::prelude::Node<Svc>, names: &ServiceNames, cb: &mut super::TickFn) {
+        if self.shown.is_some_and(|t| t.elapsed() < Duration::from_millis(200)) {
+            return;
+        }
+        self.shown = Some(Instant::now());
+        if self.sub.is_none() {
+            self.sub = ipc::metrics_subscriber(node, names, Duration::ZERO).ok();
+        }
+        let Some(sub) = &self.sub else { return };
+        let mut newest = None;
+        while let Ok(Some(m)) = sub.receive() {
+            newest = Some(m.user_header().state.tick);
+        }
+        if let Some(t) = newest {
+            cb(t);
+        }
+    }
+}
+
 /// Rewrites `processes.json` when the children changed, at most twice a second.
 #[derive(Debug, Default)]
 pub(super) struct TableWriter {
@@ -166,6 +194,7 @@ impl Running {
         let mut kills = KillSchedule::new(s.run.kill_rate_hz, s.seed, Instant::now());
         let mut next_memory = Instant::now() + Duration::from_millis(300);
         let mut progress_sub = None;
+        let mut ticks = launch.on_tick.is_some().then(TickWatch::default);
         let mut world_ended: Option<Instant> = None;
         while self.failure.is_none() {
             if s.run.training {
@@ -181,6 +210,9 @@ impl Running {
                         cb(&p);
                     }
                 }
+            }
+            if let (Some(w), Some(cb)) = (ticks.as_mut(), launch.on_tick.as_mut()) {
+                w.poll(node, names, cb);
             }
             if !ipc::pause(node, Duration::from_millis(20)) {
                 self.failure = Some(Failure::Interrupted);

@@ -195,7 +195,7 @@ where
         .publish_subscribe::<[P]>()
         .user_header::<H>()
         .max_publishers(1)
-        .max_subscribers(4)
+        .max_subscribers(8)
         .max_nodes(nodes)
         .history_size(0)
         .subscriber_max_buffer_size(depth)
