@@ -110,6 +110,30 @@ impl ChildArgs {
     }
 }
 
+/// `swarm host`: the agent of a robot host (it joins a run over zenoh, creates the run's
+/// namespace on its host, relays the tick and starts the robots the supervisor places on it).
+#[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
+pub struct HostArgs {
+    /// Listen for the supervisor on this zenoh endpoint (tcp/ADDRESS:PORT); only it is bound.
+    #[arg(long, value_name = "ENDPOINT", conflicts_with = "connect", required_unless_present = "connect")]
+    pub listen: Option<String>,
+    /// Connect to the supervisor's host at this zenoh endpoint (one of its `[hosts] listen`).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Option<String>,
+    /// The run's secret (`secret` in the supervisor's run folder, or the scenario's `[hosts] secret`).
+    #[arg(long, value_name = "FILE")]
+    pub secret: PathBuf,
+    /// This host's name in the scenario's `[[hosts.remote]]` (default: the host name).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Where the host's run folders go (`<work>/<run>-<name>`: scenario, logs, robot statistics).
+    #[arg(long, value_name = "DIR", default_value = "runs")]
+    pub work: PathBuf,
+    /// Give up when no supervisor joined this host within this many seconds (0: wait forever).
+    #[arg(long, default_value_t = 120)]
+    pub wait_s: u64,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

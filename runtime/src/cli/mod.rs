@@ -7,6 +7,7 @@ pub mod bench;
 pub mod child;
 pub mod echo;
 pub mod eval;
+pub mod host;
 pub mod logs;
 pub mod print;
 pub mod ps;
@@ -64,6 +65,8 @@ enum Command {
     Logs(logs::LogsArgs),
     /// Ends a running swarm as Ctrl-C at its supervisor would.
     Stop(stop::StopArgs),
+    /// The agent of a robot host: joins a run over zenoh, relays its tick, runs the robots the supervisor places here.
+    Host(crate::child::HostArgs),
     /// (internal) The world process of a run; started by the supervisor.
     #[command(hide = true)]
     World(ChildArgs),
@@ -181,6 +184,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Hz(a) => echo::hz(a),
         Command::Stop(a) => stop::stop(a),
         Command::Logs(a) => logs::logs(a),
+        Command::Host(a) => host::host(a),
     }
 }
 

@@ -12,6 +12,7 @@
 //! | `recorder.ready`, `recording.rrd`, `recording.stats.json` | recorder | empty, rerun, [`RecordingStats`] |
 //! | `summary.json` | supervisor, at the end, whatever happened | [`Summary`] |
 //! | `stress-report.json` | `swarm stress` | its report |
+//! | `secret` | supervisor, when robots run on other hosts | `swarm:<password>`, mode 0600 |
 //! | `logs/<role>[<id>].log` | every child's stdout and stderr | text |
 
 mod stats;
@@ -134,6 +135,10 @@ impl RunDir {
     /// `summary.json`.
     pub fn summary(&self) -> PathBuf {
         self.root.join("summary.json")
+    }
+    /// `secret`: the run's secret (`swarm:<password>`, mode 0600) that robot hosts join with.
+    pub fn secret(&self) -> PathBuf {
+        self.root.join("secret")
     }
     /// `stress-report.json`.
     pub fn stress_report(&self) -> PathBuf {

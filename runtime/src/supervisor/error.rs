@@ -37,6 +37,9 @@ pub enum Failure {
     /// A child could not be started.
     #[error(transparent)]
     Spawn(#[from] SpawnError),
+    /// The robot hosts could not be joined (none installed, one that does not answer).
+    #[error("hosts: {0}")]
+    Hosts(String),
     /// The world did not create the run's services in time.
     #[error("the world did not create its services within {0:?}")]
     StartupTimeout(Duration),

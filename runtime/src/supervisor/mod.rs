@@ -13,6 +13,7 @@ pub mod events;
 pub mod faults;
 pub mod memory;
 pub mod recorder;
+pub mod remote;
 pub mod restarts;
 mod running;
 pub mod spawn;
@@ -111,7 +112,22 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
     if let Err(e) = crate::live::registry::register(&info) {
         eprintln!("swarm: `swarm ps` will not list this run: {e}");
     }
-    let spawner = Spawner { exe: launch.exe.clone(), dir: dir.clone(), base: ChildArgs::new(dir.path(), tag.clone(), prefix.clone()) };
+    let hosts = match connect_hosts(&s, &dir, &tag, &prefix, launch.startup_timeout) {
+        Ok(h) => h,
+        Err(f) => {
+            crate::live::registry::unregister(&tag);
+            drop(events);
+            drop(node);
+            let _ = ns.remove_all();
+            return Err(in_dir(f));
+        }
+    };
+    let spawner = Spawner {
+        exe: launch.exe.clone(),
+        dir: dir.clone(),
+        base: ChildArgs::new(dir.path(), tag.clone(), prefix.clone()),
+        hosts: hosts.clone(),
+    };
     let mut r = Running {
         procs: vec![],
         events,
@@ -129,6 +145,9 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         None => r.events.emit(EVENT_INFO, "supervisor", 0, std::process::id(), "finished", "the run finished".into()),
     }
     stop_all(&mut r.procs);
+    if let Some(h) = &hosts {
+        h.finish(&dir);
+    }
     r.write_table(&dir);
     let (recording, recorder_stats) = r.finish_recorder(&dir);
     // every port of the supervisor goes before its node: only then is the namespace unused
@@ -148,6 +167,36 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
         None => Ok(summary),
         Some(failure) => Err(RunError { failure: Box::new(failure), run_dir: Some(root), summary: Some(Box::new(summary)) }),
     }
+}
+
+/// The run's robot hosts, when `[hosts]` places robots elsewhere: the secret written into the
+/// run folder, every host joined (or the reason why not).
+fn connect_hosts(
+    s: &Scenario,
+    dir: &RunDir,
+    tag: &str,
+    prefix: &str,
+    startup: Duration,
+) -> Result<Option<std::rc::Rc<dyn remote::Hosts>>, Failure> {
+    let Some(h) = s.hosts.as_ref().filter(|h| !h.remote.is_empty()) else { return Ok(None) };
+    let plugin = remote::plugin().ok_or_else(|| {
+        Failure::Hosts("this swarm binary is built without hosts (the cargo feature `hosts` of the swarm package)".into())
+    })?;
+    let robots = s.herding.leaders + s.herding.followers;
+    let placement = h.placement(robots).map_err(|e| Failure::Scenario(e.to_string()))?;
+    remote::write_secret(&dir.secret(), h.secret.as_deref()).map_err(Failure::Hosts)?;
+    let join_timeout = if h.join_timeout_ms > 0 { Duration::from_millis(h.join_timeout_ms) } else { startup };
+    let run = remote::RemoteRun {
+        scenario: s.clone(),
+        dir: dir.clone(),
+        tag: tag.into(),
+        prefix: prefix.into(),
+        secret: dir.secret(),
+        join_timeout,
+        placement,
+    };
+    let hosts = plugin.connect(&run).map_err(Failure::Hosts)?;
+    Ok(Some(std::rc::Rc::from(hosts)))
 }
 
 fn tag_of(s: &Summary) -> String {

@@ -45,7 +45,7 @@ pub fn start(launch: &Launch, spawner: &Spawner, node: &iceoryx2::prelude::Node<
         cmd.arg("--connect").arg(url);
     }
     let child = spawner.start(&mut cmd, "recorder", 0).map_err(|e| e.to_string())?;
-    let mut p = Proc { role: "recorder", id: 0, child, status: None };
+    let mut p = Proc { role: "recorder", id: 0, child: child.into(), status: None };
     let log = dir.log("recorder", 0);
     let started = Instant::now();
     while !ready.exists() {
@@ -54,8 +54,7 @@ pub fn start(launch: &Launch, spawner: &Spawner, node: &iceoryx2::prelude::Node<
             return Err(format!("the recorder ended with {} while starting; see {}", describe(Some(st)), log.display()));
         }
         if started.elapsed() > Duration::from_secs(60) || !ipc::pause(node, Duration::from_millis(5)) {
-            crate::os::signal(p.child.id(), libc::SIGKILL);
-            let _ = p.child.wait();
+            p.child.kill_and_wait();
             return Err(format!("the recorder did not connect within 60 s; see {}", log.display()));
         }
     }
@@ -73,10 +72,9 @@ pub fn finish(r: &mut Proc, dir: &RunDir, failed: bool) -> (Option<PathBuf>, Opt
         if !failed {
             eprintln!("swarm: the recorder is still writing 10 s after the run; asking it to close the recording");
         }
-        crate::os::signal(r.child.id(), libc::SIGTERM);
+        r.child.signal(libc::SIGTERM);
         if !wait_for(r, Duration::from_secs(60)) {
-            let _ = r.child.kill();
-            r.status = r.child.wait().ok();
+            r.status = r.child.kill_and_wait();
         }
     }
     let file = dir.recording();

@@ -119,6 +119,12 @@ impl Running {
             self.spawn(spawner, "learner", 0, |a| a.resume.clone_from(&launch.resume));
         }
         self.wait_for_world(launch, spawner, node);
+        // the robots of other hosts greet the world through the relay: it comes first
+        if let (None, Some(h)) = (&self.failure, &spawner.hosts) {
+            if let Err(why) = h.start_relay() {
+                self.failure = Some(Failure::Hosts(why));
+            }
+        }
         // the recorder connects before the robots start: it sees the first tick
         if self.failure.is_none() {
             if s.run.record {
@@ -219,6 +225,12 @@ impl Running {
                 break;
             }
             self.refresh_table(&spawner.dir);
+            if let Some(h) = &spawner.hosts {
+                for text in h.news() {
+                    eprintln!("swarm: {text}");
+                    self.events.emit(EVENT_WARN, "supervisor", 0, std::process::id(), "host", text);
+                }
+            }
             let now = Instant::now();
             self.reap_and_decide(&s, spawner, ns, &mut book, &mut pending, &mut world_ended, now);
             self.restart_due(spawner, launch.resume.as_ref(), &mut pending, now);
@@ -231,7 +243,7 @@ impl Running {
                     let victim = &self.procs[live[v]];
                     let (role, id, pid) = (victim.role, victim.id, victim.child.id());
                     self.events.emit(EVENT_WARN, role, id, pid, "fault", format!("fault injection: SIGKILL to {role} {id} (pid {pid})"));
-                    crate::os::signal(pid, libc::SIGKILL);
+                    victim.child.signal(libc::SIGKILL);
                 }
             }
             if now >= next_memory {
@@ -239,7 +251,7 @@ impl Running {
                 let live: Vec<u32> = self
                     .procs
                     .iter()
-                    .filter(|p| p.status.is_none() && (p.role == "leader" || p.role == "follower"))
+                    .filter(|p| p.status.is_none() && (p.role == "leader" || p.role == "follower") && p.child.host().is_none())
                     .map(|p| p.child.id())
                     .collect();
                 self.memory.sample(&live);

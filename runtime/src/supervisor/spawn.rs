@@ -1,6 +1,7 @@
 //! The children: starting them from the `swarm` binary with their command line
 //! ([`crate::child::ChildArgs`]) and their log files, noticing which ended, and stopping them.
 
+use super::remote::{Hosts, RemoteChild};
 use crate::child::{ChildArgs, ChildRole};
 use crate::rundir::RunDir;
 use std::path::PathBuf;
@@ -14,9 +15,81 @@ pub struct Proc {
     /// Robot id (0 for the others).
     pub id: usize,
     /// The process.
-    pub child: Child,
+    pub child: Handle,
     /// How it ended, once it did.
     pub status: Option<ExitStatus>,
+}
+
+/// A child on this host, or a robot on another host (through its host's agent).
+pub enum Handle {
+    /// A child of this process.
+    Local(Child),
+    /// A process of another host's agent.
+    Remote(Box<dyn RemoteChild>),
+}
+
+impl From<Child> for Handle {
+    fn from(c: Child) -> Self {
+        Handle::Local(c)
+    }
+}
+
+impl Handle {
+    /// Its pid (on its host).
+    pub fn id(&self) -> u32 {
+        match self {
+            Handle::Local(c) => c.id(),
+            Handle::Remote(r) => r.id(),
+        }
+    }
+
+    /// The host it runs on, when not this one.
+    pub fn host(&self) -> Option<&str> {
+        match self {
+            Handle::Local(_) => None,
+            Handle::Remote(r) => Some(r.host()),
+        }
+    }
+
+    /// How it ended, if it did (reaps a local child).
+    pub fn try_wait(&mut self) -> std::io::Result<Option<ExitStatus>> {
+        match self {
+            Handle::Local(c) => c.try_wait(),
+            Handle::Remote(r) => Ok(r.try_wait()),
+        }
+    }
+
+    /// Sends it `sig`.
+    pub fn signal(&self, sig: i32) {
+        match self {
+            Handle::Local(c) => crate::os::signal(c.id(), sig),
+            Handle::Remote(r) => r.signal(sig),
+        }
+    }
+
+    /// SIGKILL, then waits for it (a remote one: up to a second for its host to say it
+    /// ended; else it counts as killed).
+    pub fn kill_and_wait(&mut self) -> Option<ExitStatus> {
+        match self {
+            Handle::Local(c) => {
+                let _ = c.kill();
+                c.wait().ok()
+            }
+            Handle::Remote(r) => {
+                r.signal(libc::SIGKILL);
+                let wait = if r.lost() { Duration::ZERO } else { Duration::from_secs(1) };
+                let until = Instant::now() + wait;
+                while Instant::now() < until {
+                    if let Some(st) = r.try_wait() {
+                        return Some(st);
+                    }
+                    std::thread::sleep(Duration::from_millis(10));
+                }
+                use std::os::unix::process::ExitStatusExt;
+                Some(ExitStatus::from_raw(libc::SIGKILL))
+            }
+        }
+    }
 }
 
 /// Why a child could not be started.
@@ -29,6 +102,16 @@ pub enum SpawnError {
         path: PathBuf,
         /// The OS's error.
         source: std::io::Error,
+    },
+    /// A robot host could not start it.
+    #[error("cannot start {role} {id} on its host: {why}")]
+    Remote {
+        /// Its role.
+        role: &'static str,
+        /// Its id.
+        id: usize,
+        /// What the host (or its absence) said.
+        why: String,
     },
     /// The process could not be started.
     #[error("cannot start the {role} process ({}): {source}", .exe.display())]
@@ -50,6 +133,8 @@ pub struct Spawner {
     pub dir: RunDir,
     /// What every child of the run gets: its folder, namespace and prefix.
     pub base: ChildArgs,
+    /// The robot hosts, when the run has some.
+    pub hosts: Option<std::rc::Rc<dyn Hosts>>,
 }
 
 impl Spawner {
@@ -58,6 +143,12 @@ impl Spawner {
     pub fn spawn(&self, role: &'static str, id: usize, edit: impl FnOnce(&mut ChildArgs)) -> Result<Proc, SpawnError> {
         let mut args = self.base.clone();
         edit(&mut args);
+        if let (Some(hosts), Some(id)) = (&self.hosts, args.id) {
+            if hosts.host_of(id).is_some() {
+                let r = hosts.spawn(role, id, &args).map_err(|why| SpawnError::Remote { role, id, why })?;
+                return Ok(Proc { role, id, child: Handle::Remote(r), status: None });
+            }
+        }
         let sub = match role {
             "world" => ChildRole::World,
             "learner" => ChildRole::Learner,
@@ -68,7 +159,7 @@ impl Spawner {
             SpawnError::Exec { role, source, .. } => SpawnError::Exec { role, exe: self.exe.clone(), source },
             e => e,
         })?;
-        Ok(Proc { role, id, child, status: None })
+        Ok(Proc { role, id, child: child.into(), status: None })
     }
 
     /// Starts `cmd` as the child `role` `id`: its output into its log, stdin closed, and SIGTERM
@@ -143,7 +234,7 @@ pub fn reap(procs: &mut [Proc]) -> Vec<(usize, ExitStatus)> {
         if pid <= 0 {
             break;
         }
-        match procs.iter().position(|p| p.status.is_none() && p.child.id() == pid as u32) {
+        match procs.iter().position(|p| p.status.is_none() && matches!(p.child, Handle::Local(_)) && p.child.id() == pid as u32) {
             Some(k) if ask(k, procs, &mut exited) => {}
             _ => {
                 for k in 0..procs.len() {
@@ -151,6 +242,12 @@ pub fn reap(procs: &mut [Proc]) -> Vec<(usize, ExitStatus)> {
                 }
                 break;
             }
+        }
+    }
+    // the robots of other hosts: their hosts said (or did not)
+    for k in 0..procs.len() {
+        if matches!(procs[k].child, Handle::Remote(_)) {
+            ask(k, procs, &mut exited);
         }
     }
     exited
@@ -176,7 +273,7 @@ pub fn stop_all(procs: &mut [Proc]) {
             if let Ok(Some(st)) = p.child.try_wait() {
                 p.status = Some(st);
             } else {
-                crate::os::signal(p.child.id(), libc::SIGTERM);
+                p.child.signal(libc::SIGTERM);
             }
         }
     }
@@ -201,8 +298,7 @@ pub fn stop_all(procs: &mut [Proc]) {
     }
     for p in procs.iter_mut() {
         if p.status.is_none() {
-            let _ = p.child.kill();
-            p.status = p.child.wait().ok();
+            p.status = p.child.kill_and_wait();
         }
     }
 }

@@ -17,7 +17,7 @@ pub use observe::{
     progress_subscriber_wait, PROGRESS_DEPTH,
 };
 pub use ports::*;
-pub use signals::{pause, terminated};
+pub use signals::{pause, terminated, termination_requested};
 
 use iceoryx2::prelude::*;
 use std::time::Duration;

@@ -109,63 +109,83 @@ pub struct WorldPorts {
     pub headings: HeadingsPublisher,
 }
 
-/// Creates the run's services and the world's ports.
-pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Result<WorldPorts, IpcError> {
-    let n = cap.nodes();
-    let state_svc = node
-        .service_builder(&names.name("state")?)
+/// The `state` service, as the world (or a robot host's relay) creates it.
+fn create_state_service(
+    node: &Node<Svc>,
+    names: &ServiceNames,
+    cap: Capacity,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>, IpcError> {
+    node.service_builder(&names.name("state")?)
         .publish_subscribe::<[Pose]>()
         .user_header::<StateHeader>()
         .max_publishers(1)
         .max_subscribers(cap.robots + 4)
-        .max_nodes(n)
+        .max_nodes(cap.nodes())
         .history_size(0)
         .subscriber_max_buffer_size(4)
         .enable_safe_overflow(true)
         .create()
-        .map_err(err("cannot create the state service (is another run using this prefix?)"))?;
-    let state =
-        state_svc.publisher_builder().initial_max_slice_len(cap.poses.max(1)).create().map_err(err("cannot create the state publisher"))?;
+        .map_err(err("cannot create the state service (is another run using this prefix?)"))
+}
+
+/// The `state_ev` service and its notifier.
+fn create_state_event(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Result<Notifier<Svc>, IpcError> {
     let state_ev_svc = node
         .service_builder(&names.name("state_ev")?)
         .event()
         .max_notifiers(2)
         .max_listeners(cap.robots + 4)
-        .max_nodes(n)
+        .max_nodes(cap.nodes())
         // one event id: each listener's wake-up resets every id of its bit set (255 by default)
         .event_id_max_value(1)
         .create()
         .map_err(err("cannot create the state event service"))?;
-    let state_ev = state_ev_svc.notifier_builder().create().map_err(err("cannot create the state notifier"))?;
-    // One command service per robot: a subscriber scans all of its publishers on every
-    // receive, so one shared service would cost O(robots^2) per tick; per robot, the world
-    // drains exactly the robots whose event id fired.
-    let mut cmd = Vec::with_capacity(cap.robots);
-    for r in 0..cap.robots {
-        let svc = node
-            .service_builder(&names.name(&format!("cmd/{r}"))?)
-            .publish_subscribe::<[ArenaCommand]>()
-            .user_header::<CommandHeader>()
-            .max_publishers(4)
-            .max_subscribers(4)
-            .max_nodes(8)
-            .history_size(0)
-            .subscriber_max_buffer_size(4)
-            .enable_safe_overflow(true)
-            .create()
-            .map_err(err(format!("cannot create the command service of robot {r}")))?;
-        cmd.push(svc.subscriber_builder().create().map_err(err("cannot create a command subscriber"))?);
-    }
+    state_ev_svc.notifier_builder().create().map_err(err("cannot create the state notifier"))
+}
+
+/// The `cmd/<r>` service of robot `r` and its subscriber.
+fn create_command_service(node: &Node<Svc>, names: &ServiceNames, r: usize) -> Result<CommandSubscriber, IpcError> {
+    let svc = node
+        .service_builder(&names.name(&format!("cmd/{r}"))?)
+        .publish_subscribe::<[ArenaCommand]>()
+        .user_header::<CommandHeader>()
+        .max_publishers(4)
+        .max_subscribers(4)
+        .max_nodes(8)
+        .history_size(0)
+        .subscriber_max_buffer_size(4)
+        .enable_safe_overflow(true)
+        .create()
+        .map_err(err(format!("cannot create the command service of robot {r}")))?;
+    svc.subscriber_builder().create().map_err(err("cannot create a command subscriber"))
+}
+
+/// The `cmd_ev` service (event ids up to the run's robot count) and its listener.
+fn create_command_event(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Result<Listener<Svc>, IpcError> {
     let cmd_ev_svc = node
         .service_builder(&names.name("cmd_ev")?)
         .event()
         .max_notifiers(cap.robots + 4)
         .max_listeners(4)
-        .max_nodes(n)
+        .max_nodes(cap.nodes())
         .event_id_max_value(cap.robots.max(1))
         .create()
         .map_err(err("cannot create the command event service"))?;
-    let cmd_ev = cmd_ev_svc.listener_builder().create().map_err(err("cannot create the command listener"))?;
+    cmd_ev_svc.listener_builder().create().map_err(err("cannot create the command listener"))
+}
+
+/// Creates the run's services and the world's ports.
+pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Result<WorldPorts, IpcError> {
+    let n = cap.nodes();
+    let state_svc = create_state_service(node, names, cap)?;
+    let state =
+        state_svc.publisher_builder().initial_max_slice_len(cap.poses.max(1)).create().map_err(err("cannot create the state publisher"))?;
+    let state_ev = create_state_event(node, names, cap)?;
+    // One command service per robot: a subscriber scans all of its publishers on every
+    // receive, so one shared service would cost O(robots^2) per tick; per robot, the world
+    // drains exactly the robots whose event id fired.
+    let cmd = (0..cap.robots).map(|r| create_command_service(node, names, r)).collect::<Result<Vec<_>, _>>()?;
+    let cmd_ev = create_command_event(node, names, cap)?;
     // deep, and overflowing rather than blocking: a recorder that falls behind never slows the
     // tick; it loses metrics only after METRICS_DEPTH ticks, frames after frames_depth
     let metrics = recorder_publisher(node, names, "metrics", n, METRICS_DEPTH, cap.arenas)?;
@@ -173,6 +193,91 @@ pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Res
     let frames = recorder_publisher(node, names, "frames", n, depth, cap.poses)?;
     let headings = recorder_publisher(node, names, "headings", n, depth, cap.leaders * cap.arenas)?;
     Ok(WorldPorts { state, state_ev, cmd, cmd_ev, metrics, frames, headings })
+}
+
+/// The ports of a robot host's relay: it creates the services its robots open, as the world
+/// does on its host, for the robots placed on it.
+pub struct HostRelayPorts {
+    /// Publishes each state that came from the world's host.
+    pub state: StatePublisher,
+    /// Wakes the local robots.
+    pub state_ev: Notifier<Svc>,
+    /// The local robots' command subscribers, with their ids.
+    pub cmd: Vec<(usize, CommandSubscriber)>,
+    /// Woken by the local robots' commands (event id = robot id).
+    pub cmd_ev: Listener<Svc>,
+}
+
+/// Creates, on a robot host, the `state`, `state_ev`, `cmd/<id>` (for `robots`) and `cmd_ev`
+/// services with the world's capacities (`cap` is the whole run's).
+pub fn host_relay_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity, robots: &[usize]) -> Result<HostRelayPorts, IpcError> {
+    let state_svc = create_state_service(node, names, cap)?;
+    let state =
+        state_svc.publisher_builder().initial_max_slice_len(cap.poses.max(1)).create().map_err(err("cannot create the state publisher"))?;
+    let state_ev = create_state_event(node, names, cap)?;
+    let cmd = robots.iter().map(|&r| Ok((r, create_command_service(node, names, r)?))).collect::<Result<Vec<_>, IpcError>>()?;
+    let cmd_ev = create_command_event(node, names, cap)?;
+    Ok(HostRelayPorts { state, state_ev, cmd, cmd_ev })
+}
+
+/// The world host's relay's side of the states: a subscriber of the world's states like a
+/// robot's, woken like one.
+pub struct WorldRelayStatePorts {
+    /// Receives the world's states.
+    pub state: StateSubscriber,
+    /// Woken by the world.
+    pub state_ev: Listener<Svc>,
+}
+
+/// Opens `state` and `state_ev` for the world host's relay (waiting up to `timeout`).
+pub fn world_relay_state_ports(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<WorldRelayStatePorts, IpcError> {
+    let state_name = names.name("state")?;
+    let state_svc = retry(node, timeout, "cannot open the state service", || {
+        node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
+    })?;
+    let state = state_svc.subscriber_builder().create().map_err(err("cannot create the relay's state subscriber"))?;
+    let ev_name = names.name("state_ev")?;
+    let state_ev_svc = retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
+    let state_ev = state_ev_svc.listener_builder().create().map_err(err("cannot create the relay's state listener"))?;
+    Ok(WorldRelayStatePorts { state, state_ev })
+}
+
+/// The world host's relay's side of the commands: a publisher into the command service of
+/// each robot placed on another host, and the world's command event.
+pub struct WorldRelayCommandPorts {
+    /// Writes the remote robots' commands (indexed by robot id; `None` for local robots).
+    pub cmd: Vec<Option<CommandPublisher>>,
+    /// Wakes the world with a robot's id.
+    pub cmd_ev: Notifier<Svc>,
+}
+
+/// Opens `cmd/<id>` of each robot of `remote` (of `robots`) and `cmd_ev` for the world host's
+/// relay (waiting up to `timeout`).
+pub fn world_relay_command_ports(
+    node: &Node<Svc>,
+    names: &ServiceNames,
+    robots: usize,
+    remote: &[usize],
+    arenas: usize,
+    timeout: Duration,
+) -> Result<WorldRelayCommandPorts, IpcError> {
+    let arenas = arenas.clamp(1, crate::msg::MAX_ARENAS);
+    let mut cmd: Vec<Option<CommandPublisher>> = (0..robots).map(|_| None).collect();
+    for &r in remote {
+        let name = names.name(&format!("cmd/{r}"))?;
+        let svc = retry(node, timeout, "cannot open a command service", || {
+            node.service_builder(&name).publish_subscribe::<[ArenaCommand]>().user_header::<CommandHeader>().open()
+        })?;
+        let p =
+            svc.publisher_builder().initial_max_slice_len(arenas).create().map_err(err("cannot create the relay's command publisher"))?;
+        if let Some(slot) = cmd.get_mut(r) {
+            *slot = Some(p);
+        }
+    }
+    let cev_name = names.name("cmd_ev")?;
+    let cmd_ev_svc = retry(node, timeout, "cannot open the command event service", || node.service_builder(&cev_name).event().open())?;
+    let cmd_ev = cmd_ev_svc.notifier_builder().create().map_err(err("cannot create the relay's command notifier"))?;
+    Ok(WorldRelayCommandPorts { cmd, cmd_ev })
 }
 
 /// Creates one of the services the world publishes for the recorder (`leaf`: a slice of `P`

@@ -46,6 +46,13 @@ pub fn terminated(_node: &Node<Svc>) -> bool {
     TERMINATION.load(std::sync::atomic::Ordering::Relaxed) != 0
 }
 
+/// The same for a process without a node yet (the host agent): installs the handler, then
+/// says whether SIGINT or SIGTERM came.
+pub fn termination_requested() -> bool {
+    install_termination_handler();
+    TERMINATION.load(std::sync::atomic::Ordering::Relaxed) != 0
+}
+
 /// Sleeps `d` (less when a signal arrives); false when the process was asked to terminate
 /// (SIGINT, SIGTERM). Other signals (SIGCONT after a `kill -STOP`, a debugger's) cut the sleep
 /// short and nothing else.

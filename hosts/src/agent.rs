@@ -1,0 +1,262 @@
+//! `swarm host`: the agent of a robot host. It opens a zenoh session (listening on, or
+//! connecting to, the one endpoint it is given, with the run's secret), greets the supervisor
+//! until a run is handed to it, then makes the run's folder and namespace on this host, starts
+//! the relay (which creates the services the robots open), starts, signals and reaps the
+//! robots the supervisor asks for and reports their exits. At the run's end (or when the
+//! supervisor falls silent, or on SIGINT/SIGTERM) it stops its robots, hands their statistics
+//! and logs over, removes the run's shared memory and exits.
+
+use crate::relay::{HostRelay, HostSide};
+use crate::session::{self, ctl_key, report_key, Endpoints};
+use crate::wire::{self, FromHost, ToHost};
+use anyhow::{anyhow, Context};
+use runtime::child::{ChildArgs, HostArgs};
+use runtime::rundir::RunDir;
+use runtime::scenario::Scenario;
+use runtime::supervisor::spawn::{reap, stop_all, Proc, Spawner};
+use runtime::transport::{termination_requested, Capacity, Namespace};
+use std::os::unix::process::ExitStatusExt;
+use std::time::{Duration, Instant};
+use zenoh::qos::CongestionControl;
+use zenoh::Wait;
+
+/// The supervisor is gone after this long without a word from it.
+const SUPERVISOR_SILENCE: Duration = Duration::from_secs(3);
+
+/// This host's name: `--name`, else the kernel's host name.
+fn host_name(a: &HostArgs) -> anyhow::Result<String> {
+    let name = match &a.name {
+        Some(n) => n.clone(),
+        None => std::fs::read_to_string("/proc/sys/kernel/hostname").map(|s| s.trim().to_string()).unwrap_or_default(),
+    };
+    if name.is_empty() || name.len() > 64 || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+        return Err(anyhow!("host name {name:?}: give --name NAME (letters, digits, - and _), as in the scenario's [[hosts.remote]]"));
+    }
+    Ok(name)
+}
+
+/// A run this host has joined.
+struct Joined {
+    run: String,
+    dir: RunDir,
+    ns: Namespace,
+    spawner: Spawner,
+    relay: Option<HostRelay>,
+    procs: Vec<Proc>,
+    robots: Vec<usize>,
+}
+
+/// `swarm host`.
+pub fn agent(a: HostArgs) -> anyhow::Result<()> {
+    let name = host_name(&a)?;
+    let exe = std::env::current_exe().context("cannot find the swarm binary")?;
+    let ends = Endpoints {
+        listen: a.listen.iter().cloned().collect(),
+        connect: a.connect.iter().cloned().collect(),
+        connect_timeout_ms: a.wait_s.saturating_mul(1000),
+    };
+    let config = session::config(&ends, &a.secret).map_err(|e| anyhow!(e))?;
+    let sess = session::open(config).map_err(|e| match &a.connect {
+        Some(ep) => anyhow!("{e}: the supervisor at {ep} did not answer (or refused this host's secret)"),
+        None => anyhow!(e),
+    })?;
+    let ctl = sess.declare_subscriber(ctl_key(&name)).wait().map_err(|e| anyhow!("cannot subscribe to the supervisor: {e}"))?;
+    let report = |m: &FromHost| {
+        if let Err(e) = sess.put(report_key(&name), wire::encode(m)).congestion_control(CongestionControl::Block).wait() {
+            tracing::warn!("host: cannot report to the supervisor: {e}");
+        }
+    };
+    eprintln!(
+        "swarm host {name}: {} (pid {}); waiting for a supervisor",
+        match (&a.listen, &a.connect) {
+            (Some(l), _) => format!("listening on {l}"),
+            (_, Some(c)) => format!("connected to {c}"),
+            _ => String::new(),
+        },
+        std::process::id()
+    );
+    let started = Instant::now();
+    let mut joined: Option<Joined> = None;
+    let mut last_hello: Option<Instant> = None;
+    let mut heard = Instant::now();
+    let outcome: anyhow::Result<()> = loop {
+        if termination_requested() {
+            break Ok(());
+        }
+        if last_hello.is_none_or(|t| t.elapsed() >= Duration::from_millis(200)) {
+            last_hello = Some(Instant::now());
+            report(&FromHost::Hello { pid: std::process::id(), joined: joined.is_some() });
+        }
+        match joined.as_mut() {
+            None if a.wait_s > 0 && started.elapsed() > Duration::from_secs(a.wait_s) => {
+                break Err(anyhow!("no supervisor handed this host a run within {} s", a.wait_s));
+            }
+            Some(_) if heard.elapsed() > SUPERVISOR_SILENCE => {
+                break Err(anyhow!(
+                    "the supervisor fell silent for {:.0} s; its robots here were stopped",
+                    SUPERVISOR_SILENCE.as_secs_f64()
+                ));
+            }
+            Some(j) => {
+                for (k, st) in reap(&mut j.procs) {
+                    let p = &j.procs[k];
+                    report(&FromHost::Exited { id: p.id, pid: p.child.id(), status: st.into_raw() });
+                }
+            }
+            None => {}
+        }
+        let sample = match ctl.recv_timeout(Duration::from_millis(20)) {
+            Ok(Some(s)) => s,
+            Ok(None) => continue,
+            Err(e) => break Err(anyhow!("the zenoh session ended: {e}")),
+        };
+        let m = match wire::decode::<ToHost>(&sample.payload().to_bytes()) {
+            Ok(m) => m,
+            Err(e) => {
+                tracing::warn!("host: {e}");
+                continue;
+            }
+        };
+        heard = Instant::now();
+        match m {
+            ToHost::Alive => {}
+            ToHost::Join { run, tag, prefix, scenario, robots, batch_deadline_ms } => match &joined {
+                Some(j) if j.run == run => report(&FromHost::Ready),
+                Some(j) => report(&FromHost::Refused { why: format!("this host runs {} already", j.run) }),
+                None => match join(&a, &name, &exe, &sess, run, tag, prefix, &scenario, robots, batch_deadline_ms) {
+                    Ok(j) => {
+                        eprintln!("swarm host {name}: joined {} with robots {:?} ({})", j.run, j.robots, j.dir.path().display());
+                        joined = Some(j);
+                        report(&FromHost::Ready);
+                    }
+                    Err(e) => report(&FromHost::Refused { why: format!("{e:#}") }),
+                },
+            },
+            ToHost::Spawn { seq, role, id, incarnation, startup_timeout_ms } => {
+                let Some(j) = joined.as_mut() else { continue };
+                let role: &'static str = match role.as_str() {
+                    "leader" => "leader",
+                    "follower" => "follower",
+                    _ => {
+                        report(&FromHost::Spawned { seq, pid: None, why: Some(format!("unknown role {role:?}")) });
+                        continue;
+                    }
+                };
+                if !j.robots.contains(&id) {
+                    report(&FromHost::Spawned { seq, pid: None, why: Some(format!("robot {id} is not placed on this host")) });
+                    continue;
+                }
+                match j.spawner.spawn(role, id, |c| {
+                    c.id = Some(id);
+                    c.incarnation = incarnation;
+                    c.startup_timeout_ms = startup_timeout_ms;
+                }) {
+                    Ok(p) => {
+                        report(&FromHost::Spawned { seq, pid: Some(p.child.id()), why: None });
+                        j.procs.push(p);
+                    }
+                    Err(e) => report(&FromHost::Spawned { seq, pid: None, why: Some(e.to_string()) }),
+                }
+            }
+            ToHost::Signal { pid, sig } => {
+                if let Some(p) = joined.as_ref().and_then(|j| j.procs.iter().find(|p| p.child.id() == pid && p.status.is_none())) {
+                    p.child.signal(sig);
+                }
+            }
+            ToHost::End => {
+                if let Some(j) = joined.take() {
+                    leave(j, &report);
+                }
+                report(&FromHost::Bye);
+                eprintln!("swarm host {name}: the run ended");
+                break Ok(());
+            }
+        }
+    };
+    if let Some(j) = joined.take() {
+        leave(j, &report);
+    }
+    // the last reports reach the supervisor before the session goes
+    std::thread::sleep(Duration::from_millis(100));
+    let _ = sess.close().wait();
+    outcome
+}
+
+/// Joins a run: its folder `<work>/<run>-<host>` with the scenario, its namespace here, the
+/// relay (which creates the services of `robots`).
+#[allow(clippy::too_many_arguments)]
+fn join(
+    a: &HostArgs,
+    name: &str,
+    exe: &std::path::Path,
+    sess: &zenoh::Session,
+    run: String,
+    tag: String,
+    prefix: String,
+    scenario: &str,
+    robots: Vec<usize>,
+    batch_deadline_ms: u64,
+) -> anyhow::Result<Joined> {
+    let plain = |s: &str| !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) && !s.starts_with('.');
+    if !plain(&run) {
+        return Err(anyhow!("run name {run:?} is not a plain folder name"));
+    }
+    let s = Scenario::from_toml(scenario, "the supervisor's scenario.toml")?;
+    let total = s.herding.leaders + s.herding.followers;
+    if let Some(&r) = robots.iter().find(|&&r| r >= total) {
+        return Err(anyhow!("robot {r} is not in the scenario ({total} robots)"));
+    }
+    let ns = Namespace::new(&tag)?;
+    let dir = RunDir::create(a.work.join(format!("{run}-{name}")))?;
+    RunDir::write(&dir.scenario(), scenario.as_bytes())?;
+    let cap = Capacity { robots: total, poses: s.run.arenas * total, arenas: s.run.arenas, leaders: s.herding.leaders };
+    let side = HostSide {
+        host: name.into(),
+        tag: tag.clone(),
+        prefix: prefix.clone(),
+        cap,
+        robots: robots.clone(),
+        batch_deadline: Duration::from_millis(batch_deadline_ms.max(1)),
+    };
+    let relay = HostRelay::start(sess, side).map_err(|e| anyhow!(e))?;
+    let spawner = Spawner { exe: exe.to_path_buf(), dir: dir.clone(), base: ChildArgs::new(dir.path(), tag, prefix), hosts: None };
+    Ok(Joined { run, dir, ns, spawner, relay: Some(relay), procs: vec![], robots })
+}
+
+/// Leaves a run: every robot stopped (SIGTERM, SIGKILL 2 s later) and its exit reported, the
+/// relay stopped, the robots' statistics and logs handed over, the namespace removed.
+fn leave(mut j: Joined, report: &dyn Fn(&FromHost)) {
+    let live: Vec<usize> = (0..j.procs.len()).filter(|&k| j.procs[k].status.is_none()).collect();
+    stop_all(&mut j.procs);
+    for k in live {
+        let p = &j.procs[k];
+        if let Some(st) = p.status {
+            report(&FromHost::Exited { id: p.id, pid: p.child.id(), status: st.into_raw() });
+        }
+    }
+    if let Some(r) = j.relay.take() {
+        let stats = r.stop();
+        let _ = RunDir::write_json(&j.dir.path().join("relay-stats.json"), &stats);
+    }
+    let mut files: Vec<String> = vec![];
+    for &id in &j.robots {
+        files.push(format!("robot{id}-stats.json"));
+    }
+    let mut logs: Vec<String> = j.procs.iter().map(|p| format!("logs/{}{}.log", p.role, p.id)).collect();
+    logs.sort();
+    logs.dedup();
+    files.extend(logs);
+    let host_stats = format!("relay-{}-stats.json", j.dir.name().unwrap_or_default());
+    for f in files {
+        if let Ok(bytes) = std::fs::read(j.dir.path().join(&f)) {
+            report(&FromHost::File { name: f, bytes });
+        }
+    }
+    if let Ok(bytes) = std::fs::read(j.dir.path().join("relay-stats.json")) {
+        report(&FromHost::File { name: host_stats, bytes });
+    }
+    drop(j.spawner);
+    if let Err(alive) = j.ns.remove_all() {
+        eprintln!("swarm host: {alive} nodes of the run still alive; its shared memory stays");
+    }
+}

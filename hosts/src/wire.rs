@@ -1,0 +1,387 @@
+//! What crosses the network: a state (the world's header and poses, once per robot host per
+//! tick), a batch of commands (one per robot host per tick), and the control messages between
+//! the supervisor and the agents. The state and the batch are little-endian fields in the
+//! order of their `#[repr(C)]` types; every length is checked against the bytes that came, so
+//! that nothing a peer sends can make a reader index out of bounds.
+
+use runtime::msg::{ArenaCommand, CommandHeader, Pose, StateHeader, MAX_ARENAS, MAX_ROBOTS};
+use serde::{Deserialize, Serialize};
+
+/// The first byte of a state message.
+const STATE_TAG: u8 = 0x53;
+/// The first byte of a command batch.
+const BATCH_TAG: u8 = 0x43;
+/// Bytes of an encoded [`StateHeader`].
+pub const STATE_HEADER_BYTES: usize = 40;
+/// Bytes of an encoded [`CommandHeader`].
+pub const COMMAND_HEADER_BYTES: usize = 24;
+/// Bytes of an encoded [`ArenaCommand`].
+pub const ARENA_COMMAND_BYTES: usize = 56;
+
+/// A message that is not what its writer writes.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("malformed {what}: {why}")]
+pub struct Malformed {
+    /// state, command batch, control message.
+    pub what: &'static str,
+    /// What was wrong.
+    pub why: String,
+}
+
+fn malformed(what: &'static str, why: impl Into<String>) -> Malformed {
+    Malformed { what, why: why.into() }
+}
+
+/// Reads little-endian fields from a byte slice, refusing to read past its end.
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+    what: &'static str,
+}
+
+impl<'a> Reader<'a> {
+    fn take<const N: usize>(&mut self) -> Result<[u8; N], Malformed> {
+        let end = self.at.checked_add(N).filter(|&e| e <= self.bytes.len()).ok_or_else(|| malformed(self.what, "too short"))?;
+        let mut out = [0u8; N];
+        out.copy_from_slice(&self.bytes[self.at..end]);
+        self.at = end;
+        Ok(out)
+    }
+    fn u8(&mut self) -> Result<u8, Malformed> {
+        Ok(self.take::<1>()?[0])
+    }
+    fn u32(&mut self) -> Result<u32, Malformed> {
+        Ok(u32::from_le_bytes(self.take()?))
+    }
+    fn i32(&mut self) -> Result<i32, Malformed> {
+        Ok(i32::from_le_bytes(self.take()?))
+    }
+    fn u64(&mut self) -> Result<u64, Malformed> {
+        Ok(u64::from_le_bytes(self.take()?))
+    }
+    fn f64(&mut self) -> Result<f64, Malformed> {
+        Ok(f64::from_le_bytes(self.take()?))
+    }
+    fn f32(&mut self) -> Result<f32, Malformed> {
+        Ok(f32::from_le_bytes(self.take()?))
+    }
+    fn rest(&self) -> usize {
+        self.bytes.len() - self.at
+    }
+}
+
+/// Appends a state: its header, then its poses.
+pub fn encode_state(out: &mut Vec<u8>, h: &StateHeader, poses: &[Pose]) {
+    out.clear();
+    out.reserve(1 + STATE_HEADER_BYTES + 4 + poses.len() * 16);
+    out.push(STATE_TAG);
+    out.extend_from_slice(&h.version.to_le_bytes());
+    out.extend_from_slice(&h.flags.to_le_bytes());
+    out.extend_from_slice(&h.tick.to_le_bytes());
+    out.extend_from_slice(&h.round.to_le_bytes());
+    out.extend_from_slice(&h.episode_tick.to_le_bytes());
+    out.extend_from_slice(&h.arenas.to_le_bytes());
+    out.extend_from_slice(&h.leaders.to_le_bytes());
+    out.extend_from_slice(&h.followers.to_le_bytes());
+    out.extend_from_slice(&(poses.len() as u32).to_le_bytes());
+    for p in poses {
+        out.extend_from_slice(&p.x.to_le_bytes());
+        out.extend_from_slice(&p.y.to_le_bytes());
+    }
+}
+
+/// A state's header and the number of its poses, checked; its poses follow through
+/// [`state_poses`]. At most `max_poses` poses are accepted.
+pub fn decode_state_header(bytes: &[u8], max_poses: usize) -> Result<(StateHeader, usize), Malformed> {
+    let mut r = Reader { bytes, at: 0, what: "state" };
+    if r.u8()? != STATE_TAG {
+        return Err(malformed("state", "not a state"));
+    }
+    let h = StateHeader {
+        version: r.u32()?,
+        flags: r.u32()?,
+        tick: r.u64()?,
+        round: r.u64()?,
+        episode_tick: r.u32()?,
+        arenas: r.u32()?,
+        leaders: r.u32()?,
+        followers: r.u32()?,
+    };
+    let n = r.u32()? as usize;
+    if n > max_poses {
+        return Err(malformed("state", format!("{n} poses, at most {max_poses} fit")));
+    }
+    if r.rest() != n * 16 {
+        return Err(malformed("state", format!("{n} poses announced, {} bytes follow", r.rest())));
+    }
+    Ok((h, n))
+}
+
+/// Pose `i` of a state whose header [`decode_state_header`] accepted (so every index below
+/// its count is within the bytes).
+pub fn state_pose(bytes: &[u8], i: usize) -> Pose {
+    let at = 1 + STATE_HEADER_BYTES + 4 + i * 16;
+    let f = |k: usize| {
+        let mut b = [0u8; 8];
+        b.copy_from_slice(&bytes[k..k + 8]);
+        f64::from_le_bytes(b)
+    };
+    Pose { x: f(at), y: f(at + 8) }
+}
+
+/// A batch of commands as it is built: the robots' commands one after another.
+#[derive(Debug, Default, Clone)]
+pub struct Batch {
+    bytes: Vec<u8>,
+    count: u32,
+}
+
+impl Batch {
+    /// An empty batch.
+    pub fn new() -> Self {
+        let mut b = Self { bytes: Vec::with_capacity(256), count: 0 };
+        b.clear();
+        b
+    }
+
+    /// Empties it.
+    pub fn clear(&mut self) {
+        self.bytes.clear();
+        self.bytes.push(BATCH_TAG);
+        self.bytes.extend_from_slice(&0u32.to_le_bytes());
+        self.count = 0;
+    }
+
+    /// Commands in it.
+    pub fn len(&self) -> usize {
+        self.count as usize
+    }
+
+    /// True when it has no command.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// Adds one command: its header and its arenas.
+    pub fn push(&mut self, h: &CommandHeader, arenas: &[ArenaCommand]) {
+        let b = &mut self.bytes;
+        b.extend_from_slice(&h.version.to_le_bytes());
+        b.extend_from_slice(&h.robot.to_le_bytes());
+        b.extend_from_slice(&h.tick.to_le_bytes());
+        b.extend_from_slice(&h.arenas.to_le_bytes());
+        b.extend_from_slice(&h.reserved.to_le_bytes());
+        b.extend_from_slice(&(arenas.len() as u32).to_le_bytes());
+        for a in arenas {
+            b.extend_from_slice(&a.heading.to_le_bytes());
+            b.extend_from_slice(&a.reserved.to_le_bytes());
+            b.extend_from_slice(&a.velocity[0].to_le_bytes());
+            b.extend_from_slice(&a.velocity[1].to_le_bytes());
+            for v in a.values {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        self.count += 1;
+        self.bytes[1..5].copy_from_slice(&self.count.to_le_bytes());
+    }
+
+    /// The bytes to send.
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+}
+
+/// Calls `each` with every command of a batch (its header and arenas, at most [`MAX_ARENAS`]);
+/// the batch is checked whole first, so that a malformed one delivers nothing.
+pub fn decode_batch(bytes: &[u8], mut each: impl FnMut(&CommandHeader, &[ArenaCommand])) -> Result<usize, Malformed> {
+    let what = "command batch";
+    let check = |each: &mut dyn FnMut(&CommandHeader, &[ArenaCommand])| -> Result<usize, Malformed> {
+        let mut r = Reader { bytes, at: 0, what };
+        if r.u8()? != BATCH_TAG {
+            return Err(malformed(what, "not a command batch"));
+        }
+        let count = r.u32()? as usize;
+        if count > MAX_ROBOTS * 4 {
+            return Err(malformed(what, format!("{count} commands")));
+        }
+        let mut arenas = [ArenaCommand::default(); MAX_ARENAS];
+        for _ in 0..count {
+            let h = CommandHeader { version: r.u32()?, robot: r.u32()?, tick: r.u64()?, arenas: r.u32()?, reserved: r.u32()? };
+            let n = r.u32()? as usize;
+            if n > MAX_ARENAS {
+                return Err(malformed(what, format!("{n} arenas in a command")));
+            }
+            for a in arenas.iter_mut().take(n) {
+                a.heading = r.i32()?;
+                a.reserved = r.u32()?;
+                a.velocity = [r.f64()?, r.f64()?];
+                for v in a.values.iter_mut() {
+                    *v = r.f32()?;
+                }
+            }
+            each(&h, &arenas[..n]);
+        }
+        if r.rest() != 0 {
+            return Err(malformed(what, format!("{} bytes after the last command", r.rest())));
+        }
+        Ok(count)
+    };
+    check(&mut |_, _| {})?;
+    check(&mut each)
+}
+
+/// The supervisor to an agent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ToHost {
+    /// Join the run: make its folder and namespace here, create the services of `robots`,
+    /// start the relay.
+    Join {
+        /// The run's folder name (the agent's folder is `<work>/<run>-<host>`).
+        run: String,
+        /// The namespace tag this host uses.
+        tag: String,
+        /// The run's service prefix.
+        prefix: String,
+        /// `scenario.toml` as the supervisor wrote it.
+        scenario: String,
+        /// The robot ids placed on this host.
+        robots: Vec<usize>,
+        /// How long the relay waits for its robots' commands, ms.
+        batch_deadline_ms: u64,
+    },
+    /// Start a robot.
+    Spawn {
+        /// Answered with this number.
+        seq: u64,
+        /// `leader` or `follower`.
+        role: String,
+        /// Robot id.
+        id: usize,
+        /// Its restarts so far.
+        incarnation: u32,
+        /// How long it waits for the world's services.
+        startup_timeout_ms: u64,
+    },
+    /// Send `sig` to the process `pid` of this host's run.
+    Signal {
+        /// The pid.
+        pid: u32,
+        /// The signal.
+        sig: i32,
+    },
+    /// The supervisor is alive (every 200 ms).
+    Alive,
+    /// The run is over: stop every robot, hand over the files, leave.
+    End,
+}
+
+/// An agent to the supervisor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum FromHost {
+    /// Waiting for a run (every 200 ms until joined), or alive (every 200 ms after).
+    Hello {
+        /// The agent's pid.
+        pid: u32,
+        /// Joined a run already.
+        joined: bool,
+    },
+    /// The run's services exist here; the relay runs.
+    Ready,
+    /// Could not join.
+    Refused {
+        /// Why.
+        why: String,
+    },
+    /// A robot started (`pid`) or could not (`why`).
+    Spawned {
+        /// The request's number.
+        seq: u64,
+        /// Its pid.
+        pid: Option<u32>,
+        /// Why it did not start.
+        why: Option<String>,
+    },
+    /// A robot ended with the raw wait status `status`.
+    Exited {
+        /// Robot id.
+        id: usize,
+        /// Its pid.
+        pid: u32,
+        /// The wait status (`ExitStatusExt::into_raw`).
+        status: i32,
+    },
+    /// A file of the host's run folder, relative to it (robot statistics, logs).
+    File {
+        /// `robot3-stats.json`, `logs/follower3.log`.
+        name: String,
+        /// Its contents.
+        bytes: Vec<u8>,
+    },
+    /// Every file was sent; the agent leaves.
+    Bye,
+}
+
+/// Encodes a control message.
+pub fn encode<T: Serialize>(m: &T) -> Vec<u8> {
+    bincode::serialize(m).unwrap_or_default()
+}
+
+/// Decodes a control message (at most 64 MiB).
+pub fn decode<T: for<'de> Deserialize<'de>>(bytes: &[u8]) -> Result<T, Malformed> {
+    use bincode::Options;
+    bincode::DefaultOptions::new()
+        .with_fixint_encoding()
+        .allow_trailing_bytes()
+        .with_limit(64 << 20)
+        .deserialize(bytes)
+        .map_err(|e| malformed("control message", e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_state_comes_back_as_it_went() {
+        let h = StateHeader { version: 3, flags: 2, tick: 77, round: 4, episode_tick: 9, arenas: 2, leaders: 1, followers: 2 };
+        let poses: Vec<Pose> = (0..6).map(|i| Pose { x: i as f64 * 0.1, y: -(i as f64) }).collect();
+        let mut out = vec![];
+        encode_state(&mut out, &h, &poses);
+        let (back, n) = decode_state_header(&out, 6).unwrap();
+        assert_eq!((back, n), (h, 6));
+        assert_eq!((0..n).map(|i| state_pose(&out, i)).collect::<Vec<_>>(), poses);
+        assert!(decode_state_header(&out, 5).is_err(), "more poses than fit");
+        assert!(decode_state_header(&out[..out.len() - 1], 6).is_err(), "cut short");
+        assert!(decode_state_header(&[], 6).is_err());
+        assert!(decode_state_header(&[STATE_TAG, 1, 2], 6).is_err());
+    }
+
+    #[test]
+    fn a_batch_comes_back_as_it_went_and_a_broken_one_delivers_nothing() {
+        let mut b = Batch::new();
+        let a = ArenaCommand { heading: 3, reserved: 0, velocity: [0.1, -0.2], values: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, f32::NAN] };
+        b.push(&CommandHeader::new(4, 10, 2), &[a, ArenaCommand::default()]);
+        b.push(&CommandHeader::new(5, 10, 1), &[a]);
+        let mut got = vec![];
+        assert_eq!(decode_batch(b.bytes(), |h, c| got.push((*h, c.to_vec()))).unwrap(), 2);
+        assert_eq!(got[0].0, CommandHeader::new(4, 10, 2));
+        assert_eq!(got[0].1[0].velocity, [0.1, -0.2]);
+        assert!(got[0].1[0].values[7].is_nan());
+        assert_eq!(got[1].1.len(), 1);
+        let bytes = b.bytes();
+        let mut n = 0;
+        assert!(decode_batch(&bytes[..bytes.len() - 3], |_, _| n += 1).is_err());
+        assert_eq!(n, 0, "nothing of a broken batch is delivered");
+        let mut huge = bytes.to_vec();
+        huge[1..5].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(decode_batch(&huge, |_, _| n += 1).is_err());
+        assert_eq!(n, 0);
+    }
+
+    #[test]
+    fn control_messages_round_trip_and_garbage_is_refused() {
+        let m = ToHost::Spawn { seq: 3, role: "follower".into(), id: 7, incarnation: 1, startup_timeout_ms: 60_000 };
+        assert_eq!(decode::<ToHost>(&encode(&m)).unwrap(), m);
+        assert!(decode::<ToHost>(&[0xff; 3]).is_err());
+        assert!(decode::<FromHost>(&[]).is_err());
+    }
+}
