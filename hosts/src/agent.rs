@@ -57,8 +57,11 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
     };
     let config = session::config(&ends, &a.secret).map_err(|e| anyhow!(e))?;
     let sess = session::open(config).map_err(|e| match &a.connect {
-        Some(ep) => anyhow!("{e}: the supervisor at {ep} did not answer (or refused this host's secret)"),
-        None => anyhow!(e),
+        Some(ep) => {
+            tracing::debug!("zenoh: {e}");
+            anyhow!("host {name}: the supervisor at {ep} did not answer within {} s (or refused this host's secret)", a.wait_s)
+        }
+        None => anyhow!("host {name}: {e}"),
     })?;
     let ctl = sess.declare_subscriber(ctl_key(&name)).wait().map_err(|e| anyhow!("cannot subscribe to the supervisor: {e}"))?;
     let report = |m: &FromHost| {

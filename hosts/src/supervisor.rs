@@ -20,6 +20,9 @@ use zenoh::Wait;
 /// A host is lost after this long without a word from it.
 pub const HOST_SILENCE: Duration = Duration::from_secs(2);
 
+/// Files a host handed over: (name in the run folder, contents).
+type Files = Vec<(String, Vec<u8>)>;
+
 /// One robot host as the supervisor knows it.
 #[derive(Debug, Default)]
 struct HostState {
@@ -29,7 +32,7 @@ struct HostState {
     ready: Option<Result<(), String>>,
     spawned: HashMap<u64, Result<u32, String>>,
     exits: HashMap<u32, i32>,
-    files: Vec<(String, Vec<u8>)>,
+    files: Files,
     bye: bool,
     lost: bool,
 }
@@ -351,7 +354,7 @@ impl Hosts for RemoteHosts {
         if let Some(stats) = relay {
             let _ = RunDir::write_json(&dir.path().join("relay-stats.json"), &stats);
         }
-        let files: Vec<(String, Vec<(String, Vec<u8>)>)> = self
+        let files: Vec<(String, Files)> = self
             .board
             .0
             .lock()

@@ -1,0 +1,316 @@
+//! One swarm over two emulated hosts: each host a network namespace of its own, joined by a
+//! veth pair (addresses 10.231.K.1 and 10.231.K.2, inside namespaces this test creates), each
+//! with its own `/dev/shm` and `/tmp/iceoryx2` (a private tmpfs in a mount namespace of its
+//! own), so that nothing can pass between the hosts but the zenoh link. The namespaces, the
+//! link and every process are removed at the end, also when a test fails. Needs root and
+//! iproute2; without them the tests say SKIPPED.
+
+mod common;
+use common::*;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Two emulated hosts, `a` (the supervisor's and the world's) and `b` (robots).
+struct Net {
+    a: String,
+    b: String,
+    /// 10.231.K.0/24
+    k: u8,
+    procs: Vec<Child>,
+}
+
+fn sh(cmd: &str) -> bool {
+    Command::new("sh").arg("-c").arg(cmd).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success())
+}
+
+impl Net {
+    /// The two namespaces and their link, or `None` (and a SKIPPED line) when they cannot be made.
+    fn new(k: u8, test: &str) -> Option<Self> {
+        // SAFETY: geteuid has no preconditions.
+        if unsafe { libc::geteuid() } != 0 || !sh("command -v ip && command -v unshare") {
+            eprintln!("SKIPPED {test}: needs root, iproute2 and unshare (network namespaces)");
+            return None;
+        }
+        let tag = std::process::id() % 100_000;
+        let net = Net { a: format!("swt{tag}k{k}a"), b: format!("swt{tag}k{k}b"), k, procs: vec![] };
+        let (va, vb) = (format!("sw{k}a{tag}"), format!("sw{k}b{tag}"));
+        let steps = [
+            format!("ip netns add {}", net.a),
+            format!("ip netns add {}", net.b),
+            format!("ip link add {va} type veth peer name {vb}"),
+            format!("ip link set {va} netns {}", net.a),
+            format!("ip link set {vb} netns {}", net.b),
+            format!("ip -n {} addr add 10.231.{k}.1/24 dev {va}", net.a),
+            format!("ip -n {} addr add 10.231.{k}.2/24 dev {vb}", net.b),
+            format!("ip -n {} link set {va} up", net.a),
+            format!("ip -n {} link set {vb} up", net.b),
+            format!("ip -n {} link set lo up", net.a),
+            format!("ip -n {} link set lo up", net.b),
+        ];
+        for s in &steps {
+            if !sh(s) {
+                eprintln!("SKIPPED {test}: `{s}` failed (no network namespaces here)");
+                return None;
+            }
+        }
+        Some(net)
+    }
+
+    /// The address of host `a` or `b`.
+    fn addr(&self, host: char) -> String {
+        format!("10.231.{}.{}", self.k, if host == 'a' { 1 } else { 2 })
+    }
+
+    /// The `veth` device of host `b`.
+    fn dev_b(&self) -> String {
+        format!("sw{}b{}", self.k, std::process::id() % 100_000)
+    }
+
+    /// A command run as host `host`: in its network namespace, with a private /dev/shm and
+    /// /tmp/iceoryx2.
+    fn command(&self, host: char, args: &[&str]) -> Command {
+        let ns = if host == 'a' { &self.a } else { &self.b };
+        let _ = std::fs::create_dir_all("/tmp/iceoryx2");
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", ns, "unshare", "-m", "--propagation", "private", "sh", "-c"])
+            .arg("mount -t tmpfs swarm-shm /dev/shm && mount -t tmpfs swarm-iox /tmp/iceoryx2 && exec \"$0\" \"$@\"")
+            .arg(env!("CARGO_BIN_EXE_swarm"))
+            .args(args);
+        c
+    }
+
+    /// Starts `swarm ARGS` as host `host`, its output into `out`.stdout/.stderr.
+    fn start(&mut self, host: char, args: &[&str], out: &Path) -> usize {
+        let so = std::fs::File::create(out.with_extension("stdout")).unwrap();
+        let se = std::fs::File::create(out.with_extension("stderr")).unwrap();
+        let child = self.command(host, args).stdin(Stdio::null()).stdout(so).stderr(se).spawn().unwrap();
+        self.procs.push(child);
+        self.procs.len() - 1
+    }
+
+    /// Waits up to `d` for process `k`; its exit code (None: still running, or a signal).
+    fn wait(&mut self, k: usize, d: Duration) -> Option<i32> {
+        let until = Instant::now() + d;
+        while Instant::now() < until {
+            if let Ok(Some(st)) = self.procs[k].try_wait() {
+                return st.code();
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
+    }
+
+    /// Runs `CMD` in host `host`'s network namespace; its standard output.
+    fn run_in(&self, host: char, cmd: &str) -> String {
+        let ns = if host == 'a' { &self.a } else { &self.b };
+        let out = Command::new("ip").args(["netns", "exec", ns, "sh", "-c", cmd]).output().unwrap();
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+}
+
+impl Drop for Net {
+    fn drop(&mut self) {
+        for c in &mut self.procs {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        // the veth pair goes with its namespaces; each private tmpfs with its last process
+        sh(&format!("ip netns del {}", self.a));
+        sh(&format!("ip netns del {}", self.b));
+    }
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_default()
+}
+
+fn sha(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// The lock-step run of the determinism rule, on one host.
+fn one_host_trace(dir: &Path) -> PathBuf {
+    let run = dir.join("one");
+    ok(&["run", "--no-record", "--episodes", "3", "--arenas", "2", "--policy", "drive", "--out", run.to_str().unwrap()]);
+    run.join("trace.jsonl")
+}
+
+fn wait_for_file(p: &Path, d: Duration) {
+    let until = Instant::now() + d;
+    while !p.exists() {
+        assert!(Instant::now() < until, "{} never appeared", p.display());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_lock_step_run_over_two_hosts_writes_the_trace_of_one_host_byte_for_byte() {
+    let Some(mut net) = Net::new(11, "a_lock_step_run_over_two_hosts_writes_the_trace_of_one_host_byte_for_byte") else { return };
+    let dir = temp_dir("hosts-two");
+    let reference = one_host_trace(&dir);
+    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"));
+    let run = dir.join("two");
+    let sup = net.start(
+        'a',
+        &[
+            "run",
+            sc.to_str().unwrap(),
+            "--no-record",
+            "--episodes",
+            "3",
+            "--arenas",
+            "2",
+            "--policy",
+            "drive",
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        &dir.join("supervisor"),
+    );
+    wait_for_file(&run.join("secret"), Duration::from_secs(30));
+    let work = dir.join("b-work");
+    let agent = net.start(
+        'b',
+        &["host", "--connect", &ep, "--secret", run.join("secret").to_str().unwrap(), "--name", "b", "--work", work.to_str().unwrap()],
+        &dir.join("agent"),
+    );
+    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let agent_rc = net.wait(agent, Duration::from_secs(20));
+    let logs = format!(
+        "supervisor: {}\n{}\nagent: {}",
+        read(&dir.join("supervisor.stdout")),
+        read(&dir.join("supervisor.stderr")),
+        read(&dir.join("agent.stderr"))
+    );
+    assert_eq!((sup_rc, agent_rc), (Some(0), Some(0)), "{logs}");
+    assert_eq!(sha(&run.join("trace.jsonl")), sha(&reference), "the two-host trace differs from the one-host trace\n{logs}");
+    let s = summary(&run);
+    assert_eq!(s["status"], "ok");
+    assert_eq!(s["deadline_misses"], 0, "{logs}");
+    assert_eq!(s["rejected_commands"], 0);
+    // robots 3, 4, 5 ran on host b: their logs and statistics were made there and handed over
+    let host_dir = work.join(format!("{}-b", run.file_name().unwrap().to_string_lossy()));
+    for id in 3..6 {
+        assert!(host_dir.join(format!("logs/follower{id}.log")).is_file(), "follower {id} did not run on b\n{logs}");
+        assert!(run.join(format!("robot{id}-stats.json")).is_file(), "robot {id}'s statistics were not handed over");
+        assert!(!dir.join(format!("one/logs/follower{id}.log")).exists() || run.join(format!("logs/follower{id}.log")).is_file());
+    }
+    for id in 0..3 {
+        assert!(!host_dir.join(format!("logs/{}{id}.log", if id == 0 { "leader" } else { "follower" })).exists());
+    }
+    // one state per tick to the robot host, one batch back per tick that wants commands
+    let relay: serde_json::Value = serde_json::from_str(&read(&run.join("relay-stats.json"))).unwrap();
+    let ticks = s["ticks"].as_u64().unwrap();
+    // every tick's state, each episode's end and the stop
+    assert_eq!(relay["states"].as_u64().unwrap(), ticks + 3 + 1, "{relay}");
+    let batches = relay["batches"].as_u64().unwrap();
+    assert!(batches >= ticks && batches <= ticks + 20, "{batches} batches for {ticks} ticks (greetings aside)");
+    assert_eq!(relay["refused"], 0);
+    // each host's shared memory was its own tmpfs: nothing of the run on this host's /dev/shm
+    assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
+}
+
+#[test]
+fn a_host_without_the_runs_secret_is_refused_and_endpoints_bind_only_what_the_scenario_names() {
+    let Some(mut net) = Net::new(12, "a_host_without_the_runs_secret_is_refused_and_endpoints_bind_only_what_the_scenario_names") else {
+        return;
+    };
+    let dir = temp_dir("hosts-secret");
+    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let sc = scenario(
+        &dir,
+        &format!("[hosts]\nlisten = [\"{ep}\"]\njoin_timeout_ms = 60000\n[[hosts.remote]]\nname = \"b\"\nrobots = [1, 2]\n"),
+    );
+    let run = dir.join("run");
+    let sup = net.start(
+        'a',
+        &["run", sc.to_str().unwrap(), "--no-record", "--episodes", "1", "--policy", "drive", "--out", run.to_str().unwrap()],
+        &dir.join("supervisor"),
+    );
+    wait_for_file(&run.join("secret"), Duration::from_secs(30));
+    // the supervisor's host listens on the scenario's endpoint and nothing else
+    std::thread::sleep(Duration::from_millis(300));
+    let listening = net.run_in('a', "ss -Hlntu");
+    let sockets: Vec<&str> = listening.lines().filter_map(|l| l.split_whitespace().nth(4)).collect();
+    assert_eq!(sockets, [format!("{}:7447", net.addr('a'))], "listening sockets on host a:\n{listening}");
+    let secret = read(&run.join("secret"));
+    assert!(secret.starts_with("swarm:") && secret.trim().len() == 6 + 64, "{secret}");
+    let mode = std::fs::metadata(run.join("secret")).map(|m| std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o777).unwrap();
+    assert_eq!(mode, 0o600);
+    // a host with another secret is refused by zenoh's authentication, and says so
+    let wrong = dir.join("wrong-secret");
+    std::fs::write(&wrong, "swarm:0123456789abcdef\n").unwrap();
+    let bad = net.start(
+        'b',
+        &[
+            "host",
+            "--connect",
+            &ep,
+            "--secret",
+            wrong.to_str().unwrap(),
+            "--name",
+            "b",
+            "--wait-s",
+            "3",
+            "--work",
+            dir.join("bad").to_str().unwrap(),
+        ],
+        &dir.join("bad"),
+    );
+    let bad_rc = net.wait(bad, Duration::from_secs(30));
+    let bad_err = read(&dir.join("bad.stderr"));
+    assert_eq!(bad_rc, Some(1), "{bad_err}");
+    assert!(
+        bad_err.contains("host b: the supervisor at tcp/10.231.12.1:7447 did not answer within 3 s (or refused this host's secret)"),
+        "{bad_err}"
+    );
+    assert_eq!(bad_err.lines().count(), 1, "one line: {bad_err}");
+    assert!(!dir.join("bad").exists(), "the refused host joined nothing");
+    // nothing of it reached the run: the supervisor still waits for host b, no robot started
+    assert_eq!(net.wait(sup, Duration::from_millis(100)), None);
+    assert!(!run.join("logs/follower1.log").exists());
+    // the right secret joins, and the run is as if the other had never been
+    let agent = net.start(
+        'b',
+        &[
+            "host",
+            "--connect",
+            &ep,
+            "--secret",
+            run.join("secret").to_str().unwrap(),
+            "--name",
+            "b",
+            "--work",
+            dir.join("good").to_str().unwrap(),
+        ],
+        &dir.join("agent"),
+    );
+    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let logs = format!(
+        "{}\n{}\nagent: {}",
+        read(&dir.join("supervisor.stdout")),
+        read(&dir.join("supervisor.stderr")),
+        read(&dir.join("agent.stderr"))
+    );
+    assert_eq!(sup_rc, Some(0), "{logs}");
+    assert_eq!(net.wait(agent, Duration::from_secs(20)), Some(0), "{logs}");
+    let s = summary(&run);
+    assert_eq!((s["status"].as_str(), s["rejected_commands"].as_u64(), s["deadline_misses"].as_u64()), (Some("ok"), Some(0), Some(0)));
+}
+
+#[test]
+fn a_host_that_does_not_answer_fails_the_run_in_one_line() {
+    let Some(mut net) = Net::new(13, "a_host_that_does_not_answer_fails_the_run_in_one_line") else { return };
+    let dir = temp_dir("hosts-absent");
+    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\njoin_timeout_ms = 1500\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n"));
+    let run = dir.join("run");
+    let sup = net.start('a', &["run", sc.to_str().unwrap(), "--no-record", "--out", run.to_str().unwrap()], &dir.join("supervisor"));
+    assert_eq!(net.wait(sup, Duration::from_secs(30)), Some(1));
+    let err = read(&dir.join("supervisor.stderr"));
+    assert!(err.contains("host(s) b did not answer within 2 s") && err.contains("swarm host --connect"), "{err}");
+    assert_eq!(err.lines().filter(|l| l.starts_with("swarm: error:")).count(), 1, "{err}");
+    let _ = net.dev_b();
+}
