@@ -314,3 +314,181 @@ fn a_host_that_does_not_answer_fails_the_run_in_one_line() {
     assert_eq!(err.lines().filter(|l| l.starts_with("swarm: error:")).count(), 1, "{err}");
     let _ = net.dev_b();
 }
+
+/// The processes of this machine whose command line names `needle`.
+fn processes_naming(needle: &str) -> Vec<u32> {
+    let mut out = vec![];
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+        let cmd = std::fs::read(e.path().join("cmdline")).unwrap_or_default();
+        let stat = std::fs::read_to_string(e.path().join("stat")).unwrap_or_default();
+        // a zombie has ended
+        let zombie = stat.rsplit_once(')').is_some_and(|(_, rest)| rest.trim_start().starts_with('Z'));
+        if !zombie && String::from_utf8_lossy(&cmd).contains(needle) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+/// Starts a supervisor on `a` running `sc` (extra `args`) and an agent `b` that connects; the
+/// run folder, the agent's work folder and the two process indices.
+fn start_two(net: &mut Net, dir: &Path, sc: &Path, args: &[&str]) -> (PathBuf, PathBuf, usize, usize) {
+    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let run = dir.join("run");
+    let mut all = vec!["run", sc.to_str().unwrap(), "--no-record", "--out", run.to_str().unwrap()];
+    all.extend_from_slice(args);
+    let sup = net.start('a', &all, &dir.join("supervisor"));
+    wait_for_file(&run.join("secret"), Duration::from_secs(30));
+    let work = dir.join("b-work");
+    let agent = net.start(
+        'b',
+        &["host", "--connect", &ep, "--secret", run.join("secret").to_str().unwrap(), "--name", "b", "--work", work.to_str().unwrap()],
+        &dir.join("agent"),
+    );
+    (run, work, sup, agent)
+}
+
+fn logs_of(dir: &Path) -> String {
+    format!(
+        "supervisor: {}\n{}\nagent: {}",
+        read(&dir.join("supervisor.stdout")),
+        read(&dir.join("supervisor.stderr")),
+        read(&dir.join("agent.stderr"))
+    )
+}
+
+#[test]
+fn an_agent_that_listens_is_joined_by_the_supervisor_with_the_scenarios_secret() {
+    let Some(mut net) = Net::new(14, "an_agent_that_listens_is_joined_by_the_supervisor_with_the_scenarios_secret") else { return };
+    let dir = temp_dir("hosts-listen");
+    let reference = one_host_trace(&dir);
+    let secret = dir.join("hosts-secret");
+    std::fs::write(&secret, "swarm:9b1f27c04d6e83a5\n").unwrap();
+    let ep_b = format!("tcp/{}:7448", net.addr('b'));
+    let work = dir.join("b-work");
+    let agent = net.start(
+        'b',
+        &["host", "--listen", &ep_b, "--secret", secret.to_str().unwrap(), "--name", "b", "--work", work.to_str().unwrap()],
+        &dir.join("agent"),
+    );
+    // the supervisor binds nothing: it connects to the host's endpoint
+    let sc = scenario(
+        &dir,
+        &format!("[hosts]\nsecret = \"{}\"\n[[hosts.remote]]\nname = \"b\"\nrobots = [2, 4]\nendpoint = \"{ep_b}\"\n", secret.display()),
+    );
+    let run = dir.join("two");
+    let sup = net.start(
+        'a',
+        &[
+            "run",
+            sc.to_str().unwrap(),
+            "--no-record",
+            "--episodes",
+            "3",
+            "--arenas",
+            "2",
+            "--policy",
+            "drive",
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        &dir.join("supervisor"),
+    );
+    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let logs = logs_of(&dir);
+    assert_eq!((sup_rc, net.wait(agent, Duration::from_secs(20))), (Some(0), Some(0)), "{logs}");
+    assert_eq!(sha(&run.join("trace.jsonl")), sha(&reference), "{logs}");
+    assert_eq!(read(&run.join("secret")), read(&secret), "the run folder holds the secret the run used");
+    assert!(work.join("two-b/logs/follower2.log").is_file() && work.join("two-b/logs/follower4.log").is_file());
+    assert!(!work.join("two-b/logs/follower3.log").exists());
+}
+
+#[test]
+fn a_robot_host_killed_mid_run_holds_its_robots_still_and_the_run_goes_on() {
+    let Some(mut net) = Net::new(15, "a_robot_host_killed_mid_run_holds_its_robots_still_and_the_run_goes_on") else { return };
+    let dir = temp_dir("hosts-killed");
+    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let sc =
+        scenario(&dir, &format!("[run]\ntick_deadline_ms = 50\n[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n"));
+    let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "3", "--policy", "drive"]);
+    wait_for_trace(&run, 60);
+    let agent_pid = net.procs[agent].id();
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(agent_pid as i32, libc::SIGKILL) };
+    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let logs = logs_of(&dir);
+    assert_eq!(sup_rc, Some(0), "{logs}");
+    let s = summary(&run);
+    assert_eq!(s["status"], "ok", "{logs}");
+    // every tick is in the trace; the lost robots missed theirs
+    let lines = read(&run.join("trace.jsonl")).lines().count();
+    assert_eq!(lines, 300, "{logs}");
+    let misses = s["deadline_misses"].as_u64().unwrap();
+    assert!(misses >= 2 * 100, "{misses} deadline misses\n{logs}");
+    assert!(read(&dir.join("supervisor.stderr")).contains("host b is lost"), "{logs}");
+    // the robots of the killed host went with their agent
+    assert!(processes_naming(work.to_str().unwrap()).is_empty());
+}
+
+#[test]
+fn ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s() {
+    let Some(mut net) = Net::new(16, "ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s") else { return };
+    let dir = temp_dir("hosts-ctrl-c");
+    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"));
+    let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "1000", "--policy", "drive"]);
+    wait_for_trace(&run, 50);
+    let agent_pid = net.procs[agent].id();
+    let host_procs: Vec<u32> = processes_naming(work.to_str().unwrap()).into_iter().filter(|&p| p != agent_pid).collect();
+    assert_eq!(host_procs.len(), 3, "three robots on b: {host_procs:?}\n{}", logs_of(&dir));
+    let sup_pid = net.procs[sup].id();
+    let t0 = Instant::now();
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(sup_pid as i32, libc::SIGINT) };
+    let sup_rc = net.wait(sup, Duration::from_secs(10));
+    let sup_s = t0.elapsed().as_secs_f64();
+    let agent_rc = net.wait(agent, Duration::from_secs(10));
+    let agent_s = t0.elapsed().as_secs_f64();
+    let logs = logs_of(&dir);
+    eprintln!("Ctrl-C: the supervisor ended after {sup_s:.3} s, the agent of host b after {agent_s:.3} s");
+    assert_eq!(sup_rc, Some(1), "{logs}");
+    assert_eq!(agent_rc, Some(0), "{logs}");
+    assert!(processes_naming(work.to_str().unwrap()).is_empty(), "robots left on b");
+    assert!(processes_naming(run.to_str().unwrap()).is_empty(), "processes left on a");
+    assert!(sup_s < 2.0 && agent_s < 2.0, "supervisor ended after {sup_s:.2} s, the agent after {agent_s:.2} s\n{logs}");
+    assert!(summary(&run)["status"].as_str().unwrap().contains("interrupted"));
+}
+
+#[test]
+fn the_link_down_for_a_second_and_up_again_loses_no_tick() {
+    let Some(mut net) = Net::new(17, "the_link_down_for_a_second_and_up_again_loses_no_tick") else { return };
+    let dir = temp_dir("hosts-link");
+    let reference = {
+        let run = dir.join("one");
+        ok(&["run", "--no-record", "--episodes", "2", "--policy", "drive", "--out", run.to_str().unwrap()]);
+        run.join("trace.jsonl")
+    };
+    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let sc = scenario(
+        &dir,
+        &format!("[run]\ntick_deadline_ms = 8000\n[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"),
+    );
+    let (run, _work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "2", "--policy", "drive"]);
+    wait_for_trace(&run, 30);
+    let dev = net.dev_b();
+    let t0 = Instant::now();
+    assert!(sh(&format!("ip -n {} link set {dev} down", net.b)));
+    std::thread::sleep(Duration::from_secs(1));
+    assert!(sh(&format!("ip -n {} link set {dev} up", net.b)));
+    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let logs = logs_of(&dir);
+    assert_eq!((sup_rc, net.wait(agent, Duration::from_secs(20))), (Some(0), Some(0)), "{logs}");
+    let s = summary(&run);
+    assert_eq!((s["status"].as_str(), s["deadline_misses"].as_u64()), (Some("ok"), Some(0)), "{logs}");
+    // every tick, and the very trace of one host: the link's second only cost time
+    assert_eq!(sha(&run.join("trace.jsonl")), sha(&reference), "{logs}");
+    let worst_ms = s["tick_latency_us"]["max"].as_f64().unwrap_or(0.0) / 1000.0;
+    eprintln!("link down 1 s at {:.2} s: the slowest tick took {worst_ms:.0} ms", t0.elapsed().as_secs_f64());
+    assert!(worst_ms >= 500.0, "the link was down during the run (slowest tick {worst_ms} ms)");
+}

@@ -21,7 +21,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
 /// The supervisor is gone after this long without a word from it.
-const SUPERVISOR_SILENCE: Duration = Duration::from_secs(3);
+const SUPERVISOR_SILENCE: Duration = Duration::from_secs(5);
 
 /// This host's name: `--name`, else the kernel's host name.
 fn host_name(a: &HostArgs) -> anyhow::Result<String> {

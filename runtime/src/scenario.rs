@@ -547,6 +547,38 @@ mod tests {
     }
 
     #[test]
+    fn hosts_place_robots_by_id_and_by_count_and_refuse_what_cannot_be() {
+        let text = "[hosts]\nlisten = [\"tcp/10.0.0.1:7447\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [1]\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n";
+        let s = Scenario::from_toml(text, "h.toml").unwrap();
+        let h = s.hosts.as_ref().unwrap();
+        // 6 robots: 1 on b, the two highest free ids on c
+        assert_eq!(h.placement(6).unwrap(), [None, Some(0), None, None, Some(1), Some(1)]);
+        assert_eq!(Scenario::from_toml(&s.to_toml(), "back").unwrap(), s, "round trip");
+        assert!(!Scenario::default().to_toml().contains("hosts"), "no [hosts] unless asked");
+        let cases = [
+            ("[hosts]\nlisten = [\"10.0.0.1:7447\"]\n", "hosts.listen[0]"),
+            ("[hosts]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n", "hosts.remote[0].endpoint"),
+            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b c\"\ncount = 1\n", "hosts.remote[0].name"),
+            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [6]\n", "hosts.remote[0].robots"),
+            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 7\n", "hosts.remote[0].count"),
+            (
+                "[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [2]\n[[hosts.remote]]\nname = \"b\"\nrobots = [3]\n",
+                "hosts.remote[1].name",
+            ),
+            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [2, 2]\n", "a robot on one host only"),
+            ("[hosts]\nlisten = [\"tcp/a:1\"]\nfoo = 1\n", "unknown field `foo`"),
+        ];
+        for (text, want) in cases {
+            let e = Scenario::from_toml(text, "h.toml").unwrap_err().to_string();
+            assert!(e.contains(want), "{text:?} gave {e}");
+        }
+        // training keeps its leaders beside the learner
+        let mut t = Scenario::from_toml("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0]\n", "t").unwrap();
+        t.run.training = true;
+        assert!(t.validate().unwrap_err().to_string().contains("leaders of a training run"));
+    }
+
+    #[test]
     fn round_trips_through_toml() {
         let mut s = Scenario::default();
         s.herding.followers = 7;

@@ -59,6 +59,11 @@ impl Handle {
         }
     }
 
+    /// A robot whose host does not answer.
+    pub fn lost(&self) -> bool {
+        matches!(self, Handle::Remote(r) if r.lost())
+    }
+
     /// Sends it `sig`.
     pub fn signal(&self, sig: i32) {
         match self {
@@ -272,6 +277,9 @@ pub fn stop_all(procs: &mut [Proc]) {
         if p.status.is_none() {
             if let Ok(Some(st)) = p.child.try_wait() {
                 p.status = Some(st);
+            } else if p.child.lost() {
+                // its host does not answer: nothing to wait for
+                p.status = p.child.kill_and_wait();
             } else {
                 p.child.signal(libc::SIGTERM);
             }
