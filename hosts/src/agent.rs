@@ -37,6 +37,7 @@ fn host_name(a: &HostArgs) -> anyhow::Result<String> {
 
 /// A run this host has joined.
 struct Joined {
+    host: String,
     run: String,
     dir: RunDir,
     ns: Namespace,
@@ -223,7 +224,7 @@ fn join(
     };
     let relay = HostRelay::start(sess, side).map_err(|e| anyhow!(e))?;
     let spawner = Spawner { exe: exe.to_path_buf(), dir: dir.clone(), base: ChildArgs::new(dir.path(), tag, prefix), hosts: None };
-    Ok(Joined { run, dir, ns, spawner, relay: Some(relay), procs: vec![], robots })
+    Ok(Joined { host: name.into(), run, dir, ns, spawner, relay: Some(relay), procs: vec![], robots })
 }
 
 /// Leaves a run: every robot stopped (SIGTERM, SIGKILL 2 s later) and its exit reported, the
@@ -249,7 +250,7 @@ fn leave(mut j: Joined, report: &dyn Fn(&FromHost)) {
     logs.sort();
     logs.dedup();
     files.extend(logs);
-    let host_stats = format!("relay-{}-stats.json", j.dir.name().unwrap_or_default());
+    let host_stats = format!("relay-{}-stats.json", j.host);
     for f in files {
         if let Ok(bytes) = std::fs::read(j.dir.path().join(&f)) {
             report(&FromHost::File { name: f, bytes });

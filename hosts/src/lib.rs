@@ -10,6 +10,7 @@
 #![warn(missing_docs)]
 
 pub mod agent;
+pub mod bench;
 pub mod relay;
 pub mod session;
 pub mod supervisor;
@@ -27,6 +28,10 @@ impl HostsPlugin for Zenoh {
 
     fn agent(&self, args: runtime::child::HostArgs) -> Result<(), anyhow::Error> {
         agent::agent(args)
+    }
+
+    fn bench(&self, args: runtime::supervisor::remote::HostsBench) -> Result<(), anyhow::Error> {
+        bench::bench(args)
     }
 }
 

@@ -67,6 +67,12 @@ pub fn config(ends: &Endpoints, secret: &Path) -> Result<zenoh::Config, String> 
     set("transport/auth/usrpwd/password", json(&password))?;
     let dict = secret.to_str().ok_or_else(|| format!("the secret's path {} is not UTF-8", secret.display()))?;
     set("transport/auth/usrpwd/dictionary_file", json(dict))?;
+    // zenoh's low-latency transport (no QoS queues, no fragmentation: every message must fit
+    // one 64 KiB batch), when every host of the run asks for it
+    if std::env::var("SWARM_ZENOH_LOWLATENCY").is_ok_and(|v| v == "1") {
+        set("transport/unicast/lowlatency", "true".into())?;
+        set("transport/unicast/qos/enabled", "false".into())?;
+    }
     // zenoh's own tracing and admin space stay out of the run
     set("adminspace/enabled", "false".into())?;
     Ok(c)

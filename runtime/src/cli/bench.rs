@@ -10,6 +10,16 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         BenchWhat::Ipc => crate::bench::ipc::ipc(a.ticks),
         BenchWhat::Train => crate::bench::train::train(a.episodes),
         BenchWhat::Record => crate::bench::record::record(a.ticks, a.episodes, a.repeats),
+        BenchWhat::Hosts => match crate::supervisor::remote::plugin() {
+            Some(p) => p.bench(crate::supervisor::remote::HostsBench {
+                ticks: a.ticks,
+                ping: a.zenoh_ping,
+                pong: a.zenoh_pong,
+                secret: a.secret,
+                sizes: a.sizes,
+            }),
+            None => Err(anyhow::anyhow!("this swarm binary is built without hosts (the cargo feature `hosts` of the swarm package)")),
+        },
     }
 }
 
@@ -28,6 +38,18 @@ pub struct BenchArgs {
     /// Runs per configuration, interleaved (record).
     #[arg(long, default_value_t = 3)]
     repeats: usize,
+    /// (internal, hosts) The ping side of the raw zenoh round trip, listening here.
+    #[arg(long, hide = true, value_name = "ENDPOINT")]
+    zenoh_ping: Option<String>,
+    /// (internal, hosts) The pong side of the raw zenoh round trip, connecting here.
+    #[arg(long, hide = true, value_name = "ENDPOINT")]
+    zenoh_pong: Option<String>,
+    /// (internal, hosts) The secret of the round trip's sessions.
+    #[arg(long, hide = true, value_name = "FILE")]
+    secret: Option<std::path::PathBuf>,
+    /// (internal, hosts) Bytes out and back of the ping, as OUT:BACK.
+    #[arg(long, hide = true)]
+    sizes: Option<String>,
 }
 
 /// What `swarm bench` measures.
@@ -42,4 +64,7 @@ pub enum BenchWhat {
     /// The recorder's cost: tick latency and training throughput with the recorder off and
     /// on, interleaved in one session (`--episodes` training episodes, default 4000).
     Record,
+    /// Robots on other hosts (two network namespaces, root): zenoh's raw round trip between
+    /// them vs the tick of 1 + 5 robots on 1 and 2 hosts, B = 1 and 32.
+    Hosts,
 }

@@ -66,6 +66,23 @@ pub trait HostsPlugin: Sync {
     fn connect(&self, run: &RemoteRun) -> Result<Box<dyn Hosts>, String>;
     /// `swarm host`: the host agent.
     fn agent(&self, args: crate::child::HostArgs) -> Result<(), anyhow::Error>;
+    /// `swarm bench hosts`.
+    fn bench(&self, args: HostsBench) -> Result<(), anyhow::Error>;
+}
+
+/// The arguments of `swarm bench hosts`.
+#[derive(Debug, Clone)]
+pub struct HostsBench {
+    /// Ticks per measured configuration.
+    pub ticks: usize,
+    /// The ping side of the raw round trip (internal), listening on this endpoint.
+    pub ping: Option<String>,
+    /// The pong side (internal), connecting to this endpoint.
+    pub pong: Option<String>,
+    /// The round trip's secret (internal).
+    pub secret: Option<PathBuf>,
+    /// The round trip's bytes out and back, `OUT:BACK` (internal).
+    pub sizes: Option<String>,
 }
 
 static PLUGIN: OnceLock<&'static dyn HostsPlugin> = OnceLock::new();
