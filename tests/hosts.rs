@@ -492,3 +492,43 @@ fn the_link_down_for_a_second_and_up_again_loses_no_tick() {
     eprintln!("link down 1 s at {:.2} s: the slowest tick took {worst_ms:.0} ms", t0.elapsed().as_secs_f64());
     assert!(worst_ms >= 500.0, "the link was down during the run (slowest tick {worst_ms} ms)");
 }
+
+#[test]
+fn training_with_the_followers_on_another_host_gives_the_one_host_network_byte_for_byte() {
+    let Some(mut net) = Net::new(18, "training_with_the_followers_on_another_host_gives_the_one_host_network_byte_for_byte") else {
+        return;
+    };
+    let dir = temp_dir("hosts-train");
+    let one = dir.join("one");
+    ok(&["train", "--episodes", "40", "--no-eval", "--no-record", "--out", one.to_str().unwrap()]);
+    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 5\n"));
+    let run = dir.join("two");
+    let sup = net.start(
+        'a',
+        &["train", sc.to_str().unwrap(), "--episodes", "40", "--no-eval", "--no-record", "--out", run.to_str().unwrap()],
+        &dir.join("supervisor"),
+    );
+    wait_for_file(&run.join("secret"), Duration::from_secs(30));
+    let agent = net.start(
+        'b',
+        &[
+            "host",
+            "--connect",
+            &ep,
+            "--secret",
+            run.join("secret").to_str().unwrap(),
+            "--name",
+            "b",
+            "--work",
+            dir.join("w").to_str().unwrap(),
+        ],
+        &dir.join("agent"),
+    );
+    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let logs = logs_of(&dir);
+    assert_eq!((sup_rc, net.wait(agent, Duration::from_secs(20))), (Some(0), Some(0)), "{logs}");
+    for f in ["qnet.json", "checkpoint.bin"] {
+        assert_eq!(sha(&run.join(f)), sha(&one.join(f)), "{f} differs\n{logs}");
+    }
+}
