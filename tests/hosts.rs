@@ -532,3 +532,46 @@ fn training_with_the_followers_on_another_host_gives_the_one_host_network_byte_f
         assert_eq!(sha(&run.join(f)), sha(&one.join(f)), "{f} differs\n{logs}");
     }
 }
+
+#[test]
+fn a_robot_host_killed_and_started_again_rejoins_and_its_robots_restart_by_their_policy() {
+    let Some(mut net) = Net::new(19, "a_robot_host_killed_and_started_again_rejoins_and_its_robots_restart_by_their_policy") else {
+        return;
+    };
+    let dir = temp_dir("hosts-rejoin");
+    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let sc = scenario(
+        &dir,
+        &format!(
+            "[run]\ntick_deadline_ms = 50\n[restart.robot]\npolicy = \"on-failure\"\nbackoff_ms = 10\n[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n"
+        ),
+    );
+    let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "4", "--policy", "drive"]);
+    wait_for_trace(&run, 40);
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(net.procs[agent].id() as i32, libc::SIGKILL) };
+    std::thread::sleep(Duration::from_millis(300));
+    let work2 = dir.join("b-work-2");
+    let again = net.start(
+        'b',
+        &["host", "--connect", &ep, "--secret", run.join("secret").to_str().unwrap(), "--name", "b", "--work", work2.to_str().unwrap()],
+        &dir.join("agent2"),
+    );
+    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let logs = format!("{}\nagent 2: {}", logs_of(&dir), read(&dir.join("agent2.stderr")));
+    assert_eq!(sup_rc, Some(0), "{logs}");
+    assert_eq!(net.wait(again, Duration::from_secs(20)), Some(0), "{logs}");
+    let s = summary(&run);
+    assert_eq!(s["status"], "ok", "{logs}");
+    assert_eq!(s["restarts"], 2, "both robots of b restarted\n{logs}");
+    assert_eq!(read(&run.join("trace.jsonl")).lines().count(), 400, "every tick traced");
+    assert!(s["deadline_misses"].as_u64().unwrap() > 0);
+    // the robots' second incarnation ran under the new agent and answered to the end
+    for id in [4, 5] {
+        assert!(work2.join(format!("{}-b/logs/follower{id}.log", run.file_name().unwrap().to_string_lossy())).is_file(), "{logs}");
+        let st: serde_json::Value = serde_json::from_str(&read(&run.join(format!("robot{id}-stats.json")))).unwrap();
+        assert!(st["ticks"].as_u64().unwrap() > 0, "{st}");
+    }
+    assert!(read(&dir.join("supervisor.stderr")).contains("host b has a new agent"), "{logs}");
+    assert!(processes_naming(work.to_str().unwrap()).is_empty() && processes_naming(work2.to_str().unwrap()).is_empty());
+}

@@ -211,6 +211,11 @@ fn join(
         return Err(anyhow!("robot {r} is not in the scenario ({total} robots)"));
     }
     let ns = Namespace::new(&tag)?;
+    // what an agent killed before this one left of the run here (its robots end with it)
+    let until = Instant::now() + Duration::from_secs(5);
+    while !ns.shm_files().is_empty() && ns.remove_all().is_err() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(50));
+    }
     let dir = RunDir::create(a.work.join(format!("{run}-{name}")))?;
     RunDir::write(&dir.scenario(), scenario.as_bytes())?;
     let cap = Capacity { robots: total, poses: s.run.arenas * total, arenas: s.run.arenas, leaders: s.herding.leaders };

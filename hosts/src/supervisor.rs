@@ -35,6 +35,10 @@ struct HostState {
     files: Files,
     bye: bool,
     lost: bool,
+    /// What it is sent to join the run (again, when a new agent comes up in its place).
+    join: Option<ToHost>,
+    /// The pids of the robots started there.
+    pids: Vec<u32>,
 }
 
 #[derive(Debug, Default)]
@@ -146,6 +150,11 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         robots: (0..run.placement.len()).filter(|&r| run.placement[r] == Some(k)).collect(),
         batch_deadline_ms: deadline_ms,
     };
+    if let Ok(mut s) = board.0.lock() {
+        for (k, h) in s.hosts.iter_mut().enumerate() {
+            h.join = Some(join(k));
+        }
+    }
     // a host joins once its agent has seen the request: sent again until every host answered
     let until = Instant::now() + Duration::from_secs(60);
     loop {
@@ -203,8 +212,20 @@ fn on_report(board: &Board, key: &str, bytes: &[u8]) {
     let h = &mut s.hosts[k];
     h.last_heard = Some(Instant::now());
     h.lost = false;
+    let mut renewed = false;
     match m {
-        FromHost::Hello { pid, .. } => h.agent_pid = pid,
+        FromHost::Hello { pid, joined } => {
+            // a new agent in the place of one that had joined (the host was restarted): its
+            // robots are gone, the run is handed to it again, its robots restart by their policy
+            if h.ready.is_some() && !joined && pid != h.agent_pid {
+                renewed = true;
+                h.ready = None;
+                for &p in &h.pids {
+                    h.exits.entry(p).or_insert(libc::SIGKILL);
+                }
+            }
+            h.agent_pid = pid;
+        }
         FromHost::Ready => h.ready = Some(Ok(())),
         FromHost::Refused { why } => h.ready = Some(Err(why)),
         FromHost::Spawned { seq, pid, why } => {
@@ -224,6 +245,9 @@ fn on_report(board: &Board, key: &str, bytes: &[u8]) {
         let text = format!("host {name} answers again");
         s.news.push(text);
     }
+    if renewed {
+        s.news.push(format!("host {name} has a new agent: its robots count as killed and restart by the robots' policy"));
+    }
     cv.notify_all();
 }
 
@@ -232,6 +256,17 @@ fn keep_alive(session: &zenoh::Session, board: &Board, stop: &AtomicBool, names:
     while !stop.load(Ordering::Relaxed) {
         for n in names {
             send(session, n, &ToHost::Alive);
+        }
+        // a host whose new agent has not joined yet is asked again
+        let rejoin: Vec<(String, ToHost)> = board.0.lock().map_or(vec![], |s| {
+            s.hosts
+                .iter()
+                .filter(|h| h.ready.is_none() && h.last_heard.is_some())
+                .filter_map(|h| Some((h.name.clone(), h.join.clone()?)))
+                .collect()
+        });
+        for (n, m) in rejoin {
+            send(session, &n, &m);
         }
         if let Ok(mut s) = board.0.lock() {
             let mut news = vec![];
@@ -313,13 +348,24 @@ impl Hosts for RemoteHosts {
             *s
         };
         let m = ToHost::Spawn { seq, role: role.into(), id, incarnation: args.incarnation, startup_timeout_ms: args.startup_timeout_ms };
+        // a host that is joining the run again takes robots once it has
+        let joined = wait_on(&self.board, Duration::from_secs(10), |s| match &s.hosts[host].ready {
+            Some(Ok(())) => Some(Ok(())),
+            Some(Err(e)) => Some(Err(format!("host {name} refused the run: {e}"))),
+            None => None,
+        });
+        joined.unwrap_or_else(|| Err(format!("host {name} did not take the run again within 10 s")))?;
         send(&self.session, &name, &m);
         let got = wait_on(&self.board, Duration::from_secs(10), |s| {
             let h = &mut s.hosts[host];
             if h.lost {
                 return Some(Err(format!("host {name} is lost")));
             }
-            h.spawned.remove(&seq)
+            let r = h.spawned.remove(&seq)?;
+            if let Ok(pid) = r {
+                h.pids.push(pid);
+            }
+            Some(r)
         });
         let pid = match got {
             Some(r) => r?,

@@ -227,7 +227,6 @@ impl Running {
             self.refresh_table(&spawner.dir);
             if let Some(h) = &spawner.hosts {
                 for text in h.news() {
-                    eprintln!("swarm: {text}");
                     self.events.emit(EVENT_WARN, "supervisor", 0, std::process::id(), "host", text);
                 }
             }
