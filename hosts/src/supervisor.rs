@@ -77,7 +77,8 @@ fn wait_on<T>(board: &Board, timeout: Duration, mut done: impl FnMut(&mut Shared
             return Some(v);
         }
         let now = Instant::now();
-        if now >= until {
+        // SIGINT/SIGTERM to the supervisor ends every wait for the hosts
+        if now >= until || runtime::transport::termination_requested() {
             return None;
         }
         g = cv.wait_timeout(g, (until - now).min(Duration::from_millis(50))).ok()?.0;
@@ -115,6 +116,9 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         .map_err(|e| format!("cannot subscribe to the hosts' reports: {e}"))?;
     // every host greets (its agent repeats its greeting every 200 ms)
     let joined = wait_on(&board, run.join_timeout, |s| s.hosts.iter().all(|h| h.last_heard.is_some()).then_some(()));
+    if joined.is_none() && runtime::transport::termination_requested() {
+        return Err("interrupted (SIGINT/SIGTERM) while waiting for the hosts".into());
+    }
     if joined.is_none() {
         let missing: Vec<String> = board
             .0
@@ -161,6 +165,9 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         let pending: Vec<usize> = board.0.lock().map_or(vec![], |s| (0..names.len()).filter(|&k| s.hosts[k].ready.is_none()).collect());
         if pending.is_empty() {
             break;
+        }
+        if runtime::transport::termination_requested() {
+            return Err("interrupted (SIGINT/SIGTERM) while the hosts joined".into());
         }
         if Instant::now() >= until {
             let who: Vec<&str> = pending.iter().map(|&k| names[k].as_str()).collect();
