@@ -110,6 +110,63 @@ impl ChildArgs {
     }
 }
 
+/// Where `swarm-recorder --connect` streams to when no URL is given.
+pub const DEFAULT_CONNECT_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
+
+/// The command line of the recorder process (`swarm-recorder`) that the supervisor builds;
+/// the recorder parses it with these same definitions (and adds options of its own).
+#[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
+pub struct RecorderArgs {
+    /// The run folder (holds scenario.toml; the recording goes there by default).
+    #[arg(long)]
+    pub run_dir: PathBuf,
+    /// The run's iceoryx2 namespace tag.
+    #[arg(long)]
+    pub ns: String,
+    /// The run's service prefix (e.g. swarm/paper-20250101-120000-abc).
+    #[arg(long)]
+    pub prefix: String,
+    /// Also stream to a viewer spawned from the `rerun` binary on PATH (file only if there is none).
+    #[arg(long)]
+    pub viewer: bool,
+    /// Also stream to a running viewer at URL.
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_CONNECT_URL)]
+    pub connect: Option<String>,
+    /// Full trajectories (discs, graph, headings) and per-tick metrics only for every K-th
+    /// episode and the last round; every episode's outcome is recorded.
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub trajectory_every: u64,
+    /// Create this file once the ports and the recording are open (the supervisor waits for it
+    /// before it starts the robots), right after the `connected` line is printed.
+    #[arg(long, value_name = "FILE")]
+    pub ready_file: Option<PathBuf>,
+}
+
+impl RecorderArgs {
+    /// The command line after the binary.
+    pub fn to_args(&self) -> Vec<OsString> {
+        let mut a: Vec<OsString> = vec![];
+        let mut flag = |name: &str, value: OsString| {
+            a.push(format!("--{name}").into());
+            a.push(value);
+        };
+        flag("run-dir", self.run_dir.clone().into());
+        flag("ns", self.ns.clone().into());
+        flag("prefix", self.prefix.clone().into());
+        flag("trajectory-every", self.trajectory_every.to_string().into());
+        if let Some(f) = &self.ready_file {
+            flag("ready-file", f.clone().into());
+        }
+        if let Some(url) = &self.connect {
+            flag("connect", url.clone().into());
+        }
+        if self.viewer {
+            a.push("--viewer".into());
+        }
+        a
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -155,5 +212,30 @@ mod tests {
         let args = a.to_args(ChildRole::Echo);
         assert_eq!(args[0], "bench-echo");
         assert_eq!(parse(args).1.start_round, 12);
+    }
+
+    #[derive(Debug, Parser)]
+    struct Recorder {
+        #[command(flatten)]
+        run: RecorderArgs,
+    }
+
+    #[test]
+    fn the_recorders_command_line_parses_back() {
+        let mut r = RecorderArgs {
+            run_dir: "runs/a".into(),
+            ns: "3f".into(),
+            prefix: "swarm/a".into(),
+            viewer: false,
+            connect: None,
+            trajectory_every: 100,
+            ready_file: Some("runs/a/recorder.ready".into()),
+        };
+        let back =
+            |r: &RecorderArgs| Recorder::try_parse_from(std::iter::once(OsString::from("swarm-recorder")).chain(r.to_args())).unwrap().run;
+        assert_eq!(back(&r), r);
+        r.viewer = true;
+        r.connect = Some("rerun+http://h:1/proxy".into());
+        assert_eq!(back(&r), r);
     }
 }

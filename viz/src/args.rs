@@ -4,32 +4,15 @@ use crate::error::RecorderError;
 use clap::{Parser, ValueEnum};
 use std::path::{Path, PathBuf};
 
-/// Where `--connect` streams to when no URL is given.
-pub const DEFAULT_CONNECT_URL: &str = "rerun+http://127.0.0.1:9876/proxy";
+pub use runtime::child::DEFAULT_CONNECT_URL;
 
 /// swarm-recorder: logs a running swarm to rerun (a `.rrd` file, a spawned viewer, or a running one).
 #[derive(Debug, Clone, Parser)]
 #[command(name = "swarm-recorder", version)]
 pub struct Args {
-    /// The run folder (holds scenario.toml; the recording goes there by default).
-    #[arg(long)]
-    pub run_dir: PathBuf,
-    /// The run's iceoryx2 namespace tag.
-    #[arg(long)]
-    pub ns: String,
-    /// The run's service prefix (e.g. swarm/paper-20250101-120000-abc).
-    #[arg(long)]
-    pub prefix: String,
-    /// Also stream to a viewer spawned from the `rerun` binary on PATH (file only if there is none).
-    #[arg(long)]
-    pub viewer: bool,
-    /// Also stream to a running viewer at URL.
-    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = DEFAULT_CONNECT_URL)]
-    pub connect: Option<String>,
-    /// Full trajectories (discs, graph, headings) and per-tick metrics only for every K-th
-    /// episode and the last round; every episode's outcome is recorded.
-    #[arg(long, value_name = "K", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
-    pub trajectory_every: u64,
+    /// The run, as the supervisor gives it (runtime::child::RecorderArgs).
+    #[command(flatten)]
+    pub run: runtime::child::RecorderArgs,
     /// The recording file (default: RUN_DIR/recording.rrd).
     #[arg(long, value_name = "FILE.rrd")]
     pub out: Option<PathBuf>,
@@ -41,16 +24,12 @@ pub struct Args {
     /// a core (SCHED_IDLE), `low` is nice 19, `normal` leaves it as started.
     #[arg(long, value_enum, default_value_t = Priority::Idle)]
     pub priority: Priority,
-    /// Create this file once the ports and the recording are open (the supervisor waits for it
-    /// before it starts the robots), right after the `connected` line is printed.
-    #[arg(long, value_name = "FILE")]
-    pub ready_file: Option<PathBuf>,
 }
 
 impl Args {
     /// The recording file.
     pub fn out_path(&self) -> PathBuf {
-        self.out.clone().unwrap_or_else(|| default_recording(&self.run_dir))
+        self.out.clone().unwrap_or_else(|| default_recording(&self.run.run_dir))
     }
 
     /// The statistics file next to the recording: `<recording>.stats.json`.
@@ -105,18 +84,18 @@ mod tests {
     #[test]
     fn defaults_and_file_names() {
         let a = parse(&[]);
-        assert_eq!((a.viewer, a.connect.as_deref(), a.trajectory_every), (false, None, 1));
-        assert_eq!((a.startup_timeout_ms, a.priority, a.ready_file.as_deref()), (60_000, Priority::Idle, None));
+        assert_eq!((a.run.viewer, a.run.connect.as_deref(), a.run.trajectory_every), (false, None, 1));
+        assert_eq!((a.startup_timeout_ms, a.priority, a.run.ready_file.as_deref()), (60_000, Priority::Idle, None));
         assert_eq!(a.out_path(), PathBuf::from("/runs/r/recording.rrd"));
         assert_eq!(a.stats_path(), PathBuf::from("/runs/r/recording.stats.json"));
         let a = parse(&["--out", "/tmp/x.rrd", "--priority", "low", "--trajectory-every", "5"]);
-        assert_eq!((a.stats_path(), a.priority, a.trajectory_every), (PathBuf::from("/tmp/x.stats.json"), Priority::Low, 5));
+        assert_eq!((a.stats_path(), a.priority, a.run.trajectory_every), (PathBuf::from("/tmp/x.stats.json"), Priority::Low, 5));
     }
 
     #[test]
     fn connect_without_a_url_takes_the_default() {
-        assert_eq!(parse(&["--connect"]).connect.as_deref(), Some(DEFAULT_CONNECT_URL));
-        assert_eq!(parse(&["--connect", "rerun+http://h:1/proxy"]).connect.as_deref(), Some("rerun+http://h:1/proxy"));
+        assert_eq!(parse(&["--connect"]).run.connect.as_deref(), Some(DEFAULT_CONNECT_URL));
+        assert_eq!(parse(&["--connect", "rerun+http://h:1/proxy"]).run.connect.as_deref(), Some("rerun+http://h:1/proxy"));
     }
 
     #[test]

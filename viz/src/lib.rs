@@ -109,12 +109,12 @@ pub(crate) fn wall_ns() -> i64 {
 
 /// Runs the recorder of `args` to the end; returns how it ended and what it recorded.
 pub fn run(args: &Args) -> Result<(Ending, RecorderStats), RecorderError> {
-    let scenario_path = args.run_dir.join("scenario.toml");
+    let scenario_path = args.run.run_dir.join("scenario.toml");
     let scenario = Scenario::load(Some(&scenario_path))?;
     let scenario_toml = std::fs::read_to_string(&scenario_path).unwrap_or_default();
-    let ns = Namespace::new(&args.ns)?;
+    let ns = Namespace::new(&args.run.ns)?;
     let node = ns.node("recorder")?;
-    let names = ServiceNames::new(args.prefix.clone());
+    let names = ServiceNames::new(args.run.prefix.clone());
     let training = scenario.run.training;
     let ports = open_ports(&node, &names, training, Duration::from_millis(args.startup_timeout_ms))?;
     // the viewer is started from this thread: the recording thread's low priority would pass to it
@@ -139,10 +139,10 @@ fn announce_ready(args: &Args) {
     {
         use std::io::Write;
         let mut out = std::io::stdout().lock();
-        let _ = writeln!(out, "{READY_LINE} to {} (recording {})", args.prefix, args.out_path().display());
+        let _ = writeln!(out, "{READY_LINE} to {} (recording {})", args.run.prefix, args.out_path().display());
         let _ = out.flush();
     }
-    if let Some(f) = &args.ready_file {
+    if let Some(f) = &args.run.ready_file {
         if let Err(e) = std::fs::write(f, b"") {
             eprintln!("swarm-recorder: cannot write {}: {e}", f.display());
         }

@@ -182,9 +182,9 @@ pub(crate) fn start_recording(
 /// Opens the recording stream of `job` and logs the static scene.
 fn open_recorder(job: &RecordingJob) -> Result<Recorder, RecorderError> {
     let args = &job.args;
-    let rec = open_stream(args, &args.prefix, job.url.as_deref())?;
-    let recorder = Recorder::new(rec, &job.scenario, args.trajectory_every);
-    let name = args.prefix.rsplit('/').next().unwrap_or(&args.prefix);
+    let rec = open_stream(args, &args.run.prefix, job.url.as_deref())?;
+    let recorder = Recorder::new(rec, &job.scenario, args.run.trajectory_every);
+    let name = args.run.prefix.rsplit('/').next().unwrap_or(&args.run.prefix);
     recorder.log_static(name, &job.scenario_toml)?;
     Ok(recorder)
 }

@@ -26,15 +26,15 @@ fn local_viewer_url(port: u16) -> String {
 /// the `rerun` on PATH (when there is none, `--connect`'s URL or none: the file only, and how
 /// to open it is printed on stderr).
 pub fn viewer_url(args: &Args) -> Result<Option<String>, RecorderError> {
-    if !args.viewer {
-        return Ok(args.connect.clone());
+    if !args.run.viewer {
+        return Ok(args.run.connect.clone());
     }
     if on_path("rerun").is_none() {
         eprintln!(
             "swarm-recorder: no `rerun` binary on PATH, recording to the file only; open it with: rerun {}",
             args.out_path().display()
         );
-        return Ok(args.connect.clone());
+        return Ok(args.run.connect.clone());
     }
     let info = rerun::spawn(&rerun::SpawnOptions::default()).map_err(RecorderError::SpawnViewer)?;
     Ok(Some(local_viewer_url(info.port)))

@@ -90,7 +90,7 @@ pub struct RecordArgs {
     #[arg(long)]
     viewer: bool,
     /// Also stream the recording to a running viewer (default URL rerun+http://127.0.0.1:9876/proxy).
-    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "rerun+http://127.0.0.1:9876/proxy")]
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = crate::child::DEFAULT_CONNECT_URL)]
     connect: Option<String>,
     /// Full trajectories (discs, graph, headings) for every K-th episode and the last round;
     /// metrics for every tick (default: the scenario's `record_every`; `swarm train`: 100).

@@ -3,6 +3,7 @@
 
 use super::spawn::{describe, wait_for, Proc, Spawner};
 use super::{Launch, RERUN_VERSION};
+use crate::child::RecorderArgs;
 use crate::rundir::{RecordingStats, RunDir};
 use crate::transport::{self as ipc, Svc};
 use std::path::PathBuf;
@@ -27,23 +28,17 @@ pub fn start(launch: &Launch, spawner: &Spawner, node: &iceoryx2::prelude::Node<
     }
     let dir = &spawner.dir;
     let ready = dir.recorder_ready();
+    let args = RecorderArgs {
+        run_dir: dir.path().to_path_buf(),
+        ns: spawner.base.ns.clone(),
+        prefix: spawner.base.prefix.clone(),
+        viewer: launch.record.viewer,
+        connect: launch.record.connect.clone(),
+        trajectory_every: launch.scenario.run.record_every as u64,
+        ready_file: Some(ready.clone()),
+    };
     let mut cmd = Command::new(&exe);
-    cmd.arg("--run-dir")
-        .arg(dir.path())
-        .arg("--ns")
-        .arg(&spawner.base.ns)
-        .arg("--prefix")
-        .arg(&spawner.base.prefix)
-        .arg("--trajectory-every")
-        .arg(launch.scenario.run.record_every.to_string())
-        .arg("--ready-file")
-        .arg(&ready);
-    if launch.record.viewer {
-        cmd.arg("--viewer");
-    }
-    if let Some(url) = &launch.record.connect {
-        cmd.arg("--connect").arg(url);
-    }
+    cmd.args(args.to_args());
     let child = spawner.start(&mut cmd, "recorder", 0).map_err(|e| e.to_string())?;
     let mut p = Proc { role: "recorder", id: 0, child, status: None };
     let log = dir.log("recorder", 0);
