@@ -142,16 +142,12 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
     summary.events = events_summary;
     summary.wall_s = started.elapsed().as_secs_f64();
     let written = RunDir::write_json(&dir.summary(), &summary);
-    crate::live::registry::unregister(&tag_of(&summary));
+    crate::live::registry::unregister(&summary.namespace);
     written.map_err(|e| in_dir(e.into()))?;
     match r.failure {
         None => Ok(summary),
         Some(failure) => Err(RunError { failure: Box::new(failure), run_dir: Some(root), summary: Some(Box::new(summary)) }),
     }
-}
-
-fn tag_of(s: &Summary) -> String {
-    s.namespace.clone()
 }
 
 /// What fails before any process starts: the scenario, the policy, the checkpoint to resume
