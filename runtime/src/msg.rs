@@ -18,6 +18,7 @@
 //! | `<prefix>/frames`  | pub/sub, slice | header [`StateHeader`], payload `[Pose]`: a copy of every state, [`frames_depth`] deep | world | recorder |
 //! | `<prefix>/headings`| pub/sub, slice | header [`StateHeader`], payload `[LeaderHeading]`: the leaders' accepted commands of a tick, as deep | world | recorder |
 //! | `<prefix>/metrics` | pub/sub, slice | header [`MetricsHeader`], payload `[ArenaMetrics]`, [`METRICS_DEPTH`] deep | world | recorder |
+//! | `<prefix>/arrivals` | pub/sub, slice | header [`StateHeader`], payload `[f32]`: per robot, us from the tick's start to its command (NaN: none), [`ARRIVALS_DEPTH`] deep | world | `swarm top` |
 //! | `<prefix>/events`  | pub/sub        | [`SupervisorEvent`] (history [`EVENTS_HISTORY`], [`EVENTS_DEPTH`] deep) | supervisor | recorder |
 //!
 //! The `[Pose]` slice of a state holds `arenas * (leaders + followers)` poses, arena-major,
@@ -67,6 +68,10 @@ pub const METRICS_DEPTH: usize = 4096;
 pub fn frames_depth(poses: usize) -> usize {
     ((4usize << 20) / (poses.max(1) * std::mem::size_of::<Pose>())).clamp(16, 1024)
 }
+
+/// Arrivals samples (one per tick) a subscriber of `arrivals` may fall behind: `swarm top` wants
+/// only the newest, and a few dozen ticks of 1000 robots are a few hundred KiB.
+pub const ARRIVALS_DEPTH: usize = 32;
 
 /// Supervisor events a subscriber that connects late still gets.
 pub const EVENTS_HISTORY: usize = 64;

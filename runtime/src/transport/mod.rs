@@ -13,8 +13,8 @@ pub mod signals;
 pub use learning::{leader_learning_ports, learner_ports, transition_buffer, LeaderLearningPorts, LearnerPorts};
 pub use namespace::{namespaces_on_host, remove_dead_runs, shm_names, Namespace, NAMESPACE_PREFIX};
 pub use observe::{
-    event_publisher, event_subscriber, frames_subscriber, headings_subscriber, metrics_subscriber, progress_subscriber,
-    progress_subscriber_wait, PROGRESS_DEPTH,
+    arrivals_subscriber, event_publisher, event_subscriber, frames_subscriber, headings_subscriber, metrics_subscriber,
+    progress_subscriber, progress_subscriber_wait, PROGRESS_DEPTH,
 };
 pub use ports::*;
 pub use signals::{pause, terminated};

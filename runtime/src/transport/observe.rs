@@ -1,9 +1,9 @@
-//! The ports of the observers (the recorder, the supervisor): subscriptions to what the world,
+//! The ports of the observers (the recorder, the supervisor, `swarm top`): subscriptions to what the world,
 //! the learner and the supervisor publish for them, and the supervisor's event publisher.
 
 use super::{
-    err, retry, EventPublisher, EventSubscriber, FramesService, FramesSubscriber, HeadingsSubscriber, IpcError, MetricsSubscriber,
-    ProgressSubscriber, ServiceNames, Svc,
+    err, retry, ArrivalsSubscriber, EventPublisher, EventSubscriber, FramesService, FramesSubscriber, HeadingsSubscriber, IpcError,
+    MetricsSubscriber, ProgressSubscriber, ServiceNames, Svc,
 };
 use crate::msg::{ArenaMetrics, LeaderHeading, MetricsHeader, StateHeader, SupervisorEvent, EVENTS_DEPTH, EVENTS_HISTORY};
 use iceoryx2::port::subscriber::Subscriber;
@@ -70,6 +70,12 @@ pub fn headings_subscriber(node: &Node<Svc>, names: &ServiceNames, timeout: Dura
 pub fn metrics_subscriber(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<MetricsSubscriber, IpcError> {
     let svc = open_slice_service::<ArenaMetrics, MetricsHeader>(node, names, "metrics", timeout)?;
     svc.subscriber_builder().create().map_err(err("cannot create the metrics subscriber"))
+}
+
+/// Opens the world's arrivals service (waiting up to `timeout`).
+pub fn arrivals_subscriber(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<ArrivalsSubscriber, IpcError> {
+    let svc = open_slice_service::<f32, StateHeader>(node, names, "arrivals", timeout)?;
+    svc.subscriber_builder().create().map_err(err("cannot create the arrivals subscriber"))
 }
 
 /// Creates the supervisor's event service and its publisher (before any child starts).

@@ -5,7 +5,7 @@
 use super::{err, pause, IpcError, ServiceNames, Svc};
 use crate::msg::{
     ArenaCommand, ArenaMetrics, Command, CommandHeader, LeaderHeading, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent,
-    METRICS_DEPTH,
+    ARRIVALS_DEPTH, METRICS_DEPTH,
 };
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -36,6 +36,10 @@ pub type HeadingsSubscriber = Subscriber<Svc, [LeaderHeading], StateHeader>;
 pub type MetricsPublisher = Publisher<Svc, [ArenaMetrics], MetricsHeader>;
 /// The recorder's metrics subscriber.
 pub type MetricsSubscriber = Subscriber<Svc, [ArenaMetrics], MetricsHeader>;
+/// The world's arrivals publisher (per robot, when its command of the tick came).
+pub type ArrivalsPublisher = Publisher<Svc, [f32], StateHeader>;
+/// An observer's arrivals subscriber (`swarm top`).
+pub type ArrivalsSubscriber = Subscriber<Svc, [f32], StateHeader>;
 /// The supervisor's event publisher.
 pub type EventPublisher = Publisher<Svc, SupervisorEvent, ()>;
 /// The recorder's event subscriber.
@@ -107,6 +111,8 @@ pub struct WorldPorts {
     pub frames: FramesPublisher,
     /// Publishes the leaders' accepted commands of every tick (for the recorder).
     pub headings: HeadingsPublisher,
+    /// Publishes when each robot's command of every tick came (for `swarm top`).
+    pub arrivals: ArrivalsPublisher,
 }
 
 /// Creates the run's services and the world's ports.
@@ -172,10 +178,11 @@ pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Res
     let depth = crate::msg::frames_depth(cap.poses);
     let frames = recorder_publisher(node, names, "frames", n, depth, cap.poses)?;
     let headings = recorder_publisher(node, names, "headings", n, depth, cap.leaders * cap.arenas)?;
-    Ok(WorldPorts { state, state_ev, cmd, cmd_ev, metrics, frames, headings })
+    let arrivals = recorder_publisher(node, names, "arrivals", n, ARRIVALS_DEPTH, cap.robots)?;
+    Ok(WorldPorts { state, state_ev, cmd, cmd_ev, metrics, frames, headings, arrivals })
 }
 
-/// Creates one of the services the world publishes for the recorder (`leaf`: a slice of `P`
+/// Creates one of the services the world publishes for the observers (`leaf`: a slice of `P`
 /// with header `H`, `depth` samples deep per subscriber, overflowing rather than blocking) and
 /// its publisher for slices of up to `len`.
 fn recorder_publisher<P, H>(

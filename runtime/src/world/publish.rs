@@ -1,5 +1,5 @@
 //! What the world publishes each tick: the state for the robots (and its copy for the
-//! recorder), the leaders' accepted headings and the metrics.
+//! recorder), the leaders' accepted headings, the metrics and the commands' arrivals.
 
 use super::engine::poses_of;
 use super::wake::FanOut;
@@ -95,6 +95,16 @@ pub(super) fn publish_headings(ports: &WorldPorts, header: &StateHeader, got: &[
     });
     *sample.user_header_mut() = *header;
     sample.send().map_err(ipc::err("sending the headings"))?;
+    Ok(())
+}
+
+/// Publishes when each robot's command of the tick `header` came, us after the tick's start
+/// (NaN: none came), for `swarm top`; never blocks.
+pub(super) fn publish_arrivals(ports: &WorldPorts, header: &StateHeader, arrived: &[f32]) -> Result<(), IpcError> {
+    let sample = ports.arrivals.loan_slice_uninit(arrived.len().max(1)).map_err(ipc::err("loaning an arrivals sample"))?;
+    let mut sample = sample.write_from_fn(|r| arrived.get(r).copied().unwrap_or(f32::NAN));
+    *sample.user_header_mut() = *header;
+    sample.send().map_err(ipc::err("sending the arrivals"))?;
     Ok(())
 }
 

@@ -4,7 +4,7 @@
 
 use super::commands::{check_command, log_refusal, Verdict};
 use super::engine::Arena;
-use super::publish::{for_recorder, publish, publish_headings, Metrics};
+use super::publish::{for_recorder, publish, publish_arrivals, publish_headings, Metrics};
 use super::wake::FanOut;
 use super::{WorldError, WorldOptions};
 use crate::msg::{ArenaCommand, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP, HELLO_TICK, MSG_VERSION};
@@ -26,7 +26,7 @@ pub(super) fn serve(
     fan: &FanOut,
     ports: &WorldPorts,
 ) -> Result<(), WorldError> {
-    // 89 lines: the loop is the tick protocol of ARCHITECTURE.md ("The tick") in its order,
+    // 90 lines: the loop is the tick protocol of ARCHITECTURE.md ("The tick") in its order,
     // top to bottom; what is not the sequence itself is in the functions below
     let p = &scenario.herding;
     let (leaders, robots, arenas) = (p.leaders, p.leaders + p.followers, scenario.run.arenas);
@@ -55,13 +55,14 @@ pub(super) fn serve(
             let header = state_header(scenario, if t == 0 { FLAG_EPISODE_START } else { 0 }, tick, round, t as u32);
             for_recorder(metrics.publish(ports, &header, &states, stats));
             publish(ports, fan, header, &states)?;
-            let Some(missing) = ex.collect(node, ports, tick, t0 + deadline, stats)? else {
+            let Some(missing) = ex.collect(node, ports, tick, t0, t0 + deadline, stats)? else {
                 stats.stopped_early = Some("terminated by signal".into());
                 break 'rounds;
             };
             let exchange_us = t0.elapsed().as_secs_f64() * 1e6;
             lat.push(exchange_us);
             for_recorder(publish_headings(ports, &header, &ex.got[..leaders], &ex.cmds[..leaders * arenas]));
+            for_recorder(publish_arrivals(ports, &header, &ex.arrived));
             stats.deadline_misses += missing as u64;
             let mut lines = vec![];
             ex.apply(scenario, tick, &mut worlds, &mut states, stats, traced.then_some(&mut lines).map(|l| (l, round, t)));
@@ -171,6 +172,8 @@ struct Exchange {
     /// The accepted commands of the tick, robot-major (robot r's arena a at r * arenas + a): a
     /// few dozen bytes per robot, not a whole Command's room for MAX_ARENAS arenas.
     cmds: Vec<ArenaCommand>,
+    /// Per robot, us from the tick's start to the wake-up that brought its command (NaN: none).
+    arrived: Vec<f32>,
 }
 
 impl Exchange {
@@ -181,21 +184,24 @@ impl Exchange {
             got: vec![false; robots],
             ready: Vec::with_capacity(robots),
             cmds: vec![ArenaCommand::default(); robots * arenas],
+            arrived: vec![f32::NAN; robots],
         }
     }
 
-    /// Collects the commands of tick `tick` until every robot answered or `until`; the robots
-    /// that did not answer, or `None` when the world was asked to stop.
+    /// Collects the commands of tick `tick` (begun at `start`) until every robot answered or
+    /// `until`; the robots that did not answer, or `None` when the world was asked to stop.
     fn collect(
         &mut self,
         node: &iceoryx2::prelude::Node<ipc::Svc>,
         ports: &WorldPorts,
         tick: u64,
+        start: Instant,
         until: Instant,
         stats: &mut WorldStats,
     ) -> Result<Option<usize>, IpcError> {
         let (robots, arenas) = (self.robots, self.arenas);
         self.got.iter_mut().for_each(|g| *g = false);
+        self.arrived.fill(f32::NAN);
         let mut missing = robots;
         while missing > 0 {
             let now = Instant::now();
@@ -207,11 +213,14 @@ impl Exchange {
             }
             ports.wait_commands((until - now).min(Duration::from_millis(100)), &mut self.ready)?;
             stats.exchange_wakes += 1;
+            // one clock reading per wake-up, not per command: what it brought came before it
+            let arrived = start.elapsed().as_secs_f32() * 1e6;
             for sample in ports.commands(&self.ready) {
                 let c = sample.user_header();
                 match check_command(c, sample.payload().len(), tick, robots, arenas) {
                     Verdict::Accept(r) if !self.got[r] => {
                         self.got[r] = true;
+                        self.arrived[r] = arrived;
                         self.cmds[r * arenas..(r + 1) * arenas].copy_from_slice(&sample.payload()[..arenas]);
                         missing -= 1;
                     }
