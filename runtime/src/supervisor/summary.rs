@@ -45,7 +45,8 @@ impl Running {
                     Some(Failure::TransitionsLost { leader: usize::MAX, sent: transitions_sent, received: transitions_received });
             }
         }
-        let shm_left = match ns.remove_all() {
+        // an observer still subscribed (`swarm top`) leaves on the world's stop: 2 s for it to go
+        let shm_left = match ns.remove_all_within(std::time::Duration::from_secs(2)) {
             Ok(_) => ns.shm_files(),
             Err(alive) => {
                 let mut v = ns.shm_files();

@@ -103,6 +103,18 @@ impl Namespace {
         remove_prefixed(std::path::Path::new(&root), &prefix, &mut removed);
         Ok(removed)
     }
+
+    /// [`Namespace::remove_all`], waiting up to `patience` for the nodes still alive to go: at a
+    /// run's end those are observers (`swarm top`), which leave once they see the run stop.
+    pub fn remove_all_within(&self, patience: Duration) -> Result<usize, usize> {
+        let start = std::time::Instant::now();
+        loop {
+            match self.remove_all() {
+                Err(_) if start.elapsed() < patience => std::thread::sleep(Duration::from_millis(20)),
+                done => return done,
+            }
+        }
+    }
 }
 
 fn remove_prefixed(dir: &std::path::Path, prefix: &str, removed: &mut usize) {
