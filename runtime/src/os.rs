@@ -39,6 +39,28 @@ pub fn signal(pid: u32, sig: i32) {
     }
 }
 
+/// The kernel's clock ticks per second (`/proc/<pid>/stat`'s CPU times are in them).
+pub fn clock_ticks_per_s() -> f64 {
+    // SAFETY: sysconf reads a constant of the system.
+    let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if t > 0 {
+        t as f64
+    } else {
+        100.0
+    }
+}
+
+/// The page size in KiB (`/proc/<pid>/stat`'s resident set is in pages).
+pub fn page_kib() -> u64 {
+    // SAFETY: sysconf reads a constant of the system.
+    let p = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
+    if p > 0 {
+        p as u64 / 1024
+    } else {
+        4
+    }
+}
+
 /// Returns the heap's free memory to the system (glibc's `malloc_trim`).
 pub fn trim_heap() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]

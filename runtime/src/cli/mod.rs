@@ -10,6 +10,7 @@ pub mod print;
 pub mod rollout;
 pub mod run;
 pub mod stress;
+pub mod top;
 pub mod train;
 
 use crate::child::ChildArgs;
@@ -50,6 +51,8 @@ enum Command {
     Stress(stress::StressArgs),
     /// Measure speed: `model` (the herding core in process), `ipc` (the multi-process tick), `train` (training through processes), `record` (the recorder's cost).
     Bench(bench::BenchArgs),
+    /// Watch a running swarm live: tick rate and latency, misses, restarts, every process's CPU, memory and last command, the learner.
+    Top(top::TopArgs),
     /// (internal) The world process of a run; started by the supervisor.
     #[command(hide = true)]
     World(ChildArgs),
@@ -158,6 +161,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Bench(a) => bench::bench(a),
         Command::Run(a) => run::run(a),
         Command::Stress(a) => stress::stress(a),
+        Command::Top(a) => top::top(a),
         Command::World(a) => child::world(a),
         Command::Robot(a) => child::robot(a),
         Command::Learner(a) => child::learner(a),

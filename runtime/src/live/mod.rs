@@ -2,9 +2,13 @@
 //! ([`registry`]: one small file per running supervisor), each run's live process table
 //! (`processes.json` in its folder, [`ProcessTable`]) and the observers' subscriptions, which
 //! only ever read what the run publishes anyway (they never block it: every service they open
-//! overflows rather than waits).
+//! overflows rather than waits): `swarm top`'s ([`watch`]) and what it shows ([`top`],
+//! [`procstat`]).
 
+pub mod procstat;
 pub mod registry;
+pub mod top;
+pub mod watch;
 
 pub use registry::{find, running, RunInfo};
 
