@@ -116,10 +116,17 @@ try:
         off = statistics.median(r[key] for r in rows if r["top"] == "off")
         on = statistics.median(r[key] for r in rows if r["top"] == "on")
         say(f"{name}, median of runs: without top {off:.1f} us, with top {on:.1f} us: with/without = {on / off:.3f}")
+    # each repeat's pair ran back to back: their ratio sees one state of this shared machine
+    for key, name in [("p50", "tick p50"), ("p99", "tick p99")]:
+        pairs = []
+        for i in range(a.repeats):
+            pair = {r["top"]: r[key] for r in rows[2 * i:2 * i + 2]}
+            pairs.append(pair["on"] / pair["off"])
+        say(f"{name}, with/without per repeat: {', '.join(f'{p:.3f}' for p in pairs)}; median {statistics.median(pairs):.3f}")
     cpus = [r["top_cpu"] for r in rows if r["top_cpu"] is not None]
     if cpus:
         say(f"top's CPU time per run: median {statistics.median(cpus):.2f} s over a median wall time of "
-            f"{statistics.median(r['wall'] for r in rows if r['top'] == 'on'):.1f} s (start-up of the 1000 robots included)")
+            f"{statistics.median(r['wall'] for r in rows if r['top'] == 'on'):.1f} s (the start-up of the {a.robots} robots included)")
     say(f"command: scripts/top-bench.py --ticks {a.ticks} --repeats {a.repeats} --robots {a.robots}")
 finally:
     tmux("kill-server")
