@@ -14,6 +14,7 @@ pub mod rollout;
 pub mod run;
 pub mod stop;
 pub mod stress;
+pub mod top;
 pub mod train;
 
 use crate::child::ChildArgs;
@@ -64,6 +65,8 @@ enum Command {
     Logs(logs::LogsArgs),
     /// Ends a running swarm as Ctrl-C at its supervisor would.
     Stop(stop::StopArgs),
+    /// Watch a running swarm live: tick rate and latency, misses, restarts, every process's CPU, memory and last command, the learner.
+    Top(top::TopArgs),
     /// (internal) The world process of a run; started by the supervisor.
     #[command(hide = true)]
     World(ChildArgs),
@@ -172,6 +175,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Bench(a) => bench::bench(a),
         Command::Run(a) => run::run(a),
         Command::Stress(a) => stress::stress(a),
+        Command::Top(a) => top::top(a),
         Command::World(a) => child::world(a),
         Command::Robot(a) => child::robot(a),
         Command::Learner(a) => child::learner(a),
