@@ -22,12 +22,18 @@ hashes in mangled names (`17h<16 hex>E`, `.llvm.<n>`, v0's crate disambiguators 
 on the build (its path, the toolchain) and become `*`; a pattern may then also take another
 instantiation of the same generic function. A renamed function no longer matches; the test
 `hot_functions_are_packed_in_the_binary` then asks for this script to be run again.
+
+Two builds of the same source at two paths (a clone in another folder, as CI's) can inline a few
+generic functions of iceoryx2 differently, so that one build has a function the other does not:
+`--also BINARY` (repeatable) keeps only the functions that every given build has.
 """
-import argparse, collections, os, re, shutil, signal, subprocess, sys, tempfile, time
+import argparse, fnmatch, collections, os, re, shutil, signal, subprocess, sys, tempfile, time
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
 ap.add_argument("--robots", type=int, default=1000)
+ap.add_argument("--also", action="append", default=[],
+                help="another build of the same source (a clone at another path inlines some generic functions differently): keep only the functions every build has")
 ap.add_argument("--seconds", type=float, default=4.0)
 ap.add_argument("--out", default="link/hot-text.ld")
 a = ap.parse_args()
@@ -103,12 +109,25 @@ def pattern(sym):
 
 if sum(counts["robot"].values()) < 1000:
     sys.exit(f"hot-symbols: only {sum(counts['robot'].values())} samples in robot processes; is perf allowed to sample the system?")
+def defined(binary):
+    out = subprocess.run(["nm", "--defined-only", binary], check=True, capture_output=True, text=True).stdout
+    return [l.split()[-1] for l in out.splitlines() if l.strip()]
+
+
+others = [defined(b) for b in a.also]
+
+
+def everywhere(p):
+    """True when every other build has a function the pattern names."""
+    return all(any(fnmatch.fnmatchcase(n, p) for n in names) for names in others)
+
+
 seen, body = set(), []
 for role in ("robot", "world", "other"):
     body.append(f"    /* {role} */")
     for sym, _ in counts[role].most_common():
         p = pattern(sym)
-        if p not in seen:
+        if p not in seen and everywhere(p):
             seen.add(p)
             body.append(f"    *(.text.{p})")
 os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
