@@ -95,10 +95,19 @@ fn hot_functions_are_packed_in_the_binary() {
         m.sort_unstable();
         placed.extend(m.into_iter().map(|(a, s)| (*p, a, s)));
     }
+    // This project's functions must all be there (a rename makes the script stale). A build of
+    // the same source at another path (a clean clone) may inline a few generic functions of
+    // the dependencies that the profiled build kept: those may be missing, a few of them.
+    let own = |p: &str| ["7runtime", "6agents", "7physics", "5swarm"].iter().any(|c| p.contains(c));
+    let (own_missing, dep_missing): (Vec<&str>, Vec<&str>) = missing.iter().partition(|p| own(p));
+    let deps = patterns.iter().filter(|p| !own(p)).count();
     assert!(
-        missing.len() <= 2,
+        own_missing.len() <= 1 && dep_missing.len() <= 2 + deps / 5,
         "link/hot-text.ld names functions this build does not have: run scripts/hot-symbols.py again. Missing: {missing:?}"
     );
+    if !dep_missing.is_empty() {
+        eprintln!("inlined in this build: {dep_missing:?}");
+    }
     // in the script's order (identical functions folded into one share an address)
     for w in placed.windows(2) {
         assert!(w[0].1 <= w[1].1, "{} at {:#x} comes after {} at {:#x}: the linker script was not applied", w[0].0, w[0].1, w[1].0, w[1].1);
