@@ -83,53 +83,30 @@ impl Discs {
     }
 }
 
-/// Line segments (`LineStrips2D` of two points, one radius each; colour static).
-#[derive(Debug, Clone, Default)]
-pub struct Segments {
+/// Line strips (`LineStrips2D`, one radius each; colour static), each strip an `S`: two points
+/// for a segment ([`Segments`]), any number for a polyline ([`Polylines`]).
+#[derive(Debug, Clone)]
+pub struct Strips<S> {
     times: Times,
-    strips: Vec<[[f32; 2]; 2]>,
+    strips: Vec<S>,
     radii: Vec<f32>,
     lengths: Vec<usize>,
 }
 
-impl Segments {
-    /// Buffers one row (possibly empty: no segment at that time).
-    pub fn push(&mut self, at: At, segments: impl IntoIterator<Item = ([[f32; 2]; 2], f32)>) {
-        let before = self.strips.len();
-        for (s, r) in segments {
-            self.strips.push(s);
-            self.radii.push(r);
-        }
-        self.lengths.push(self.strips.len() - before);
-        self.times.push(at);
-    }
-
-    /// Sends the buffered rows to `path`.
-    pub fn flush(&mut self, rec: &RecordingStream, path: &str) -> RecordingStreamResult<()> {
-        if self.times.is_empty() {
-            return Ok(());
-        }
-        let lengths = std::mem::take(&mut self.lengths);
-        let columns = rerun::LineStrips2D::update_fields()
-            .with_strips(std::mem::take(&mut self.strips))
-            .with_radii(std::mem::take(&mut self.radii))
-            .columns(lengths)?;
-        rec.send_columns(path, self.times.take(), columns)
+impl<S> Default for Strips<S> {
+    fn default() -> Self {
+        Self { times: Times::default(), strips: vec![], radii: vec![], lengths: vec![] }
     }
 }
 
-/// Polylines (`LineStrips2D` of any number of points, one radius each; colour static).
-#[derive(Debug, Clone, Default)]
-pub struct Polylines {
-    times: Times,
-    strips: Vec<Vec<[f32; 2]>>,
-    radii: Vec<f32>,
-    lengths: Vec<usize>,
-}
+/// Line segments: strips of two points.
+pub type Segments = Strips<[[f32; 2]; 2]>;
+/// Polylines: strips of any number of points.
+pub type Polylines = Strips<Vec<[f32; 2]>>;
 
-impl Polylines {
-    /// Buffers one row.
-    pub fn push(&mut self, at: At, strips: impl IntoIterator<Item = (Vec<[f32; 2]>, f32)>) {
+impl<S: Into<rerun::components::LineStrip2D>> Strips<S> {
+    /// Buffers one row (possibly empty: no strip at that time).
+    pub fn push(&mut self, at: At, strips: impl IntoIterator<Item = (S, f32)>) {
         let before = self.strips.len();
         for (s, r) in strips {
             self.strips.push(s);
