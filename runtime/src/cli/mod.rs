@@ -15,6 +15,7 @@ pub mod rollout;
 pub mod run;
 pub mod stop;
 pub mod stress;
+pub mod top;
 pub mod train;
 
 use crate::child::ChildArgs;
@@ -65,6 +66,8 @@ enum Command {
     Logs(logs::LogsArgs),
     /// Ends a running swarm as Ctrl-C at its supervisor would.
     Stop(stop::StopArgs),
+    /// Watch a running swarm live: tick rate and latency, misses, restarts, every process's CPU, memory and last command, the learner.
+    Top(top::TopArgs),
     /// The agent of a robot host: joins a run over zenoh, relays its tick, runs the robots the supervisor places here.
     Host(crate::child::HostArgs),
     /// (internal) The world process of a run; started by the supervisor.
@@ -93,7 +96,7 @@ pub struct RecordArgs {
     #[arg(long)]
     viewer: bool,
     /// Also stream the recording to a running viewer (default URL rerun+http://127.0.0.1:9876/proxy).
-    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "rerun+http://127.0.0.1:9876/proxy")]
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = crate::child::DEFAULT_CONNECT_URL)]
     connect: Option<String>,
     /// Full trajectories (discs, graph, headings) for every K-th episode and the last round;
     /// metrics for every tick (default: the scenario's `record_every`; `swarm train`: 100).
@@ -175,6 +178,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Bench(a) => bench::bench(a),
         Command::Run(a) => run::run(a),
         Command::Stress(a) => stress::stress(a),
+        Command::Top(a) => top::top(a),
         Command::World(a) => child::world(a),
         Command::Robot(a) => child::robot(a),
         Command::Learner(a) => child::learner(a),
