@@ -1,8 +1,9 @@
-//! `swarm bench hosts`: on this machine, in one run, two emulated hosts (network namespaces
-//! joined by a veth pair, each with its own `/dev/shm` and `/tmp/iceoryx2`): zenoh's raw round
-//! trip between them with the sizes of this project's messages, then the lock-step tick of
-//! 1 leader + 5 followers with every robot on one host and with the followers on the other,
-//! at B = 1 and B = 32; bytes and messages per second each way, the relays' CPU per tick.
+//! `swarm bench hosts`: on this machine, in one run, four emulated hosts (network namespaces,
+//! the world's host joined to each of the others by a veth pair, each host with its own
+//! `/dev/shm` and `/tmp/iceoryx2`): zenoh's raw round trip between two of them with the sizes
+//! of this project's messages; the lock-step tick of 1 leader + 5 followers with every robot on
+//! one host and with the followers on another, at B = 1 and B = 32; the tick of 200 robots on 1,
+//! 2 and 4 hosts; bytes and messages per second each way, the relays' CPU per tick.
 
 use crate::session::{self, Endpoints};
 use anyhow::{anyhow, Context};
@@ -14,51 +15,57 @@ use std::time::{Duration, Instant};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
 
-/// The veth subnet of the bench: 10.231.200.0/24.
-const SUBNET: &str = "10.231.200";
+/// The bench's subnets: robot host k (1, 2, ...) is linked to the world's host by a veth pair
+/// in 10.231.(199 + k).0/24, the world's host at .1, the robot host at .2.
+fn subnet(k: usize) -> String {
+    format!("10.231.{}", 199 + k)
+}
+
+/// The world host's address on its link to robot host `k`.
+fn world_addr(k: usize) -> String {
+    format!("{}.1", subnet(k))
+}
 
 fn sh(cmd: &str) -> bool {
     Command::new("sh").arg("-c").arg(cmd).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success())
 }
 
-/// Two namespaces and their link, removed (with every process started in them) on drop.
+/// Emulated hosts: network namespace 0 (the world's host) linked to each other one by its
+/// own veth pair; removed (with every process started in them) on drop.
 struct Emulated {
-    ns: [String; 2],
-    dev_b: String,
+    ns: Vec<String>,
     procs: Vec<Child>,
     /// Every process on zenoh's low-latency transport (`SWARM_ZENOH_LOWLATENCY=1`).
     low_latency: bool,
 }
 
 impl Emulated {
-    fn new() -> anyhow::Result<Self> {
+    fn new(hosts: usize) -> anyhow::Result<Self> {
         // SAFETY: geteuid has no preconditions.
         if unsafe { libc::geteuid() } != 0 {
-            return Err(anyhow!("swarm bench hosts needs root (it makes two network namespaces)"));
+            return Err(anyhow!("swarm bench hosts needs root (it makes network namespaces)"));
         }
         let tag = std::process::id() % 100_000;
-        let e = Emulated {
-            ns: [format!("swbench{tag}a"), format!("swbench{tag}b")],
-            dev_b: format!("swbb{tag}"),
-            procs: vec![],
-            low_latency: false,
-        };
-        let va = format!("swba{tag}");
-        let [a, b] = &e.ns;
-        let vb = &e.dev_b;
-        for s in [
-            format!("ip netns add {a}"),
-            format!("ip netns add {b}"),
-            format!("ip link add {va} type veth peer name {vb}"),
-            format!("ip link set {va} netns {a}"),
-            format!("ip link set {vb} netns {b}"),
-            format!("ip -n {a} addr add {SUBNET}.1/24 dev {va}"),
-            format!("ip -n {b} addr add {SUBNET}.2/24 dev {vb}"),
-            format!("ip -n {a} link set {va} up"),
-            format!("ip -n {b} link set {vb} up"),
-            format!("ip -n {a} link set lo up"),
-            format!("ip -n {b} link set lo up"),
-        ] {
+        let e = Emulated { ns: (0..hosts).map(|k| format!("swbench{tag}h{k}")).collect(), procs: vec![], low_latency: false };
+        let mut steps = vec![];
+        for n in &e.ns {
+            steps.push(format!("ip netns add {n}"));
+            steps.push(format!("ip -n {n} link set lo up"));
+        }
+        let w = &e.ns[0];
+        for (k, n) in e.ns.iter().enumerate().skip(1) {
+            let (va, vb) = (format!("swb{tag}w{k}"), format!("swb{tag}r{k}"));
+            steps.extend([
+                format!("ip link add {va} type veth peer name {vb}"),
+                format!("ip link set {va} netns {w}"),
+                format!("ip link set {vb} netns {n}"),
+                format!("ip -n {w} addr add {}/24 dev {va}", world_addr(k)),
+                format!("ip -n {n} addr add {}.2/24 dev {vb}", subnet(k)),
+                format!("ip -n {w} link set {va} up"),
+                format!("ip -n {n} link set {vb} up"),
+            ]);
+        }
+        for s in steps {
             if !sh(&s) {
                 return Err(anyhow!("`{s}` failed"));
             }
@@ -66,7 +73,7 @@ impl Emulated {
         Ok(e)
     }
 
-    /// `swarm ARGS` as host 0 or 1 (its namespace, a private /dev/shm and /tmp/iceoryx2).
+    /// `swarm ARGS` on host `host` (its namespace, a private /dev/shm and /tmp/iceoryx2).
     fn start(&mut self, host: usize, exe: &Path, args: &[String], log: &Path) -> anyhow::Result<usize> {
         let _ = std::fs::create_dir_all("/tmp/iceoryx2");
         let out = std::fs::File::create(log).with_context(|| format!("cannot create {}", log.display()))?;
@@ -212,29 +219,52 @@ fn message_sizes(robots: usize, remote: usize, arenas: usize) -> (usize, usize) 
     (state, batch)
 }
 
-/// One supervised run of 1 leader + 5 followers as host 0, the followers on host 1 when
-/// `two`; its summary and the relay statistics (world host's, robot host's).
-fn tick_run(
-    em: &mut Emulated,
-    exe: &Path,
-    dir: &Path,
+/// One measured configuration: `1 + followers` robots over `hosts` hosts (the world's and
+/// `hosts - 1` robot hosts, each running `per_host` robots, the highest ids).
+#[derive(Debug, Clone, Copy)]
+struct Config {
+    followers: usize,
     arenas: usize,
-    ticks: usize,
-    two: bool,
-) -> anyhow::Result<(Summary, Option<serde_json::Value>, Option<serde_json::Value>)> {
-    let name = format!("b{arenas}-{}{}", if two { "two" } else { "one" }, if em.low_latency { "-ll" } else { "" });
+    hosts: usize,
+    per_host: usize,
+}
+
+/// What a configuration's run gave: its summary, the world host's relay statistics and each
+/// robot host's.
+struct Measured {
+    summary: Summary,
+    world: Option<serde_json::Value>,
+    robot_hosts: Vec<Option<serde_json::Value>>,
+}
+
+/// The robot host `k`'s name (1, 2, ...: b, c, ...).
+fn host_name(k: usize) -> String {
+    char::from(b'a' + k as u8).to_string()
+}
+
+/// One supervised lock-step run of `c` as host 0 and its robot hosts.
+fn tick_run(em: &mut Emulated, exe: &Path, dir: &Path, c: Config, ticks: usize) -> anyhow::Result<Measured> {
+    let name = format!("r{}-h{}-b{}{}", c.followers + 1, c.hosts, c.arenas, if em.low_latency { "-ll" } else { "" });
     let run = dir.join(&name);
-    let ep = format!("tcp/{SUBNET}.1:7447");
+    let port = 7447;
     let episodes = ticks.div_ceil(100).max(1);
-    let mut text = format!("name = \"bench\"\n[run]\npolicy = \"drive\"\narenas = {arenas}\nepisodes = {episodes}\nrecord = false\n");
-    if two {
-        text += &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 5\n");
+    let mut text = format!(
+        "name = \"bench\"\n[herding]\nleaders = 1\nfollowers = {}\n[run]\npolicy = \"drive\"\narenas = {}\nepisodes = {episodes}\nrecord = false\n",
+        c.followers, c.arenas
+    );
+    if c.hosts > 1 {
+        let listen: Vec<String> = (1..c.hosts).map(|k| format!("\"tcp/{}:{port}\"", world_addr(k))).collect();
+        text += &format!("[hosts]\nlisten = [{}]\n", listen.join(", "));
+        for k in 1..c.hosts {
+            text += &format!("[[hosts.remote]]\nname = \"{}\"\ncount = {}\n", host_name(k), c.per_host);
+        }
     }
     let sc = dir.join(format!("{name}.toml"));
     std::fs::write(&sc, text)?;
     let args: Vec<String> = ["run", &sc.to_string_lossy(), "--out", &run.to_string_lossy()].iter().map(|s| s.to_string()).collect();
     let sup = em.start(0, exe, &args, &dir.join(format!("{name}-supervisor.log")))?;
-    let agent = if two {
+    let mut agents = vec![];
+    if c.hosts > 1 {
         let until = Instant::now() + Duration::from_secs(30);
         while !run.join("secret").exists() {
             if Instant::now() > until {
@@ -242,36 +272,41 @@ fn tick_run(
             }
             std::thread::sleep(Duration::from_millis(20));
         }
-        let work = dir.join(format!("{name}-work"));
-        let args: Vec<String> =
-            ["host", "--connect", &ep, "--secret", &run.join("secret").to_string_lossy(), "--name", "b", "--work", &work.to_string_lossy()]
+        for k in 1..c.hosts {
+            let work = dir.join(format!("{name}-work-{}", host_name(k)));
+            let ep = format!("tcp/{}:{port}", world_addr(k));
+            let secret = run.join("secret");
+            let args: Vec<String> = ["host", "--connect", &ep, "--secret", &secret.to_string_lossy(), "--name", &host_name(k)]
                 .iter()
                 .map(|s| s.to_string())
+                .chain(["--work".to_string(), work.to_string_lossy().to_string()])
                 .collect();
-        Some(em.start(1, exe, &args, &dir.join(format!("{name}-agent.log")))?)
-    } else {
-        None
-    };
+            agents.push(em.start(k, exe, &args, &dir.join(format!("{name}-agent-{}.log", host_name(k))))?);
+        }
+    }
     let tail = |log: &str| {
         let text = std::fs::read_to_string(dir.join(format!("{name}-{log}.log"))).unwrap_or_default();
         let lines: Vec<&str> = text.lines().collect();
         lines[lines.len().saturating_sub(5)..].join("\n")
     };
-    em.wait(sup, Duration::from_secs(600))
-        .with_context(|| format!("the supervisor: {}\nthe agent: {}", tail("supervisor"), tail("agent")))?;
-    if let Some(k) = agent {
-        em.wait(k, Duration::from_secs(30)).with_context(|| format!("the agent: {}", tail("agent")))?;
+    em.wait(sup, Duration::from_secs(900))
+        .with_context(|| format!("the supervisor: {}\nthe agent of b: {}", tail("supervisor"), tail("agent-b")))?;
+    for (k, a) in agents.into_iter().enumerate() {
+        let log = format!("agent-{}", host_name(k + 1));
+        em.wait(a, Duration::from_secs(60)).with_context(|| format!("the agent: {}", tail(&log)))?;
     }
-    let summary: Summary = runtime::rundir::RunDir::read_json(&run.join("summary.json"))?;
-    let world_relay = std::fs::read_to_string(run.join("relay-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
-    let host_relay = std::fs::read_to_string(run.join("relay-b-stats.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
-    Ok((summary, world_relay, host_relay))
+    let json = |f: String| std::fs::read_to_string(run.join(f)).ok().and_then(|t| serde_json::from_str(&t).ok());
+    Ok(Measured {
+        summary: runtime::rundir::RunDir::read_json(&run.join("summary.json"))?,
+        world: json("relay-stats.json".into()),
+        robot_hosts: (1..c.hosts).map(|k| json(format!("relay-{}-stats.json", host_name(k)))).collect(),
+    })
 }
 
 fn raw(em: &mut Emulated, exe: &Path, dir: &Path, rounds: usize, out: usize, back: usize) -> anyhow::Result<Percentiles> {
     let secret = dir.join("secret");
     std::fs::write(&secret, "swarm:bench0123456789\n")?;
-    let ep = format!("tcp/{SUBNET}.1:7550");
+    let ep = format!("tcp/{}:7550", world_addr(1));
     let sz = format!("{out}:{back}");
     let s = secret.to_string_lossy().to_string();
     let log = dir.join(format!("ping-{out}.log"));
@@ -298,6 +333,102 @@ fn num(v: &Option<serde_json::Value>, k: &str) -> f64 {
     v.as_ref().and_then(|v| v[k].as_f64()).unwrap_or(0.0)
 }
 
+/// Per second of the run's wall time.
+fn per_s(v: f64, m: &Measured) -> f64 {
+    v / m.summary.wall_s.max(1e-9)
+}
+
+/// Per tick of the run, in microseconds.
+fn per_tick_us(v: f64, m: &Measured) -> f64 {
+    v / m.summary.ticks.max(1) as f64 * 1e6
+}
+
+/// The table of 1 leader + 5 followers on one host and on two, with the raw round trip.
+fn small_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize) -> anyhow::Result<()> {
+    println!("| zenoh raw round trip, one at a time | bytes out / back | p50 (us) | p99 (us) |");
+    println!("|---|---|---|---|");
+    let mut raws = vec![];
+    for arenas in [1usize, 32] {
+        let (out, back) = message_sizes(6, 5, arenas);
+        let p = raw(em, exe, dir, ticks, out, back)?;
+        println!("| a state out, 5 robots' command batch back, B = {arenas} | {out} / {back} | {:.1} | {:.1} |", p.p50, p.p99);
+        raws.push(p);
+    }
+    println!();
+    println!("| lock-step tick, 1 leader + 5 followers | B | tick p50 (us) | tick p99 (us) | whole tick p50 (us) | 2 hosts - 1 host, p50 (us) | zenoh raw p50 (us) | excess over 1 host + raw (us) | state B/s, msg/s (to host b) | batch B/s, msg/s (from b) | commands per batch | relays' CPU per tick (us): world host, robot host |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for (i, arenas) in [1usize, 32].into_iter().enumerate() {
+        let one = tick_run(em, exe, dir, Config { followers: 5, arenas, hosts: 1, per_host: 0 }, ticks)?;
+        let o = &one.summary;
+        println!("| all on one host | {arenas} | {:.1} | {:.1} | {:.1} | | | | | | | |", o.tick_latency_us.p50, o.tick_latency_us.p99, o.tick_total_us.p50);
+        let two = tick_run(em, exe, dir, Config { followers: 5, arenas, hosts: 2, per_host: 5 }, ticks)?;
+        let (t, wr) = (&two.summary, &two.world);
+        let batches = num(wr, "batches");
+        let cpu_world = per_tick_us(num(wr, "cpu_s") + num(wr, "cpu_commands_s"), &two);
+        let cpu_host = per_tick_us(num(&two.robot_hosts[0], "cpu_s"), &two);
+        println!(
+            "| followers on host b | {arenas} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0}, {:.0} | {:.0}, {:.0} | {:.2} | {cpu_world:.1}, {cpu_host:.1} |",
+            t.tick_latency_us.p50,
+            t.tick_latency_us.p99,
+            t.tick_total_us.p50,
+            t.tick_latency_us.p50 - o.tick_latency_us.p50,
+            raws[i].p50,
+            t.tick_latency_us.p50 - o.tick_latency_us.p50 - raws[i].p50,
+            per_s(num(wr, "state_bytes"), &two),
+            per_s(num(wr, "states"), &two),
+            per_s(num(wr, "batch_bytes"), &two),
+            per_s(batches, &two),
+            num(wr, "commands") / batches.max(1.0),
+        );
+        if t.deadline_misses > 0 {
+            println!("(the two-host run at B = {arenas} missed {} deadlines)", t.deadline_misses);
+        }
+    }
+    Ok(())
+}
+
+/// The table of 200 robots on 1, 2 and 4 hosts (the robots split evenly, the world's host
+/// keeping the leader and the rest).
+fn large_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize, arenas_set: &[usize]) -> anyhow::Result<()> {
+    println!("| lock-step tick, 200 robots | hosts (robots each: world's host, robot hosts) | B | tick p50 (us) | tick p99 (us) | whole tick p50 (us) | p50 / 1 host | per robot host: state B/s, msg/s in | batch B/s, msg/s out | commands per batch | batches short at the deadline | relays' CPU per tick (us): world host, each robot host |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for &arenas in arenas_set {
+        let mut base = None;
+        for hosts in [1usize, 2, 4] {
+            let per_host = if hosts == 1 { 0 } else { 200 / hosts };
+            let m = tick_run(em, exe, dir, Config { followers: 199, arenas, hosts, per_host }, ticks)?;
+            let t = &m.summary;
+            let b = *base.get_or_insert(t.tick_latency_us.p50);
+            let place = if hosts == 1 { "1 (200)".to_string() } else { format!("{hosts} ({}, {per_host} each)", 200 - per_host * (hosts - 1)) };
+            let mean = |k: &str| m.robot_hosts.iter().map(|h| num(h, k)).sum::<f64>() / m.robot_hosts.len().max(1) as f64;
+            let (states, sbytes, batches, bbytes, cmds) = (mean("states"), mean("state_bytes"), mean("batches"), mean("batch_bytes"), mean("commands"));
+            let short: f64 = m.robot_hosts.iter().map(|h| num(h, "partial_batches")).sum();
+            let cpu_world = per_tick_us(num(&m.world, "cpu_s") + num(&m.world, "cpu_commands_s"), &m);
+            let cpu_host = per_tick_us(mean("cpu_s"), &m);
+            if hosts == 1 {
+                println!("| | {place} | {arenas} | {:.1} | {:.1} | {:.1} | 1.00 | | | | | |", t.tick_latency_us.p50, t.tick_latency_us.p99, t.tick_total_us.p50);
+            } else {
+                println!(
+                    "| | {place} | {arenas} | {:.1} | {:.1} | {:.1} | {:.2} | {:.0}, {:.0} | {:.0}, {:.0} | {:.1} | {short:.0} | {cpu_world:.1}, {cpu_host:.1} |",
+                    t.tick_latency_us.p50,
+                    t.tick_latency_us.p99,
+                    t.tick_total_us.p50,
+                    t.tick_latency_us.p50 / b.max(1e-9),
+                    per_s(sbytes, &m),
+                    per_s(states, &m),
+                    per_s(bbytes, &m),
+                    per_s(batches, &m),
+                    cmds / batches.max(1.0),
+                );
+            }
+            if t.deadline_misses > 0 {
+                println!("(200 robots on {hosts} hosts at B = {arenas} missed {} deadlines)", t.deadline_misses);
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The whole bench.
 fn run(ticks: usize) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
@@ -305,57 +436,19 @@ fn run(ticks: usize) -> anyhow::Result<()> {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir)?;
     let result = (|| -> anyhow::Result<()> {
-        let mut em = Emulated::new()?;
-        println!("two emulated hosts: network namespaces joined by a veth pair ({SUBNET}.1, .2), a private /dev/shm each; 2 cores shared by both");
+        let mut em = Emulated::new(4)?;
+        println!("emulated hosts: network namespaces, the world's host joined to each robot host by its own veth pair (10.231.200-202.0/24), a private /dev/shm each; 2 cores shared by all");
         for low_latency in [false, true] {
             em.low_latency = low_latency;
             let transport =
                 if low_latency { "zenoh's low-latency transport (SWARM_ZENOH_LOWLATENCY=1)" } else { "zenoh's default transport" };
             println!();
             println!("{transport}:");
-            println!("| zenoh raw round trip, one at a time | bytes out / back | p50 (us) | p99 (us) |");
-            println!("|---|---|---|---|");
-            let mut raws = vec![];
-            for arenas in [1usize, 32] {
-                let (out, back) = message_sizes(6, 5, arenas);
-                let p = raw(&mut em, &exe, &dir, ticks, out, back)?;
-                println!("| a state out, 5 robots' command batch back, B = {arenas} | {out} / {back} | {:.1} | {:.1} |", p.p50, p.p99);
-                raws.push(p);
-            }
+            small_table(&mut em, &exe, &dir, ticks)?;
             println!();
-            println!("| lock-step tick, 1 leader + 5 followers | B | tick p50 (us) | tick p99 (us) | whole tick p50 (us) | 2 hosts - 1 host, p50 (us) | zenoh raw p50 (us) | excess over 1 host + raw (us) | state B/s, msg/s (to host b) | batch B/s, msg/s (from b) | commands per batch | relays' CPU per tick (us): world host, robot host |");
-            println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
-            for (i, arenas) in [1usize, 32].into_iter().enumerate() {
-                let (one, _, _) = tick_run(&mut em, &exe, &dir, arenas, ticks, false)?;
-                println!(
-                    "| all on one host | {arenas} | {:.1} | {:.1} | {:.1} | | | | | | | |",
-                    one.tick_latency_us.p50, one.tick_latency_us.p99, one.tick_total_us.p50
-                );
-                let (two, wr, hr) = tick_run(&mut em, &exe, &dir, arenas, ticks, true)?;
-                let wall = two.wall_s.max(1e-9);
-                let states = num(&wr, "states");
-                let batches = num(&wr, "batches");
-                let cpu_world = (num(&wr, "cpu_s") + num(&wr, "cpu_commands_s")) / two.ticks.max(1) as f64 * 1e6;
-                let cpu_host = num(&hr, "cpu_s") / two.ticks.max(1) as f64 * 1e6;
-                let excess = two.tick_latency_us.p50 - one.tick_latency_us.p50 - raws[i].p50;
-                println!(
-                    "| followers on host b | {arenas} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0}, {:.0} | {:.0}, {:.0} | {:.2} | {cpu_world:.1}, {cpu_host:.1} |",
-                    two.tick_latency_us.p50,
-                    two.tick_latency_us.p99,
-                    two.tick_total_us.p50,
-                    two.tick_latency_us.p50 - one.tick_latency_us.p50,
-                    raws[i].p50,
-                    excess,
-                    num(&wr, "state_bytes") / wall,
-                    states / wall,
-                    num(&wr, "batch_bytes") / wall,
-                    batches / wall,
-                    num(&wr, "commands") / batches.max(1.0),
-                );
-                if two.deadline_misses > 0 {
-                    println!("(the two-host run at B = {arenas} missed {} deadlines)", two.deadline_misses);
-                }
-            }
+            // a state of 200 robots at B = 32 (102 KiB) is more than the low-latency
+            // transport's one 64 KiB batch
+            large_table(&mut em, &exe, &dir, ticks, if low_latency { &[1] } else { &[1, 32] })?;
         }
         println!();
         println!("(rates are over the whole run's wall time, start-up included; {ticks} ticks per configuration)");
