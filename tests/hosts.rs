@@ -200,6 +200,18 @@ fn a_lock_step_run_over_two_hosts_writes_the_trace_of_one_host_byte_for_byte() {
     for id in 0..3 {
         assert!(!host_dir.join(format!("logs/{}{id}.log", if id == 0 { "leader" } else { "follower" })).exists());
     }
+    // the summary says where each robot ran
+    let hosts: Vec<(String, u64, Option<String>)> = s["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["role"] == "leader" || p["role"] == "follower")
+        .map(|p| (p["role"].as_str().unwrap().to_string(), p["id"].as_u64().unwrap(), p["host"].as_str().map(String::from)))
+        .collect();
+    let b = Some("b".to_string());
+    let expected: Vec<(String, u64, Option<String>)> =
+        (0..6u64).map(|id| (if id == 0 { "leader" } else { "follower" }.to_string(), id, if id >= 3 { b.clone() } else { None })).collect();
+    assert_eq!(hosts, expected);
     // one state per tick to the robot host, one batch back per tick that wants commands
     let relay: serde_json::Value = serde_json::from_str(&read(&run.join("relay-stats.json"))).unwrap();
     let ticks = s["ticks"].as_u64().unwrap();

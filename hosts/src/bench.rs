@@ -360,11 +360,14 @@ fn small_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize) -> anyho
     for (i, arenas) in [1usize, 32].into_iter().enumerate() {
         let one = tick_run(em, exe, dir, Config { followers: 5, arenas, hosts: 1, per_host: 0 }, ticks)?;
         let o = &one.summary;
-        println!("| all on one host | {arenas} | {:.1} | {:.1} | {:.1} | | | | | | | |", o.tick_latency_us.p50, o.tick_latency_us.p99, o.tick_total_us.p50);
+        println!(
+            "| all on one host | {arenas} | {:.1} | {:.1} | {:.1} | | | | | | | |",
+            o.tick_latency_us.p50, o.tick_latency_us.p99, o.tick_total_us.p50
+        );
         let two = tick_run(em, exe, dir, Config { followers: 5, arenas, hosts: 2, per_host: 5 }, ticks)?;
         let (t, wr) = (&two.summary, &two.world);
         let batches = num(wr, "batches");
-        let cpu_world = per_tick_us(num(wr, "cpu_s") + num(wr, "cpu_commands_s"), &two);
+        let cpu_world = per_tick_us(num(wr, "cpu_s"), &two);
         let cpu_host = per_tick_us(num(&two.robot_hosts[0], "cpu_s"), &two);
         println!(
             "| followers on host b | {arenas} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0}, {:.0} | {:.0}, {:.0} | {:.2} | {cpu_world:.1}, {cpu_host:.1} |",
@@ -396,17 +399,24 @@ fn large_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize, arenas_s
         let mut base = None;
         for hosts in [1usize, 2, 4] {
             let per_host = if hosts == 1 { 0 } else { 200 / hosts };
-            let m = tick_run(em, exe, dir, Config { followers: 199, arenas, hosts, per_host }, ticks)?;
+            // the world steps 32 arenas of 200 discs in about 0.2 s a tick here
+            let n = if arenas > 1 { (ticks / 10).max(100) } else { ticks };
+            let m = tick_run(em, exe, dir, Config { followers: 199, arenas, hosts, per_host }, n)?;
             let t = &m.summary;
             let b = *base.get_or_insert(t.tick_latency_us.p50);
-            let place = if hosts == 1 { "1 (200)".to_string() } else { format!("{hosts} ({}, {per_host} each)", 200 - per_host * (hosts - 1)) };
+            let place =
+                if hosts == 1 { "1 (200)".to_string() } else { format!("{hosts} ({}, {per_host} each)", 200 - per_host * (hosts - 1)) };
             let mean = |k: &str| m.robot_hosts.iter().map(|h| num(h, k)).sum::<f64>() / m.robot_hosts.len().max(1) as f64;
-            let (states, sbytes, batches, bbytes, cmds) = (mean("states"), mean("state_bytes"), mean("batches"), mean("batch_bytes"), mean("commands"));
+            let (states, sbytes, batches, bbytes, cmds) =
+                (mean("states"), mean("state_bytes"), mean("batches"), mean("batch_bytes"), mean("commands"));
             let short: f64 = m.robot_hosts.iter().map(|h| num(h, "partial_batches")).sum();
-            let cpu_world = per_tick_us(num(&m.world, "cpu_s") + num(&m.world, "cpu_commands_s"), &m);
+            let cpu_world = per_tick_us(num(&m.world, "cpu_s"), &m);
             let cpu_host = per_tick_us(mean("cpu_s"), &m);
             if hosts == 1 {
-                println!("| | {place} | {arenas} | {:.1} | {:.1} | {:.1} | 1.00 | | | | | |", t.tick_latency_us.p50, t.tick_latency_us.p99, t.tick_total_us.p50);
+                println!(
+                    "| | {place} | {arenas} | {:.1} | {:.1} | {:.1} | 1.00 | | | | | |",
+                    t.tick_latency_us.p50, t.tick_latency_us.p99, t.tick_total_us.p50
+                );
             } else {
                 println!(
                     "| | {place} | {arenas} | {:.1} | {:.1} | {:.1} | {:.2} | {:.0}, {:.0} | {:.0}, {:.0} | {:.1} | {short:.0} | {cpu_world:.1}, {cpu_host:.1} |",
@@ -451,7 +461,10 @@ fn run(ticks: usize) -> anyhow::Result<()> {
             large_table(&mut em, &exe, &dir, ticks, if low_latency { &[1] } else { &[1, 32] })?;
         }
         println!();
-        println!("(rates are over the whole run's wall time, start-up included; {ticks} ticks per configuration)");
+        println!(
+            "(rates are over the whole run's wall time, start-up included; {ticks} ticks per configuration, {} for 200 robots at B = 32)",
+            (ticks / 10).max(100)
+        );
         Ok(())
     })();
     let _ = std::fs::remove_dir_all(&dir);

@@ -1,25 +1,32 @@
 //! The relays: one zenoh message per tick per direction per host.
 //!
 //! On the world's host ([`WorldRelay`]) one thread is a subscriber of `state` like any robot
-//! and puts each state once on [`STATE_KEY`], which zenoh delivers to every robot host; another
-//! takes the robot hosts' command batches and writes each command into the world's `cmd/<id>`
-//! service, then notifies `cmd_ev` with the robot's id, as the robot would have.
+//! and puts each state once on [`STATE_KEY`], which zenoh delivers to every robot host. The
+//! robot hosts' command batches are written by zenoh's receiving thread itself (a subscriber
+//! callback) into the world's `cmd/<id>` services, which then notifies `cmd_ev` with each
+//! robot's id, as the robot would have: no thread of ours is woken between zenoh and the world.
 //!
-//! On a robot host ([`HostRelay`]) one thread has created the run's `state`, `state_ev`,
-//! `cmd/<id>` and `cmd_ev` services as the world does on its host; it publishes each state
-//! that comes into the local `state` and then notifies, collects the local robots' commands
-//! until every one of them answered the tick (or the batch deadline passed) and sends them as
-//! one batch. Before the first state and between ticks it forwards what comes (the robots'
-//! greetings, late commands) in batches too.
+//! On a robot host ([`HostRelay`]) the relay has created the run's `state`, `state_ev`,
+//! `cmd/<id>` and `cmd_ev` services as the world does on its host. Zenoh's receiving thread
+//! publishes each state that comes into the local `state` and wakes the robots; the relay's own
+//! thread, woken by the robots' commands (and once by the tick's start, with an event id past
+//! every robot's), collects them until every local robot answered the tick (or the batch
+//! deadline passed) and sends them as one batch. Before the first state and between ticks it
+//! forwards what comes (the robots' greetings, late commands) in batches too.
+//!
+//! The ports written from zenoh's threads are of the service type [`SvcSync`] (their shared
+//! state behind a mutex), the same services as everyone else's.
 //!
 //! Every put is reliable (TCP), blocks rather than drops when the link is congested, and is
-//! `express` (not held back to be batched with others), at the real-time priority.
+//! `express` (not held back to be batched with others), at the real-time priority. Nothing
+//! is put from inside a zenoh callback (a blocking put there waits on zenoh's own threads).
 
 use crate::session::{cmd_key, STATE_KEY};
 use crate::wire::{self, Batch};
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use runtime::msg::{Pose, FLAG_EPISODE_END, FLAG_STOP};
-use runtime::transport::{self as ipc, Capacity, Namespace, ServiceNames};
+use runtime::transport::{self as ipc, Capacity, Namespace, ServiceNames, SvcSync};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
@@ -45,10 +52,9 @@ pub struct RelayStats {
     pub refused: u64,
     /// Ticks whose batch went out at the deadline, without every local robot's command.
     pub partial_batches: u64,
-    /// CPU time of the relay's thread (world host: its state thread), seconds.
+    /// CPU time of the relay's work, seconds: its threads and its callbacks on zenoh's
+    /// threads (not zenoh's own work).
     pub cpu_s: f64,
-    /// CPU time of the world host's command thread, seconds.
-    pub cpu_commands_s: f64,
 }
 
 /// CPU time of the calling thread, seconds.
@@ -169,7 +175,7 @@ fn states_out(
             return;
         }
     };
-    let cpu0 = thread_cpu_s();
+    let mut cpu0 = thread_cpu_s();
     let mut buf: Vec<u8> = vec![];
     let mut local = RelayStats::default();
     let mut poses: Vec<Pose> = vec![];
@@ -192,14 +198,82 @@ fn states_out(
         if let Ok(mut s) = stats.lock() {
             s.states = local.states;
             s.state_bytes = local.state_bytes;
-            s.cpu_s = thread_cpu_s() - cpu0;
+            let now = thread_cpu_s();
+            s.cpu_s += now - cpu0;
+            cpu0 = now;
         }
     }
     drop(ports);
     drop(node);
 }
 
-/// The robot hosts' command batches, each command into the world's `cmd/<id>`.
+/// What the world host's command callback holds.
+struct CommandsIn {
+    ports: ipc::WorldRelayCommandPorts<SvcSync>,
+    side: WorldSide,
+    arenas: usize,
+    /// The robots whose command of the batch is written.
+    delivered: Vec<usize>,
+    stats: Arc<Mutex<RelayStats>>,
+}
+
+impl CommandsIn {
+    /// Writes the commands of one batch into the world's services, then wakes the world.
+    fn deliver(&mut self, sample: &zenoh::sample::Sample) {
+        let cpu0 = thread_cpu_s();
+        let from = sample.key_expr().as_str().strip_prefix("swarm/cmd/").and_then(|h| self.side.hosts.iter().position(|n| n == h));
+        let bytes = sample.payload().to_bytes();
+        let mut refused = 0;
+        self.delivered.clear();
+        if let Some(from) = from {
+            let (ports, side, arenas, delivered) = (&self.ports, &self.side, self.arenas, &mut self.delivered);
+            let decoded = wire::decode_batch(&bytes, |h, cmds| {
+                let r = h.robot as usize;
+                // a host speaks for its own robots only
+                let Some(p) = ports.cmd.get(r).and_then(|p| p.as_ref()).filter(|_| side.placement.get(r) == Some(&Some(from))) else {
+                    refused += 1;
+                    return;
+                };
+                let n = cmds.len().min(arenas);
+                if n == 0 {
+                    refused += 1;
+                    return;
+                }
+                let sent = p.loan_slice_uninit(n).map_err(|e| format!("{e:?}")).and_then(|mut s| {
+                    *s.user_header_mut() = *h;
+                    s.write_from_fn(|a| cmds[a]).send().map_err(|e| format!("{e:?}"))
+                });
+                match sent {
+                    Ok(_) => delivered.push(r),
+                    Err(e) => tracing::warn!("relay: cannot write robot {r}'s command: {e}"),
+                }
+            });
+            if let Err(e) = decoded {
+                tracing::warn!("relay: {e} from host {}", side.hosts[from]);
+                refused += 1;
+            }
+            // every command of the batch is in place before the world is woken: it wakes once
+            // and finds them all, rather than once per command while the next is being written
+            for &r in &self.delivered {
+                let _ = self.ports.cmd_ev.notify_with_custom_event_id(EventId::new(r));
+            }
+        } else {
+            refused += 1;
+        }
+        if let Ok(mut s) = self.stats.lock() {
+            if from.is_some() {
+                s.batches += 1;
+                s.batch_bytes += bytes.len() as u64;
+            }
+            s.commands += self.delivered.len() as u64;
+            s.refused += refused;
+            s.cpu_s += thread_cpu_s() - cpu0;
+        }
+    }
+}
+
+/// The robot hosts' command batches, each command into the world's `cmd/<id>`, written by
+/// zenoh's receiving thread; this thread holds the subscription until the relay stops.
 fn commands_in(
     session: zenoh::Session,
     side: WorldSide,
@@ -210,14 +284,24 @@ fn commands_in(
     let remote: Vec<usize> = (0..side.robots).filter(|&r| side.placement.get(r).copied().flatten().is_some()).collect();
     let set_up = || -> Result<_, String> {
         let ns = Namespace::new(&side.tag).map_err(|e| e.to_string())?;
-        let node = ns.node("relay-commands").map_err(|e| e.to_string())?;
+        let node = ns.node_of::<SvcSync>("relay-commands").map_err(|e| e.to_string())?;
         let names = ServiceNames::new(side.prefix.clone());
         let ports = ipc::world_relay_command_ports(&node, &names, side.robots, &remote, side.arenas, Duration::from_secs(10))
             .map_err(|e| e.to_string())?;
-        let sub = session.declare_subscriber("swarm/cmd/*").wait().map_err(|e| format!("cannot subscribe to the command batches: {e}"))?;
-        Ok((node, ports, sub))
+        let arenas = side.arenas.clamp(1, runtime::msg::MAX_ARENAS);
+        let handler = Mutex::new(CommandsIn { ports, side: side.clone(), arenas, delivered: vec![], stats: stats.clone() });
+        let sub = session
+            .declare_subscriber("swarm/cmd/*")
+            .callback(move |sample| {
+                if let Ok(mut h) = handler.lock() {
+                    h.deliver(&sample);
+                }
+            })
+            .wait()
+            .map_err(|e| format!("cannot subscribe to the command batches: {e}"))?;
+        Ok((node, sub))
     };
-    let (node, ports, sub) = match set_up() {
+    let (node, sub) = match set_up() {
         Ok(v) => {
             let _ = ready.send(Ok(()));
             v
@@ -227,64 +311,11 @@ fn commands_in(
             return;
         }
     };
-    let cpu0 = thread_cpu_s();
-    let arenas = side.arenas.clamp(1, runtime::msg::MAX_ARENAS);
-    let mut local = RelayStats::default();
     while !stop.load(Ordering::Relaxed) {
-        let sample = match sub.recv_timeout(Duration::from_millis(100)) {
-            Ok(Some(s)) => s,
-            Ok(None) => continue,
-            Err(_) => break,
-        };
-        let from = sample.key_expr().as_str().strip_prefix("swarm/cmd/").and_then(|h| side.hosts.iter().position(|n| n == h));
-        let Some(from) = from else {
-            local.refused += 1;
-            continue;
-        };
-        let bytes = sample.payload().to_bytes();
-        local.batches += 1;
-        local.batch_bytes += bytes.len() as u64;
-        let mut refused = 0;
-        let mut delivered = 0;
-        let decoded = wire::decode_batch(&bytes, |h, cmds| {
-            let r = h.robot as usize;
-            // a host speaks for its own robots only
-            let Some(p) = ports.cmd.get(r).and_then(|p| p.as_ref()).filter(|_| side.placement.get(r) == Some(&Some(from))) else {
-                refused += 1;
-                return;
-            };
-            let n = cmds.len().min(arenas);
-            if n == 0 {
-                refused += 1;
-                return;
-            }
-            let sent = p.loan_slice_uninit(n).map_err(|e| format!("{e:?}")).and_then(|mut s| {
-                *s.user_header_mut() = *h;
-                s.write_from_fn(|a| cmds[a]).send().map_err(|e| format!("{e:?}"))
-            });
-            match sent {
-                Ok(_) => {
-                    let _ = ports.cmd_ev.notify_with_custom_event_id(EventId::new(r));
-                    delivered += 1;
-                }
-                Err(e) => tracing::warn!("relay: cannot write robot {r}'s command: {e}"),
-            }
-        });
-        if let Err(e) = decoded {
-            tracing::warn!("relay: {e} from host {}", side.hosts[from]);
-            refused += 1;
-        }
-        local.refused += refused;
-        local.commands += delivered;
-        if let Ok(mut s) = stats.lock() {
-            s.batches = local.batches;
-            s.batch_bytes = local.batch_bytes;
-            s.commands = local.commands;
-            s.refused = local.refused;
-            s.cpu_commands_s = thread_cpu_s() - cpu0;
-        }
+        std::thread::sleep(Duration::from_millis(20));
     }
-    drop(ports);
+    // no callback runs after this: the ports go with it, then the node
+    let _ = sub.undeclare().wait();
     drop(node);
 }
 
@@ -334,7 +365,71 @@ impl HostRelay {
     }
 }
 
-/// The robot host's relay loop.
+/// A tick's state as it came to a robot host.
+#[derive(Debug, Clone, Copy)]
+struct TickStart {
+    tick: u64,
+    /// Not an episode's end or the stop: the robots answer it.
+    answered: bool,
+    at: Instant,
+}
+
+/// What a robot host's state callback holds.
+struct StatesIn {
+    state: ipc::StatePublisher<SvcSync>,
+    state_ev: Notifier<SvcSync>,
+    /// `cmd_ev`, to tell the relay's thread that a tick began (event id `tick_id`).
+    tick_ev: Notifier<SvcSync>,
+    tick_id: usize,
+    max_poses: usize,
+    tick: Arc<Mutex<Option<TickStart>>>,
+    stats: Arc<Mutex<RelayStats>>,
+}
+
+impl StatesIn {
+    /// Publishes one state into the host's `state`, then wakes the relay's thread and the robots.
+    fn publish(&mut self, sample: &zenoh::sample::Sample) {
+        let cpu0 = thread_cpu_s();
+        let bytes = sample.payload().to_bytes();
+        let mut refused = 0;
+        let mut received = 0;
+        match wire::decode_state_header(&bytes, self.max_poses) {
+            Err(e) => {
+                tracing::warn!("relay: {e}");
+                refused = 1;
+            }
+            Ok((h, n)) => {
+                received = bytes.len() as u64;
+                let published = self.state.loan_slice_uninit(n.max(1)).map_err(|e| format!("{e:?}")).and_then(|mut s| {
+                    *s.user_header_mut() = h;
+                    s.write_from_fn(|i| if i < n { wire::state_pose(&bytes, i) } else { Pose::default() })
+                        .send()
+                        .map_err(|e| format!("{e:?}"))
+                });
+                match published {
+                    Err(e) => tracing::warn!("relay: cannot publish the state of tick {}: {e}", h.tick),
+                    Ok(_) => {
+                        let answered = h.flags & (FLAG_EPISODE_END | FLAG_STOP) == 0;
+                        if let Ok(mut t) = self.tick.lock() {
+                            *t = Some(TickStart { tick: h.tick, answered, at: Instant::now() });
+                        }
+                        // the relay's thread learns of the tick before any robot can answer it
+                        let _ = self.tick_ev.notify_with_custom_event_id(EventId::new(self.tick_id));
+                        let _ = self.state_ev.notify();
+                    }
+                }
+            }
+        }
+        if let Ok(mut s) = self.stats.lock() {
+            s.states += u64::from(received > 0);
+            s.state_bytes += received;
+            s.refused += refused;
+            s.cpu_s += thread_cpu_s() - cpu0;
+        }
+    }
+}
+
+/// The robot host's relay loop: its thread collects the local robots' commands.
 fn host_loop(
     session: zenoh::Session,
     side: HostSide,
@@ -342,12 +437,15 @@ fn host_loop(
     stats: Arc<Mutex<RelayStats>>,
     ready: mpsc::Sender<Result<(), String>>,
 ) {
+    let tick: Arc<Mutex<Option<TickStart>>> = Arc::new(Mutex::new(None));
+    // cmd_ev's event ids go up to the run's robot count: one past every robot's id
+    let tick_id = side.cap.robots;
     let set_up = || -> Result<_, String> {
         let ns = Namespace::new(&side.tag).map_err(|e| e.to_string())?;
-        let node = ns.node("relay").map_err(|e| e.to_string())?;
+        let node = ns.node_of::<SvcSync>("relay").map_err(|e| e.to_string())?;
         let names = ServiceNames::new(side.prefix.clone());
         let ports = ipc::host_relay_ports(&node, &names, side.cap, &side.robots).map_err(|e| e.to_string())?;
-        let states = session.declare_subscriber(STATE_KEY).wait().map_err(|e| format!("cannot subscribe to the states: {e}"))?;
+        let tick_ev = ipc::command_event_notifier(&node, &names).map_err(|e| e.to_string())?;
         let publisher = session
             .declare_publisher(cmd_key(&side.host))
             .congestion_control(CongestionControl::Block)
@@ -355,9 +453,28 @@ fn host_loop(
             .express(true)
             .wait()
             .map_err(|e| format!("cannot declare the command publisher: {e}"))?;
-        Ok((node, ports, states, publisher))
+        let ipc::HostRelayPorts { state, state_ev, cmd, cmd_ev } = ports;
+        let handler = Mutex::new(StatesIn {
+            state,
+            state_ev,
+            tick_ev,
+            tick_id,
+            max_poses: side.cap.poses.max(1),
+            tick: tick.clone(),
+            stats: stats.clone(),
+        });
+        let states = session
+            .declare_subscriber(STATE_KEY)
+            .callback(move |sample| {
+                if let Ok(mut h) = handler.lock() {
+                    h.publish(&sample);
+                }
+            })
+            .wait()
+            .map_err(|e| format!("cannot subscribe to the states: {e}"))?;
+        Ok((node, cmd, cmd_ev, states, publisher))
     };
-    let (node, ports, states, publisher) = match set_up() {
+    let (node, cmd, cmd_ev, states, publisher) = match set_up() {
         Ok(v) => {
             let _ = ready.send(Ok(()));
             v
@@ -367,162 +484,147 @@ fn host_loop(
             return;
         }
     };
-    let cpu0 = thread_cpu_s();
-    let total = side.cap.robots;
-    // robot id -> index in ports.cmd
-    let mut slot: Vec<Option<usize>> = vec![None; total];
-    for (k, (r, _)) in ports.cmd.iter().enumerate() {
-        if let Some(s) = slot.get_mut(*r) {
-            *s = Some(k);
-        }
-    }
-    let mut c = Collector { ports: &ports, slot, answered: vec![false; ports.cmd.len()], ids: vec![], batch: Batch::new() };
-    let mut local = RelayStats::default();
+    let mut c = Collector::new(&cmd, side.cap.robots, tick_id);
+    let mut cpu0 = thread_cpu_s();
     let mut last_scan = Instant::now();
     while !stop.load(Ordering::Relaxed) {
-        let sample = match states.recv_timeout(Duration::from_millis(20)) {
-            Ok(s) => s,
-            Err(_) => break,
-        };
-        let Some(sample) = sample else {
-            // between ticks: greetings, late commands
-            let all = last_scan.elapsed() >= Duration::from_millis(200);
-            if all {
-                last_scan = Instant::now();
-            }
-            c.batch.clear();
-            c.drain_ready(all, None);
-            c.send(&publisher, &mut local);
-            continue;
-        };
-        let bytes = sample.payload().to_bytes();
-        let (h, n) = match wire::decode_state_header(&bytes, side.cap.poses.max(1)) {
-            Ok(v) => v,
-            Err(e) => {
-                tracing::warn!("relay: {e}");
-                local.refused += 1;
-                continue;
-            }
-        };
-        local.states += 1;
-        local.state_bytes += bytes.len() as u64;
-        let published = ports.state.loan_slice_uninit(n.max(1)).map_err(|e| format!("{e:?}")).and_then(|mut s| {
-            *s.user_header_mut() = h;
-            s.write_from_fn(|i| if i < n { wire::state_pose(&bytes, i) } else { Pose::default() }).send().map_err(|e| format!("{e:?}"))
-        });
-        if let Err(e) = published {
-            tracing::warn!("relay: cannot publish the state of tick {}: {e}", h.tick);
-            continue;
+        let timeout =
+            c.until.map_or(Duration::from_millis(20), |u| u.saturating_duration_since(Instant::now()).min(Duration::from_millis(100)));
+        c.ids.clear();
+        let ids = &mut c.ids;
+        if cmd_ev.timed_wait(|e| ids.push(e.id.as_value()), timeout).is_err() {
+            break;
         }
-        // the state is in place before any robot wakes
-        let _ = ports.state_ev.notify();
-        if h.flags & (FLAG_EPISODE_END | FLAG_STOP) == 0 {
-            let partial = !c.collect(h.tick, Instant::now() + side.batch_deadline);
-            local.partial_batches += u64::from(partial);
-            c.send(&publisher, &mut local);
+        // an event lost is caught by a look at every subscriber now and then
+        let all = c.ids.is_empty() && last_scan.elapsed() >= Duration::from_millis(200);
+        if all {
+            last_scan = Instant::now();
         }
+        if c.ids.contains(&tick_id) {
+            if let Some(t) = tick.lock().ok().and_then(|t| *t) {
+                c.begin(t, side.batch_deadline, &publisher, &stats);
+            }
+        }
+        c.drain(all);
+        c.finish(&publisher, &stats);
         if let Ok(mut s) = stats.lock() {
-            *s = local.clone();
-            s.cpu_s = thread_cpu_s() - cpu0;
+            let now = thread_cpu_s();
+            s.cpu_s += now - cpu0;
+            cpu0 = now;
         }
     }
-    if let Ok(mut s) = stats.lock() {
-        *s = local.clone();
-        s.cpu_s = thread_cpu_s() - cpu0;
-    }
+    // no callback runs after this
+    let _ = states.undeclare().wait();
     drop(c);
-    drop(ports);
+    drop(cmd_ev);
+    drop(cmd);
     drop(node);
 }
 
 /// Collects the local robots' commands into a batch.
 struct Collector<'a> {
-    ports: &'a ipc::HostRelayPorts,
+    cmd: &'a [(usize, ipc::CommandSubscriber<SvcSync>)],
+    /// Robot id -> index in `cmd`.
     slot: Vec<Option<usize>>,
     answered: Vec<bool>,
+    missing: usize,
+    /// The tick being collected and its deadline.
+    tick: Option<u64>,
+    until: Option<Instant>,
+    tick_id: usize,
     ids: Vec<usize>,
     batch: Batch,
 }
 
-impl Collector<'_> {
-    /// Takes what waits in the subscribers of the robots whose event fired (all of them with
-    /// `all`) into the batch; marks those that answered `tick`.
-    fn drain_ready(&mut self, all: bool, tick: Option<u64>) -> usize {
-        let mut newly = 0;
-        if !all {
-            self.ids.clear();
-            let ids = &mut self.ids;
-            let _ = self.ports.cmd_ev.try_wait(|e| ids.push(e.id.as_value()));
+impl<'a> Collector<'a> {
+    fn new(cmd: &'a [(usize, ipc::CommandSubscriber<SvcSync>)], robots: usize, tick_id: usize) -> Self {
+        let mut slot: Vec<Option<usize>> = vec![None; robots];
+        for (k, (r, _)) in cmd.iter().enumerate() {
+            if let Some(s) = slot.get_mut(*r) {
+                *s = Some(k);
+            }
         }
+        Collector {
+            cmd,
+            slot,
+            answered: vec![false; cmd.len()],
+            missing: 0,
+            tick: None,
+            until: None,
+            tick_id,
+            ids: vec![],
+            batch: Batch::new(),
+        }
+    }
+
+    /// A new tick came: what is left of the last one goes (short), then its commands are awaited.
+    fn begin(&mut self, t: TickStart, deadline: Duration, publisher: &zenoh::pubsub::Publisher<'_>, stats: &Mutex<RelayStats>) {
+        if self.tick == Some(t.tick) && t.answered {
+            return;
+        }
+        if self.until.is_some() {
+            self.send(publisher, stats, true);
+        }
+        if !t.answered {
+            return;
+        }
+        self.answered.iter_mut().for_each(|a| *a = false);
+        self.missing = self.answered.len();
+        self.tick = Some(t.tick);
+        self.until = Some(t.at + deadline);
+    }
+
+    /// Takes what waits in the subscribers of the robots whose event fired (all of them with
+    /// `all`) into the batch; marks those that answered the tick being collected.
+    fn drain(&mut self, all: bool) {
         let ks: Vec<usize> = if all {
-            (0..self.ports.cmd.len()).collect()
+            (0..self.cmd.len()).collect()
         } else {
-            self.ids.iter().filter_map(|&r| self.slot.get(r).copied().flatten()).collect()
+            self.ids.iter().filter(|&&r| r != self.tick_id).filter_map(|&r| self.slot.get(r).copied().flatten()).collect()
         };
         for k in ks {
-            while let Ok(Some(s)) = self.ports.cmd[k].1.receive() {
+            while let Ok(Some(s)) = self.cmd[k].1.receive() {
                 let h = *s.user_header();
                 self.batch.push(&h, s.payload());
-                if tick == Some(h.tick) && !self.answered[k] {
+                if self.until.is_some() && self.tick == Some(h.tick) && !self.answered[k] {
                     self.answered[k] = true;
-                    newly += 1;
-                }
-            }
-        }
-        newly
-    }
-
-    /// Collects until every local robot answered `tick` or `until`; true when all did.
-    fn collect(&mut self, tick: u64, until: Instant) -> bool {
-        self.batch.clear();
-        self.answered.iter_mut().for_each(|a| *a = false);
-        let mut missing = self.answered.len();
-        loop {
-            if missing == 0 {
-                return true;
-            }
-            let now = Instant::now();
-            if now >= until {
-                return false;
-            }
-            self.ids.clear();
-            let ids = &mut self.ids;
-            let timeout = (until - now).min(Duration::from_millis(100));
-            let waited = Instant::now();
-            if self.ports.cmd_ev.timed_wait(|e| ids.push(e.id.as_value()), timeout).is_err() {
-                return false;
-            }
-            let all = self.ids.is_empty() && waited.elapsed() >= timeout;
-            let ks: Vec<usize> = if all {
-                (0..self.ports.cmd.len()).collect()
-            } else {
-                self.ids.iter().filter_map(|&r| self.slot.get(r).copied().flatten()).collect()
-            };
-            for k in ks {
-                while let Ok(Some(s)) = self.ports.cmd[k].1.receive() {
-                    let h = *s.user_header();
-                    self.batch.push(&h, s.payload());
-                    if h.tick == tick && !self.answered[k] {
-                        self.answered[k] = true;
-                        missing -= 1;
-                    }
+                    self.missing -= 1;
                 }
             }
         }
     }
 
-    /// Sends the batch, when it holds a command.
-    fn send(&mut self, publisher: &zenoh::pubsub::Publisher<'_>, stats: &mut RelayStats) {
+    /// Sends the batch when every local robot answered the tick or its deadline passed, or
+    /// when no tick is being collected (greetings, late commands).
+    fn finish(&mut self, publisher: &zenoh::pubsub::Publisher<'_>, stats: &Mutex<RelayStats>) {
+        match self.until {
+            Some(_) if self.missing == 0 => self.send(publisher, stats, false),
+            Some(u) if Instant::now() >= u => self.send(publisher, stats, true),
+            Some(_) => {}
+            None => self.send(publisher, stats, false),
+        }
+    }
+
+    /// Sends the batch, when it holds a command; the tick is then done.
+    fn send(&mut self, publisher: &zenoh::pubsub::Publisher<'_>, stats: &Mutex<RelayStats>, short: bool) {
+        if self.until.take().is_some() && short {
+            if let Ok(mut s) = stats.lock() {
+                s.partial_batches += 1;
+            }
+        }
         if self.batch.is_empty() {
             return;
         }
-        match publisher.put(self.batch.bytes().to_vec()).wait() {
-            Ok(()) => {
-                stats.batches += 1;
-                stats.batch_bytes += self.batch.bytes().len() as u64;
-                stats.commands += self.batch.len() as u64;
+        let sent = publisher.put(self.batch.bytes().to_vec()).wait();
+        if let Ok(mut s) = stats.lock() {
+            match sent {
+                Ok(()) => {
+                    s.batches += 1;
+                    s.batch_bytes += self.batch.bytes().len() as u64;
+                    s.commands += self.batch.len() as u64;
+                }
+                Err(e) => tracing::warn!("relay: cannot send the command batch: {e}"),
             }
-            Err(e) => tracing::warn!("relay: cannot send the command batch: {e}"),
         }
         self.batch.clear();
     }

@@ -29,6 +29,8 @@ pub struct RunRow {
     pub processes: usize,
     /// Restarts so far.
     pub restarts: u64,
+    /// The robot hosts its robots run on beside this one (`[hosts]`), by name.
+    pub hosts: Vec<String>,
 }
 
 /// The newest tick of the run's metrics within `wait`.
@@ -51,7 +53,7 @@ fn latest_tick(info: &RunInfo, wait: Duration) -> Option<u64> {
 pub fn row(info: RunInfo) -> RunRow {
     let table: ProcessTable = RunDir::read_or_default(&RunDir::new(&info.run_dir).processes());
     let tick = latest_tick(&info, Duration::from_millis(300));
-    RunRow { tick, alive: table.alive(), processes: table.processes.len(), restarts: table.restarts, info }
+    RunRow { tick, alive: table.alive(), processes: table.processes.len(), restarts: table.restarts, hosts: table.hosts(), info }
 }
 
 /// `swarm ps`.
@@ -68,13 +70,13 @@ pub fn ps(a: PsArgs) -> Result<(), CliError> {
         return Ok(());
     }
     println!(
-        "{:<8} {:<8} {:<16} {:<16} {:>10} {:>9} {:>8}  FOLDER",
-        "PID", "COMMAND", "SCENARIO", "STARTED (UTC)", "TICK", "ALIVE", "RESTARTS"
+        "{:<8} {:<8} {:<16} {:<16} {:>10} {:>9} {:>8}  {:<12} FOLDER",
+        "PID", "COMMAND", "SCENARIO", "STARTED (UTC)", "TICK", "ALIVE", "RESTARTS", "HOSTS"
     );
     for r in rows {
         let tick = r.tick.map_or("-".to_string(), |t| t.to_string());
         println!(
-            "{:<8} {:<8} {:<16} {:<16} {:>10} {:>9} {:>8}  {}",
+            "{:<8} {:<8} {:<16} {:<16} {:>10} {:>9} {:>8}  {:<12} {}",
             r.info.pid,
             r.info.command,
             r.info.scenario,
@@ -82,6 +84,7 @@ pub fn ps(a: PsArgs) -> Result<(), CliError> {
             tick,
             format!("{}/{}", r.alive, r.processes),
             r.restarts,
+            std::iter::once("local".to_string()).chain(r.hosts).collect::<Vec<_>>().join(","),
             r.info.run_dir.display()
         );
     }

@@ -207,6 +207,7 @@ fn draw_table(f: &mut Frame, area: Rect, m: &TopModel, ui: &mut Ui) -> String {
             r.role.clone(),
             r.id.to_string(),
             r.pid.to_string(),
+            r.host.clone().unwrap_or_else(|| "local".into()),
             usage.and_then(|u| u.cpu).map_or_else(|| "-".into(), |c| format!("{c:.1}")),
             usage.map_or_else(|| "-".into(), |u| mib(u.rss_kib)),
             match r.last {
@@ -220,11 +221,12 @@ fn draw_table(f: &mut Frame, area: Rect, m: &TopModel, ui: &mut Ui) -> String {
         Constraint::Length(9),
         Constraint::Length(6),
         Constraint::Length(8),
+        Constraint::Length(10),
         Constraint::Length(7),
         Constraint::Length(10),
         Constraint::Length(14),
     ];
-    let head = Row::new(["role", "id", "pid", "CPU %", "RSS", "last command"]).style(Style::new().add_modifier(Modifier::BOLD));
+    let head = Row::new(["role", "id", "pid", "host", "CPU %", "RSS", "last command"]).style(Style::new().add_modifier(Modifier::BOLD));
     let title = format!(" processes (last command: after the tick's start, tick {}) ", m.arrivals.tick);
     f.render_widget(Table::new(lines, widths).header(head).block(Block::bordered().title(title)), area);
     if all.is_empty() {

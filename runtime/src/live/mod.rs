@@ -22,8 +22,11 @@ pub struct LiveProcess {
     pub role: String,
     /// Robot id (0 for the others).
     pub id: usize,
-    /// OS process id.
+    /// OS process id (on its host).
     pub pid: u32,
+    /// The robot host it runs on; absent: the supervisor's host.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
     /// Still running.
     pub alive: bool,
 }
@@ -42,6 +45,14 @@ impl ProcessTable {
     /// Children alive.
     pub fn alive(&self) -> usize {
         self.processes.iter().filter(|p| p.alive).count()
+    }
+
+    /// The robot hosts its processes run on, by name, each once.
+    pub fn hosts(&self) -> Vec<String> {
+        let mut h: Vec<String> = self.processes.iter().filter_map(|p| p.host.clone()).collect();
+        h.sort();
+        h.dedup();
+        h
     }
 }
 

@@ -187,9 +187,11 @@ pub struct Row {
     pub role: String,
     /// Robot id (0 for the others).
     pub id: usize,
-    /// OS process id.
+    /// OS process id (on its host).
     pub pid: u32,
-    /// Its CPU and memory (None before its first sample).
+    /// The robot host it runs on (None: the supervisor's).
+    pub host: Option<String>,
+    /// Its CPU and memory (None before its first sample; always for another host's).
     pub usage: Option<Usage>,
     /// Its last command (robots only).
     pub last: LastCommand,
@@ -219,7 +221,9 @@ pub fn rows(table: &ProcessTable, usage: &HashMap<u32, Usage>, arrivals: &Arriva
             role: p.role.clone(),
             id: p.id,
             pid: p.pid,
-            usage: usage.get(&p.pid).copied(),
+            host: p.host.clone(),
+            // a pid of another host says nothing of this host's processes
+            usage: if p.host.is_none() { usage.get(&p.pid).copied() } else { None },
             last: if is_robot(p) { arrivals.of(p.id) } else { LastCommand::Unknown },
         })
         .collect();
@@ -268,11 +272,11 @@ impl Default for TopModel {
 }
 
 impl TopModel {
-    /// A new `/proc` sample of every live process at `at` seconds (`stat` of pid, None when it
-    /// could not be read); the usage of processes gone is forgotten.
+    /// A new `/proc` sample of every live process of this host at `at` seconds (`stat` of pid,
+    /// None when it could not be read); the usage of processes gone is forgotten.
     pub fn sample(&mut self, at: f64, ticks_per_s: f64, page_kib: u64, stat: impl Fn(u32) -> Option<ProcStat>) {
         let mut next = HashMap::new();
-        for p in self.table.processes.iter().filter(|p| p.alive) {
+        for p in self.table.processes.iter().filter(|p| p.alive && p.host.is_none()) {
             if let Some(s) = stat(p.pid) {
                 next.insert(p.pid, Usage::next(self.usage.get(&p.pid), s, at, ticks_per_s, page_kib));
             }
@@ -369,8 +373,24 @@ mod tests {
         assert!(!m.usage.contains_key(&11), "one that could not be read is forgotten");
     }
 
+    #[test]
+    fn a_process_of_another_host_is_not_sampled_from_this_hosts_proc() {
+        // pid 11 on host b; this host's pid 11 is some other process
+        let mut remote = proc("follower", 1, 11, true);
+        remote.host = Some("b".into());
+        let mut m =
+            TopModel { table: ProcessTable { processes: vec![proc("world", 0, 10, true), remote], restarts: 0 }, ..TopModel::default() };
+        m.sample(1.0, 100.0, 4, |pid| Some(ProcStat { cpu_ticks: u64::from(pid), rss_pages: 1 }));
+        assert!(m.usage.contains_key(&10) && !m.usage.contains_key(&11), "{:?}", m.usage);
+        // and a local sample of the same pid is not shown for it
+        m.usage.insert(11, Usage { cpu: Some(99.0), ..Usage::default() });
+        let r = rows(&m.table, &m.usage, &Arrivals::default(), SortBy::Id);
+        assert_eq!((r[1].host.as_deref(), r[1].usage), (Some("b"), None));
+        assert_eq!((r[0].host.as_deref(), r[0].usage.map(|u| u.rss_kib)), (None, Some(4)));
+    }
+
     fn proc(role: &str, id: usize, pid: u32, alive: bool) -> LiveProcess {
-        LiveProcess { role: role.into(), id, pid, alive }
+        LiveProcess { role: role.into(), id, pid, host: None, alive }
     }
 
     #[test]

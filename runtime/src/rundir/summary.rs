@@ -11,8 +11,11 @@ pub struct ProcessRecord {
     pub role: String,
     /// Robot id (0 for the world).
     pub id: usize,
-    /// OS process id.
+    /// OS process id (on its host).
     pub pid: u32,
+    /// The robot host it ran on (`[[hosts.remote]]`'s name); absent: the supervisor's host.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
     /// How it ended: `exit 0`, `exit 3`, `signal 9`, or `running` when it had to be killed.
     pub exit: String,
 }

@@ -72,7 +72,13 @@ impl Running {
             .procs
             .iter()
             .chain(self.recorder.iter())
-            .map(|p| LiveProcess { role: p.role.into(), id: p.id, pid: p.child.id(), alive: p.status.is_none() })
+            .map(|p| LiveProcess {
+                role: p.role.into(),
+                id: p.id,
+                pid: p.child.id(),
+                host: p.child.host().map(String::from),
+                alive: p.status.is_none(),
+            })
             .collect();
         ProcessTable { processes, restarts: self.restarts }
     }

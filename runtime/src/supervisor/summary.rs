@@ -65,7 +65,13 @@ impl Running {
             processes: self
                 .procs
                 .iter()
-                .map(|p| ProcessRecord { role: p.role.into(), id: p.id, pid: p.child.id(), exit: describe(p.status) })
+                .map(|p| ProcessRecord {
+                    role: p.role.into(),
+                    id: p.id,
+                    pid: p.child.id(),
+                    host: p.child.host().map(String::from),
+                    exit: describe(p.status),
+                })
                 .collect(),
             ticks: stats.ticks,
             rounds: stats.rounds,

@@ -190,33 +190,52 @@ pub type FutexEvent = EventImpl<
     Futex<RelocatableCountingBitSet, FutexStorage>,
 >;
 
-/// The service type of every port of a swarm run: `iceoryx2::service::ipc::Service` with the
-/// futex trigger.
-#[derive(Debug, Clone)]
-pub struct SwarmService {}
+/// A service type of the swarm: `iceoryx2::service::ipc::Service` with the futex trigger, and
+/// `$policy` guarding the ports' shared state within the process.
+macro_rules! swarm_service {
+    ($(#[$doc:meta])* $name:ident, $($policy:ident)::+) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone)]
+        pub struct $name {}
 
-impl iceoryx2::service::Service for SwarmService {
-    type StaticStorage = iceoryx2_cal::static_storage::recommended::Ipc;
-    type ConfigSerializer = iceoryx2_cal::serialize::recommended::Recommended;
-    type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-        iceoryx2_cal::dynamic_storage::recommended::PersistentIpc<T>;
-    type Bag = iceoryx2_cal::bag::recommended::Recommended;
-    type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> = iceoryx2_cal::dynamic_storage::recommended::Ipc<T>;
-    type ServiceNameHasher = iceoryx2_cal::hash::recommended::Recommended;
-    type SharedMemory = iceoryx2_cal::shared_memory::recommended::Ipc<iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator>;
-    type ResizableSharedMemory =
-        iceoryx2_cal::resizable_shared_memory::recommended::Ipc<iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator>;
-    type Connection = iceoryx2_cal::zero_copy_connection::recommended::Ipc;
-    type Event = FutexEvent;
-    type Monitoring = iceoryx2_cal::monitoring::recommended::Ipc;
-    type Reactor = iceoryx2_cal::reactor::recommended::Ipc;
-    type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> = iceoryx2_cal::arc_sync_policy::single_threaded::SingleThreaded<T>;
-    type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> = iceoryx2_cal::dynamic_storage::recommended::Ipc<KeyType>;
-    type BlackboardPayload = iceoryx2_cal::shared_memory::recommended::Ipc<iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator>;
-    type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
+        impl iceoryx2::service::Service for $name {
+            type StaticStorage = iceoryx2_cal::static_storage::recommended::Ipc;
+            type ConfigSerializer = iceoryx2_cal::serialize::recommended::Recommended;
+            type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
+                iceoryx2_cal::dynamic_storage::recommended::PersistentIpc<T>;
+            type Bag = iceoryx2_cal::bag::recommended::Recommended;
+            type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> = iceoryx2_cal::dynamic_storage::recommended::Ipc<T>;
+            type ServiceNameHasher = iceoryx2_cal::hash::recommended::Recommended;
+            type SharedMemory = iceoryx2_cal::shared_memory::recommended::Ipc<iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator>;
+            type ResizableSharedMemory =
+                iceoryx2_cal::resizable_shared_memory::recommended::Ipc<iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator>;
+            type Connection = iceoryx2_cal::zero_copy_connection::recommended::Ipc;
+            type Event = FutexEvent;
+            type Monitoring = iceoryx2_cal::monitoring::recommended::Ipc;
+            type Reactor = iceoryx2_cal::reactor::recommended::Ipc;
+            type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> = $($policy)::+<T>;
+            type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> = iceoryx2_cal::dynamic_storage::recommended::Ipc<KeyType>;
+            type BlackboardPayload = iceoryx2_cal::shared_memory::recommended::Ipc<iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator>;
+            type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
+        }
+
+        impl iceoryx2::service::internal::ServiceInternal<$name> for $name {}
+    };
 }
 
-impl iceoryx2::service::internal::ServiceInternal<SwarmService> for SwarmService {}
+swarm_service!(
+    /// The service type of every port of a swarm run's processes (each port used by one thread).
+    SwarmService,
+    iceoryx2_cal::arc_sync_policy::single_threaded::SingleThreaded
+);
+
+swarm_service!(
+    /// The same service type with ports that may be used from any thread (their shared state
+    /// behind a mutex, as in `iceoryx2::service::ipc_threadsafe`): a relay writes into them
+    /// from zenoh's receiving thread. It opens the same services as [`SwarmService`].
+    SwarmServiceSync,
+    iceoryx2_cal::arc_sync_policy::mutex_protected::MutexProtected
+);
 
 #[cfg(test)]
 mod tests {

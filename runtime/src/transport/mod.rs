@@ -25,6 +25,9 @@ use std::time::Duration;
 /// The iceoryx2 service type of every port of the swarm.
 pub type Svc = doorbell::SwarmService;
 
+/// The same service type with ports usable from any thread (a relay's zenoh callbacks).
+pub type SvcSync = doorbell::SwarmServiceSync;
+
 /// A transport failure: what was being done and what iceoryx2 (or the wait) said.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum IpcError {

@@ -51,6 +51,12 @@ impl Namespace {
 
     /// Creates this process's node in the namespace, named after its role.
     pub fn node(&self, name: &str) -> Result<Node<Svc>, IpcError> {
+        self.node_of::<Svc>(name)
+    }
+
+    /// A node of service type `S` (`Svc`, or [`super::SvcSync`] for ports used from several
+    /// threads) in this namespace.
+    pub fn node_of<S: iceoryx2::service::Service>(&self, name: &str) -> Result<Node<S>, IpcError> {
         let nn = NodeName::new(name).map_err(err(format!("invalid node name {name:?}")))?;
         super::signals::install_termination_handler();
         // the swarm handles SIGINT/SIGTERM itself (`terminated`); `Node::wait` only sleeps
@@ -58,7 +64,7 @@ impl Namespace {
             .name(&nn)
             .config(&self.config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Svc>()
+            .create::<S>()
             .map_err(err(format!("cannot create iceoryx2 node {name:?}")))
     }
 

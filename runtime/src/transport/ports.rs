@@ -12,16 +12,17 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
 use std::time::{Duration, Instant};
 
 /// The world's state publisher.
-pub type StatePublisher = Publisher<Svc, [Pose], StateHeader>;
+pub type StatePublisher<S = Svc> = Publisher<S, [Pose], StateHeader>;
 /// A robot's state subscriber.
 pub type StateSubscriber = Subscriber<Svc, [Pose], StateHeader>;
 /// A robot's command publisher.
-pub type CommandPublisher = Publisher<Svc, [ArenaCommand], CommandHeader>;
+pub type CommandPublisher<S = Svc> = Publisher<S, [ArenaCommand], CommandHeader>;
 /// The world's command subscriber.
-pub type CommandSubscriber = Subscriber<Svc, [ArenaCommand], CommandHeader>;
+pub type CommandSubscriber<S = Svc> = Subscriber<S, [ArenaCommand], CommandHeader>;
 /// The world's frames publisher (a copy of every state, for the recorder).
 pub type FramesPublisher = Publisher<Svc, [Pose], StateHeader>;
 /// The recorder's frames subscriber.
@@ -116,11 +117,11 @@ pub struct WorldPorts {
 }
 
 /// The `state` service, as the world (or a robot host's relay) creates it.
-fn create_state_service(
-    node: &Node<Svc>,
+fn create_state_service<S: Service>(
+    node: &Node<S>,
     names: &ServiceNames,
     cap: Capacity,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>, IpcError> {
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, [Pose], StateHeader>, IpcError> {
     node.service_builder(&names.name("state")?)
         .publish_subscribe::<[Pose]>()
         .user_header::<StateHeader>()
@@ -135,7 +136,7 @@ fn create_state_service(
 }
 
 /// The `state_ev` service and its notifier.
-fn create_state_event(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Result<Notifier<Svc>, IpcError> {
+fn create_state_event<S: Service>(node: &Node<S>, names: &ServiceNames, cap: Capacity) -> Result<Notifier<S>, IpcError> {
     let state_ev_svc = node
         .service_builder(&names.name("state_ev")?)
         .event()
@@ -150,7 +151,7 @@ fn create_state_event(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> 
 }
 
 /// The `cmd/<r>` service of robot `r` and its subscriber.
-fn create_command_service(node: &Node<Svc>, names: &ServiceNames, r: usize) -> Result<CommandSubscriber, IpcError> {
+fn create_command_service<S: Service>(node: &Node<S>, names: &ServiceNames, r: usize) -> Result<CommandSubscriber<S>, IpcError> {
     let svc = node
         .service_builder(&names.name(&format!("cmd/{r}"))?)
         .publish_subscribe::<[ArenaCommand]>()
@@ -167,7 +168,7 @@ fn create_command_service(node: &Node<Svc>, names: &ServiceNames, r: usize) -> R
 }
 
 /// The `cmd_ev` service (event ids up to the run's robot count) and its listener.
-fn create_command_event(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Result<Listener<Svc>, IpcError> {
+fn create_command_event<S: Service>(node: &Node<S>, names: &ServiceNames, cap: Capacity) -> Result<Listener<S>, IpcError> {
     let cmd_ev_svc = node
         .service_builder(&names.name("cmd_ev")?)
         .event()
@@ -203,21 +204,27 @@ pub fn world_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity) -> Res
 }
 
 /// The ports of a robot host's relay: it creates the services its robots open, as the world
-/// does on its host, for the robots placed on it.
-pub struct HostRelayPorts {
+/// does on its host, for the robots placed on it. `S`: [`super::SvcSync`] when zenoh's thread
+/// publishes the states.
+pub struct HostRelayPorts<S: Service = Svc> {
     /// Publishes each state that came from the world's host.
-    pub state: StatePublisher,
+    pub state: StatePublisher<S>,
     /// Wakes the local robots.
-    pub state_ev: Notifier<Svc>,
+    pub state_ev: Notifier<S>,
     /// The local robots' command subscribers, with their ids.
-    pub cmd: Vec<(usize, CommandSubscriber)>,
+    pub cmd: Vec<(usize, CommandSubscriber<S>)>,
     /// Woken by the local robots' commands (event id = robot id).
-    pub cmd_ev: Listener<Svc>,
+    pub cmd_ev: Listener<S>,
 }
 
 /// Creates, on a robot host, the `state`, `state_ev`, `cmd/<id>` (for `robots`) and `cmd_ev`
 /// services with the world's capacities (`cap` is the whole run's).
-pub fn host_relay_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity, robots: &[usize]) -> Result<HostRelayPorts, IpcError> {
+pub fn host_relay_ports<S: Service>(
+    node: &Node<S>,
+    names: &ServiceNames,
+    cap: Capacity,
+    robots: &[usize],
+) -> Result<HostRelayPorts<S>, IpcError> {
     let state_svc = create_state_service(node, names, cap)?;
     let state =
         state_svc.publisher_builder().initial_max_slice_len(cap.poses.max(1)).create().map_err(err("cannot create the state publisher"))?;
@@ -225,6 +232,12 @@ pub fn host_relay_ports(node: &Node<Svc>, names: &ServiceNames, cap: Capacity, r
     let cmd = robots.iter().map(|&r| Ok((r, create_command_service(node, names, r)?))).collect::<Result<Vec<_>, IpcError>>()?;
     let cmd_ev = create_command_event(node, names, cap)?;
     Ok(HostRelayPorts { state, state_ev, cmd, cmd_ev })
+}
+
+/// A notifier of `cmd_ev` (the service exists) beside the robots'.
+pub fn command_event_notifier<S: Service>(node: &Node<S>, names: &ServiceNames) -> Result<Notifier<S>, IpcError> {
+    let svc = node.service_builder(&names.name("cmd_ev")?).event().open().map_err(err("cannot open the command event service"))?;
+    svc.notifier_builder().create().map_err(err("cannot create a command notifier"))
 }
 
 /// The world host's relay's side of the states: a subscriber of the world's states like a
@@ -251,25 +264,25 @@ pub fn world_relay_state_ports(node: &Node<Svc>, names: &ServiceNames, timeout: 
 
 /// The world host's relay's side of the commands: a publisher into the command service of
 /// each robot placed on another host, and the world's command event.
-pub struct WorldRelayCommandPorts {
+pub struct WorldRelayCommandPorts<S: Service = Svc> {
     /// Writes the remote robots' commands (indexed by robot id; `None` for local robots).
-    pub cmd: Vec<Option<CommandPublisher>>,
+    pub cmd: Vec<Option<CommandPublisher<S>>>,
     /// Wakes the world with a robot's id.
-    pub cmd_ev: Notifier<Svc>,
+    pub cmd_ev: Notifier<S>,
 }
 
 /// Opens `cmd/<id>` of each robot of `remote` (of `robots`) and `cmd_ev` for the world host's
 /// relay (waiting up to `timeout`).
-pub fn world_relay_command_ports(
-    node: &Node<Svc>,
+pub fn world_relay_command_ports<S: Service>(
+    node: &Node<S>,
     names: &ServiceNames,
     robots: usize,
     remote: &[usize],
     arenas: usize,
     timeout: Duration,
-) -> Result<WorldRelayCommandPorts, IpcError> {
+) -> Result<WorldRelayCommandPorts<S>, IpcError> {
     let arenas = arenas.clamp(1, crate::msg::MAX_ARENAS);
-    let mut cmd: Vec<Option<CommandPublisher>> = (0..robots).map(|_| None).collect();
+    let mut cmd: Vec<Option<CommandPublisher<S>>> = (0..robots).map(|_| None).collect();
     for &r in remote {
         let name = names.name(&format!("cmd/{r}"))?;
         let svc = retry(node, timeout, "cannot open a command service", || {
@@ -347,8 +360,8 @@ impl RobotPorts {
 }
 
 /// Retries `f` until it succeeds or `timeout` passes (services appear when the world is up).
-pub fn retry<T, E: std::fmt::Debug>(
-    node: &Node<Svc>,
+pub fn retry<S: Service, T, E: std::fmt::Debug>(
+    node: &Node<S>,
     timeout: Duration,
     what: &str,
     mut f: impl FnMut() -> Result<T, E>,

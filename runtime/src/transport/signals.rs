@@ -1,6 +1,5 @@
 //! SIGINT and SIGTERM: the swarm's own handler, and the checks and sleeps that notice them.
 
-use super::Svc;
 use iceoryx2::prelude::*;
 use std::time::Duration;
 
@@ -42,7 +41,7 @@ pub(super) fn install_termination_handler() {
 
 /// True once the process got SIGINT or SIGTERM (the swarm's handler sets a flag that stays set;
 /// reading it costs no system call and takes no lock, so hot loops may ask every tick).
-pub fn terminated(_node: &Node<Svc>) -> bool {
+pub fn terminated<S: iceoryx2::service::Service>(_node: &Node<S>) -> bool {
     TERMINATION.load(std::sync::atomic::Ordering::Relaxed) != 0
 }
 
@@ -56,7 +55,7 @@ pub fn termination_requested() -> bool {
 /// Sleeps `d` (less when a signal arrives); false when the process was asked to terminate
 /// (SIGINT, SIGTERM). Other signals (SIGCONT after a `kill -STOP`, a debugger's) cut the sleep
 /// short and nothing else.
-pub fn pause(node: &Node<Svc>, d: Duration) -> bool {
+pub fn pause<S: iceoryx2::service::Service>(node: &Node<S>, d: Duration) -> bool {
     if !terminated(node) {
         let _ = node.wait(d);
     }
