@@ -11,10 +11,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Two emulated hosts, `a` (the supervisor's and the world's) and `b` (robots).
+/// Two emulated hosts, `a` (the supervisor's and the world's) and `b` (robots), and with
+/// [`Net::third`] a host `c` linked to `a` by a veth pair of its own (10.232.K.1 and .2).
 struct Net {
     a: String,
     b: String,
+    c: Option<String>,
     /// 10.231.K.0/24
     k: u8,
     procs: Vec<Child>,
@@ -33,7 +35,7 @@ impl Net {
             return None;
         }
         let tag = std::process::id() % 100_000;
-        let net = Net { a: format!("swt{tag}k{k}a"), b: format!("swt{tag}k{k}b"), k, procs: vec![] };
+        let net = Net { a: format!("swt{tag}k{k}a"), b: format!("swt{tag}k{k}b"), c: None, k, procs: vec![] };
         let (va, vb) = (format!("sw{k}a{tag}"), format!("sw{k}b{tag}"));
         let steps = [
             format!("ip netns add {}", net.a),
@@ -57,9 +59,44 @@ impl Net {
         Some(net)
     }
 
-    /// The address of host `a` or `b`.
+    /// Adds host `c`, linked to `a` only.
+    fn third(mut self) -> Self {
+        let (k, tag) = (self.k, std::process::id() % 100_000);
+        let c = format!("swt{tag}k{k}c");
+        let (va, vc) = (format!("sw{k}x{tag}"), format!("sw{k}c{tag}"));
+        for s in [
+            format!("ip netns add {c}"),
+            format!("ip link add {va} type veth peer name {vc}"),
+            format!("ip link set {va} netns {}", self.a),
+            format!("ip link set {vc} netns {c}"),
+            format!("ip -n {} addr add 10.232.{k}.1/24 dev {va}", self.a),
+            format!("ip -n {c} addr add 10.232.{k}.2/24 dev {vc}"),
+            format!("ip -n {} link set {va} up", self.a),
+            format!("ip -n {c} link set {vc} up"),
+            format!("ip -n {c} link set lo up"),
+        ] {
+            assert!(sh(&s), "`{s}` failed");
+        }
+        self.c = Some(c);
+        self
+    }
+
+    /// The address of host `a` or `b` on their link.
     fn addr(&self, host: char) -> String {
         format!("10.231.{}.{}", self.k, if host == 'a' { 1 } else { 2 })
+    }
+
+    /// Host `a`'s address on its link to `c`.
+    fn addr_a_for_c(&self) -> String {
+        format!("10.232.{}.1", self.k)
+    }
+
+    fn ns(&self, host: char) -> &str {
+        match host {
+            'a' => &self.a,
+            'b' => &self.b,
+            _ => self.c.as_deref().expect("no host c"),
+        }
     }
 
     /// The `veth` device of host `b`.
@@ -70,7 +107,7 @@ impl Net {
     /// A command run as host `host`: in its network namespace, with a private /dev/shm and
     /// /tmp/iceoryx2.
     fn command(&self, host: char, args: &[&str]) -> Command {
-        let ns = if host == 'a' { &self.a } else { &self.b };
+        let ns = self.ns(host);
         let _ = std::fs::create_dir_all("/tmp/iceoryx2");
         let mut c = Command::new("ip");
         c.args(["netns", "exec", ns, "unshare", "-m", "--propagation", "private", "sh", "-c"])
@@ -103,7 +140,7 @@ impl Net {
 
     /// Runs `CMD` in host `host`'s network namespace; its standard output.
     fn run_in(&self, host: char, cmd: &str) -> String {
-        let ns = if host == 'a' { &self.a } else { &self.b };
+        let ns = self.ns(host);
         let out = Command::new("ip").args(["netns", "exec", ns, "sh", "-c", cmd]).output().unwrap();
         String::from_utf8_lossy(&out.stdout).into_owned()
     }
@@ -118,6 +155,9 @@ impl Drop for Net {
         // the veth pair goes with its namespaces; each private tmpfs with its last process
         sh(&format!("ip netns del {}", self.a));
         sh(&format!("ip netns del {}", self.b));
+        if let Some(c) = &self.c {
+            sh(&format!("ip netns del {c}"));
+        }
     }
 }
 
@@ -220,6 +260,10 @@ fn a_lock_step_run_over_two_hosts_writes_the_trace_of_one_host_byte_for_byte() {
     let batches = relay["batches"].as_u64().unwrap();
     assert!(batches >= ticks && batches <= ticks + 20, "{batches} batches for {ticks} ticks (greetings aside)");
     assert_eq!(relay["refused"], 0);
+    // the robot host sent exactly one batch per tick, with its 3 robots' commands
+    let b_relay: serde_json::Value = serde_json::from_str(&read(&run.join("relay-b-stats.json"))).unwrap();
+    assert_eq!((b_relay["tick_batches"].as_u64(), b_relay["tick_commands"].as_u64()), (Some(ticks), Some(3 * ticks)), "{b_relay}");
+    assert_eq!(b_relay["partial_batches"], 0);
     // each host's shared memory was its own tmpfs: nothing of the run on this host's /dev/shm
     assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
 }
@@ -310,6 +354,69 @@ fn a_host_without_the_runs_secret_is_refused_and_endpoints_bind_only_what_the_sc
     assert_eq!(net.wait(agent, Duration::from_secs(20)), Some(0), "{logs}");
     let s = summary(&run);
     assert_eq!((s["status"].as_str(), s["rejected_commands"].as_u64(), s["deadline_misses"].as_u64()), (Some("ok"), Some(0), Some(0)));
+}
+
+#[test]
+fn a_lock_step_run_over_three_hosts_writes_the_trace_of_one_host_byte_for_byte() {
+    let Some(net) = Net::new(20, "a_lock_step_run_over_three_hosts_writes_the_trace_of_one_host_byte_for_byte") else { return };
+    let mut net = net.third();
+    let dir = temp_dir("hosts-three");
+    let reference = one_host_trace(&dir);
+    let (ep_b, ep_c) = (format!("tcp/{}:7447", net.addr('a')), format!("tcp/{}:7447", net.addr_a_for_c()));
+    // counts take the highest ids left, hosts in order: b runs 4 and 5, c runs 2 and 3
+    let text = format!(
+        "[hosts]\nlisten = [\"{ep_b}\", \"{ep_c}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n"
+    );
+    let sc = scenario(&dir, &text);
+    let run = dir.join("three");
+    let args = [
+        "run",
+        sc.to_str().unwrap(),
+        "--no-record",
+        "--episodes",
+        "3",
+        "--arenas",
+        "2",
+        "--policy",
+        "drive",
+        "--out",
+        run.to_str().unwrap(),
+    ];
+    let sup = net.start('a', &args, &dir.join("supervisor"));
+    wait_for_file(&run.join("secret"), Duration::from_secs(30));
+    let secret = run.join("secret");
+    let mut agents = vec![];
+    for (host, ep) in [('b', &ep_b), ('c', &ep_c)] {
+        let work = dir.join(format!("{host}-work"));
+        let name = host.to_string();
+        let a = ["host", "--connect", ep, "--secret", secret.to_str().unwrap(), "--name", &name, "--work", work.to_str().unwrap()];
+        agents.push(net.start(host, &a, &dir.join(format!("agent-{host}"))));
+    }
+    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let rcs: Vec<Option<i32>> = agents.into_iter().map(|k| net.wait(k, Duration::from_secs(20))).collect();
+    let logs = format!(
+        "supervisor: {}\nagent b: {}\nagent c: {}",
+        read(&dir.join("supervisor.stderr")),
+        read(&dir.join("agent-b.stderr")),
+        read(&dir.join("agent-c.stderr"))
+    );
+    assert_eq!((sup_rc, rcs), (Some(0), vec![Some(0), Some(0)]), "{logs}");
+    assert_eq!(sha(&run.join("trace.jsonl")), sha(&reference), "the three-host trace differs from the one-host trace\n{logs}");
+    let s = summary(&run);
+    assert_eq!((s["status"].as_str(), s["deadline_misses"].as_u64()), (Some("ok"), Some(0)), "{logs}");
+    let placed: Vec<(u64, Option<&str>)> = s["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["role"] == "leader" || p["role"] == "follower")
+        .map(|p| (p["id"].as_u64().unwrap(), p["host"].as_str()))
+        .collect();
+    assert_eq!(placed, [(0, None), (1, None), (2, Some("c")), (3, Some("c")), (4, Some("b")), (5, Some("b"))]);
+    let ticks = s["ticks"].as_u64().unwrap();
+    for host in ["b", "c"] {
+        let r: serde_json::Value = serde_json::from_str(&read(&run.join(format!("relay-{host}-stats.json")))).unwrap();
+        assert_eq!((r["tick_batches"].as_u64(), r["tick_commands"].as_u64()), (Some(ticks), Some(2 * ticks)), "host {host}: {r}");
+    }
 }
 
 #[test]

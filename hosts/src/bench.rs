@@ -130,7 +130,7 @@ pub fn bench(a: HostsBench) -> anyhow::Result<()> {
     if let Some(ep) = &a.pong {
         return pong(ep, a.secret.as_deref().ok_or_else(|| anyhow!("--secret"))?, a.sizes.as_deref().unwrap_or("141:425"));
     }
-    run(a.ticks)
+    run(a.ticks, a.repeats.max(1))
 }
 
 fn sizes(s: &str) -> anyhow::Result<(usize, usize)> {
@@ -214,9 +214,7 @@ fn pong(ep: &str, secret: &Path, sz: &str) -> anyhow::Result<()> {
 
 /// The bytes of a state and of a command batch of `remote` robots at `arenas` arenas.
 fn message_sizes(robots: usize, remote: usize, arenas: usize) -> (usize, usize) {
-    let state = 1 + crate::wire::STATE_HEADER_BYTES + 4 + robots * arenas * 16;
-    let batch = 5 + remote * (crate::wire::COMMAND_HEADER_BYTES + 4 + arenas * crate::wire::ARENA_COMMAND_BYTES);
-    (state, batch)
+    (crate::wire::state_bytes(robots * arenas), crate::wire::batch_bytes(remote, arenas))
 }
 
 /// One measured configuration: `1 + followers` robots over `hosts` hosts (the world's and
@@ -343,49 +341,58 @@ fn per_tick_us(v: f64, m: &Measured) -> f64 {
     v / m.summary.ticks.max(1) as f64 * 1e6
 }
 
-/// The table of 1 leader + 5 followers on one host and on two, with the raw round trip.
-fn small_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize) -> anyhow::Result<()> {
-    println!("| zenoh raw round trip, one at a time | bytes out / back | p50 (us) | p99 (us) |");
-    println!("|---|---|---|---|");
-    let mut raws = vec![];
+/// The median of `v`.
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
+    }
+}
+
+/// The table of 1 leader + 5 followers on one host and on two, with the raw round trip: at each
+/// B, `repeats` rounds of (raw round trip, one host, two hosts) back to back, each round's excess
+/// of the two-host tick over the one-host tick + the raw round trip, and their median.
+fn small_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize, repeats: usize) -> anyhow::Result<()> {
+    println!("| 1 leader + 5 followers, lock-step | B | round | zenoh raw round trip p50 / p99 (us) | one host: tick p50 / p99 (us) | followers on host b: tick p50 / p99 (us) | excess over one host + raw, p50 (us) | whole tick p50, one / two hosts (us) | state B/s, msg/s (to b) | batch B/s, msg/s (from b) | commands per batch | relays' CPU per tick (us): world host, robot host |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for arenas in [1usize, 32] {
         let (out, back) = message_sizes(6, 5, arenas);
-        let p = raw(em, exe, dir, ticks, out, back)?;
-        println!("| a state out, 5 robots' command batch back, B = {arenas} | {out} / {back} | {:.1} | {:.1} |", p.p50, p.p99);
-        raws.push(p);
-    }
-    println!();
-    println!("| lock-step tick, 1 leader + 5 followers | B | tick p50 (us) | tick p99 (us) | whole tick p50 (us) | 2 hosts - 1 host, p50 (us) | zenoh raw p50 (us) | excess over 1 host + raw (us) | state B/s, msg/s (to host b) | batch B/s, msg/s (from b) | commands per batch | relays' CPU per tick (us): world host, robot host |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
-    for (i, arenas) in [1usize, 32].into_iter().enumerate() {
-        let one = tick_run(em, exe, dir, Config { followers: 5, arenas, hosts: 1, per_host: 0 }, ticks)?;
-        let o = &one.summary;
-        println!(
-            "| all on one host | {arenas} | {:.1} | {:.1} | {:.1} | | | | | | | |",
-            o.tick_latency_us.p50, o.tick_latency_us.p99, o.tick_total_us.p50
-        );
-        let two = tick_run(em, exe, dir, Config { followers: 5, arenas, hosts: 2, per_host: 5 }, ticks)?;
-        let (t, wr) = (&two.summary, &two.world);
-        let batches = num(wr, "batches");
-        let cpu_world = per_tick_us(num(wr, "cpu_s"), &two);
-        let cpu_host = per_tick_us(num(&two.robot_hosts[0], "cpu_s"), &two);
-        println!(
-            "| followers on host b | {arenas} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.0}, {:.0} | {:.0}, {:.0} | {:.2} | {cpu_world:.1}, {cpu_host:.1} |",
-            t.tick_latency_us.p50,
-            t.tick_latency_us.p99,
-            t.tick_total_us.p50,
-            t.tick_latency_us.p50 - o.tick_latency_us.p50,
-            raws[i].p50,
-            t.tick_latency_us.p50 - o.tick_latency_us.p50 - raws[i].p50,
-            per_s(num(wr, "state_bytes"), &two),
-            per_s(num(wr, "states"), &two),
-            per_s(num(wr, "batch_bytes"), &two),
-            per_s(batches, &two),
-            num(wr, "commands") / batches.max(1.0),
-        );
-        if t.deadline_misses > 0 {
-            println!("(the two-host run at B = {arenas} missed {} deadlines)", t.deadline_misses);
+        let mut excess = vec![];
+        for round in 1..=repeats {
+            let p = raw(em, exe, dir, ticks, out, back)?;
+            let one = tick_run(em, exe, dir, Config { followers: 5, arenas, hosts: 1, per_host: 0 }, ticks)?;
+            let two = tick_run(em, exe, dir, Config { followers: 5, arenas, hosts: 2, per_host: 5 }, ticks)?;
+            let (o, t, wr) = (&one.summary, &two.summary, &two.world);
+            let e = t.tick_latency_us.p50 - o.tick_latency_us.p50 - p.p50;
+            excess.push(e);
+            let batches = num(wr, "batches");
+            println!(
+                "| | {arenas} | {round} | {:.1} / {:.1} | {:.1} / {:.1} | {:.1} / {:.1} | {e:.1} | {:.1} / {:.1} | {:.0}, {:.0} | {:.0}, {:.0} | {:.2} | {:.1}, {:.1} |",
+                p.p50,
+                p.p99,
+                o.tick_latency_us.p50,
+                o.tick_latency_us.p99,
+                t.tick_latency_us.p50,
+                t.tick_latency_us.p99,
+                o.tick_total_us.p50,
+                t.tick_total_us.p50,
+                per_s(num(wr, "state_bytes"), &two),
+                per_s(num(wr, "states"), &two),
+                per_s(num(wr, "batch_bytes"), &two),
+                per_s(batches, &two),
+                num(wr, "commands") / batches.max(1.0),
+                per_tick_us(num(wr, "cpu_s"), &two),
+                per_tick_us(num(&two.robot_hosts[0], "cpu_s"), &two),
+            );
+            if t.deadline_misses > 0 {
+                println!("(the two-host run at B = {arenas} missed {} deadlines)", t.deadline_misses);
+            }
         }
+        let lo = excess.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = excess.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        println!("| | {arenas} | median of {repeats} | | | | {:.1} (range {lo:.1} to {hi:.1}) | | | | | |", median(&mut excess));
     }
     Ok(())
 }
@@ -393,7 +400,7 @@ fn small_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize) -> anyho
 /// The table of 200 robots on 1, 2 and 4 hosts (the robots split evenly, the world's host
 /// keeping the leader and the rest).
 fn large_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize, arenas_set: &[usize]) -> anyhow::Result<()> {
-    println!("| lock-step tick, 200 robots | hosts (robots each: world's host, robot hosts) | B | tick p50 (us) | tick p99 (us) | whole tick p50 (us) | p50 / 1 host | per robot host: state B/s, msg/s in | batch B/s, msg/s out | commands per batch | batches short at the deadline | relays' CPU per tick (us): world host, each robot host |");
+    println!("| lock-step tick, 200 robots | hosts (robots each: world's host, robot hosts) | B | tick p50 (us) | tick p99 (us) | whole tick p50 (us) | p50 / 1 host | per robot host: state B/s, msg/s in | batch B/s, msg/s out | batches per tick, commands per tick batch | batches short at the deadline | relays' CPU per tick (us): world host, each robot host |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for &arenas in arenas_set {
         let mut base = None;
@@ -407,8 +414,9 @@ fn large_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize, arenas_s
             let place =
                 if hosts == 1 { "1 (200)".to_string() } else { format!("{hosts} ({}, {per_host} each)", 200 - per_host * (hosts - 1)) };
             let mean = |k: &str| m.robot_hosts.iter().map(|h| num(h, k)).sum::<f64>() / m.robot_hosts.len().max(1) as f64;
-            let (states, sbytes, batches, bbytes, cmds) =
-                (mean("states"), mean("state_bytes"), mean("batches"), mean("batch_bytes"), mean("commands"));
+            let (states, sbytes, batches, bbytes) = (mean("states"), mean("state_bytes"), mean("batches"), mean("batch_bytes"));
+            // the batches that answered a tick (the others: greetings at the start, late commands)
+            let (tick_batches, tick_commands) = (mean("tick_batches"), mean("tick_commands"));
             let short: f64 = m.robot_hosts.iter().map(|h| num(h, "partial_batches")).sum();
             let cpu_world = per_tick_us(num(&m.world, "cpu_s"), &m);
             let cpu_host = per_tick_us(mean("cpu_s"), &m);
@@ -419,7 +427,7 @@ fn large_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize, arenas_s
                 );
             } else {
                 println!(
-                    "| | {place} | {arenas} | {:.1} | {:.1} | {:.1} | {:.2} | {:.0}, {:.0} | {:.0}, {:.0} | {:.1} | {short:.0} | {cpu_world:.1}, {cpu_host:.1} |",
+                    "| | {place} | {arenas} | {:.1} | {:.1} | {:.1} | {:.2} | {:.0}, {:.0} | {:.0}, {:.0} | {:.3}, {:.1} | {short:.0} | {cpu_world:.1}, {cpu_host:.1} |",
                     t.tick_latency_us.p50,
                     t.tick_latency_us.p99,
                     t.tick_total_us.p50,
@@ -428,7 +436,8 @@ fn large_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize, arenas_s
                     per_s(states, &m),
                     per_s(bbytes, &m),
                     per_s(batches, &m),
-                    cmds / batches.max(1.0),
+                    tick_batches / t.ticks.max(1) as f64,
+                    tick_commands / tick_batches.max(1.0),
                 );
             }
             if t.deadline_misses > 0 {
@@ -440,7 +449,7 @@ fn large_table(em: &mut Emulated, exe: &Path, dir: &Path, ticks: usize, arenas_s
 }
 
 /// The whole bench.
-fn run(ticks: usize) -> anyhow::Result<()> {
+fn run(ticks: usize, repeats: usize) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
     let dir: PathBuf = std::env::temp_dir().join(format!("swarm-bench-hosts-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -454,7 +463,7 @@ fn run(ticks: usize) -> anyhow::Result<()> {
                 if low_latency { "zenoh's low-latency transport (SWARM_ZENOH_LOWLATENCY=1)" } else { "zenoh's default transport" };
             println!();
             println!("{transport}:");
-            small_table(&mut em, &exe, &dir, ticks)?;
+            small_table(&mut em, &exe, &dir, ticks, repeats)?;
             println!();
             // a state of 200 robots at B = 32 (102 KiB) is more than the low-latency
             // transport's one 64 KiB batch

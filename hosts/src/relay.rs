@@ -8,10 +8,9 @@
 //!
 //! On a robot host ([`HostRelay`]) the relay has created the run's `state`, `state_ev`,
 //! `cmd/<id>` and `cmd_ev` services as the world does on its host. Zenoh's receiving thread
-//! publishes each state that comes into the local `state` and wakes the robots; the relay's own
-//! thread, woken by the robots' commands (and once by the tick's start, with an event id past
-//! every robot's), collects them until every local robot answered the tick (or the batch
-//! deadline passed) and sends them as one batch. Before the first state and between ticks it
+//! publishes each state that comes into the local `state`, notes the tick and wakes the robots;
+//! the relay's own thread, woken by the robots' commands, collects them until every local robot
+//! answered the tick (or the batch deadline passed) and sends them as one batch. Before the first state and between ticks it
 //! forwards what comes (the robots' greetings, late commands) in batches too.
 //!
 //! The ports written from zenoh's threads are of the service type [`SvcSync`] (their shared
@@ -52,6 +51,12 @@ pub struct RelayStats {
     pub refused: u64,
     /// Ticks whose batch went out at the deadline, without every local robot's command.
     pub partial_batches: u64,
+    /// Batches that answered a tick (robot host; the others carry greetings and late commands).
+    #[serde(default)]
+    pub tick_batches: u64,
+    /// Commands in them.
+    #[serde(default)]
+    pub tick_commands: u64,
     /// CPU time of the relay's work, seconds: its threads and its callbacks on zenoh's
     /// threads (not zenoh's own work).
     pub cpu_s: f64,
@@ -378,9 +383,6 @@ struct TickStart {
 struct StatesIn {
     state: ipc::StatePublisher<SvcSync>,
     state_ev: Notifier<SvcSync>,
-    /// `cmd_ev`, to tell the relay's thread that a tick began (event id `tick_id`).
-    tick_ev: Notifier<SvcSync>,
-    tick_id: usize,
     max_poses: usize,
     tick: Arc<Mutex<Option<TickStart>>>,
     stats: Arc<Mutex<RelayStats>>,
@@ -413,8 +415,7 @@ impl StatesIn {
                         if let Ok(mut t) = self.tick.lock() {
                             *t = Some(TickStart { tick: h.tick, answered, at: Instant::now() });
                         }
-                        // the relay's thread learns of the tick before any robot can answer it
-                        let _ = self.tick_ev.notify_with_custom_event_id(EventId::new(self.tick_id));
+                        // the tick is known before any robot can answer it
                         let _ = self.state_ev.notify();
                     }
                 }
@@ -438,14 +439,11 @@ fn host_loop(
     ready: mpsc::Sender<Result<(), String>>,
 ) {
     let tick: Arc<Mutex<Option<TickStart>>> = Arc::new(Mutex::new(None));
-    // cmd_ev's event ids go up to the run's robot count: one past every robot's id
-    let tick_id = side.cap.robots;
     let set_up = || -> Result<_, String> {
         let ns = Namespace::new(&side.tag).map_err(|e| e.to_string())?;
         let node = ns.node_of::<SvcSync>("relay").map_err(|e| e.to_string())?;
         let names = ServiceNames::new(side.prefix.clone());
         let ports = ipc::host_relay_ports(&node, &names, side.cap, &side.robots).map_err(|e| e.to_string())?;
-        let tick_ev = ipc::command_event_notifier(&node, &names).map_err(|e| e.to_string())?;
         let publisher = session
             .declare_publisher(cmd_key(&side.host))
             .congestion_control(CongestionControl::Block)
@@ -454,15 +452,7 @@ fn host_loop(
             .wait()
             .map_err(|e| format!("cannot declare the command publisher: {e}"))?;
         let ipc::HostRelayPorts { state, state_ev, cmd, cmd_ev } = ports;
-        let handler = Mutex::new(StatesIn {
-            state,
-            state_ev,
-            tick_ev,
-            tick_id,
-            max_poses: side.cap.poses.max(1),
-            tick: tick.clone(),
-            stats: stats.clone(),
-        });
+        let handler = Mutex::new(StatesIn { state, state_ev, max_poses: side.cap.poses.max(1), tick: tick.clone(), stats: stats.clone() });
         let states = session
             .declare_subscriber(STATE_KEY)
             .callback(move |sample| {
@@ -484,7 +474,7 @@ fn host_loop(
             return;
         }
     };
-    let mut c = Collector::new(&cmd, side.cap.robots, tick_id);
+    let mut c = Collector::new(&cmd, side.cap.robots);
     let mut cpu0 = thread_cpu_s();
     let mut last_scan = Instant::now();
     while !stop.load(Ordering::Relaxed) {
@@ -500,10 +490,9 @@ fn host_loop(
         if all {
             last_scan = Instant::now();
         }
-        if c.ids.contains(&tick_id) {
-            if let Some(t) = tick.lock().ok().and_then(|t| *t) {
-                c.begin(t, side.batch_deadline, &publisher, &stats);
-            }
+        // a tick's first command (or, when none comes, the timeout) shows that it began
+        if let Some(t) = tick.lock().ok().and_then(|t| *t) {
+            c.begin(t, side.batch_deadline, &publisher, &stats);
         }
         c.drain(all);
         c.finish(&publisher, &stats);
@@ -531,30 +520,19 @@ struct Collector<'a> {
     /// The tick being collected and its deadline.
     tick: Option<u64>,
     until: Option<Instant>,
-    tick_id: usize,
     ids: Vec<usize>,
     batch: Batch,
 }
 
 impl<'a> Collector<'a> {
-    fn new(cmd: &'a [(usize, ipc::CommandSubscriber<SvcSync>)], robots: usize, tick_id: usize) -> Self {
+    fn new(cmd: &'a [(usize, ipc::CommandSubscriber<SvcSync>)], robots: usize) -> Self {
         let mut slot: Vec<Option<usize>> = vec![None; robots];
         for (k, (r, _)) in cmd.iter().enumerate() {
             if let Some(s) = slot.get_mut(*r) {
                 *s = Some(k);
             }
         }
-        Collector {
-            cmd,
-            slot,
-            answered: vec![false; cmd.len()],
-            missing: 0,
-            tick: None,
-            until: None,
-            tick_id,
-            ids: vec![],
-            batch: Batch::new(),
-        }
+        Collector { cmd, slot, answered: vec![false; cmd.len()], missing: 0, tick: None, until: None, ids: vec![], batch: Batch::new() }
     }
 
     /// A new tick came: what is left of the last one goes (short), then its commands are awaited.
@@ -580,7 +558,7 @@ impl<'a> Collector<'a> {
         let ks: Vec<usize> = if all {
             (0..self.cmd.len()).collect()
         } else {
-            self.ids.iter().filter(|&&r| r != self.tick_id).filter_map(|&r| self.slot.get(r).copied().flatten()).collect()
+            self.ids.iter().filter_map(|&r| self.slot.get(r).copied().flatten()).collect()
         };
         for k in ks {
             while let Ok(Some(s)) = self.cmd[k].1.receive() {
@@ -607,7 +585,8 @@ impl<'a> Collector<'a> {
 
     /// Sends the batch, when it holds a command; the tick is then done.
     fn send(&mut self, publisher: &zenoh::pubsub::Publisher<'_>, stats: &Mutex<RelayStats>, short: bool) {
-        if self.until.take().is_some() && short {
+        let for_tick = self.until.take().is_some();
+        if for_tick && short {
             if let Ok(mut s) = stats.lock() {
                 s.partial_batches += 1;
             }
@@ -622,6 +601,8 @@ impl<'a> Collector<'a> {
                     s.batches += 1;
                     s.batch_bytes += self.batch.bytes().len() as u64;
                     s.commands += self.batch.len() as u64;
+                    s.tick_batches += u64::from(for_tick);
+                    s.tick_commands += if for_tick { self.batch.len() as u64 } else { 0 };
                 }
                 Err(e) => tracing::warn!("relay: cannot send the command batch: {e}"),
             }

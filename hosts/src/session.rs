@@ -69,13 +69,34 @@ pub fn config(ends: &Endpoints, secret: &Path) -> Result<zenoh::Config, String> 
     set("transport/auth/usrpwd/dictionary_file", json(dict))?;
     // zenoh's low-latency transport (no QoS queues, no fragmentation: every message must fit
     // one 64 KiB batch), when every host of the run asks for it
-    if std::env::var("SWARM_ZENOH_LOWLATENCY").is_ok_and(|v| v == "1") {
+    if low_latency() {
         set("transport/unicast/lowlatency", "true".into())?;
         set("transport/unicast/qos/enabled", "false".into())?;
     }
     // zenoh's own tracing and admin space stay out of the run
     set("adminspace/enabled", "false".into())?;
     Ok(c)
+}
+
+/// True when this process asks for zenoh's low-latency transport (`SWARM_ZENOH_LOWLATENCY=1`).
+pub fn low_latency() -> bool {
+    std::env::var("SWARM_ZENOH_LOWLATENCY").is_ok_and(|v| v == "1")
+}
+
+/// The most bytes one message may have on the low-latency transport: its one batch of 64 KiB
+/// less room for zenoh's framing.
+pub const LOW_LATENCY_MAX_MESSAGE: usize = 65_000;
+
+/// Why a run's messages do not fit the low-latency transport (`state`, `batch`: their bytes).
+pub fn fits_low_latency(state: usize, batch: usize) -> Result<(), String> {
+    let (what, n) = if state >= batch { ("a state", state) } else { ("a command batch", batch) };
+    if n > LOW_LATENCY_MAX_MESSAGE {
+        return Err(format!(
+            "{what} of this run is {n} bytes, more than zenoh's low-latency transport carries in one message \
+             ({LOW_LATENCY_MAX_MESSAGE}); unset SWARM_ZENOH_LOWLATENCY or run fewer robots or arenas per host"
+        ));
+    }
+    Ok(())
 }
 
 /// Opens a session with `config`.
@@ -86,6 +107,16 @@ pub fn open(config: zenoh::Config) -> Result<zenoh::Session, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_message_beyond_the_low_latency_transports_batch_is_refused() {
+        assert!(fits_low_latency(crate::wire::state_bytes(6), crate::wire::batch_bytes(5, 1)).is_ok());
+        // 200 robots at B = 32: a state of 102 445 bytes
+        let e = fits_low_latency(crate::wire::state_bytes(200 * 32), crate::wire::batch_bytes(10, 32)).unwrap_err();
+        assert!(e.starts_with("a state of this run is 102445 bytes"), "{e}");
+        let e = fits_low_latency(100, crate::wire::batch_bytes(1000, 2)).unwrap_err();
+        assert!(e.starts_with("a command batch"), "{e}");
+    }
 
     #[test]
     fn a_secret_is_user_and_password() {

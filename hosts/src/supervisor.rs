@@ -96,6 +96,12 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         connect: hosts_params.remote.iter().filter_map(|h| h.endpoint.clone()).collect(),
         connect_timeout_ms: run.join_timeout.as_millis() as u64,
     };
+    if session::low_latency() {
+        let robots = run.placement.len();
+        let arenas = run.scenario.run.arenas.clamp(1, runtime::msg::MAX_ARENAS);
+        let most_on_a_host = (0..names.len()).map(|k| run.placement.iter().filter(|p| **p == Some(k)).count()).max().unwrap_or(0);
+        session::fits_low_latency(wire::state_bytes(robots * arenas), wire::batch_bytes(most_on_a_host, arenas))?;
+    }
     let config = session::config(&ends, &run.secret)?;
     let session = session::open(config).map_err(|e| {
         if ends.connect.is_empty() {

@@ -18,6 +18,16 @@ pub const COMMAND_HEADER_BYTES: usize = 24;
 /// Bytes of an encoded [`ArenaCommand`].
 pub const ARENA_COMMAND_BYTES: usize = 56;
 
+/// The bytes of a state message of `poses` poses.
+pub fn state_bytes(poses: usize) -> usize {
+    1 + STATE_HEADER_BYTES + 4 + poses * 16
+}
+
+/// The bytes of a command batch of `commands` commands of `arenas` arenas each.
+pub fn batch_bytes(commands: usize, arenas: usize) -> usize {
+    5 + commands * (COMMAND_HEADER_BYTES + 4 + arenas * ARENA_COMMAND_BYTES)
+}
+
 /// A message that is not what its writer writes.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("malformed {what}: {why}")]
@@ -73,7 +83,7 @@ impl<'a> Reader<'a> {
 /// Appends a state: its header, then its poses.
 pub fn encode_state(out: &mut Vec<u8>, h: &StateHeader, poses: &[Pose]) {
     out.clear();
-    out.reserve(1 + STATE_HEADER_BYTES + 4 + poses.len() * 16);
+    out.reserve(state_bytes(poses.len()));
     out.push(STATE_TAG);
     out.extend_from_slice(&h.version.to_le_bytes());
     out.extend_from_slice(&h.flags.to_le_bytes());
@@ -346,6 +356,7 @@ mod tests {
         let poses: Vec<Pose> = (0..6).map(|i| Pose { x: i as f64 * 0.1, y: -(i as f64) }).collect();
         let mut out = vec![];
         encode_state(&mut out, &h, &poses);
+        assert_eq!(out.len(), state_bytes(6));
         let (back, n) = decode_state_header(&out, 6).unwrap();
         assert_eq!((back, n), (h, 6));
         assert_eq!((0..n).map(|i| state_pose(&out, i)).collect::<Vec<_>>(), poses);
@@ -361,6 +372,8 @@ mod tests {
         let a = ArenaCommand { heading: 3, reserved: 0, velocity: [0.1, -0.2], values: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, f32::NAN] };
         b.push(&CommandHeader::new(4, 10, 2), &[a, ArenaCommand::default()]);
         b.push(&CommandHeader::new(5, 10, 1), &[a]);
+        // two commands: one of two arenas, one of one
+        assert_eq!(b.bytes().len(), batch_bytes(2, 1) + ARENA_COMMAND_BYTES);
         let mut got = vec![];
         assert_eq!(decode_batch(b.bytes(), |h, c| got.push((*h, c.to_vec()))).unwrap(), 2);
         assert_eq!(got[0].0, CommandHeader::new(4, 10, 2));

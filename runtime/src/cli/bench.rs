@@ -13,6 +13,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         BenchWhat::Hosts => match crate::supervisor::remote::plugin() {
             Some(p) => p.bench(crate::supervisor::remote::HostsBench {
                 ticks: a.ticks,
+                repeats: a.repeats,
                 ping: a.zenoh_ping,
                 pong: a.zenoh_pong,
                 secret: a.secret,
@@ -32,10 +33,10 @@ pub struct BenchArgs {
     /// Training episodes for the protocol timing.
     #[arg(long, default_value_t = 4000)]
     episodes: usize,
-    /// Ticks per measured configuration (ipc, record).
+    /// Ticks per measured configuration (ipc, record, hosts).
     #[arg(long, default_value_t = 2000)]
     ticks: usize,
-    /// Runs per configuration, interleaved (record).
+    /// Runs per configuration, interleaved (record; hosts: of 1 + 5 robots).
     #[arg(long, default_value_t = 3)]
     repeats: usize,
     /// (internal, hosts) The ping side of the raw zenoh round trip, listening here.
@@ -64,7 +65,8 @@ pub enum BenchWhat {
     /// The recorder's cost: tick latency and training throughput with the recorder off and
     /// on, interleaved in one session (`--episodes` training episodes, default 4000).
     Record,
-    /// Robots on other hosts (two network namespaces, root): zenoh's raw round trip between
-    /// them vs the tick of 1 + 5 robots on 1 and 2 hosts, B = 1 and 32.
+    /// Robots on other hosts (four network namespaces, root): zenoh's raw round trip between
+    /// two vs the tick of 1 + 5 robots on 1 and 2 hosts, and of 200 robots on 1, 2 and 4 hosts,
+    /// B = 1 and 32.
     Hosts,
 }

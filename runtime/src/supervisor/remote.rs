@@ -75,6 +75,8 @@ pub trait HostsPlugin: Sync {
 pub struct HostsBench {
     /// Ticks per measured configuration.
     pub ticks: usize,
+    /// Interleaved runs of each configuration of 1 + 5 robots.
+    pub repeats: usize,
     /// The ping side of the raw round trip (internal), listening on this endpoint.
     pub ping: Option<String>,
     /// The pong side (internal), connecting to this endpoint.

@@ -234,12 +234,6 @@ pub fn host_relay_ports<S: Service>(
     Ok(HostRelayPorts { state, state_ev, cmd, cmd_ev })
 }
 
-/// A notifier of `cmd_ev` (the service exists) beside the robots'.
-pub fn command_event_notifier<S: Service>(node: &Node<S>, names: &ServiceNames) -> Result<Notifier<S>, IpcError> {
-    let svc = node.service_builder(&names.name("cmd_ev")?).event().open().map_err(err("cannot open the command event service"))?;
-    svc.notifier_builder().create().map_err(err("cannot create a command notifier"))
-}
-
 /// The world host's relay's side of the states: a subscriber of the world's states like a
 /// robot's, woken like one.
 pub struct WorldRelayStatePorts {
