@@ -244,6 +244,8 @@ fn host_name(k: usize) -> String {
 fn tick_run(em: &mut Emulated, exe: &Path, dir: &Path, c: Config, ticks: usize) -> anyhow::Result<Measured> {
     let name = format!("r{}-h{}-b{}{}", c.followers + 1, c.hosts, c.arenas, if em.low_latency { "-ll" } else { "" });
     let run = dir.join(&name);
+    // a round before this one left its folder, and its secret would be taken for this run's
+    let _ = std::fs::remove_dir_all(&run);
     let port = 7447;
     let episodes = ticks.div_ceil(100).max(1);
     let mut text = format!(
