@@ -24,7 +24,7 @@ use crate::session::{cmd_key, STATE_KEY};
 use crate::wire::{self, Batch};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
-use runtime::msg::{Pose, FLAG_EPISODE_END, FLAG_STOP};
+use runtime::msg::{Pose, FLAG_EPISODE_END, FLAG_STOP, HELLO_TICK};
 use runtime::transport::{self as ipc, Capacity, Namespace, ServiceNames, SvcSync};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -373,6 +373,8 @@ impl HostRelay {
 /// A tick's state as it came to a robot host.
 #[derive(Debug, Clone, Copy)]
 struct TickStart {
+    /// The how-manieth state this host received: a new one is a new tick whatever its number.
+    seq: u64,
     tick: u64,
     /// Not an episode's end or the stop: the robots answer it.
     answered: bool,
@@ -385,11 +387,13 @@ struct StatesIn {
     state_ev: Notifier<SvcSync>,
     max_poses: usize,
     tick: Arc<Mutex<Option<TickStart>>>,
+    seq: u64,
     stats: Arc<Mutex<RelayStats>>,
 }
 
 impl StatesIn {
-    /// Publishes one state into the host's `state`, then wakes the relay's thread and the robots.
+    /// Publishes one state into the host's `state`, notes its tick for the relay's thread, then
+    /// wakes the robots.
     fn publish(&mut self, sample: &zenoh::sample::Sample) {
         let cpu0 = thread_cpu_s();
         let bytes = sample.payload().to_bytes();
@@ -412,8 +416,9 @@ impl StatesIn {
                     Err(e) => tracing::warn!("relay: cannot publish the state of tick {}: {e}", h.tick),
                     Ok(_) => {
                         let answered = h.flags & (FLAG_EPISODE_END | FLAG_STOP) == 0;
+                        self.seq += 1;
                         if let Ok(mut t) = self.tick.lock() {
-                            *t = Some(TickStart { tick: h.tick, answered, at: Instant::now() });
+                            *t = Some(TickStart { seq: self.seq, tick: h.tick, answered, at: Instant::now() });
                         }
                         // the tick is known before any robot can answer it
                         let _ = self.state_ev.notify();
@@ -452,7 +457,8 @@ fn host_loop(
             .wait()
             .map_err(|e| format!("cannot declare the command publisher: {e}"))?;
         let ipc::HostRelayPorts { state, state_ev, cmd, cmd_ev } = ports;
-        let handler = Mutex::new(StatesIn { state, state_ev, max_poses: side.cap.poses.max(1), tick: tick.clone(), stats: stats.clone() });
+        let handler =
+            Mutex::new(StatesIn { state, state_ev, max_poses: side.cap.poses.max(1), tick: tick.clone(), seq: 0, stats: stats.clone() });
         let states = session
             .declare_subscriber(STATE_KEY)
             .callback(move |sample| {
@@ -490,11 +496,12 @@ fn host_loop(
         if all {
             last_scan = Instant::now();
         }
-        // a tick's first command (or, when none comes, the timeout) shows that it began
+        c.drain(all);
+        // a tick's first command (or, when none comes, the timeout) shows that it began; read
+        // after the drain, so that no command drained is of a tick not yet seen
         if let Some(t) = tick.lock().ok().and_then(|t| *t) {
             c.begin(t, side.batch_deadline, &publisher, &stats);
         }
-        c.drain(all);
         c.finish(&publisher, &stats);
         if let Ok(mut s) = stats.lock() {
             let now = thread_cpu_s();
@@ -515,9 +522,10 @@ struct Collector<'a> {
     cmd: &'a [(usize, ipc::CommandSubscriber<SvcSync>)],
     /// Robot id -> index in `cmd`.
     slot: Vec<Option<usize>>,
-    answered: Vec<bool>,
-    missing: usize,
-    /// The tick being collected and its deadline.
+    /// The tick of each robot's last command.
+    last: Vec<Option<u64>>,
+    /// The last state seen (`TickStart::seq`), the tick being collected and its deadline.
+    seq: u64,
     tick: Option<u64>,
     until: Option<Instant>,
     ids: Vec<usize>,
@@ -532,28 +540,27 @@ impl<'a> Collector<'a> {
                 *s = Some(k);
             }
         }
-        Collector { cmd, slot, answered: vec![false; cmd.len()], missing: 0, tick: None, until: None, ids: vec![], batch: Batch::new() }
+        Collector { cmd, slot, last: vec![None; cmd.len()], seq: 0, tick: None, until: None, ids: vec![], batch: Batch::new() }
     }
 
     /// A new tick came: what is left of the last one goes (short), then its commands are awaited.
     fn begin(&mut self, t: TickStart, deadline: Duration, publisher: &zenoh::pubsub::Publisher<'_>, stats: &Mutex<RelayStats>) {
-        if self.tick == Some(t.tick) && t.answered {
+        if t.seq == self.seq {
             return;
         }
+        self.seq = t.seq;
         if self.until.is_some() {
             self.send(publisher, stats, true);
         }
         if !t.answered {
             return;
         }
-        self.answered.iter_mut().for_each(|a| *a = false);
-        self.missing = self.answered.len();
         self.tick = Some(t.tick);
         self.until = Some(t.at + deadline);
     }
 
     /// Takes what waits in the subscribers of the robots whose event fired (all of them with
-    /// `all`) into the batch; marks those that answered the tick being collected.
+    /// `all`) into the batch, noting each robot's last tick.
     fn drain(&mut self, all: bool) {
         let ks: Vec<usize> = if all {
             (0..self.cmd.len()).collect()
@@ -564,9 +571,9 @@ impl<'a> Collector<'a> {
             while let Ok(Some(s)) = self.cmd[k].1.receive() {
                 let h = *s.user_header();
                 self.batch.push(&h, s.payload());
-                if self.until.is_some() && self.tick == Some(h.tick) && !self.answered[k] {
-                    self.answered[k] = true;
-                    self.missing -= 1;
+                // the greetings carry HELLO_TICK, above every tick
+                if h.tick != HELLO_TICK {
+                    self.last[k] = self.last[k].max(Some(h.tick));
                 }
             }
         }
@@ -575,8 +582,9 @@ impl<'a> Collector<'a> {
     /// Sends the batch when every local robot answered the tick or its deadline passed, or
     /// when no tick is being collected (greetings, late commands).
     fn finish(&mut self, publisher: &zenoh::pubsub::Publisher<'_>, stats: &Mutex<RelayStats>) {
+        let all_answered = self.last.iter().all(|&t| t.is_some() && t == self.tick);
         match self.until {
-            Some(_) if self.missing == 0 => self.send(publisher, stats, false),
+            Some(_) if all_answered => self.send(publisher, stats, false),
             Some(u) if Instant::now() >= u => self.send(publisher, stats, true),
             Some(_) => {}
             None => self.send(publisher, stats, false),
