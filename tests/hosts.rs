@@ -17,6 +17,8 @@ struct Net {
     a: String,
     b: String,
     c: Option<String>,
+    /// Every process on zenoh's low-latency transport (`SWARM_ZENOH_LOWLATENCY=1`).
+    low_latency: bool,
     /// 10.231.K.0/24
     k: u8,
     procs: Vec<Child>,
@@ -35,7 +37,7 @@ impl Net {
             return None;
         }
         let tag = std::process::id() % 100_000;
-        let net = Net { a: format!("swt{tag}k{k}a"), b: format!("swt{tag}k{k}b"), c: None, k, procs: vec![] };
+        let net = Net { a: format!("swt{tag}k{k}a"), b: format!("swt{tag}k{k}b"), c: None, low_latency: false, k, procs: vec![] };
         let (va, vb) = (format!("sw{k}a{tag}"), format!("sw{k}b{tag}"));
         let steps = [
             format!("ip netns add {}", net.a),
@@ -110,6 +112,9 @@ impl Net {
         let ns = self.ns(host);
         let _ = std::fs::create_dir_all("/tmp/iceoryx2");
         let mut c = Command::new("ip");
+        if self.low_latency {
+            c.env("SWARM_ZENOH_LOWLATENCY", "1");
+        }
         c.args(["netns", "exec", ns, "unshare", "-m", "--propagation", "private", "sh", "-c"])
             .arg("mount -t tmpfs swarm-shm /dev/shm && mount -t tmpfs swarm-iox /tmp/iceoryx2 && exec \"$0\" \"$@\"")
             .arg(env!("CARGO_BIN_EXE_swarm"))
@@ -417,6 +422,52 @@ fn a_lock_step_run_over_three_hosts_writes_the_trace_of_one_host_byte_for_byte()
         let r: serde_json::Value = serde_json::from_str(&read(&run.join(format!("relay-{host}-stats.json")))).unwrap();
         assert_eq!((r["tick_batches"].as_u64(), r["tick_commands"].as_u64()), (Some(ticks), Some(2 * ticks)), "host {host}: {r}");
     }
+}
+
+#[test]
+fn on_the_low_latency_transport_a_batch_too_big_for_one_message_goes_in_parts_and_a_state_too_big_is_refused() {
+    let Some(mut net) =
+        Net::new(21, "on_the_low_latency_transport_a_batch_too_big_for_one_message_goes_in_parts_and_a_state_too_big_is_refused")
+    else {
+        return;
+    };
+    net.low_latency = true;
+    let dir = temp_dir("hosts-lowlatency");
+    let ep = format!("tcp/{}:7447", net.addr('a'));
+    // 40 followers on b at B = 32: a state of 21 037 bytes fits one message, their batch of
+    // 72 805 does not
+    let herd = "[herding]\nfollowers = 40\nhorizon = 20\n[run]\npolicy = \"drive\"\narenas = 32\nepisodes = 32\nrecord = false\n";
+    let one = dir.join("one");
+    ok(&["run", scenario_named(&dir, "one.toml", herd).to_str().unwrap(), "--out", one.to_str().unwrap()]);
+    let hosts = format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 40\n");
+    let sc = scenario_named(&dir, "two.toml", &format!("{herd}{hosts}"));
+    let run = dir.join("two");
+    let sup = net.start('a', &["run", sc.to_str().unwrap(), "--out", run.to_str().unwrap()], &dir.join("supervisor"));
+    wait_for_file(&run.join("secret"), Duration::from_secs(30));
+    let work = dir.join("b-work");
+    let secret = run.join("secret");
+    let agent = net.start(
+        'b',
+        &["host", "--connect", &ep, "--secret", secret.to_str().unwrap(), "--name", "b", "--work", work.to_str().unwrap()],
+        &dir.join("agent"),
+    );
+    let rc = (net.wait(sup, Duration::from_secs(180)), net.wait(agent, Duration::from_secs(20)));
+    let logs = format!("supervisor: {}\nagent: {}", read(&dir.join("supervisor.stderr")), read(&dir.join("agent.stderr")));
+    assert_eq!(rc, (Some(0), Some(0)), "{logs}");
+    assert_eq!(sha(&run.join("trace.jsonl")), sha(&one.join("trace.jsonl")), "{logs}");
+    let s = summary(&run);
+    let ticks = s["ticks"].as_u64().unwrap();
+    let b: serde_json::Value = serde_json::from_str(&read(&run.join("relay-b-stats.json"))).unwrap();
+    // every tick's 40 commands (and each robot's greeting) went, in two messages a tick
+    assert_eq!((b["commands"].as_u64(), b["tick_batches"].as_u64()), (Some(40 * ticks + 40), Some(ticks)), "{b}");
+    assert!(b["batches"].as_u64().unwrap() >= 2 * ticks, "{b}");
+    assert_eq!(s["deadline_misses"], 0);
+    // 200 robots at B = 32: a state of 102 445 bytes cannot go
+    let big = scenario_named(&dir, "big.toml", &format!("[herding]\nfollowers = 199\n[run]\narenas = 32\nrecord = false\n{hosts}"));
+    let sup = net.start('a', &["run", big.to_str().unwrap(), "--out", dir.join("big").to_str().unwrap()], &dir.join("big"));
+    assert_eq!(net.wait(sup, Duration::from_secs(60)), Some(1));
+    let err = read(&dir.join("big.stderr"));
+    assert!(err.contains("a state of this run is 102445 bytes"), "{err}");
 }
 
 #[test]

@@ -20,7 +20,7 @@
 //! `express` (not held back to be batched with others), at the real-time priority. Nothing
 //! is put from inside a zenoh callback (a blocking put there waits on zenoh's own threads).
 
-use crate::session::{cmd_key, STATE_KEY};
+use crate::session::{self, cmd_key, STATE_KEY};
 use crate::wire::{self, Batch};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
@@ -51,10 +51,11 @@ pub struct RelayStats {
     pub refused: u64,
     /// Ticks whose batch went out at the deadline, without every local robot's command.
     pub partial_batches: u64,
-    /// Batches that answered a tick (robot host; the others carry greetings and late commands).
+    /// Ticks answered by a batch (robot host; the other batches carry greetings and late
+    /// commands, or the first parts of a tick too big for one message).
     #[serde(default)]
     pub tick_batches: u64,
-    /// Commands in them.
+    /// Commands that answered a tick, in whatever parts they went.
     #[serde(default)]
     pub tick_commands: u64,
     /// CPU time of the relay's work, seconds: its threads and its callbacks on zenoh's
@@ -294,19 +295,22 @@ fn commands_in(
         let ports = ipc::world_relay_command_ports(&node, &names, side.robots, &remote, side.arenas, Duration::from_secs(10))
             .map_err(|e| e.to_string())?;
         let arenas = side.arenas.clamp(1, runtime::msg::MAX_ARENAS);
-        let handler = Mutex::new(CommandsIn { ports, side: side.clone(), arenas, delivered: vec![], stats: stats.clone() });
+        let handler = Arc::new(Mutex::new(Some(CommandsIn { ports, side: side.clone(), arenas, delivered: vec![], stats: stats.clone() })));
+        let h2 = handler.clone();
         let sub = session
             .declare_subscriber("swarm/cmd/*")
             .callback(move |sample| {
-                if let Ok(mut h) = handler.lock() {
-                    h.deliver(&sample);
+                if let Ok(mut h) = h2.lock() {
+                    if let Some(h) = h.as_mut() {
+                        h.deliver(&sample);
+                    }
                 }
             })
             .wait()
             .map_err(|e| format!("cannot subscribe to the command batches: {e}"))?;
-        Ok((node, sub))
+        Ok((node, sub, handler))
     };
-    let (node, sub) = match set_up() {
+    let (node, sub, handler) = match set_up() {
         Ok(v) => {
             let _ = ready.send(Ok(()));
             v
@@ -319,8 +323,10 @@ fn commands_in(
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
     }
-    // no callback runs after this: the ports go with it, then the node
     let _ = sub.undeclare().wait();
+    // a callback still running holds the lock: taking the ports waits for it, and one called
+    // later finds none; the ports go before the node
+    drop(handler.lock().map(|mut h| h.take()));
     drop(node);
 }
 
@@ -405,22 +411,22 @@ impl StatesIn {
                 refused = 1;
             }
             Ok((h, n)) => {
-                received = bytes.len() as u64;
+                let (seq, tick) = (&mut self.seq, &self.tick);
                 let published = self.state.loan_slice_uninit(n.max(1)).map_err(|e| format!("{e:?}")).and_then(|mut s| {
                     *s.user_header_mut() = h;
-                    s.write_from_fn(|i| if i < n { wire::state_pose(&bytes, i) } else { Pose::default() })
-                        .send()
-                        .map_err(|e| format!("{e:?}"))
+                    let s = s.write_from_fn(|i| if i < n { wire::state_pose(&bytes, i) } else { Pose::default() });
+                    // the tick is known before any robot can see the state, even one awake already
+                    *seq += 1;
+                    let answered = h.flags & (FLAG_EPISODE_END | FLAG_STOP) == 0;
+                    if let Ok(mut t) = tick.lock() {
+                        *t = Some(TickStart { seq: *seq, tick: h.tick, answered, at: Instant::now() });
+                    }
+                    s.send().map_err(|e| format!("{e:?}"))
                 });
                 match published {
                     Err(e) => tracing::warn!("relay: cannot publish the state of tick {}: {e}", h.tick),
                     Ok(_) => {
-                        let answered = h.flags & (FLAG_EPISODE_END | FLAG_STOP) == 0;
-                        self.seq += 1;
-                        if let Ok(mut t) = self.tick.lock() {
-                            *t = Some(TickStart { seq: self.seq, tick: h.tick, answered, at: Instant::now() });
-                        }
-                        // the tick is known before any robot can answer it
+                        received = bytes.len() as u64;
                         let _ = self.state_ev.notify();
                     }
                 }
@@ -457,20 +463,29 @@ fn host_loop(
             .wait()
             .map_err(|e| format!("cannot declare the command publisher: {e}"))?;
         let ipc::HostRelayPorts { state, state_ev, cmd, cmd_ev } = ports;
-        let handler =
-            Mutex::new(StatesIn { state, state_ev, max_poses: side.cap.poses.max(1), tick: tick.clone(), seq: 0, stats: stats.clone() });
+        let handler = Arc::new(Mutex::new(Some(StatesIn {
+            state,
+            state_ev,
+            max_poses: side.cap.poses.max(1),
+            tick: tick.clone(),
+            seq: 0,
+            stats: stats.clone(),
+        })));
+        let h2 = handler.clone();
         let states = session
             .declare_subscriber(STATE_KEY)
             .callback(move |sample| {
-                if let Ok(mut h) = handler.lock() {
-                    h.publish(&sample);
+                if let Ok(mut h) = h2.lock() {
+                    if let Some(h) = h.as_mut() {
+                        h.publish(&sample);
+                    }
                 }
             })
             .wait()
             .map_err(|e| format!("cannot subscribe to the states: {e}"))?;
-        Ok((node, cmd, cmd_ev, states, publisher))
+        Ok((node, cmd, cmd_ev, states, handler, publisher))
     };
-    let (node, cmd, cmd_ev, states, publisher) = match set_up() {
+    let (node, cmd, cmd_ev, states, handler, publisher) = match set_up() {
         Ok(v) => {
             let _ = ready.send(Ok(()));
             v
@@ -480,7 +495,8 @@ fn host_loop(
             return;
         }
     };
-    let mut c = Collector::new(&cmd, side.cap.robots);
+    let limit = if session::low_latency() { session::LOW_LATENCY_MAX_MESSAGE } else { usize::MAX };
+    let mut c = Collector::new(&cmd, side.cap.robots, limit);
     let mut cpu0 = thread_cpu_s();
     let mut last_scan = Instant::now();
     while !stop.load(Ordering::Relaxed) {
@@ -496,7 +512,7 @@ fn host_loop(
         if all {
             last_scan = Instant::now();
         }
-        c.drain(all);
+        c.drain(all, &publisher, &stats);
         // a tick's first command (or, when none comes, the timeout) shows that it began; read
         // after the drain, so that no command drained is of a tick not yet seen
         if let Some(t) = tick.lock().ok().and_then(|t| *t) {
@@ -509,8 +525,9 @@ fn host_loop(
             cpu0 = now;
         }
     }
-    // no callback runs after this
     let _ = states.undeclare().wait();
+    // as on the world's host: the callback's ports go (after any call still running) before the node
+    drop(handler.lock().map(|mut h| h.take()));
     drop(c);
     drop(cmd_ev);
     drop(cmd);
@@ -524,6 +541,8 @@ struct Collector<'a> {
     slot: Vec<Option<usize>>,
     /// The tick of each robot's last command.
     last: Vec<Option<u64>>,
+    /// The most bytes a batch may have.
+    limit: usize,
     /// The last state seen (`TickStart::seq`), the tick being collected and its deadline.
     seq: u64,
     tick: Option<u64>,
@@ -533,14 +552,14 @@ struct Collector<'a> {
 }
 
 impl<'a> Collector<'a> {
-    fn new(cmd: &'a [(usize, ipc::CommandSubscriber<SvcSync>)], robots: usize) -> Self {
+    fn new(cmd: &'a [(usize, ipc::CommandSubscriber<SvcSync>)], robots: usize, limit: usize) -> Self {
         let mut slot: Vec<Option<usize>> = vec![None; robots];
         for (k, (r, _)) in cmd.iter().enumerate() {
             if let Some(s) = slot.get_mut(*r) {
                 *s = Some(k);
             }
         }
-        Collector { cmd, slot, last: vec![None; cmd.len()], seq: 0, tick: None, until: None, ids: vec![], batch: Batch::new() }
+        Collector { cmd, slot, last: vec![None; cmd.len()], limit, seq: 0, tick: None, until: None, ids: vec![], batch: Batch::new() }
     }
 
     /// A new tick came: what is left of the last one goes (short), then its commands are awaited.
@@ -561,7 +580,7 @@ impl<'a> Collector<'a> {
 
     /// Takes what waits in the subscribers of the robots whose event fired (all of them with
     /// `all`) into the batch, noting each robot's last tick.
-    fn drain(&mut self, all: bool) {
+    fn drain(&mut self, all: bool, publisher: &zenoh::pubsub::Publisher<'_>, stats: &Mutex<RelayStats>) {
         let ks: Vec<usize> = if all {
             (0..self.cmd.len()).collect()
         } else {
@@ -570,10 +589,15 @@ impl<'a> Collector<'a> {
         for k in ks {
             while let Ok(Some(s)) = self.cmd[k].1.receive() {
                 let h = *s.user_header();
+                // a batch never grows past one message of the transport: what is there goes first
+                if !self.batch.is_empty() && self.batch.bytes().len() + wire::batch_bytes(1, s.payload().len()) > self.limit {
+                    let collecting = self.until.is_some();
+                    self.put(publisher, stats, collecting, false);
+                }
                 self.batch.push(&h, s.payload());
                 // the greetings carry HELLO_TICK, above every tick
                 if h.tick != HELLO_TICK {
-                    self.last[k] = self.last[k].max(Some(h.tick));
+                    self.last[k] = Some(h.tick);
                 }
             }
         }
@@ -582,7 +606,7 @@ impl<'a> Collector<'a> {
     /// Sends the batch when every local robot answered the tick or its deadline passed, or
     /// when no tick is being collected (greetings, late commands).
     fn finish(&mut self, publisher: &zenoh::pubsub::Publisher<'_>, stats: &Mutex<RelayStats>) {
-        let all_answered = self.last.iter().all(|&t| t.is_some() && t == self.tick);
+        let all_answered = self.last.iter().all(|&t| t.is_some() && t >= self.tick);
         match self.until {
             Some(_) if all_answered => self.send(publisher, stats, false),
             Some(u) if Instant::now() >= u => self.send(publisher, stats, true),
@@ -599,6 +623,12 @@ impl<'a> Collector<'a> {
                 s.partial_batches += 1;
             }
         }
+        self.put(publisher, stats, for_tick, for_tick);
+    }
+
+    /// Puts the batch on zenoh, when it holds a command (`for_tick`: commands that answer the
+    /// tick; `last`: the tick's last part).
+    fn put(&mut self, publisher: &zenoh::pubsub::Publisher<'_>, stats: &Mutex<RelayStats>, for_tick: bool, last: bool) {
         if self.batch.is_empty() {
             return;
         }
@@ -609,7 +639,7 @@ impl<'a> Collector<'a> {
                     s.batches += 1;
                     s.batch_bytes += self.batch.bytes().len() as u64;
                     s.commands += self.batch.len() as u64;
-                    s.tick_batches += u64::from(for_tick);
+                    s.tick_batches += u64::from(for_tick && last);
                     s.tick_commands += if for_tick { self.batch.len() as u64 } else { 0 };
                 }
                 Err(e) => tracing::warn!("relay: cannot send the command batch: {e}"),

@@ -87,13 +87,13 @@ pub fn low_latency() -> bool {
 /// less room for zenoh's framing.
 pub const LOW_LATENCY_MAX_MESSAGE: usize = 65_000;
 
-/// Why a run's messages do not fit the low-latency transport (`state`, `batch`: their bytes).
-pub fn fits_low_latency(state: usize, batch: usize) -> Result<(), String> {
-    let (what, n) = if state >= batch { ("a state", state) } else { ("a command batch", batch) };
-    if n > LOW_LATENCY_MAX_MESSAGE {
+/// Why a run's state does not fit the low-latency transport (`state`: its bytes). A command
+/// batch that would not is sent in parts by the robot host's relay.
+pub fn fits_low_latency(state: usize) -> Result<(), String> {
+    if state > LOW_LATENCY_MAX_MESSAGE {
         return Err(format!(
-            "{what} of this run is {n} bytes, more than zenoh's low-latency transport carries in one message \
-             ({LOW_LATENCY_MAX_MESSAGE}); unset SWARM_ZENOH_LOWLATENCY or run fewer robots or arenas per host"
+            "a state of this run is {state} bytes, more than zenoh's low-latency transport carries in one message \
+             ({LOW_LATENCY_MAX_MESSAGE}); unset SWARM_ZENOH_LOWLATENCY or run fewer robots or arenas"
         ));
     }
     Ok(())
@@ -109,13 +109,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_message_beyond_the_low_latency_transports_batch_is_refused() {
-        assert!(fits_low_latency(crate::wire::state_bytes(6), crate::wire::batch_bytes(5, 1)).is_ok());
+    fn a_state_beyond_the_low_latency_transports_batch_is_refused() {
+        assert!(fits_low_latency(crate::wire::state_bytes(6)).is_ok());
         // 200 robots at B = 32: a state of 102 445 bytes
-        let e = fits_low_latency(crate::wire::state_bytes(200 * 32), crate::wire::batch_bytes(10, 32)).unwrap_err();
+        let e = fits_low_latency(crate::wire::state_bytes(200 * 32)).unwrap_err();
         assert!(e.starts_with("a state of this run is 102445 bytes"), "{e}");
-        let e = fits_low_latency(100, crate::wire::batch_bytes(1000, 2)).unwrap_err();
-        assert!(e.starts_with("a command batch"), "{e}");
     }
 
     #[test]

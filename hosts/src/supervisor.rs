@@ -97,10 +97,8 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         connect_timeout_ms: run.join_timeout.as_millis() as u64,
     };
     if session::low_latency() {
-        let robots = run.placement.len();
-        let arenas = run.scenario.run.arenas.clamp(1, runtime::msg::MAX_ARENAS);
-        let most_on_a_host = (0..names.len()).map(|k| run.placement.iter().filter(|p| **p == Some(k)).count()).max().unwrap_or(0);
-        session::fits_low_latency(wire::state_bytes(robots * arenas), wire::batch_bytes(most_on_a_host, arenas))?;
+        let poses = run.placement.len() * run.scenario.run.arenas.clamp(1, runtime::msg::MAX_ARENAS);
+        session::fits_low_latency(wire::state_bytes(poses))?;
     }
     let config = session::config(&ends, &run.secret)?;
     let session = session::open(config).map_err(|e| {
