@@ -458,8 +458,10 @@ fn on_the_low_latency_transport_a_batch_too_big_for_one_message_goes_in_parts_an
     let s = summary(&run);
     let ticks = s["ticks"].as_u64().unwrap();
     let b: serde_json::Value = serde_json::from_str(&read(&run.join("relay-b-stats.json"))).unwrap();
-    // every tick's 40 commands (and each robot's greeting) went, in two messages a tick
-    assert_eq!((b["commands"].as_u64(), b["tick_batches"].as_u64()), (Some(40 * ticks + 40), Some(ticks)), "{b}");
+    // every tick's 40 commands went (and the greetings, which a robot repeats until the first
+    // state), in two messages a tick
+    let greetings = b["commands"].as_u64().unwrap().saturating_sub(40 * ticks);
+    assert!((40..=400).contains(&greetings) && b["tick_batches"].as_u64() == Some(ticks), "{b}");
     assert!(b["batches"].as_u64().unwrap() >= 2 * ticks, "{b}");
     assert_eq!(s["deadline_misses"], 0);
     // 200 robots at B = 32: a state of 102 445 bytes cannot go
