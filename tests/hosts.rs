@@ -582,7 +582,7 @@ fn a_robot_host_killed_mid_run_holds_its_robots_still_and_the_run_goes_on() {
     let dir = temp_dir("hosts-killed");
     let ep = format!("tcp/{}:7447", net.addr('a'));
     let sc =
-        scenario(&dir, &format!("[run]\ntick_deadline_ms = 50\n[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n"));
+        scenario(&dir, &format!("[run]\ntick_deadline_ms = 50\n[hosts]\nlisten = [\"{ep}\"]\nhost_silence_ms = 600\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n"));
     let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "3", "--policy", "drive"]);
     wait_for_trace(&run, 60);
     let agent_pid = net.procs[agent].id();
@@ -598,7 +598,8 @@ fn a_robot_host_killed_mid_run_holds_its_robots_still_and_the_run_goes_on() {
     assert_eq!(lines, 300, "{logs}");
     let misses = s["deadline_misses"].as_u64().unwrap();
     assert!(misses >= 2 * 100, "{misses} deadline misses\n{logs}");
-    assert!(read(&dir.join("supervisor.stderr")).contains("host b is lost"), "{logs}");
+    // after the scenario's host_silence_ms
+    assert!(read(&dir.join("supervisor.stderr")).contains("host b is lost (no word for 0.6 s)"), "{logs}");
     // the robots of the killed host went with their agent
     assert!(processes_naming(work.to_str().unwrap()).is_empty());
 }
@@ -630,6 +631,38 @@ fn ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s() {
     assert!(processes_naming(run.to_str().unwrap()).is_empty(), "processes left on a");
     assert!(sup_s < 2.0 && agent_s < 2.0, "supervisor ended after {sup_s:.2} s, the agent after {agent_s:.2} s\n{logs}");
     assert!(summary(&run)["status"].as_str().unwrap().contains("interrupted"));
+}
+
+#[test]
+fn an_agent_whose_supervisor_falls_silent_stops_its_robots_after_the_scenarios_silence() {
+    let Some(mut net) = Net::new(22, "an_agent_whose_supervisor_falls_silent_stops_its_robots_after_the_scenarios_silence") else { return };
+    let dir = temp_dir("hosts-silent");
+    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let sc =
+        scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\nsupervisor_silence_ms = 600\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"));
+    let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "1000", "--policy", "drive"]);
+    wait_for_trace(&run, 50);
+    let agent_pid = net.procs[agent].id();
+    assert_eq!(processes_naming(work.to_str().unwrap()).into_iter().filter(|&p| p != agent_pid).count(), 3, "{}", logs_of(&dir));
+    let sup_pid = net.procs[sup].id() as i32;
+    let t0 = Instant::now();
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(sup_pid, libc::SIGSTOP) };
+    let agent_rc = net.wait(agent, Duration::from_secs(10));
+    let agent_s = t0.elapsed().as_secs_f64();
+    let left = processes_naming(work.to_str().unwrap());
+    // SAFETY: as above; the run is then ended as by Ctrl-C
+    unsafe {
+        libc::kill(sup_pid, libc::SIGCONT);
+        libc::kill(sup_pid, libc::SIGINT);
+    }
+    let _ = net.wait(sup, Duration::from_secs(10));
+    let logs = logs_of(&dir);
+    assert_eq!(agent_rc, Some(1), "{logs}");
+    assert!(read(&dir.join("agent.stderr")).contains("the supervisor fell silent for 0.6 s"), "{logs}");
+    assert!(left.is_empty(), "robots left on b: {left:?}");
+    // 0.6 s of silence, then SIGTERM to its robots (they end at once; SIGKILL after 2 s)
+    assert!(agent_s > 0.6 && agent_s < 3.0, "the agent ended after {agent_s:.2} s\n{logs}");
 }
 
 #[test]

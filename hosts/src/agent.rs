@@ -20,9 +20,6 @@ use std::time::{Duration, Instant};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
-/// The supervisor is gone after this long without a word from it.
-const SUPERVISOR_SILENCE: Duration = Duration::from_secs(5);
-
 /// This host's name: `--name`, else the kernel's host name.
 fn host_name(a: &HostArgs) -> anyhow::Result<String> {
     let name = match &a.name {
@@ -45,6 +42,8 @@ struct Joined {
     relay: Option<HostRelay>,
     procs: Vec<Proc>,
     robots: Vec<usize>,
+    /// The scenario's `[hosts] supervisor_silence_ms`.
+    silence: Duration,
 }
 
 /// `swarm host`.
@@ -95,11 +94,8 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
             None if a.wait_s > 0 && started.elapsed() > Duration::from_secs(a.wait_s) => {
                 break Err(anyhow!("no supervisor handed this host a run within {} s", a.wait_s));
             }
-            Some(_) if heard.elapsed() > SUPERVISOR_SILENCE => {
-                break Err(anyhow!(
-                    "the supervisor fell silent for {:.0} s; its robots here were stopped",
-                    SUPERVISOR_SILENCE.as_secs_f64()
-                ));
+            Some(j) if heard.elapsed() > j.silence => {
+                break Err(anyhow!("the supervisor fell silent for {:.1} s; its robots here were stopped", j.silence.as_secs_f64()));
             }
             Some(j) => {
                 for (k, st) in reap(&mut j.procs) {
@@ -229,7 +225,8 @@ fn join(
     };
     let relay = HostRelay::start(sess, side).map_err(|e| anyhow!(e))?;
     let spawner = Spawner { exe: exe.to_path_buf(), dir: dir.clone(), base: ChildArgs::new(dir.path(), tag, prefix), hosts: None };
-    Ok(Joined { host: name.into(), run, dir, ns, spawner, relay: Some(relay), procs: vec![], robots })
+    let silence = s.hosts.as_ref().map_or(Duration::from_secs(5), |h| h.supervisor_silence());
+    Ok(Joined { host: name.into(), run, dir, ns, spawner, relay: Some(relay), procs: vec![], robots, silence })
 }
 
 /// Leaves a run: every robot stopped (SIGTERM, SIGKILL 2 s later) and its exit reported, the

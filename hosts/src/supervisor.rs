@@ -17,9 +17,6 @@ use std::time::{Duration, Instant};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
-/// A host is lost after this long without a word from it.
-pub const HOST_SILENCE: Duration = Duration::from_secs(2);
-
 /// Files a host handed over: (name in the run folder, contents).
 type Files = Vec<(String, Vec<u8>)>;
 
@@ -192,9 +189,10 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
     let stop = Arc::new(AtomicBool::new(false));
     let alive = {
         let (session, board, stop, names) = (session.clone(), board.clone(), stop.clone(), names.clone());
+        let silence = hosts_params.host_silence();
         std::thread::Builder::new()
             .name("hosts-alive".into())
-            .spawn(move || keep_alive(&session, &board, &stop, &names))
+            .spawn(move || keep_alive(&session, &board, &stop, &names, silence))
             .map_err(|e| format!("cannot start the hosts' watch: {e}"))?
     };
     Ok(RemoteHosts {
@@ -263,7 +261,7 @@ fn on_report(board: &Board, key: &str, bytes: &[u8]) {
 }
 
 /// Tells every host the supervisor is alive, and marks the silent ones lost.
-fn keep_alive(session: &zenoh::Session, board: &Board, stop: &AtomicBool, names: &[String]) {
+fn keep_alive(session: &zenoh::Session, board: &Board, stop: &AtomicBool, names: &[String], silence: Duration) {
     while !stop.load(Ordering::Relaxed) {
         for n in names {
             send(session, n, &ToHost::Alive);
@@ -282,13 +280,13 @@ fn keep_alive(session: &zenoh::Session, board: &Board, stop: &AtomicBool, names:
         if let Ok(mut s) = board.0.lock() {
             let mut news = vec![];
             for h in s.hosts.iter_mut() {
-                let silent = h.last_heard.is_some_and(|t| t.elapsed() > HOST_SILENCE);
+                let silent = h.last_heard.is_some_and(|t| t.elapsed() > silence);
                 if silent && !h.lost && !h.bye {
                     h.lost = true;
                     news.push(format!(
-                        "host {} is lost (no word for {:.0} s): its robots miss their deadlines and are held still",
+                        "host {} is lost (no word for {:.1} s): its robots miss their deadlines and are held still",
                         h.name,
-                        HOST_SILENCE.as_secs_f64()
+                        silence.as_secs_f64()
                     ));
                 }
             }

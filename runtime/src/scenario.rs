@@ -253,6 +253,11 @@ pub struct HostsParams {
     pub batch_deadline_ms: u64,
     /// How long the supervisor waits for every host to join, milliseconds.
     pub join_timeout_ms: u64,
+    /// A robot host is lost after this long without a word from it, milliseconds; 0: 2000.
+    pub host_silence_ms: u64,
+    /// An agent stops its robots after this long without a word from the supervisor,
+    /// milliseconds; 0: 5000.
+    pub supervisor_silence_ms: u64,
     /// The robot hosts.
     pub remote: Vec<RemoteHost>,
 }
@@ -273,6 +278,16 @@ pub struct RemoteHost {
 }
 
 impl HostsParams {
+    /// After how long without a word a robot host is lost.
+    pub fn host_silence(&self) -> std::time::Duration {
+        std::time::Duration::from_millis(if self.host_silence_ms == 0 { 2000 } else { self.host_silence_ms })
+    }
+
+    /// After how long without a word from the supervisor an agent stops its robots.
+    pub fn supervisor_silence(&self) -> std::time::Duration {
+        std::time::Duration::from_millis(if self.supervisor_silence_ms == 0 { 5000 } else { self.supervisor_silence_ms })
+    }
+
     /// Where every robot runs: `None` on this host, `Some(k)` on `remote[k]`; or what is wrong.
     pub fn placement(&self, robots: usize) -> Result<Vec<Option<usize>>, InvalidParam> {
         let bad = |field: String, value: String, expected: &'static str| InvalidParam { field, value, expected };
@@ -306,6 +321,12 @@ impl HostsParams {
         let endpoint_ok = |e: &str| {
             e.strip_prefix("tcp/").and_then(|a| a.rsplit_once(':')).is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok())
         };
+        // the hosts speak every 200 ms: a silence shorter than two of those is no silence
+        for (field, ms) in [("hosts.host_silence_ms", self.host_silence_ms), ("hosts.supervisor_silence_ms", self.supervisor_silence_ms)] {
+            if ms != 0 && ms < 400 {
+                return Err(bad(field.into(), ms.to_string(), "0 (the default) or at least 400"));
+            }
+        }
         for (i, e) in self.listen.iter().enumerate() {
             if !endpoint_ok(e) {
                 return Err(bad(format!("hosts.listen[{i}]"), format!("{e:?}"), "a zenoh TCP endpoint tcp/ADDRESS:PORT"));
@@ -567,6 +588,8 @@ mod tests {
             ),
             ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [2, 2]\n", "a robot on one host only"),
             ("[hosts]\nlisten = [\"tcp/a:1\"]\nfoo = 1\n", "unknown field `foo`"),
+            ("[hosts]\nlisten = [\"tcp/a:1\"]\nhost_silence_ms = 300\n", "hosts.host_silence_ms"),
+            ("[hosts]\nlisten = [\"tcp/a:1\"]\nsupervisor_silence_ms = 1\n", "hosts.supervisor_silence_ms"),
         ];
         for (text, want) in cases {
             let e = Scenario::from_toml(text, "h.toml").unwrap_err().to_string();
