@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 /// The world's state publisher.
 pub type StatePublisher<S = Svc> = Publisher<S, [Pose], StateHeader>;
 /// A robot's state subscriber.
-pub type StateSubscriber = Subscriber<Svc, [Pose], StateHeader>;
+pub type StateSubscriber<S = Svc> = Subscriber<S, [Pose], StateHeader>;
 /// A robot's command publisher.
 pub type CommandPublisher<S = Svc> = Publisher<S, [ArenaCommand], CommandHeader>;
 /// The world's command subscriber.
@@ -245,15 +245,45 @@ pub struct WorldRelayStatePorts {
 
 /// Opens `state` and `state_ev` for the world host's relay (waiting up to `timeout`).
 pub fn world_relay_state_ports(node: &Node<Svc>, names: &ServiceNames, timeout: Duration) -> Result<WorldRelayStatePorts, IpcError> {
+    let (state, state_ev) = open_state(node, names, timeout)?;
+    Ok(WorldRelayStatePorts { state, state_ev })
+}
+
+/// Opens the world's `state` and `state_ev` (waiting up to `timeout`): a subscriber and a
+/// listener, as every robot has.
+fn open_state<S: Service>(node: &Node<S>, names: &ServiceNames, timeout: Duration) -> Result<(StateSubscriber<S>, Listener<S>), IpcError> {
     let state_name = names.name("state")?;
     let state_svc = retry(node, timeout, "cannot open the state service", || {
         node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
     })?;
-    let state = state_svc.subscriber_builder().create().map_err(err("cannot create the relay's state subscriber"))?;
+    let state = state_svc.subscriber_builder().create().map_err(err("cannot create the state subscriber"))?;
     let ev_name = names.name("state_ev")?;
     let state_ev_svc = retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
-    let state_ev = state_ev_svc.listener_builder().create().map_err(err("cannot create the relay's state listener"))?;
-    Ok(WorldRelayStatePorts { state, state_ev })
+    let state_ev = state_ev_svc.listener_builder().create().map_err(err("cannot create the state listener"))?;
+    Ok((state, state_ev))
+}
+
+/// Opens robot `r`'s `cmd/<r>` (waiting up to `timeout`) and a publisher of up to `arenas`
+/// arena commands into it.
+fn open_command<S: Service>(
+    node: &Node<S>,
+    names: &ServiceNames,
+    r: usize,
+    arenas: usize,
+    timeout: Duration,
+) -> Result<CommandPublisher<S>, IpcError> {
+    let name = names.name(&format!("cmd/{r}"))?;
+    let svc = retry(node, timeout, "cannot open the command service", || {
+        node.service_builder(&name).publish_subscribe::<[ArenaCommand]>().user_header::<CommandHeader>().open()
+    })?;
+    svc.publisher_builder().initial_max_slice_len(arenas).create().map_err(err("cannot create the command publisher"))
+}
+
+/// Opens `cmd_ev` (waiting up to `timeout`) and a notifier of it.
+fn open_command_event<S: Service>(node: &Node<S>, names: &ServiceNames, timeout: Duration) -> Result<Notifier<S>, IpcError> {
+    let name = names.name("cmd_ev")?;
+    let svc = retry(node, timeout, "cannot open the command event service", || node.service_builder(&name).event().open())?;
+    svc.notifier_builder().create().map_err(err("cannot create the command notifier"))
 }
 
 /// The world host's relay's side of the commands: a publisher into the command service of
@@ -278,19 +308,12 @@ pub fn world_relay_command_ports<S: Service>(
     let arenas = arenas.clamp(1, crate::msg::MAX_ARENAS);
     let mut cmd: Vec<Option<CommandPublisher<S>>> = (0..robots).map(|_| None).collect();
     for &r in remote {
-        let name = names.name(&format!("cmd/{r}"))?;
-        let svc = retry(node, timeout, "cannot open a command service", || {
-            node.service_builder(&name).publish_subscribe::<[ArenaCommand]>().user_header::<CommandHeader>().open()
-        })?;
-        let p =
-            svc.publisher_builder().initial_max_slice_len(arenas).create().map_err(err("cannot create the relay's command publisher"))?;
+        let p = open_command(node, names, r, arenas, timeout)?;
         if let Some(slot) = cmd.get_mut(r) {
             *slot = Some(p);
         }
     }
-    let cev_name = names.name("cmd_ev")?;
-    let cmd_ev_svc = retry(node, timeout, "cannot open the command event service", || node.service_builder(&cev_name).event().open())?;
-    let cmd_ev = cmd_ev_svc.notifier_builder().create().map_err(err("cannot create the relay's command notifier"))?;
+    let cmd_ev = open_command_event(node, names, timeout)?;
     Ok(WorldRelayCommandPorts { cmd, cmd_ev })
 }
 
@@ -383,22 +406,9 @@ pub fn retry<S: Service, T, E: std::fmt::Debug>(
 
 /// Opens the run's services (waiting up to `timeout` for the world) and makes a robot's ports.
 pub fn robot_ports(node: &Node<Svc>, names: &ServiceNames, id: usize, arenas: usize, timeout: Duration) -> Result<RobotPorts, IpcError> {
-    let state_name = names.name("state")?;
-    let state_svc = retry(node, timeout, "cannot open the state service", || {
-        node.service_builder(&state_name).publish_subscribe::<[Pose]>().user_header::<StateHeader>().open()
-    })?;
-    let state = state_svc.subscriber_builder().create().map_err(err("cannot create the state subscriber"))?;
-    let ev_name = names.name("state_ev")?;
-    let state_ev_svc = retry(node, timeout, "cannot open the state event service", || node.service_builder(&ev_name).event().open())?;
-    let state_ev = state_ev_svc.listener_builder().create().map_err(err("cannot create the state listener"))?;
-    let cmd_name = names.name(&format!("cmd/{id}"))?;
-    let cmd_svc = retry(node, timeout, "cannot open the command service", || {
-        node.service_builder(&cmd_name).publish_subscribe::<[ArenaCommand]>().user_header::<CommandHeader>().open()
-    })?;
+    let (state, state_ev) = open_state(node, names, timeout)?;
     let arenas = arenas.clamp(1, crate::msg::MAX_ARENAS);
-    let cmd = cmd_svc.publisher_builder().initial_max_slice_len(arenas).create().map_err(err("cannot create the command publisher"))?;
-    let cev_name = names.name("cmd_ev")?;
-    let cmd_ev_svc = retry(node, timeout, "cannot open the command event service", || node.service_builder(&cev_name).event().open())?;
-    let cmd_ev = cmd_ev_svc.notifier_builder().create().map_err(err("cannot create the command notifier"))?;
+    let cmd = open_command(node, names, id, arenas, timeout)?;
+    let cmd_ev = open_command_event(node, names, timeout)?;
     Ok(RobotPorts { state, state_ev, cmd, cmd_ev, id, arenas })
 }
