@@ -12,7 +12,6 @@ use runtime::supervisor::remote::HostsBench;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
 
 /// The bench's subnets: robot host k (1, 2, ...) is linked to the world's host by a veth pair
@@ -144,13 +143,7 @@ fn ping(ep: &str, secret: &Path, rounds: usize, sz: &str) -> anyhow::Result<()> 
     let (out, _) = sizes(sz)?;
     let s = session::open(session::config(&Endpoints { listen: vec![ep.into()], ..Default::default() }, secret).map_err(|e| anyhow!(e))?)
         .map_err(|e| anyhow!(e))?;
-    let publisher = s
-        .declare_publisher("swarm/bench/ping")
-        .congestion_control(CongestionControl::Block)
-        .priority(Priority::RealTime)
-        .express(true)
-        .wait()
-        .map_err(|e| anyhow!("{e}"))?;
+    let publisher = session::tick_publisher(&s, "swarm/bench/ping".into()).map_err(|e| anyhow!(e))?;
     let sub = s.declare_subscriber("swarm/bench/pong").wait().map_err(|e| anyhow!("{e}"))?;
     // the pong side is up once it answers
     let until = Instant::now() + Duration::from_secs(30);
@@ -190,13 +183,7 @@ fn pong(ep: &str, secret: &Path, sz: &str) -> anyhow::Result<()> {
             .map_err(|e| anyhow!(e))?,
     )
     .map_err(|e| anyhow!(e))?;
-    let publisher = s
-        .declare_publisher("swarm/bench/pong")
-        .congestion_control(CongestionControl::Block)
-        .priority(Priority::RealTime)
-        .express(true)
-        .wait()
-        .map_err(|e| anyhow!("{e}"))?;
+    let publisher = session::tick_publisher(&s, "swarm/bench/pong".into()).map_err(|e| anyhow!(e))?;
     let sub = s.declare_subscriber("swarm/bench/ping").wait().map_err(|e| anyhow!("{e}"))?;
     let reply = vec![2u8; back];
     loop {

@@ -31,7 +31,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
-use zenoh::qos::{CongestionControl, Priority};
 use zenoh::Wait;
 
 /// What a relay counted (bytes and messages each way).
@@ -162,13 +161,7 @@ fn states_out(
         let node = ns.node("relay-state").map_err(|e| e.to_string())?;
         let names = ServiceNames::new(side.prefix.clone());
         let ports = ipc::world_relay_state_ports(&node, &names, Duration::from_secs(10)).map_err(|e| e.to_string())?;
-        let publisher = session
-            .declare_publisher(STATE_KEY)
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::RealTime)
-            .express(true)
-            .wait()
-            .map_err(|e| format!("cannot declare the state publisher: {e}"))?;
+        let publisher = session::tick_publisher(&session, STATE_KEY.into())?;
         Ok((node, ports, publisher))
     };
     let (node, ports, publisher) = match set_up() {
@@ -455,13 +448,7 @@ fn host_loop(
         let node = ns.node_of::<SvcSync>("relay").map_err(|e| e.to_string())?;
         let names = ServiceNames::new(side.prefix.clone());
         let ports = ipc::host_relay_ports(&node, &names, side.cap, &side.robots).map_err(|e| e.to_string())?;
-        let publisher = session
-            .declare_publisher(cmd_key(&side.host))
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::RealTime)
-            .express(true)
-            .wait()
-            .map_err(|e| format!("cannot declare the command publisher: {e}"))?;
+        let publisher = session::tick_publisher(&session, cmd_key(&side.host))?;
         let ipc::HostRelayPorts { state, state_ev, cmd, cmd_ev } = ports;
         let handler = Arc::new(Mutex::new(Some(StatesIn {
             state,

@@ -99,6 +99,18 @@ pub fn fits_low_latency(state: usize) -> Result<(), String> {
     Ok(())
 }
 
+/// A publisher of the tick's messages on `key`: reliable, blocking rather than dropping when
+/// the link is congested, `express` (not held back to be batched), at the real-time priority.
+pub fn tick_publisher(session: &zenoh::Session, key: String) -> Result<zenoh::pubsub::Publisher<'static>, String> {
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .priority(zenoh::qos::Priority::RealTime)
+        .express(true)
+        .wait()
+        .map_err(|e| format!("cannot declare the publisher of {key}: {e}"))
+}
+
 /// Opens a session with `config`.
 pub fn open(config: zenoh::Config) -> Result<zenoh::Session, String> {
     zenoh::open(config).wait().map_err(|e| format!("cannot open the zenoh session: {e}"))
