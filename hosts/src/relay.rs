@@ -85,6 +85,13 @@ fn start_thread(name: &str, body: impl FnOnce(mpsc::Sender<Result<(), String>>) 
     }
 }
 
+/// Tells [`start_thread`] how a thread's set-up went; what it made, or None when the thread
+/// is to end.
+fn set_up_done<T>(ready: &mpsc::Sender<Result<(), String>>, set_up: Result<T, String>) -> Option<T> {
+    let _ = ready.send(set_up.as_ref().map(|_| ()).map_err(|e| e.clone()));
+    set_up.ok()
+}
+
 /// The world host's relay: its two threads.
 pub struct WorldRelay {
     stop: Arc<AtomicBool>,
@@ -164,16 +171,7 @@ fn states_out(
         let publisher = session::tick_publisher(&session, STATE_KEY.into())?;
         Ok((node, ports, publisher))
     };
-    let (node, ports, publisher) = match set_up() {
-        Ok(v) => {
-            let _ = ready.send(Ok(()));
-            v
-        }
-        Err(e) => {
-            let _ = ready.send(Err(e));
-            return;
-        }
-    };
+    let Some((node, ports, publisher)) = set_up_done(&ready, set_up()) else { return };
     let mut cpu0 = thread_cpu_s();
     let mut buf: Vec<u8> = vec![];
     let mut local = RelayStats::default();
@@ -303,16 +301,7 @@ fn commands_in(
             .map_err(|e| format!("cannot subscribe to the command batches: {e}"))?;
         Ok((node, sub, handler))
     };
-    let (node, sub, handler) = match set_up() {
-        Ok(v) => {
-            let _ = ready.send(Ok(()));
-            v
-        }
-        Err(e) => {
-            let _ = ready.send(Err(e));
-            return;
-        }
-    };
+    let Some((node, sub, handler)) = set_up_done(&ready, set_up()) else { return };
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -472,16 +461,7 @@ fn host_loop(
             .map_err(|e| format!("cannot subscribe to the states: {e}"))?;
         Ok((node, cmd, cmd_ev, states, handler, publisher))
     };
-    let (node, cmd, cmd_ev, states, handler, publisher) = match set_up() {
-        Ok(v) => {
-            let _ = ready.send(Ok(()));
-            v
-        }
-        Err(e) => {
-            let _ = ready.send(Err(e));
-            return;
-        }
-    };
+    let Some((node, cmd, cmd_ev, states, handler, publisher)) = set_up_done(&ready, set_up()) else { return };
     let limit = if session::low_latency() { session::LOW_LATENCY_MAX_MESSAGE } else { usize::MAX };
     let mut c = Collector::new(&cmd, side.cap.robots, limit);
     let mut cpu0 = thread_cpu_s();
