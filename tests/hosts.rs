@@ -174,10 +174,19 @@ fn sha(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
+/// `swarm run` of the determinism rule: lock-step, 3 episodes of 2 arenas, the `drive` policy,
+/// scenario `sc` (the default when None), into `out`.
+fn trace_run<'a>(sc: Option<&'a str>, out: &'a str) -> Vec<&'a str> {
+    let mut a = vec!["run"];
+    a.extend(sc);
+    a.extend(["--no-record", "--episodes", "3", "--arenas", "2", "--policy", "drive", "--out", out]);
+    a
+}
+
 /// The lock-step run of the determinism rule, on one host.
 fn one_host_trace(dir: &Path) -> PathBuf {
     let run = dir.join("one");
-    ok(&["run", "--no-record", "--episodes", "3", "--arenas", "2", "--policy", "drive", "--out", run.to_str().unwrap()]);
+    ok(&trace_run(None, run.to_str().unwrap()));
     run.join("trace.jsonl")
 }
 
@@ -197,23 +206,7 @@ fn a_lock_step_run_over_two_hosts_writes_the_trace_of_one_host_byte_for_byte() {
     let ep = format!("tcp/{}:7447", net.addr('a'));
     let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"));
     let run = dir.join("two");
-    let sup = net.start(
-        'a',
-        &[
-            "run",
-            sc.to_str().unwrap(),
-            "--no-record",
-            "--episodes",
-            "3",
-            "--arenas",
-            "2",
-            "--policy",
-            "drive",
-            "--out",
-            run.to_str().unwrap(),
-        ],
-        &dir.join("supervisor"),
-    );
+    let sup = net.start('a', &trace_run(Some(sc.to_str().unwrap()), run.to_str().unwrap()), &dir.join("supervisor"));
     wait_for_file(&run.join("secret"), Duration::from_secs(30));
     let work = dir.join("b-work");
     let agent = net.start(
@@ -374,19 +367,7 @@ fn a_lock_step_run_over_three_hosts_writes_the_trace_of_one_host_byte_for_byte()
     );
     let sc = scenario(&dir, &text);
     let run = dir.join("three");
-    let args = [
-        "run",
-        sc.to_str().unwrap(),
-        "--no-record",
-        "--episodes",
-        "3",
-        "--arenas",
-        "2",
-        "--policy",
-        "drive",
-        "--out",
-        run.to_str().unwrap(),
-    ];
+    let args = trace_run(Some(sc.to_str().unwrap()), run.to_str().unwrap());
     let sup = net.start('a', &args, &dir.join("supervisor"));
     wait_for_file(&run.join("secret"), Duration::from_secs(30));
     let secret = run.join("secret");
@@ -550,23 +531,7 @@ fn an_agent_that_listens_is_joined_by_the_supervisor_with_the_scenarios_secret()
         &format!("[hosts]\nsecret = \"{}\"\n[[hosts.remote]]\nname = \"b\"\nrobots = [2, 4]\nendpoint = \"{ep_b}\"\n", secret.display()),
     );
     let run = dir.join("two");
-    let sup = net.start(
-        'a',
-        &[
-            "run",
-            sc.to_str().unwrap(),
-            "--no-record",
-            "--episodes",
-            "3",
-            "--arenas",
-            "2",
-            "--policy",
-            "drive",
-            "--out",
-            run.to_str().unwrap(),
-        ],
-        &dir.join("supervisor"),
-    );
+    let sup = net.start('a', &trace_run(Some(sc.to_str().unwrap()), run.to_str().unwrap()), &dir.join("supervisor"));
     let sup_rc = net.wait(sup, Duration::from_secs(120));
     let logs = logs_of(&dir);
     assert_eq!((sup_rc, net.wait(agent, Duration::from_secs(20))), (Some(0), Some(0)), "{logs}");
