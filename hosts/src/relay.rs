@@ -173,24 +173,21 @@ fn states_out(
     };
     let Some((node, ports, publisher)) = set_up_done(&ready, set_up()) else { return };
     let mut cpu0 = thread_cpu_s();
-    let mut buf: Vec<u8> = vec![];
     let mut local = RelayStats::default();
-    let mut poses: Vec<Pose> = vec![];
     while !stop.load(Ordering::Relaxed) {
         if ports.state_ev.timed_wait(|_| {}, Duration::from_millis(100)).is_err() {
             break;
         }
         while let Ok(Some(sample)) = ports.state.receive() {
-            poses.clear();
-            poses.extend_from_slice(sample.payload());
-            let h = *sample.user_header();
+            // encoded straight from shared memory, which is given back before the put
+            let mut buf = vec![];
+            wire::encode_state(&mut buf, sample.user_header(), sample.payload());
             drop(sample);
-            wire::encode_state(&mut buf, &h, &poses);
-            if let Err(e) = publisher.put(buf.clone()).wait() {
-                tracing::warn!("relay: cannot send a state: {e}");
-            }
             local.states += 1;
             local.state_bytes += buf.len() as u64;
+            if let Err(e) = publisher.put(buf).wait() {
+                tracing::warn!("relay: cannot send a state: {e}");
+            }
         }
         if let Ok(mut s) = stats.lock() {
             s.states = local.states;
