@@ -3,12 +3,12 @@
 #
 #   scripts/ab-alternate.sh BIN_A BIN_B [ROUNDS] [SECONDS]     (env: N=1000, ENV_A=, ENV_B=)
 #
-# Both swarms are started (`swarm stress`, lock-step, recorder off), each in a session of its own,
-# but only one runs at a time: the other's whole process group is SIGSTOPped. Every SECONDS the
-# two swap, ROUNDS times, and the ticks each made in its windows are counted from its trace. Back
-# to back runs on this machine differ by up to 2x within minutes (its neighbours); windows a few
-# seconds apart see the same host, so the ratio B/A is what the binaries differ by. Run it both
-# ways round: B has had a 0 to 3 % edge in A/A runs. Also prints, per side, the busy CPU time per
+# Both swarms are started (`swarm stress`, lock-step, recorder off), each in a process session of
+# its own (setsid), but only one runs at a time: the other's whole process group is SIGSTOPped.
+# Every SECONDS the two swap, ROUNDS times, and the ticks each made in its windows are counted
+# from its trace. Back to back runs on this machine differ by up to 2x within minutes (its
+# neighbours); windows a few seconds apart see the same host, so the ratio B/A is what the
+# binaries differ by. Run it both ways round: B has had a 0 to 3 % edge in A/A runs. Also prints, per side, the busy CPU time per
 # tick and the share of the CPUs idle and stolen in its windows (from /proc/stat).
 set -euo pipefail
 A=${1:?usage: ab-alternate.sh BIN_A BIN_B [ROUNDS] [SECONDS]}; B=${2:?usage: ab-alternate.sh BIN_A BIN_B [ROUNDS] [SECONDS]}
@@ -17,7 +17,7 @@ dir=$(mktemp -d /tmp/ab-alternate.XXXXXX)
 pids=()
 cleanup() { for p in "${pids[@]}"; do kill -CONT -- "-$p" 2>/dev/null || true; kill -TERM "$p" 2>/dev/null || true; done; rm -rf "$dir"; }
 trap cleanup EXIT
-start() {  # start BIN ENV NAME: runs a swarm in its own session, waits for its first tick, stops it
+start() {  # start BIN ENV NAME: runs a swarm in its own process session, waits for its first tick, stops it
   setsid env $2 "$1" stress --leaders 1 --followers $((N - 1)) --ticks 100000000 --deadline-ms 600000 \
     --out "$dir/$3" --json --no-record >/dev/null 2>&1 &
   local p=$!; pids+=("$p")

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Measures the README's policy table with `swarm eval` (1000 held-out episodes, T = 100 and 300).
+"""Measures the policy table of docs/results.md with `swarm eval` (1000 held-out episodes, T = 100 and 300).
 
 Usage: scripts/eval-table.py [--swarm PATH] [--scenario S.toml] [--label L] [--seeds 0,1,2,3,4]
                              [--episodes 1000] [--out DIR] [--models DIR] [--jobs 2]

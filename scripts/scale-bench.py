@@ -7,7 +7,7 @@ Usage: scripts/scale-bench.py [--swarm PATH] [--sizes 6,50,200,1000] [--ticks 10
 Each size runs --repeat times (the table shows the median run by tick p50; this shared machine
 varies by tens of percent between runs). With --baseline, every run of --swarm is followed by a
 run of the baseline binary at the same size, and the table gets the ratio of the two medians:
-both measured in the same session, interleaved, so the machine's mood hits both alike.
+both measured in the same run of this script, interleaved, so the machine's mood hits both alike.
 
 "tick" is the exchange: from the world publishing a state to the last robot's command (what
 `swarm stress` reports as tick_p50_us); "full tick" adds the world's physics step and trace (with

@@ -7,7 +7,7 @@
 //   taskset -c 0 /tmp/switch-floor 1000 30 0 4096       # 1000 processes, one CPU: the bare switch
 //   taskset -c 0 /tmp/switch-floor 1000 30 50 2097152   # ... and 50 pages in 50 page tables
 //
-// A robot's tick is at least one such hop (README, "Faults and scale").
+// A robot's tick is at least one such hop (docs/benchmarks.md, "Scale").
 #define _GNU_SOURCE
 #include <stdio.h>
 #include <stdlib.h>
