@@ -5,11 +5,11 @@
 #
 # Both swarms are started (`swarm stress`, lock-step, recorder off), each in a process session of
 # its own (setsid), but only one runs at a time: the other's whole process group is SIGSTOPped.
-# Every SECONDS the two swap, ROUNDS times, and the ticks each made in its windows are counted
-# from its trace. Back to back runs on this machine differ by up to 2x within minutes (its
-# neighbours); windows a few seconds apart see the same host, so the ratio B/A is what the
-# binaries differ by. Run it both ways round: B has had a 0 to 3 % edge in A/A runs. Also prints, per side, the busy CPU time per
-# tick and the share of the CPUs idle and stolen in its windows (from /proc/stat).
+# Every SECONDS the two swap, ROUNDS times, and the ticks each made in its windows are counted from
+# its trace. Back to back runs on this machine differ by up to 2x within minutes (its neighbours);
+# windows a few seconds apart see the same host, so the ratio B/A is what the binaries differ by.
+# Run it both ways round: B has had a 0 to 3 % edge in A/A runs. Also prints, per side, the busy
+# CPU time per tick and the share of the CPUs idle and stolen in its windows (from /proc/stat).
 set -euo pipefail
 A=${1:?usage: ab-alternate.sh BIN_A BIN_B [ROUNDS] [SECONDS]}; B=${2:?usage: ab-alternate.sh BIN_A BIN_B [ROUNDS] [SECONDS]}
 R=${3:-5}; S=${4:-3}; N=${N:-1000}
