@@ -2,7 +2,8 @@
 //! chunk (`send_columns`). Logging a row at a time costs rerun ~20 µs of CPU per call; a chunk of
 //! a hundred rows costs about as much as one row.
 
-use rerun::{RecordingStream, RecordingStreamResult, TimeColumn};
+use crate::rr;
+use rr::{RecordingStream, RecordingStreamResult, TimeColumn};
 
 /// Where a row goes on the timelines.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -78,7 +79,7 @@ impl Discs {
             return Ok(());
         }
         let lengths = std::mem::take(&mut self.lengths);
-        let columns = rerun::Points2D::update_fields().with_positions(std::mem::take(&mut self.positions)).columns(lengths)?;
+        let columns = rr::Points2D::update_fields().with_positions(std::mem::take(&mut self.positions)).columns(lengths)?;
         rec.send_columns(path, self.times.take(), columns)
     }
 }
@@ -104,7 +105,7 @@ pub type Segments = Strips<[[f32; 2]; 2]>;
 /// Polylines: strips of any number of points.
 pub type Polylines = Strips<Vec<[f32; 2]>>;
 
-impl<S: Into<rerun::components::LineStrip2D>> Strips<S> {
+impl<S: Into<rr::components::LineStrip2D>> Strips<S> {
     /// Buffers one row (possibly empty: no strip at that time).
     pub fn push(&mut self, at: At, strips: impl IntoIterator<Item = (S, f32)>) {
         let before = self.strips.len();
@@ -122,7 +123,7 @@ impl<S: Into<rerun::components::LineStrip2D>> Strips<S> {
             return Ok(());
         }
         let lengths = std::mem::take(&mut self.lengths);
-        let columns = rerun::LineStrips2D::update_fields()
+        let columns = rr::LineStrips2D::update_fields()
             .with_strips(std::mem::take(&mut self.strips))
             .with_radii(std::mem::take(&mut self.radii))
             .columns(lengths)?;
@@ -169,10 +170,10 @@ impl Arrows {
         }
         let lengths = std::mem::take(&mut self.lengths);
         let arrows = std::mem::take(&mut self.arrows);
-        let columns = rerun::Arrows2D::update_fields()
+        let columns = rr::Arrows2D::update_fields()
             .with_vectors(arrows.iter().map(|a| a.vector))
             .with_origins(arrows.iter().map(|a| a.origin))
-            .with_colors(arrows.iter().map(|a| rerun::Color::from_rgb(a.colour[0], a.colour[1], a.colour[2])))
+            .with_colors(arrows.iter().map(|a| rr::Color::from_rgb(a.colour[0], a.colour[1], a.colour[2])))
             .with_radii(arrows.iter().map(|a| a.radius))
             .with_labels(arrows.into_iter().map(|a| a.label))
             .columns(lengths)?;
@@ -209,7 +210,7 @@ impl Series {
         if self.times.is_empty() {
             return Ok(());
         }
-        let columns = rerun::Scalars::new(std::mem::take(&mut self.values)).columns_of_unit_batches()?;
+        let columns = rr::Scalars::new(std::mem::take(&mut self.values)).columns_of_unit_batches()?;
         rec.send_columns(path, self.times.take(), columns)
     }
 }

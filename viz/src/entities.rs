@@ -2,8 +2,9 @@
 //! helpers of the drawings, the static scene (the scenario text, each arena's placement, walls,
 //! anchor, success circle and start regions, the robots' looks) and the viewer layout.
 
+use crate::rr;
 use agents::params::HerdingParams;
-use rerun::RecordingStream;
+use rr::RecordingStream;
 
 /// The entity paths the recorder logs to.
 pub mod paths {
@@ -84,12 +85,12 @@ const ARENA_GAP: f64 = 0.4;
 /// Points of the success circle (before the parts outside the arena are cut).
 const CIRCLE_POINTS: usize = 96;
 
-fn rgb(c: [u8; 3]) -> rerun::Color {
-    rerun::Color::from_rgb(c[0], c[1], c[2])
+fn rgb(c: [u8; 3]) -> rr::Color {
+    rr::Color::from_rgb(c[0], c[1], c[2])
 }
 
-fn rgba(c: [u8; 4]) -> rerun::Color {
-    rerun::Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3])
+fn rgba(c: [u8; 4]) -> rr::Color {
+    rr::Color::from_unmultiplied_rgba(c[0], c[1], c[2], c[3])
 }
 
 /// A point as rerun takes it.
@@ -157,9 +158,9 @@ pub(crate) fn log_static(
     arenas: usize,
     name: &str,
     scenario_toml: &str,
-) -> rerun::RecordingStreamResult<()> {
+) -> rr::RecordingStreamResult<()> {
     rec.send_recording_name(name)?;
-    rec.log_static(paths::SCENARIO, &rerun::TextDocument::new(scenario_toml))?;
+    rec.log_static(paths::SCENARIO, &rr::TextDocument::new(scenario_toml))?;
     for a in 0..arenas {
         log_arena(rec, p, a)?;
     }
@@ -168,44 +169,44 @@ pub(crate) fn log_static(
 
 /// Logs arena `a`'s placement, walls, anchor, success circle and start regions, and the looks
 /// of its robots, graph and headings that never change (their positions follow as columns).
-fn log_arena(rec: &RecordingStream, p: &HerdingParams, a: usize) -> rerun::RecordingStreamResult<()> {
+fn log_arena(rec: &RecordingStream, p: &HerdingParams, a: usize) -> rr::RecordingStreamResult<()> {
     let (w, h) = (p.width, p.height);
     // arena frame -> view: side by side, y up (rerun's 2D views have y down)
     let dx = a as f64 * (w + ARENA_GAP);
-    rec.log_static(paths::arena(a), &rerun::Transform3D::from_translation_scale([dx as f32, h as f32, 0.0], [1.0, -1.0, 1.0]))?;
+    rec.log_static(paths::arena(a), &rr::Transform3D::from_translation_scale([dx as f32, h as f32, 0.0], [1.0, -1.0, 1.0]))?;
     let rect = [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h], [0.0, 0.0]].map(pt);
-    rec.log_static(paths::walls(a), &rerun::LineStrips2D::new([rect]).with_colors([rgb(WALL)]).with_radii([0.012f32]))?;
-    rec.log_static(paths::anchor(a), &rerun::Points2D::new([pt(p.anchor)]).with_colors([rgb(ANCHOR)]).with_radii([0.035f32]))?;
+    rec.log_static(paths::walls(a), &rr::LineStrips2D::new([rect]).with_colors([rgb(WALL)]).with_radii([0.012f32]))?;
+    rec.log_static(paths::anchor(a), &rr::Points2D::new([pt(p.anchor)]).with_colors([rgb(ANCHOR)]).with_radii([0.035f32]))?;
     rec.log_static(
         paths::success_radius(a),
-        &rerun::LineStrips2D::new([success_circle(p)]).with_colors([rgba(SUCCESS)]).with_radii([0.005f32]),
+        &rr::LineStrips2D::new([success_circle(p)]).with_colors([rgba(SUCCESS)]).with_radii([0.005f32]),
     )?;
     for (who, region, c) in [("leaders", &p.leader_start, LEADER), ("followers", &p.follower_start, FOLLOWER)] {
         let size = [region.max[0] - region.min[0], region.max[1] - region.min[1]];
         rec.log_static(
             paths::start(a, who),
-            &rerun::Boxes2D::from_mins_and_sizes([pt(region.min)], [pt(size)])
+            &rr::Boxes2D::from_mins_and_sizes([pt(region.min)], [pt(size)])
                 .with_colors([rgba([c[0], c[1], c[2], START_ALPHA])])
                 .with_radii([0.004f32])
                 .with_labels([format!("{who} start")]),
         )?;
     }
     let r = p.robot_radius as f32;
-    rec.log_static(paths::leaders(a), &rerun::Points2D::update_fields().with_radii([r]).with_colors([rgb(LEADER)]))?;
-    rec.log_static(paths::followers(a), &rerun::Points2D::update_fields().with_radii([r]).with_colors([rgb(FOLLOWER)]))?;
-    rec.log_static(paths::graph(a), &rerun::LineStrips2D::update_fields().with_colors([rgba(EDGE)]))?;
-    rec.log_static(paths::delta(a), &rerun::LineStrips2D::update_fields().with_colors([rgba(DELTA)]).with_radii([0.003f32]))?;
+    rec.log_static(paths::leaders(a), &rr::Points2D::update_fields().with_radii([r]).with_colors([rgb(LEADER)]))?;
+    rec.log_static(paths::followers(a), &rr::Points2D::update_fields().with_radii([r]).with_colors([rgb(FOLLOWER)]))?;
+    rec.log_static(paths::graph(a), &rr::LineStrips2D::update_fields().with_colors([rgba(EDGE)]))?;
+    rec.log_static(paths::delta(a), &rr::LineStrips2D::update_fields().with_colors([rgba(DELTA)]).with_radii([0.003f32]))?;
     for id in 0..p.leaders {
-        rec.log_static(paths::headings(a, id), &rerun::Arrows2D::update_fields().with_show_labels(false))?;
+        rec.log_static(paths::headings(a, id), &rr::Arrows2D::update_fields().with_show_labels(false))?;
     }
     Ok(())
 }
 
 /// Sends the viewer layout (active and default): the arenas on the left; on the right J, chi,
 /// tabs of the other series and tabs of the two text logs; the time panel on `step`.
-fn send_blueprint(rec: &RecordingStream) -> rerun::RecordingStreamResult<()> {
-    use rerun::blueprint::components::PanelState;
-    use rerun::blueprint::{
+fn send_blueprint(rec: &RecordingStream) -> rr::RecordingStreamResult<()> {
+    use rr::blueprint::components::PanelState;
+    use rr::blueprint::{
         Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView, Tabs, TextLogView, TimePanel,
         TimeSeriesView, Vertical,
     };

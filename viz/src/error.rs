@@ -2,6 +2,7 @@
 //! its name when it fails.
 
 use crate::args::{Priority, DEFAULT_CONNECT_URL};
+use crate::rr;
 use runtime::scenario::ScenarioError;
 use runtime::transport::IpcError;
 use std::path::PathBuf;
@@ -29,25 +30,25 @@ pub enum RecorderError {
         /// The URL given.
         url: String,
         /// Why rerun refuses it.
-        source: rerun::external::re_uri::Error,
+        source: rr::external::re_uri::Error,
     },
     /// `--viewer`: the `rerun` on PATH cannot be started.
     #[error("cannot spawn the rerun viewer: {0}")]
-    SpawnViewer(#[source] rerun::SpawnError),
+    SpawnViewer(#[source] rr::SpawnError),
     /// The recording file cannot be created.
     #[error("cannot create {}: {source}", path.display())]
     CreateFile {
         /// The recording file.
         path: PathBuf,
         /// Why not.
-        source: rerun::sink::FileSinkError,
+        source: rr::sink::FileSinkError,
     },
     /// The recording stream cannot be started.
     #[error("cannot start the recording: {0}")]
-    StartRecording(#[source] rerun::RecordingStreamError),
+    StartRecording(#[source] rr::RecordingStreamError),
     /// Logging the static scene failed.
     #[error(transparent)]
-    Log(#[from] rerun::RecordingStreamError),
+    Log(#[from] rr::RecordingStreamError),
     /// The recording thread cannot be started.
     #[error("cannot start the recording thread: {0}")]
     StartThread(#[source] std::io::Error),

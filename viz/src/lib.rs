@@ -79,6 +79,7 @@ pub mod entities;
 pub mod error;
 pub mod ports;
 pub mod record;
+pub mod rr;
 pub mod stats;
 pub mod threads;
 pub mod viewer;

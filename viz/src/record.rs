@@ -8,10 +8,11 @@ mod series;
 
 use crate::columns::{ArenaColumns, At};
 use crate::entities::{self, paths};
+use crate::rr;
 use crate::stats::RecorderStats;
 use agents::params::HerdingParams;
 use frames::Frame;
-use rerun::RecordingStream;
+use rr::RecordingStream;
 use runtime::msg::{ArenaMetrics, Command, MetricsHeader, Pose, StateHeader};
 use runtime::scenario::Scenario;
 use series::RunColumns;
@@ -153,7 +154,7 @@ impl Recorder {
     /// Logs the recording's name, the static scene (the scenario text; per arena its placement,
     /// walls, anchor, success circle and start regions, and the static looks of the robots,
     /// graph and headings) and the viewer layout.
-    pub fn log_static(&self, name: &str, scenario_toml: &str) -> rerun::RecordingStreamResult<()> {
+    pub fn log_static(&self, name: &str, scenario_toml: &str) -> rr::RecordingStreamResult<()> {
         entities::log_static(&self.rec, &self.p, self.arenas, name, scenario_toml)
     }
 
@@ -166,9 +167,9 @@ impl Recorder {
     }
 
     /// Logs a line to [`paths::LOG`] at `at`.
-    fn text(&self, at: At, level: &str, line: String) -> rerun::RecordingStreamResult<()> {
+    fn text(&self, at: At, level: &str, line: String) -> rr::RecordingStreamResult<()> {
         self.set_times(at);
-        self.rec.log(paths::LOG, &rerun::TextLog::new(line).with_level(level))
+        self.rec.log(paths::LOG, &rr::TextLog::new(line).with_level(level))
     }
 
     /// The `step` of a state of `round` at `episode_tick`: each round has T + 1 states (ticks
@@ -199,7 +200,7 @@ impl Recorder {
 
     /// Sends the buffered rows when an episode ended, enough states and metrics samples are
     /// buffered, or the oldest has waited long enough.
-    pub fn maybe_flush(&mut self) -> rerun::RecordingStreamResult<()> {
+    pub fn maybe_flush(&mut self) -> rr::RecordingStreamResult<()> {
         let due = self.episode_ended || self.buffered >= FLUSH_ROWS || self.oldest_buffered.is_some_and(|t| t.elapsed() >= FLUSH_AFTER);
         if due {
             self.flush()?;
@@ -209,7 +210,7 @@ impl Recorder {
 
     /// Sends every buffered row of the arenas, and the run's series when they were last sent
     /// [`RUN_FLUSH_AFTER`] ago or longer.
-    pub fn flush(&mut self) -> rerun::RecordingStreamResult<()> {
+    pub fn flush(&mut self) -> rr::RecordingStreamResult<()> {
         for (a, c) in self.columns.iter_mut().enumerate() {
             c.flush(&self.rec, a)?;
         }
@@ -225,17 +226,17 @@ impl Recorder {
     }
 
     /// Sends the run's buffered series.
-    fn flush_run(&mut self) -> rerun::RecordingStreamResult<()> {
+    fn flush_run(&mut self) -> rr::RecordingStreamResult<()> {
         self.run_flushed = Instant::now();
         self.run_columns.flush(&self.rec)
     }
 
     /// Logs the counts of skipped frames and lost states at `wall` (on `wall_time`; the other
     /// timelines keep the stream's last time).
-    fn log_drop_counts(&mut self, wall: i64) -> rerun::RecordingStreamResult<()> {
+    fn log_drop_counts(&mut self, wall: i64) -> rr::RecordingStreamResult<()> {
         self.rec.set_timestamp_nanos_since_epoch("wall_time", wall);
-        self.rec.log(paths::FRAMES_SKIPPED, &rerun::Scalars::single(self.stats.frames_skipped as f64))?;
-        self.rec.log(paths::STATES_LOST, &rerun::Scalars::single(self.stats.states_lost as f64))?;
+        self.rec.log(paths::FRAMES_SKIPPED, &rr::Scalars::single(self.stats.frames_skipped as f64))?;
+        self.rec.log(paths::STATES_LOST, &rr::Scalars::single(self.stats.states_lost as f64))?;
         self.logged_skipped = self.stats.frames_skipped;
         self.logged_lost = self.stats.states_lost;
         Ok(())
@@ -249,11 +250,11 @@ impl Recorder {
         }
         self.stats.heading_sets_missing += self.recent.drain(..).map(|f| f.missing()).sum::<u64>();
         let mut s = self.stats.clone();
-        let level = if s.incomplete() { rerun::TextLogLevel::WARN } else { rerun::TextLogLevel::INFO };
+        let level = if s.incomplete() { rr::TextLogLevel::WARN } else { rr::TextLogLevel::INFO };
         let wall = crate::wall_ns();
         let _ = self.log_drop_counts(wall);
         self.rec.set_timestamp_nanos_since_epoch("wall_time", wall);
-        let _ = self.rec.log(paths::LOG, &rerun::TextLog::new(s.summary()).with_level(level));
+        let _ = self.rec.log(paths::LOG, &rr::TextLog::new(s.summary()).with_level(level));
         if let Err(e) = self.rec.flush_with_timeout(Duration::from_secs(10)) {
             eprintln!("swarm-recorder: flushing the recording: {e}");
             s.flush_error = Some(e.to_string());
@@ -304,7 +305,7 @@ pub(crate) mod testing {
 
     /// A recorder of `s` logging to memory.
     pub fn recorder(s: &Scenario, every: u64) -> Recorder {
-        let (rec, _storage) = rerun::RecordingStreamBuilder::new("test").memory().expect("an in-memory recording");
+        let (rec, _storage) = rr::RecordingStreamBuilder::new("test").memory().expect("an in-memory recording");
         Recorder::new(rec, s, every)
     }
 }

@@ -6,6 +6,7 @@ use crate::args::{set_priority, Args};
 use crate::error::RecorderError;
 use crate::ports::Ports;
 use crate::record::{Metrics, Recorder, State, FLUSH_AFTER};
+use crate::rr;
 use crate::stats::{Ending, RecorderStats};
 use crate::viewer::open_stream;
 use iceoryx2::prelude::*;
@@ -235,7 +236,7 @@ fn recording_thread(
 /// Records one hand-over: its metrics, its states (`behind`: see [`Recorder::on_states`]), its
 /// commands, the learner's progress and the supervisor's events, in that order; stops at the
 /// first error.
-fn record_wake(recorder: &mut Recorder, wake: &Wake, behind: bool) -> rerun::RecordingStreamResult<()> {
+fn record_wake(recorder: &mut Recorder, wake: &Wake, behind: bool) -> rr::RecordingStreamResult<()> {
     recorder.on_metrics(&wake.metrics)?;
     recorder.on_states(&wake.states, behind)?;
     for c in &wake.commands {

@@ -3,8 +3,9 @@
 
 use crate::args::Args;
 use crate::error::RecorderError;
-use rerun::external::re_uri;
-use rerun::RecordingStream;
+use crate::rr;
+use rr::external::re_uri;
+use rr::RecordingStream;
 use std::path::PathBuf;
 
 /// The file `exe` in a folder of `PATH`, if any.
@@ -36,17 +37,17 @@ pub fn viewer_url(args: &Args) -> Result<Option<String>, RecorderError> {
         );
         return Ok(args.run.connect.clone());
     }
-    let info = rerun::spawn(&rerun::SpawnOptions::default()).map_err(RecorderError::SpawnViewer)?;
+    let info = rr::spawn(&rr::SpawnOptions::default()).map_err(RecorderError::SpawnViewer)?;
     Ok(Some(local_viewer_url(info.port)))
 }
 
 /// The recording stream of `args`: always the file, plus the viewer at `url`.
 pub fn open_stream(args: &Args, recording_id: &str, url: Option<&str>) -> Result<RecordingStream, RecorderError> {
     let out = args.out_path();
-    let builder = rerun::RecordingStreamBuilder::new("swarm").recording_id(recording_id);
-    let file = rerun::sink::FileSink::new(&out).map_err(|source| RecorderError::CreateFile { path: out.clone(), source })?;
+    let builder = rr::RecordingStreamBuilder::new("swarm").recording_id(recording_id);
+    let file = rr::sink::FileSink::new(&out).map_err(|source| RecorderError::CreateFile { path: out.clone(), source })?;
     let rec = match url {
-        Some(url) => builder.set_sinks((file, rerun::sink::GrpcSink::new(proxy_uri(url)?))),
+        Some(url) => builder.set_sinks((file, rr::sink::GrpcSink::new(proxy_uri(url)?))),
         None => builder.set_sinks((file,)),
     };
     rec.map_err(RecorderError::StartRecording)

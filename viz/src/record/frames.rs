@@ -5,6 +5,7 @@
 use super::{Recorder, State};
 use crate::columns::{Arrow, At};
 use crate::entities::{delta_circle, edge_radius, graph_edges, pt, value_colour, LEADER, NO_VALUE};
+use crate::rr;
 use agents::model;
 use runtime::msg::{Command, StateHeader, FLAG_EPISODE_END, FLAG_STOP, HELLO_TICK, MAX_ARENAS, MSG_VERSION};
 
@@ -70,7 +71,7 @@ impl Recorder {
     /// others are counted as skipped). Counts the states lost before each, logs the drop
     /// counters when they changed, then records the commands that came before their state.
     /// Returns true when the batch holds a stop state.
-    pub fn on_states(&mut self, batch: &[State], behind: bool) -> rerun::RecordingStreamResult<bool> {
+    pub fn on_states(&mut self, batch: &[State], behind: bool) -> rr::RecordingStreamResult<bool> {
         let mut stop = false;
         let newest = batch.len().saturating_sub(1);
         let mut wall = 0;
@@ -180,7 +181,7 @@ impl Recorder {
     /// state of its tick is kept for the next batch of states. Followers' commands, greetings,
     /// a leader's second command of a tick and commands of ticks whose frame was not drawn are
     /// ignored.
-    pub fn on_command(&mut self, c: &Command) -> rerun::RecordingStreamResult<()> {
+    pub fn on_command(&mut self, c: &Command) -> rr::RecordingStreamResult<()> {
         if c.header.tick == HELLO_TICK || c.header.robot as usize >= self.p.leaders {
             return Ok(());
         }
@@ -215,12 +216,12 @@ impl Recorder {
     }
 
     /// Records the stop: a line in the log one step after the last state seen.
-    fn on_stop(&mut self, h: &StateHeader, wall_ns: i64) -> rerun::RecordingStreamResult<()> {
+    fn on_stop(&mut self, h: &StateHeader, wall_ns: i64) -> rr::RecordingStreamResult<()> {
         self.stats.stopped = true;
         // the stop header carries no round: it follows the last episode seen
         let (round, step) = self.last_seen.map_or((0, 0), |(r, t)| (r, self.step(r, t) + 1));
         let at = At { tick: h.tick, step, episode: self.episode(round, self.arenas - 1), wall_ns };
-        self.text(at, rerun::TextLogLevel::INFO, format!("the world stops at tick {}", h.tick))
+        self.text(at, rr::TextLogLevel::INFO, format!("the world stops at tick {}", h.tick))
     }
 }
 

@@ -5,7 +5,8 @@
 use super::{Metrics, Recorder};
 use crate::columns::{self, At};
 use crate::entities::paths;
-use rerun::RecordingStream;
+use crate::rr;
+use rr::RecordingStream;
 use runtime::msg::{
     ArenaMetrics, LearnerProgress, MetricsHeader, StateHeader, SupervisorEvent, EVENT_ERROR, EVENT_WARN, FLAG_EPISODE_END,
     FLAG_EPISODE_START, FLAG_STOP, MSG_VERSION,
@@ -27,7 +28,7 @@ pub(super) struct RunColumns {
 
 impl RunColumns {
     /// Sends every buffered row.
-    pub(super) fn flush(&mut self, rec: &RecordingStream) -> rerun::RecordingStreamResult<()> {
+    pub(super) fn flush(&mut self, rec: &RecordingStream) -> rr::RecordingStreamResult<()> {
         self.latency.flush(rec, "runtime/tick_latency_us")?;
         self.total.flush(rec, "runtime/tick_total_us")?;
         self.misses.flush(rec, "runtime/deadline_misses")?;
@@ -45,7 +46,7 @@ impl Recorder {
     /// (per tick in traced episodes), the episode starts and ends, the tick latency and the
     /// runtime's counters. Metrics are never skipped; samples that never arrived are counted
     /// as `metrics_lost`.
-    pub fn on_metrics(&mut self, batch: &[Metrics]) -> rerun::RecordingStreamResult<()> {
+    pub fn on_metrics(&mut self, batch: &[Metrics]) -> rr::RecordingStreamResult<()> {
         for m in batch {
             self.on_metrics_sample(m)?;
         }
@@ -53,7 +54,7 @@ impl Recorder {
     }
 
     /// Records one metrics sample (a stop's is counted and nothing else).
-    fn on_metrics_sample(&mut self, m: &Metrics) -> rerun::RecordingStreamResult<()> {
+    fn on_metrics_sample(&mut self, m: &Metrics) -> rr::RecordingStreamResult<()> {
         self.stats.metrics += 1;
         let h = &m.header.state;
         if h.version != MSG_VERSION {
@@ -114,7 +115,7 @@ impl Recorder {
     /// Records arena `a`'s metrics `v` of the state `h` at `at`: the episode's start (a log
     /// line), J, chi and the reward when the episode is traced, the episode's outcome at its
     /// end (J(T)/J(0), chi(T), success, a log line).
-    fn record_arena_metrics(&mut self, h: &StateHeader, a: usize, v: ArenaMetrics, at: At) -> rerun::RecordingStreamResult<()> {
+    fn record_arena_metrics(&mut self, h: &StateHeader, a: usize, v: ArenaMetrics, at: At) -> rr::RecordingStreamResult<()> {
         if h.flags & FLAG_EPISODE_START != 0 {
             self.stats.episodes_started += 1;
             self.j0[a] = v.j;
@@ -122,7 +123,7 @@ impl Recorder {
                 "episode {} (round {}, arena {a}) starts at tick {}: J(0) = {:.4}, chi(0) = {:.2}",
                 at.episode, h.round, h.tick, v.j, v.chi
             );
-            self.text(at, rerun::TextLogLevel::INFO, line)?;
+            self.text(at, rr::TextLogLevel::INFO, line)?;
         }
         // per tick in traced episodes; every episode gets its outcome below
         if self.traced(h.round, a) {
@@ -148,7 +149,7 @@ impl Recorder {
                 v.chi,
                 if herded { ", herded" } else { "" }
             );
-            self.text(at, rerun::TextLogLevel::INFO, line)?;
+            self.text(at, rr::TextLogLevel::INFO, line)?;
         }
         Ok(())
     }
@@ -157,7 +158,7 @@ impl Recorder {
     /// return of the last 100 and the weights version, on the `episode` (episodes fitted) and
     /// `wall_time` timelines. Progress of no fitted episode, or of no more episodes than the
     /// last recorded, is skipped (it still tells whether training is complete).
-    pub fn on_progress(&mut self, p: &LearnerProgress, wall_ns: i64) -> rerun::RecordingStreamResult<()> {
+    pub fn on_progress(&mut self, p: &LearnerProgress, wall_ns: i64) -> rr::RecordingStreamResult<()> {
         if p.version != MSG_VERSION {
             self.stats.bad_messages += 1;
             return Ok(());
@@ -172,31 +173,31 @@ impl Recorder {
         rec.reset_time();
         rec.set_time_sequence("episode", p.episodes as i64);
         rec.set_timestamp_nanos_since_epoch("wall_time", wall_ns);
-        rec.log("learner/loss", &rerun::Scalars::single(p.loss))?;
-        rec.log("learner/return", &rerun::Scalars::single(p.last_return))?;
-        rec.log("learner/mean_return", &rerun::Scalars::single(p.mean_return))?;
-        rec.log("learner/weights_version", &rerun::Scalars::single(p.episodes as f64))?;
+        rec.log("learner/loss", &rr::Scalars::single(p.loss))?;
+        rec.log("learner/return", &rr::Scalars::single(p.last_return))?;
+        rec.log("learner/mean_return", &rr::Scalars::single(p.mean_return))?;
+        rec.log("learner/weights_version", &rr::Scalars::single(p.episodes as f64))?;
         rec.reset_time();
         Ok(())
     }
 
     /// Records a supervisor event as a text line on the `wall_time` timeline.
-    pub fn on_event(&mut self, e: &SupervisorEvent) -> rerun::RecordingStreamResult<()> {
+    pub fn on_event(&mut self, e: &SupervisorEvent) -> rr::RecordingStreamResult<()> {
         if e.version != MSG_VERSION {
             self.stats.bad_messages += 1;
             return Ok(());
         }
         self.stats.events += 1;
         let level = match e.level {
-            EVENT_ERROR => rerun::TextLogLevel::ERROR,
-            EVENT_WARN => rerun::TextLogLevel::WARN,
-            _ => rerun::TextLogLevel::INFO,
+            EVENT_ERROR => rr::TextLogLevel::ERROR,
+            EVENT_WARN => rr::TextLogLevel::WARN,
+            _ => rr::TextLogLevel::INFO,
         };
         let rec = &self.rec;
         rec.reset_time();
         rec.set_timestamp_nanos_since_epoch("wall_time", e.wall_ns);
         let line = format!("[{} {} pid {}] {}: {}", e.role(), e.id, e.pid, e.kind(), e.text());
-        rec.log(paths::SUPERVISOR, &rerun::TextLog::new(line).with_level(level))?;
+        rec.log(paths::SUPERVISOR, &rr::TextLog::new(line).with_level(level))?;
         rec.reset_time();
         Ok(())
     }
