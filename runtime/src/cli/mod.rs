@@ -9,6 +9,7 @@ pub mod echo;
 pub mod eval;
 pub mod host;
 pub mod logs;
+pub mod plot;
 pub mod print;
 pub mod ps;
 pub mod rollout;
@@ -44,6 +45,8 @@ pub struct Cli {
 enum Command {
     /// Train the leaders' Q-function (the scenario's learner; `scenarios/paper.toml` is the paper's protocol).
     Train(train::TrainArgs),
+    /// Draw a training run's learning curves (its progress.csv) to a PNG: return, loss, validation success.
+    Plot(plot::PlotArgs),
     /// Evaluate a policy with the spec's protocol (held-out starts, greedy, no exploration).
     Eval(eval::EvalArgs),
     /// Run one episode in process and print it as JSON lines, one tick a line.
@@ -169,6 +172,7 @@ pub fn main() -> i32 {
 fn dispatch(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Train(a) => train::train(a),
+        Command::Plot(a) => plot::plot(a),
         Command::Eval(a) => eval::eval(a),
         Command::Rollout(a) => rollout::rollout(a),
         Command::Scenario => {

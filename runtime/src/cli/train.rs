@@ -4,6 +4,7 @@ use super::print::{print_recording, print_report};
 use super::{override_common, CliError, EngineArg, RecordArgs, ScenarioArg};
 use crate::msg::LearnerProgress;
 use crate::progress::Progress;
+use crate::rundir::{ProgressLog, ProgressRow};
 use crate::scenario::Scenario;
 use crate::supervisor::{Launch, RecordOptions};
 use agents::eval::{evaluate, EvalConfig};
@@ -40,7 +41,7 @@ pub struct TrainArgs {
     engine: EngineArg,
     /// Run folder (through processes; default runs/<name>-<time>-<tag>, the Q-network is
     /// DIR/qnet.json) or, with --in-process, the Q-network file (default qnet.json; a path not
-    /// ending in .json is taken as a folder).
+    /// ending in .json is taken as a folder, which gets progress.csv too).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Skip the evaluation of the trained network at the end.
@@ -96,7 +97,9 @@ pub fn train(a: TrainArgs) -> Result<(), CliError> {
 /// folder `out`; `qnet.json` by default).
 fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<PathBuf, CliError> {
     let out = out.unwrap_or_else(|| PathBuf::from("qnet.json"));
-    let out = if out.extension().is_some_and(|e| e == "json") { out } else { out.join("qnet.json") };
+    // a folder gets the learning curve beside the network, as a run folder does
+    let curve_in = out.extension().is_none_or(|e| e != "json").then(|| crate::rundir::RunDir::new(&out));
+    let out = if curve_in.is_none() { out } else { out.join("qnet.json") };
     if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d).map_err(|e| anyhow!("cannot create {}: {e}", d.display()))?;
     }
@@ -104,7 +107,12 @@ fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<PathBuf, CliError> {
     let mut bar = Progress::new(total, "episodes");
     let started = Instant::now();
     let mut recent = std::collections::VecDeque::new();
+    let mut curve = curve_in.map(|d| ProgressLog::open(&d.progress(), 0)).transpose()?;
+    let mut failed = None;
     let learner = agents::train::train_in_process(&s.herding, &s.train, s.seed, s.run.arenas, |fit| {
+        if let Some(c) = curve.as_mut().filter(|_| failed.is_none()) {
+            failed = c.push(&ProgressRow::of(fit, started.elapsed().as_secs_f64())).err();
+        }
         recent.push_back(fit.episode_return);
         if recent.len() > 100 {
             recent.pop_front();
@@ -112,9 +120,15 @@ fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<PathBuf, CliError> {
         let mean = recent.iter().sum::<f64>() / recent.len() as f64;
         bar.update(fit.version, &format!("return(100) {mean:+.4} loss {:.2e}", fit.loss));
     });
+    if let Some(e) = failed {
+        return Err(e.into());
+    }
     learner.model().save(&out)?;
     println!("trained {total} episodes in process in {:.2} s (seed {}, {} arenas)", started.elapsed().as_secs_f64(), s.seed, s.run.arenas);
     println!("Q-network         {}", out.display());
+    if let Some(c) = &curve {
+        println!("learning curve    {} (swarm plot {})", c.path().display(), c.path().display());
+    }
     Ok(out)
 }
 
@@ -148,6 +162,10 @@ fn through_processes(s: &Scenario, out: Option<PathBuf>, resume: Option<PathBuf>
         s.run.arenas
     );
     println!("run folder        {}", summary.run_dir.display());
+    let curve = crate::rundir::RunDir::new(&summary.run_dir).progress();
+    if curve.exists() {
+        println!("learning curve    {} (swarm plot {})", curve.display(), summary.run_dir.display());
+    }
     println!("transitions       {} sent, {} received", summary.transitions_sent, summary.transitions_received);
     print_recording(&summary);
     if let Some(c) = &summary.checkpoint {

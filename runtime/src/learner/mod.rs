@@ -1,21 +1,22 @@
 //! The learner process: receives every leader's transitions, fits the Q-network with the core's
 //! [`agents::learner::Learner`] after every episode (in episode order), publishes the new
 //! weights, and writes checkpoints ([`checkpoint`]) every `checkpoint_every` episodes (at round
-//! boundaries) and at the end, plus the trained `qnet.json`.
+//! boundaries) and at the end, plus the trained `qnet.json`; a row per fitted episode goes to
+//! `progress.csv` ([`crate::rundir::ProgressLog`]), the run's learning curve.
 
 pub mod checkpoint;
 
 pub use checkpoint::{Checkpoint, CheckpointError};
 
 use crate::msg::{LearnerProgress, TransitionHeader, TransitionRecord, Weights, MAX_PARAMS, MSG_VERSION};
-use crate::rundir::{LearnerStats, RunDir, RunDirError};
+use crate::rundir::{LearnerStats, ProgressLog, ProgressRow, RunDir, RunDirError};
 use crate::scenario::{FaultKind, Scenario};
 use crate::transport::{self as ipc, IpcError, LearnerPorts, Namespace, ServiceNames};
 use agents::learner::{FitReport as Fit, Learner, LearnerError as FitError, Transition};
 use iceoryx2::port::update_connections::UpdateConnections;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::time::{Duration, SystemTime};
 
 /// Why the learner stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -74,7 +75,7 @@ pub fn run(
     ns.remove_dead_nodes();
     let h = &scenario.herding;
     let ports = ipc::learner_ports(&node, names, h.leaders, scenario.run.arenas, h.horizon)?;
-    let mut session = Session::new(scenario, dir, learner, incarnation, base_received);
+    let mut session = Session::new(scenario, dir, learner, incarnation, base_received)?;
     session.publish_weights(&ports)?;
     let parent = std::os::unix::process::parent_id();
     let total = scenario.train.episodes as u64;
@@ -136,10 +137,15 @@ struct Session<'a> {
     kill_at: Option<u64>,
     recent: VecDeque<f64>,
     progress: LearnerProgress,
+    /// `progress.csv`, continued at the episode this learner starts from.
+    curve: ProgressLog,
+    /// The run's start (when the supervisor wrote `scenario.toml`): `progress.csv`'s wall
+    /// times count from it, across restarts of the learner.
+    started: SystemTime,
 }
 
 impl<'a> Session<'a> {
-    fn new(scenario: &'a Scenario, dir: &'a RunDir, learner: Learner, incarnation: u64, base_received: Vec<u64>) -> Self {
+    fn new(scenario: &'a Scenario, dir: &'a RunDir, learner: Learner, incarnation: u64, base_received: Vec<u64>) -> Result<Self, LearnerError> {
         let arenas = scenario.run.arenas as u64;
         let kill_at = if incarnation == 0 {
             scenario.faults.iter().find(|f| f.target == "learner" && f.kind == FaultKind::Kill).map(|f| f.at)
@@ -147,7 +153,9 @@ impl<'a> Session<'a> {
             None
         };
         let progress = LearnerProgress { version: MSG_VERSION, episodes: learner.episodes_fitted(), ..Default::default() };
-        Self {
+        let curve = ProgressLog::open(&dir.progress(), learner.episodes_fitted())?;
+        let started = std::fs::metadata(dir.scenario()).and_then(|m| m.modified()).unwrap_or_else(|_| SystemTime::now());
+        Ok(Self {
             scenario,
             dir,
             checkpointed: learner.episodes_fitted(),
@@ -158,7 +166,9 @@ impl<'a> Session<'a> {
             kill_at,
             recent: VecDeque::new(),
             progress,
-        }
+            curve,
+            started,
+        })
     }
 
     /// Takes one transitions sample of a leader; true when it completed an episode (fitted).
@@ -219,6 +229,9 @@ impl<'a> Session<'a> {
         self.progress.mean_return = self.recent.iter().sum::<f64>() / self.recent.len() as f64;
         // one message per fitted episode: the recorder plots every one
         let _ = ports.progress.send_copy(self.progress);
+        // its row before any checkpoint, so that the rows a checkpoint covers are on disk
+        let wall = SystemTime::now().duration_since(self.started).unwrap_or_default();
+        self.curve.push(&ProgressRow::of(f, wall.as_secs_f64()))?;
         if f.version.is_multiple_of(self.every) && f.version < self.scenario.train.episodes as u64 {
             // the run's own checkpoint.bin first, so that a numbered checkpoint is never newer
             // than it; both atomically (a learner killed mid-copy left a torn checkpoint.bin)

@@ -9,15 +9,18 @@
 //! | `world-stats.json` | world, at its end | [`WorldStats`] |
 //! | `robot<id>-stats.json` | each robot, at its end | [`RobotStats`] |
 //! | `learner-stats.json`, `learner-base.json`, `checkpoint.bin`, `qnet.json` | learner | [`LearnerStats`], its start, `learner::Checkpoint`, `agents::qnet::QFile` |
+//! | `progress.csv` | learner, a row per fitted episode (`swarm plot` draws it) | [`ProgressRow`] |
 //! | `recorder.ready`, `recording.rrd`, `recording.stats.json` | recorder | empty, rerun, [`RecordingStats`] |
 //! | `summary.json` | supervisor, at the end, whatever happened | [`Summary`] |
 //! | `stress-report.json` | `swarm stress` | its report |
 //! | `secret` | supervisor, when robots run on other hosts | `swarm:<password>`, mode 0600 |
 //! | `logs/<role>[<id>].log` | every child's stdout and stderr | text |
 
+mod progress;
 mod stats;
 mod summary;
 
+pub use progress::{read_progress, ProgressLog, ProgressRow, PROGRESS_HEADER};
 pub use stats::{EpisodeMetrics, LearnerStats, Percentiles, RecordingStats, RobotStats, TraceLine, WorldStats};
 pub use summary::{metrics_of, ProcessRecord, RunMetrics, Summary};
 
@@ -116,6 +119,10 @@ impl RunDir {
     pub fn checkpoint(&self) -> PathBuf {
         self.root.join("checkpoint.bin")
     }
+    /// `progress.csv`: the learning curve, a row per fitted episode.
+    pub fn progress(&self) -> PathBuf {
+        self.root.join("progress.csv")
+    }
     /// `qnet.json`: the trained Q-network.
     pub fn qnet(&self) -> PathBuf {
         self.root.join("qnet.json")
@@ -196,6 +203,7 @@ mod tests {
         assert_eq!(d.log("follower", 3), Path::new("runs/x/logs/follower3.log"));
         assert_eq!(d.log("learner", 0), Path::new("runs/x/logs/learner.log"));
         assert_eq!(d.recording_stats(), Path::new("runs/x/recording.stats.json"));
+        assert_eq!(d.progress(), Path::new("runs/x/progress.csv"));
         assert_eq!(d.name().as_deref(), Some("x"));
     }
 
