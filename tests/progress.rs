@@ -107,8 +107,11 @@ fn plot_refuses_a_malformed_or_missing_curve_naming_the_file_and_line() {
     let e = fail(&["plot", run.to_str().unwrap()]);
     assert!(e.contains("progress.csv is missing"), "{e}");
     let header = runtime::rundir::PROGRESS_HEADER;
-    std::fs::write(run.join("progress.csv"), format!("{header}\n0,1.5,0.25,40,,,,0.1\n1,1.5,0.25,80,0.5,0.5,0.9,0.2\n2,1.5,oops,120,,,,0.3\n"))
-        .unwrap();
+    std::fs::write(
+        run.join("progress.csv"),
+        format!("{header}\n0,1.5,0.25,40,,,,0.1\n1,1.5,0.25,80,0.5,0.5,0.9,0.2\n2,1.5,oops,120,,,,0.3\n"),
+    )
+    .unwrap();
     let e = fail(&["plot", run.to_str().unwrap()]);
     assert!(e.contains(&format!("{} is malformed: line 4: column 3", run.join("progress.csv").display())), "{e}");
     assert!(!run.join("progress.png").exists());

@@ -11,6 +11,7 @@ use super::CliError;
 use crate::rundir::{read_progress, ProgressRow, RunDir};
 use anyhow::{anyhow, bail, Context};
 use clap::Args;
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::ops::Range;
@@ -141,9 +142,11 @@ fn find_font(given: Option<&Path>) -> Result<PathBuf, CliError> {
 fn any_ttf(dir: &Path) -> Option<PathBuf> {
     let mut entries: Vec<PathBuf> = std::fs::read_dir(dir).ok()?.flatten().map(|e| e.path()).collect();
     entries.sort();
-    entries.iter().find(|p| p.is_file() && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("ttf"))).cloned().or_else(|| {
-        entries.iter().filter(|p| p.is_dir()).find_map(|p| any_ttf(p))
-    })
+    entries
+        .iter()
+        .find(|p| p.is_file() && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("ttf")))
+        .cloned()
+        .or_else(|| entries.iter().filter(|p| p.is_dir()).find_map(|p| any_ttf(p)))
 }
 
 /// The curves drawn as a PNG of [`SIZE`] (a font must be registered as "sans-serif").
@@ -170,6 +173,9 @@ struct Line<'a> {
     label: &'a str,
     points: &'a [(f64, f64)],
     color: RGBColor,
+    /// Its width in pixels: 1 for a noisy line (plotters joins wide segments with miters,
+    /// which spike at sharp turns).
+    width: u32,
     /// A dot at every point (the validations), not only the line through them.
     dots: bool,
 }
@@ -184,18 +190,23 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, c: &Curves, title: &s
     let x = 0.0..c.returns.last().map_or(1.0, |p| p.0).max(1.0);
     let (light, dark, green) = (RGBColor(150, 170, 220), RGBColor(20, 50, 160), RGBColor(20, 130, 60));
     let returns = [
-        Line { label: "return", points: &c.returns, color: light, dots: false },
-        Line { label: "mean of the last 100", points: &c.mean_return, color: dark, dots: false },
+        Line { label: "return", points: &c.returns, color: light, width: 1, dots: false },
+        Line { label: "mean of the last 100", points: &c.mean_return, color: dark, width: 2, dots: false },
     ];
-    panel(&panels[0], "return per episode", x.clone(), span(&c.returns), &returns)?;
-    let loss = [Line { label: "loss", points: &c.loss, color: RGBColor(180, 60, 30), dots: false }];
-    panel(&panels[1], "loss of the episode's fit", x.clone(), span(&c.loss), &loss)?;
+    // each legend where its curve tends not to be: returns rise, losses fall, successes rise
+    panel(&panels[0], "return per episode", x.clone(), span(&c.returns), &returns, SeriesLabelPosition::LowerRight)?;
+    let loss = [Line { label: "loss", points: &c.loss, color: RGBColor(180, 60, 30), width: 1, dots: false }];
+    let at = SeriesLabelPosition::UpperRight;
+    match log_span(&c.loss) {
+        Some(y) => panel(&panels[1], "loss of the episode's fit (log scale)", x.clone(), y.log_scale(), &loss, at)?,
+        None => panel(&panels[1], "loss of the episode's fit", x.clone(), span(&c.loss), &loss, at)?,
+    }
     let caption = if c.success.is_empty() { "validation success (none: train.validate_every = 0)" } else { "validation success" };
     let validation = [
-        Line { label: "success at T", points: &c.success, color: dark, dots: true },
-        Line { label: "success at the validation horizon", points: &c.success_long, color: green, dots: true },
+        Line { label: "success at T", points: &c.success, color: dark, width: 2, dots: true },
+        Line { label: "success at the validation horizon", points: &c.success_long, color: green, width: 2, dots: true },
     ];
-    panel(&panels[2], caption, x, -0.02..1.02, &validation)
+    panel(&panels[2], caption, x, -0.02..1.02, &validation, SeriesLabelPosition::UpperLeft)
 }
 
 /// A range holding every value of `points`, with a margin.
@@ -209,23 +220,49 @@ fn span(points: &[(f64, f64)]) -> Range<f64> {
     lo - pad..hi + pad
 }
 
+/// A range for a log scale holding every value of `points`, when they are all finite and
+/// positive and span more than a factor of ten.
+fn log_span(points: &[(f64, f64)]) -> Option<Range<f64>> {
+    if points.iter().any(|p| !p.1.is_finite() || p.1 <= 0.0) {
+        return None;
+    }
+    let (lo, hi) = points.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
+    (hi > 10.0 * lo).then(|| lo / 1.2..hi * 1.2)
+}
+
 /// One panel: its caption, axes, lines and their legend.
-fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, caption: &str, x: Range<f64>, y: Range<f64>, lines: &[Line]) -> DrawResult<DB> {
+fn panel<DB: DrawingBackend, Y: AsRangedCoord<Value = f64>>(
+    area: &DrawingArea<DB, Shift>,
+    caption: &str,
+    x: Range<f64>,
+    y: Y,
+    lines: &[Line],
+    legend: SeriesLabelPosition,
+) -> DrawResult<DB>
+where
+    Y::CoordDescType: ValueFormatter<f64>,
+{
     let mut chart = ChartBuilder::on(area)
         .caption(caption, ("sans-serif", 18))
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(70)
         .build_cartesian_2d(x, y)?;
-    chart.configure_mesh().x_desc("episodes trained").label_style(("sans-serif", 14)).light_line_style(WHITE).draw()?;
+    chart
+        .configure_mesh()
+        .x_desc("episodes trained")
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .label_style(("sans-serif", 14))
+        .light_line_style(WHITE)
+        .draw()?;
     for l in lines.iter().filter(|l| !l.points.is_empty()) {
-        let color = l.color;
+        let style = l.color.stroke_width(l.width);
         chart
-            .draw_series(LineSeries::new(l.points.iter().copied(), color.stroke_width(2)))?
+            .draw_series(LineSeries::new(l.points.iter().copied(), style))?
             .label(l.label)
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style.stroke_width(2)));
         if l.dots {
-            chart.draw_series(l.points.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+            chart.draw_series(l.points.iter().map(|&p| Circle::new(p, 4, l.color.filled())))?;
         }
     }
     if lines.iter().any(|l| !l.points.is_empty()) {
@@ -234,7 +271,7 @@ fn panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, caption: &str, x: Ra
             .label_font(("sans-serif", 14))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerRight)
+            .position(legend)
             .draw()?;
     }
     Ok(())
@@ -276,5 +313,8 @@ mod tests {
         let flat = span(&[(1.0, 0.0)]);
         assert!(flat.start < 0.0 && flat.end > 0.0);
         assert_eq!(span(&[]), 0.0..1.0);
+        assert_eq!(log_span(&[(1.0, 0.5), (2.0, 0.01)]), Some(0.01 / 1.2..0.5 * 1.2));
+        assert_eq!(log_span(&[(1.0, 0.5), (2.0, 0.1)]), None, "within a factor of ten: linear");
+        assert_eq!(log_span(&[(1.0, 0.5), (2.0, 0.0)]), None, "a zero has no log");
     }
 }

@@ -145,7 +145,13 @@ struct Session<'a> {
 }
 
 impl<'a> Session<'a> {
-    fn new(scenario: &'a Scenario, dir: &'a RunDir, learner: Learner, incarnation: u64, base_received: Vec<u64>) -> Result<Self, LearnerError> {
+    fn new(
+        scenario: &'a Scenario,
+        dir: &'a RunDir,
+        learner: Learner,
+        incarnation: u64,
+        base_received: Vec<u64>,
+    ) -> Result<Self, LearnerError> {
         let arenas = scenario.run.arenas as u64;
         let kill_at = if incarnation == 0 {
             scenario.faults.iter().find(|f| f.target == "learner" && f.kind == FaultKind::Kill).map(|f| f.at)
