@@ -31,7 +31,7 @@ def run(scenario, policy, engine, collisions):
     out = f"/tmp/leaders-collisions-{os.getpid()}"
     subprocess.run(["rm", "-rf", out])
     args = [a.swarm, "run", scenario, "--policy", policy, "--engine", engine, "--collisions", collisions,
-            "--episodes", str(a.episodes // a.arenas), "--arenas", str(a.arenas), "--out", out, "--no-record", "--json"]
+            "--episodes", str(a.episodes // a.arenas * a.arenas), "--arenas", str(a.arenas), "--out", out, "--no-record", "--json"]
     r = subprocess.run(args, check=True, capture_output=True, text=True)
     s = json.loads(r.stdout)
     subprocess.run(["rm", "-rf", out])

@@ -174,12 +174,12 @@ fn sha(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
-/// `swarm run` of the determinism rule: lock-step, 3 episodes of 2 arenas, the `drive` policy,
+/// `swarm run` of the determinism rule: lock-step, 6 episodes over 2 arenas, the `drive` policy,
 /// scenario `sc` (the default when None), into `out`.
 fn trace_run<'a>(sc: Option<&'a str>, out: &'a str) -> Vec<&'a str> {
     let mut a = vec!["run"];
     a.extend(sc);
-    a.extend(["--no-record", "--episodes", "3", "--arenas", "2", "--policy", "drive", "--out", out]);
+    a.extend(["--no-record", "--episodes", "6", "--arenas", "2", "--policy", "drive", "--out", out]);
     a
 }
 

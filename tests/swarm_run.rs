@@ -107,7 +107,7 @@ fn batched_arenas_are_independent_episodes() {
         "--arenas",
         "3",
         "--episodes",
-        "2",
+        "6",
         "--collisions",
         "off",
         "--seed",

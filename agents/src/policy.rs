@@ -453,6 +453,23 @@ pub enum PolicySpec {
 /// The planner's default search: 3 macro-steps of 3 ticks.
 pub const PLAN_DEFAULT: (usize, usize) = (3, 3);
 
+impl PolicySpec {
+    /// Every form [`PolicySpec::from_str`](std::str::FromStr) accepts, as (form, an example of it,
+    /// what it is): help texts and references are written from this list.
+    pub const FORMS: &[(&str, &str, &str)] = &[
+        ("random", "random", "uniformly random headings"),
+        ("greedy", "greedy", "one-step greedy with the known model (the same as one-step)"),
+        ("one-step", "one-step", "one-step greedy with the known model"),
+        ("drive", "drive", "drive from behind the flock's centre"),
+        ("split", "split", "several leaders: the followers split by angle around the anchor, each leader drives its share"),
+        ("greedy-view", "greedy-view", "one-step greedy on each leader's own view"),
+        ("drive-view", "drive-view", "drive on each leader's own view"),
+        ("plan", "plan", "the planner with the known model, 3 macro-steps of 3 ticks"),
+        ("plan:DEPTHxHOLD", "plan:4x2", "the planner, DEPTH (1 ..= 6) macro-steps of HOLD ticks"),
+        ("FILE.json", "models/qnet.json", "greedy on the Q-network in this file (any path ending in .json or holding a /)"),
+    ];
+}
+
 impl std::str::FromStr for PolicySpec {
     type Err = String;
     /// `random`, `greedy` / `one-step`, `drive`, `split`, `greedy-view`, `drive-view`, `plan`, `plan:DEPTHxHOLD` (e.g. `plan:4x2`), or a path.

@@ -12,7 +12,15 @@
 //! assert!(e.to_string().contains("herding.followers"));
 //! ```
 
-use agents::params::{HerdingParams, InvalidParam, TrainParams};
+pub mod fields;
+mod hosts;
+mod reference;
+
+pub use fields::InvalidField;
+pub use hosts::{HostsParams, RemoteHost};
+pub use reference::reference;
+
+use agents::params::{HerdingParams, TrainParams};
 use agents::policy::PolicySpec;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -235,140 +243,6 @@ pub struct Scenario {
     pub hosts: Option<HostsParams>,
 }
 
-/// `[hosts]`: the hosts a run's robots run on beside the world's own. The world, the
-/// supervisor, the recorder and the learner run on the host of the supervisor; each robot host
-/// runs `swarm host` (the host agent) and the robots placed on it.
-#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct HostsParams {
-    /// The zenoh endpoints (`tcp/ADDRESS:PORT`) this host listens on for agents started with
-    /// `swarm host --connect`; nothing else is bound.
-    pub listen: Vec<String>,
-    /// A file holding the run's secret (`swarm:<password>`), for agents that listen and so
-    /// were started before the run; without it the supervisor generates a fresh one into the
-    /// run folder (`secret`).
-    pub secret: Option<std::path::PathBuf>,
-    /// How long a robot host's relay waits for its robots' commands before it sends the batch
-    /// it has, milliseconds; 0: nine tenths of the world's deadline.
-    pub batch_deadline_ms: u64,
-    /// How long the supervisor waits for every host to join, milliseconds.
-    pub join_timeout_ms: u64,
-    /// A robot host is lost after this long without a word from it, milliseconds; 0: 2000.
-    pub host_silence_ms: u64,
-    /// An agent stops its robots after this long without a word from the supervisor,
-    /// milliseconds; 0: 5000.
-    pub supervisor_silence_ms: u64,
-    /// The robot hosts.
-    pub remote: Vec<RemoteHost>,
-}
-
-/// One robot host of `[hosts]` (`[[hosts.remote]]`).
-#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RemoteHost {
-    /// Its name, as its agent is started with (`swarm host --name NAME`).
-    pub name: String,
-    /// The robot ids it runs.
-    pub robots: Vec<usize>,
-    /// Or how many robots it runs: the highest ids no host has taken yet, hosts in order.
-    pub count: usize,
-    /// The endpoint its agent listens on (`swarm host --listen`); the supervisor connects
-    /// there. Without it the agent connects to one of `listen`.
-    pub endpoint: Option<String>,
-}
-
-impl HostsParams {
-    /// After how long without a word a robot host is lost.
-    pub fn host_silence(&self) -> std::time::Duration {
-        std::time::Duration::from_millis(if self.host_silence_ms == 0 { 2000 } else { self.host_silence_ms })
-    }
-
-    /// After how long without a word from the supervisor an agent stops its robots.
-    pub fn supervisor_silence(&self) -> std::time::Duration {
-        std::time::Duration::from_millis(if self.supervisor_silence_ms == 0 { 5000 } else { self.supervisor_silence_ms })
-    }
-
-    /// Where every robot runs: `None` on this host, `Some(k)` on `remote[k]`; or what is wrong.
-    pub fn placement(&self, robots: usize) -> Result<Vec<Option<usize>>, InvalidParam> {
-        let bad = |field: String, value: String, expected: &'static str| InvalidParam { field, value, expected };
-        let mut at: Vec<Option<usize>> = vec![None; robots];
-        for (k, h) in self.remote.iter().enumerate() {
-            for &r in &h.robots {
-                if r >= robots {
-                    return Err(bad(format!("hosts.remote[{k}].robots"), r.to_string(), "robot ids below leaders + followers"));
-                }
-                if at[r].is_some() {
-                    return Err(bad(format!("hosts.remote[{k}].robots"), r.to_string(), "a robot on one host only"));
-                }
-                at[r] = Some(k);
-            }
-        }
-        for (k, h) in self.remote.iter().enumerate() {
-            for _ in 0..h.count {
-                let Some(r) = (0..robots).rev().find(|&r| at[r].is_none()) else {
-                    return Err(bad(format!("hosts.remote[{k}].count"), h.count.to_string(), "no more robots than the scenario has"));
-                };
-                at[r] = Some(k);
-            }
-        }
-        Ok(at)
-    }
-
-    /// Checks names, endpoints and the placement of `robots` robots (`leaders` of them
-    /// leaders; in training they stay on this host, beside the learner).
-    pub fn validate(&self, robots: usize, leaders: usize, training: bool) -> Result<(), InvalidParam> {
-        let bad = |field: String, value: String, expected: &'static str| InvalidParam { field, value, expected };
-        let endpoint_ok = |e: &str| {
-            e.strip_prefix("tcp/").and_then(|a| a.rsplit_once(':')).is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok())
-        };
-        // the hosts speak every 200 ms: a silence shorter than two of those is no silence
-        for (field, ms) in [("hosts.host_silence_ms", self.host_silence_ms), ("hosts.supervisor_silence_ms", self.supervisor_silence_ms)] {
-            if ms != 0 && ms < 400 {
-                return Err(bad(field.into(), ms.to_string(), "0 (the default) or at least 400"));
-            }
-        }
-        for (i, e) in self.listen.iter().enumerate() {
-            if !endpoint_ok(e) {
-                return Err(bad(format!("hosts.listen[{i}]"), format!("{e:?}"), "a zenoh TCP endpoint tcp/ADDRESS:PORT"));
-            }
-        }
-        for (k, h) in self.remote.iter().enumerate() {
-            let name_ok =
-                !h.name.is_empty() && h.name.len() <= 64 && h.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-            if !name_ok {
-                return Err(bad(format!("hosts.remote[{k}].name"), format!("{:?}", h.name), "letters, digits, - and _ (at most 64)"));
-            }
-            if self.remote[..k].iter().any(|o| o.name == h.name) {
-                return Err(bad(format!("hosts.remote[{k}].name"), format!("{:?}", h.name), "a name used once"));
-            }
-            match &h.endpoint {
-                Some(e) if !endpoint_ok(e) => {
-                    return Err(bad(format!("hosts.remote[{k}].endpoint"), format!("{e:?}"), "a zenoh TCP endpoint tcp/ADDRESS:PORT"))
-                }
-                None if self.listen.is_empty() => {
-                    return Err(bad(
-                        format!("hosts.remote[{k}].endpoint"),
-                        "none".into(),
-                        "an endpoint the host listens on, or hosts.listen for the hosts to connect to",
-                    ))
-                }
-                _ => {}
-            }
-        }
-        let at = self.placement(robots)?;
-        if training {
-            if let Some(r) = (0..leaders.min(robots)).find(|&r| at[r].is_some()) {
-                return Err(bad(
-                    "hosts.remote".into(),
-                    format!("leader {r}"),
-                    "leaders of a training run on the learner's host (transitions and weights are not bridged)",
-                ));
-            }
-        }
-        Ok(())
-    }
-}
-
 impl Default for Scenario {
     fn default() -> Self {
         Self {
@@ -392,7 +266,7 @@ pub enum ScenarioError {
     /// TOML syntax or type error (its message carries line and column).
     Parse(String, String),
     /// A value is out of range.
-    Invalid(String, InvalidParam),
+    Invalid(String, InvalidField),
 }
 
 impl fmt::Display for ScenarioError {
@@ -407,96 +281,105 @@ impl fmt::Display for ScenarioError {
 
 impl std::error::Error for ScenarioError {}
 
+/// A scenario as read, before it is validated: a command applies its flags to `scenario`, then
+/// validates it once ([`Draft::check`]).
+#[derive(Debug, Clone)]
+pub struct Draft {
+    /// The scenario, not yet validated.
+    pub scenario: Scenario,
+    /// Where it came from, for errors.
+    pub source: String,
+    /// The fields its text writes.
+    written: toml::Table,
+}
+
+impl Draft {
+    /// True when the scenario's text writes the field at `path` (`run.engine`).
+    pub fn writes(&self, path: &str) -> bool {
+        let mut parts = path.split('.');
+        let Some(first) = parts.next() else { return false };
+        let mut v = self.written.get(first);
+        for p in parts {
+            v = v.and_then(|x| x.get(p));
+        }
+        v.is_some()
+    }
+
+    /// The scenario, validated.
+    pub fn check(self) -> Result<Scenario, ScenarioError> {
+        self.scenario.validate().map_err(|e| ScenarioError::Invalid(self.source, e))?;
+        Ok(self.scenario)
+    }
+}
+
 impl Scenario {
     /// Parses and validates a scenario; `source` names it in errors.
     pub fn from_toml(text: &str, source: &str) -> Result<Self, ScenarioError> {
-        let s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse(source.into(), e.to_string()))?;
-        s.validate().map_err(|e| ScenarioError::Invalid(source.into(), e))?;
-        Ok(s)
+        Self::draft_of(text, source)?.check()
     }
 
-    /// Reads a scenario file, or the embedded default when `path` is `None`.
-    pub fn load(path: Option<&Path>) -> Result<Self, ScenarioError> {
+    /// Parses a scenario without validating it.
+    pub fn draft_of(text: &str, source: &str) -> Result<Draft, ScenarioError> {
+        let parse = |e: toml::de::Error| ScenarioError::Parse(source.into(), e.to_string());
+        let written: toml::Table = toml::from_str(text).map_err(parse)?;
+        let scenario: Scenario = toml::from_str(text).map_err(parse)?;
+        Ok(Draft { scenario, source: source.into(), written })
+    }
+
+    /// Reads a scenario file, or the embedded default when `path` is `None`, without
+    /// validating it.
+    pub fn draft(path: Option<&Path>) -> Result<Draft, ScenarioError> {
         match path {
-            None => Self::from_toml(DEFAULT_SCENARIO, "(embedded default)"),
+            None => Self::draft_of(DEFAULT_SCENARIO, "(embedded default)"),
             Some(p) => {
                 let name = p.display().to_string();
                 let text = std::fs::read_to_string(p).map_err(|e| ScenarioError::Read(name.clone(), e))?;
-                Self::from_toml(&text, &name)
+                Self::draft_of(&text, &name)
             }
         }
     }
 
-    /// Checks every section; the error names the field as `section.field`.
-    pub fn validate(&self) -> Result<(), InvalidParam> {
-        fn prefix(section: &'static str) -> impl Fn(InvalidParam) -> InvalidParam {
-            move |mut e| {
-                e.field = format!("{section}.{}", e.field);
-                e
-            }
+    /// Reads and validates a scenario file, or the embedded default when `path` is `None`.
+    pub fn load(path: Option<&Path>) -> Result<Self, ScenarioError> {
+        Self::draft(path)?.check()
+    }
+
+    /// Checks every field: the ranges of the table of fields ([`fields::check`]), then the
+    /// rules between fields; the error names the field as `section.field`.
+    pub fn validate(&self) -> Result<(), InvalidField> {
+        fields::check(self)?;
+        fn prefix(section: &'static str) -> impl Fn(agents::params::InvalidParam) -> InvalidField {
+            move |e| InvalidField { field: format!("{section}.{}", e.field), ..e.into() }
         }
         self.herding.validate().map_err(prefix("herding"))?;
         self.train.validate().map_err(prefix("train"))?;
-        let r = &self.run;
-        let bad = |field: &str, value: String, expected: &'static str| InvalidParam { field: format!("run.{field}"), value, expected };
-        if r.arenas == 0 || r.arenas > crate::msg::MAX_ARENAS {
-            return Err(bad("arenas", r.arenas.to_string(), "1 ..= 64 arenas"));
-        }
-        if r.episodes == 0 {
-            return Err(bad("episodes", r.episodes.to_string(), "at least 1"));
-        }
-        if r.substeps == 0 {
-            return Err(bad("substeps", r.substeps.to_string(), "at least 1"));
-        }
-        if r.tick_deadline_ms == 0 {
-            return Err(bad("tick_deadline_ms", r.tick_deadline_ms.to_string(), "at least 1"));
-        }
-        if r.mode == Mode::RealTime && !(r.rate_hz.is_finite() && r.rate_hz > 0.0 && r.rate_hz <= 10_000.0) {
-            return Err(bad("rate_hz", r.rate_hz.to_string(), "a tick rate in (0, 10000] Hz"));
-        }
-        if !(r.kill_rate_hz.is_finite() && r.kill_rate_hz >= 0.0) {
-            return Err(bad("kill_rate_hz", r.kill_rate_hz.to_string(), "a rate >= 0"));
-        }
-        if r.visibility == Visibility::Delta && r.training && self.train.network != agents::params::NetworkKind::Team {
-            return Err(bad(
-                "visibility",
+        let invalid = |field: &str, value: String, expected: &str| InvalidField { field: field.into(), value, expected: expected.into() };
+        if self.run.visibility == Visibility::Delta && self.run.training && self.train.network != agents::params::NetworkKind::Team {
+            return Err(invalid(
+                "run.visibility",
                 "\"delta\"".to_string(),
                 "a leader that sees only what is within delta learns with network = \"team\" in [train] (this network needs every follower)",
             ));
         }
         let robots = self.herding.leaders + self.herding.followers;
         for (i, f) in self.faults.iter().enumerate() {
-            let ok = f.target == "learner" || f.robot().is_some_and(|r| r < robots);
-            if !ok {
-                return Err(InvalidParam {
-                    field: format!("faults[{i}].target"),
-                    value: format!("{:?}", f.target),
-                    expected: "robot:ID with ID < leaders + followers, or learner",
-                });
+            if !(f.target == "learner" || f.robot().is_some_and(|r| r < robots)) {
+                return Err(invalid(
+                    &format!("faults[{i}].target"),
+                    format!("{:?}", f.target),
+                    "robot:ID with ID < leaders + followers, or learner",
+                ));
             }
         }
-        if r.trace_every == 0 {
-            return Err(bad("trace_every", r.trace_every.to_string(), "at least 1"));
-        }
-        if r.record_every == 0 {
-            return Err(bad("record_every", r.record_every.to_string(), "at least 1"));
-        }
-        if r.checkpoint_every == 0 {
-            return Err(bad("checkpoint_every", r.checkpoint_every.to_string(), "at least 1"));
-        }
         if self.run.training && self.herding.input_len() > crate::msg::MAX_INPUT {
-            return Err(InvalidParam {
-                field: "herding.followers".into(),
-                value: self.herding.followers.to_string(),
-                expected: "training needs 2 * (followers + leaders) <= 64 (the transition message's input size)",
-            });
+            return Err(invalid(
+                "herding.followers",
+                self.herding.followers.to_string(),
+                "training needs 2 * (followers + leaders) <= 64 (the transition message's input size)",
+            ));
         }
         if robots > crate::msg::MAX_ROBOTS {
-            return Err(InvalidParam {
-                field: "herding.followers".into(),
-                value: robots.to_string(),
-                expected: "leaders + followers at most 1024",
-            });
+            return Err(invalid("herding.followers", robots.to_string(), "leaders + followers at most 1024"));
         }
         if let Some(h) = &self.hosts {
             h.validate(robots, self.herding.leaders, self.run.training)?;
@@ -525,7 +408,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn embedded_default_is_the_spec() {
+    fn the_embedded_default_is_the_default_scenario() {
         let s = Scenario::load(None).unwrap();
         assert_eq!(s.herding, HerdingParams::default());
         assert_eq!(s.train, TrainParams::default());

@@ -1,7 +1,14 @@
 //! `swarm bench`: the speed figures.
 
-use super::CliError;
-use clap::Args;
+use super::{flags, CliError};
+use clap::{Args, ValueEnum};
+
+/// The line `swarm --help` shows for `swarm bench`: every measurement, from [`BenchWhat`].
+pub fn about() -> String {
+    let names: Vec<String> =
+        BenchWhat::value_variants().iter().filter_map(|w| w.to_possible_value()).map(|v| format!("`{}`", v.get_name())).collect();
+    format!("Measure speed: {} (`swarm bench --help` says what each measures).", names.join(", "))
+}
 
 /// `swarm bench`.
 pub fn bench(a: BenchArgs) -> Result<(), CliError> {
@@ -29,15 +36,15 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
 pub struct BenchArgs {
     /// What to measure.
     #[arg(value_enum)]
-    what: BenchWhat,
-    /// Training episodes for the protocol timing.
-    #[arg(long, default_value_t = 4000)]
+    pub what: BenchWhat,
+    /// Training episodes, all arenas together (model, train, record).
+    #[arg(long, default_value_t = 4000, value_parser = flags::field::<usize>("train.episodes"))]
     episodes: usize,
     /// Ticks per measured configuration (ipc, record, hosts).
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = flags::at_least_one::<usize>)]
     ticks: usize,
     /// Runs per configuration, interleaved (record; hosts: of 1 + 5 robots).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = flags::at_least_one::<usize>)]
     repeats: usize,
     /// (internal, hosts) The ping side of the raw zenoh round trip, listening here.
     #[arg(long, hide = true, value_name = "ENDPOINT")]

@@ -1,6 +1,6 @@
 //! `swarm echo RUN SERVICE` (the messages as JSON lines) and `swarm hz RUN SERVICE` (their rate).
 
-use super::CliError;
+use super::{flags, CliError};
 use crate::live::observe::{Observer, Service};
 use clap::Args;
 use std::io::Write;
@@ -15,7 +15,7 @@ pub struct EchoArgs {
     pub service: Service,
     /// Stop after this many messages (echo) or seconds (hz); until the run ends or Ctrl-C when
     /// omitted.
-    #[arg(long, short = 'n')]
+    #[arg(long, short = 'n', value_parser = flags::at_least_one::<u64>)]
     pub count: Option<u64>,
 }
 

@@ -1,5 +1,6 @@
 //! `swarm eval`: a policy on the held-out starts.
 
+use super::flags;
 use super::print::print_report;
 use super::{CliError, ScenarioArg};
 use crate::progress::Progress;
@@ -13,33 +14,35 @@ pub struct EvalArgs {
     /// The scenario.
     #[command(flatten)]
     pub scenario: ScenarioArg,
-    /// random, greedy (= one-step, the known-model baseline), drive, plan, plan:DEPTHxHOLD, or a Q-file path.
-    #[arg(long)]
-    pub policy: PolicySpec,
+    #[arg(long, help = super::policy_help(POLICY), long_help = super::policy_long_help(POLICY))]
+    policy: PolicySpec,
     /// Evaluation episodes.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = flags::at_least_one::<usize>)]
     episodes: usize,
-    /// Horizon T of each episode.
-    #[arg(long, default_value_t = 100)]
-    horizon: usize,
-    /// Seed of the evaluation stream (disjoint from every training stream).
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    /// Horizon T of each episode (default: the scenario's herding.horizon).
+    #[arg(long, value_parser = flags::field::<usize>("herding.horizon"))]
+    horizon: Option<usize>,
+    /// Seed of the evaluation stream, disjoint from every training stream (default: the
+    /// scenario's; `swarm run` starts its episodes from the same stream).
+    #[arg(long, value_parser = flags::field::<u64>("seed"))]
+    seed: Option<u64>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
 }
 
+const POLICY: &str = "The policy evaluated";
+
 /// `swarm eval`.
 pub fn eval(a: EvalArgs) -> Result<(), CliError> {
-    let mut s = a.scenario.load()?;
-    if a.episodes == 0 || a.horizon == 0 {
-        anyhow::bail!("--episodes and --horizon must be at least 1");
-    }
-    s.run.policy = a.policy.clone();
+    let mut b = a.scenario.read()?;
+    b.set("policy", "run.policy", Some(a.policy.clone()), |s, p| s.run.policy = p);
+    b.set("seed", "seed", a.seed, |s, v| s.seed = v);
+    let s = b.check()?;
     let mut policy = s.leader_policy().map_err(anyhow::Error::msg)?;
     let mut bar = Progress::new(a.episodes as u64, "episodes");
-    let r = evaluate_with(&s.herding, policy.as_mut(), &EvalConfig { episodes: a.episodes, horizon: a.horizon, seed: a.seed }, |n| {
+    let config = EvalConfig { episodes: a.episodes, horizon: a.horizon.unwrap_or(s.herding.horizon), seed: s.seed };
+    let r = evaluate_with(&s.herding, policy.as_mut(), &config, |n| {
         if !a.json && (n % 10 == 0 || n == a.episodes) {
             bar.update(n as u64, "");
         }

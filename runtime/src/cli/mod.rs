@@ -1,18 +1,21 @@
 //! The `swarm` command line: a thin layer that parses arguments and calls into the library,
-//! one file per command ([`run`], [`train`], [`eval`], [`rollout`], [`stress`], [`bench`]; the
-//! hidden subcommands of the children in [`child`]); what they print in [`print`]. Errors reach
-//! the user as one line (`swarm: error: ...`).
+//! one file per command ([`run`], [`train`], [`eval`], [`rollout`], [`stress`], [`bench`], ...;
+//! the hidden subcommands of the children in [`child`]); what they print in [`print`]; the rules
+//! every flag follows in [`flags`]. Errors reach the user as one line (`swarm: error: ...`).
 
 pub mod bench;
 pub mod child;
+pub mod completions;
 pub mod echo;
 pub mod eval;
+pub mod flags;
 pub mod host;
 pub mod logs;
 pub mod print;
 pub mod ps;
 pub mod rollout;
 pub mod run;
+pub mod scenario;
 pub mod stop;
 pub mod stress;
 pub mod top;
@@ -20,6 +23,7 @@ pub mod train;
 
 use crate::child::ChildArgs;
 use crate::scenario::Scenario;
+use agents::policy::PolicySpec;
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 
@@ -44,17 +48,17 @@ pub struct Cli {
 enum Command {
     /// Train the leaders' Q-function (the scenario's learner; `scenarios/paper.toml` is the paper's protocol).
     Train(train::TrainArgs),
-    /// Evaluate a policy with the spec's protocol (held-out starts, greedy, no exploration).
+    /// Evaluate a policy with the model's protocol (docs/model.md): held-out starts, greedy, no exploration.
     Eval(eval::EvalArgs),
     /// Run one episode in process and print it as JSON lines, one tick a line.
     Rollout(rollout::RolloutArgs),
-    /// Print the embedded default scenario (a template for your own).
-    Scenario,
+    /// Print the embedded default scenario (a template for your own), or `--reference`: every field's type, default, range and unit.
+    Scenario(scenario::ScenarioArgs),
     /// Launch a swarm: a world process, one process per robot, over iceoryx2.
     Run(run::RunArgs),
     /// Stress-test a swarm: many robots, real-time ticks, injected faults; reports figures.
     Stress(stress::StressArgs),
-    /// Measure speed: `model` (the herding core in process), `ipc` (the multi-process tick), `train` (training through processes), `record` (the recorder's cost).
+    #[command(about = bench::about())]
     Bench(bench::BenchArgs),
     /// The swarms running on this host: folder, scenario, start, tick, processes alive, restarts.
     Ps(ps::PsArgs),
@@ -70,6 +74,8 @@ enum Command {
     Top(top::TopArgs),
     /// The agent of a robot host: joins a run over zenoh, relays its tick, runs the robots the supervisor places here.
     Host(crate::child::HostArgs),
+    /// Print a shell's completion script, e.g. `swarm completions bash > ~/.local/share/bash-completion/completions/swarm`.
+    Completions(completions::CompletionsArgs),
     /// (internal) The world process of a run; started by the supervisor.
     #[command(hide = true)]
     World(ChildArgs),
@@ -100,7 +106,7 @@ pub struct RecordArgs {
     connect: Option<String>,
     /// Full trajectories (discs, graph, headings) for every K-th episode and the last round;
     /// metrics for every tick (default: the scenario's `record_every`; `swarm train`: 100).
-    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_name = "K", value_parser = flags::field::<u64>("run.record_every"))]
     record_every: Option<u64>,
     /// The recorder binary (default: swarm-recorder next to this binary).
     #[arg(long, value_name = "PATH")]
@@ -129,10 +135,24 @@ pub struct ScenarioArg {
 }
 
 impl ScenarioArg {
-    /// The scenario it names (validated).
-    pub fn load(&self) -> Result<Scenario, CliError> {
-        Ok(Scenario::load(self.scenario.as_deref())?)
+    /// The scenario it names, read but not validated: the command applies its flags, then
+    /// validates it once ([`flags::Build::check`]).
+    pub fn read(&self) -> Result<flags::Build, CliError> {
+        flags::Build::read(self)
     }
+}
+
+/// The help of a `--policy` flag: every form [`PolicySpec`] parses (its long form says what
+/// each is).
+pub fn policy_help(what: &str) -> String {
+    let forms: Vec<&str> = PolicySpec::FORMS.iter().map(|f| f.0).collect();
+    format!("{what}: {}", forms.join(", "))
+}
+
+/// The long help of a `--policy` flag: a line per form.
+pub fn policy_long_help(what: &str) -> String {
+    let forms: Vec<String> = PolicySpec::FORMS.iter().map(|(form, _, doc)| format!("  {form:<16} {doc}")).collect();
+    format!("{what}:\n{}", forms.join("\n"))
 }
 
 /// The world's integrator on the command line.
@@ -142,6 +162,13 @@ pub enum EngineArg {
     Ideal,
     /// rapier2d discs and walls.
     Rapier,
+}
+
+impl std::fmt::Display for EngineArg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = clap::ValueEnum::to_possible_value(self).map(|v| v.get_name().to_string()).unwrap_or_default();
+        f.write_str(&v)
+    }
 }
 
 impl From<EngineArg> for crate::scenario::Engine {
@@ -156,7 +183,14 @@ impl From<EngineArg> for crate::scenario::Engine {
 /// Parses the process arguments and runs the command; returns the exit code.
 pub fn main() -> i32 {
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if e.kind() == clap::error::ErrorKind::ValueValidation => {
+            eprintln!("swarm: error: {}", one_line(&e));
+            return 2;
+        }
+        Err(e) => e.exit(),
+    };
     match dispatch(cli) {
         Ok(()) => 0,
         Err(e) => {
@@ -166,15 +200,20 @@ pub fn main() -> i32 {
     }
 }
 
+/// A flag's refused value as one line: `invalid value '0' for '--episodes <EPISODES>': at least 1 ...`.
+fn one_line(e: &clap::Error) -> String {
+    let text = e.to_string();
+    let first = text.lines().next().unwrap_or_default();
+    first.strip_prefix("error: ").unwrap_or(first).to_string()
+}
+
 fn dispatch(cli: Cli) -> Result<(), CliError> {
     match cli.command {
         Command::Train(a) => train::train(a),
         Command::Eval(a) => eval::eval(a),
         Command::Rollout(a) => rollout::rollout(a),
-        Command::Scenario => {
-            print!("{}", crate::scenario::DEFAULT_SCENARIO);
-            Ok(())
-        }
+        Command::Scenario(a) => scenario::scenario(a),
+        Command::Completions(a) => completions::completions(a),
         Command::Bench(a) => bench::bench(a),
         Command::Run(a) => run::run(a),
         Command::Stress(a) => stress::stress(a),
@@ -192,20 +231,13 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
     }
 }
 
-/// The options `run` and `train` share: arenas per tick and the seed.
-fn override_common(s: &mut Scenario, arenas: Option<usize>, seed: Option<u64>) {
-    if let Some(b) = arenas {
-        s.run.arenas = b;
-    }
-    if let Some(seed) = seed {
-        s.seed = seed;
-    }
-}
-
 /// The `swarm` binary that is running (the children run from it).
 fn current_exe() -> Result<PathBuf, CliError> {
     std::env::current_exe().map_err(|e| anyhow::anyhow!("cannot find the swarm binary: {e}"))
 }
+
+#[cfg(test)]
+mod flag_tests;
 
 #[cfg(test)]
 mod tests {

@@ -1,5 +1,6 @@
 //! `swarm rollout`: one episode in process, a JSON line per tick.
 
+use super::flags;
 use super::{CliError, ScenarioArg};
 use crate::rundir::TraceLine;
 use crate::scenario::Scenario;
@@ -15,19 +16,21 @@ pub struct RolloutArgs {
     /// The scenario.
     #[command(flatten)]
     pub scenario: ScenarioArg,
-    /// random, greedy, one-step, drive, plan, plan:DEPTHxHOLD, or a Q-file path.
-    #[arg(long)]
+    #[arg(long, help = super::policy_help(POLICY), long_help = super::policy_long_help(POLICY))]
     policy: PolicySpec,
-    /// Seed: the episode starts from evaluation start `episode` of this stream.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    /// Seed: the episode starts from evaluation start `episode` of this stream (default: the
+    /// scenario's, as `swarm run` plays it).
+    #[arg(long, value_parser = flags::field::<u64>("seed"))]
+    seed: Option<u64>,
     /// Which episode of the stream.
     #[arg(long, default_value_t = 0)]
     episode: u64,
-    /// Ticks (default: the scenario's horizon).
-    #[arg(long)]
+    /// Ticks (default: the scenario's herding.horizon).
+    #[arg(long, value_parser = flags::field::<usize>("herding.horizon"))]
     horizon: Option<usize>,
 }
+
+const POLICY: &str = "The leaders' policy";
 
 /// Runs one in-process episode and returns its trace (the reference that runs are checked against).
 pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, horizon: usize) -> Result<Vec<TraceLine>, CliError> {
@@ -60,9 +63,10 @@ pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, h
 
 /// `swarm rollout`.
 pub fn rollout(a: RolloutArgs) -> Result<(), CliError> {
-    let s = a.scenario.load()?;
-    let horizon = a.horizon.unwrap_or(s.herding.horizon);
-    let trace = rollout_trace(&s, &a.policy, a.seed, a.episode, horizon)?;
+    let mut b = a.scenario.read()?;
+    b.set("seed", "seed", a.seed, |s, v| s.seed = v);
+    let s = b.check()?;
+    let trace = rollout_trace(&s, &a.policy, s.seed, a.episode, a.horizon.unwrap_or(s.herding.horizon))?;
     let mut out = std::io::stdout().lock();
     for line in trace {
         let text = serde_json::to_string(&line)?;

@@ -1,8 +1,9 @@
 //! `swarm stress`: many robots, real-time ticks, injected faults; reports figures.
 
-use super::{CliError, RecordArgs, ScenarioArg};
+use super::flags;
+use super::{CliError, EngineArg, RecordArgs, ScenarioArg};
 use crate::rundir::RunDir;
-use crate::scenario::Scenario;
+use crate::scenario::{Fault, Mode, RestartKind, Scenario, Visibility};
 use agents::policy::PolicySpec;
 use clap::Args;
 use std::path::PathBuf;
@@ -17,28 +18,39 @@ pub struct StressArgs {
     /// The scenario.
     #[command(flatten)]
     pub scenario: ScenarioArg,
-    /// Leaders (each its own process).
-    #[arg(long)]
+    /// Leaders, each its own process (default: the scenario's).
+    #[arg(long, value_parser = flags::field::<usize>("herding.leaders"))]
     leaders: Option<usize>,
-    /// Followers (each its own process).
-    #[arg(long)]
+    /// Followers, each its own process (default: the scenario's).
+    #[arg(long, value_parser = flags::field::<usize>("herding.followers"))]
     followers: Option<usize>,
-    /// Ticks to run (one episode of this length).
-    #[arg(long, default_value_t = 200)]
-    ticks: usize,
-    /// Real-time mode at this tick rate (Hz); lock-step when omitted.
-    #[arg(long)]
+    /// Ticks to run: one episode of this length (default: the scenario's herding.horizon).
+    #[arg(long, value_parser = flags::field::<usize>("herding.horizon"))]
+    ticks: Option<usize>,
+    #[arg(long, help = super::policy_help(POLICY), long_help = super::policy_long_help(POLICY))]
+    policy: Option<PolicySpec>,
+    /// Seed (default: the scenario's).
+    #[arg(long, value_parser = flags::field::<u64>("seed"))]
+    seed: Option<u64>,
+    /// Arenas served by the same processes each tick (default: the scenario's run.arenas).
+    #[arg(long, value_parser = flags::field::<usize>("run.arenas"))]
+    arenas: Option<usize>,
+    /// The world's integrator (default: the scenario's run.engine).
+    #[arg(long, value_enum)]
+    engine: Option<EngineArg>,
+    /// Real-time mode at this tick rate (Hz); the scenario's mode when omitted (lock-step by default).
+    #[arg(long, allow_negative_numbers = true, value_parser = flags::field::<f64>("run.rate_hz"))]
     rate: Option<f64>,
     /// Kill a process at a tick: ROLE:ID@TICK, e.g. robot:3@100 (repeatable). Robots restart on failure.
     #[arg(long, value_name = "ROLE:ID@TICK")]
     kill: Vec<String>,
-    /// Random robot kills per second.
-    #[arg(long, default_value_t = 0.0)]
-    kill_rate: f64,
-    /// Lock-step deadline per tick, ms.
-    #[arg(long, default_value_t = 1000)]
-    deadline_ms: u64,
-    /// What leaders see: full or delta.
+    /// Random robot kills per second (default: the scenario's run.kill_rate_hz, 0). Robots restart on failure.
+    #[arg(long, allow_negative_numbers = true, value_parser = flags::field::<f64>("run.kill_rate_hz"))]
+    kill_rate: Option<f64>,
+    /// Lock-step deadline per tick, ms (default: the scenario's run.tick_deadline_ms).
+    #[arg(long, value_parser = flags::field::<u64>("run.tick_deadline_ms"))]
+    deadline_ms: Option<u64>,
+    /// What leaders see: full or delta (default: the scenario's run.visibility).
     #[arg(long, value_parser = ["full", "delta"])]
     visibility: Option<String>,
     /// Run folder (default runs/<name>-<time>-<tag>).
@@ -50,6 +62,8 @@ pub struct StressArgs {
     #[command(flatten)]
     record: RecordArgs,
 }
+
+const POLICY: &str = "The leaders' policy (default: the scenario's run.policy; drive when --leaders or --followers resize a scenario whose policy is a Q-network)";
 
 /// The figures `swarm stress` reports (and writes as `stress-report.json`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -84,37 +98,43 @@ pub struct StressReport {
     pub status: String,
 }
 
-/// Builds the stress scenario of `a` on top of the scenario file (or the paper's).
+/// Builds the stress scenario of `a` on top of the scenario file (or the embedded default):
+/// the flags applied, then validated once.
 pub fn stress_scenario(a: &StressArgs) -> Result<Scenario, CliError> {
-    let mut s = a.scenario.load()?;
-    s.name = "stress".into();
-    if let Some(l) = a.leaders {
-        s.herding.leaders = l;
+    let mut b = a.scenario.read()?;
+    b.scenario().name = "stress".into();
+    b.set("leaders", "herding.leaders", a.leaders, |s, v| s.herding.leaders = v);
+    b.set("followers", "herding.followers", a.followers, |s, v| s.herding.followers = v);
+    b.set("ticks", "herding.horizon", a.ticks, |s, v| s.herding.horizon = v);
+    b.scenario().run.episodes = 1;
+    if matches!(b.scenario().run.policy, PolicySpec::QFile(_)) && (a.leaders.is_some() || a.followers.is_some()) {
+        // a Q-network is trained for its scenario's numbers of robots
+        b.scenario().run.policy = PolicySpec::Drive;
     }
-    if let Some(f) = a.followers {
-        s.herding.followers = f;
-    }
-    s.herding.horizon = a.ticks.max(1);
-    s.run.episodes = 1;
-    s.run.tick_deadline_ms = a.deadline_ms;
-    if matches!(s.run.policy, PolicySpec::QFile(_)) && (a.leaders.is_some() || a.followers.is_some()) {
-        s.run.policy = PolicySpec::Drive;
-    }
-    if let Some(rate) = a.rate {
-        s.run.mode = crate::scenario::Mode::RealTime;
+    b.set("policy", "run.policy", a.policy.clone(), |s, p| s.run.policy = p);
+    b.set("seed", "seed", a.seed, |s, v| s.seed = v);
+    b.set("arenas", "run.arenas", a.arenas, |s, v| s.run.arenas = v);
+    b.set("engine", "run.engine", a.engine, |s, e| s.run.engine = e.into());
+    b.set("deadline-ms", "run.tick_deadline_ms", a.deadline_ms, |s, v| s.run.tick_deadline_ms = v);
+    b.set("rate", "run.rate_hz", a.rate, |s, rate| {
+        s.run.mode = Mode::RealTime;
         s.run.rate_hz = rate;
-    }
-    if let Some(v) = &a.visibility {
-        s.run.visibility = if v == "delta" { crate::scenario::Visibility::Delta } else { crate::scenario::Visibility::Full };
-    }
+    });
+    b.set("visibility", "run.visibility", a.visibility.as_deref(), |s, v| {
+        s.run.visibility = if v == "delta" { Visibility::Delta } else { Visibility::Full }
+    });
     for k in &a.kill {
-        s.faults.push(crate::scenario::Fault::parse_kill(k).map_err(anyhow::Error::msg)?);
+        let fault = Fault::parse_kill(k).map_err(anyhow::Error::msg)?;
+        b.given(format!("--kill {k}"), "faults");
+        b.scenario().faults.push(fault);
     }
-    s.run.kill_rate_hz = a.kill_rate;
-    if (!a.kill.is_empty() || a.kill_rate > 0.0) && s.restart.robot.policy == crate::scenario::RestartKind::Never {
-        s.restart.robot.policy = crate::scenario::RestartKind::OnFailure;
-        s.restart.robot.max = 1000;
+    b.set("kill-rate", "run.kill_rate_hz", a.kill_rate, |s, v| s.run.kill_rate_hz = v);
+    let restart = &mut b.scenario().restart.robot;
+    if (!a.kill.is_empty() || a.kill_rate.is_some_and(|r| r > 0.0)) && restart.policy == RestartKind::Never {
+        restart.policy = RestartKind::OnFailure;
+        restart.max = 1000;
     }
+    let mut s = b.check()?;
     // discs covering more than a third of the arena cannot all move: make them points
     let robots = (s.herding.leaders + s.herding.followers) as f64;
     let cover = robots * std::f64::consts::PI * s.herding.robot_radius.powi(2) / (s.herding.width * s.herding.height);
@@ -128,7 +148,6 @@ pub fn stress_scenario(a: &StressArgs) -> Result<Scenario, CliError> {
         // motion ten times (a millisecond of the world's serial time per tick at 1000 robots)
         s.run.substeps = 1;
     }
-    s.validate()?;
     Ok(s)
 }
 

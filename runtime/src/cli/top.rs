@@ -24,8 +24,13 @@ pub struct TopArgs {
     #[arg(value_name = "RUN")]
     pub run: Option<String>,
     /// Milliseconds between two redraws.
-    #[arg(long, value_name = "MS", default_value_t = 250, value_parser = clap::value_parser!(u64).range(50..=10_000))]
+    #[arg(long, value_name = "MS", default_value_t = 250, value_parser = refresh_ms)]
     pub refresh_ms: u64,
+}
+
+/// `--refresh-ms`: 50 ms to 10 s.
+fn refresh_ms(s: &str) -> Result<u64, String> {
+    super::flags::within(s, crate::scenario::fields::Range::Within(50.0, 10_000.0))
 }
 
 /// How long a wait for a key lasts: the subscriptions are drained at this pace (the world's stop

@@ -1,12 +1,14 @@
 //! `swarm train`: train the leaders' Q-function, through the processes or in process.
 
+use super::flags;
 use super::print::{print_recording, print_report};
-use super::{override_common, CliError, EngineArg, RecordArgs, ScenarioArg};
+use super::{CliError, EngineArg, RecordArgs, ScenarioArg};
 use crate::msg::LearnerProgress;
 use crate::progress::Progress;
-use crate::scenario::Scenario;
+use crate::rundir::Summary;
+use crate::scenario::{Engine, Scenario};
 use crate::supervisor::{Launch, RecordOptions};
-use agents::eval::{evaluate, EvalConfig};
+use agents::eval::{evaluate, EvalConfig, EvalReport};
 use agents::policy::Greedy;
 use anyhow::anyhow;
 use clap::Args;
@@ -22,22 +24,23 @@ pub struct TrainArgs {
     /// Train in this process, without robot or learner processes.
     #[arg(long)]
     in_process: bool,
-    /// Training episodes, all arenas together (default: the scenario's, 4000).
-    #[arg(long)]
+    /// Training episodes, all arenas together (default: the scenario's train.episodes, 4000).
+    #[arg(long, value_parser = flags::field::<usize>("train.episodes"))]
     episodes: Option<usize>,
-    /// Arenas run side by side per round (default: the scenario's `train.arenas`, 4).
-    #[arg(long)]
+    /// Arenas run side by side per round (default: the scenario's train.arenas, 4).
+    #[arg(long, value_parser = flags::field::<usize>("train.arenas"))]
     arenas: Option<usize>,
     /// Seed of every random choice (default: the scenario's).
-    #[arg(long)]
+    #[arg(long, value_parser = flags::field::<u64>("seed"))]
     seed: Option<u64>,
     /// Continue the training run whose learner checkpoint this is (through processes).
     #[arg(long, value_name = "CKPT")]
     resume: Option<PathBuf>,
     /// The world's integrator: `ideal` (the paper's point masses; equals in-process training
-    /// bit for bit) or `rapier` (discs, collisions).
-    #[arg(long, value_enum, default_value = "ideal")]
-    engine: EngineArg,
+    /// bit for bit) or `rapier` (discs, collisions). Default: the scenario's run.engine when
+    /// the scenario file sets it, else ideal.
+    #[arg(long, value_enum)]
+    engine: Option<EngineArg>,
     /// Run folder (through processes; default runs/<name>-<time>-<tag>, the Q-network is
     /// DIR/qnet.json) or, with --in-process, the Q-network file (default qnet.json; a path not
     /// ending in .json is taken as a folder).
@@ -46,22 +49,50 @@ pub struct TrainArgs {
     /// Skip the evaluation of the trained network at the end.
     #[arg(long)]
     no_eval: bool,
+    /// Print the run's summary (and the evaluation) as one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
     #[command(flatten)]
     record: RecordArgs,
 }
 
-/// `swarm train`.
-pub fn train(a: TrainArgs) -> Result<(), CliError> {
-    let mut s = a.scenario.load()?;
-    // a training run plays the training's arenas; --arenas sets both
-    s.run.arenas = a.arenas.unwrap_or(s.train.arenas);
-    s.train.arenas = s.run.arenas;
-    override_common(&mut s, None, a.seed);
-    if let Some(e) = a.episodes {
-        s.train.episodes = e;
+/// What `swarm train --json` prints: the training, the run's summary and the evaluation.
+#[derive(Debug, serde::Serialize)]
+pub struct TrainSummary {
+    /// `processes` (a world, a process per robot, the learner) or `in-process`.
+    pub through: &'static str,
+    /// Episodes trained, all arenas together.
+    pub episodes: u64,
+    /// The seed.
+    pub seed: u64,
+    /// Arenas per round.
+    pub arenas: usize,
+    /// Wall time of the training, seconds.
+    pub wall_s: f64,
+    /// The trained Q-network.
+    pub qnet: PathBuf,
+    /// The supervisor's summary (summary.json; through processes only).
+    pub run: Option<Summary>,
+    /// The greedy evaluation of the network (none with --no-eval).
+    pub eval: Option<EvalReport>,
+}
+
+/// The scenario of `swarm train` with `a`'s flags applied, validated.
+pub fn train_scenario(a: &TrainArgs) -> Result<(Scenario, RecordOptions), CliError> {
+    let mut b = a.scenario.read()?;
+    b.set("arenas", "train.arenas", a.arenas, |s, v| s.train.arenas = v);
+    b.set("seed", "seed", a.seed, |s, v| s.seed = v);
+    b.set("episodes", "train.episodes", a.episodes, |s, e| s.train.episodes = e);
+    if !b.writes("run.engine") {
+        // the point masses unless the scenario says otherwise: through processes, training then
+        // equals in-process training bit for bit
+        b.scenario().run.engine = Engine::Ideal;
     }
+    b.set("engine", "run.engine", a.engine, |s, e| s.run.engine = e.into());
+    let s = b.scenario();
+    // a training run plays the training's arenas
+    s.run.arenas = s.train.arenas;
     s.run.training = true;
-    s.run.engine = a.engine.into();
     if s.run.trace_every == 1 {
         // a training run traces every 100th episode unless the scenario asks otherwise
         s.run.trace_every = 100;
@@ -70,11 +101,16 @@ pub fn train(a: TrainArgs) -> Result<(), CliError> {
         // and records the trajectories of every 100th
         s.run.record_every = 100;
     }
-    let record = a.record.apply(&mut s);
+    let record = a.record.apply(s);
     // lock-step training waits for the learner at every round: a fit is never a missed deadline
     s.run.tick_deadline_ms = s.run.tick_deadline_ms.max(600_000);
-    s.validate()?;
-    let qnet = if a.in_process {
+    Ok((b.check()?, record))
+}
+
+/// `swarm train`.
+pub fn train(a: TrainArgs) -> Result<(), CliError> {
+    let (s, record) = train_scenario(&a)?;
+    let mut done = if a.in_process {
         if a.resume.is_some() {
             anyhow::bail!("--resume continues a training run through processes; drop --in-process");
         }
@@ -82,19 +118,49 @@ pub fn train(a: TrainArgs) -> Result<(), CliError> {
     } else {
         through_processes(&s, a.out, a.resume, record)?
     };
+    if !a.json {
+        print_training(&done);
+    }
     if !a.no_eval {
-        let model = agents::qnet::QModel::load(&qnet)?;
-        let mut policy = Greedy::new(model, s.herding.clone(), qnet.display().to_string()).map_err(anyhow::Error::msg)?;
+        let model = agents::qnet::QModel::load(&done.qnet)?;
+        let name = done.qnet.display().to_string();
+        let mut policy = Greedy::new(model, s.herding.clone(), name.clone()).map_err(anyhow::Error::msg)?;
         let r = evaluate(&s.herding, &mut policy, &EvalConfig { episodes: 1000, horizon: s.herding.horizon, seed: 0 });
-        println!();
-        print_report(&format!("greedy on {} (swarm eval --policy {})", qnet.display(), qnet.display()), &r);
+        if !a.json {
+            println!();
+            print_report(&format!("greedy on {name} (swarm eval --policy {name})"), &r);
+        }
+        done.eval = Some(r);
+    }
+    if a.json {
+        println!("{}", serde_json::to_string(&done)?);
     }
     Ok(())
 }
 
+/// Prints what a training did, for a person.
+fn print_training(t: &TrainSummary) {
+    let how = match &t.run {
+        Some(sm) => format!("through {} processes", sm.processes.len()),
+        None => "in process".into(),
+    };
+    println!("trained {} episodes {how} in {:.2} s (seed {}, {} arenas)", t.episodes, t.wall_s, t.seed, t.arenas);
+    match &t.run {
+        None => println!("Q-network         {}", t.qnet.display()),
+        Some(sm) => {
+            println!("run folder        {}", sm.run_dir.display());
+            println!("transitions       {} sent, {} received", sm.transitions_sent, sm.transitions_received);
+            print_recording(sm);
+            if let Some(c) = &sm.checkpoint {
+                println!("checkpoint        {}", c.display());
+            }
+        }
+    }
+}
+
 /// Trains in this process; the Q-network is `out` (a `.json` file, or `qnet.json` in the
 /// folder `out`; `qnet.json` by default).
-fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<PathBuf, CliError> {
+fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<TrainSummary, CliError> {
     let out = out.unwrap_or_else(|| PathBuf::from("qnet.json"));
     let out = if out.extension().is_some_and(|e| e == "json") { out } else { out.join("qnet.json") };
     if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -113,14 +179,12 @@ fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<PathBuf, CliError> {
         bar.update(fit.version, &format!("return(100) {mean:+.4} loss {:.2e}", fit.loss));
     });
     learner.model().save(&out)?;
-    println!("trained {total} episodes in process in {:.2} s (seed {}, {} arenas)", started.elapsed().as_secs_f64(), s.seed, s.run.arenas);
-    println!("Q-network         {}", out.display());
-    Ok(out)
+    let wall_s = started.elapsed().as_secs_f64();
+    Ok(TrainSummary { through: "in-process", episodes: total, seed: s.seed, arenas: s.run.arenas, wall_s, qnet: out, run: None, eval: None })
 }
 
-/// Trains through the processes (a world, a process per robot, the learner); the Q-network
-/// the learner wrote.
-fn through_processes(s: &Scenario, out: Option<PathBuf>, resume: Option<PathBuf>, record: RecordOptions) -> Result<PathBuf, CliError> {
+/// Trains through the processes (a world, a process per robot, the learner).
+fn through_processes(s: &Scenario, out: Option<PathBuf>, resume: Option<PathBuf>, record: RecordOptions) -> Result<TrainSummary, CliError> {
     let mut bar = Progress::new(s.train.episodes as u64, "episodes");
     let started = Instant::now();
     let on_progress = Box::new(move |p: &LearnerProgress| {
@@ -139,19 +203,15 @@ fn through_processes(s: &Scenario, out: Option<PathBuf>, resume: Option<PathBuf>
         command: "train".into(),
     };
     let summary = crate::supervisor::run(launch)?;
-    println!(
-        "trained {} episodes through {} processes in {:.2} s (seed {}, {} arenas)",
-        summary.episodes_fitted,
-        summary.processes.len(),
-        summary.wall_s,
-        s.seed,
-        s.run.arenas
-    );
-    println!("run folder        {}", summary.run_dir.display());
-    println!("transitions       {} sent, {} received", summary.transitions_sent, summary.transitions_received);
-    print_recording(&summary);
-    if let Some(c) = &summary.checkpoint {
-        println!("checkpoint        {}", c.display());
-    }
-    summary.qnet.clone().ok_or_else(|| anyhow!("the learner wrote no Q-network"))
+    let qnet = summary.qnet.clone().ok_or_else(|| anyhow!("the learner wrote no Q-network (run folder {})", summary.run_dir.display()))?;
+    Ok(TrainSummary {
+        through: "processes",
+        episodes: summary.episodes_fitted,
+        seed: s.seed,
+        arenas: s.run.arenas,
+        wall_s: summary.wall_s,
+        qnet,
+        run: Some(summary),
+        eval: None,
+    })
 }

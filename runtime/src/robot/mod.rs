@@ -1,9 +1,10 @@
 //! A robot process: one leader or one follower, serving that robot in every batched arena.
 //! It blocks on the world's state event, reads each state in place, and answers with one
 //! command for the tick. A leader runs its policy (on its [`view`] when the scenario says
-//! `visibility = "delta"`) or, in a training run, the spec's exploration around greedy on the
-//! learner's newest weights, streaming its transitions to the learner ([`trainee`]); a follower
-//! runs the repulsion of eq. 7 from the leaders. [`role`] decides which robot is what.
+//! `visibility = "delta"`) or, in a training run, the model's exploration (docs/model.md)
+//! around greedy on the learner's newest weights, streaming its transitions to the learner
+//! ([`trainee`]); a follower runs the repulsion of eq. 7 from the leaders. [`role`] decides
+//! which robot is what.
 
 pub mod role;
 pub mod trainee;
