@@ -54,7 +54,8 @@ fn flags_not_given_leave_the_scenario_files_fields_in_the_run() {
 }
 
 /// A scenario that trains in a moment: 2 episodes of 5 ticks, 2 fit steps.
-const TINY: &str = "[herding]\nfollowers = 2\nhorizon = 5\n[train]\nepisodes = 2\narenas = 1\nfit_steps = 2\nbatch = 4\nvalidate_every = 0\n";
+const TINY: &str =
+    "[herding]\nfollowers = 2\nhorizon = 5\n[train]\nepisodes = 2\narenas = 1\nfit_steps = 2\nbatch = 4\nvalidate_every = 0\n";
 
 #[test]
 fn train_keeps_the_files_engine_and_prints_its_summary_as_one_json_object() {
@@ -84,7 +85,10 @@ fn train_keeps_the_files_engine_and_prints_its_summary_as_one_json_object() {
 fn the_committed_scenario_reference_is_what_swarm_scenario_reference_prints() {
     let out = ok(&["scenario", "--reference"]);
     let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/scenario-reference.md")).unwrap();
-    assert!(String::from_utf8_lossy(&out.stdout) == committed, "docs/scenario-reference.md is stale: swarm scenario --reference > docs/scenario-reference.md");
+    assert!(
+        String::from_utf8_lossy(&out.stdout) == committed,
+        "docs/scenario-reference.md is stale: swarm scenario --reference > docs/scenario-reference.md"
+    );
     let bash = String::from_utf8(ok(&["completions", "bash"]).stdout).unwrap();
     assert!(bash.contains("_swarm") && bash.contains("--deadline-ms"), "{bash}");
 }

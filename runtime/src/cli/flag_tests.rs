@@ -83,8 +83,22 @@ fn a_number_out_of_range_is_refused_in_one_line_naming_the_flag_and_value() {
 /// The flags whose value may be 0 (or any string): every other flag that takes a value
 /// refuses `0`.
 const ZERO_IS_A_VALUE: &[&str] = &[
-    "out", "recorder", "connect", "resume", "seed", "episode", "kill", "kill-rate", "wait-s", "secret", "name", "work", "listen",
-    "zenoh-ping", "zenoh-pong", "sizes",
+    "out",
+    "recorder",
+    "connect",
+    "resume",
+    "seed",
+    "episode",
+    "kill",
+    "kill-rate",
+    "wait-s",
+    "secret",
+    "name",
+    "work",
+    "listen",
+    "zenoh-ping",
+    "zenoh-pong",
+    "sizes",
 ];
 
 #[test]
@@ -142,7 +156,10 @@ fn a_flag_not_given_leaves_the_scenario_as_its_file_writes_it() {
     assert_eq!((s.herding.horizon, s.run.engine, s.run.tick_deadline_ms, s.run.kill_rate_hz), (37, Engine::Ideal, 1500, 0.25));
     assert_eq!((s.run.mode, s.run.rate_hz, s.restart.robot.policy), (Mode::RealTime, 30.0, crate::scenario::RestartKind::Always));
     let s = stress(&format!("{f} --ticks 5 --engine rapier --deadline-ms 9 --kill-rate 0 --rate 40")).unwrap();
-    assert_eq!((s.herding.horizon, s.run.engine, s.run.tick_deadline_ms, s.run.kill_rate_hz, s.run.rate_hz), (5, Engine::Rapier, 9, 0.0, 40.0));
+    assert_eq!(
+        (s.herding.horizon, s.run.engine, s.run.tick_deadline_ms, s.run.kill_rate_hz, s.run.rate_hz),
+        (5, Engine::Rapier, 9, 0.0, 40.0)
+    );
     let s = run(&format!("{f}")).unwrap();
     assert_eq!((s.run.engine, s.run.tick_deadline_ms, s.run.record), (Engine::Ideal, 1500, true));
     // training trains on the point masses unless the scenario or --engine says otherwise

@@ -180,7 +180,16 @@ fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<TrainSummary, CliErr
     });
     learner.model().save(&out)?;
     let wall_s = started.elapsed().as_secs_f64();
-    Ok(TrainSummary { through: "in-process", episodes: total, seed: s.seed, arenas: s.run.arenas, wall_s, qnet: out, run: None, eval: None })
+    Ok(TrainSummary {
+        through: "in-process",
+        episodes: total,
+        seed: s.seed,
+        arenas: s.run.arenas,
+        wall_s,
+        qnet: out,
+        run: None,
+        eval: None,
+    })
 }
 
 /// Trains through the processes (a world, a process per robot, the learner).

@@ -226,8 +226,11 @@ pub fn check(s: &Scenario) -> Result<(), InvalidField> {
         // TOML's integers are i64: the run folder's scenario.toml could not hold it
         return Err(InvalidField { field: "seed".into(), value: s.seed.to_string(), expected: SEED_RANGE.into() });
     }
-    let v = toml::Value::try_from(s)
-        .map_err(|e| InvalidField { field: "(scenario)".into(), value: String::new(), expected: format!("a scenario TOML can hold: {e}") })?;
+    let v = toml::Value::try_from(s).map_err(|e| InvalidField {
+        field: "(scenario)".into(),
+        value: String::new(),
+        expected: format!("a scenario TOML can hold: {e}"),
+    })?;
     for f in FIELDS.iter().filter(|f| f.range != Range::Any && f.when.is_none_or(|w| (w.holds)(s))) {
         for (name, x) in values(&v, f.path) {
             let n = match x {
@@ -297,12 +300,24 @@ pub static FIELDS: &[Field] = &[
     f("herding.robot_radius", Float, "m", NON_NEGATIVE, "Disc radius of every robot in the physical world."),
     // [train]
     f("train.episodes", Int, "episodes", ONE, "Training episodes, all arenas together (`swarm train --episodes`)."),
-    f("train.arenas", Int, "arenas", Range::Within(1.0, ARENAS), "Episodes played side by side per round of `swarm train` (its arenas); a round's leaders act on the network fitted before it."),
+    f(
+        "train.arenas",
+        Int,
+        "arenas",
+        Range::Within(1.0, ARENAS),
+        "Episodes played side by side per round of `swarm train` (its arenas); a round's leaders act on the network fitted before it.",
+    ),
     f("train.random_episode_prob", Float, "", PROBABILITY, "Probability that every action of an episode is random."),
     f("train.wide_start_prob", Float, "", PROBABILITY, "Probability that an episode starts with every robot anywhere in the arena."),
     f("train.epsilon", Float, "", PROBABILITY, "Per-tick exploration probability of the epsilon-greedy episodes (after the decay)."),
     f("train.epsilon_start", Float, "", PROBABILITY, "Exploration probability of episode 0, falling linearly to `epsilon`."),
-    f("train.epsilon_decay_episodes", Int, "episodes", Any, "Episodes over which exploration falls from `epsilon_start` to `epsilon` (0: `epsilon` throughout)."),
+    f(
+        "train.epsilon_decay_episodes",
+        Int,
+        "episodes",
+        Any,
+        "Episodes over which exploration falls from `epsilon_start` to `epsilon` (0: `epsilon` throughout).",
+    ),
     f("train.fit_steps", Int, "", Any, "Minibatch updates after every episode."),
     f("train.batch", Int, "samples", ONE, "Minibatch size."),
     f("train.learning_rate", Float, "", POSITIVE, "Optimiser step size."),
@@ -328,16 +343,35 @@ pub static FIELDS: &[Field] = &[
     f("train.validation_horizon", Int, "ticks", ONE, "Ticks of each validation episode.").when(VALIDATING, validating),
     // [run]
     f("run.policy", Ty::Policy, "", Any, "The leaders' policy."),
-    f("run.episodes", Int, "episodes per arena", ONE, "Rounds of `swarm run`, each playing every arena once (`swarm run --episodes` gives the total)."),
-    f("run.arenas", Int, "arenas", Range::Within(1.0, ARENAS), "Independent arenas B served by the same processes (`swarm run` and `swarm stress`)."),
+    f(
+        "run.episodes",
+        Int,
+        "episodes per arena",
+        ONE,
+        "Rounds of `swarm run`, each playing every arena once (`swarm run --episodes` gives the total).",
+    ),
+    f(
+        "run.arenas",
+        Int,
+        "arenas",
+        Range::Within(1.0, ARENAS),
+        "Independent arenas B served by the same processes (`swarm run` and `swarm stress`).",
+    ),
     f("run.collisions", Bool, "", Any, "Robot discs collide with each other (walls always stop them)."),
     f("run.substeps", Int, "per tick", ONE, "Physics substeps per tick."),
     f("run.tick_deadline_ms", Int, "ms", ONE, "How long the world waits for a tick's commands before it holds the late robots still."),
     f("run.checkpoint_every", Int, "episodes", ONE, "Episodes between learner checkpoints."),
     f("run.engine", Choice(&["rapier", "ideal"]), "", Any, "The world's integrator: rapier2d discs, or the paper's point masses.")
         .note("`swarm train` trains on \"ideal\" unless the scenario file sets it (or `--engine`)"),
-    f("run.mode", Choice(&["lock-step", "real-time"]), "", Any, "Lock-step ticks (every tick waits for every command) or a fixed tick rate."),
-    f("run.rate_hz", Float, "Hz", Range::AboveUpTo(0.0, 10_000.0), "Ticks per second in real-time mode.").when("mode = \"real-time\"", real_time),
+    f(
+        "run.mode",
+        Choice(&["lock-step", "real-time"]),
+        "",
+        Any,
+        "Lock-step ticks (every tick waits for every command) or a fixed tick rate.",
+    ),
+    f("run.rate_hz", Float, "Hz", Range::AboveUpTo(0.0, 10_000.0), "Ticks per second in real-time mode.")
+        .when("mode = \"real-time\"", real_time),
     f("run.visibility", Choice(&["full", "delta"]), "", Any, "What leaders see: every robot, or the followers within delta.")
         .note("\"delta\" in training needs train.network = \"team\""),
     f("run.kill_rate_hz", Float, "per s", NON_NEGATIVE, "Random robot kills per second of wall time."),
@@ -358,18 +392,37 @@ pub static FIELDS: &[Field] = &[
     f("faults[].target", Text, "", Any, "`robot:ID` or `learner`.").note("ID below leaders + followers").default("required"),
     f("faults[].kind", Choice(&["kill", "stall", "nan", "huge"]), "", Any, "What happens: SIGKILL, no answer, NaN or 1e6 m/s commands.")
         .default("required"),
-    f("faults[].at", Int, "ticks or episodes", Any, "The run tick (robots) or the episodes fitted (learner) at which it happens.").default("required"),
+    f("faults[].at", Int, "ticks or episodes", Any, "The run tick (robots) or the episodes fitted (learner) at which it happens.")
+        .default("required"),
     f("faults[].duration_ms", Int, "ms", Any, "Stall length."),
     f("faults[].ticks", Int, "ticks", Any, "Ticks of bad commands (nan, huge)."),
     // [hosts]
     f("hosts.listen", Texts, "", Any, "Zenoh endpoints this host listens on for agents started with `swarm host --connect`.")
         .note("each tcp/ADDRESS:PORT"),
-    f("hosts.secret", Ty::File, "", Any, "A file holding the run's secret, for agents started before the run (none: a fresh one in the run folder).")
-        .default("none"),
-    f("hosts.batch_deadline_ms", Int, "ms", Any, "How long a robot host waits for its robots' commands (0: nine tenths of the world's deadline)."),
+    f(
+        "hosts.secret",
+        Ty::File,
+        "",
+        Any,
+        "A file holding the run's secret, for agents started before the run (none: a fresh one in the run folder).",
+    )
+    .default("none"),
+    f(
+        "hosts.batch_deadline_ms",
+        Int,
+        "ms",
+        Any,
+        "How long a robot host waits for its robots' commands (0: nine tenths of the world's deadline).",
+    ),
     f("hosts.join_timeout_ms", Int, "ms", Any, "How long the supervisor waits for every host to join (0: the start-up timeout)."),
     f("hosts.host_silence_ms", Int, "ms", SILENCE, "A robot host is lost after this long without a word (0: 2000)."),
-    f("hosts.supervisor_silence_ms", Int, "ms", SILENCE, "An agent stops its robots after this long without a word from the supervisor (0: 5000)."),
+    f(
+        "hosts.supervisor_silence_ms",
+        Int,
+        "ms",
+        SILENCE,
+        "An agent stops its robots after this long without a word from the supervisor (0: 5000).",
+    ),
     // [[hosts.remote]]
     f("hosts.remote[].name", Text, "", Any, "Its name, as its agent is started with (`swarm host --name`).")
         .note("letters, digits, - and _, at most 64; each name once")
@@ -377,9 +430,15 @@ pub static FIELDS: &[Field] = &[
     f("hosts.remote[].robots", Ints, "", Any, "The robot ids it runs.").note("ids below leaders + followers, each on one host"),
     f("hosts.remote[].count", Int, "robots", Any, "Or how many robots it runs: the highest ids no host has taken, hosts in order.")
         .note("no more robots than the scenario has"),
-    f("hosts.remote[].endpoint", Text, "", Any, "The endpoint its agent listens on (`swarm host --listen`); without it the agent connects to one of `listen`.")
-        .note("tcp/ADDRESS:PORT; needed when `listen` is empty")
-        .default("none"),
+    f(
+        "hosts.remote[].endpoint",
+        Text,
+        "",
+        Any,
+        "The endpoint its agent listens on (`swarm host --listen`); without it the agent connects to one of `listen`.",
+    )
+    .note("tcp/ADDRESS:PORT; needed when `listen` is empty")
+    .default("none"),
 ];
 
 #[cfg(test)]
@@ -463,7 +522,9 @@ mod tests {
                 Range::Any => unreachable!(),
                 Range::AtLeast(a) => (vec![a], vec![a - if f.ty == Ty::Int { 1.0 } else { 1e-9 }]),
                 Range::Above(a) => (vec![a + 1e-6], vec![a]),
-                Range::Within(a, b) => (vec![a, b], vec![a - if f.ty == Ty::Int { 1.0 } else { 1e-9 }, b + if f.ty == Ty::Int { 1.0 } else { 1e-9 }]),
+                Range::Within(a, b) => {
+                    (vec![a, b], vec![a - if f.ty == Ty::Int { 1.0 } else { 1e-9 }, b + if f.ty == Ty::Int { 1.0 } else { 1e-9 }])
+                }
                 Range::AboveUpTo(a, b) => (vec![a + 1e-6, b], vec![a, b + 1e-6]),
                 Range::ZeroOrAtLeast(a) => (vec![0.0, a], vec![1.0, a - 1.0]),
             };

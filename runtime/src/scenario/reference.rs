@@ -36,7 +36,8 @@ pub fn reference() -> String {
                     None => format!("`[{s}]`"),
                 },
             };
-            let _ = write!(out, "\n## {title}\n\n| field | type | default | range | unit | meaning |\n| --- | --- | --- | --- | --- | --- |\n");
+            let _ =
+                write!(out, "\n## {title}\n\n| field | type | default | range | unit | meaning |\n| --- | --- | --- | --- | --- | --- |\n");
         }
         let _ = writeln!(out, "| `{key}` | {} | {} | {} | {} | {} |", ty(f.ty), default(f, &defaults), range(f), f.unit, f.doc);
     }
