@@ -264,7 +264,7 @@ fn real_time(s: &Scenario) -> bool {
 
 const DEEP: &str = "network = \"sets\" or \"team\"";
 const VALIDATING: &str = "validate_every > 0";
-const ARENAS: f64 = crate::msg::MAX_ARENAS as f64;
+const ARENAS: Range = Range::Within(1.0, crate::msg::MAX_ARENAS as f64);
 const PROBABILITY: Range = Range::Within(0.0, 1.0);
 const ONE: Range = Range::AtLeast(1.0);
 const POSITIVE: Range = Range::Above(0.0);
@@ -300,24 +300,12 @@ pub static FIELDS: &[Field] = &[
     f("herding.robot_radius", Float, "m", NON_NEGATIVE, "Disc radius of every robot in the physical world."),
     // [train]
     f("train.episodes", Int, "episodes", ONE, "Training episodes, all arenas together (`swarm train --episodes`)."),
-    f(
-        "train.arenas",
-        Int,
-        "arenas",
-        Range::Within(1.0, ARENAS),
-        "Episodes played side by side per round of `swarm train` (its arenas); a round's leaders act on the network fitted before it.",
-    ),
+    f("train.arenas", Int, "arenas", ARENAS, "Episodes side by side per round of `swarm train`, on the network fitted before it."),
     f("train.random_episode_prob", Float, "", PROBABILITY, "Probability that every action of an episode is random."),
     f("train.wide_start_prob", Float, "", PROBABILITY, "Probability that an episode starts with every robot anywhere in the arena."),
     f("train.epsilon", Float, "", PROBABILITY, "Per-tick exploration probability of the epsilon-greedy episodes (after the decay)."),
     f("train.epsilon_start", Float, "", PROBABILITY, "Exploration probability of episode 0, falling linearly to `epsilon`."),
-    f(
-        "train.epsilon_decay_episodes",
-        Int,
-        "episodes",
-        Any,
-        "Episodes over which exploration falls from `epsilon_start` to `epsilon` (0: `epsilon` throughout).",
-    ),
+    f("train.epsilon_decay_episodes", Int, "episodes", Any, "Episodes over which exploration falls to `epsilon` (0: no fall)."),
     f("train.fit_steps", Int, "", Any, "Minibatch updates after every episode."),
     f("train.batch", Int, "samples", ONE, "Minibatch size."),
     f("train.learning_rate", Float, "", POSITIVE, "Optimiser step size."),
@@ -343,33 +331,15 @@ pub static FIELDS: &[Field] = &[
     f("train.validation_horizon", Int, "ticks", ONE, "Ticks of each validation episode.").when(VALIDATING, validating),
     // [run]
     f("run.policy", Ty::Policy, "", Any, "The leaders' policy."),
-    f(
-        "run.episodes",
-        Int,
-        "episodes per arena",
-        ONE,
-        "Rounds of `swarm run`, each playing every arena once (`swarm run --episodes` gives the total).",
-    ),
-    f(
-        "run.arenas",
-        Int,
-        "arenas",
-        Range::Within(1.0, ARENAS),
-        "Independent arenas B served by the same processes (`swarm run` and `swarm stress`).",
-    ),
+    f("run.episodes", Int, "episodes per arena", ONE, "Rounds of `swarm run`, each arena once a round (`--episodes` gives the total)."),
+    f("run.arenas", Int, "arenas", ARENAS, "Arenas B served by the same processes (`swarm run`, `swarm stress`)."),
     f("run.collisions", Bool, "", Any, "Robot discs collide with each other (walls always stop them)."),
     f("run.substeps", Int, "per tick", ONE, "Physics substeps per tick."),
     f("run.tick_deadline_ms", Int, "ms", ONE, "How long the world waits for a tick's commands before it holds the late robots still."),
     f("run.checkpoint_every", Int, "episodes", ONE, "Episodes between learner checkpoints."),
     f("run.engine", Choice(&["rapier", "ideal"]), "", Any, "The world's integrator: rapier2d discs, or the paper's point masses.")
         .note("`swarm train` trains on \"ideal\" unless the scenario file sets it (or `--engine`)"),
-    f(
-        "run.mode",
-        Choice(&["lock-step", "real-time"]),
-        "",
-        Any,
-        "Lock-step ticks (every tick waits for every command) or a fixed tick rate.",
-    ),
+    f("run.mode", Choice(&["lock-step", "real-time"]), "", Any, "Every tick waits for every command, or a fixed tick rate."),
     f("run.rate_hz", Float, "Hz", Range::AboveUpTo(0.0, 10_000.0), "Ticks per second in real-time mode.")
         .when("mode = \"real-time\"", real_time),
     f("run.visibility", Choice(&["full", "delta"]), "", Any, "What leaders see: every robot, or the followers within delta.")
@@ -399,30 +369,12 @@ pub static FIELDS: &[Field] = &[
     // [hosts]
     f("hosts.listen", Texts, "", Any, "Zenoh endpoints this host listens on for agents started with `swarm host --connect`.")
         .note("each tcp/ADDRESS:PORT"),
-    f(
-        "hosts.secret",
-        Ty::File,
-        "",
-        Any,
-        "A file holding the run's secret, for agents started before the run (none: a fresh one in the run folder).",
-    )
-    .default("none"),
-    f(
-        "hosts.batch_deadline_ms",
-        Int,
-        "ms",
-        Any,
-        "How long a robot host waits for its robots' commands (0: nine tenths of the world's deadline).",
-    ),
+    f("hosts.secret", Ty::File, "", Any, "A file of the run's secret for agents started first (none: a new one in the run folder).")
+        .default("none"),
+    f("hosts.batch_deadline_ms", Int, "ms", Any, "A robot host's wait for its robots' commands (0: 9/10 of the world's deadline)."),
     f("hosts.join_timeout_ms", Int, "ms", Any, "How long the supervisor waits for every host to join (0: the start-up timeout)."),
     f("hosts.host_silence_ms", Int, "ms", SILENCE, "A robot host is lost after this long without a word (0: 2000)."),
-    f(
-        "hosts.supervisor_silence_ms",
-        Int,
-        "ms",
-        SILENCE,
-        "An agent stops its robots after this long without a word from the supervisor (0: 5000).",
-    ),
+    f("hosts.supervisor_silence_ms", Int, "ms", SILENCE, "An agent stops its robots after this long without the supervisor (0: 5000)."),
     // [[hosts.remote]]
     f("hosts.remote[].name", Text, "", Any, "Its name, as its agent is started with (`swarm host --name`).")
         .note("letters, digits, - and _, at most 64; each name once")
@@ -430,15 +382,9 @@ pub static FIELDS: &[Field] = &[
     f("hosts.remote[].robots", Ints, "", Any, "The robot ids it runs.").note("ids below leaders + followers, each on one host"),
     f("hosts.remote[].count", Int, "robots", Any, "Or how many robots it runs: the highest ids no host has taken, hosts in order.")
         .note("no more robots than the scenario has"),
-    f(
-        "hosts.remote[].endpoint",
-        Text,
-        "",
-        Any,
-        "The endpoint its agent listens on (`swarm host --listen`); without it the agent connects to one of `listen`.",
-    )
-    .note("tcp/ADDRESS:PORT; needed when `listen` is empty")
-    .default("none"),
+    f("hosts.remote[].endpoint", Text, "", Any, "Where its agent listens (`swarm host --listen`); none: it connects to `listen`.")
+        .note("tcp/ADDRESS:PORT; needed when `listen` is empty")
+        .default("none"),
 ];
 
 #[cfg(test)]
