@@ -1,6 +1,6 @@
-//! The command line of `swarm-recorder` and the CPU priority of its recording thread.
+//! The command line of `swarm-recorder`, the CPU priorities its recording thread may take among
+//! them. It uses no other module of the crate.
 
-use crate::error::RecorderError;
 use clap::{Parser, ValueEnum};
 use std::path::{Path, PathBuf};
 
@@ -52,24 +52,6 @@ pub enum Priority {
     Low,
     /// Linux SCHED_IDLE: only when a core would otherwise idle.
     Idle,
-}
-
-/// Lowers the calling thread's CPU priority (threads started later inherit it): call it before
-/// the recording stream starts its threads.
-pub fn set_priority(p: Priority) -> Result<(), RecorderError> {
-    // SAFETY: plain system calls on the calling thread with valid arguments; no memory is shared.
-    let rc = unsafe {
-        match p {
-            Priority::Normal => 0,
-            Priority::Low => libc::setpriority(libc::PRIO_PROCESS, 0, 19),
-            Priority::Idle => libc::sched_setscheduler(0, libc::SCHED_IDLE, &libc::sched_param { sched_priority: 0 }),
-        }
-    };
-    if rc == 0 {
-        Ok(())
-    } else {
-        Err(RecorderError::Priority { priority: p, source: std::io::Error::last_os_error() })
-    }
 }
 
 #[cfg(test)]

@@ -244,7 +244,7 @@ impl ArenaColumns {
 
     /// Sends every buffered row of arena `a`.
     pub fn flush(&mut self, rec: &RecordingStream, a: usize) -> RecordingStreamResult<()> {
-        use crate::paths;
+        use crate::entities::paths;
         self.leaders.flush(rec, &paths::leaders(a))?;
         self.followers.flush(rec, &paths::followers(a))?;
         self.graph.flush(rec, &paths::graph(a))?;

@@ -1,8 +1,10 @@
 //! What the recording holds besides its rows: the entity paths, the colours and the geometry
-//! helpers of the drawings, the static scene (the scenario text, each arena's placement, walls,
-//! anchor, success circle and start regions, the robots' looks) and the viewer layout.
+//! helpers of the drawings, the static scene (the scenario text, each arena's placement on the
+//! grid of [`Layout`], walls, anchor, success circle and start regions, the robots' looks) and
+//! the viewer layout.
 
 use crate::rr;
+use crate::layout::Layout;
 use agents::params::HerdingParams;
 use rr::RecordingStream;
 
@@ -80,8 +82,8 @@ const SUCCESS: [u8; 4] = [30, 160, 70, 160];
 const START_ALPHA: u8 = 90;
 /// The candidate headings of a policy that gives them no values.
 pub(crate) const NO_VALUE: [u8; 3] = [150, 150, 150];
-/// Space between arenas drawn side by side, metres.
-const ARENA_GAP: f64 = 0.4;
+/// The walls' line radius, metres (the widest line drawn).
+const WALL_RADIUS: f32 = 0.012;
 /// Points of the success circle (before the parts outside the arena are cut).
 const CIRCLE_POINTS: usize = 96;
 
@@ -139,6 +141,12 @@ pub(crate) fn delta_circle(l: [f64; 2], delta: f64) -> Vec<[f32; 2]> {
         .collect()
 }
 
+/// The walls: the arena's rectangle as a closed strip.
+pub(crate) fn walls(p: &HerdingParams) -> [[f32; 2]; 5] {
+    let (w, h) = (p.width, p.height);
+    [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h], [0.0, 0.0]].map(pt)
+}
+
 /// The success circle around the anchor, as a closed strip of [`CIRCLE_POINTS`] segments
 /// without the points outside the arena.
 pub(crate) fn success_circle(p: &HerdingParams) -> Vec<[f32; 2]> {
@@ -161,21 +169,20 @@ pub(crate) fn log_static(
 ) -> rr::RecordingStreamResult<()> {
     rec.send_recording_name(name)?;
     rec.log_static(paths::SCENARIO, &rr::TextDocument::new(scenario_toml))?;
+    let layout = Layout::new(p, arenas);
     for a in 0..arenas {
-        log_arena(rec, p, a)?;
+        log_arena(rec, p, &layout, a)?;
     }
     send_blueprint(rec)
 }
 
 /// Logs arena `a`'s placement, walls, anchor, success circle and start regions, and the looks
 /// of its robots, graph and headings that never change (their positions follow as columns).
-fn log_arena(rec: &RecordingStream, p: &HerdingParams, a: usize) -> rr::RecordingStreamResult<()> {
-    let (w, h) = (p.width, p.height);
-    // arena frame -> view: side by side, y up (rerun's 2D views have y down)
-    let dx = a as f64 * (w + ARENA_GAP);
-    rec.log_static(paths::arena(a), &rr::Transform3D::from_translation_scale([dx as f32, h as f32, 0.0], [1.0, -1.0, 1.0]))?;
-    let rect = [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h], [0.0, 0.0]].map(pt);
-    rec.log_static(paths::walls(a), &rr::LineStrips2D::new([rect]).with_colors([rgb(WALL)]).with_radii([0.012f32]))?;
+fn log_arena(rec: &RecordingStream, p: &HerdingParams, layout: &Layout, a: usize) -> rr::RecordingStreamResult<()> {
+    // arena frame -> view: its cell of the grid, y up (rerun's 2D views have y down)
+    let t = layout.translation(a);
+    rec.log_static(paths::arena(a), &rr::Transform3D::from_translation_scale([t[0] as f32, t[1] as f32, 0.0], [1.0, -1.0, 1.0]))?;
+    rec.log_static(paths::walls(a), &rr::LineStrips2D::new([walls(p)]).with_colors([rgb(WALL)]).with_radii([WALL_RADIUS]))?;
     rec.log_static(paths::anchor(a), &rr::Points2D::new([pt(p.anchor)]).with_colors([rgb(ANCHOR)]).with_radii([0.035f32]))?;
     rec.log_static(
         paths::success_radius(a),
@@ -237,6 +244,7 @@ fn send_blueprint(rec: &RecordingStream) -> rr::RecordingStreamResult<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::layout::{bounds_of, Bounds};
 
     #[test]
     fn entity_paths() {
@@ -288,6 +296,56 @@ mod tests {
         assert_eq!(edge_radius([0.0, 0.0], [0.1, 0.0]), 0.01);
         assert_eq!(edge_radius([0.0, 0.0], [0.3, 0.0]), 0.005);
         assert_eq!(edge_radius([1.0, 1.0], [1.0, 1.0]), 0.01);
+    }
+
+    /// Everything drawn of an arena of `p`, in its own frame: the walls, the success circle, the
+    /// start regions, and a leader at each corner, at the middle of each wall and in the centre
+    /// with its disc, its delta-disk and its eight candidate headings (u_l dt long).
+    fn drawn(p: &HerdingParams) -> Vec<[f64; 2]> {
+        let wide = |q: [f32; 2]| [f64::from(q[0]), f64::from(q[1])];
+        let mut out: Vec<[f64; 2]> = walls(p).into_iter().chain(success_circle(p)).map(wide).collect();
+        out.extend([p.leader_start.min, p.leader_start.max, p.follower_start.min, p.follower_start.max]);
+        let (w, h, len, r) = (p.width, p.height, p.leader_speed * p.dt, p.robot_radius);
+        for l in [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h], [w / 2.0, 0.0], [w / 2.0, h], [0.0, h / 2.0], [w, h / 2.0], [w / 2.0, h / 2.0]] {
+            out.extend(delta_circle(l, p.delta).into_iter().map(wide));
+            out.extend((0..8).map(agents::model::heading_dir).map(|d| [l[0] + d[0] * len, l[1] + d[1] * len]));
+            out.extend([[-r, 0.0], [r, 0.0], [0.0, -r], [0.0, r]].map(|d| [l[0] + d[0], l[1] + d[1]]));
+        }
+        out
+    }
+
+    /// The view bounds of the drawings of arena `a` placed by `to_view`, widened by the widest line.
+    fn drawn_bounds(p: &HerdingParams, a: usize, to_view: impl Fn(usize, [f64; 2]) -> [f64; 2]) -> Bounds {
+        let (lo, hi) = bounds_of(drawn(p).into_iter().map(|q| to_view(a, q))).expect("something is drawn");
+        let line = f64::from(WALL_RADIUS);
+        ([lo[0] - line, lo[1] - line], [hi[0] + line, hi[1] + line])
+    }
+
+    #[test]
+    fn no_arenas_drawings_run_into_another_arena() {
+        use crate::layout::{first_overlap, inside};
+        let paper = HerdingParams::default();
+        let inner = agents::params::Region { min: [0.2, 0.1], max: [0.8, 0.4] };
+        let cases = [
+            paper.clone(),
+            // a delta larger than the arena, a tall thin arena, leaders faster than delta per tick
+            HerdingParams { width: 1.0, height: 0.5, delta: 2.0, follower_start: inner, leader_start: inner, ..paper.clone() },
+            HerdingParams { width: 1.0, height: 6.0, delta: 0.3, anchor: [0.5, 3.0], follower_start: inner, leader_start: inner, ..paper.clone() },
+            HerdingParams { leader_speed: 3.0, delta: 0.5, ..paper.clone() },
+        ];
+        for p in &cases {
+            for arenas in 1..=7 {
+                let layout = Layout::new(p, arenas);
+                let drawn: Vec<Bounds> = (0..arenas).map(|a| drawn_bounds(p, a, |a, q| layout.to_view(a, q))).collect();
+                for (a, b) in drawn.iter().enumerate() {
+                    assert!(inside(*b, layout.cell(a)), "{arenas} arenas of {p:?}: arena {a} draws {b:?} outside {:?}", layout.cell(a));
+                }
+                assert_eq!(first_overlap(&drawn), None, "{arenas} arenas of {p:?}");
+            }
+        }
+        // the arenas side by side 0.4 m apart, as they were: a delta-disk crosses into the next
+        let row = |a: usize, q: [f64; 2]| [a as f64 * (paper.width + 0.4) + q[0], paper.height - q[1]];
+        assert_eq!(first_overlap(&[drawn_bounds(&paper, 0, row), drawn_bounds(&paper, 1, row)]), Some((0, 1)));
     }
 
     #[test]

@@ -32,22 +32,26 @@
 //!
 //! # Modules
 //!
-//! - [`args`]: the command line, the CPU priority;
-//! - [`ports`]: the iceoryx2 subscriptions, and taking what waits in them;
-//! - [`threads`]: the draining and the recording thread, what passes between them;
+//! From the top down; each module uses only modules below it (the test `layers` checks it):
+//!
+//! - [`threads`]: the draining and the recording thread, the recording thread's CPU priority;
+//! - [`ports`]: the iceoryx2 subscriptions, taking what waits in them into what the draining
+//!   thread hands over;
+//! - [`viewer`]: the recording's sinks (the file, a spawned or a running viewer);
 //! - [`record`]: the [`Recorder`], turning states, commands, metrics, progress and events into rows;
+//! - [`error`]: why it fails;
 //! - [`columns`]: the rows of one entity buffered and sent as one chunk;
 //! - [`entities`]: the entity paths, colours and geometry, the static scene, the viewer layout;
-//! - [`viewer`]: the recording's sinks (the file, a spawned or a running viewer);
-//! - [`stats`]: what the recorder counts, and the statistics file;
-//! - [`error`]: why it fails.
+//! - [`layout`]: where each arena is drawn, so that no arena's drawings reach into another's;
+//! - [`args`]: the command line; [`stats`]: what the recorder counts, and the statistics file;
+//!   [`rr`]: the rerun API it uses, under one name.
 //!
 //! # Entities
 //!
 //! | path | archetype | when |
 //! |---|---|---|
 //! | `scenario` | `TextDocument` (the run's `scenario.toml`) | static |
-//! | `arena/<a>` | `Transform3D`: arenas side by side, y up | static |
+//! | `arena/<a>` | `Transform3D`: the arenas on a grid ([`Layout`]: a cell holds the arena and its leaders' delta-disks at the walls), y up | static |
 //! | `arena/<a>/walls` | `LineStrips2D`, the arena rectangle | static |
 //! | `arena/<a>/anchor` | `Points2D` | static |
 //! | `arena/<a>/success_radius` | `LineStrips2D`, the circle of radius r (inside the arena) | static |
@@ -77,6 +81,7 @@ pub mod args;
 pub mod columns;
 pub mod entities;
 pub mod error;
+pub mod layout;
 pub mod ports;
 pub mod record;
 pub mod rr;
@@ -84,13 +89,14 @@ pub mod stats;
 pub mod threads;
 pub mod viewer;
 
-pub use args::{default_recording, set_priority, Args, Priority, DEFAULT_CONNECT_URL};
+pub use args::{default_recording, Args, Priority, DEFAULT_CONNECT_URL};
 pub use entities::{edge_radius, graph_edges, paths, value_colour};
 pub use error::RecorderError;
 pub use ports::{commands_of, open_ports, Ports};
 pub use record::{Metrics, Recorder, State, FLUSH_AFTER, FLUSH_ROWS, RUN_FLUSH_AFTER};
 pub use stats::{cpu_ms, Ending, RecorderStats, StatsFile};
-pub use threads::POLL;
+pub use layout::Layout;
+pub use threads::{set_priority, POLL};
 pub use viewer::{open_stream, viewer_url};
 
 use clap::Parser;
@@ -102,11 +108,6 @@ use std::time::Duration;
 /// The line the recorder prints on stdout once its ports and the recording are open: states
 /// published from then on reach it.
 pub const READY_LINE: &str = "swarm-recorder: connected";
-
-/// Now, nanoseconds since the epoch (0 before it).
-pub(crate) fn wall_ns() -> i64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0)
-}
 
 /// Runs the recorder of `args` to the end; returns how it ended and what it recorded.
 pub fn run(args: &Args) -> Result<(Ending, RecorderStats), RecorderError> {
@@ -165,5 +166,77 @@ pub fn main() -> std::process::ExitCode {
             eprintln!("swarm-recorder: {e}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod layers {
+    //! The modules' imports: each may use only the modules below it, so that no import circle
+    //! can come back.
+
+    use std::path::{Path, PathBuf};
+
+    /// The modules a module may import (`crate::<module>`), its own aside; from the bottom up.
+    const ALLOWED: &[(&str, &[&str])] = &[
+        ("rr", &[]),
+        ("args", &[]),
+        ("stats", &[]),
+        ("layout", &[]),
+        ("entities", &["layout", "rr"]),
+        ("columns", &["entities", "rr"]),
+        ("error", &["args", "rr"]),
+        ("record", &["columns", "entities", "rr", "stats"]),
+        ("viewer", &["args", "error", "rr"]),
+        ("ports", &["error", "record"]),
+        ("threads", &["args", "error", "ports", "record", "rr", "stats", "viewer"]),
+    ];
+
+    /// Every `crate::<module>` a source file names outside comments.
+    fn imports(text: &str) -> Vec<String> {
+        let mut out = vec![];
+        // a trailing comment ends the code of a line (a `//` inside a string would too: none
+        // of this crate's strings that hold one also name a module)
+        for line in text.lines().filter_map(|l| l.split("//").next()) {
+            for (at, _) in line.match_indices("crate::") {
+                let name: String = line[at + 7..].chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect();
+                out.push(name);
+            }
+        }
+        out
+    }
+
+    /// The files of module `m`: `src/m.rs` and whatever is in `src/m/`.
+    fn files(src: &Path, m: &str) -> Vec<PathBuf> {
+        let mut out = vec![src.join(format!("{m}.rs"))];
+        if let Ok(dir) = std::fs::read_dir(src.join(m)) {
+            out.extend(dir.map(|e| e.unwrap().path()));
+        }
+        out
+    }
+
+    #[test]
+    fn no_module_imports_one_above_it() {
+        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+        let mut wrong = vec![];
+        let mut seen = vec![src.join("lib.rs"), src.join("main.rs")];
+        for (k, (module, allowed)) in ALLOWED.iter().enumerate() {
+            // a module may name only modules listed before it
+            assert!(allowed.iter().all(|m| ALLOWED[..k].iter().any(|(below, _)| below == m)), "{module}: {allowed:?}");
+            for f in files(&src, module) {
+                let text = std::fs::read_to_string(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+                for m in imports(&text) {
+                    if m != *module && !allowed.contains(&m.as_str()) {
+                        wrong.push(format!("{} uses crate::{m}", f.display()));
+                    }
+                }
+                seen.push(f);
+            }
+        }
+        assert!(wrong.is_empty(), "{wrong:#?}");
+        // every source file belongs to a module of the list
+        let all: Vec<PathBuf> = std::fs::read_dir(&src).unwrap().map(|e| e.unwrap().path()).filter(|p| p.is_file()).collect();
+        let unlisted: Vec<&PathBuf> = all.iter().filter(|f| !seen.contains(f)).collect();
+        assert!(unlisted.is_empty(), "not in ALLOWED: {unlisted:?}");
+        assert_eq!(imports("use crate::record::State; // crate::threads\n// crate::ports"), ["record"]);
     }
 }

@@ -1,11 +1,10 @@
 //! The recorder's iceoryx2 ports: opening the subscriptions and taking out of shared memory
-//! everything waiting in them.
+//! everything waiting in them, into a [`Wake`] (what the draining thread hands over).
 
 use crate::error::RecorderError;
-use crate::record::{Metrics, State};
-use crate::threads::Wake;
+use crate::record::{wall_ns, Metrics, State};
 use iceoryx2::prelude::*;
-use runtime::msg::{Command, LeaderHeading, StateHeader, MAX_ARENAS};
+use runtime::msg::{Command, LeaderHeading, LearnerProgress, StateHeader, SupervisorEvent, MAX_ARENAS};
 use runtime::transport::{
     self as ipc, EventSubscriber, FramesSubscriber, HeadingsSubscriber, IpcError, MetricsSubscriber, ProgressSubscriber, ServiceNames, Svc,
 };
@@ -50,16 +49,16 @@ impl Ports {
         }
         while let Some(sample) = self.frames.receive().map_err(failed("the frames"))? {
             out.bytes += std::mem::size_of::<State>() + std::mem::size_of_val(sample.payload());
-            out.states.push(State { header: *sample.user_header(), poses: sample.payload().to_vec(), received_ns: crate::wall_ns() });
+            out.states.push(State { header: *sample.user_header(), poses: sample.payload().to_vec(), received_ns: wall_ns() });
         }
         while let Some(sample) = self.metrics.receive().map_err(failed("the metrics"))? {
-            out.metrics.push(Metrics { header: *sample.user_header(), arenas: sample.payload().to_vec(), received_ns: crate::wall_ns() });
+            out.metrics.push(Metrics { header: *sample.user_header(), arenas: sample.payload().to_vec(), received_ns: wall_ns() });
         }
         let mut learner_done = false;
         if let Some(sub) = &self.progress {
             while let Some(sample) = sub.receive().map_err(failed("the learner's progress"))? {
                 learner_done |= sample.payload().done != 0;
-                out.progress.push((*sample.payload(), crate::wall_ns()));
+                out.progress.push((*sample.payload(), wall_ns()));
             }
         }
         if let Some(sub) = &self.events {
@@ -68,6 +67,25 @@ impl Ports {
             }
         }
         Ok(learner_done)
+    }
+}
+
+/// What the draining thread takes out of shared memory and hands over: the states, leader commands, metrics, learner progress
+/// (with the time it was taken) and supervisor events of one or more passes over shared memory.
+#[derive(Default)]
+pub(crate) struct Wake {
+    pub(crate) states: Vec<State>,
+    pub(crate) commands: Vec<Command>,
+    pub(crate) metrics: Vec<Metrics>,
+    pub(crate) progress: Vec<(LearnerProgress, i64)>,
+    pub(crate) events: Vec<SupervisorEvent>,
+    /// The size of the states and commands.
+    pub(crate) bytes: usize,
+}
+
+impl Wake {
+    pub(crate) fn is_empty(&self) -> bool {
+        self.states.is_empty() && self.commands.is_empty() && self.metrics.is_empty() && self.progress.is_empty() && self.events.is_empty()
     }
 }
 
@@ -131,5 +149,12 @@ mod tests {
         assert_eq!((c1.header.robot, c1.heading[0], c1.heading[1]), (1, -1, 2));
         // an arena out of range is ignored
         assert!(commands_of(&h, &[heading(0, MAX_ARENAS as u32, 1, 1.0)]).is_empty());
+    }
+
+    #[test]
+    fn an_empty_wake_is_empty() {
+        assert!(Wake::default().is_empty());
+        let event = SupervisorEvent::new(runtime::msg::EVENT_INFO, "world", 0, 1, "started", "");
+        assert!(!Wake { events: vec![event], ..Wake::default() }.is_empty());
     }
 }

@@ -19,6 +19,12 @@ use series::RunColumns;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
+/// Now, nanoseconds since the epoch (0 before it): the `wall_time` of what is taken out of
+/// shared memory.
+pub(crate) fn wall_ns() -> i64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as i64).unwrap_or(0)
+}
+
 /// One state as received: the header and a copy of the poses.
 #[derive(Debug, Clone, PartialEq)]
 pub struct State {
@@ -251,7 +257,7 @@ impl Recorder {
         self.stats.heading_sets_missing += self.recent.drain(..).map(|f| f.missing()).sum::<u64>();
         let mut s = self.stats.clone();
         let level = if s.incomplete() { rr::TextLogLevel::WARN } else { rr::TextLogLevel::INFO };
-        let wall = crate::wall_ns();
+        let wall = wall_ns();
         let _ = self.log_drop_counts(wall);
         self.rec.set_timestamp_nanos_since_epoch("wall_time", wall);
         let _ = self.rec.log(paths::LOG, &rr::TextLog::new(s.summary()).with_level(level));

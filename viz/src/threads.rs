@@ -1,16 +1,16 @@
 //! The recorder's two threads: the draining thread takes what the run publishes out of shared
-//! memory and hands it over in batches (a `Wake` each); the recording thread, at `--priority`,
-//! turns them into rerun rows.
+//! memory and hands it over in batches (a `Wake` each); the recording thread, at `--priority`
+//! ([`set_priority`]), turns them into rerun rows.
 
-use crate::args::{set_priority, Args};
+use crate::args::{Args, Priority};
 use crate::error::RecorderError;
-use crate::ports::Ports;
-use crate::record::{Metrics, Recorder, State, FLUSH_AFTER};
 use crate::rr;
+use crate::ports::{Ports, Wake};
+use crate::record::{Recorder, FLUSH_AFTER};
 use crate::stats::{Ending, RecorderStats};
 use crate::viewer::open_stream;
 use iceoryx2::prelude::*;
-use runtime::msg::{Command, LearnerProgress, SupervisorEvent, FLAG_EPISODE_END, FLAG_STOP};
+use runtime::msg::{FLAG_EPISODE_END, FLAG_STOP};
 use runtime::scenario::Scenario;
 use runtime::transport::{self as ipc, Svc};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -38,25 +38,6 @@ const HANDOFF_STATES: usize = 32;
 /// ...and at least this often while anything comes in (so the recording thread, and a live
 /// viewer, lag little): one hand-over wakes the recording thread once, not once per tick.
 const HANDOFF_AFTER: Duration = Duration::from_millis(20);
-
-/// What the draining thread hands over: the states, leader commands, metrics, learner progress
-/// (with the time it was taken) and supervisor events of one or more passes over shared memory.
-#[derive(Default)]
-pub(crate) struct Wake {
-    pub(crate) states: Vec<State>,
-    pub(crate) commands: Vec<Command>,
-    pub(crate) metrics: Vec<Metrics>,
-    pub(crate) progress: Vec<(LearnerProgress, i64)>,
-    pub(crate) events: Vec<SupervisorEvent>,
-    /// The size of the states and commands.
-    pub(crate) bytes: usize,
-}
-
-impl Wake {
-    fn is_empty(&self) -> bool {
-        self.states.is_empty() && self.commands.is_empty() && self.metrics.is_empty() && self.progress.is_empty() && self.events.is_empty()
-    }
-}
 
 /// What was handed over and not yet recorded.
 #[derive(Default)]
@@ -144,6 +125,24 @@ pub(crate) fn drain(
         hand_over(backlog, tx, out, true)?;
     }
     Ok(ending)
+}
+
+/// Lowers the calling thread's CPU priority (threads started later inherit it): call it before
+/// the recording stream starts its threads.
+pub fn set_priority(p: Priority) -> Result<(), RecorderError> {
+    // SAFETY: plain system calls on the calling thread with valid arguments; no memory is shared.
+    let rc = unsafe {
+        match p {
+            Priority::Normal => 0,
+            Priority::Low => libc::setpriority(libc::PRIO_PROCESS, 0, 19),
+            Priority::Idle => libc::sched_setscheduler(0, libc::SCHED_IDLE, &libc::sched_param { sched_priority: 0 }),
+        }
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(RecorderError::Priority { priority: p, source: std::io::Error::last_os_error() })
+    }
 }
 
 /// What the recording thread needs.
@@ -254,7 +253,8 @@ fn record_wake(recorder: &mut Recorder, wake: &Wake, behind: bool) -> rr::Record
 #[cfg(test)]
 mod tests {
     use super::*;
-    use runtime::msg::{Pose, StateHeader};
+    use crate::record::State;
+    use runtime::msg::{LearnerProgress, Pose, StateHeader};
 
     fn wake(states: usize, bytes: usize) -> Wake {
         let s = State { header: StateHeader::default(), poses: vec![Pose::default()], received_ns: 0 };
@@ -277,12 +277,5 @@ mod tests {
         assert_eq!(rx.recv().expect("a wake").states.len(), 2);
         drop(rx);
         assert!(matches!(hand_over(&backlog, &tx, wake(1, 1), false), Err(RecorderError::RecordingStopped)));
-    }
-
-    #[test]
-    fn an_empty_wake_is_empty() {
-        assert!(Wake::default().is_empty());
-        let event = SupervisorEvent::new(runtime::msg::EVENT_INFO, "world", 0, 1, "started", "");
-        assert!(!Wake { events: vec![event], ..Wake::default() }.is_empty());
     }
 }
