@@ -1,4 +1,4 @@
-//! Speed of the f32 batch fit ([`agents::mlp32`]) against the f64 [`QNet::loss_and_grads`], for
+//! Speed of the f32 batch fit ([`agents::kernels::mlp32`]) against the f64 [`QNet::loss_and_grads`], for
 //! the paper's 12-10-1 network at batch 64, and the single-core FMA peak:
 //! `cargo run --release -p agents --example mlp32_speed -- [SECONDS-PER-PATH]` (default 1.5).
 //!
@@ -11,9 +11,9 @@
 //! twice that; 6 (in hid + hid) = 780 for 12-10-1. tanh, biases and the loss are not counted.
 //! (The multiply-adds a minimal backward pass needs are fewer, 2 in hid + 4 hid: d W1 and d w2,
 //! the error through w2 and tanh'.)
-use agents::mlp32::{Kernel, Mlp32Batch};
-use agents::qnet::QNet;
-use agents::rng::Rng;
+use agents::kernels::mlp32::{Kernel, Mlp32Batch};
+use agents::model::Rng;
+use agents::nets::QNet;
 use nalgebra::DMatrix;
 use std::hint::black_box;
 use std::time::Instant;
@@ -100,7 +100,7 @@ fn main() -> Result<(), String> {
             t.mean() * flops / 1e9
         );
     }
-    let (avx2, avx512) = agents::peak::fma_peak_gflops(0.3);
+    let (avx2, avx512) = agents::kernels::peak::fma_peak_gflops(0.3);
     println!("fma peak, one core: {avx2:.1} GFLOP/s avx2, {}", avx512.map_or("no avx512f".into(), |g| format!("{g:.1} GFLOP/s avx512")));
     if let Some((fit, t, _)) = fits.first() {
         let peak = if fit.kernel() == Kernel::Avx512 { avx512.unwrap_or(avx2) } else { avx2 };

@@ -13,11 +13,9 @@
 //! `FILE.json:blind` is the team network with the other leaders taken out of every view.
 //! `scripts/leaders-table.py` runs it over team sizes, seeds and baselines.
 use agents::eval::{evaluate, EvalConfig, EvalReport};
-use agents::params::{HerdingParams, TrainParams};
-use agents::policy::{Drive, Greedy, OneStep, Policy, RandomPolicy};
-use agents::qnet::{QFunction, QModel};
-use agents::rng::Rng;
-use agents::team::{Decentralised, InView, LeaderView, Split, TeamGreedy, ViewPolicy};
+use agents::model::{HerdingParams, LeaderView, Rng, TrainParams};
+use agents::nets::{QFunction, QModel};
+use agents::policy::{Decentralised, Drive, Greedy, InView, OneStep, Policy, RandomPolicy, Split, TeamGreedy, ViewPolicy};
 use std::time::Instant;
 
 fn scenario(path: &str, extra: &str) -> Result<(HerdingParams, TrainParams), String> {
@@ -92,7 +90,7 @@ fn main() -> Result<(), String> {
             let seed: u64 = args.get(3).ok_or(usage)?.parse().map_err(|e| format!("seed: {e}"))?;
             let (h, t) = scenario(path, args.get(4).map(String::as_str).unwrap_or(""))?;
             let started = Instant::now();
-            let learner = agents::train::train_in_process(&h, &t, seed, t.arenas, |_| {});
+            let learner = agents::learn::train_in_process(&h, &t, seed, t.arenas, |_| {});
             let train_s = started.elapsed().as_secs_f64();
             let mut out = serde_json::json!({ "scenario": path, "seed": seed, "train_s": train_s, "best": learner.best_validation() });
             let last = QModel { net: learner.net(), ..learner.model() };

@@ -6,7 +6,7 @@
 //! `scripts/learner-table.py` runs it over seeds and variants. With `TRAIN_EVAL_SAVE=FILE` it also
 //! writes the kept network to FILE.
 use agents::eval::{evaluate, EvalConfig};
-use agents::params::{HerdingParams, TrainParams};
+use agents::model::{HerdingParams, TrainParams};
 use agents::policy::Greedy;
 use std::time::Instant;
 
@@ -18,10 +18,10 @@ fn main() -> Result<(), String> {
     let arenas: usize = args.get(3).map(|a| a.parse()).transpose().map_err(|e| format!("arenas: {e}"))?.unwrap_or(t.arenas);
     let h = HerdingParams::default();
     let started = Instant::now();
-    let learner = agents::train::train_in_process(&h, &t, seed, arenas, |_| {});
+    let learner = agents::learn::train_in_process(&h, &t, seed, arenas, |_| {});
     let train_s = started.elapsed().as_secs_f64();
     let mut out = serde_json::json!({ "seed": seed, "arenas": arenas, "train_s": train_s, "best": learner.best_validation() });
-    let last = agents::qnet::QModel { net: learner.net(), ..learner.model() };
+    let last = agents::nets::QModel { net: learner.net(), ..learner.model() };
     for (name, model) in [("selected", learner.model()), ("last", last)] {
         for horizon in [100, 300] {
             let mut g = Greedy::new(model.clone(), h.clone(), "q")?;

@@ -3,21 +3,36 @@
 //! engine, no rerun, so that tests, benchmarks and the robot processes share one implementation.
 #![warn(missing_docs)]
 
-pub mod dqn;
 pub mod eval;
-pub mod learner;
-pub mod mlp32;
+pub mod learn;
 pub mod model;
-pub mod params;
-pub mod peak;
+pub mod nets;
 pub mod policy;
-pub mod qnet;
-pub mod rng;
-pub mod setnet;
+
+// TEMPORARY until the kernels room is merged: the old flat kernel files behind its paths.
+pub mod mlp32;
+pub mod peak;
 mod setnet_kernels;
-pub mod team;
-pub mod teamq;
-pub mod train;
+/// Temporary kernels room.
+pub mod kernels {
+    pub use crate::mlp32;
+    pub use crate::peak;
+    pub(crate) mod setnet {
+        pub(crate) use crate::setnet_kernels::*;
+        pub(crate) const FEATURES: usize = 8;
+        pub(crate) const OUTPUTS: usize = 8;
+    }
+}
+mod setnet {
+    pub(crate) use crate::nets::FOLLOWER_FEATURES;
+}
+mod qnet {
+    pub(crate) use crate::nets::{Grads, QNet};
+}
+#[cfg(test)]
+mod rng {
+    pub(crate) use crate::model::Rng;
+}
 
 use std::io::Write;
 use std::path::Path;

@@ -1,8 +1,7 @@
 //! One arena's rapier2d world and its tick.
 
 use crate::correction::{settle, Bounds};
-use agents::model::{cap_speed, wall_rule, ArenaState, Vec2};
-use agents::params::HerdingParams;
+use agents::model::{cap_speed, wall_rule, ArenaState, HerdingParams, Vec2};
 use rapier2d::dynamics::{CoefficientCombineRule, RigidBodyBuilder, RigidBodyHandle};
 use rapier2d::geometry::ColliderBuilder;
 use rapier2d::math::Vector;

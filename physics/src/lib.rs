@@ -10,7 +10,7 @@
 //!
 //! ```
 //! use agents::model::{follower_velocity, leader_velocity, ArenaState};
-//! use agents::params::HerdingParams;
+//! use agents::model::HerdingParams;
 //! use physics::{PhysicsConfig, RapierArena};
 //!
 //! let p = HerdingParams::default();

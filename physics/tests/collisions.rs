@@ -3,9 +3,7 @@
 
 mod common;
 
-use agents::model::{ArenaState, Vec2};
-use agents::params::HerdingParams;
-use agents::rng::Rng;
+use agents::model::{ArenaState, HerdingParams, Rng, Vec2};
 use common::{all, assert_valid_discs, dist};
 use physics::{PhysicsConfig, RapierArena};
 use std::time::Instant;

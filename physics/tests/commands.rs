@@ -2,8 +2,7 @@
 
 mod common;
 
-use agents::model::{ArenaState, Vec2};
-use agents::params::HerdingParams;
+use agents::model::{ArenaState, HerdingParams, Vec2};
 use common::dist;
 use physics::{PhysicsConfig, RapierArena};
 

@@ -2,9 +2,7 @@
 
 mod common;
 
-use agents::model::{ArenaState, Vec2};
-use agents::params::HerdingParams;
-use agents::rng::Rng;
+use agents::model::{ArenaState, HerdingParams, Rng, Vec2};
 use physics::{PhysicsConfig, RapierArena};
 
 const LEADERS: usize = 4;

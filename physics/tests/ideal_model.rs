@@ -3,9 +3,7 @@
 
 mod common;
 
-use agents::model::{follower_velocity, leader_velocity, step, ArenaState, HEADINGS};
-use agents::params::HerdingParams;
-use agents::rng::Rng;
+use agents::model::{follower_velocity, leader_velocity, step, ArenaState, HerdingParams, Rng, HEADINGS};
 use common::{all, max_diff};
 use physics::{PhysicsConfig, RapierArena};
 

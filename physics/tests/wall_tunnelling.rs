@@ -3,8 +3,7 @@
 
 mod common;
 
-use agents::model::{ArenaState, Vec2};
-use agents::params::HerdingParams;
+use agents::model::{ArenaState, HerdingParams, Vec2};
 use physics::{PhysicsConfig, RapierArena};
 
 /// Drives one leader from `from` along `dir` (far above the cap) for `ticks` ticks; returns its

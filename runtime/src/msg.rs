@@ -216,7 +216,7 @@ pub struct TransitionHeader {
 }
 
 /// One transition of one leader in one arena: the Q input at the start of tick `tick`, the
-/// heading taken, and the reward R_t of the tick (`agents::train::reward`: J(t) - J(t+1) for the
+/// heading taken, and the reward R_t of the tick (`agents::learn::reward`: J(t) - J(t+1) for the
 /// paper's targets, the shaped reward for `target = "greedy-n-step"`).
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
@@ -232,7 +232,7 @@ pub struct TransitionRecord {
     pub action: u32,
     /// Numbers of `input` in use (2F + 2L).
     pub input_len: u32,
-    /// R_t (`agents::train::reward`).
+    /// R_t (`agents::learn::reward`).
     pub reward: f64,
     /// The Q input at the start of the tick.
     pub input: [f64; MAX_INPUT],
@@ -240,22 +240,22 @@ pub struct TransitionRecord {
 
 impl Weights {
     /// The layout these weights say they have; `None` for an unknown architecture.
-    pub fn layout(&self) -> Option<agents::qnet::Layout> {
+    pub fn layout(&self) -> Option<agents::nets::Layout> {
         let network = match self.network {
-            0 => agents::params::NetworkKind::Paper,
-            1 => agents::params::NetworkKind::Sets,
-            2 => agents::params::NetworkKind::Team,
+            0 => agents::model::NetworkKind::Paper,
+            1 => agents::model::NetworkKind::Sets,
+            2 => agents::model::NetworkKind::Team,
             _ => return None,
         };
-        Some(agents::qnet::Layout { network, inputs: self.inputs as usize, hidden: self.hidden as usize, embed: self.embed as usize })
+        Some(agents::nets::Layout { network, inputs: self.inputs as usize, hidden: self.hidden as usize, embed: self.embed as usize })
     }
 
     /// The wire code of an architecture.
-    pub fn network_code(n: agents::params::NetworkKind) -> u32 {
+    pub fn network_code(n: agents::model::NetworkKind) -> u32 {
         match n {
-            agents::params::NetworkKind::Paper => 0,
-            agents::params::NetworkKind::Sets => 1,
-            agents::params::NetworkKind::Team => 2,
+            agents::model::NetworkKind::Paper => 0,
+            agents::model::NetworkKind::Sets => 1,
+            agents::model::NetworkKind::Team => 2,
         }
     }
 }
@@ -275,13 +275,13 @@ pub struct Weights {
     pub version: u32,
     /// The architecture: 0 the paper's network, 1 the set network, 2 the team network.
     pub network: u32,
-    /// Network inputs (`agents::qnet::Layout::inputs`).
+    /// Network inputs (`agents::nets::Layout::inputs`).
     pub inputs: u32,
     /// Hidden units.
     pub hidden: u32,
     /// Units of the set network's per-follower layer (0 for the paper's).
     pub embed: u32,
-    /// Parameters in use, in `agents::qnet::QFunction::flat` order.
+    /// Parameters in use, in `agents::nets::QFunction::flat` order.
     pub len: u32,
     /// Episodes fitted when these weights were made.
     pub weights_version: u64,

@@ -12,7 +12,7 @@
 //! assert!(e.to_string().contains("herding.followers"));
 //! ```
 
-use agents::params::{HerdingParams, InvalidParam, TrainParams};
+use agents::model::{HerdingParams, InvalidParam, TrainParams};
 use agents::policy::PolicySpec;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -457,7 +457,7 @@ impl Scenario {
         if !(r.kill_rate_hz.is_finite() && r.kill_rate_hz >= 0.0) {
             return Err(bad("kill_rate_hz", r.kill_rate_hz.to_string(), "a rate >= 0"));
         }
-        if r.visibility == Visibility::Delta && r.training && self.train.network != agents::params::NetworkKind::Team {
+        if r.visibility == Visibility::Delta && r.training && self.train.network != agents::model::NetworkKind::Team {
             return Err(bad(
                 "visibility",
                 "\"delta\"".to_string(),
@@ -505,11 +505,11 @@ impl Scenario {
     }
 
     /// The leaders' policy as a run of this scenario plays it: with `visibility = "delta"`
-    /// each leader decides from its own view only (`agents::team::decentralised`: the view is
+    /// each leader decides from its own view only (`agents::policy::decentralised`: the view is
     /// built first and is all the policy is given), else from the whole state.
     pub fn leader_policy(&self) -> Result<Box<dyn agents::policy::Policy + Send>, String> {
         match self.run.visibility {
-            Visibility::Delta => agents::team::decentralised(&self.run.policy, &self.herding),
+            Visibility::Delta => agents::policy::decentralised(&self.run.policy, &self.herding),
             Visibility::Full => self.run.policy.build(&self.herding),
         }
     }
@@ -541,7 +541,7 @@ mod tests {
         for (file, change) in [
             ("sorted.toml", TrainParams { sort_followers: true, ..TrainParams::paper() }),
             ("replay.toml", TrainParams { replay_capacity: 50_000, ..TrainParams::paper() }),
-            ("bootstrapped.toml", TrainParams { target: agents::params::TargetKind::Bootstrapped, ..TrainParams::paper() }),
+            ("bootstrapped.toml", TrainParams { target: agents::model::TargetKind::Bootstrapped, ..TrainParams::paper() }),
         ] {
             assert_eq!(Scenario::load(Some(&dir.join(file))).unwrap().train, change, "{file}");
         }

@@ -2,7 +2,7 @@
 //! helpers of the drawings, the static scene (the scenario text, each arena's placement, walls,
 //! anchor, success circle and start regions, the robots' looks) and the viewer layout.
 
-use agents::params::HerdingParams;
+use agents::model::HerdingParams;
 use rerun::RecordingStream;
 
 /// The entity paths the recorder logs to.

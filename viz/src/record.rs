@@ -9,7 +9,7 @@ mod series;
 use crate::columns::{ArenaColumns, At};
 use crate::entities::{self, paths};
 use crate::stats::RecorderStats;
-use agents::params::HerdingParams;
+use agents::model::HerdingParams;
 use frames::Frame;
 use rerun::RecordingStream;
 use runtime::msg::{ArenaMetrics, Command, MetricsHeader, Pose, StateHeader};

@@ -1,8 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
-use agents::model::{ArenaState, Vec2};
-use agents::params::HerdingParams;
+use agents::model::{ArenaState, HerdingParams, Vec2};
 
 /// Every position of `s`, leaders first.
 pub fn all(s: &ArenaState) -> Vec<Vec2> {

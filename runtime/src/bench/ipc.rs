@@ -3,9 +3,7 @@
 use super::supervised;
 use crate::child::{ChildArgs, ChildRole};
 use crate::rundir::{Percentiles, Summary};
-use agents::model::{self, ArenaState};
-use agents::params::HerdingParams;
-use agents::rng::Rng;
+use agents::model::{self, ArenaState, HerdingParams, Rng};
 use anyhow::anyhow;
 use std::hint::black_box;
 use std::time::Instant;

@@ -2,10 +2,8 @@
 //! the machine's FMA peak, the paper's protocol.
 
 use super::rate;
-use agents::model::{self, ArenaState};
-use agents::params::{HerdingParams, TrainParams};
-use agents::qnet::QNet;
-use agents::rng::Rng;
+use agents::model::{self, ArenaState, HerdingParams, Rng, TrainParams};
+use agents::nets::QNet;
 use nalgebra::DMatrix;
 use std::hint::black_box;
 use std::time::Instant;
@@ -53,7 +51,7 @@ pub fn model(episodes: usize) -> anyhow::Result<()> {
     let ys: Vec<f64> = (0..64).map(|_| rng.uniform()).collect();
     let xs32: Vec<f32> = (0..p.input_len()).flat_map(|i| (0..64).map(move |j| (i, j))).map(|(i, j)| xs[(i, j)] as f32).collect();
     let ys32: Vec<f32> = ys.iter().map(|&y| y as f32).collect();
-    let mut fast = agents::mlp32::Mlp32Batch::from_qnet(&net);
+    let mut fast = agents::kernels::mlp32::Mlp32Batch::from_qnet(&net);
     let (mut reference, mut batched) = ((0u64, 0.0), (0u64, 0.0));
     for _ in 0..8 {
         let t0 = Instant::now();
@@ -81,7 +79,7 @@ pub fn model(episodes: usize) -> anyhow::Result<()> {
     // the whole protocol
     let t = TrainParams { episodes, ..TrainParams::paper() };
     let t0 = Instant::now();
-    let learner = agents::train::train_in_process(&p, &t, 0, 1, |_| {});
+    let learner = agents::learn::train_in_process(&p, &t, 0, 1, |_| {});
     let total = t0.elapsed().as_secs_f64();
     black_box(learner.net());
     println!(
@@ -92,7 +90,7 @@ pub fn model(episodes: usize) -> anyhow::Result<()> {
     // (its exploration acts on the initial weights, so the greedy share is about the same)
     let t_nofit = TrainParams { episodes, fit_steps: 0, ..TrainParams::paper() };
     let t0 = Instant::now();
-    black_box(agents::train::train_in_process(&p, &t_nofit, 0, 1, |_| {}).samples());
+    black_box(agents::learn::train_in_process(&p, &t_nofit, 0, 1, |_| {}).samples());
     let sim = t0.elapsed().as_secs_f64();
     println!(
         "  of which episodes, greedy decisions, labels  {sim:.2} s; fitting ({} minibatch updates of 64)  {:.2} s",
@@ -105,21 +103,21 @@ pub fn model(episodes: usize) -> anyhow::Result<()> {
 /// The learner's set network: minibatch updates of the default size from a filled replay, in
 /// samples/s and FLOP/s, next to this core's measured FMA peak; then the default protocol.
 fn set_network_fit(p: &HerdingParams, rng: &mut Rng) {
-    use agents::dqn::DeepQ;
-    use agents::setnet::SetNet;
+    use agents::learn::DeepQ;
+    use agents::nets::SetNet;
     let t = TrainParams { fit_steps: 500, ..TrainParams::default() };
     let net = SetNet::random(t.embed, t.hidden, rng);
     let flops = net.update_flops(p.followers);
     let mut q = DeepQ::new(net, p, &t);
     for e in 0..200 {
-        let mut s = agents::train::train_start(p, &t, 1, e);
+        let mut s = agents::learn::train_start(p, &t, 1, e);
         let (mut inputs, mut actions, mut rewards) = (vec![], vec![], vec![]);
         for _ in 0..p.horizon {
             let k = rng.below(8);
             let next = model::step(&s, &[k], p);
-            inputs.push(agents::train::q_input(&s, false, p));
+            inputs.push(agents::learn::q_input(&s, false, p));
             actions.push(k);
-            rewards.push(agents::dqn::shaped_reward(&s, &next, p, &t));
+            rewards.push(agents::learn::shaped_reward(&s, &next, p, &t));
             s = next;
         }
         q.add_episode(0, &inputs, &actions, &rewards, &t);
@@ -133,11 +131,11 @@ fn set_network_fit(p: &HerdingParams, rng: &mut Rng) {
     let secs = t0.elapsed().as_secs_f64();
     let samples = (rounds * t.fit_steps * t.batch) as f64 / secs;
     let gflops = samples * flops / 1e9;
-    let (avx2, avx512) = agents::peak::fma_peak_gflops(0.5);
+    let (avx2, avx512) = agents::kernels::peak::fma_peak_gflops(0.5);
     let peak = avx512.unwrap_or(avx2).max(avx2);
     println!(
         "set network fit ({}-{}-{}, {} followers, batch {})  {:.3} M samples/s, {gflops:.1} GFLOP/s ({:.0} kFLOP per sample: 3 forward + 1 backward)",
-        agents::setnet::FOLLOWER_FEATURES,
+        agents::nets::FOLLOWER_FEATURES,
         t.embed,
         t.hidden,
         p.followers,
@@ -152,7 +150,7 @@ fn set_network_fit(p: &HerdingParams, rng: &mut Rng) {
     );
     let t = TrainParams::default();
     let t0 = Instant::now();
-    let learner = agents::train::train_in_process(p, &t, 0, 1, |_| {});
+    let learner = agents::learn::train_in_process(p, &t, 0, 1, |_| {});
     black_box(learner.model());
     println!("default protocol, {} episodes, in process  {:.2} s wall", t.episodes, t0.elapsed().as_secs_f64());
 }

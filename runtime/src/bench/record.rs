@@ -2,9 +2,8 @@
 
 use super::{median, recorded};
 use crate::rundir::RecordingStats;
-use agents::params::HerdingParams;
-use agents::qnet::QNet;
-use agents::rng::Rng;
+use agents::model::{HerdingParams, Rng};
+use agents::nets::QNet;
 use anyhow::anyhow;
 
 /// The recorder's cost, recorder off and on in the same session, runs interleaved: the tick
@@ -21,8 +20,8 @@ pub fn record(ticks: usize, episodes: usize, repeats: usize) -> anyhow::Result<(
     // an untrained network of the paper's shape: its values are as good as any for drawing
     let qfile = std::env::temp_dir().join(format!("swarm-bench-record-{}-q.json", std::process::id()));
     let p = HerdingParams::default();
-    let model = agents::qnet::QModel {
-        net: agents::qnet::QFunction::Paper(QNet::random(p.input_len(), 10, &mut Rng::new(3))),
+    let model = agents::nets::QModel {
+        net: agents::nets::QFunction::Paper(QNet::random(p.input_len(), 10, &mut Rng::new(3))),
         followers: p.followers,
         leaders: p.leaders,
         sort_followers: false,

@@ -24,11 +24,11 @@ pub fn train(episodes: usize) -> anyhow::Result<()> {
         s.run.trace_every = 100;
         s.run.record = false;
         let t0 = Instant::now();
-        let inproc = agents::train::train_in_process(&s.herding, &s.train, s.seed, arenas, |_| {});
+        let inproc = agents::learn::train_in_process(&s.herding, &s.train, s.seed, arenas, |_| {});
         let inproc_s = t0.elapsed().as_secs_f64();
         let (sm, through) = supervised(&exe, s, &format!("train-{arenas}"), |sm| {
             let q = sm.qnet.as_ref().ok_or_else(|| anyhow!("no Q-network written"))?;
-            agents::qnet::QModel::load(q).map_err(anyhow::Error::from)
+            agents::nets::QModel::load(q).map_err(anyhow::Error::from)
         })?;
         let same = through == inproc.model();
         let rate = sm.transitions_received as f64 / sm.wall_s;

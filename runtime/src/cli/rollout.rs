@@ -3,9 +3,8 @@
 use super::{CliError, ScenarioArg};
 use crate::rundir::TraceLine;
 use crate::scenario::Scenario;
-use agents::model::{self, ArenaState};
+use agents::model::{self, ArenaState, Rng, Stream};
 use agents::policy::PolicySpec;
-use agents::rng::{Rng, Stream};
 use clap::Args;
 use std::io::Write;
 

@@ -83,7 +83,7 @@ pub fn train(a: TrainArgs) -> Result<(), CliError> {
         through_processes(&s, a.out, a.resume, record)?
     };
     if !a.no_eval {
-        let model = agents::qnet::QModel::load(&qnet)?;
+        let model = agents::nets::QModel::load(&qnet)?;
         let mut policy = Greedy::new(model, s.herding.clone(), qnet.display().to_string()).map_err(anyhow::Error::msg)?;
         let r = evaluate(&s.herding, &mut policy, &EvalConfig { episodes: 1000, horizon: s.herding.horizon, seed: 0 });
         println!();
@@ -104,7 +104,7 @@ fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<PathBuf, CliError> {
     let mut bar = Progress::new(total, "episodes");
     let started = Instant::now();
     let mut recent = std::collections::VecDeque::new();
-    let learner = agents::train::train_in_process(&s.herding, &s.train, s.seed, s.run.arenas, |fit| {
+    let learner = agents::learn::train_in_process(&s.herding, &s.train, s.seed, s.run.arenas, |fit| {
         recent.push_back(fit.episode_return);
         if recent.len() > 100 {
             recent.pop_front();

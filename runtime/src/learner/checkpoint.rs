@@ -2,7 +2,7 @@
 //! stream, counters), so that a learner started from it continues exactly where it stopped.
 
 use crate::scenario::Scenario;
-use agents::learner::Learner;
+use agents::learn::Learner;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -82,7 +82,7 @@ impl Checkpoint {
         let mut bytes = Vec::with_capacity(body.len() + 20);
         bytes.extend_from_slice(MAGIC);
         bytes.extend_from_slice(&CHECKPOINT_VERSION.to_le_bytes());
-        bytes.extend_from_slice(&agents::qnet::fnv1a(body.iter().copied()).to_le_bytes());
+        bytes.extend_from_slice(&agents::nets::fnv1a(body.iter().copied()).to_le_bytes());
         bytes.extend_from_slice(&body);
         for path in paths {
             agents::write_atomic(path, &bytes).map_err(|source| CheckpointError::Io { what: "write", path: path.to_path_buf(), source })?;
@@ -103,7 +103,7 @@ impl Checkpoint {
             return Err(CheckpointError::Version { path: p(), found: version });
         }
         let body = &bytes[20..];
-        let (written, actual) = (word(12, 8), agents::qnet::fnv1a(body.iter().copied()));
+        let (written, actual) = (word(12, 8), agents::nets::fnv1a(body.iter().copied()));
         if written != actual {
             return Err(CheckpointError::Corrupted { path: p(), why: format!("checksum {written:016x} written, {actual:016x} read") });
         }

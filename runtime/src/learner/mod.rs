@@ -1,5 +1,5 @@
 //! The learner process: receives every leader's transitions, fits the Q-network with the core's
-//! [`agents::learner::Learner`] after every episode (in episode order), publishes the new
+//! [`agents::learn::Learner`] after every episode (in episode order), publishes the new
 //! weights, and writes checkpoints ([`checkpoint`]) every `checkpoint_every` episodes (at round
 //! boundaries) and at the end, plus the trained `qnet.json`.
 
@@ -11,7 +11,7 @@ use crate::msg::{LearnerProgress, TransitionHeader, TransitionRecord, Weights, M
 use crate::rundir::{LearnerStats, RunDir, RunDirError};
 use crate::scenario::{FaultKind, Scenario};
 use crate::transport::{self as ipc, IpcError, LearnerPorts, Namespace, ServiceNames};
-use agents::learner::{FitReport as Fit, Learner, LearnerError as FitError, Transition};
+use agents::learn::{FitReport as Fit, Learner, LearnerError as FitError, Transition};
 use iceoryx2::port::update_connections::UpdateConnections;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};

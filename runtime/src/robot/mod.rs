@@ -15,10 +15,10 @@ use crate::msg::{Command, Pose, StateHeader, TransitionRecord, FLAG_EPISODE_END,
 use crate::rundir::RobotStats;
 use crate::scenario::{Fault, Scenario, Visibility};
 use crate::transport::{self as ipc, IpcError, Namespace, RobotPorts, ServiceNames};
-use agents::model::{self, ArenaState};
-use agents::policy::{Explorer, Policy};
-use agents::qnet::Layout;
-use agents::rng::{Rng, Stream};
+use agents::learn::Explorer;
+use agents::model::{self, ArenaState, Rng, Stream};
+use agents::nets::Layout;
+use agents::policy::Policy;
 use role::{fault_action, faults_of, FaultAction};
 use std::time::Duration;
 use trainee::{OpenTransition, Trainee};
@@ -259,7 +259,7 @@ impl Robot<'_> {
                 tick,
                 action,
                 input_len: input.len() as u32,
-                reward: agents::train::reward(&before, &self.state, p, &s.train),
+                reward: agents::learn::reward(&before, &self.state, p, &s.train),
                 ..Default::default()
             };
             r.input[..input.len().min(MAX_INPUT)].copy_from_slice(&input[..input.len().min(MAX_INPUT)]);
@@ -274,12 +274,12 @@ impl Robot<'_> {
         let k = if self.delta_view {
             // the leader's own view, as a state of its own (the leader first): the team network
             // gives it the values it gives the whole state for this leader, bit for bit
-            let seen = agents::team::leader_view(&self.state, id, p).to_state();
-            agents::train::training_heading(&mut tr.explorers[a], net, &seen, 0, p, s.train.sort_followers, &mut tr.buf)
+            let seen = agents::model::leader_view(&self.state, id, p).to_state();
+            agents::learn::training_heading(&mut tr.explorers[a], net, &seen, 0, p, s.train.sort_followers, &mut tr.buf)
         } else {
-            agents::train::training_heading(&mut tr.explorers[a], net, &self.state, id, p, s.train.sort_followers, &mut tr.buf)
+            agents::learn::training_heading(&mut tr.explorers[a], net, &self.state, id, p, s.train.sort_followers, &mut tr.buf)
         };
-        let input = agents::train::q_input(&self.state, s.train.sort_followers, p);
+        let input = agents::learn::q_input(&self.state, s.train.sort_followers, p);
         tr.open[a] = Some(OpenTransition {
             episode: h.round * arenas + a as u64,
             tick: h.episode_tick,

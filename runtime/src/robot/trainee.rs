@@ -6,9 +6,9 @@ use super::RobotError;
 use crate::msg::{TransitionHeader, TransitionRecord, MSG_VERSION};
 use crate::rundir::RobotStats;
 use crate::transport::{self as ipc, IpcError, LeaderLearningPorts};
+use agents::learn::Explorer;
 use agents::model::ArenaState;
-use agents::policy::Explorer;
-use agents::qnet::{Layout, QFunction};
+use agents::nets::{Layout, QFunction};
 use std::time::{Duration, Instant};
 
 /// A transition whose reward is known only once the next state arrives.

@@ -1,15 +1,14 @@
 //! What a leader sees with `visibility = "delta"`: the followers and the other leaders within
 //! delta of it. The leader process receives the whole state and discards the rest before its
 //! policy sees it: its policy is `Scenario::leader_policy`, which builds the leader's view
-//! (`agents::team::leader_view`) and gives the policy that view alone. A trainee acts on
+//! (`agents::model::leader_view`) and gives the policy that view alone. A trainee acts on
 //! `leader_view(..).to_state()`, itself first.
 
 #[cfg(test)]
 mod tests {
     use crate::scenario::{Scenario, Visibility};
-    use agents::model::ArenaState;
+    use agents::model::{ArenaState, Rng};
     use agents::policy::PolicySpec;
-    use agents::rng::Rng;
 
     /// A leader's heading and values in `s` under the scenario's policy.
     fn decide(sc: &Scenario, s: &ArenaState, leader: usize) -> (usize, Option<[f64; 8]>) {

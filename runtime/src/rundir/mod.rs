@@ -8,7 +8,7 @@
 //! | `trace.jsonl` | world, a line per arena and tick of a traced round | [`TraceLine`] |
 //! | `world-stats.json` | world, at its end | [`WorldStats`] |
 //! | `robot<id>-stats.json` | each robot, at its end | [`RobotStats`] |
-//! | `learner-stats.json`, `learner-base.json`, `checkpoint.bin`, `qnet.json` | learner | [`LearnerStats`], its start, `learner::Checkpoint`, `agents::qnet::QFile` |
+//! | `learner-stats.json`, `learner-base.json`, `checkpoint.bin`, `qnet.json` | learner | [`LearnerStats`], its start, `learner::Checkpoint`, `agents::nets::QFile` |
 //! | `recorder.ready`, `recording.rrd`, `recording.stats.json` | recorder | empty, rerun, [`RecordingStats`] |
 //! | `summary.json` | supervisor, at the end, whatever happened | [`Summary`] |
 //! | `stress-report.json` | `swarm stress` | its report |

@@ -1,7 +1,7 @@
 //! Random kills (`run.kill_rate_hz`): a Poisson process over wall time that picks a live robot
 //! from the run's seed.
 
-use agents::rng::{Rng, Stream};
+use agents::model::{Rng, Stream};
 use std::time::{Duration, Instant};
 
 /// When the next random kill falls and whom it hits.

@@ -8,7 +8,7 @@ use physics::{PhysicsConfig, RapierArena};
 /// The paper's point masses: the herding model's own integration, with the world's checks.
 #[derive(Debug, Clone)]
 pub struct IdealArena {
-    p: agents::params::HerdingParams,
+    p: agents::model::HerdingParams,
     state: ArenaState,
 }
 

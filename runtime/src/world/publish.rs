@@ -10,7 +10,7 @@ use agents::model::{self, ArenaState};
 
 /// What the world remembers between its metrics samples.
 pub(super) struct Metrics {
-    p: agents::params::HerdingParams,
+    p: agents::model::HerdingParams,
     /// J of each arena's last published state (NaN after an episode's end).
     prev_j: Vec<f64>,
     /// The last tick's exchange and whole duration, us.
@@ -19,7 +19,7 @@ pub(super) struct Metrics {
 
 impl Metrics {
     /// Nothing published yet, for `arenas` arenas.
-    pub(super) fn new(p: &agents::params::HerdingParams, arenas: usize) -> Self {
+    pub(super) fn new(p: &agents::model::HerdingParams, arenas: usize) -> Self {
         Self { p: p.clone(), prev_j: vec![f64::NAN; arenas], prev_tick: (f64::NAN, f64::NAN) }
     }
 

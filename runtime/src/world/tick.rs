@@ -132,7 +132,7 @@ fn reset(scenario: &Scenario, round: u64, worlds: &mut [Arena], states: &mut Vec
     for (a, w) in worlds.iter_mut().enumerate() {
         let episode = round * arenas + a as u64;
         let start = if scenario.run.training {
-            agents::train::train_start(p, &scenario.train, scenario.seed, episode)
+            agents::learn::train_start(p, &scenario.train, scenario.seed, episode)
         } else {
             agents::eval::eval_start(p, scenario.seed, episode)
         };

@@ -4,7 +4,7 @@
 //! whatever crate versions move: runs are reproducible bit for bit.
 //!
 //! ```
-//! use agents::rng::Rng;
+//! use agents::model::Rng;
 //! let mut a = Rng::new(7);
 //! let mut b = Rng::new(7);
 //! assert_eq!(a.next_u64(), b.next_u64());

@@ -1,9 +1,9 @@
 //! The herding model of the spec: follower repulsion (eq. 7), leader headings (eq. 8), the wall
-//! rule, cost, reward and lambda-step labels. Plain data in, plain data out.
+//! rule, cost, reward and lambda-step labels, and the choice of a heading by its value. Plain
+//! data in, plain data out.
 //!
 //! ```
-//! use agents::model::{ArenaState, step};
-//! use agents::params::HerdingParams;
+//! use agents::model::{step, ArenaState, HerdingParams};
 //! let p = HerdingParams::default();
 //! let s = ArenaState { leaders: vec![[2.0, 1.0]], followers: vec![[1.5, 1.0]] };
 //! let next = step(&s, &[4], &p); // heading 4 = pi: the leader moves to -x
@@ -11,8 +11,8 @@
 //! assert!((next.followers[0][0] - 1.45).abs() < 1e-12); // pushed away at the cap, 0.05 m/s
 //! ```
 
-use crate::params::HerdingParams;
-use crate::rng::Rng;
+use super::params::{HerdingParams, Region};
+use super::rng::Rng;
 use serde::{Deserialize, Serialize};
 
 /// A 2-D point or vector, metres or m/s.
@@ -33,7 +33,7 @@ pub struct ArenaState {
 impl ArenaState {
     /// Draws a start state: followers and leaders uniform in their start regions.
     pub fn random(p: &HerdingParams, rng: &mut Rng) -> Self {
-        let draw = |r: &crate::params::Region, rng: &mut Rng| [rng.range(r.min[0], r.max[0]), rng.range(r.min[1], r.max[1])];
+        let draw = |r: &Region, rng: &mut Rng| [rng.range(r.min[0], r.max[0]), rng.range(r.min[1], r.max[1])];
         let followers = (0..p.followers).map(|_| draw(&p.follower_start, rng)).collect();
         let leaders = (0..p.leaders).map(|_| draw(&p.leader_start, rng)).collect();
         Self { leaders, followers }
@@ -46,6 +46,33 @@ impl ArenaState {
             out.extend_from_slice(f);
         }
     }
+}
+
+/// Index of the largest value; ties go to the lowest index.
+pub fn argmax(v: &[f64]) -> usize {
+    let mut best = 0;
+    for (k, &x) in v.iter().enumerate() {
+        if x > v[best] {
+            best = k;
+        }
+    }
+    best
+}
+
+/// Index of the smallest value; ties go to the lowest index.
+pub fn argmin(v: &[f64]) -> usize {
+    let mut best = 0;
+    for (k, &x) in v.iter().enumerate() {
+        if x < v[best] {
+            best = k;
+        }
+    }
+    best
+}
+
+/// The length of `v`.
+pub fn norm(v: Vec2) -> f64 {
+    (v[0] * v[0] + v[1] * v[1]).sqrt()
 }
 
 /// The unit direction of heading `k` (phi = k pi / 4).
@@ -166,6 +193,13 @@ mod tests {
 
     fn p() -> HerdingParams {
         HerdingParams::default()
+    }
+
+    #[test]
+    fn ties_go_to_the_lowest_index() {
+        assert_eq!(argmax(&[1.0, 3.0, 3.0, 2.0]), 1);
+        assert_eq!(argmin(&[2.0, 1.0, 5.0, 1.0]), 1);
+        assert_eq!(argmax(&[0.0; 8]), 0);
     }
 
     fn close(a: Vec2, b: Vec2) -> bool {

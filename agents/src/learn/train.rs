@@ -6,8 +6,8 @@
 //! the weights fitted after round r - 1; then the learner fits those episodes in order.
 //!
 //! ```
-//! use agents::params::{HerdingParams, TrainParams};
-//! use agents::train::train_in_process;
+//! use agents::model::{HerdingParams, TrainParams};
+//! use agents::learn::train_in_process;
 //! let h = HerdingParams { horizon: 20, ..Default::default() };
 //! let t = TrainParams { episodes: 4, fit_steps: 2, validation_episodes: 4, ..Default::default() };
 //! let a = train_in_process(&h, &t, 9, 2, |_| {});
@@ -16,11 +16,11 @@
 //! assert_eq!(a.episodes_fitted(), 4);
 //! ```
 
-use crate::learner::{FitReport, Learner, Transition};
-use crate::model::{self, ArenaState};
-use crate::params::{HerdingParams, TargetKind, TrainParams};
-use crate::policy::{q_view, Explorer};
-use crate::rng::{Rng, Stream};
+use super::explore::Explorer;
+use super::learner::{FitReport, Learner, Transition};
+use super::reward::reward;
+use crate::model::{self, argmax, ArenaState, HerdingParams, Region, Rng, Stream, TrainParams};
+use crate::nets::{q_view, QFunction};
 
 /// The start state of training episode `episode` of the run seeded `seed`: from the start
 /// regions, or with probability `wide_start_prob` with every robot uniform over the whole arena
@@ -31,7 +31,7 @@ pub fn train_start(h: &HerdingParams, t: &TrainParams, seed: u64, episode: u64) 
     let mut rng = Rng::derive(Stream::TrainInit, seed, episode, 0);
     if t.wide_start_prob > 0.0 && Rng::derive(Stream::TrainInit, seed, episode, 1).chance(t.wide_start_prob) {
         let m = h.robot_radius.min(0.25 * h.width.min(h.height));
-        let arena = crate::params::Region { min: [m, m], max: [h.width - m, h.height - m] };
+        let arena = Region { min: [m, m], max: [h.width - m, h.height - m] };
         let wide = HerdingParams { follower_start: arena, leader_start: arena, ..h.clone() };
         return ArenaState::random(&wide, &mut rng);
     }
@@ -41,7 +41,7 @@ pub fn train_start(h: &HerdingParams, t: &TrainParams, seed: u64, episode: u64) 
 /// The heading a training leader takes: the exploration around greedy-on-`net`.
 pub fn training_heading(
     explorer: &mut Explorer,
-    learner_net: &crate::qnet::QFunction,
+    learner_net: &QFunction,
     s: &ArenaState,
     leader: usize,
     p: &HerdingParams,
@@ -50,7 +50,7 @@ pub fn training_heading(
 ) -> usize {
     explorer.choose(|| {
         let view = q_view(s, sort, p.anchor);
-        crate::policy::argmax(&learner_net.heading_values(&view, leader, p, buf))
+        argmax(&learner_net.heading_values(&view, leader, p, buf))
     })
 }
 
@@ -59,15 +59,6 @@ pub fn q_input(s: &ArenaState, sort: bool, p: &HerdingParams) -> Vec<f64> {
     let mut v = vec![];
     q_view(s, sort, p.anchor).write_input(&mut v);
     v
-}
-
-/// The reward a training leader reports for the tick from `before` to `after`: the paper's
-/// R_t = J(t) - J(t+1), or the learner's shaped reward ([`crate::dqn::shaped_reward`]).
-pub fn reward(before: &ArenaState, after: &ArenaState, h: &HerdingParams, t: &TrainParams) -> f64 {
-    match t.target {
-        TargetKind::GreedyNStep => crate::dqn::shaped_reward(before, after, h, t),
-        TargetKind::LambdaReturn | TargetKind::Bootstrapped => model::reward(before, after, h),
-    }
 }
 
 /// Trains with the scenario's protocol in this process; `progress` sees every fit.
@@ -117,9 +108,6 @@ pub fn continue_in_process(mut learner: Learner, episodes: u64, seed: u64, arena
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval::{eval_start, evaluate, EvalConfig};
-    use crate::policy::{Greedy, RandomPolicy};
-    use crate::qnet::QFunction;
 
     #[test]
     fn the_kept_network_is_the_best_on_the_validation_stream() {
@@ -166,7 +154,7 @@ mod tests {
         assert_eq!(learner.model().net, nets[best].1);
         // each validation is the network's own greedy run on the validation stream, recomputed
         let QFunction::Sets(kept) = &nets[best].1 else { panic!("the learner's network") };
-        assert_eq!(crate::dqn::validate(kept, &h, &t, 4, nets[best].0.episodes), nets[best].0);
+        assert_eq!(crate::learn::validate(kept, &h, &t, 4, nets[best].0.episodes), nets[best].0);
         // with the moving average as a candidate too, the kept one is the best of both histories
         let t = TrainParams { average_rate: 0.05, ..t };
         let learner = train_in_process(&h, &t, 4, 1, |_| {});
@@ -174,30 +162,5 @@ mod tests {
         assert_eq!(all.len(), 8);
         let best = all.iter().skip(1).fold(all[0], |b, v| if v.beats(&b) { *v } else { b });
         assert_eq!(learner.best_validation(), Some(best));
-    }
-
-    #[test]
-    fn validation_starts_are_neither_training_nor_evaluation_starts() {
-        let h = HerdingParams::default();
-        for e in 0..300 {
-            let v = crate::dqn::validation_start(&h, 0, e);
-            for other in 0..300 {
-                assert_ne!(v, train_start(&h, &TrainParams::default(), 0, other));
-                assert_ne!(v, eval_start(&h, 0, other));
-            }
-        }
-    }
-
-    #[test]
-    fn two_hundred_episodes_of_training_beat_random() {
-        let h = HerdingParams::default();
-        let t =
-            TrainParams { episodes: 200, validate_every: 100, validation_episodes: 20, epsilon_decay_episodes: 150, ..Default::default() };
-        let learner = train_in_process(&h, &t, 0, 1, |_| {});
-        let cfg = EvalConfig { episodes: 100, horizon: 100, seed: 0 };
-        let trained = evaluate(&h, &mut Greedy::new(learner.model(), h.clone(), "q").unwrap(), &cfg);
-        let random = evaluate(&h, &mut RandomPolicy, &cfg);
-        // more followers brought in at T (chi), and no fewer episodes with all of them in
-        assert!(trained.chi > random.chi && trained.success >= random.success, "trained {trained:?} random {random:?}");
     }
 }

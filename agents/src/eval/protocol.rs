@@ -3,7 +3,7 @@
 //!
 //! ```
 //! use agents::eval::{evaluate, EvalConfig};
-//! use agents::params::HerdingParams;
+//! use agents::model::HerdingParams;
 //! use agents::policy::RandomPolicy;
 //! let p = HerdingParams::default();
 //! let r = evaluate(&p, &mut RandomPolicy, &EvalConfig { episodes: 5, horizon: 20, seed: 0 });
@@ -11,10 +11,8 @@
 //! assert!(r.success_low <= r.success && r.success <= r.success_high);
 //! ```
 
-use crate::model::{self, ArenaState};
-use crate::params::HerdingParams;
+use crate::model::{self, ArenaState, HerdingParams, Rng, Stream};
 use crate::policy::Policy;
-use crate::rng::{Rng, Stream};
 use serde::{Deserialize, Serialize};
 
 /// Which episodes to run.
@@ -153,7 +151,9 @@ pub fn evaluate_with(p: &HerdingParams, policy: &mut dyn Policy, cfg: &EvalConfi
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::RandomPolicy;
+    use crate::learn::{train_in_process, train_start};
+    use crate::model::TrainParams;
+    use crate::policy::{Greedy, RandomPolicy};
 
     #[test]
     fn wilson_matches_known_values() {
@@ -197,5 +197,30 @@ mod tests {
         assert_eq!(o.j_end, o.j0);
         let r = evaluate(&p, &mut RandomPolicy, &EvalConfig { episodes: 20, horizon: 100, seed: 1 });
         assert!(r.j_ratio > 0.0 && r.chi >= 0.0 && r.chi <= 1.0);
+    }
+
+    #[test]
+    fn validation_starts_are_neither_training_nor_evaluation_starts() {
+        let h = HerdingParams::default();
+        for e in 0..300 {
+            let v = crate::learn::validation_start(&h, 0, e);
+            for other in 0..300 {
+                assert_ne!(v, train_start(&h, &TrainParams::default(), 0, other));
+                assert_ne!(v, eval_start(&h, 0, other));
+            }
+        }
+    }
+
+    #[test]
+    fn two_hundred_episodes_of_training_beat_random() {
+        let h = HerdingParams::default();
+        let t =
+            TrainParams { episodes: 200, validate_every: 100, validation_episodes: 20, epsilon_decay_episodes: 150, ..Default::default() };
+        let learner = train_in_process(&h, &t, 0, 1, |_| {});
+        let cfg = EvalConfig { episodes: 100, horizon: 100, seed: 0 };
+        let trained = evaluate(&h, &mut Greedy::new(learner.model(), h.clone(), "q").unwrap(), &cfg);
+        let random = evaluate(&h, &mut RandomPolicy, &cfg);
+        // more followers brought in at T (chi), and no fewer episodes with all of them in
+        assert!(trained.chi > random.chi && trained.success >= random.success, "trained {trained:?} random {random:?}");
     }
 }

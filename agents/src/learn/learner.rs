@@ -3,13 +3,13 @@
 //! episode, in episode order. It knows nothing of where transitions come from.
 //!
 //! Two methods share this bookkeeping: the paper's (lambda-step Monte Carlo labels on the
-//! 2F+2L network, every sample kept) and the project's default ([`crate::dqn`]: n-step double
-//! Q-learning on the set network, a bounded replay, validation and selection of the best
-//! network).
+//! 2F+2L network, every sample kept) and the double DQN of the set and team networks
+//! ([`crate::learn::DoubleQ`]: n-step double Q-learning, a bounded replay, validation and
+//! selection of the best network).
 //!
 //! ```
-//! use agents::learner::{Learner, Transition};
-//! use agents::params::{HerdingParams, TrainParams};
+//! use agents::learn::{Learner, Transition};
+//! use agents::model::{HerdingParams, TrainParams};
 //! let h = HerdingParams { horizon: 3, ..Default::default() };
 //! let mut l = Learner::new(h.clone(), TrainParams::default(), 1);
 //! for tick in 0..3 {
@@ -20,12 +20,11 @@
 //! assert_eq!(l.episodes_fitted(), 1);
 //! ```
 
-use crate::dqn::{DeepQ, Validation};
-use crate::mlp32::Mlp32Batch;
-use crate::params::{HerdingParams, TargetKind, TrainParams};
-use crate::qnet::{Optimiser, QFunction, QModel, QNet};
-use crate::rng::{Rng, Stream};
-use crate::teamq::TeamQ;
+use super::doubleq::{DeepQ, DoubleQ, TeamQ};
+use super::paper::{Paper, Step};
+use super::validation::Validation;
+use crate::model::{HerdingParams, Rng, Stream, TrainParams, HEADINGS};
+use crate::nets::{BatchQNet, QFunction, QModel};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -45,7 +44,7 @@ pub struct Transition {
     /// The Q input at the start of the tick (2F + 2L numbers): the paper's network's input,
     /// also the raw state the set network encodes.
     pub input: Vec<f64>,
-    /// The tick's reward ([`crate::train::reward`]): R_t = J(t) - J(t+1) for the paper.
+    /// The tick's reward ([`crate::learn::reward`]): R_t = J(t) - J(t+1) for the paper.
     pub reward: f64,
 }
 
@@ -102,37 +101,11 @@ impl fmt::Display for LearnerError {
 
 impl std::error::Error for LearnerError {}
 
-/// A training sample: input, the partial label, and the input to bootstrap from (if any).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Sample {
-    /// Q input at t.
-    pub input: Vec<f64>,
-    /// Sum of rewards over the label window.
-    pub partial: f64,
-    /// The input at t + n whose target-network value completes the label (bootstrapped only).
-    pub bootstrap: Option<Vec<f64>>,
-}
-
-/// The input at a tick, its reward and the heading taken.
-type Step = (Vec<f64>, f64, usize);
-
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 struct EpisodeBuffer {
     // per leader, per tick
     steps: Vec<Vec<Option<Step>>>,
     received: usize,
-}
-
-/// The paper's method's state.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct Paper {
-    #[serde(with = "net_serde")]
-    net: QNet,
-    #[serde(with = "opt_net_serde")]
-    target: Option<QNet>,
-    opt: Optimiser,
-    samples: Vec<Sample>,
-    next_slot: usize,
 }
 
 /// Which method, with its state.
@@ -156,43 +129,12 @@ pub struct Learner {
     received: Vec<u64>,
 }
 
-mod net_serde {
-    use super::QNet;
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-    pub fn serialize<S: Serializer>(n: &QNet, s: S) -> Result<S::Ok, S::Error> {
-        (n.inputs(), n.hidden(), n.flat()).serialize(s)
-    }
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<QNet, D::Error> {
-        let (i, h, v): (usize, usize, Vec<f64>) = Deserialize::deserialize(d)?;
-        QNet::from_flat(i, h, &v).ok_or_else(|| serde::de::Error::custom("network parameter count does not match its layout"))
-    }
-}
-
-mod opt_net_serde {
-    use super::QNet;
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-    pub fn serialize<S: Serializer>(n: &Option<QNet>, s: S) -> Result<S::Ok, S::Error> {
-        n.as_ref().map(|n| (n.inputs(), n.hidden(), n.flat())).serialize(s)
-    }
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<QNet>, D::Error> {
-        let v: Option<(usize, usize, Vec<f64>)> = Deserialize::deserialize(d)?;
-        v.map(|(i, h, v)| {
-            QNet::from_flat(i, h, &v).ok_or_else(|| serde::de::Error::custom("target network parameter count does not match its layout"))
-        })
-        .transpose()
-    }
-}
-
 impl Learner {
     /// A learner with random initial weights drawn from `seed`.
     pub fn new(herding: HerdingParams, train: TrainParams, seed: u64) -> Self {
         let q = QFunction::random(&herding, &train, &mut Rng::derive(Stream::Weights, seed, 0, 0));
         let method = match q {
-            QFunction::Paper(net) => {
-                let opt = Optimiser::new(train.optimiser, train.learning_rate, net.param_count());
-                let target = (train.target == TargetKind::Bootstrapped).then(|| net.clone());
-                Method::Paper(Box::new(Paper { net, target, opt, samples: vec![], next_slot: 0 }))
-            }
+            QFunction::Paper(net) => Method::Paper(Box::new(Paper::new(net, &train))),
             QFunction::Sets(net) => Method::Deep(Box::new(DeepQ::new(net, &herding, &train))),
             QFunction::Team(net) => Method::Team(Box::new(TeamQ::new(net, &herding, &train))),
         };
@@ -315,7 +257,7 @@ impl Learner {
         if slot.is_some() {
             return Err(LearnerError::Duplicate { episode: t.episode, leader: t.leader, tick: t.tick });
         }
-        if t.action >= crate::model::HEADINGS {
+        if t.action >= HEADINGS {
             return Err(LearnerError::Malformed(format!("heading {} in episode {} tick {}", t.action, t.episode, t.tick)));
         }
         *slot = Some((t.input, t.reward, t.action));
@@ -333,63 +275,15 @@ impl Learner {
     }
 
     fn fit_episode(&mut self, buf: EpisodeBuffer) -> FitReport {
-        let mut returns = 0.0;
         let leaders = buf.steps.len();
-        let (h, t) = (&self.herding, &self.train);
-        let mut validation = None;
-        let loss = match &mut self.method {
+        let (h, t, episode) = (&self.herding, &self.train, self.next_episode);
+        let (loss, returns, validation) = match &mut self.method {
             Method::Paper(m) => {
-                for steps in buf.steps {
-                    let steps: Vec<Step> = steps.into_iter().flatten().collect();
-                    returns += steps.iter().map(|s| s.1).sum::<f64>();
-                    m.add_episode(steps, h.lambda, t);
-                }
-                let loss = m.fit(t, &mut self.rng);
-                if let Some(target) = &mut m.target {
-                    if (self.next_episode + 1).is_multiple_of(t.target_sync_episodes as u64) {
-                        *target = m.net.clone();
-                    }
-                }
-                loss
+                let (loss, returns) = m.fit_episode(buf.steps, h, t, episode, &mut self.rng);
+                (loss, returns, None)
             }
-            Method::Deep(d) => {
-                for (leader, steps) in buf.steps.into_iter().enumerate() {
-                    let steps: Vec<Step> = steps.into_iter().flatten().collect();
-                    let rewards: Vec<f64> = steps.iter().map(|s| s.1).collect();
-                    let actions: Vec<usize> = steps.iter().map(|s| s.2).collect();
-                    let inputs: Vec<Vec<f64>> = steps.into_iter().map(|s| s.0).collect();
-                    returns += rewards.iter().sum::<f64>();
-                    d.add_episode(leader, &inputs, &actions, &rewards, t);
-                }
-                let loss = d.fit(h, t, self.next_episode, &mut self.rng);
-                let done = self.next_episode + 1;
-                if done.is_multiple_of(t.target_sync_episodes as u64) {
-                    d.sync_target();
-                }
-                if t.validate_every > 0 && (done.is_multiple_of(t.validate_every as u64) || done == t.episodes as u64) {
-                    validation = Some(d.validate(h, t, self.seed, done));
-                }
-                loss
-            }
-            Method::Team(d) => {
-                for (leader, steps) in buf.steps.into_iter().enumerate() {
-                    let steps: Vec<Step> = steps.into_iter().flatten().collect();
-                    let rewards: Vec<f64> = steps.iter().map(|s| s.1).collect();
-                    let actions: Vec<usize> = steps.iter().map(|s| s.2).collect();
-                    let inputs: Vec<Vec<f64>> = steps.into_iter().map(|s| s.0).collect();
-                    returns += rewards.iter().sum::<f64>();
-                    d.add_episode(leader, &inputs, &actions, &rewards, t);
-                }
-                let loss = d.fit(h, t, self.next_episode, &mut self.rng);
-                let done = self.next_episode + 1;
-                if done.is_multiple_of(t.target_sync_episodes as u64) {
-                    d.sync_target();
-                }
-                if t.validate_every > 0 && (done.is_multiple_of(t.validate_every as u64) || done == t.episodes as u64) {
-                    validation = Some(d.validate(h, t, self.seed, done));
-                }
-                loss
-            }
+            Method::Deep(d) => fit_double_q(d, buf.steps, h, t, episode, self.seed, &mut self.rng),
+            Method::Team(d) => fit_double_q(d, buf.steps, h, t, episode, self.seed, &mut self.rng),
         };
         self.next_episode += 1;
         FitReport {
@@ -403,63 +297,40 @@ impl Learner {
     }
 }
 
-impl Paper {
-    fn push_sample(&mut self, s: Sample, cap: usize) {
-        if cap == 0 || self.samples.len() < cap {
-            self.samples.push(s);
-        } else {
-            self.samples[self.next_slot] = s;
-            self.next_slot = (self.next_slot + 1) % cap;
-        }
-    }
-
-    /// The lambda-step labels of one leader's episode into the training set.
-    fn add_episode(&mut self, steps: Vec<Step>, lambda: usize, t: &TrainParams) {
+/// One whole episode (every leader's steps) into a double-DQN learner, then a fit, the target
+/// network's sync and a validation when `episode` ends their periods; returns (loss, summed
+/// return, validation).
+fn fit_double_q<N: BatchQNet>(
+    d: &mut DoubleQ<N>,
+    steps: Vec<Vec<Option<Step>>>,
+    h: &HerdingParams,
+    t: &TrainParams,
+    episode: u64,
+    seed: u64,
+    rng: &mut Rng,
+) -> (f64, f64, Option<Validation>) {
+    let mut returns = 0.0;
+    for (leader, steps) in steps.into_iter().enumerate() {
+        let steps: Vec<Step> = steps.into_iter().flatten().collect();
         let rewards: Vec<f64> = steps.iter().map(|s| s.1).collect();
-        let labels = crate::model::lambda_labels(&rewards, lambda);
-        let t_end = steps.len();
-        let bootstrapped = t.target == TargetKind::Bootstrapped;
+        let actions: Vec<usize> = steps.iter().map(|s| s.2).collect();
         let inputs: Vec<Vec<f64>> = steps.into_iter().map(|s| s.0).collect();
-        for (tick, (input, partial)) in inputs.iter().zip(labels).enumerate() {
-            let bootstrap = (bootstrapped && tick + lambda < t_end).then(|| inputs[tick + lambda].clone());
-            self.push_sample(Sample { input: input.clone(), partial, bootstrap }, t.replay_capacity);
-        }
+        returns += rewards.iter().sum::<f64>();
+        d.add_episode(leader, &inputs, &actions, &rewards, t);
     }
-
-    /// `fit_steps` minibatch updates. The loss and gradient of each minibatch come from the f32
-    /// batch kernel ([`crate::mlp32`]); the parameters and Adam's moments stay f64.
-    fn fit(&mut self, t: &TrainParams, rng: &mut Rng) -> f64 {
-        let n = self.samples.len();
-        let inputs = self.net.inputs();
-        let batch = t.batch;
-        let mut xs = vec![0.0f32; inputs * batch];
-        let mut ys = vec![0.0f32; batch];
-        let mut fast = Mlp32Batch::from_qnet(&self.net);
-        let mut total = 0.0;
-        for _ in 0..t.fit_steps {
-            for (j, y) in ys.iter_mut().enumerate() {
-                let s = &self.samples[rng.below(n)];
-                for (i, x) in s.input.iter().enumerate() {
-                    xs[i * batch + j] = *x as f32;
-                }
-                *y = (s.partial
-                    + match (&s.bootstrap, &self.target) {
-                        (Some(b), Some(target)) => target.forward(b),
-                        _ => 0.0,
-                    }) as f32;
-            }
-            fast.load_qnet(&self.net);
-            let (loss, _) = fast.loss_and_grads(&xs, &ys);
-            self.opt.step(&mut self.net, &fast.grads_f64());
-            total += loss;
-        }
-        total / t.fit_steps.max(1) as f64
+    let loss = d.fit(h, t, episode, rng);
+    let done = episode + 1;
+    if done.is_multiple_of(t.target_sync_episodes as u64) {
+        d.sync_target();
     }
+    let due = t.validate_every > 0 && (done.is_multiple_of(t.validate_every as u64) || done == t.episodes as u64);
+    (loss, returns, due.then(|| d.validate(h, t, seed, done)))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::TargetKind;
 
     fn small() -> (HerdingParams, TrainParams) {
         (HerdingParams { horizon: 12, ..Default::default() }, TrainParams { fit_steps: 5, batch: 8, ..TrainParams::paper() })

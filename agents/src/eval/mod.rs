@@ -1,0 +1,6 @@
+//! The evaluation room, the top of the crate: the evaluation protocol of the spec, run on any
+//! policy (protocol.rs), and the tests that train and then evaluate.
+
+mod protocol;
+
+pub use protocol::{eval_start, evaluate, evaluate_with, run_episode, wilson, EpisodeOutcome, EvalConfig, EvalReport};

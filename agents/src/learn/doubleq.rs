@@ -1,0 +1,422 @@
+//! The learner's own method, written once for any batch Q-network ([`DoubleQ`]): off-policy
+//! n-step double Q-learning. [`DeepQ`] fits the set network, [`TeamQ`] the team network shared
+//! by every leader (parameter sharing), each leader's samples labelled with the team's reward.
+//!
+//! Each tick t of a leader's stream becomes one sample: the state at t, the heading taken, the
+//! discounted sum of the next k = min(n, T - 1 - t) rewards and the state at t + k to bootstrap
+//! from, with the target network's value of the heading the online network prefers there
+//! (double DQN). The episode's time limit is not an end: the world goes on, so the label
+//! bootstraps through it. Samples live in a bounded replay of whole states; a sample of leader
+//! i is encoded as leader i's view of its state when it is drawn (for the team network that
+//! view holds only what is within delta: training is centralised, execution is not).
+//! Minibatches are drawn uniformly; the loss is Huber. Every `validate_every` episodes the
+//! online network and the moving average of its parameters are run greedily on a validation
+//! stream of starts (disjoint from training and evaluation) and the best network seen is kept.
+
+use super::optim::Adam;
+use super::replay::{n_step_label, Replay};
+use super::validation::{validate, Validation};
+use crate::model::{Frame, HerdingParams, Rng, TrainParams, HEADINGS};
+use crate::nets::{BatchQNet, SetNet, TeamNet};
+use serde::{Deserialize, Serialize};
+
+/// The learner's method on the set network.
+pub type DeepQ = DoubleQ<SetNet>;
+/// The team's learner (`network = "team"`) on the team network.
+pub type TeamQ = DoubleQ<TeamNet>;
+
+/// Buffers of a fit, kept between fits; not part of the learner's state.
+#[derive(Debug, Clone)]
+struct Work<N: BatchQNet> {
+    now: N::Views,
+    next: N::Views,
+    act: N::Activations,
+    act_next: N::Activations,
+    act_target: N::Activations,
+    scratch: N::Scratch,
+    grad: Vec<f32>,
+    dq: Vec<f32>,
+    /// Replay entries of the current update and of the next one.
+    picks: Vec<usize>,
+    ahead: Vec<usize>,
+}
+
+impl<N: BatchQNet> Default for Work<N> {
+    fn default() -> Self {
+        Self {
+            now: Default::default(),
+            next: Default::default(),
+            act: Default::default(),
+            act_next: Default::default(),
+            act_target: Default::default(),
+            scratch: Default::default(),
+            grad: vec![],
+            dq: vec![],
+            picks: vec![],
+            ahead: vec![],
+        }
+    }
+}
+
+impl<N: BatchQNet> PartialEq for Work<N> {
+    fn eq(&self, _: &Self) -> bool {
+        true // scratch space: any two are alike
+    }
+}
+
+/// Draws `batch` replay entries uniformly into `picks` and fetches them into the cache.
+fn draw(replay: &Replay, batch: usize, picks: &mut Vec<usize>, rng: &mut Rng) {
+    let n = replay.len();
+    picks.clear();
+    picks.extend((0..batch).map(|_| rng.below(n)));
+    for &i in picks.iter() {
+        replay.prefetch(i);
+    }
+}
+
+/// The state of the double-DQN learner of the network `N`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "")]
+pub struct DoubleQ<N: BatchQNet> {
+    /// The online network (what the leaders act on while training).
+    pub net: N,
+    target: N,
+    adam: Adam,
+    replay: Replay,
+    /// The exponential moving average of the online network's parameters (`average_rate`).
+    average: N,
+    /// The network that validated best so far, and its validation.
+    best: Option<(N, Validation)>,
+    /// Every validation of the online network so far.
+    pub history: Vec<Validation>,
+    /// Every validation of the averaged network so far.
+    pub average_history: Vec<Validation>,
+    #[serde(skip)]
+    work: Work<N>,
+}
+
+impl<N: BatchQNet> DoubleQ<N> {
+    /// A fresh learner state around `net`.
+    pub fn new(net: N, h: &HerdingParams, t: &TrainParams) -> Self {
+        let adam = Adam::new(t.learning_rate, net.params().len());
+        Self {
+            target: net.clone(),
+            average: net.clone(),
+            net,
+            adam,
+            replay: Replay::new(h.input_len(), t.replay_capacity),
+            best: None,
+            history: vec![],
+            average_history: vec![],
+            work: Work::default(),
+        }
+    }
+
+    /// Samples in the replay.
+    pub fn samples(&self) -> usize {
+        self.replay.len()
+    }
+
+    /// The network to hand out: the best validated one, else the online one.
+    pub fn chosen(&self) -> &N {
+        self.best.as_ref().map(|b| &b.0).unwrap_or(&self.net)
+    }
+
+    /// The best validation so far.
+    pub fn best_validation(&self) -> Option<Validation> {
+        self.best.as_ref().map(|b| b.1)
+    }
+
+    /// Adds one leader's episode (per tick: the whole state, the heading taken, the reward).
+    pub fn add_episode(&mut self, leader: usize, inputs: &[Vec<f64>], actions: &[usize], rewards: &[f64], t: &TrainParams) {
+        for tick in 0..inputs.len() {
+            let (label, discount, k) = n_step_label(rewards, tick, t.n_step, t.discount);
+            if k > 0 {
+                self.replay.push(&inputs[tick], leader, actions[tick], label, discount, &inputs[tick + k]);
+            }
+        }
+    }
+
+    /// `fit_steps` minibatch updates after episode `episode`; returns the mean Huber loss.
+    pub fn fit(&mut self, h: &HerdingParams, t: &TrainParams, episode: u64, rng: &mut Rng) -> f64 {
+        let n = self.replay.len();
+        if n == 0 {
+            return 0.0;
+        }
+        self.adam.learning_rate = t.learning_rate_at(episode);
+        let batch = t.batch;
+        // the picks of each update are drawn (in the same order from `rng`) one update ahead, so
+        // that their replay entries can be fetched into the cache while the update before runs
+        let (mut picks, mut ahead) = (std::mem::take(&mut self.work.picks), std::mem::take(&mut self.work.ahead));
+        if t.fit_steps > 0 {
+            draw(&self.replay, batch, &mut picks, rng);
+        }
+        let mut total = 0.0;
+        for step in 0..t.fit_steps {
+            if step + 1 < t.fit_steps {
+                draw(&self.replay, batch, &mut ahead, rng);
+            }
+            total += self.update(&picks, h, t) / batch as f64;
+            std::mem::swap(&mut picks, &mut ahead);
+        }
+        (self.work.picks, self.work.ahead) = (picks, ahead);
+        total / t.fit_steps.max(1) as f64
+    }
+
+    /// One minibatch update on the replay entries `picks`; returns the summed Huber loss.
+    fn update(&mut self, picks: &[usize], h: &HerdingParams, t: &TrainParams) -> f64 {
+        let (frame, batch) = (Frame::of(h), picks.len());
+        let (w, replay) = (&mut self.work, &self.replay);
+        let stride = replay.stride;
+        N::reset(&mut w.now, h.followers);
+        N::reset(&mut w.next, h.followers);
+        for &i in picks {
+            let leader = replay.leader[i] as usize;
+            N::push_raw(&mut w.now, &replay.state[i * stride..(i + 1) * stride], leader, h, frame);
+            N::push_raw(&mut w.next, &replay.next_state[i * stride..(i + 1) * stride], leader, h, frame);
+        }
+        self.net.forward(&w.next, &mut w.act_next);
+        self.target.forward(&w.next, &mut w.act_target);
+        self.net.forward(&w.now, &mut w.act);
+        w.dq.clear();
+        w.dq.resize(batch * HEADINGS, 0.0);
+        let (q, q_next, q_target) = (N::q(&w.act), N::q(&w.act_next), N::q(&w.act_target));
+        let mut loss = 0.0;
+        for (b, &i) in picks.iter().enumerate() {
+            let online = &q_next[b * HEADINGS..(b + 1) * HEADINGS];
+            let best = (0..HEADINGS).fold(0, |m, c| if online[c] > online[m] { c } else { m });
+            let y = replay.label[i] + replay.discount[i] * q_target[b * HEADINGS + best];
+            let a = frame.heading(replay.action[i] as usize);
+            let e = q[b * HEADINGS + a] - y;
+            let delta = t.huber as f32;
+            loss += if e.abs() <= delta { 0.5 * e * e } else { delta * (e.abs() - 0.5 * delta) } as f64;
+            w.dq[b * HEADINGS + a] = e.clamp(-delta, delta) / batch as f32;
+        }
+        w.grad.resize(self.net.params().len(), 0.0);
+        self.net.backward(&w.now, &w.act, &w.dq, &mut w.grad, &mut w.scratch);
+        self.adam.step(self.net.params_mut(), &w.grad);
+        let rate = t.average_rate as f32;
+        for (a, p) in self.average.params_mut().iter_mut().zip(self.net.params()) {
+            *a += rate * (p - *a);
+        }
+        loss
+    }
+
+    /// Copies the online network into the target network.
+    pub fn sync_target(&mut self) {
+        self.target.clone_from(&self.net);
+    }
+
+    /// Validates the online network and the averaged one and keeps either if it is the best so
+    /// far; returns the online network's validation.
+    pub fn validate(&mut self, h: &HerdingParams, t: &TrainParams, seed: u64, episodes_fitted: u64) -> Validation {
+        let v = validate(&self.net, h, t, seed, episodes_fitted);
+        self.history.push(v);
+        if self.best.as_ref().is_none_or(|(_, b)| v.beats(b)) {
+            self.best = Some((self.net.clone(), v));
+        }
+        if t.average_rate > 0.0 {
+            let a = validate(&self.average, h, t, seed, episodes_fitted);
+            self.average_history.push(a);
+            if self.best.as_ref().is_none_or(|(_, b)| a.beats(b)) {
+                self.best = Some((self.average.clone(), a));
+            }
+        }
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learn::{shaped_reward, team_reward, train_in_process};
+    use crate::model::{self, ArenaState, NetworkKind};
+    use crate::nets::{fnv1a, QFileError, QFunction, QModel};
+
+    #[test]
+    fn fitting_moves_q_towards_the_labels() {
+        // one sample, labels from one state: Q(s, a) must approach the label
+        let h = HerdingParams::default();
+        let t = TrainParams { fit_steps: 200, batch: 8, discount: 0.0, ..Default::default() };
+        let s = ArenaState::random(&h, &mut Rng::new(1));
+        let mut raw = vec![];
+        s.write_input(&mut raw);
+        let mut q = DeepQ::new(SetNet::random(8, 16, &mut Rng::new(2)), &h, &t);
+        q.add_episode(0, &[raw.clone(), raw.clone()], &[3, 3], &[0.7, 0.0], &t);
+        q.fit(&h, &t, 0, &mut Rng::new(3));
+        let v = q.net.heading_values(&s, 0, &h)[3];
+        assert!((v - 0.7).abs() < 0.02, "{v}");
+    }
+
+    #[test]
+    fn fitting_moves_q_towards_the_labels_of_each_leader() {
+        let h = HerdingParams { leaders: 2, followers: 6, ..Default::default() };
+        let t = TrainParams { fit_steps: 300, batch: 8, discount: 0.0, network: NetworkKind::Team, ..Default::default() };
+        let s = ArenaState::random(&h, &mut Rng::new(1));
+        let mut raw = vec![];
+        s.write_input(&mut raw);
+        let mut q = TeamQ::new(TeamNet::random(8, 16, &mut Rng::new(2)), &h, &t);
+        q.add_episode(0, &[raw.clone(), raw.clone()], &[3, 3], &[0.7, 0.0], &t);
+        q.add_episode(1, &[raw.clone(), raw.clone()], &[5, 5], &[-0.4, 0.0], &t);
+        q.fit(&h, &t, 0, &mut Rng::new(3));
+        let v0 = q.net.heading_values(&s, 0, &h)[3];
+        let v1 = q.net.heading_values(&s, 1, &h)[5];
+        assert!((v0 - 0.7).abs() < 0.03 && (v1 + 0.4).abs() < 0.03, "{v0} {v1}");
+    }
+
+    /// A short training of two leaders: the same seed gives the same network bit for bit, the
+    /// Q-file says it is a team network, loads back, and drives any team size.
+    #[test]
+    fn team_training_is_reproducible_and_its_file_loads() {
+        let h = HerdingParams { leaders: 2, followers: 6, horizon: 20, ..Default::default() };
+        let t = TrainParams {
+            network: NetworkKind::Team,
+            episodes: 8,
+            fit_steps: 3,
+            embed: 8,
+            hidden: 12,
+            validate_every: 4,
+            validation_episodes: 3,
+            validation_horizon: 25,
+            ..Default::default()
+        };
+        t.validate().unwrap();
+        let a = train_in_process(&h, &t, 5, 2, |_| {});
+        let b = train_in_process(&h, &t, 5, 2, |_| {});
+        assert_eq!(a.model(), b.model());
+        assert_eq!(a.received(), &[160, 160]);
+        assert_eq!(a.validations().len(), 2);
+        let QFunction::Team(net) = &a.model().net else { panic!("a team network") };
+        assert_eq!(net.params.len(), TeamNet::param_count(8, 12));
+        let dir = std::env::temp_dir().join(format!("swarm-team-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("team.json");
+        a.model().save(&path).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains("\"network\": \"team\""), "{text:.200}");
+        let back = QModel::load(&path).unwrap();
+        assert_eq!(back, a.model());
+        for leaders in [1, 3] {
+            assert!(back.check_layout(&HerdingParams { leaders, followers: 5 * leaders, ..Default::default() }).is_ok());
+        }
+        // a damaged team file is corrupted, not another layout
+        let mut f = back.to_file();
+        f.params[3] += 1.0;
+        assert!(matches!(QModel::from_file("x", f), Err(QFileError::Corrupted(..))));
+        // the layout round-trips through the weights' flat form
+        let l = back.net.layout();
+        assert_eq!(QFunction::from_flat(l, &back.net.flat()), Some(back.net.clone()));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// FNV-1a over the bits of every parameter of the online and target networks, the fits'
+    /// losses and Adam's state (its moments, through their exact JSON).
+    fn fingerprint<N: BatchQNet>(q: &DoubleQ<N>, losses: &[f64]) -> Vec<u8> {
+        let mut bytes: Vec<u8> = q.net.params().iter().chain(q.target.params()).flat_map(|x| x.to_bits().to_le_bytes()).collect();
+        bytes.extend(losses.iter().flat_map(|l| l.to_bits().to_le_bytes()));
+        bytes.extend(serde_json::to_vec(&q.adam).unwrap());
+        bytes
+    }
+
+    /// A small training of `net` (drawn from the seed's stream first): a replay from a few
+    /// random episodes (every leader's, rewarded by `reward`), then two fits of `t.fit_steps`
+    /// updates with a target sync after each.
+    fn trained<N: BatchQNet>(
+        net: impl FnOnce(&mut Rng) -> N,
+        reward: fn(&ArenaState, &ArenaState, &HerdingParams, &TrainParams) -> f64,
+        h: &HerdingParams,
+        t: &TrainParams,
+        seed: u64,
+    ) -> (DoubleQ<N>, Vec<f64>) {
+        let mut rng = Rng::new(seed);
+        let mut q = DoubleQ::new(net(&mut rng), h, t);
+        for _ in 0..8 {
+            let mut s = ArenaState::random(h, &mut rng);
+            let (mut inputs, mut actions, mut rewards) = (vec![], vec![], vec![]);
+            for _ in 0..30 {
+                let headings: Vec<usize> = (0..h.leaders).map(|_| rng.below(HEADINGS)).collect();
+                let next = model::step(&s, &headings, h);
+                let mut raw = vec![];
+                s.write_input(&mut raw);
+                inputs.push(raw);
+                actions.push(headings);
+                rewards.push(reward(&s, &next, h, t));
+                s = next;
+            }
+            for leader in 0..h.leaders {
+                let a: Vec<usize> = actions.iter().map(|k| k[leader]).collect();
+                q.add_episode(leader, &inputs, &a, &rewards, t);
+            }
+        }
+        let mut losses = vec![];
+        for episode in 0..2 {
+            losses.push(q.fit(h, t, episode, &mut rng));
+            q.sync_target();
+        }
+        (q, losses)
+    }
+
+    /// The set network's [`trained`] fingerprint.
+    fn trained_fingerprint(h: &HerdingParams, t: &TrainParams, seed: u64) -> u64 {
+        let (q, losses) = trained(|rng| SetNet::random(t.embed, t.hidden, rng), shaped_reward, h, t, seed);
+        fnv1a(fingerprint(&q, &losses))
+    }
+
+    /// The team network's [`trained`] fingerprint, with a validation after the fits.
+    fn trained_team_fingerprint(h: &HerdingParams, t: &TrainParams, seed: u64) -> u64 {
+        let (mut q, losses) = trained(|rng| TeamNet::random(t.embed, t.hidden, rng), team_reward, h, t, seed);
+        let v = q.validate(h, t, seed, 2);
+        let mut bytes = fingerprint(&q, &losses);
+        bytes.extend([v.success, v.success_long, v.j_ratio].iter().flat_map(|x| x.to_bits().to_le_bytes()));
+        fnv1a(bytes)
+    }
+
+    /// True where the reference bits were computed: x86-64 with FMA, where `matrixmultiply`
+    /// runs a fused kernel whose order of operations defines the bits.
+    fn reference_machine() -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if !(is_x86_feature_detected!("fma") && is_x86_feature_detected!("avx2")) {
+            eprintln!("no FMA: the reference bits are those of matrixmultiply's fused kernels, skipped");
+            return false;
+        }
+        true
+    }
+
+    /// The learner's updates are bit for bit those the recorded trainings were run with: the
+    /// constants were computed with the code before the fit was optimised (on x86-64 with FMA,
+    /// where `matrixmultiply` runs a fused kernel: its order of operations defines the bits).
+    #[test]
+    fn fits_are_bit_for_bit_those_of_the_reference() {
+        if !reference_machine() {
+            return;
+        }
+        // the default network and minibatch (5 followers: 320 rows, two of matrixmultiply's
+        // k-blocks in the embedding's weight gradient), 2 x 25 updates
+        let h = HerdingParams::default();
+        let t = TrainParams { fit_steps: 25, ..Default::default() };
+        assert_eq!(trained_fingerprint(&h, &t, 1), 17422571006650854973, "default shapes");
+        // odd shapes: 7 followers and 2 leaders with the anchor in the opposite corner (both
+        // mirrorings), batch 45 (315 rows), 20 embedding and 24 hidden units: partial tiles
+        let h = HerdingParams { followers: 7, leaders: 2, anchor: [3.0, 2.0], ..Default::default() };
+        let t = TrainParams { fit_steps: 25, batch: 45, embed: 20, hidden: 24, ..Default::default() };
+        assert_eq!(trained_fingerprint(&h, &t, 2), 13269136489627370796, "odd shapes");
+    }
+
+    /// The team learner's updates and validations are bit for bit those of the code it was
+    /// written with, before the two learners were one (on x86-64 with FMA).
+    #[test]
+    fn team_fits_are_bit_for_bit_those_of_the_reference() {
+        if !reference_machine() {
+            return;
+        }
+        let net = |t: TrainParams| TrainParams { network: NetworkKind::Team, validation_episodes: 6, validation_horizon: 60, ..t };
+        // the shapes of scenarios/leaders-2.toml, 2 x 25 updates
+        let h = HerdingParams { leaders: 2, followers: 10, ..Default::default() };
+        let t = net(TrainParams { fit_steps: 25, embed: 32, hidden: 48, ..Default::default() });
+        assert_eq!(trained_team_fingerprint(&h, &t, 1), 4125442005571601779, "two leaders");
+        // odd shapes: 3 leaders, 7 followers, the anchor in the opposite corner, batch 45
+        let h = HerdingParams { leaders: 3, followers: 7, anchor: [3.0, 2.0], ..Default::default() };
+        let t = net(TrainParams { fit_steps: 25, batch: 45, embed: 20, hidden: 24, average_rate: 0.05, ..Default::default() });
+        assert_eq!(trained_team_fingerprint(&h, &t, 2), 5372260943266640260, "odd shapes");
+    }
+}

@@ -1,0 +1,25 @@
+//! The learn room: what trains a Q-network, above the networks. The one double DQN of the set
+//! and team networks (doubleq.rs) with its replay (replay.rs) and validation (validation.rs),
+//! the paper's method (paper.rs), the optimisers (optim.rs), the rewards (reward.rs), the
+//! learner that takes transitions in any order and fits whole episodes (learner.rs), the
+//! training exploration (explore.rs) and the in-process training driver (train.rs).
+
+mod doubleq;
+mod explore;
+mod learner;
+mod optim;
+mod paper;
+mod replay;
+mod reward;
+mod train;
+mod validation;
+
+pub use doubleq::{DeepQ, DoubleQ, TeamQ};
+pub use explore::Explorer;
+pub use learner::{FitReport, Learner, LearnerError, Transition};
+pub use optim::{Adam, Optimiser};
+pub use paper::Sample;
+pub use replay::{n_step_label, Replay};
+pub use reward::{reward, shaped_reward, team_reward};
+pub use train::{continue_in_process, q_input, train_in_process, train_start, training_heading};
+pub use validation::{validate, validation_start, Validation};

@@ -1,0 +1,52 @@
+//! The rewards of training: the paper's R_t = J(t) - J(t+1), the learner's potential-shaped
+//! reward ([`shaped_reward`]), the team's ([`team_reward`]), and which one a training leader
+//! reports ([`reward`]).
+
+use crate::model::{self, ArenaState, HerdingParams, TargetKind, TrainParams};
+
+/// The reward a training leader reports for the tick from `before` to `after`: the paper's
+/// R_t = J(t) - J(t+1), or the learner's shaped reward ([`shaped_reward`]).
+pub fn reward(before: &ArenaState, after: &ArenaState, h: &HerdingParams, t: &TrainParams) -> f64 {
+    match t.target {
+        TargetKind::GreedyNStep => shaped_reward(before, after, h, t),
+        TargetKind::LambdaReturn | TargetKind::Bootstrapped => model::reward(before, after, h),
+    }
+}
+
+/// The reward of a tick from `before` to `after` under the learner's shaping: the potential
+/// Phi = J + w max_j C(f_j) falls (Phi(s) - discount Phi(s'), Ng et al. 1999), plus
+/// `success_bonus` when every follower ends the tick within the success radius.
+pub fn shaped_reward(before: &ArenaState, after: &ArenaState, h: &HerdingParams, t: &TrainParams) -> f64 {
+    let phi = |s: &ArenaState| {
+        let far = s.followers.iter().map(|&f| model::cost(f, h.anchor)).fold(0.0, f64::max);
+        model::mean_cost(&s.followers, h.anchor) + t.shaping_max * far
+    };
+    let done = model::herded_fraction(&after.followers, h) == 1.0;
+    phi(before) - t.discount * phi(after) + if done { t.success_bonus } else { 0.0 }
+}
+
+/// The reward the team shares, the same for every leader: the learner's shaped reward
+/// ([`shaped_reward`]) over all followers, seen or not.
+pub fn team_reward(before: &ArenaState, after: &ArenaState, h: &HerdingParams, t: &TrainParams) -> f64 {
+    shaped_reward(before, after, h, t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shaping_rewards_bringing_the_straggler_in() {
+        let h = HerdingParams::default();
+        let t = TrainParams { discount: 1.0, success_bonus: 0.0, ..Default::default() };
+        let s = ArenaState { leaders: vec![[2.0, 2.0]], followers: vec![[0.1, 0.1], [1.0, 0.0]] };
+        let mut after = s.clone();
+        after.followers[1] = [0.9, 0.0];
+        // J falls by (1 - 0.81) / 2, the farthest by 1 - 0.81
+        let r = shaped_reward(&s, &after, &h, &t);
+        assert!((r - (0.095 + 0.19)).abs() < 1e-12, "{r}");
+        after.followers[1] = [0.4, 0.0];
+        let bonus = TrainParams { success_bonus: 0.5, ..t };
+        assert!((shaped_reward(&s, &after, &h, &bonus) - shaped_reward(&s, &after, &h, &t) - 0.5).abs() < 1e-12);
+    }
+}

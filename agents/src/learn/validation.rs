@@ -1,0 +1,76 @@
+//! Validation of a network during training ([`validate`]): greedy runs of it on a stream of
+//! starts of its own (disjoint from training and evaluation), one batched forward pass per tick
+//! over every episode and leader, and the order of two validations ([`Validation::beats`]).
+
+use crate::model::{self, ArenaState, Frame, HerdingParams, Rng, Stream, TrainParams, HEADINGS};
+use crate::nets::BatchQNet;
+use serde::{Deserialize, Serialize};
+
+/// One greedy validation of a network.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Validation {
+    /// Episodes fitted when it was taken.
+    pub episodes: u64,
+    /// success at the training horizon T.
+    pub success: f64,
+    /// success at `validation_horizon`.
+    pub success_long: f64,
+    /// Mean J(T)/J(0) at `validation_horizon`.
+    pub j_ratio: f64,
+}
+
+impl Validation {
+    /// True when `self` is better than `other`: more successes over both horizons, then a
+    /// lower J ratio.
+    pub fn beats(&self, other: &Validation) -> bool {
+        let (a, b) = (self.success + self.success_long, other.success + other.success_long);
+        a > b || (a == b && self.j_ratio < other.j_ratio)
+    }
+}
+
+/// The start of validation episode `episode` of the training run seeded `seed`.
+pub fn validation_start(h: &HerdingParams, seed: u64, episode: u64) -> ArenaState {
+    ArenaState::random(h, &mut Rng::derive(Stream::Validation, seed, episode, 0))
+}
+
+/// Runs `net` greedily, every leader on its own view of the state (one batched forward pass per
+/// tick over every episode and leader), from `validation_episodes` validation starts of `seed`
+/// with the ideal model.
+pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed: u64, episodes_fitted: u64) -> Validation {
+    let n = t.validation_episodes;
+    let mut states: Vec<ArenaState> = (0..n as u64).map(|e| validation_start(h, seed, e)).collect();
+    let j0: Vec<f64> = states.iter().map(|s| model::mean_cost(&s.followers, h.anchor)).collect();
+    let frame = Frame::of(h);
+    let mut views = N::Views::default();
+    let mut act = N::Activations::default();
+    let mut headings = vec![0; h.leaders];
+    let ticks = t.validation_horizon.max(h.horizon);
+    let all_in = |states: &[ArenaState]| states.iter().filter(|s| model::herded_fraction(&s.followers, h) == 1.0).count() as f64 / n as f64;
+    let (mut success, mut success_long, mut j_ratio) = (0.0, 0.0, 0.0);
+    for tick in 1..=ticks {
+        N::reset(&mut views, h.followers);
+        for s in &states {
+            for leader in 0..h.leaders {
+                N::push(&mut views, s, leader, h, frame);
+            }
+        }
+        net.forward(&views, &mut act);
+        let q = N::q(&act);
+        for (e, s) in states.iter_mut().enumerate() {
+            for (leader, k) in headings.iter_mut().enumerate() {
+                let row = &q[(e * h.leaders + leader) * HEADINGS..][..HEADINGS];
+                let best = (0..HEADINGS).fold(0, |b, c| if row[c] > row[b] { c } else { b });
+                *k = frame.heading(best);
+            }
+            *s = model::step(s, &headings, h);
+        }
+        if tick == h.horizon {
+            success = all_in(&states);
+        }
+        if tick == t.validation_horizon {
+            success_long = all_in(&states);
+            j_ratio = states.iter().zip(&j0).map(|(s, j)| model::mean_cost(&s.followers, h.anchor) / j).sum::<f64>() / n as f64;
+        }
+    }
+    Validation { episodes: episodes_fitted, success, success_long, j_ratio }
+}

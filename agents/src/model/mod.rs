@@ -1,0 +1,18 @@
+//! The model room, the bottom of the crate: the herding model of the spec (its dynamics, cost
+//! and reward), its parameters and those of training, the one random number generator, and the
+//! geometry every network and policy shares: the mirrored frame and a leader's view. Nothing
+//! here knows of networks, learners or policies.
+
+mod frame;
+mod herding;
+mod params;
+mod rng;
+mod train_params;
+mod view;
+
+pub use frame::Frame;
+pub use herding::*;
+pub use params::{HerdingParams, InvalidParam, Region};
+pub use rng::{splitmix64, Rng, Stream};
+pub use train_params::{NetworkKind, OptimiserKind, TargetKind, TrainParams};
+pub use view::{leader_view, within_delta, LeaderView};

@@ -1,0 +1,174 @@
+//! A policy named on a command line or in a scenario ([`PolicySpec`]): a baseline's name or a
+//! Q-file's path, built for a world; and the same policy with every leader deciding from its
+//! own view ([`decentralised`]).
+
+use super::baselines::{Drive, OneStep, Planner, Split};
+use super::greedy::Greedy;
+use super::rule::{Policy, RandomPolicy};
+use super::views::{Decentralised, InView, TeamGreedy};
+use crate::model::HerdingParams;
+use crate::nets::{QFunction, QModel};
+use serde::{Deserialize, Serialize};
+
+/// A policy named on a command line or in a scenario: a baseline's name or a Q-file's path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(into = "String", try_from = "String")]
+pub enum PolicySpec {
+    /// Uniformly random headings.
+    Random,
+    /// One-step greedy with the known model (`greedy` or `one-step`).
+    OneStep,
+    /// Drive from behind the flock's centre.
+    Drive,
+    /// The planner with the known model.
+    Plan {
+        /// Macro-steps.
+        depth: usize,
+        /// Ticks per macro-step.
+        hold: usize,
+    },
+    /// Greedy on the Q-network in this file.
+    QFile(std::path::PathBuf),
+    /// Several leaders: the followers split by angle around the anchor, each leader drives its
+    /// share ([`Split`], full sight).
+    Split,
+    /// One-step greedy on each leader's own view ([`InView`]).
+    GreedyView,
+    /// Drive on each leader's own view.
+    DriveView,
+}
+
+/// The planner's default search: 3 macro-steps of 3 ticks.
+pub const PLAN_DEFAULT: (usize, usize) = (3, 3);
+
+impl std::str::FromStr for PolicySpec {
+    type Err = String;
+    /// `random`, `greedy` / `one-step`, `drive`, `split`, `greedy-view`, `drive-view`, `plan`, `plan:DEPTHxHOLD` (e.g. `plan:4x2`), or a path.
+    fn from_str(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "random" => Self::Random,
+            "greedy" | "one-step" => Self::OneStep,
+            "drive" => Self::Drive,
+            "split" => Self::Split,
+            "greedy-view" => Self::GreedyView,
+            "drive-view" => Self::DriveView,
+            "plan" => Self::Plan { depth: PLAN_DEFAULT.0, hold: PLAN_DEFAULT.1 },
+            _ if s.starts_with("plan:") => {
+                let rest = &s[5..];
+                let (d, h) = rest.split_once('x').ok_or_else(|| format!("policy `{s}`: expected plan:DEPTHxHOLD, e.g. plan:3x3"))?;
+                let depth = d.parse::<usize>().map_err(|e| format!("policy `{s}`: depth `{d}`: {e}"))?;
+                let hold = h.parse::<usize>().map_err(|e| format!("policy `{s}`: hold `{h}`: {e}"))?;
+                if depth == 0 || hold == 0 || depth > 6 {
+                    return Err(format!("policy `{s}`: depth must be 1..=6 and hold >= 1"));
+                }
+                Self::Plan { depth, hold }
+            }
+            _ if s.ends_with(".json") || s.contains('/') => Self::QFile(s.into()),
+            _ => return Err(format!("unknown policy `{s}`: expected random, greedy, one-step, drive, split, greedy-view, drive-view, plan, plan:DEPTHxHOLD or the path of a Q-network .json file")),
+        })
+    }
+}
+
+impl TryFrom<String> for PolicySpec {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<PolicySpec> for String {
+    fn from(p: PolicySpec) -> String {
+        p.to_string()
+    }
+}
+
+impl std::fmt::Display for PolicySpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Random => write!(f, "random"),
+            Self::OneStep => write!(f, "one-step"),
+            Self::Drive => write!(f, "drive"),
+            Self::Plan { depth, hold } => write!(f, "plan:{depth}x{hold}"),
+            Self::QFile(p) => write!(f, "{}", p.display()),
+            Self::Split => write!(f, "split"),
+            Self::GreedyView => write!(f, "greedy-view"),
+            Self::DriveView => write!(f, "drive-view"),
+        }
+    }
+}
+
+impl PolicySpec {
+    /// Builds the policy for the world `p`; a Q-file is loaded and its layout checked.
+    pub fn build(&self, p: &HerdingParams) -> Result<Box<dyn Policy + Send>, String> {
+        Ok(match self {
+            Self::Random => Box::new(RandomPolicy),
+            Self::OneStep => Box::new(OneStep::new(p.clone())),
+            Self::Drive => Box::new(Drive::new(p.clone())),
+            Self::Plan { depth, hold } => Box::new(Planner::new(p.clone(), *depth, *hold)),
+            Self::Split => Box::new(Split::new(p.clone())),
+            Self::GreedyView => {
+                let view = InView::new(OneStep::new(p.clone()), p.clone());
+                Box::new(Decentralised::new(view, p.clone()))
+            }
+            Self::DriveView => {
+                let view = InView::new(Drive::new(p.clone()), p.clone());
+                Box::new(Decentralised::new(view, p.clone()))
+            }
+            Self::QFile(path) => {
+                let model = QModel::load(path).map_err(|e| e.to_string())?;
+                Box::new(Greedy::new(model, p.clone(), format!("q:{}", path.display()))?)
+            }
+        })
+    }
+}
+
+/// The policy of `spec` with every leader deciding from its own view only: the view is built
+/// first ([`leader_view`]) and it is all the policy is given ([`Decentralised`]). A team
+/// Q-network acts on the view as it is ([`TeamGreedy`], an empty view included); any other
+/// policy of whole states acts on the view as a state of its own, and heads for the arena's
+/// centre while it sees no follower ([`InView`]). A Q-network of another kind needs every
+/// follower and is refused.
+pub fn decentralised(spec: &PolicySpec, p: &HerdingParams) -> Result<Box<dyn Policy + Send>, String> {
+    match spec {
+        // already a leader's view, inside
+        PolicySpec::GreedyView | PolicySpec::DriveView => spec.build(p),
+        PolicySpec::QFile(path) => {
+            let model = crate::nets::QModel::load(path).map_err(|e| e.to_string())?;
+            match model.net {
+                QFunction::Team(net) => Ok(Box::new(Decentralised::new(TeamGreedy::new(net, p.clone()), p.clone()))),
+                other => Err(format!(
+                    "{}: a Q-network of kind {:?} acts on every follower; a leader that sees only what is within delta needs a team network (network = \"team\")",
+                    path.display(),
+                    other.layout().network
+                )),
+            }
+        }
+        _ => Ok(Box::new(Decentralised::new(InView::new(spec.build(p)?, p.clone()), p.clone()))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{leader_view, ArenaState, Rng, HEADINGS};
+
+    fn team(leaders: usize, followers: usize) -> HerdingParams {
+        HerdingParams { leaders, followers, ..Default::default() }
+    }
+
+    #[test]
+    fn the_team_baselines_are_policy_specs() {
+        let p = team(2, 10);
+        let s = ArenaState::random(&p, &mut Rng::new(4));
+        for name in ["split", "greedy-view", "drive-view"] {
+            let spec: PolicySpec = name.parse().unwrap();
+            assert_eq!(spec.to_string(), name);
+            let mut pol = spec.build(&p).unwrap();
+            assert!(pol.heading(&s, 1, &mut Rng::new(0)) < HEADINGS);
+        }
+        // greedy on each view is greedy of the view as a state of its own
+        let mut pol = PolicySpec::GreedyView.build(&p).unwrap();
+        let v = leader_view(&s, 1, &p);
+        assert_eq!(pol.heading(&s, 1, &mut Rng::new(0)), OneStep::new(p.clone()).heading(&v.to_state(), 0, &mut Rng::new(0)));
+    }
+}
