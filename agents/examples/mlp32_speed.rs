@@ -71,7 +71,7 @@ fn main() -> Result<(), String> {
     // the fastest kernel of this CPU, then the others it runs, each timed for less
     let mut fits: Vec<(Mlp32Batch, Tally, f64)> = Vec::new();
     for (k, kernel) in Kernel::ALL.into_iter().filter(|k| k.available()).enumerate() {
-        let mut fit = Mlp32Batch::from_qnet(&net);
+        let mut fit = net.to_mlp32();
         fit.set_kernel(kernel);
         fits.push((fit, Tally::default(), ROUND_S / (1 << k) as f64));
     }

@@ -275,12 +275,12 @@ impl DeepQ {
             picks.extend((0..batch).map(|_| rng.below(n)));
             let stride = replay.stride;
             for &i in picks.iter() {
-                crate::setnet_kernels::prefetch(&replay.state[i * stride..(i + 1) * stride]);
-                crate::setnet_kernels::prefetch(&replay.next_state[i * stride..(i + 1) * stride]);
-                crate::setnet_kernels::prefetch(&replay.leader[i..=i]);
-                crate::setnet_kernels::prefetch(&replay.action[i..=i]);
-                crate::setnet_kernels::prefetch(&replay.label[i..=i]);
-                crate::setnet_kernels::prefetch(&replay.discount[i..=i]);
+                crate::kernels::setnet::prefetch(&replay.state[i * stride..(i + 1) * stride]);
+                crate::kernels::setnet::prefetch(&replay.next_state[i * stride..(i + 1) * stride]);
+                crate::kernels::setnet::prefetch(&replay.leader[i..=i]);
+                crate::kernels::setnet::prefetch(&replay.action[i..=i]);
+                crate::kernels::setnet::prefetch(&replay.label[i..=i]);
+                crate::kernels::setnet::prefetch(&replay.discount[i..=i]);
             }
         };
         let (mut picks, mut ahead) = (std::mem::take(&mut w.picks), std::mem::take(&mut w.ahead));

@@ -21,9 +21,8 @@
 //! ```
 
 use crate::dqn::{DeepQ, Validation};
-use crate::mlp32::Mlp32Batch;
 use crate::params::{HerdingParams, TargetKind, TrainParams};
-use crate::qnet::{Optimiser, QFunction, QModel, QNet};
+use crate::qnet::{Grads, Optimiser, QFunction, QModel, QNet};
 use crate::rng::{Rng, Stream};
 use crate::teamq::TeamQ;
 use serde::{Deserialize, Serialize};
@@ -434,7 +433,7 @@ impl Paper {
         let batch = t.batch;
         let mut xs = vec![0.0f32; inputs * batch];
         let mut ys = vec![0.0f32; batch];
-        let mut fast = Mlp32Batch::from_qnet(&self.net);
+        let mut fast = self.net.to_mlp32();
         let mut total = 0.0;
         for _ in 0..t.fit_steps {
             for (j, y) in ys.iter_mut().enumerate() {
@@ -448,9 +447,9 @@ impl Paper {
                         _ => 0.0,
                     }) as f32;
             }
-            fast.load_qnet(&self.net);
+            self.net.load_into_mlp32(&mut fast);
             let (loss, _) = fast.loss_and_grads(&xs, &ys);
-            self.opt.step(&mut self.net, &fast.grads_f64());
+            self.opt.step(&mut self.net, &Grads::from_mlp32(&fast));
             total += loss;
         }
         total / t.fit_steps.max(1) as f64

@@ -5,19 +5,19 @@
 
 pub mod dqn;
 pub mod eval;
+pub mod kernels;
 pub mod learner;
-pub mod mlp32;
 pub mod model;
 pub mod params;
-pub mod peak;
 pub mod policy;
 pub mod qnet;
 pub mod rng;
 pub mod setnet;
-mod setnet_kernels;
 pub mod team;
 pub mod teamq;
 pub mod train;
+
+pub use kernels::{mlp32, peak};
 
 use std::io::Write;
 use std::path::Path;

@@ -10,6 +10,7 @@
 //! assert!(q.is_finite());
 //! ```
 
+use crate::kernels::mlp32::Mlp32Batch;
 use crate::model::{self, ArenaState, HEADINGS};
 use crate::params::{HerdingParams, NetworkKind, OptimiserKind, TrainParams};
 use crate::rng::Rng;
@@ -203,6 +204,41 @@ impl QNet {
 impl Grads {
     fn slices(&self) -> [&[f64]; 4] {
         [self.w1.as_slice(), self.b1.as_slice(), self.w2.as_slice(), std::slice::from_ref(&self.b2)]
+    }
+
+    /// The last gradient of the f32 batch kernel `fit`, in f64 for the optimiser.
+    pub fn from_mlp32(fit: &Mlp32Batch) -> Self {
+        let (h, n1) = (fit.hidden(), fit.inputs() * fit.hidden());
+        let g: Vec<f64> = fit.grads().iter().map(|&v| v as f64).collect();
+        Grads {
+            w1: DMatrix::from_column_slice(h, fit.inputs(), &g[..n1]),
+            b1: DVector::from_column_slice(&g[n1..n1 + h]),
+            w2: DVector::from_column_slice(&g[n1 + h..n1 + 2 * h]),
+            b2: g[n1 + 2 * h],
+        }
+    }
+}
+
+/// The network in the f32 batch kernel the learner fits with ([`Mlp32Batch`]), and back.
+impl QNet {
+    /// This network rounded to f32, with the fastest kernel of this CPU.
+    pub fn to_mlp32(&self) -> Mlp32Batch {
+        let params: Vec<f32> = self.flat().iter().map(|&v| v as f32).collect();
+        Mlp32Batch::from_flat(self.inputs(), self.hidden(), params).expect("a network with inputs and hidden units")
+    }
+
+    /// Copies this network's parameters into `fit` (of the same shape), rounded to f32.
+    pub fn load_into_mlp32(&self, fit: &mut Mlp32Batch) {
+        assert_eq!((self.inputs(), self.hidden()), (fit.inputs(), fit.hidden()), "network shape");
+        for (p, v) in fit.params_mut().iter_mut().zip(self.flat()) {
+            *p = v as f32;
+        }
+    }
+
+    /// The parameters of `fit` as a network (exact: every f32 is an f64).
+    pub fn from_mlp32(fit: &Mlp32Batch) -> Self {
+        let flat: Vec<f64> = fit.params().iter().map(|&v| v as f64).collect();
+        Self::from_flat(fit.inputs(), fit.hidden(), &flat).expect("the kernel holds param_count parameters")
     }
 }
 
@@ -578,6 +614,37 @@ mod tests {
         let xs = DMatrix::from_fn(inputs, n, |_, _| rng.range(0.0, 3.0));
         let ys = (0..n).map(|_| rng.range(-1.0, 1.0)).collect();
         (xs, ys)
+    }
+
+    #[test]
+    fn round_trips_to_mlp32() {
+        let net = QNet::random(12, 10, &mut Rng::new(3));
+        let fit = net.to_mlp32();
+        let back = QNet::from_mlp32(&fit);
+        assert!(net.flat().iter().zip(back.flat()).all(|(a, b)| (a - b).abs() <= 1e-7 * a.abs()));
+        let mut again = QNet::random(12, 10, &mut Rng::new(5)).to_mlp32();
+        back.load_into_mlp32(&mut again);
+        assert_eq!(again.params(), fit.params());
+    }
+
+    #[test]
+    fn mlp32_gradient_is_loss_and_grads() {
+        let mut rng = Rng::new(9);
+        let net = QNet::random(12, 10, &mut rng);
+        let (xs, ys) = batch(&mut rng, 12, 37);
+        let mut fit = net.to_mlp32();
+        let xs32: Vec<f32> = (0..12 * 37).map(|k| xs[(k / 37, k % 37)] as f32).collect();
+        let ys32: Vec<f32> = ys.iter().map(|&y| y as f32).collect();
+        let (l32, _) = fit.loss_and_grads(&xs32, &ys32);
+        let xm = DMatrix::from_fn(12, 37, |i, j| xs32[i * 37 + j] as f64);
+        let y64: Vec<f64> = ys32.iter().map(|&y| y as f64).collect();
+        let (l64, g64) = QNet::from_mlp32(&fit).loss_and_grads(&xm, &y64);
+        assert!((l32 - l64).abs() < 1e-6 * l64, "{l32} {l64}");
+        let g32 = Grads::from_mlp32(&fit);
+        for (a, b) in g32.slices().iter().zip(g64.slices()) {
+            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(a.iter().zip(b.iter()).all(|(x, y)| (x - y).abs() <= 1e-5 * scale));
+        }
     }
 
     #[test]

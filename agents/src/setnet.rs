@@ -9,7 +9,7 @@
 //! the headings are mirrored back ([`Frame`]): a network trained for one corner herds to all four.
 //!
 //! Minibatches are matrix products: `matrixmultiply`'s f32 GEMM and plain loops, or where the
-//! CPU has AVX-512 the kernels of `setnet_kernels.rs`, which give the same bits (the same
+//! CPU has AVX-512 the kernels of `kernels/setnet.rs`, which give the same bits (the same
 //! operations in the same order per element) several times faster; a single decision is a few
 //! thousand multiply-adds in plain loops.
 //!
@@ -27,10 +27,10 @@
 //! assert_eq!(q, net.heading_values(&t, 0, &p)); // the followers' order does not matter
 //! ```
 
+use crate::kernels::setnet::{self as kernels, Finish, Init, Strided};
 use crate::model::{ArenaState, Vec2, HEADINGS};
 use crate::params::HerdingParams;
 use crate::rng::Rng;
-use crate::setnet_kernels::{self as kernels, Finish, Init, Strided};
 use serde::{Deserialize, Serialize};
 
 /// Numbers per follower: f - l (2), |f - l|, f - anchor (2), |f - anchor|, within delta of the
@@ -39,6 +39,9 @@ pub const FOLLOWER_FEATURES: usize = 8;
 /// Numbers about the leader: l - anchor (2), |l - anchor|, its distances to the four walls,
 /// the anchor's distances to its two nearest walls.
 pub const GLOBAL_FEATURES: usize = 9;
+
+// the kernels are specialised for these widths
+const _: () = assert!(FOLLOWER_FEATURES == kernels::FEATURES && HEADINGS == kernels::OUTPUTS);
 
 /// The mirroring that brings the anchor into the arena's lower-left quarter.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -53,7 +53,7 @@ pub fn model(episodes: usize) -> anyhow::Result<()> {
     let ys: Vec<f64> = (0..64).map(|_| rng.uniform()).collect();
     let xs32: Vec<f32> = (0..p.input_len()).flat_map(|i| (0..64).map(move |j| (i, j))).map(|(i, j)| xs[(i, j)] as f32).collect();
     let ys32: Vec<f32> = ys.iter().map(|&y| y as f32).collect();
-    let mut fast = agents::mlp32::Mlp32Batch::from_qnet(&net);
+    let mut fast = net.to_mlp32();
     let (mut reference, mut batched) = ((0u64, 0.0), (0u64, 0.0));
     for _ in 0..8 {
         let t0 = Instant::now();

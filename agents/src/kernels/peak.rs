@@ -1,5 +1,5 @@
 //! The f32 fused multiply-add peak of one core, measured: a yardstick for the FLOP/s of a
-//! kernel such as [`crate::mlp32`].
+//! kernel such as [`crate::kernels::mlp32`].
 //!
 //! Independent FMA chains (more than FMA latency x FMA ports, so that a new FMA can issue on
 //! every port every cycle) run in short timed blocks on the calling thread; the best block

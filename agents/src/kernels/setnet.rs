@@ -24,6 +24,13 @@
 /// Rows of B (columns of A) in one of `matrixmultiply`'s k-blocks for f32 (`S_KC`).
 pub(crate) const KC: usize = 256;
 
+/// Numbers per row of the embedding's input (the set network's follower features): the
+/// inner dimension [`gemm`] and [`embed_pool`] are specialised for.
+pub(crate) const FEATURES: usize = 8;
+
+/// Width of the output layer's rows (one value per heading): two rows fill a 16-lane vector.
+pub(crate) const OUTPUTS: usize = 8;
+
 /// Whether the kernels run here and reproduce `sgemm` (checked once).
 pub(crate) fn available() -> bool {
     #[cfg(target_arch = "x86_64")]
@@ -115,7 +122,7 @@ pub(crate) fn embed_pool(
     pooled: &mut [f32],
     ldp: usize,
 ) {
-    use crate::setnet::FOLLOWER_FEATURES as NF;
+    const NF: usize = FEATURES;
     let e = be.len();
     if nf == 0 || nf > 8 || e == 0 {
         // the general path: the product, then the pooling
@@ -170,7 +177,7 @@ pub(crate) fn output_layer(
     pairs: &mut Vec<f32>,
     wd: &mut Vec<f32>,
 ) {
-    use crate::model::HEADINGS;
+    const HEADINGS: usize = OUTPUTS;
     assert!(available(), "the AVX-512 kernels are not available");
     assert!(
         h > 0 && hidden.len() >= n * h && wo.len() >= h * HEADINGS && bo.len() >= HEADINGS && q.len() >= n * HEADINGS,
@@ -192,7 +199,7 @@ pub(crate) fn output_layer(
 /// The output layer's weight gradient: g (h x 8) = H^T dq with H n x h (`hidden`) and dq n x 8,
 /// the chains of `sgemm` (beta 0), two rows of g per vector.
 pub(crate) fn output_gradient(n: usize, h: usize, hidden: &[f32], dq: &[f32], g: &mut [f32]) {
-    use crate::model::HEADINGS;
+    const HEADINGS: usize = OUTPUTS;
     assert!(available(), "the AVX-512 kernels are not available");
     assert!(n > 0 && hidden.len() >= n * h && dq.len() >= n * HEADINGS && g.len() >= h * HEADINGS, "operands too short");
     if h == 0 {
@@ -292,8 +299,7 @@ pub(crate) fn prefetch<T>(x: &[T]) {
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{Finish, Init, Strided, KC};
-    use crate::setnet::FOLLOWER_FEATURES as NF;
+    use super::{Finish, Init, Strided, FEATURES as NF, KC};
     use std::arch::x86_64::*;
 
     /// The lanes of the 16-wide vector starting at column `j` of a row of `n` columns.

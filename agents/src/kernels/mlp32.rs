@@ -1,5 +1,6 @@
-//! A fast f32 minibatch fit of the paper's network ([`QNet`]): loss and gradient of a batch,
-//! batch-major (the parameters and Adam stay in [`QNet`] and its f64 optimiser).
+//! A fast f32 minibatch fit of the paper's network (one tanh layer, one output: the crate's
+//! `QNet`): loss and gradient of a batch, batch-major (the parameters and Adam stay in `QNet`
+//! and its f64 optimiser, which convert to and from this kernel's flat f32 parameters).
 //!
 //! The kernel keeps the batch in the vector lanes: inputs come input-major (`x[i * n + j]` is
 //! input `i` of sample `j`), every hidden unit's pre-activation, activation and back-propagated
@@ -23,18 +24,14 @@
 //!
 //! ```
 //! use agents::mlp32::Mlp32Batch;
-//! use agents::qnet::QNet;
-//! use agents::rng::Rng;
-//! let net = QNet::random(12, 10, &mut Rng::new(1));
-//! let mut fit = Mlp32Batch::from_qnet(&net);
+//! // 12 inputs, 10 hidden units: W1 (120), b1 (10), w2 (10), b2 (1)
+//! let params: Vec<f32> = (0..141).map(|k| ((k * 7919) % 200) as f32 / 1000.0 - 0.1).collect();
+//! let mut fit = Mlp32Batch::from_flat(12, 10, params).unwrap();
 //! let xs = vec![0.5f32; 12 * 64]; // 12 inputs x 64 samples, input-major
 //! let ys = vec![0.25f32; 64];
 //! let (loss, grads) = fit.loss_and_grads(&xs, &ys);
-//! assert!(loss.is_finite() && grads.len() == net.param_count());
+//! assert!(loss.is_finite() && grads.len() == 141);
 //! ```
-
-use crate::qnet::{Grads, QNet};
-use nalgebra::{DMatrix, DVector};
 
 /// Hidden units whose pre-activations or dot products are held in registers at once: twelve
 /// accumulators, an input vector and a broadcast weight fit the sixteen AVX2 registers.
@@ -82,9 +79,9 @@ impl Kernel {
     }
 }
 
-/// The parameters of a [`QNet`] in f32, with the scratch of the batch kernel.
+/// The parameters of a paper network in f32, with the scratch of the batch kernel.
 ///
-/// Parameters and gradients are flat in [`QNet::flat`] order: W1 column-major (for each input,
+/// Parameters and gradients are flat in `QNet::flat` order: W1 column-major (for each input,
 /// all hidden units: exactly the order in which the forward pass broadcasts them), b1, w2, b2.
 #[derive(Debug, Clone)]
 pub struct Mlp32Batch {
@@ -114,14 +111,8 @@ pub struct Mlp32Batch {
 }
 
 impl Mlp32Batch {
-    /// The network `net`, rounded to f32, with the fastest kernel of this CPU.
-    pub fn from_qnet(net: &QNet) -> Self {
-        let params: Vec<f32> = net.flat().iter().map(|&v| v as f32).collect();
-        Self::from_flat(net.inputs(), net.hidden(), params).expect("a network with inputs and hidden units")
-    }
-
-    /// A network from its parameters in [`QNet::flat`] order; `None` if the length is wrong or
-    /// a layer is empty.
+    /// A network from its parameters in `QNet::flat` order, with the fastest kernel of this
+    /// CPU; `None` if the length is wrong or a layer is empty.
     pub fn from_flat(inputs: usize, hidden: usize, params: Vec<f32>) -> Option<Self> {
         if inputs == 0 || hidden == 0 || params.len() != inputs * hidden + 2 * hidden + 1 {
             return None;
@@ -177,7 +168,7 @@ impl Mlp32Batch {
         self.kernel == kernel
     }
 
-    /// The parameters, in [`QNet::flat`] order.
+    /// The parameters, in `QNet::flat` order.
     pub fn params(&self) -> &[f32] {
         &self.params
     }
@@ -187,41 +178,15 @@ impl Mlp32Batch {
         &mut self.params
     }
 
-    /// The gradient of the last [`Mlp32Batch::loss_and_grads`], in [`QNet::flat`] order.
+    /// The gradient of the last [`Mlp32Batch::loss_and_grads`], in `QNet::flat` order.
     pub fn grads(&self) -> &[f32] {
         &self.grads
     }
 
-    /// Copies the parameters of `net` (same shape) in, rounded to f32.
-    pub fn load_qnet(&mut self, net: &QNet) {
-        assert_eq!((net.inputs(), net.hidden()), (self.inputs, self.hidden), "network shape");
-        for (p, v) in self.params.iter_mut().zip(net.flat()) {
-            *p = v as f32;
-        }
-    }
-
-    /// The parameters as a [`QNet`] (exact: every f32 is an f64).
-    pub fn to_qnet(&self) -> QNet {
-        let flat: Vec<f64> = self.params.iter().map(|&v| v as f64).collect();
-        QNet::from_flat(self.inputs, self.hidden, &flat).expect("params has param_count entries")
-    }
-
-    /// The last gradient as the f64 [`Grads`] of [`QNet::loss_and_grads`], for its optimiser.
-    pub fn grads_f64(&self) -> Grads {
-        let (h, n1) = (self.hidden, self.inputs * self.hidden);
-        let g: Vec<f64> = self.grads.iter().map(|&v| v as f64).collect();
-        Grads {
-            w1: DMatrix::from_column_slice(h, self.inputs, &g[..n1]),
-            b1: DVector::from_column_slice(&g[n1..n1 + h]),
-            w2: DVector::from_column_slice(&g[n1 + h..n1 + 2 * h]),
-            b2: g[n1 + 2 * h],
-        }
-    }
-
-    /// Mean squared error of the batch and its gradient, as [`QNet::loss_and_grads`] (eq. 3).
+    /// Mean squared error of the batch and its gradient, as `QNet::loss_and_grads` (eq. 3).
     ///
     /// `xs` is input-major, `xs[i * n + j]` input `i` of sample `j`, with `n = ys.len()` the
-    /// batch size. The gradient is flat in [`QNet::flat`] order. An empty batch has a NaN loss
+    /// batch size. The gradient is flat in `QNet::flat` order. An empty batch has a NaN loss
     /// and a zero gradient, as in f64.
     pub fn loss_and_grads(&mut self, xs: &[f32], ys: &[f32]) -> (f64, &[f32]) {
         let n = ys.len();
@@ -1012,12 +977,48 @@ mod tests {
     use super::*;
     use crate::rng::Rng;
 
-    /// A random batch, input-major in f32, and the same values column-per-sample in f64.
-    fn batch(rng: &mut Rng, inputs: usize, n: usize) -> (Vec<f32>, Vec<f32>, DMatrix<f64>, Vec<f64>) {
+    /// A random batch, input-major in f32.
+    fn batch(rng: &mut Rng, inputs: usize, n: usize) -> (Vec<f32>, Vec<f32>) {
         let xs: Vec<f32> = (0..inputs * n).map(|_| rng.range(0.0, 3.0) as f32).collect();
         let ys: Vec<f32> = (0..n).map(|_| rng.range(-1.0, 1.0) as f32).collect();
-        let xm = DMatrix::from_fn(inputs, n, |i, j| xs[i * n + j] as f64);
-        (xs, ys.clone(), xm, ys.iter().map(|&v| v as f64).collect())
+        (xs, ys)
+    }
+
+    /// Random parameters as a paper network starts (W1 ~ N(0, 1/inputs), w2 ~ N(0, 1/hidden),
+    /// zero biases), in `QNet::flat` order.
+    fn random_params(rng: &mut Rng, inputs: usize, hidden: usize) -> Vec<f32> {
+        let (s1, s2) = (1.0 / (inputs as f64).sqrt(), 1.0 / (hidden as f64).sqrt());
+        let mut p: Vec<f64> = (0..inputs * hidden).map(|_| s1 * rng.normal()).collect();
+        p.extend(std::iter::repeat_n(0.0, hidden));
+        p.extend((0..hidden).map(|_| s2 * rng.normal()));
+        p.push(0.0);
+        p.iter().map(|&v| v as f32).collect()
+    }
+
+    /// The loss and gradient in f64 sample by sample, as `QNet::loss_and_grads` defines them:
+    /// e = w2 . tanh(W1 x + b1) + b2 - y, loss = mean e^2.
+    fn reference(inputs: usize, hidden: usize, params: &[f32], xs: &[f32], ys: &[f32]) -> (f64, Vec<f64>) {
+        let p: Vec<f64> = params.iter().map(|&v| v as f64).collect();
+        let (n, n1) = (ys.len(), inputs * hidden);
+        let (w1, b1, w2, b2) = (&p[..n1], &p[n1..n1 + hidden], &p[n1 + hidden..n1 + 2 * hidden], p[n1 + 2 * hidden]);
+        let (mut loss, mut g) = (0.0, vec![0.0; p.len()]);
+        for (j, &y) in ys.iter().enumerate() {
+            let x = |i: usize| xs[i * n + j] as f64;
+            let act: Vec<f64> = (0..hidden).map(|h| (b1[h] + (0..inputs).map(|i| w1[i * hidden + h] * x(i)).sum::<f64>()).tanh()).collect();
+            let e = b2 + act.iter().zip(w2).map(|(a, w)| a * w).sum::<f64>() - y as f64;
+            loss += e * e;
+            let dq = 2.0 * e / n as f64;
+            for h in 0..hidden {
+                let dpre = w2[h] * dq * (1.0 - act[h] * act[h]);
+                for i in 0..inputs {
+                    g[i * hidden + h] += dpre * x(i);
+                }
+                g[n1 + h] += dpre;
+                g[n1 + hidden + h] += act[h] * dq;
+            }
+            g[n1 + 2 * hidden] += dq;
+        }
+        (loss / n as f64, g)
     }
 
     /// The kernels this CPU runs.
@@ -1029,17 +1030,16 @@ mod tests {
     /// gradient of that block, and the relative error of the loss.
     fn errors(inputs: usize, hidden: usize, n: usize, seed: u64, kernel: Kernel) -> ([f64; 4], f64) {
         let mut rng = Rng::new(seed);
-        let net = QNet::random(inputs, hidden, &mut rng);
         // non-zero biases, so that b1 and b2 are exercised too
-        let flat: Vec<f64> = net.flat().iter().map(|&v| v + 0.1 * rng.normal()).collect();
-        let net = QNet::from_flat(inputs, hidden, &flat).unwrap();
-        let (xs, ys, xm, y64) = batch(&mut rng, inputs, n);
-        let mut fit = Mlp32Batch::from_qnet(&net);
+        let params: Vec<f32> = random_params(&mut rng, inputs, hidden).iter().map(|&v| (v as f64 + 0.1 * rng.normal()) as f32).collect();
+        let (xs, ys) = batch(&mut rng, inputs, n);
+        // the reference sees the same f32 weights, so that only the kernel's error counts
+        let (l64, g64) = reference(inputs, hidden, &params, &xs, &ys);
+        let mut fit = Mlp32Batch::from_flat(inputs, hidden, params).unwrap();
         assert!(fit.set_kernel(kernel));
-        // the reference sees the same f32-rounded weights, so that only the kernel's error counts
-        let (l64, g64) = fit.to_qnet().loss_and_grads(&xm, &y64);
         let (l32, g32) = fit.loss_and_grads(&xs, &ys);
-        let reference = [g64.w1.as_slice(), g64.b1.as_slice(), g64.w2.as_slice(), std::slice::from_ref(&g64.b2)];
+        let n1 = inputs * hidden;
+        let reference = [&g64[..n1], &g64[n1..n1 + hidden], &g64[n1 + hidden..n1 + 2 * hidden], &g64[n1 + 2 * hidden..]];
         let mut at = 0;
         let mut worst = [0.0; 4];
         for (w, r) in worst.iter_mut().zip(reference) {
@@ -1076,11 +1076,11 @@ mod tests {
     #[test]
     fn deterministic_and_reusable() {
         let mut rng = Rng::new(7);
-        let net = QNet::random(12, 10, &mut rng);
-        let (xs, ys, _, _) = batch(&mut rng, 12, 64);
-        let (xs2, ys2, _, _) = batch(&mut rng, 12, 37);
+        let params = random_params(&mut rng, 12, 10);
+        let (xs, ys) = batch(&mut rng, 12, 64);
+        let (xs2, ys2) = batch(&mut rng, 12, 37);
         for kernel in kernels() {
-            let mut a = Mlp32Batch::from_qnet(&net);
+            let mut a = Mlp32Batch::from_flat(12, 10, params.clone()).unwrap();
             assert!(a.set_kernel(kernel));
             let (la, ga) = a.loss_and_grads(&xs, &ys);
             let ga = ga.to_vec();
@@ -1089,7 +1089,7 @@ mod tests {
             let (lb, gb) = a.loss_and_grads(&xs, &ys);
             assert_eq!(la.to_bits(), lb.to_bits());
             assert!(ga.iter().zip(gb).all(|(x, y)| x.to_bits() == y.to_bits()));
-            let mut fresh = Mlp32Batch::from_qnet(&net);
+            let mut fresh = Mlp32Batch::from_flat(12, 10, params.clone()).unwrap();
             assert!(fresh.set_kernel(kernel));
             let (lc, gc) = fresh.loss_and_grads(&xs, &ys);
             assert_eq!(la.to_bits(), lc.to_bits());
@@ -1140,7 +1140,7 @@ mod tests {
 
     #[test]
     fn empty_batch_and_bad_lengths() {
-        let mut fit = Mlp32Batch::from_qnet(&QNet::random(4, 3, &mut Rng::new(1)));
+        let mut fit = Mlp32Batch::from_flat(4, 3, random_params(&mut Rng::new(1), 4, 3)).unwrap();
         let (loss, g) = fit.loss_and_grads(&[], &[]);
         assert!(loss.is_nan() && g.iter().all(|&v| v == 0.0));
         assert!(Mlp32Batch::from_flat(4, 3, vec![0.0; 21]).is_none());
@@ -1151,18 +1151,7 @@ mod tests {
     #[test]
     #[should_panic(expected = "xs holds inputs x batch values")]
     fn inputs_must_fill_the_batch() {
-        let mut fit = Mlp32Batch::from_qnet(&QNet::random(4, 3, &mut Rng::new(1)));
+        let mut fit = Mlp32Batch::from_flat(4, 3, random_params(&mut Rng::new(1), 4, 3)).unwrap();
         fit.loss_and_grads(&[0.0; 7], &[0.0; 2]);
-    }
-
-    #[test]
-    fn round_trips_to_qnet() {
-        let net = QNet::random(12, 10, &mut Rng::new(3));
-        let fit = Mlp32Batch::from_qnet(&net);
-        let back = fit.to_qnet();
-        assert!(net.flat().iter().zip(back.flat()).all(|(a, b)| (a - b).abs() <= 1e-7 * a.abs()));
-        let mut again = Mlp32Batch::from_qnet(&QNet::random(12, 10, &mut Rng::new(5)));
-        again.load_qnet(&back);
-        assert_eq!(again.params(), fit.params());
     }
 }
