@@ -3,9 +3,8 @@
 //! kernel and an f64 optimiser.
 
 use super::optim::Optimiser;
-use crate::kernels::mlp32::Mlp32Batch;
 use crate::model::{self, HerdingParams, Rng, TargetKind, TrainParams};
-use crate::nets::QNet;
+use crate::nets::{Grads, QNet};
 use serde::{Deserialize, Serialize};
 
 /// A training sample: input, the partial label, and the input to bootstrap from (if any).
@@ -124,7 +123,7 @@ impl Paper {
         let batch = t.batch;
         let mut xs = vec![0.0f32; inputs * batch];
         let mut ys = vec![0.0f32; batch];
-        let mut fast = Mlp32Batch::from_qnet(&self.net);
+        let mut fast = self.net.to_mlp32();
         let mut total = 0.0;
         for _ in 0..t.fit_steps {
             for (j, y) in ys.iter_mut().enumerate() {
@@ -138,9 +137,9 @@ impl Paper {
                         _ => 0.0,
                     }) as f32;
             }
-            fast.load_qnet(&self.net);
+            self.net.load_into_mlp32(&mut fast);
             let (loss, _) = fast.loss_and_grads(&xs, &ys);
-            self.opt.step(&mut self.net, &fast.grads_f64());
+            self.opt.step(&mut self.net, &Grads::from_mlp32(&fast));
             total += loss;
         }
         total / t.fit_steps.max(1) as f64
