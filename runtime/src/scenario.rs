@@ -20,7 +20,7 @@ pub use fields::InvalidField;
 pub use hosts::{HostsParams, RemoteHost};
 pub use reference::reference;
 
-use agents::params::{HerdingParams, TrainParams};
+use agents::model::{HerdingParams, TrainParams};
 use agents::policy::PolicySpec;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -348,13 +348,13 @@ impl Scenario {
     /// rules between fields; the error names the field as `section.field`.
     pub fn validate(&self) -> Result<(), InvalidField> {
         fields::check(self)?;
-        fn prefix(section: &'static str) -> impl Fn(agents::params::InvalidParam) -> InvalidField {
+        fn prefix(section: &'static str) -> impl Fn(agents::model::InvalidParam) -> InvalidField {
             move |e| InvalidField { field: format!("{section}.{}", e.field), ..e.into() }
         }
         self.herding.validate().map_err(prefix("herding"))?;
         self.train.validate().map_err(prefix("train"))?;
         let invalid = |field: &str, value: String, expected: &str| InvalidField { field: field.into(), value, expected: expected.into() };
-        if self.run.visibility == Visibility::Delta && self.run.training && self.train.network != agents::params::NetworkKind::Team {
+        if self.run.visibility == Visibility::Delta && self.run.training && self.train.network != agents::model::NetworkKind::Team {
             return Err(invalid(
                 "run.visibility",
                 "\"delta\"".to_string(),
@@ -388,11 +388,11 @@ impl Scenario {
     }
 
     /// The leaders' policy as a run of this scenario plays it: with `visibility = "delta"`
-    /// each leader decides from its own view only (`agents::team::decentralised`: the view is
+    /// each leader decides from its own view only (`agents::policy::decentralised`: the view is
     /// built first and is all the policy is given), else from the whole state.
     pub fn leader_policy(&self) -> Result<Box<dyn agents::policy::Policy + Send>, String> {
         match self.run.visibility {
-            Visibility::Delta => agents::team::decentralised(&self.run.policy, &self.herding),
+            Visibility::Delta => agents::policy::decentralised(&self.run.policy, &self.herding),
             Visibility::Full => self.run.policy.build(&self.herding),
         }
     }
@@ -424,7 +424,7 @@ mod tests {
         for (file, change) in [
             ("sorted.toml", TrainParams { sort_followers: true, ..TrainParams::paper() }),
             ("replay.toml", TrainParams { replay_capacity: 50_000, ..TrainParams::paper() }),
-            ("bootstrapped.toml", TrainParams { target: agents::params::TargetKind::Bootstrapped, ..TrainParams::paper() }),
+            ("bootstrapped.toml", TrainParams { target: agents::model::TargetKind::Bootstrapped, ..TrainParams::paper() }),
         ] {
             assert_eq!(Scenario::load(Some(&dir.join(file))).unwrap().train, change, "{file}");
         }

@@ -3,9 +3,9 @@
 //! grid of [`Layout`], walls, anchor, success circle and start regions, the robots' looks) and
 //! the viewer layout.
 
-use crate::rr;
 use crate::layout::Layout;
-use agents::params::HerdingParams;
+use crate::rr;
+use agents::model::HerdingParams;
 use rr::RecordingStream;
 
 /// The entity paths the recorder logs to.
@@ -325,12 +325,20 @@ mod tests {
     fn no_arenas_drawings_run_into_another_arena() {
         use crate::layout::{first_overlap, inside};
         let paper = HerdingParams::default();
-        let inner = agents::params::Region { min: [0.2, 0.1], max: [0.8, 0.4] };
+        let inner = agents::model::Region { min: [0.2, 0.1], max: [0.8, 0.4] };
         let cases = [
             paper.clone(),
             // a delta larger than the arena, a tall thin arena, leaders faster than delta per tick
             HerdingParams { width: 1.0, height: 0.5, delta: 2.0, follower_start: inner, leader_start: inner, ..paper.clone() },
-            HerdingParams { width: 1.0, height: 6.0, delta: 0.3, anchor: [0.5, 3.0], follower_start: inner, leader_start: inner, ..paper.clone() },
+            HerdingParams {
+                width: 1.0,
+                height: 6.0,
+                delta: 0.3,
+                anchor: [0.5, 3.0],
+                follower_start: inner,
+                leader_start: inner,
+                ..paper.clone()
+            },
             HerdingParams { leader_speed: 3.0, delta: 0.5, ..paper.clone() },
         ];
         for p in &cases {

@@ -5,7 +5,7 @@
 //! headings' length u_l dt and the robots' radius, plus the widest line), and the cells are a
 //! tenth of the arena's larger side apart. All of it follows from the scenario's parameters.
 
-use agents::params::HerdingParams;
+use agents::model::HerdingParams;
 
 /// Wider than the radius of any line the recorder draws (the walls' 12 mm).
 const LINE_MARGIN: f64 = 0.02;

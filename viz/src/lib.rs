@@ -92,10 +92,10 @@ pub mod viewer;
 pub use args::{default_recording, Args, Priority, DEFAULT_CONNECT_URL};
 pub use entities::{edge_radius, graph_edges, paths, value_colour};
 pub use error::RecorderError;
+pub use layout::Layout;
 pub use ports::{commands_of, open_ports, Ports};
 pub use record::{Metrics, Recorder, State, FLUSH_AFTER, FLUSH_ROWS, RUN_FLUSH_AFTER};
 pub use stats::{cpu_ms, Ending, RecorderStats, StatsFile};
-pub use layout::Layout;
 pub use threads::{set_priority, POLL};
 pub use viewer::{open_stream, viewer_url};
 

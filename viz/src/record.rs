@@ -10,7 +10,7 @@ use crate::columns::{ArenaColumns, At};
 use crate::entities::{self, paths};
 use crate::rr;
 use crate::stats::RecorderStats;
-use agents::params::HerdingParams;
+use agents::model::HerdingParams;
 use frames::Frame;
 use rr::RecordingStream;
 use runtime::msg::{ArenaMetrics, Command, MetricsHeader, Pose, StateHeader};

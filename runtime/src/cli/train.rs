@@ -124,7 +124,7 @@ pub fn train(a: TrainArgs) -> Result<(), CliError> {
         print_training(&done);
     }
     if !a.no_eval {
-        let model = agents::qnet::QModel::load(&done.qnet)?;
+        let model = agents::nets::QModel::load(&done.qnet)?;
         let name = done.qnet.display().to_string();
         let mut policy = Greedy::new(model, s.herding.clone(), name.clone()).map_err(anyhow::Error::msg)?;
         let r = evaluate(&s.herding, &mut policy, &EvalConfig { episodes: 1000, horizon: s.herding.horizon, seed: 0 });
@@ -179,7 +179,7 @@ fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<TrainSummary, CliErr
     let mut recent = std::collections::VecDeque::new();
     let mut curve = curve_in.map(|d| ProgressLog::open(&d.progress(), 0)).transpose()?;
     let mut failed = None;
-    let learner = agents::train::train_in_process(&s.herding, &s.train, s.seed, s.run.arenas, |fit| {
+    let learner = agents::learn::train_in_process(&s.herding, &s.train, s.seed, s.run.arenas, |fit| {
         if let Some(c) = curve.as_mut().filter(|_| failed.is_none()) {
             failed = c.push(&ProgressRow::of(fit, started.elapsed().as_secs_f64())).err();
         }

@@ -9,7 +9,7 @@
 //! episode appears twice and the rows stay in episode order.
 
 use super::RunDirError;
-use agents::learner::FitReport;
+use agents::learn::FitReport;
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::path::{Path, PathBuf};

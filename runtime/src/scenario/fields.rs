@@ -6,7 +6,7 @@
 //! arena, a robot id below the number of robots, ...) are checked in code and named in `note`.
 
 use super::{Mode, Scenario};
-use agents::params::{NetworkKind, TargetKind};
+use agents::model::{NetworkKind, TargetKind};
 use std::fmt;
 
 /// What a field holds, as written in TOML.
@@ -187,8 +187,8 @@ impl fmt::Display for InvalidField {
 
 impl std::error::Error for InvalidField {}
 
-impl From<agents::params::InvalidParam> for InvalidField {
-    fn from(e: agents::params::InvalidParam) -> Self {
+impl From<agents::model::InvalidParam> for InvalidField {
+    fn from(e: agents::model::InvalidParam) -> Self {
         Self { field: e.field, value: e.value, expected: e.expected.to_string() }
     }
 }

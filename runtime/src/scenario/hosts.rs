@@ -1,7 +1,7 @@
 //! `[hosts]` of a scenario: the robot hosts a run spreads its robots over, where each robot
 //! runs, and the checks of names, endpoints and that placement.
 
-use agents::params::InvalidParam;
+use agents::model::InvalidParam;
 use serde::{Deserialize, Serialize};
 
 /// `[hosts]`: the hosts a run's robots run on beside the world's own. The world, the
