@@ -9,8 +9,7 @@
 //! and the world reproduces [`agents::model::step`] up to f32 rounding.
 //!
 //! ```
-//! use agents::model::{follower_velocity, leader_velocity, ArenaState};
-//! use agents::model::HerdingParams;
+//! use agents::model::{follower_velocity, leader_velocity, ArenaState, HerdingParams};
 //! use physics::{PhysicsConfig, RapierArena};
 //!
 //! let p = HerdingParams::default();

@@ -402,8 +402,8 @@ mod tests {
         assert_eq!(trained_fingerprint(&h, &t, 2), 13269136489627370796, "odd shapes");
     }
 
-    /// The team learner's updates and validations are bit for bit those of the code it was
-    /// written with, before the two learners were one (on x86-64 with FMA).
+    /// The team learner's updates and validations are bit for bit those of the recorded
+    /// reference (on x86-64 with FMA, as above).
     #[test]
     fn team_fits_are_bit_for_bit_those_of_the_reference() {
         if !reference_machine() {

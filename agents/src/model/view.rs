@@ -57,13 +57,9 @@ impl LeaderView {
 mod tests {
     use super::*;
 
-    fn team(leaders: usize, followers: usize) -> HerdingParams {
-        HerdingParams { leaders, followers, ..Default::default() }
-    }
-
     #[test]
     fn a_view_holds_what_is_within_delta_only() {
-        let p = team(3, 4);
+        let p = HerdingParams { leaders: 3, followers: 4, ..Default::default() };
         let s = ArenaState {
             leaders: vec![[1.0, 1.0], [2.4, 1.0], [2.6, 1.0]],
             followers: vec![[1.0, 2.0], [2.5, 1.0], [2.6, 1.9], [0.0, 0.0]],

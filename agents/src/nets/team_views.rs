@@ -54,7 +54,7 @@ pub struct TeamViews {
     pub n: usize,
     /// Every view's follower rows, one after the other ([`TEAM_FOLLOWER_FEATURES`] each).
     pub follower_rows: Vec<f32>,
-    /// Where view b's followers start (in rows): view b has rows follower_start[b]..follower_start[b + 1].
+    /// Where view b's followers start (in rows): view b has rows `follower_start[b]..follower_start[b + 1]`.
     pub follower_start: Vec<usize>,
     /// Every view's leader rows ([`TEAM_LEADER_FEATURES`] each).
     pub leader_rows: Vec<f32>,

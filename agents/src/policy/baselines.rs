@@ -2,8 +2,7 @@
 //! several leaders with full sight the split of the flock.
 
 use super::rule::Policy;
-use crate::model::argmax;
-use crate::model::{self, argmin, ArenaState, HerdingParams, Rng, Vec2, HEADINGS};
+use crate::model::{self, argmax, argmin, ArenaState, HerdingParams, Rng, Vec2, HEADINGS};
 
 /// The one-step greedy baseline with the known model: the heading that gives the lowest
 /// J(t+2) (followers answer a leader's move a tick later), other leaders assumed to stand still.
@@ -262,13 +261,9 @@ mod tests {
         }
     }
 
-    fn team(leaders: usize, followers: usize) -> HerdingParams {
-        HerdingParams { leaders, followers, ..Default::default() }
-    }
-
     #[test]
     fn split_gives_every_follower_to_one_leader() {
-        let p = team(3, 10);
+        let p = HerdingParams { leaders: 3, followers: 10, ..Default::default() };
         let mut rng = Rng::new(2);
         let s = ArenaState::random(&p, &mut rng);
         let split = Split::new(p.clone());

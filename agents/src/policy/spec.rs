@@ -123,7 +123,7 @@ impl PolicySpec {
 }
 
 /// The policy of `spec` with every leader deciding from its own view only: the view is built
-/// first ([`leader_view`]) and it is all the policy is given ([`Decentralised`]). A team
+/// first ([`crate::model::leader_view`]) and it is all the policy is given ([`Decentralised`]). A team
 /// Q-network acts on the view as it is ([`TeamGreedy`], an empty view included); any other
 /// policy of whole states acts on the view as a state of its own, and heads for the arena's
 /// centre while it sees no follower ([`InView`]). A Q-network of another kind needs every
@@ -152,13 +152,9 @@ mod tests {
     use super::*;
     use crate::model::{leader_view, ArenaState, Rng, HEADINGS};
 
-    fn team(leaders: usize, followers: usize) -> HerdingParams {
-        HerdingParams { leaders, followers, ..Default::default() }
-    }
-
     #[test]
     fn the_team_baselines_are_policy_specs() {
-        let p = team(2, 10);
+        let p = HerdingParams { leaders: 2, followers: 10, ..Default::default() };
         let s = ArenaState::random(&p, &mut Rng::new(4));
         for name in ["split", "greedy-view", "drive-view"] {
             let spec: PolicySpec = name.parse().unwrap();

@@ -117,13 +117,9 @@ mod tests {
     use crate::nets::{TeamActivations, TeamViews};
     use crate::policy::OneStep;
 
-    fn team(leaders: usize, followers: usize) -> HerdingParams {
-        HerdingParams { leaders, followers, ..Default::default() }
-    }
-
     #[test]
     fn a_view_with_nothing_in_sight() {
-        let p = team(2, 2);
+        let p = HerdingParams { leaders: 2, followers: 2, ..Default::default() };
         let s = ArenaState { leaders: vec![[0.1, 0.1], [2.9, 1.9]], followers: vec![[2.9, 0.1], [0.1, 1.95]] };
         let v = leader_view(&s, 0, &p);
         assert!(v.followers.is_empty() && v.leaders.is_empty());
@@ -152,7 +148,7 @@ mod tests {
     /// moves, and change when one inside does.
     #[test]
     fn a_leader_ignores_what_it_cannot_see() {
-        let p = team(2, 6);
+        let p = HerdingParams { leaders: 2, followers: 6, ..Default::default() };
         let mut rng = Rng::new(7);
         let net = TeamNet::random(16, 32, &mut rng);
         let s = ArenaState {
