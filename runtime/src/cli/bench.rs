@@ -7,7 +7,7 @@ use clap::{Args, ValueEnum};
 pub fn about() -> String {
     let names: Vec<String> =
         BenchWhat::value_variants().iter().filter_map(|w| w.to_possible_value()).map(|v| format!("`{}`", v.get_name())).collect();
-    format!("Measure speed: {} (`swarm bench --help` says what each measures).", names.join(", "))
+    format!("Measure speed: {} (`swarm bench --help` says what each measures)", names.join(", "))
 }
 
 /// `swarm bench`.

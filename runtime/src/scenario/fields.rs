@@ -395,15 +395,16 @@ mod tests {
     /// The default scenario with every optional part present: one fault, `[hosts]` with a
     /// secret and one remote host with an endpoint.
     fn full() -> Scenario {
-        let mut s = Scenario::default();
-        s.faults = vec![Fault { target: "learner".into(), kind: FaultKind::Stall, at: 3, duration_ms: 5, ticks: 1 }];
-        s.hosts = Some(HostsParams {
-            listen: vec!["tcp/127.0.0.1:7447".into()],
-            secret: Some("secret".into()),
-            remote: vec![RemoteHost { name: "b".into(), robots: vec![1], count: 0, endpoint: Some("tcp/127.0.0.2:7447".into()) }],
-            ..HostsParams::default()
-        });
-        s
+        Scenario {
+            faults: vec![Fault { target: "learner".into(), kind: FaultKind::Stall, at: 3, duration_ms: 5, ticks: 1 }],
+            hosts: Some(HostsParams {
+                listen: vec!["tcp/127.0.0.1:7447".into()],
+                secret: Some("secret".into()),
+                remote: vec![RemoteHost { name: "b".into(), robots: vec![1], count: 0, endpoint: Some("tcp/127.0.0.2:7447".into()) }],
+                ..HostsParams::default()
+            }),
+            ..Scenario::default()
+        }
     }
 
     /// Every leaf path of a TOML value (`[]` for arrays of tables).

@@ -97,9 +97,11 @@ fn default(f: &Field, defaults: &toml::Value) -> String {
 /// The default scenario with one `[[faults]]` and one `[[hosts.remote]]` entry of default
 /// fields, as TOML: where the defaults are read from.
 fn defaults() -> toml::Value {
-    let mut s = Scenario::default();
-    s.hosts = Some(HostsParams { remote: vec![RemoteHost::default()], ..HostsParams::default() });
-    s.faults = vec![Fault { target: String::new(), kind: FaultKind::Kill, at: 0, duration_ms: 0, ticks: super::one() }];
+    let s = Scenario {
+        hosts: Some(HostsParams { remote: vec![RemoteHost::default()], ..HostsParams::default() }),
+        faults: vec![Fault { target: String::new(), kind: FaultKind::Kill, at: 0, duration_ms: 0, ticks: super::one() }],
+        ..Scenario::default()
+    };
     toml::Value::try_from(&s).unwrap_or_else(|e| toml::Value::String(format!("the default scenario is no TOML: {e}")))
 }
 
