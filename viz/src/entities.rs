@@ -3,8 +3,8 @@
 //! grid of [`Layout`], walls, anchor, success circle and start regions, the robots' looks) and
 //! the viewer layout.
 
-use crate::rr;
 use crate::layout::Layout;
+use crate::rr;
 use agents::params::HerdingParams;
 use rr::RecordingStream;
 
@@ -15,6 +15,10 @@ pub mod paths {
     /// The arena's root (its transform).
     pub fn arena(a: usize) -> String {
         format!("arena/{a}")
+    }
+    /// The arena's cell of the grid: the space its drawings may take.
+    pub fn cell(a: usize) -> String {
+        format!("arena/{a}/cell")
     }
     /// The arena's walls.
     pub fn walls(a: usize) -> String {
@@ -84,6 +88,9 @@ const START_ALPHA: u8 = 90;
 pub(crate) const NO_VALUE: [u8; 3] = [150, 150, 150];
 /// The walls' line radius, metres (the widest line drawn).
 const WALL_RADIUS: f32 = 0.012;
+/// The outline of an arena's cell: faint and thin.
+const CELL: [u8; 4] = [90, 90, 90, 70];
+const CELL_RADIUS: f32 = 0.004;
 /// Points of the success circle (before the parts outside the arena are cut).
 const CIRCLE_POINTS: usize = 96;
 
@@ -147,6 +154,13 @@ pub(crate) fn walls(p: &HerdingParams) -> [[f32; 2]; 5] {
     [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h], [0.0, 0.0]].map(pt)
 }
 
+/// The outline of the arena's cell of `layout`, in the arena's frame: its walls `layout.reach`
+/// further out on every side.
+pub(crate) fn cell_outline(p: &HerdingParams, layout: &Layout) -> [[f32; 2]; 5] {
+    let (r, w, h) = (layout.reach, p.width, p.height);
+    [[-r, -r], [w + r, -r], [w + r, h + r], [-r, h + r], [-r, -r]].map(pt)
+}
+
 /// The success circle around the anchor, as a closed strip of [`CIRCLE_POINTS`] segments
 /// without the points outside the arena.
 pub(crate) fn success_circle(p: &HerdingParams) -> Vec<[f32; 2]> {
@@ -182,6 +196,8 @@ fn log_arena(rec: &RecordingStream, p: &HerdingParams, layout: &Layout, a: usize
     // arena frame -> view: its cell of the grid, y up (rerun's 2D views have y down)
     let t = layout.translation(a);
     rec.log_static(paths::arena(a), &rr::Transform3D::from_translation_scale([t[0] as f32, t[1] as f32, 0.0], [1.0, -1.0, 1.0]))?;
+    // the cell's outline also makes the viewer frame every cell whole, whatever is drawn at the time
+    rec.log_static(paths::cell(a), &rr::LineStrips2D::new([cell_outline(p, layout)]).with_colors([rgba(CELL)]).with_radii([CELL_RADIUS]))?;
     rec.log_static(paths::walls(a), &rr::LineStrips2D::new([walls(p)]).with_colors([rgb(WALL)]).with_radii([WALL_RADIUS]))?;
     rec.log_static(paths::anchor(a), &rr::Points2D::new([pt(p.anchor)]).with_colors([rgb(ANCHOR)]).with_radii([0.035f32]))?;
     rec.log_static(
@@ -249,8 +265,8 @@ mod tests {
     #[test]
     fn entity_paths() {
         assert_eq!(
-            [paths::arena(2), paths::walls(2), paths::anchor(2), paths::success_radius(2)],
-            ["arena/2", "arena/2/walls", "arena/2/anchor", "arena/2/success_radius"]
+            [paths::arena(2), paths::cell(2), paths::walls(2), paths::anchor(2), paths::success_radius(2)],
+            ["arena/2", "arena/2/cell", "arena/2/walls", "arena/2/anchor", "arena/2/success_radius"]
         );
         assert_eq!([paths::start(0, "leaders"), paths::start(1, "followers")], ["arena/0/start/leaders", "arena/1/start/followers"]);
         assert_eq!([paths::leaders(3), paths::followers(3), paths::graph(3)], ["arena/3/leaders", "arena/3/followers", "arena/3/graph"]);
@@ -330,7 +346,15 @@ mod tests {
             paper.clone(),
             // a delta larger than the arena, a tall thin arena, leaders faster than delta per tick
             HerdingParams { width: 1.0, height: 0.5, delta: 2.0, follower_start: inner, leader_start: inner, ..paper.clone() },
-            HerdingParams { width: 1.0, height: 6.0, delta: 0.3, anchor: [0.5, 3.0], follower_start: inner, leader_start: inner, ..paper.clone() },
+            HerdingParams {
+                width: 1.0,
+                height: 6.0,
+                delta: 0.3,
+                anchor: [0.5, 3.0],
+                follower_start: inner,
+                leader_start: inner,
+                ..paper.clone()
+            },
             HerdingParams { leader_speed: 3.0, delta: 0.5, ..paper.clone() },
         ];
         for p in &cases {
@@ -341,6 +365,21 @@ mod tests {
                     assert!(inside(*b, layout.cell(a)), "{arenas} arenas of {p:?}: arena {a} draws {b:?} outside {:?}", layout.cell(a));
                 }
                 assert_eq!(first_overlap(&drawn), None, "{arenas} arenas of {p:?}");
+                // each cell's outline is the cell, and two outlines do not meet
+                let line = f64::from(CELL_RADIUS);
+                let outlines: Vec<Bounds> = (0..arenas)
+                    .map(|a| {
+                        let (lo, hi) =
+                            bounds_of(cell_outline(p, &layout).map(|q| layout.to_view(a, [f64::from(q[0]), f64::from(q[1])]))).unwrap();
+                        let cell = layout.cell(a);
+                        assert!(
+                            (0..2).all(|k| (lo[k] - cell.0[k]).abs() < 1e-5 && (hi[k] - cell.1[k]).abs() < 1e-5),
+                            "{lo:?} {hi:?} {cell:?}"
+                        );
+                        ([lo[0] - line, lo[1] - line], [hi[0] + line, hi[1] + line])
+                    })
+                    .collect();
+                assert_eq!(first_overlap(&outlines), None, "{arenas} arenas of {p:?}");
             }
         }
         // the arenas side by side 0.4 m apart, as they were: a delta-disk crosses into the next

@@ -52,6 +52,7 @@
 //! |---|---|---|
 //! | `scenario` | `TextDocument` (the run's `scenario.toml`) | static |
 //! | `arena/<a>` | `Transform3D`: the arenas on a grid ([`Layout`]: a cell holds the arena and its leaders' delta-disks at the walls), y up | static |
+//! | `arena/<a>/cell` | `LineStrips2D`, faint: the arena's cell of the grid | static |
 //! | `arena/<a>/walls` | `LineStrips2D`, the arena rectangle | static |
 //! | `arena/<a>/anchor` | `Points2D` | static |
 //! | `arena/<a>/success_radius` | `LineStrips2D`, the circle of radius r (inside the arena) | static |
@@ -92,10 +93,10 @@ pub mod viewer;
 pub use args::{default_recording, Args, Priority, DEFAULT_CONNECT_URL};
 pub use entities::{edge_radius, graph_edges, paths, value_colour};
 pub use error::RecorderError;
+pub use layout::Layout;
 pub use ports::{commands_of, open_ports, Ports};
 pub use record::{Metrics, Recorder, State, FLUSH_AFTER, FLUSH_ROWS, RUN_FLUSH_AFTER};
 pub use stats::{cpu_ms, Ending, RecorderStats, StatsFile};
-pub use layout::Layout;
 pub use threads::{set_priority, POLL};
 pub use viewer::{open_stream, viewer_url};
 

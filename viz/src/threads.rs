@@ -4,9 +4,9 @@
 
 use crate::args::{Args, Priority};
 use crate::error::RecorderError;
-use crate::rr;
 use crate::ports::{Ports, Wake};
 use crate::record::{Recorder, FLUSH_AFTER};
+use crate::rr;
 use crate::stats::{Ending, RecorderStats};
 use crate::viewer::open_stream;
 use iceoryx2::prelude::*;

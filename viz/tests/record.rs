@@ -99,14 +99,17 @@ fn records_a_real_run_and_rerun_reads_it_back() {
         // static scene
         let layout = viz::Layout::new(&small_scenario().herding, ARENAS);
         for a in 0..ARENAS {
-            for e in ["walls", "anchor", "success_radius", "start/leaders", "start/followers"] {
+            for e in ["cell", "walls", "anchor", "success_radius", "start/leaders", "start/followers"] {
                 assert_eq!(summary.get(&format!("/arena/{a}/{e}")), Some(&1), "{name}: static /arena/{a}/{e}");
             }
             // each arena in its own cell of the grid, flipped so that y runs up
             let placed = static_row(&all, &format!("/arena/{a}"));
             let (t, scale) = (numbers(&placed["Transform3D:translation"]), numbers(&placed["Transform3D:scale"]));
             let want = layout.translation(a);
-            assert!(t.len() == 3 && close(t[0], want[0]) && close(t[1], want[1]) && t[2] == 0.0, "{name}: arena {a} at {t:?}, not {want:?}");
+            assert!(
+                t.len() == 3 && close(t[0], want[0]) && close(t[1], want[1]) && t[2] == 0.0,
+                "{name}: arena {a} at {t:?}, not {want:?}"
+            );
             assert_eq!(scale, [1.0, -1.0, 1.0], "{name}: arena {a}");
         }
         assert!(layout.translation(1)[0] - layout.translation(0)[0] >= 3.0 + 2.0 * 1.5, "{name}: the arenas are a delta-disk apart");
