@@ -52,6 +52,7 @@
 //! |---|---|---|
 //! | `scenario` | `TextDocument` (the run's `scenario.toml`) | static |
 //! | `arena/<a>` | `Transform3D`: the arenas on a grid ([`Layout`]: a cell holds the arena and its leaders' delta-disks at the walls), y up | static |
+//! | `arena/<a>/cell` | `LineStrips2D`, faint: the arena's cell of the grid | static |
 //! | `arena/<a>/walls` | `LineStrips2D`, the arena rectangle | static |
 //! | `arena/<a>/anchor` | `Points2D` | static |
 //! | `arena/<a>/success_radius` | `LineStrips2D`, the circle of radius r (inside the arena) | static |

@@ -99,7 +99,7 @@ fn records_a_real_run_and_rerun_reads_it_back() {
         // static scene
         let layout = viz::Layout::new(&small_scenario().herding, ARENAS);
         for a in 0..ARENAS {
-            for e in ["walls", "anchor", "success_radius", "start/leaders", "start/followers"] {
+            for e in ["cell", "walls", "anchor", "success_radius", "start/leaders", "start/followers"] {
                 assert_eq!(summary.get(&format!("/arena/{a}/{e}")), Some(&1), "{name}: static /arena/{a}/{e}");
             }
             // each arena in its own cell of the grid, flipped so that y runs up
