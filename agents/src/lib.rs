@@ -1,4 +1,4 @@
-//! The herding core every process of the swarm runs: the model of the spec, the Q-networks, the
+//! The herding core every process of the swarm runs: the model of docs/model.md, the Q-networks, the
 //! learners, the policies and baselines, and the evaluator. Plain Rust: no IPC, no physics
 //! engine, no rerun, so that tests, benchmarks and the robot processes share one implementation.
 #![warn(missing_docs)]

@@ -1,9 +1,9 @@
 //! The rapier2d world of the swarm: the walled arena, one disc per robot, the tick's substeps.
 //!
-//! A [`RapierArena`] holds one arena of the herding spec as a rapier2d simulation: four static
+//! A [`RapierArena`] holds one arena of the herding model (docs/model.md) as a rapier2d simulation: four static
 //! wall boxes around `[0, W] x [0, H]` and one dynamic body per robot (leaders first, then
-//! followers). Every tick the robots' commanded velocities are capped at the spec's speed limits,
-//! cleaned of NaN and infinity, passed through the spec's wall rule and integrated in substeps.
+//! followers). Every tick the robots' commanded velocities are capped at the model's speed limits,
+//! cleaned of NaN and infinity, passed through the model's wall rule and integrated in substeps.
 //! With collisions on, a deterministic correction pass then makes the invariants exact: no two
 //! discs overlap and every disc lies inside the arena. With collisions off the robots are points
 //! and the world reproduces [`agents::model::step`] up to f32 rounding.

@@ -1,4 +1,4 @@
-//! The evaluation room, the top of the crate: the evaluation protocol of the spec, run on any
+//! The evaluation room, the top of the crate: the evaluation protocol of docs/model.md, run on any
 //! policy (protocol.rs), and the tests that train and then evaluate.
 
 mod protocol;

@@ -1,4 +1,4 @@
-//! The evaluation protocol of the spec: held-out starts, greedy policies, success@T with a
+//! The evaluation protocol of docs/model.md: held-out starts, greedy policies, success@T with a
 //! Wilson interval, chi(T), J(T)/J(0) and the first tick at which every follower is herded.
 //!
 //! ```

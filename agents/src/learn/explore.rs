@@ -1,4 +1,4 @@
-//! The training exploration of the spec ([`Explorer`]): whole random episodes, else
+//! The training exploration of docs/model.md ([`Explorer`]): whole random episodes, else
 //! epsilon-greedy per tick, its randomness a pure function of (seed, episode, leader).
 
 use crate::model::{Rng, Stream, TrainParams, HEADINGS};

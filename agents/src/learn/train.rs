@@ -1,4 +1,4 @@
-//! The in-process training driver: runs the spec's training episodes, B arenas at a time, and
+//! The in-process training driver: runs the model's training episodes, B arenas at a time, and
 //! feeds every transition to a [`Learner`]. The robot and learner processes reproduce exactly
 //! what this driver does, so a run through processes can be checked against it.
 //!

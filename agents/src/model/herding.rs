@@ -1,4 +1,4 @@
-//! The herding model of the spec: follower repulsion (eq. 7), leader headings (eq. 8), the wall
+//! The herding model of docs/model.md: follower repulsion (eq. 7), leader headings (eq. 8), the wall
 //! rule, cost, reward and lambda-step labels, and the choice of a heading by its value. Plain
 //! data in, plain data out.
 //!

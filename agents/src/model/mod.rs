@@ -1,4 +1,4 @@
-//! The model room, the bottom of the crate: the herding model of the spec (its dynamics, cost
+//! The model room, the bottom of the crate: the herding model of docs/model.md (its dynamics, cost
 //! and reward), its parameters and those of training, the one random number generator, and the
 //! geometry every network and policy shares: the mirrored frame and a leader's view. Nothing
 //! here knows of networks, learners or policies.

@@ -1,7 +1,7 @@
-//! The constants of the herding spec, in one place ([`HerdingParams`]), and the check every
+//! The constants of the herding model (docs/model.md), in one place ([`HerdingParams`]), and the check every
 //! parameter set runs ([`InvalidParam`]).
 //!
-//! Every number of `shared/herding-spec.md` is a field here with the spec's value as its default;
+//! Every number of the herding model (docs/model.md) is a field here with the model's value as its default;
 //! scenario files (TOML) override them field by field and [`HerdingParams::validate`] names the
 //! first bad field and value.
 //!
@@ -56,7 +56,7 @@ pub struct HerdingParams {
     pub delta: f64,
     /// Leader speed u_l, m/s.
     pub leader_speed: f64,
-    /// Follower speed cap as a fraction of u_l (0.5 in the spec).
+    /// Follower speed cap as a fraction of u_l (0.5 in docs/model.md).
     pub follower_speed_factor: f64,
     /// Label horizon lambda, ticks.
     pub lambda: usize,

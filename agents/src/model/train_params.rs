@@ -51,7 +51,7 @@ pub enum NetworkKind {
     Team,
 }
 
-/// How the training protocol runs (paper section 2.3 and the spec's choices).
+/// How the training protocol runs (paper section 2.3 and the model's choices (docs/model.md)).
 ///
 /// The defaults are this project's learner (`network = "sets"`, `target = "greedy-n-step"`);
 /// [`TrainParams::paper`] is the paper's protocol exactly.
@@ -160,7 +160,7 @@ impl Default for TrainParams {
 }
 
 impl TrainParams {
-    /// The paper's protocol (section 2.3 and the spec): Monte Carlo lambda-return labels of the
+    /// The paper's protocol (section 2.3 and docs/model.md): Monte Carlo lambda-return labels of the
     /// exploring behaviour, every sample kept, the 2F+2L-10-1 network.
     pub fn paper() -> Self {
         Self {
