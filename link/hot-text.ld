@@ -48,7 +48,7 @@ SECTIONS
     *(.text._RNvCs*_7___rustc14___rust_dealloc)
     *(.text._ZN145_$LT$iceoryx2_cal..zero_copy_connection..common..details..Sender$LT$Storage$GT$$u20$as$u20$iceoryx2_cal..zero_copy_connection..ZeroCopySender$GT$13blocking_send17h*)
     *(.text._ZN8iceoryx24port7details13segment_state12SegmentState12payload_size17h*)
-    *(.text._ZN64_$LT$agents..policy..Drive$u20$as$u20$agents..policy..Policy$GT$7heading17h*)
+    *(.text._ZN81_$LT$agents..policy..baselines..Drive$u20$as$u20$agents..policy..rule..Policy$GT$7heading17h*)
     *(.text._RNvCs*_7___rustc11___rdl_alloc)
     /* world */
     *(.text._ZN7runtime5world4tick5serve17h*)
@@ -63,7 +63,7 @@ SECTIONS
     *(.text._ZN10serde_core3ser12SerializeMap15serialize_entry17h*)
     *(.text._ZN7runtime9transport5ports10WorldPorts13wait_commands17h*)
     *(.text._ZN8rapier2d8dynamics6solver20staged_island_solver7helpers112_$LT$impl$u20$rapier2d..dynamics..solver..contact_constraint..contact_constraints_set..ContactConstraintsSet$GT$27compute_generic_constraints17h*)
-    *(.text._ZN6agents5model6reward17h*)
+    *(.text._ZN6agents5model7herding6reward17h*)
     *(.text._ZN8rapier2d8geometry12narrow_phase11NarrowPhase22update_awake_body_mask17h*)
     *(.text._ZN8rapier2d8geometry12narrow_phase12solver_graph63_$LT$impl$u20$rapier2d..geometry..narrow_phase..NarrowPhase$GT$29maintain_solver_contact_graph17h*)
     *(.text._ZN106_$LT$core..iter..adapters..chain..Chain$LT$A$C$B$GT$$u20$as$u20$core..iter..traits..iterator..Iterator$GT$4fold17h*)
