@@ -99,6 +99,7 @@ const ZERO_IS_A_VALUE: &[&str] = &[
     "zenoh-ping",
     "zenoh-pong",
     "sizes",
+    "font",
 ];
 
 #[test]
@@ -108,7 +109,7 @@ fn every_flag_that_takes_a_number_has_a_range() {
         "eval" | "rollout" => "--policy drive",
         "bench" => "model",
         "echo" | "hz" => "r state",
-        "logs" | "stop" => "r",
+        "logs" | "stop" | "plot" => "r",
         "completions" => "bash",
         _ => "",
     };
