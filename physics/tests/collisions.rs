@@ -88,7 +88,7 @@ fn reset_separates_a_start_where_every_disc_is_at_one_point() {
 }
 
 /// Time per tick for 64 discs, collisions on, default substeps: driven into piles (the worst
-/// case) and wandering at spec speeds (few contacts). Run with
+/// case) and wandering at the model's speeds (few contacts). Run with
 /// `cargo test --release -p physics --test collisions -- --ignored --nocapture`.
 #[test]
 #[ignore]
