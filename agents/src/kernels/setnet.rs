@@ -1,5 +1,6 @@
 //! AVX-512 kernels of the set network's minibatch passes ([`crate::setnet`]), bit for bit the
-//! results of the `matrixmultiply::sgemm` calls and loops they replace.
+//! results of the `matrixmultiply::sgemm` calls and loops they replace: the checked entry
+//! points, each of which runs its kernel on pulp's AVX-512 token (`pulp::x86::V4`).
 //!
 //! Why the bits are the same: on a CPU with avx512f, `matrixmultiply` 0.3 (its default
 //! features) computes C = beta C + alpha A B with its 16 x 16 AVX-512 micro-kernel. For every
@@ -16,16 +17,40 @@
 //! fused). The one thing not reproduced is which NaN comes out where two NaNs meet (x86 passes
 //! on the first operand's payload): a network with a NaN is lost anyway.
 //!
-//! They are used only where [`available`] says so: avx512f detected (the condition on which
-//! `matrixmultiply` picks that kernel) and a probe against `sgemm` on shapes with partial tiles
-//! and two k-blocks agreeing to the bit; else the callers keep `sgemm`. The tests of
-//! [`crate::setnet`] compare every pass with the `sgemm` path bit for bit.
+//! They are used only where [`available`] says so: AVX-512 detected (x86-64-v4, which includes
+//! avx512f, the condition on which `matrixmultiply` picks that kernel) and a probe against
+//! `sgemm` on shapes with partial tiles and two k-blocks agreeing to the bit; else the callers
+//! keep `sgemm`. The tests of [`crate::setnet`] compare every pass with the `sgemm` path bit
+//! for bit.
+//!
+//! The kernels are written once over pulp's generic SIMD token where the operations have a
+//! generic form (the product's tiles: `gemm.rs`; the pooling: `pool.rs`; Adam: `adam.rs`),
+//! and for AVX-512 alone where they are permutes (`pairs.rs`). Nothing in them is fused that
+//! the width would change: an element's arithmetic is the same at any lane count. The entry
+//! points below check every operand's extent; the kernels read and write through pointers
+//! only inside it (`lanes.rs`, which checks each offset again in debug builds).
+
+#[cfg(target_arch = "x86_64")]
+mod adam;
+#[cfg(target_arch = "x86_64")]
+mod gemm;
+#[cfg(target_arch = "x86_64")]
+mod lanes;
+#[cfg(target_arch = "x86_64")]
+mod pairs;
+#[cfg(target_arch = "x86_64")]
+mod pool;
+#[cfg(target_arch = "x86_64")]
+mod probe;
+
+#[cfg(target_arch = "x86_64")]
+use pulp::x86::V4;
 
 /// Rows of B (columns of A) in one of `matrixmultiply`'s k-blocks for f32 (`S_KC`).
 pub(crate) const KC: usize = 256;
 
 /// Numbers per row of the embedding's input (the set network's follower features): the
-/// inner dimension [`gemm`] and [`embed_pool`] are specialised for.
+/// inner dimension [`gemm()`] and [`embed_pool()`] are specialised for.
 pub(crate) const FEATURES: usize = 8;
 
 /// Width of the output layer's rows (one value per heading): two rows fill a 16-lane vector.
@@ -36,7 +61,7 @@ pub(crate) fn available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         static OK: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        *OK.get_or_init(|| is_x86_feature_detected!("avx512f") && x86::probe())
+        *OK.get_or_init(|| V4::try_new().is_some_and(probe::probe))
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -44,12 +69,67 @@ pub(crate) fn available() -> bool {
     }
 }
 
+/// The AVX-512 token; panics unless [`available`].
+#[cfg(target_arch = "x86_64")]
+fn token() -> V4 {
+    assert!(available(), "the AVX-512 kernels are not available");
+    V4::try_new().expect("available() found AVX-512")
+}
+
+/// A kernel call on operands that its entry point has checked, for [`run`].
+#[cfg(target_arch = "x86_64")]
+trait OnV4 {
+    /// The call.
+    ///
+    /// # Safety
+    /// The operands are as the entry point that made `self` checks them.
+    unsafe fn run(self, s: V4);
+}
+
+/// Runs `kernel` with the AVX-512 token `s`, compiled with its features: pulp's `vectorize`
+/// enables them for `Call::call`, and everything below it is `#[inline(always)]` (a closure
+/// would be inlined only at the compiler's discretion, and compiled without the features if
+/// not).
+///
+/// # Safety
+/// As for [`OnV4::run`].
+#[cfg(target_arch = "x86_64")]
+unsafe fn run<K: OnV4>(s: V4, kernel: K) {
+    struct Call<K>(V4, K);
+    impl<K: OnV4> pulp::NullaryFnOnce for Call<K> {
+        type Output = ();
+        #[inline(always)]
+        fn call(self) {
+            // SAFETY: a `Call` is made only by `run`, whose caller vouches for the operands
+            unsafe { self.1.run(self.0) }
+        }
+    }
+    s.vectorize(Call(s, kernel))
+}
+
+/// Implements [`OnV4`] for each `$operands => $kernel`: the call `$kernel(token, operands)`.
+#[cfg(target_arch = "x86_64")]
+macro_rules! on_v4 {
+    ($($operands:ident => $kernel:ident),* $(,)?) => {$(
+        impl super::OnV4 for $operands<'_> {
+            #[inline(always)]
+            #[allow(unused_unsafe)]
+            unsafe fn run(self, s: pulp::x86::V4) {
+                // SAFETY: the promise of the caller of `run`
+                unsafe { $kernel(s, self) }
+            }
+        }
+    )*};
+}
+#[cfg(target_arch = "x86_64")]
+use on_v4;
+
 /// How the first k-block's chain `ab` of an element (row i, column j) becomes C.
 #[derive(Debug, Clone, Copy)]
 pub(crate) enum Init<'a> {
     /// C = ab (`sgemm` with beta 0).
     Zero,
-    /// C = bias[j] + ab (`sgemm` with beta 1 on rows filled with `bias`).
+    /// C = `bias[j]` + ab (`sgemm` with beta 1 on rows filled with `bias`).
     Bias(&'a [f32]),
 }
 
@@ -100,16 +180,15 @@ pub(crate) fn gemm(m: usize, k: usize, n: usize, a: Strided, b: &[f32], ldb: usi
         return;
     }
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: `available()` checked avx512f; the assertions above bound every element the
-    // strides address inside the slices; `c` is borrowed mutably, so it aliases nothing.
+    // SAFETY: the assertions above bound every element the strides address inside the slices
     unsafe {
-        x86::gemm(m, k, n, a, b, ldb, c, ldc, init, finish)
+        run(token(), gemm::Gemm { m, k, n, a, b, ldb, c, ldc, init, finish })
     }
 }
 
 /// The embedding layer, its ReLU and the pooling of a batch of `n` views of `nf` followers
 /// (`x`: (n nf) x 8): E = relu(b_e + X W_e) ((n nf) x e, written to `embedded`: the chains of
-/// `sgemm` with beta 1 on rows of b_e, then the ReLU) and [`pool`] of E into `pooled`.
+/// `sgemm` with beta 1 on rows of b_e, then the ReLU) and [`pool()`] of E into `pooled`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn embed_pool(
     n: usize,
@@ -137,10 +216,9 @@ pub(crate) fn embed_pool(
         return;
     }
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: avx512f is there (`available()`); 1 <= nf <= 8; the assertions bound every
-    // access.
+    // SAFETY: 1 <= nf <= 8; the assertions bound every access
     unsafe {
-        x86::embed_pool(n, nf, e, x, we, be, inv, embedded, pooled, ldp)
+        run(token(), pool::EmbedPool { nf, op: pool::Embed { n, e, x, we, be, inv, ldp }, embedded, pooled })
     }
 }
 
@@ -157,9 +235,9 @@ pub(crate) fn pool(n: usize, nf: usize, e: usize, embedded: &[f32], inv: f32, po
         return;
     }
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: avx512f is there (`available()`); the assertions bound every access.
+    // SAFETY: nf >= 1; the assertions bound every access
     unsafe {
-        x86::pool(n, nf, e, embedded, inv, pooled, ldp)
+        run(token(), pool::Pool { n, nf, e, embedded, inv, pooled, ldp })
     }
 }
 
@@ -189,10 +267,9 @@ pub(crate) fn output_layer(
     pairs.resize(n.div_ceil(2) * 2 * h, 0.0);
     wd.resize(h * 2 * HEADINGS, 0.0);
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: avx512f is there (`available()`); the assertions and the resizes bound every
-    // access.
+    // SAFETY: the assertions and the resizes bound every access
     unsafe {
-        x86::output_layer(n, h, hidden, wo, bo, q, pairs, wd)
+        run(token(), pairs::OutputLayer { n, h, hidden, wo, bo, q, pairs, wd })
     }
 }
 
@@ -206,9 +283,9 @@ pub(crate) fn output_gradient(n: usize, h: usize, hidden: &[f32], dq: &[f32], g:
         return;
     }
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: avx512f is there (`available()`); the assertions bound every access.
+    // SAFETY: the assertions bound every access
     unsafe {
-        x86::output_gradient(n, h, hidden, dq, g)
+        run(token(), pairs::OutputGradient { n, h, hidden, dq, g })
     }
 }
 
@@ -220,9 +297,9 @@ pub(crate) fn transpose(rows: usize, cols: usize, src: &[f32], lds: usize, dst: 
         return;
     }
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: avx512f is there (`available()`); the assertions bound every access.
+    // SAFETY: the assertions bound every access
     unsafe {
-        x86::transpose(rows, cols, src, lds, dst, ldd)
+        run(token(), pairs::Transpose { rows, cols, src, lds, dst, ldd })
     }
 }
 
@@ -247,9 +324,9 @@ pub(crate) fn pool_backward(
         return;
     }
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: avx512f is there (`available()`); the assertions bound every access.
+    // SAFETY: nf >= 1; the assertions bound every access
     unsafe {
-        x86::pool_backward(n, nf, e, embedded, d_pooled, ldp, inv, d_embedded)
+        run(token(), pool::PoolBackward { n, nf, e, embedded, d_pooled, ldp, inv, d_embedded })
     }
 }
 
@@ -257,14 +334,13 @@ pub(crate) fn pool_backward(
 /// order: the scalar loop's sums.
 pub(crate) fn column_sums(m: &[f32], out: &mut [f32]) {
     assert!(available(), "the AVX-512 kernels are not available");
-    let w = out.len();
-    if w == 0 {
+    if out.is_empty() {
         return;
     }
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: avx512f is there (`available()`); the rows are whole chunks of `m`.
+    // SAFETY: a safe kernel
     unsafe {
-        x86::column_sums(m, w, out)
+        run(token(), pool::ColumnSums { m, out })
     }
 }
 
@@ -276,9 +352,9 @@ pub(crate) fn adam(params: &mut [f32], grad: &[f32], m: &mut [f32], v: &mut [f32
     let len = params.len();
     assert!(grad.len() == len && m.len() == len && v.len() == len, "Adam operands of different lengths");
     #[cfg(target_arch = "x86_64")]
-    // SAFETY: avx512f is there (`available()`); the four slices have the same length.
+    // SAFETY: a safe kernel
     unsafe {
-        x86::adam(params, grad, m, v, b1, b2, eps, lr)
+        run(token(), adam::Adam { params, grad, m, v, rates: adam::Rates { b1, b2, eps, lr } })
     }
 }
 
@@ -294,741 +370,6 @@ pub(crate) fn prefetch<T>(x: &[T]) {
             _mm_prefetch::<_MM_HINT_T0>((first as *const T).cast());
             _mm_prefetch::<_MM_HINT_T0>((last as *const T).cast());
         }
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-mod x86 {
-    use super::{Finish, Init, Strided, FEATURES as NF, KC};
-    use std::arch::x86_64::*;
-
-    /// The lanes of the 16-wide vector starting at column `j` of a row of `n` columns.
-    fn lanes(j: usize, n: usize) -> __mmask16 {
-        let left = n.saturating_sub(j);
-        if left >= 16 {
-            0xffff
-        } else {
-            ((1u32 << left) - 1) as __mmask16
-        }
-    }
-
-    /// The operands of one product.
-    struct Op<'a> {
-        k: usize,
-        a: *const f32,
-        rsa: usize,
-        csa: usize,
-        b: *const f32,
-        ldb: usize,
-        c: *mut f32,
-        ldc: usize,
-        init: Init<'a>,
-        finish: Finish<'a>,
-    }
-
-    /// # Safety
-    /// avx512f must be there and the operands as `super::gemm` checks them.
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn gemm(
-        m: usize,
-        k: usize,
-        n: usize,
-        a: Strided,
-        b: &[f32],
-        ldb: usize,
-        c: &mut [f32],
-        ldc: usize,
-        init: Init,
-        finish: Finish,
-    ) {
-        let op = Op { k, a: a.data.as_ptr(), rsa: a.rs, csa: a.cs, b: b.as_ptr(), ldb, c: c.as_mut_ptr(), ldc, init, finish };
-        let mut j0 = 0;
-        while j0 < n {
-            let cols = (n - j0).min(64);
-            match (cols.div_ceil(16), k == NF) {
-                (1, false) => panel::<16, 1, 0>(&op, m, j0, n),
-                (2, false) => panel::<8, 2, 0>(&op, m, j0, n),
-                (3, false) => panel::<4, 3, 0>(&op, m, j0, n),
-                (_, false) => panel::<4, 4, 0>(&op, m, j0, n),
-                (1, true) => panel::<16, 1, NF>(&op, m, j0, n),
-                (2, true) => panel::<8, 2, NF>(&op, m, j0, n),
-                (3, true) => panel::<4, 3, NF>(&op, m, j0, n),
-                (_, true) => panel::<4, 4, NF>(&op, m, j0, n),
-            }
-            j0 += 64;
-        }
-    }
-
-    /// Columns j0 .. j0 + 16 NV (within n) of every row, MR rows per tile, the rest by four
-    /// and by one; K > 0 when k is that constant.
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn panel<const MR: usize, const NV: usize, const K: usize>(op: &Op, m: usize, j0: usize, n: usize) {
-        let mut masks = [0; NV];
-        for (v, mask) in masks.iter_mut().enumerate() {
-            *mask = lanes(j0 + 16 * v, n);
-        }
-        let full = masks.iter().all(|&k| k == 0xffff);
-        let mut i = 0;
-        while i + MR <= m {
-            if full {
-                tile::<MR, NV, true, K>(op, i, j0, masks);
-            } else {
-                tile::<MR, NV, false, K>(op, i, j0, masks);
-            }
-            i += MR;
-        }
-        while i + 4 <= m && MR > 4 {
-            tile::<4, NV, false, K>(op, i, j0, masks);
-            i += 4;
-        }
-        while i < m {
-            tile::<1, NV, false, K>(op, i, j0, masks);
-            i += 1;
-        }
-    }
-
-    /// Rows i0 .. i0 + MR, columns j0 .. j0 + 16 NV (the lanes in `masks`, all of them when
-    /// FULL): per k-block, each element's chain of fused multiply-adds from +0 in the order of
-    /// p, then C.
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn tile<const MR: usize, const NV: usize, const FULL: bool, const K: usize>(
-        op: &Op,
-        i0: usize,
-        j0: usize,
-        masks: [__mmask16; NV],
-    ) {
-        let zero = _mm512_setzero_ps();
-        let k = if K > 0 { K } else { op.k };
-        let mut p0 = 0;
-        while p0 < k {
-            let kc = if K > 0 { K } else { (k - p0).min(KC) };
-            let mut acc = [[zero; NV]; MR];
-            for p in p0..p0 + kc {
-                let row = op.b.add(p * op.ldb + j0);
-                let mut bv = [zero; NV];
-                for v in 0..NV {
-                    bv[v] = load::<FULL>(masks[v], row.add(16 * v));
-                }
-                for (r, acc) in acc.iter_mut().enumerate() {
-                    let av = _mm512_set1_ps(*op.a.add((i0 + r) * op.rsa + p * op.csa));
-                    for v in 0..NV {
-                        acc[v] = _mm512_fmadd_ps(av, bv[v], acc[v]);
-                    }
-                }
-            }
-            let (first, last) = (p0 == 0, p0 + kc == k);
-            for (r, acc) in acc.iter().enumerate() {
-                for v in 0..NV {
-                    let j = j0 + 16 * v;
-                    let cp = op.c.add((i0 + r) * op.ldc + j);
-                    let mut x = if first {
-                        match op.init {
-                            Init::Zero => acc[v],
-                            Init::Bias(bias) => _mm512_add_ps(acc[v], load::<FULL>(masks[v], bias.as_ptr().add(j))),
-                        }
-                    } else {
-                        _mm512_add_ps(acc[v], load::<FULL>(masks[v], cp))
-                    };
-                    if last {
-                        match op.finish {
-                            Finish::Keep => {}
-                            Finish::Relu => x = _mm512_max_ps(x, zero),
-                            Finish::ZeroWhereNotPositive(mask, stride) => {
-                                let g = load::<FULL>(masks[v], mask.as_ptr().add((i0 + r) * stride + j));
-                                x = _mm512_mask_mov_ps(x, _mm512_cmp_ps_mask::<_CMP_LE_OQ>(g, zero), zero);
-                            }
-                        }
-                    }
-                    store::<FULL>(masks[v], cp, x);
-                }
-            }
-            p0 += kc;
-        }
-    }
-
-    /// The lanes of the NV vectors from column j0 of a row of n columns.
-    #[inline]
-    fn masks<const NV: usize>(j0: usize, n: usize) -> [__mmask16; NV] {
-        let mut masks = [0; NV];
-        for (v, mask) in masks.iter_mut().enumerate() {
-            *mask = lanes(j0 + 16 * v, n);
-        }
-        masks
-    }
-
-    /// Runs `$f::<NV, FULL>(j0, masks, args..)` over the panels of up to 64 columns of rows of
-    /// `$n` (FULL: every lane of the NV vectors is in the row).
-    macro_rules! by_panels {
-        ($n:expr, $f:ident($($arg:expr),*)) => {{
-            let n = $n;
-            let mut j0 = 0;
-            while j0 < n {
-                let cols = (n - j0).min(64);
-                match (cols.div_ceil(16), cols % 16 == 0) {
-                    (1, false) => $f::<1, false>(j0, masks::<1>(j0, n), $($arg),*),
-                    (1, true) => $f::<1, true>(j0, masks::<1>(j0, n), $($arg),*),
-                    (2, false) => $f::<2, false>(j0, masks::<2>(j0, n), $($arg),*),
-                    (2, true) => $f::<2, true>(j0, masks::<2>(j0, n), $($arg),*),
-                    (3, false) => $f::<3, false>(j0, masks::<3>(j0, n), $($arg),*),
-                    (3, true) => $f::<3, true>(j0, masks::<3>(j0, n), $($arg),*),
-                    (_, false) => $f::<4, false>(j0, masks::<4>(j0, n), $($arg),*),
-                    (_, true) => $f::<4, true>(j0, masks::<4>(j0, n), $($arg),*),
-                }
-                j0 += 64;
-            }
-        }};
-    }
-
-    /// The lanes `mask` of the 16 floats at `p` (all of them when FULL, by a plain load: the
-    /// masked one is slower where it crosses a cache line), the others 0.
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn load<const FULL: bool>(mask: __mmask16, p: *const f32) -> __m512 {
-        if FULL {
-            _mm512_loadu_ps(p)
-        } else {
-            _mm512_maskz_loadu_ps(mask, p)
-        }
-    }
-
-    /// Stores the lanes `mask` of `x` at `p` (all of them when FULL).
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn store<const FULL: bool>(mask: __mmask16, p: *mut f32, x: __m512) {
-        if FULL {
-            _mm512_storeu_ps(p, x)
-        } else {
-            _mm512_mask_storeu_ps(p, mask, x)
-        }
-    }
-
-    /// # Safety
-    /// avx512f must be there and the operands as `super::pool` checks them.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn pool(n: usize, nf: usize, e: usize, embedded: &[f32], inv: f32, pooled: &mut [f32], ldp: usize) {
-        by_panels!(e, pool_panel(n, nf, e, embedded.as_ptr(), inv, pooled.as_mut_ptr(), ldp));
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn pool_panel<const NV: usize, const FULL: bool>(
-        j0: usize,
-        masks: [__mmask16; NV],
-        n: usize,
-        nf: usize,
-        e: usize,
-        a: *const f32,
-        inv: f32,
-        out: *mut f32,
-        ldp: usize,
-    ) {
-        let zero = _mm512_setzero_ps();
-        let invv = _mm512_set1_ps(inv);
-        let (mut mean, mut max) = ([zero; NV], [zero; NV]);
-        let (mut b, mut f) = (0, 0);
-        for r in 0..n * nf {
-            let row = a.add(r * e + j0);
-            for v in 0..NV {
-                let y = load::<FULL>(masks[v], row.add(16 * v));
-                mean[v] = _mm512_add_ps(mean[v], y);
-                max[v] = _mm512_max_ps(max[v], y); // no NaN and no -0 after the ReLU: the max
-            }
-            f += 1;
-            if f == nf {
-                let to = out.add(b * ldp + j0);
-                for v in 0..NV {
-                    store::<FULL>(masks[v], to.add(16 * v), _mm512_mul_ps(mean[v], invv));
-                    store::<FULL>(masks[v], to.add(e + 16 * v), max[v]);
-                }
-                (mean, max) = ([zero; NV], [zero; NV]);
-                (b, f) = (b + 1, 0);
-            }
-        }
-    }
-
-    /// # Safety
-    /// avx512f must be there, 1 <= nf <= 8 and the operands as `super::embed_pool` checks them.
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn embed_pool(
-        n: usize,
-        nf: usize,
-        e: usize,
-        x: &[f32],
-        we: &[f32],
-        be: &[f32],
-        inv: f32,
-        embedded: &mut [f32],
-        pooled: &mut [f32],
-        ldp: usize,
-    ) {
-        let args = (n, e, x.as_ptr(), we.as_ptr(), be.as_ptr(), inv, embedded.as_mut_ptr(), pooled.as_mut_ptr(), ldp);
-        let mut j0 = 0;
-        while j0 < e {
-            let cols = (e - j0).min(32);
-            macro_rules! go {
-                ($($r:literal)*) => {
-                    match (nf, cols > 16, cols % 16 == 0) {
-                        $(
-                            ($r, false, false) => embed_pool_panel::<$r, 1, false>(j0, masks::<1>(j0, e), args),
-                            ($r, false, true) => embed_pool_panel::<$r, 1, true>(j0, masks::<1>(j0, e), args),
-                            ($r, true, false) => embed_pool_panel::<$r, 2, false>(j0, masks::<2>(j0, e), args),
-                            ($r, true, true) => embed_pool_panel::<$r, 2, true>(j0, masks::<2>(j0, e), args),
-                        )*
-                        _ => unreachable!("1 <= nf <= 8"),
-                    }
-                };
-            }
-            go!(1 2 3 4 5 6 7 8);
-            j0 += 32;
-        }
-    }
-
-    /// Columns j0 .. j0 + 16 NV of [`embed_pool`] for views of R followers: each view's R rows
-    /// in registers, then their ReLU, their stores and their pooling.
-    #[allow(clippy::type_complexity)]
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn embed_pool_panel<const R: usize, const NV: usize, const FULL: bool>(
-        j0: usize,
-        masks: [__mmask16; NV],
-        (n, e, x, we, be, inv, out, pool, ldp): (usize, usize, *const f32, *const f32, *const f32, f32, *mut f32, *mut f32, usize),
-    ) {
-        let zero = _mm512_setzero_ps();
-        let invv = _mm512_set1_ps(inv);
-        let mut bias = [zero; NV];
-        for v in 0..NV {
-            bias[v] = _mm512_maskz_loadu_ps(masks[v], be.add(j0 + 16 * v));
-        }
-        for b in 0..n {
-            let xs = x.add(b * R * NF);
-            let mut acc = [[zero; NV]; R];
-            for p in 0..NF {
-                let mut w = [zero; NV];
-                for v in 0..NV {
-                    w[v] = load::<FULL>(masks[v], we.add(p * e + j0 + 16 * v));
-                }
-                for (r, acc) in acc.iter_mut().enumerate() {
-                    let a = _mm512_set1_ps(*xs.add(r * NF + p));
-                    for v in 0..NV {
-                        acc[v] = _mm512_fmadd_ps(a, w[v], acc[v]);
-                    }
-                }
-            }
-            let (mut mean, mut max) = ([zero; NV], [zero; NV]);
-            for (r, acc) in acc.iter().enumerate() {
-                let row = out.add((b * R + r) * e + j0);
-                for v in 0..NV {
-                    let y = _mm512_max_ps(_mm512_add_ps(acc[v], bias[v]), zero);
-                    store::<FULL>(masks[v], row.add(16 * v), y);
-                    mean[v] = _mm512_add_ps(mean[v], y);
-                    max[v] = _mm512_max_ps(max[v], y); // no NaN and no -0 after the ReLU: the max
-                }
-            }
-            let to = pool.add(b * ldp + j0);
-            for v in 0..NV {
-                _mm512_mask_storeu_ps(to.add(16 * v), masks[v], _mm512_mul_ps(mean[v], invv));
-                _mm512_mask_storeu_ps(to.add(e + 16 * v), masks[v], max[v]);
-            }
-        }
-    }
-
-    /// Lane 2 t + s of a pair vector holds column t of row s of a pair of 8-wide rows; this
-    /// brings it to lane 8 s + t, the two rows one after the other.
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    fn unpair(x: __m512) -> __m512 {
-        _mm512_permutexvar_ps(_mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 1, 3, 5, 7, 9, 11, 13, 15), x)
-    }
-
-    /// The 8 floats at `p` in lanes 2 t and 2 t + 1.
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn doubled(p: *const f32) -> __m512 {
-        _mm512_permutexvar_ps(_mm512_setr_epi32(0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7), _mm512_maskz_loadu_ps(0xff, p))
-    }
-
-    /// The two floats at `p` in every pair of lanes.
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn pair(p: *const f32) -> __m512 {
-        _mm512_castpd_ps(_mm512_set1_pd(p.cast::<f64>().read_unaligned()))
-    }
-
-    /// # Safety
-    /// avx512f must be there and the operands as `super::output_layer` checks and sizes them.
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn output_layer(
-        n: usize,
-        h: usize,
-        hidden: &[f32],
-        wo: &[f32],
-        bo: &[f32],
-        q: &mut [f32],
-        pairs: &mut [f32],
-        wd: &mut [f32],
-    ) {
-        // rows 2 t and 2 t + 1 of H interleaved (a missing last row as zeros)
-        let (lo, hi) = (
-            _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23),
-            _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31),
-        );
-        let (src, dst) = (hidden.as_ptr(), pairs.as_mut_ptr());
-        for t in 0..n.div_ceil(2) {
-            for i in (0..h).step_by(16) {
-                let mask = lanes(i, h);
-                let a = _mm512_maskz_loadu_ps(mask, src.add(2 * t * h + i));
-                let b = if 2 * t + 1 < n { _mm512_maskz_loadu_ps(mask, src.add((2 * t + 1) * h + i)) } else { _mm512_setzero_ps() };
-                let (to, both) = (dst.add(2 * t * h + 2 * i), 2 * (h - i).min(16));
-                _mm512_mask_storeu_ps(to, lanes(0, both), _mm512_permutex2var_ps(a, lo, b));
-                if both > 16 {
-                    _mm512_mask_storeu_ps(to.add(16), lanes(16, both), _mm512_permutex2var_ps(a, hi, b));
-                }
-            }
-        }
-        for i in 0..h {
-            _mm512_storeu_ps(wd.as_mut_ptr().add(16 * i), doubled(wo.as_ptr().add(8 * i)));
-        }
-        let bias = doubled(bo.as_ptr());
-        let op = PairOp { k: h, a: pairs.as_ptr(), ld: 2 * h, step: 2, b: wd.as_ptr(), c: q.as_mut_ptr(), bias: Some(bias) };
-        pair_tiles::<false>(&op, n);
-    }
-
-    /// # Safety
-    /// avx512f must be there and the operands as `super::output_gradient` checks them.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn output_gradient(n: usize, h: usize, hidden: &[f32], dq: &[f32], g: &mut [f32]) {
-        let op = PairOp { k: n, a: hidden.as_ptr(), ld: 2, step: h, b: dq.as_ptr(), c: g.as_mut_ptr(), bias: None };
-        pair_tiles::<true>(&op, h);
-    }
-
-    /// Every output row of a pair product with `rows` output rows: 16 pairs per tile, then one
-    /// by one, then a single last row.
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn pair_tiles<const B_RAW: bool>(op: &PairOp, rows: usize) {
-        let np = rows / 2;
-        let mut u = 0;
-        while u + 16 <= np {
-            pair_tile::<16, B_RAW, false>(op, u);
-            u += 16;
-        }
-        while u < np {
-            pair_tile::<1, B_RAW, false>(op, u);
-            u += 1;
-        }
-        if rows % 2 == 1 {
-            pair_tile::<1, B_RAW, true>(op, np);
-        }
-    }
-
-    /// A product whose output rows are 8 wide, two rows per vector (lanes 2 t + s): out rows
-    /// 2 u and 2 u + 1 = sum over p of (the pair of A for u at step p) x (row p of B doubled).
-    struct PairOp {
-        /// Steps p.
-        k: usize,
-        /// The pair of A for u at step p is at `a + u * ld + p * step`.
-        a: *const f32,
-        ld: usize,
-        step: usize,
-        /// Row p of B: 16 floats already doubled at `b + 16 p` (`bias` given), else 8 at `b + 8 p`.
-        b: *const f32,
-        /// Output rows of 8, row-major.
-        c: *mut f32,
-        /// C = ab + bias (doubled), else C = ab.
-        bias: Option<__m512>,
-    }
-
-    /// Output row pairs u0 .. u0 + R: per k-block each element's chain of fused multiply-adds
-    /// from +0 in the order of p, then C. B_RAW: B rows of 8 to be doubled (else already
-    /// doubled); SINGLE: the pair is one last row alone.
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn pair_tile<const R: usize, const B_RAW: bool, const SINGLE: bool>(op: &PairOp, u0: usize) {
-        let zero = _mm512_setzero_ps();
-        let mut partial = [zero; R];
-        let mut p0 = 0;
-        while p0 < op.k {
-            let kc = (op.k - p0).min(KC);
-            let mut acc = [zero; R];
-            for p in p0..p0 + kc {
-                let bv = if B_RAW { doubled(op.b.add(8 * p)) } else { _mm512_loadu_ps(op.b.add(16 * p)) };
-                for (u, acc) in acc.iter_mut().enumerate() {
-                    let at = op.a.add((u0 + u) * op.ld + p * op.step);
-                    // a single last row: its value in every lane, the other row's lanes are
-                    // not stored
-                    let av = if SINGLE { _mm512_set1_ps(*at) } else { pair(at) };
-                    *acc = _mm512_fmadd_ps(av, bv, *acc);
-                }
-            }
-            let (first, last) = (p0 == 0, p0 + kc == op.k);
-            for u in 0..R {
-                let x = if first {
-                    match op.bias {
-                        Some(bias) => _mm512_add_ps(acc[u], bias),
-                        None => acc[u],
-                    }
-                } else {
-                    _mm512_add_ps(acc[u], partial[u])
-                };
-                if last {
-                    let mask = if SINGLE { 0x00ff } else { 0xffff };
-                    _mm512_mask_storeu_ps(op.c.add(16 * (u0 + u)), mask, unpair(x));
-                } else {
-                    partial[u] = x;
-                }
-            }
-            p0 += kc;
-        }
-    }
-
-    /// # Safety
-    /// avx512f must be there and the operands as `super::transpose` checks them.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn transpose(rows: usize, cols: usize, src: &[f32], lds: usize, dst: &mut [f32], ldd: usize) {
-        let (s, d) = (src.as_ptr(), dst.as_mut_ptr());
-        for r0 in (0..rows).step_by(16) {
-            for c0 in (0..cols).step_by(16) {
-                let (nr, nc) = ((rows - r0).min(16), (cols - c0).min(16));
-                let mut x = [_mm512_setzero_ps(); 16];
-                if nr == 16 && nc == 16 {
-                    for (r, x) in x.iter_mut().enumerate() {
-                        *x = _mm512_loadu_ps(s.add((r0 + r) * lds + c0));
-                    }
-                    for (c, y) in transpose16(x).iter().enumerate() {
-                        _mm512_storeu_ps(d.add((c0 + c) * ldd + r0), *y);
-                    }
-                    continue;
-                }
-                for (r, x) in x.iter_mut().enumerate().take(nr) {
-                    *x = _mm512_maskz_loadu_ps(lanes(0, nc), s.add((r0 + r) * lds + c0));
-                }
-                for (c, y) in transpose16(x).iter().enumerate().take(nc) {
-                    _mm512_mask_storeu_ps(d.add((c0 + c) * ldd + r0), lanes(0, nr), *y);
-                }
-            }
-        }
-    }
-
-    /// The transpose of a 16 x 16 block held as 16 rows.
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    fn transpose16(r: [__m512; 16]) -> [__m512; 16] {
-        // t: pairs of rows interleaved by element; u[4 g + c], lane L: column 4 L + c of rows
-        // 4 g .. 4 g + 3
-        let mut t = [_mm512_setzero_ps(); 16];
-        for g in 0..8 {
-            t[2 * g] = _mm512_unpacklo_ps(r[2 * g], r[2 * g + 1]);
-            t[2 * g + 1] = _mm512_unpackhi_ps(r[2 * g], r[2 * g + 1]);
-        }
-        let mut u = [_mm512_setzero_ps(); 16];
-        for g in 0..4 {
-            let (a, b, c, d) = (t[4 * g], t[4 * g + 1], t[4 * g + 2], t[4 * g + 3]);
-            let (a, b, c, d) = (_mm512_castps_pd(a), _mm512_castps_pd(b), _mm512_castps_pd(c), _mm512_castps_pd(d));
-            u[4 * g] = _mm512_castpd_ps(_mm512_unpacklo_pd(a, c));
-            u[4 * g + 1] = _mm512_castpd_ps(_mm512_unpackhi_pd(a, c));
-            u[4 * g + 2] = _mm512_castpd_ps(_mm512_unpacklo_pd(b, d));
-            u[4 * g + 3] = _mm512_castpd_ps(_mm512_unpackhi_pd(b, d));
-        }
-        let mut out = [_mm512_setzero_ps(); 16];
-        for c in 0..4 {
-            let v = _mm512_shuffle_f32x4::<0x88>(u[c], u[4 + c]);
-            let w = _mm512_shuffle_f32x4::<0xdd>(u[c], u[4 + c]);
-            let v2 = _mm512_shuffle_f32x4::<0x88>(u[8 + c], u[12 + c]);
-            let w2 = _mm512_shuffle_f32x4::<0xdd>(u[8 + c], u[12 + c]);
-            out[c] = _mm512_shuffle_f32x4::<0x88>(v, v2);
-            out[8 + c] = _mm512_shuffle_f32x4::<0xdd>(v, v2);
-            out[4 + c] = _mm512_shuffle_f32x4::<0x88>(w, w2);
-            out[12 + c] = _mm512_shuffle_f32x4::<0xdd>(w, w2);
-        }
-        out
-    }
-
-    /// # Safety
-    /// avx512f must be there and the operands as `super::pool_backward` checks them (nf >= 1).
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn pool_backward(
-        n: usize,
-        nf: usize,
-        e: usize,
-        embedded: &[f32],
-        d_pooled: &[f32],
-        ldp: usize,
-        inv: f32,
-        d_embedded: &mut [f32],
-    ) {
-        by_panels!(e, pool_backward_panel(n, nf, e, embedded.as_ptr(), d_pooled.as_ptr(), ldp, inv, d_embedded.as_mut_ptr()));
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn pool_backward_panel<const NV: usize, const FULL: bool>(
-        j0: usize,
-        masks: [__mmask16; NV],
-        n: usize,
-        nf: usize,
-        e: usize,
-        a: *const f32,
-        dp: *const f32,
-        ldp: usize,
-        inv: f32,
-        d: *mut f32,
-    ) {
-        let zero = _mm512_setzero_ps();
-        let invv = _mm512_set1_ps(inv);
-        for b in 0..n {
-            let rows = a.add(b * nf * e + j0);
-            let (mut share, mut d_max, mut best, mut at) = ([zero; NV], [zero; NV], [zero; NV], [_mm512_setzero_si512(); NV]);
-            for v in 0..NV {
-                share[v] = _mm512_mul_ps(load::<FULL>(masks[v], dp.add(b * ldp + j0 + 16 * v)), invv);
-                d_max[v] = load::<FULL>(masks[v], dp.add(b * ldp + e + j0 + 16 * v));
-                best[v] = load::<FULL>(masks[v], rows.add(16 * v));
-            }
-            // the first follower holding the maximum, lane by lane
-            for f in 1..nf {
-                let fv = _mm512_set1_epi32(f as i32);
-                for v in 0..NV {
-                    let y = load::<FULL>(masks[v], rows.add(f * e + 16 * v));
-                    let above = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(y, best[v]);
-                    best[v] = _mm512_mask_mov_ps(best[v], above, y);
-                    at[v] = _mm512_mask_mov_epi32(at[v], above, fv);
-                }
-            }
-            let mut positive = [0; NV];
-            for v in 0..NV {
-                positive[v] = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(best[v], zero);
-            }
-            for f in 0..nf {
-                let fv = _mm512_set1_epi32(f as i32);
-                let to = d.add((b * nf + f) * e + j0);
-                for v in 0..NV {
-                    let y = load::<FULL>(masks[v], rows.add(f * e + 16 * v));
-                    let g = _mm512_mask_mov_ps(zero, _mm512_cmp_ps_mask::<_CMP_GT_OQ>(y, zero), share[v]);
-                    let here = positive[v] & _mm512_cmpeq_epi32_mask(at[v], fv);
-                    store::<FULL>(masks[v], to.add(16 * v), _mm512_mask_add_ps(g, here, g, d_max[v]));
-                }
-            }
-        }
-    }
-
-    /// # Safety
-    /// avx512f must be there; `out.len() == w > 0`.
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn column_sums(m: &[f32], w: usize, out: &mut [f32]) {
-        by_panels!(w, column_sums_panel(m, w, out.as_mut_ptr()));
-    }
-
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn column_sums_panel<const NV: usize, const FULL: bool>(j0: usize, masks: [__mmask16; NV], m: &[f32], w: usize, out: *mut f32) {
-        let mut acc = [_mm512_setzero_ps(); NV];
-        for row in m.chunks_exact(w) {
-            let row = row.as_ptr().add(j0);
-            for v in 0..NV {
-                acc[v] = _mm512_add_ps(acc[v], load::<FULL>(masks[v], row.add(16 * v)));
-            }
-        }
-        for v in 0..NV {
-            store::<FULL>(masks[v], out.add(j0 + 16 * v), acc[v]);
-        }
-    }
-
-    /// # Safety
-    /// avx512f must be there; the four slices have the same length.
-    #[allow(clippy::too_many_arguments)]
-    #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn adam(params: &mut [f32], grad: &[f32], m: &mut [f32], v: &mut [f32], b1: f32, b2: f32, eps: f32, lr: f32) {
-        let (b1v, c1v, b2v, c2v) = (_mm512_set1_ps(b1), _mm512_set1_ps(1.0 - b1), _mm512_set1_ps(b2), _mm512_set1_ps(1.0 - b2));
-        let (epsv, lrv, tiny) = (_mm512_set1_ps(eps), _mm512_set1_ps(lr), _mm512_set1_ps(1e-30));
-        let len = params.len();
-        for i in (0..len).step_by(16) {
-            let mask = lanes(i, len);
-            let (pp, mp, vp) = (params.as_mut_ptr().add(i), m.as_mut_ptr().add(i), v.as_mut_ptr().add(i));
-            let g = _mm512_maskz_loadu_ps(mask, grad.as_ptr().add(i));
-            let mm = flush(_mm512_add_ps(_mm512_mul_ps(b1v, _mm512_maskz_loadu_ps(mask, mp)), _mm512_mul_ps(c1v, g)), tiny);
-            let vv =
-                flush(_mm512_add_ps(_mm512_mul_ps(b2v, _mm512_maskz_loadu_ps(mask, vp)), _mm512_mul_ps(_mm512_mul_ps(c2v, g), g)), tiny);
-            let step = _mm512_div_ps(_mm512_mul_ps(lrv, mm), _mm512_add_ps(_mm512_sqrt_ps(vv), epsv));
-            _mm512_mask_storeu_ps(mp, mask, mm);
-            _mm512_mask_storeu_ps(vp, mask, vv);
-            _mm512_mask_storeu_ps(pp, mask, _mm512_sub_ps(_mm512_maskz_loadu_ps(mask, pp), step));
-        }
-    }
-
-    /// x, or +0 where |x| < `tiny` (a NaN stays).
-    #[inline]
-    #[target_feature(enable = "avx512f")]
-    fn flush(x: __m512, tiny: __m512) -> __m512 {
-        _mm512_mask_mov_ps(x, _mm512_cmp_ps_mask::<_CMP_LT_OQ>(_mm512_abs_ps(x), tiny), _mm512_setzero_ps())
-    }
-
-    /// A deterministic spread of values: both signs, zeros, magnitudes over many binades.
-    fn probe_values(len: usize, seed: u64) -> Vec<f32> {
-        let mut s = seed;
-        (0..len)
-            .map(|_| {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                let u = (s >> 40) as u32;
-                if u.is_multiple_of(11) {
-                    0.0
-                } else {
-                    let mag = (u & 0xffff) as f32 / 65536.0 + 0.5;
-                    let exp = ((u >> 16) % 24) as i32 - 12;
-                    let x = mag * 2f32.powi(exp);
-                    if u & 0x80_0000 != 0 {
-                        -x
-                    } else {
-                        x
-                    }
-                }
-            })
-            .collect()
-    }
-
-    /// `gemm` against `matrixmultiply::sgemm` on partial tiles, two k-blocks and strided A,
-    /// with beta 0 and 1: true when every bit agrees.
-    pub(super) fn probe() -> bool {
-        let (m, k, n) = (37, KC + 44, 21);
-        let a = probe_values(m * k, 1);
-        let b = probe_values(k * n, 2);
-        let bias = probe_values(n, 3);
-        let mut ok = true;
-        for (rsa, csa, with_bias) in [(k, 1, false), (1, m, true), (k, 1, true)] {
-            let mut reference: Vec<f32> = if with_bias { (0..m).flat_map(|_| bias.iter().copied()).collect() } else { vec![0.0; m * n] };
-            let mut mine = vec![0.0f32; m * n];
-            // SAFETY: A is m x k with strides (rsa, csa) inside `a` (both layouts fit exactly),
-            // B k x n row-major inside `b`, C m x n row-major inside `reference`.
-            unsafe {
-                matrixmultiply::sgemm(
-                    m,
-                    k,
-                    n,
-                    1.0,
-                    a.as_ptr(),
-                    rsa as isize,
-                    csa as isize,
-                    b.as_ptr(),
-                    n as isize,
-                    1,
-                    if with_bias { 1.0 } else { 0.0 },
-                    reference.as_mut_ptr(),
-                    n as isize,
-                    1,
-                );
-            }
-            let init = if with_bias { Init::Bias(&bias) } else { Init::Zero };
-            // SAFETY: avx512f was detected by the caller; the operands are those above.
-            unsafe { gemm(m, k, n, Strided { data: &a, rs: rsa, cs: csa }, &b, n, &mut mine, n, init, Finish::Keep) };
-            ok &= reference.iter().zip(&mine).all(|(x, y)| x.to_bits() == y.to_bits());
-        }
-        ok
     }
 }
 
@@ -1053,5 +394,51 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The product's tiles at `s`'s width against `sgemm`, bit for bit.
+    #[cfg(target_arch = "x86_64")]
+    fn product_bits<S: pulp::Simd>(s: S, name: &str) {
+        // partial tiles and vectors, k = 8 (the specialised one), two k-blocks, strided A
+        for (m, k, n) in [(37, KC + 44, 21), (5, FEATURES, 70), (19, 3, 33), (64, 2 * KC + 1, 64)] {
+            let a = probe::probe_values(m * k, 4);
+            let b = probe::probe_values(k * n, 5);
+            let bias = probe::probe_values(n, 6);
+            for (rsa, csa, with_bias) in [(k, 1, false), (1, m, true)] {
+                let reference = probe::sgemm(m, k, n, &a, rsa, csa, &b, with_bias.then_some(&bias[..]));
+                let mut mine = vec![0.0f32; m * n];
+                let init = if with_bias { Init::Bias(&bias) } else { Init::Zero };
+                let op = gemm::Gemm {
+                    m,
+                    n,
+                    k,
+                    a: Strided { data: &a, rs: rsa, cs: csa },
+                    b: &b,
+                    ldb: n,
+                    c: &mut mine,
+                    ldc: n,
+                    init,
+                    finish: Finish::Keep,
+                };
+                // SAFETY: A is m x k with strides (rsa, csa) inside `a`, B k x n inside `b`, C
+                // m x n inside `mine`, the bias n long
+                unsafe { gemm::gemm(s, op) };
+                assert!(reference.iter().zip(&mine).all(|(x, y)| x.to_bits() == y.to_bits()), "{name}: {m} x {k} x {n}");
+            }
+        }
+    }
+
+    /// An element's arithmetic does not depend on the lane count: the generic product gives
+    /// `sgemm`'s bits at 16 lanes, at 8 and at 1 (there with fused multiply-adds in software).
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_product_has_the_bits_of_sgemm_at_every_width() {
+        if !available() {
+            return;
+        }
+        // outside `vectorize` the intrinsics are not inlined: slow, but the same operations
+        product_bits(pulp::x86::V4::try_new().unwrap(), "V4");
+        product_bits(pulp::x86::V3::try_new().unwrap(), "V3");
+        product_bits(pulp::Scalar, "scalar");
     }
 }
