@@ -14,6 +14,11 @@ fn train_in_process(dir: &std::path::Path, sc: &std::path::Path, arenas: &str, n
 const SHORT: &str =
     "name = \"short\"\nseed = 7\n[herding]\nhorizon = 40\n[train]\nepisodes = 24\narenas = 1\nfit_steps = 10\n[run]\ncheckpoint_every = 6\n";
 
+/// [`SHORT`] in the rapier world of discs that collide, validated there too.
+fn short_rapier() -> String {
+    SHORT.replace("[run]\n", "[run]\ntrain_engine = \"rapier\"\ncollisions = true\n").replace("fit_steps = 10", "fit_steps = 10\nvalidate_every = 12\nvalidation_episodes = 8")
+}
+
 /// [`SHORT`] with the paper's protocol instead of the learner's.
 fn short_paper() -> String {
     let paper = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper.toml")).unwrap();
@@ -27,7 +32,8 @@ fn training_through_processes_equals_in_process_bit_for_bit() {
     let dir = temp_dir("train-equal");
     let paper = scenario_named(&dir, "paper.toml", &short_paper());
     let sc = scenario(&dir, SHORT);
-    for (sc, arenas) in [(&sc, "1"), (&sc, "3"), (&paper, "1"), (&paper, "3")] {
+    let rapier = scenario_named(&dir, "rapier.toml", &short_rapier());
+    for (sc, arenas) in [(&sc, "1"), (&sc, "3"), (&paper, "1"), (&paper, "3"), (&rapier, "3")] {
         let name = sc.file_stem().unwrap().to_string_lossy().to_string();
         let run = dir.join(format!("run-{name}-b{arenas}"));
         let out = ok(&["train", sc.to_str().unwrap(), "--arenas", arenas, "--out", run.to_str().unwrap(), "--no-eval"]);
@@ -45,6 +51,8 @@ fn training_through_processes_equals_in_process_bit_for_bit() {
         assert_eq!(s["transitions_refused"], 0);
         assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
     }
+    // the world is part of the result: the same training in discs gives other weights
+    assert_ne!(std::fs::read(dir.join("inproc-rapier-b3.json")).unwrap(), std::fs::read(dir.join("inproc-scenario-b3.json")).unwrap());
     // a different seed really gives different weights (the comparison above can fail)
     let other = dir.join("seed8.json");
     ok(&["train", sc.to_str().unwrap(), "--in-process", "--seed", "8", "--out", other.to_str().unwrap(), "--no-eval"]);
@@ -66,8 +74,9 @@ fn two_training_runs_give_the_same_checkpoint() {
 
 #[test]
 fn a_killed_learner_resumes_from_its_checkpoint_and_finishes_the_same() {
+    // in the rapier world: the resumed learner validates in the world it was trained in
     let dir = temp_dir("train-resume");
-    let sc = scenario(&dir, SHORT);
+    let sc = scenario(&dir, &short_rapier());
     let run = dir.join("killed");
     let mut sup = swarm().args(["train", sc.to_str().unwrap(), "--out", run.to_str().unwrap(), "--no-eval"]).spawn().unwrap();
     // wait for the second checkpoint, then kill the learner
@@ -135,6 +144,13 @@ fn a_checkpoint_of_another_scenario_is_refused() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("seed 7") && err.contains("seed 99"), "{err}");
     assert!(!dir.join("b").exists());
+    // a learner trained on points does not go on in discs
+    let out = swarm()
+        .args(["train", sc.to_str().unwrap(), "--engine", "rapier", "--resume", run.join("checkpoint.bin").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("trained in the world `points`") && err.contains("rapier"), "{err}");
     let junk = dir.join("junk.bin");
     std::fs::write(&junk, b"not a checkpoint").unwrap();
     let out = swarm().args(["train", sc.to_str().unwrap(), "--resume", junk.to_str().unwrap()]).output().unwrap();

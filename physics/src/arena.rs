@@ -1,7 +1,7 @@
 //! One arena's rapier2d world and its tick.
 
 use crate::correction::{settle, Bounds};
-use agents::model::{cap_speed, wall_rule, ArenaState, HerdingParams, Vec2};
+use agents::model::{cap_speed, wall_rule, ArenaState, HerdingParams, Vec2, World, Worlds};
 use rapier2d::dynamics::{CoefficientCombineRule, RigidBodyBuilder, RigidBodyHandle};
 use rapier2d::geometry::ColliderBuilder;
 use rapier2d::math::Vector;
@@ -265,6 +265,27 @@ impl RapierArena {
         }
         self.world = world;
     }
+}
+
+impl World for RapierArena {
+    fn reset(&mut self, s: &ArenaState) {
+        RapierArena::reset(self, s);
+    }
+
+    fn step(&mut self, leader_v: &[Vec2], follower_v: &[Vec2]) -> usize {
+        RapierArena::step(self, leader_v, follower_v).rejected
+    }
+
+    fn write_state(&self, out: &mut ArenaState) {
+        RapierArena::write_state(self, out);
+    }
+}
+
+/// The builder of rapier worlds of `cfg` for evaluation, validation and in-process training:
+/// the arena the world process steps.
+pub fn rapier_worlds(cfg: PhysicsConfig) -> Worlds {
+    let name = format!("rapier, collisions {}, {} substeps", if cfg.collisions { "on" } else { "off" }, cfg.substeps.max(1));
+    Worlds::new(name, move |p: &HerdingParams| Box::new(RapierArena::new(p, cfg, p.leaders, p.followers)) as Box<dyn World>)
 }
 
 /// No friction and no bounce, whatever the other collider says.

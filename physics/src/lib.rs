@@ -28,4 +28,4 @@
 mod arena;
 mod correction;
 
-pub use arena::{PhysicsConfig, RapierArena, TickReport};
+pub use arena::{rapier_worlds, PhysicsConfig, RapierArena, TickReport};

@@ -177,6 +177,9 @@ pub struct RunParams {
     pub checkpoint_every: usize,
     /// The world's integrator.
     pub engine: Engine,
+    /// The integrator `swarm train` plays and validates in (its `--engine` overrides it):
+    /// training in the ideal model is some 60 times faster than in rapier discs.
+    pub train_engine: Engine,
     /// Lock-step or real-time ticks.
     pub mode: Mode,
     /// Ticks per second in real-time mode.
@@ -208,6 +211,7 @@ impl Default for RunParams {
             tick_deadline_ms: 2000,
             checkpoint_every: 500,
             engine: Engine::Rapier,
+            train_engine: Engine::Ideal,
             trace_every: 1,
             training: false,
             mode: Mode::LockStep,

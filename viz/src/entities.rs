@@ -167,7 +167,7 @@ pub(crate) fn success_circle(p: &HerdingParams) -> Vec<[f32; 2]> {
     (0..=CIRCLE_POINTS)
         .map(|i| {
             let phi = i as f64 / CIRCLE_POINTS as f64 * std::f64::consts::TAU;
-            pt([p.anchor[0] + p.success_radius * phi.cos(), p.anchor[1] + p.success_radius * phi.sin()])
+            pt([p.anchor[0] + p.herd_radius() * phi.cos(), p.anchor[1] + p.herd_radius() * phi.sin()])
         })
         .filter(|q| q[0] >= 0.0 && q[1] >= 0.0 && f64::from(q[0]) <= p.width && f64::from(q[1]) <= p.height)
         .collect()

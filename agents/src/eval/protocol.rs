@@ -11,7 +11,7 @@
 //! assert!(r.success_low <= r.success && r.success <= r.success_high);
 //! ```
 
-use crate::model::{self, ArenaState, HerdingParams, Rng, Stream};
+use crate::model::{self, ArenaState, HerdingParams, Rng, Stream, World, Worlds};
 use crate::policy::Policy;
 use serde::{Deserialize, Serialize};
 
@@ -47,6 +47,12 @@ pub struct EvalReport {
     pub episodes: usize,
     /// Horizon T.
     pub horizon: usize,
+    /// The world the episodes were played in ([`Worlds::name`]).
+    #[serde(default)]
+    pub world: String,
+    /// The success radius r, metres.
+    #[serde(default)]
+    pub radius: f64,
 }
 
 /// The 95 % Wilson score interval of `k` successes in `n` trials.
@@ -79,7 +85,7 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
 }
 
 /// The outcome of one episode.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeOutcome {
     /// J(0).
     pub j0: f64,
@@ -91,9 +97,18 @@ pub struct EpisodeOutcome {
     pub first_success: Option<usize>,
 }
 
-/// Runs one episode of `horizon` ticks from `start` with `policy` for every leader.
-pub fn run_episode(p: &HerdingParams, policy: &mut dyn Policy, start: ArenaState, horizon: usize, rng: &mut Rng) -> EpisodeOutcome {
-    let mut s = start;
+/// Runs one episode of `horizon` ticks in `world` from `start` (where the world puts it: a
+/// world of discs separates overlapping ones) with `policy` for every leader.
+pub fn run_episode(
+    p: &HerdingParams,
+    policy: &mut dyn Policy,
+    world: &mut dyn World,
+    start: &ArenaState,
+    horizon: usize,
+    rng: &mut Rng,
+) -> EpisodeOutcome {
+    world.reset(start);
+    let mut s = world.state();
     let j0 = model::mean_cost(&s.followers, p.anchor);
     let mut first_success = (model::herded_fraction(&s.followers, p) == 1.0).then_some(0);
     let mut headings = vec![0; s.leaders.len()];
@@ -101,7 +116,8 @@ pub fn run_episode(p: &HerdingParams, policy: &mut dyn Policy, start: ArenaState
         for (i, h) in headings.iter_mut().enumerate() {
             *h = policy.heading(&s, i, rng);
         }
-        s = model::step(&s, &headings, p);
+        world.step_headings(&headings, p);
+        world.write_state(&mut s);
         if first_success.is_none() && model::herded_fraction(&s.followers, p) == 1.0 {
             first_success = Some(t + 1);
         }
@@ -109,20 +125,28 @@ pub fn run_episode(p: &HerdingParams, policy: &mut dyn Policy, start: ArenaState
     EpisodeOutcome { j0, j_end: model::mean_cost(&s.followers, p.anchor), chi_end: model::herded_fraction(&s.followers, p), first_success }
 }
 
-/// Runs the protocol with `policy` and returns its metrics.
+/// Runs the protocol with `policy` in the herding model's point world and returns its metrics.
 pub fn evaluate(p: &HerdingParams, policy: &mut dyn Policy, cfg: &EvalConfig) -> EvalReport {
-    evaluate_with(p, policy, cfg, |_| {})
+    evaluate_with(p, policy, cfg, &Worlds::points(), |_, _| {})
 }
 
-/// [`evaluate`], calling `done` with the episodes done after each one (a progress display).
-pub fn evaluate_with(p: &HerdingParams, policy: &mut dyn Policy, cfg: &EvalConfig, mut done: impl FnMut(usize)) -> EvalReport {
+/// The protocol in the worlds `worlds` builds (one, reset for every episode), calling `done`
+/// with each episode's index and outcome as it ends (a progress display, a per-episode file).
+pub fn evaluate_with(
+    p: &HerdingParams,
+    policy: &mut dyn Policy,
+    cfg: &EvalConfig,
+    worlds: &Worlds,
+    mut done: impl FnMut(usize, &EpisodeOutcome),
+) -> EvalReport {
+    let mut world = worlds.make(p);
     let mut successes = 0;
     let (mut chi, mut ratio) = (0.0, 0.0);
     let mut firsts = vec![];
     for e in 0..cfg.episodes as u64 {
         let start = eval_start(p, cfg.seed, e);
         let mut rng = Rng::derive(Stream::Policy, cfg.seed, e, 0);
-        let o = run_episode(p, policy, start, cfg.horizon, &mut rng);
+        let o = run_episode(p, policy, world.as_mut(), &start, cfg.horizon, &mut rng);
         if o.chi_end == 1.0 {
             successes += 1;
         }
@@ -131,7 +155,7 @@ pub fn evaluate_with(p: &HerdingParams, policy: &mut dyn Policy, cfg: &EvalConfi
         if let Some(t) = o.first_success {
             firsts.push(t as f64);
         }
-        done(e as usize + 1);
+        done(e as usize, &o);
     }
     let n = cfg.episodes.max(1) as f64;
     let (lo, hi) = wilson(successes, cfg.episodes);
@@ -145,6 +169,8 @@ pub fn evaluate_with(p: &HerdingParams, policy: &mut dyn Policy, cfg: &EvalConfi
         median_first_success: median(firsts),
         episodes: cfg.episodes,
         horizon: cfg.horizon,
+        world: worlds.name().into(),
+        radius: p.herd_radius(),
     }
 }
 
@@ -191,7 +217,7 @@ mod tests {
                 1 // up-right, into the corner: the wall rule holds it there
             }
         }
-        let o = run_episode(&p, &mut Stay, start, 50, &mut Rng::new(0));
+        let o = run_episode(&p, &mut Stay, &mut model::PointWorld::new(&p), &start, 50, &mut Rng::new(0));
         assert_eq!(o.first_success, Some(0));
         assert_eq!(o.chi_end, 1.0);
         assert_eq!(o.j_end, o.j0);

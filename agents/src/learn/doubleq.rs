@@ -16,7 +16,7 @@
 use super::optim::Adam;
 use super::replay::{n_step_label, Replay};
 use super::validation::{validate, Validation};
-use crate::model::{Frame, HerdingParams, Rng, TrainParams, HEADINGS};
+use crate::model::{Frame, HerdingParams, Rng, TrainParams, Worlds, HEADINGS};
 use crate::nets::{BatchQNet, SetNet, TeamNet};
 use serde::{Deserialize, Serialize};
 
@@ -209,14 +209,14 @@ impl<N: BatchQNet> DoubleQ<N> {
 
     /// Validates the online network and the averaged one and keeps either if it is the best so
     /// far; returns the online network's validation.
-    pub fn validate(&mut self, h: &HerdingParams, t: &TrainParams, seed: u64, episodes_fitted: u64) -> Validation {
-        let v = validate(&self.net, h, t, seed, episodes_fitted);
+    pub fn validate(&mut self, h: &HerdingParams, t: &TrainParams, seed: u64, episodes_fitted: u64, worlds: &Worlds) -> Validation {
+        let v = validate(&self.net, h, t, seed, episodes_fitted, worlds);
         self.history.push(v);
         if self.best.as_ref().is_none_or(|(_, b)| v.beats(b)) {
             self.best = Some((self.net.clone(), v));
         }
         if t.average_rate > 0.0 {
-            let a = validate(&self.average, h, t, seed, episodes_fitted);
+            let a = validate(&self.average, h, t, seed, episodes_fitted, worlds);
             self.average_history.push(a);
             if self.best.as_ref().is_none_or(|(_, b)| a.beats(b)) {
                 self.best = Some((self.average.clone(), a));
@@ -365,7 +365,7 @@ mod tests {
     /// The team network's [`trained`] fingerprint, with a validation after the fits.
     fn trained_team_fingerprint(h: &HerdingParams, t: &TrainParams, seed: u64) -> u64 {
         let (mut q, losses) = trained(|rng| TeamNet::random(t.embed, t.hidden, rng), team_reward, h, t, seed);
-        let v = q.validate(h, t, seed, 2);
+        let v = q.validate(h, t, seed, 2, &Worlds::points());
         let mut bytes = fingerprint(&q, &losses);
         bytes.extend([v.success, v.success_long, v.j_ratio].iter().flat_map(|x| x.to_bits().to_le_bytes()));
         fnv1a(bytes)

@@ -23,7 +23,7 @@
 use super::doubleq::{DeepQ, DoubleQ, TeamQ};
 use super::paper::{Paper, Step};
 use super::validation::Validation;
-use crate::model::{HerdingParams, Rng, Stream, TrainParams, HEADINGS};
+use crate::model::{HerdingParams, Rng, Stream, TrainParams, Worlds, HEADINGS};
 use crate::nets::{BatchQNet, QFunction, QModel};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -127,6 +127,9 @@ pub struct Learner {
     pending: BTreeMap<u64, EpisodeBuffer>,
     next_episode: u64,
     received: Vec<u64>,
+    /// The world its validations run in (not saved: whoever restores a learner says which).
+    #[serde(skip)]
+    worlds: Worlds,
 }
 
 impl Learner {
@@ -148,7 +151,38 @@ impl Learner {
             pending: BTreeMap::new(),
             next_episode: 0,
             received,
+            worlds: Worlds::points(),
         }
+    }
+
+    /// A learner whose networks start from `net` instead of random weights (fine-tuning a
+    /// network trained elsewhere, e.g. in another world); its optimiser, replay and
+    /// validations start afresh. Errs when `net` is not of the architecture `train` names.
+    pub fn starting_from(herding: HerdingParams, train: TrainParams, seed: u64, net: QFunction) -> Result<Self, String> {
+        let mut learner = Self::new(herding, train, seed);
+        let want = learner.net().layout();
+        if net.layout() != want {
+            return Err(format!("the network to start from is a {:?}; this training fits a {want:?}", net.layout()));
+        }
+        let (h, t) = (&learner.herding, &learner.train);
+        learner.method = match net {
+            QFunction::Paper(net) => Method::Paper(Box::new(Paper::new(net, t))),
+            QFunction::Sets(net) => Method::Deep(Box::new(DeepQ::new(net, h, t))),
+            QFunction::Team(net) => Method::Team(Box::new(TeamQ::new(net, h, t))),
+        };
+        Ok(learner)
+    }
+
+    /// The learner validating in the worlds of `worlds` (the point world by default): the
+    /// world it is trained in.
+    pub fn with_worlds(mut self, worlds: Worlds) -> Self {
+        self.worlds = worlds;
+        self
+    }
+
+    /// The worlds its validations run in.
+    pub fn worlds(&self) -> &Worlds {
+        &self.worlds
     }
 
     /// The network to keep, with its layout, as a Q-file holds it: the paper's last network,
@@ -282,8 +316,8 @@ impl Learner {
                 let (loss, returns) = m.fit_episode(buf.steps, h, t, episode, &mut self.rng);
                 (loss, returns, None)
             }
-            Method::Deep(d) => fit_double_q(d, buf.steps, h, t, episode, self.seed, &mut self.rng),
-            Method::Team(d) => fit_double_q(d, buf.steps, h, t, episode, self.seed, &mut self.rng),
+            Method::Deep(d) => fit_double_q(d, buf.steps, h, t, episode, &mut self.rng, (self.seed, &self.worlds)),
+            Method::Team(d) => fit_double_q(d, buf.steps, h, t, episode, &mut self.rng, (self.seed, &self.worlds)),
         };
         self.next_episode += 1;
         FitReport {
@@ -299,15 +333,15 @@ impl Learner {
 
 /// One whole episode (every leader's steps) into a double-DQN learner, then a fit, the target
 /// network's sync and a validation when `episode` ends their periods; returns (loss, summed
-/// return, validation).
+/// return, validation). A validation runs on the stream of the run's seed in its worlds.
 fn fit_double_q<N: BatchQNet>(
     d: &mut DoubleQ<N>,
     steps: Vec<Vec<Option<Step>>>,
     h: &HerdingParams,
     t: &TrainParams,
     episode: u64,
-    seed: u64,
     rng: &mut Rng,
+    (seed, worlds): (u64, &Worlds),
 ) -> (f64, f64, Option<Validation>) {
     let mut returns = 0.0;
     for (leader, steps) in steps.into_iter().enumerate() {
@@ -324,7 +358,7 @@ fn fit_double_q<N: BatchQNet>(
         d.sync_target();
     }
     let due = t.validate_every > 0 && (done.is_multiple_of(t.validate_every as u64) || done == t.episodes as u64);
-    (loss, returns, due.then(|| d.validate(h, t, seed, done)))
+    (loss, returns, due.then(|| d.validate(h, t, seed, done, worlds)))
 }
 
 #[cfg(test)]

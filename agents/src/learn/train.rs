@@ -19,7 +19,7 @@
 use super::explore::Explorer;
 use super::learner::{FitReport, Learner, Transition};
 use super::reward::reward;
-use crate::model::{self, argmax, ArenaState, HerdingParams, Region, Rng, Stream, TrainParams};
+use crate::model::{argmax, ArenaState, HerdingParams, Region, Rng, Stream, TrainParams};
 use crate::nets::{q_view, QFunction};
 
 /// The start state of training episode `episode` of the run seeded `seed`: from the start
@@ -61,13 +61,15 @@ pub fn q_input(s: &ArenaState, sort: bool, p: &HerdingParams) -> Vec<f64> {
     v
 }
 
-/// Trains with the scenario's protocol in this process; `progress` sees every fit.
+/// Trains with the scenario's protocol in this process, in the herding model's point world;
+/// `progress` sees every fit.
 pub fn train_in_process(h: &HerdingParams, t: &TrainParams, seed: u64, arenas: usize, progress: impl FnMut(&FitReport)) -> Learner {
     let learner = Learner::new(h.clone(), t.clone(), seed);
     continue_in_process(learner, t.episodes as u64, seed, arenas, progress)
 }
 
-/// Continues `learner` until `episodes` episodes are fitted.
+/// Continues `learner` until `episodes` episodes are fitted, its episodes played in the worlds
+/// it validates in ([`Learner::with_worlds`]).
 pub fn continue_in_process(mut learner: Learner, episodes: u64, seed: u64, arenas: usize, mut progress: impl FnMut(&FitReport)) -> Learner {
     let h = learner.herding().clone();
     let t = learner.train_params().clone();
@@ -75,24 +77,29 @@ pub fn continue_in_process(mut learner: Learner, episodes: u64, seed: u64, arena
     let mut buf = vec![];
     let mut headings = vec![0; h.leaders];
     let mut transitions = Vec::with_capacity(h.horizon * h.leaders);
+    // the world the learner validates in is the world its episodes are played in
+    let mut world = learner.worlds().make(&h);
+    let mut next = ArenaState { leaders: vec![], followers: vec![] };
     while learner.episodes_fitted() < episodes {
         let first = learner.episodes_fitted();
         let net = learner.net();
         for episode in first..(first + arenas).min(episodes) {
-            let mut s = train_start(&h, &t, seed, episode);
+            world.reset(&train_start(&h, &t, seed, episode));
+            let mut s = world.state();
             let mut explorers: Vec<Explorer> = (0..h.leaders).map(|i| Explorer::new(&t, seed, episode, i)).collect();
             transitions.clear();
             for tick in 0..h.horizon {
                 for (i, hd) in headings.iter_mut().enumerate() {
                     *hd = training_heading(&mut explorers[i], &net, &s, i, &h, t.sort_followers, &mut buf);
                 }
-                let next = model::step(&s, &headings, &h);
+                world.step_headings(&headings, &h);
+                world.write_state(&mut next);
                 let reward = reward(&s, &next, &h, &t);
                 let input = q_input(&s, t.sort_followers, &h);
                 for (leader, &action) in headings.iter().enumerate() {
                     transitions.push(Transition { episode, leader, tick, action, input: input.clone(), reward });
                 }
-                s = next;
+                std::mem::swap(&mut s, &mut next);
             }
             for tr in transitions.drain(..) {
                 // The driver builds its transitions itself: they are well-formed by construction.
@@ -131,7 +138,7 @@ mod tests {
             let mut x = Explorer::new(&t, 4, episode, 0);
             for tick in 0..h.horizon {
                 let k = training_heading(&mut x, &net, &s, 0, &h, false, &mut s_buf);
-                let next = model::step(&s, &[k], &h);
+                let next = crate::model::step(&s, &[k], &h);
                 let tr =
                     Transition { episode, leader: 0, tick, action: k, input: q_input(&s, false, &h), reward: reward(&s, &next, &h, &t) };
                 for fit in learner.observe(tr).unwrap() {
@@ -154,7 +161,7 @@ mod tests {
         assert_eq!(learner.model().net, nets[best].1);
         // each validation is the network's own greedy run on the validation stream, recomputed
         let QFunction::Sets(kept) = &nets[best].1 else { panic!("the learner's network") };
-        assert_eq!(crate::learn::validate(kept, &h, &t, 4, nets[best].0.episodes), nets[best].0);
+        assert_eq!(crate::learn::validate(kept, &h, &t, 4, nets[best].0.episodes, &crate::model::Worlds::points()), nets[best].0);
         // with the moving average as a candidate too, the kept one is the best of both histories
         let t = TrainParams { average_rate: 0.05, ..t };
         let learner = train_in_process(&h, &t, 4, 1, |_| {});

@@ -2,7 +2,7 @@
 //! starts of its own (disjoint from training and evaluation), one batched forward pass per tick
 //! over every episode and leader, and the order of two validations ([`Validation::beats`]).
 
-use crate::model::{self, ArenaState, Frame, HerdingParams, Rng, Stream, TrainParams, HEADINGS};
+use crate::model::{self, ArenaState, Frame, HerdingParams, Rng, Stream, TrainParams, World, Worlds, HEADINGS};
 use crate::nets::BatchQNet;
 use serde::{Deserialize, Serialize};
 
@@ -34,11 +34,18 @@ pub fn validation_start(h: &HerdingParams, seed: u64, episode: u64) -> ArenaStat
 }
 
 /// Runs `net` greedily, every leader on its own view of the state (one batched forward pass per
-/// tick over every episode and leader), from `validation_episodes` validation starts of `seed`
-/// with the ideal model.
-pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed: u64, episodes_fitted: u64) -> Validation {
+/// tick over every episode and leader), from `validation_episodes` validation starts of `seed`,
+/// each in a world of `worlds`: the network is chosen in the world it trains in.
+pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed: u64, episodes_fitted: u64, worlds: &Worlds) -> Validation {
     let n = t.validation_episodes;
-    let mut states: Vec<ArenaState> = (0..n as u64).map(|e| validation_start(h, seed, e)).collect();
+    let mut arenas: Vec<Box<dyn World>> = (0..n as u64)
+        .map(|e| {
+            let mut w = worlds.make(h);
+            w.reset(&validation_start(h, seed, e));
+            w
+        })
+        .collect();
+    let mut states: Vec<ArenaState> = arenas.iter().map(|w| w.state()).collect();
     let j0: Vec<f64> = states.iter().map(|s| model::mean_cost(&s.followers, h.anchor)).collect();
     let frame = Frame::of(h);
     let mut views = N::Views::default();
@@ -56,13 +63,14 @@ pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed:
         }
         net.forward(&views, &mut act);
         let q = N::q(&act);
-        for (e, s) in states.iter_mut().enumerate() {
+        for (e, (s, w)) in states.iter_mut().zip(&mut arenas).enumerate() {
             for (leader, k) in headings.iter_mut().enumerate() {
                 let row = &q[(e * h.leaders + leader) * HEADINGS..][..HEADINGS];
                 let best = (0..HEADINGS).fold(0, |b, c| if row[c] > row[b] { c } else { b });
                 *k = frame.heading(best);
             }
-            *s = model::step(s, &headings, h);
+            w.step_headings(&headings, h);
+            w.write_state(s);
         }
         if tick == h.horizon {
             success = all_in(&states);

@@ -176,7 +176,8 @@ pub fn reward(before: &ArenaState, after: &ArenaState, p: &HerdingParams) -> f64
 
 /// chi: the fraction of followers within r of the anchor.
 pub fn herded_fraction(followers: &[Vec2], p: &HerdingParams) -> f64 {
-    let r2 = p.success_radius * p.success_radius;
+    let r = p.herd_radius();
+    let r2 = r * r;
     followers.iter().filter(|&&f| cost(f, p.anchor) <= r2).count() as f64 / followers.len() as f64
 }
 

@@ -9,10 +9,12 @@ mod params;
 mod rng;
 mod train_params;
 mod view;
+mod world;
 
 pub use frame::Frame;
 pub use herding::*;
-pub use params::{HerdingParams, InvalidParam, Region};
+pub use params::{HerdingParams, InvalidParam, RadiusRule, Region};
 pub use rng::{splitmix64, Rng, Stream};
 pub use train_params::{NetworkKind, OptimiserKind, TargetKind, TrainParams};
 pub use view::{leader_view, within_delta, LeaderView};
+pub use world::{PointWorld, World, Worlds};

@@ -32,6 +32,21 @@ impl Region {
     }
 }
 
+/// How the success radius r follows the number of followers F.
+///
+/// Twenty discs of 0.055 m cannot all lie within 0.5 m of a corner (no packing holds their
+/// centres closer than 0.462 m): a team's task needs a radius that grows with its flock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RadiusRule {
+    /// r = `success_radius` whatever F is: the paper's criterion.
+    #[default]
+    Fixed,
+    /// r = `success_radius` x sqrt(F / 5): the paper's density of five followers in a quarter
+    /// disc of 0.5 m, kept for any F (0.707 m for 10 followers, 0.866 m for 15, 1 m for 20).
+    Density,
+}
+
 /// The herding world and task: arena, agents, dynamics, reward and episode length.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -62,8 +77,11 @@ pub struct HerdingParams {
     pub lambda: usize,
     /// Episode length T, ticks.
     pub horizon: usize,
-    /// A follower within this distance of the anchor counts as herded (r), metres.
+    /// A follower within this distance of the anchor counts as herded (r), metres; with the
+    /// `density` rule it is the radius for the paper's five followers.
     pub success_radius: f64,
+    /// How the success radius grows with the number of followers ([`RadiusRule`]).
+    pub success_radius_rule: RadiusRule,
     /// Disc radius of every robot in the physical world, metres.
     pub robot_radius: f64,
 }
@@ -85,6 +103,7 @@ impl Default for HerdingParams {
             lambda: 10,
             horizon: 100,
             success_radius: 0.5,
+            success_radius_rule: RadiusRule::Fixed,
             robot_radius: 0.055,
         }
     }
@@ -125,6 +144,15 @@ impl HerdingParams {
     /// The follower speed cap 0.5 * u_l, m/s.
     pub fn follower_speed_cap(&self) -> f64 {
         self.follower_speed_factor * self.leader_speed
+    }
+
+    /// The success radius r the followers must reach, metres: `success_radius` under the
+    /// scenario's [`RadiusRule`].
+    pub fn herd_radius(&self) -> f64 {
+        match self.success_radius_rule {
+            RadiusRule::Fixed => self.success_radius,
+            RadiusRule::Density => self.success_radius * (self.followers as f64 / 5.0).sqrt(),
+        }
     }
 
     /// Length of the Q-network input: 2F + 2L.

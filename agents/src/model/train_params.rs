@@ -122,6 +122,9 @@ pub struct TrainParams {
     pub validation_episodes: usize,
     /// Ticks of each validation episode (success is counted at `herding.horizon` and here).
     pub validation_horizon: usize,
+    /// A Q-file whose network the training starts from instead of random weights (fine-tuning,
+    /// e.g. in rapier discs a network trained in the ideal model); none: random weights.
+    pub init: Option<String>,
 }
 
 impl Default for TrainParams {
@@ -155,6 +158,7 @@ impl Default for TrainParams {
             validate_every: 100,
             validation_episodes: 200,
             validation_horizon: 300,
+            init: None,
         }
     }
 }

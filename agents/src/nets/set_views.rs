@@ -36,7 +36,7 @@ fn encode_points(
         let g = [f[0] - a[0], f[1] - a[1]];
         let (dn, gn) = (norm(d), norm(g));
         let inside = if dn <= p.delta { 1.0 } else { 0.0 };
-        let out = if gn > p.success_radius { 1.0 } else { 0.0 };
+        let out = if gn > p.herd_radius() { 1.0 } else { 0.0 };
         for (x, v) in row.iter_mut().zip([d[0], d[1], dn, g[0], g[1], gn, inside, out]) {
             *x = v as f32;
         }

@@ -32,7 +32,7 @@ pub(crate) fn encode_view(
         let d = [f[0] - l[0], f[1] - l[1]];
         let g = [f[0] - a[0], f[1] - a[1]];
         let gn = norm(g);
-        let out = if gn > p.success_radius { 1.0 } else { 0.0 };
+        let out = if gn > p.herd_radius() { 1.0 } else { 0.0 };
         followers.extend([d[0], d[1], norm(d), g[0], g[1], gn, out].map(|v| v as f32));
     }
     for &o in &view.leaders {

@@ -4,28 +4,39 @@ use super::supervised;
 use anyhow::anyhow;
 use std::time::Instant;
 
-/// The default protocol through the processes beside the in-process driver, B = 1, 4 (the
-/// default) and 32.
+/// The default protocol through the processes beside the in-process driver: in the point
+/// world at B = 1, 4 (the default) and 32, and in the rapier world of discs at B = 4, whose time
+/// is also given as a multiple of the point world's at the same B.
 pub fn train(episodes: usize) -> anyhow::Result<()> {
+    use crate::scenario::Engine;
     let exe = std::env::current_exe()?;
-    println!("| arenas B | in process (s) | through processes (s) | ratio | transitions/s through processes | same weights |");
-    println!("|---|---|---|---|---|---|");
+    println!("| world | arenas B | in process (s) | through processes (s) | ratio | transitions/s through processes | same weights | in process / points |");
+    println!("|---|---|---|---|---|---|---|---|");
     let mut csv = vec![];
-    let mut bar = crate::progress::Progress::new(3, "configurations");
-    for (done, arenas) in [1usize, 4, 32].into_iter().enumerate() {
-        bar.update(done as u64, &format!("B = {arenas}"));
-        let mut s = crate::scenario::Scenario { name: format!("bench-train-b{arenas}"), ..Default::default() };
+    let configs = [(Engine::Ideal, 1usize), (Engine::Ideal, 4), (Engine::Ideal, 32), (Engine::Rapier, 4)];
+    let mut bar = crate::progress::Progress::new(configs.len() as u64, "configurations");
+    let mut points_s = std::collections::BTreeMap::new();
+    for (done, (engine, arenas)) in configs.into_iter().enumerate() {
+        bar.update(done as u64, &format!("{engine:?}, B = {arenas}"));
+        let mut s = crate::scenario::Scenario { name: format!("bench-train-{engine:?}-b{arenas}").to_lowercase(), ..Default::default() };
         s.train.episodes = episodes;
         s.train.arenas = arenas;
         s.run.arenas = arenas;
         s.run.training = true;
-        s.run.engine = crate::scenario::Engine::Ideal;
+        s.run.engine = engine;
+        s.run.collisions = true;
         s.run.tick_deadline_ms = 600_000;
         s.run.trace_every = 100;
         s.run.record = false;
         let t0 = Instant::now();
-        let inproc = agents::learn::train_in_process(&s.herding, &s.train, s.seed, arenas, |_| {});
+        let worlds = crate::world::worlds(&s);
+        let learner = agents::learn::Learner::new(s.herding.clone(), s.train.clone(), s.seed).with_worlds(worlds.clone());
+        let inproc = agents::learn::continue_in_process(learner, episodes as u64, s.seed, arenas, |_| {});
         let inproc_s = t0.elapsed().as_secs_f64();
+        if engine == Engine::Ideal {
+            points_s.insert(arenas, inproc_s);
+        }
+        let vs_points = points_s.get(&arenas).map_or("-".to_string(), |p| format!("{:.2}", inproc_s / p));
         let (sm, through) = supervised(&exe, s, &format!("train-{arenas}"), |sm| {
             let q = sm.qnet.as_ref().ok_or_else(|| anyhow!("no Q-network written"))?;
             agents::nets::QModel::load(q).map_err(anyhow::Error::from)
@@ -33,15 +44,16 @@ pub fn train(episodes: usize) -> anyhow::Result<()> {
         let same = through == inproc.model();
         let rate = sm.transitions_received as f64 / sm.wall_s;
         println!(
-            "| {arenas} | {inproc_s:.2} | {:.2} | {:.2} | {rate:.0} | {} |",
+            "| {} | {arenas} | {inproc_s:.2} | {:.2} | {:.2} | {rate:.0} | {} | {vs_points} |",
+            worlds.name(),
             sm.wall_s,
             sm.wall_s / inproc_s,
             if same { "yes, bit for bit" } else { "NO" }
         );
-        csv.push(format!("{arenas},{episodes},{inproc_s},{},{rate},{same}", sm.wall_s));
+        csv.push(format!("{},{arenas},{episodes},{inproc_s},{},{rate},{same}", worlds.name().replace(',', ";"), sm.wall_s));
         bar.update(done as u64 + 1, "");
     }
-    eprintln!("csv: arenas,episodes,in_process_s,processes_s,transitions_per_s,same_weights");
+    eprintln!("csv: world,arenas,episodes,in_process_s,processes_s,transitions_per_s,same_weights");
     for c in csv {
         eprintln!("csv: {c}");
     }

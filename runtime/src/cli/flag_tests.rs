@@ -33,6 +33,16 @@ fn train(args: &str) -> Result<Scenario, CliError> {
     train::train_scenario(&a).map(|(s, _)| s)
 }
 
+fn eval(args: &str) -> Result<Scenario, CliError> {
+    let Command::Eval(a) = parse(&format!("eval --policy drive {args}")) else { unreachable!() };
+    eval::eval_scenario(&a)
+}
+
+fn rollout(args: &str) -> Result<Scenario, CliError> {
+    let Command::Rollout(a) = parse(&format!("rollout --policy drive {args}")) else { unreachable!() };
+    rollout::rollout_scenario(&a)
+}
+
 fn run(args: &str) -> Result<Scenario, CliError> {
     let Command::Run(a) = parse(&format!("run {args}")) else { unreachable!() };
     run::run_scenario(&a).map(|(s, _)| s)
@@ -100,6 +110,8 @@ const ZERO_IS_A_VALUE: &[&str] = &[
     "zenoh-pong",
     "sizes",
     "font",
+    "episodes-out",
+    "init",
 ];
 
 #[test]
@@ -163,14 +175,31 @@ fn a_flag_not_given_leaves_the_scenario_as_its_file_writes_it() {
     );
     let s = run(&format!("{f}")).unwrap();
     assert_eq!((s.run.engine, s.run.tick_deadline_ms, s.run.record), (Engine::Ideal, 1500, true));
-    // training trains on the point masses unless the scenario or --engine says otherwise
-    let rapier = scenario_file("rapier", "[run]\nengine = \"rapier\"\n");
-    assert_eq!(train(&rapier.display().to_string()).unwrap().run.engine, Engine::Rapier);
-    assert_eq!(train(&format!("{} --engine ideal", rapier.display())).unwrap().run.engine, Engine::Ideal);
-    assert_eq!(train("").unwrap().run.engine, Engine::Ideal);
-    let plain = scenario_file("plain", "[run]\ntick_deadline_ms = 1500\n");
-    assert_eq!(train(&plain.display().to_string()).unwrap().run.engine, Engine::Ideal);
-    assert_eq!(train("--engine rapier").unwrap().run.engine, Engine::Rapier);
+}
+
+#[test]
+fn the_world_and_its_radius_follow_the_scenario_unless_a_flag_is_given() {
+    use agents::model::RadiusRule;
+    let world = |s: &Scenario| (s.run.engine, s.run.collisions, s.herding.success_radius, s.herding.success_radius_rule);
+    let written = "[herding]\nsuccess_radius = 0.6\nsuccess_radius_rule = \"density\"\n[run]\nengine = \"ideal\"\ncollisions = false\n";
+    let f = scenario_file("world", written);
+    let f = f.display().to_string();
+    let flags = format!("{f} --engine rapier --collisions on --radius 0.4 --radius-rule fixed");
+    type Parse = fn(&str) -> Result<Scenario, CliError>;
+    for (cmd, parse) in [("run", run as Parse), ("eval", eval), ("rollout", rollout)] {
+        assert_eq!(world(&parse(&f).unwrap()), (Engine::Ideal, false, 0.6, RadiusRule::Density), "swarm {cmd} without the flags");
+        assert_eq!(world(&parse(&flags).unwrap()), (Engine::Rapier, true, 0.4, RadiusRule::Fixed), "swarm {cmd} with them");
+        // the embedded default: rapier discs, r = 0.5 m for every flock
+        assert_eq!(world(&parse("").unwrap()), (Engine::Rapier, true, 0.5, RadiusRule::Fixed), "swarm {cmd}");
+    }
+    // a training plays in the scenario's train_engine, the embedded default's ideal model
+    let trains = scenario_file("trains", &format!("{written}train_engine = \"rapier\"\n"));
+    let trains = trains.display().to_string();
+    assert_eq!(world(&train(&trains).unwrap()), (Engine::Rapier, false, 0.6, RadiusRule::Density));
+    assert_eq!(world(&train(&f).unwrap()), (Engine::Ideal, false, 0.6, RadiusRule::Density));
+    assert_eq!(world(&train(&format!("{trains} --engine ideal --collisions on")).unwrap()).0, Engine::Ideal);
+    assert_eq!(world(&train(&flags).unwrap()), (Engine::Rapier, true, 0.4, RadiusRule::Fixed));
+    assert_eq!(world(&train("").unwrap()), (Engine::Ideal, true, 0.5, RadiusRule::Fixed));
 }
 
 #[test]

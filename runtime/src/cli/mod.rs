@@ -21,6 +21,7 @@ pub mod stop;
 pub mod stress;
 pub mod top;
 pub mod train;
+pub mod world;
 
 use crate::child::ChildArgs;
 use crate::scenario::Scenario;

@@ -41,6 +41,8 @@ pub fn print_report(policy: &str, r: &EvalReport) {
     println!("policy            {policy}");
     println!("episodes          {}", r.episodes);
     println!("horizon T         {}", r.horizon);
+    println!("world             {}", r.world);
+    println!("success radius    {:.3} m", r.radius);
     println!("success@T         {:.3}  (95% Wilson {:.3} .. {:.3})", r.success, r.success_low, r.success_high);
     println!("chi(T)            {:.3}", r.chi);
     println!("J(T)/J(0)         {:.3}", r.j_ratio);

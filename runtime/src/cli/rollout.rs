@@ -27,23 +27,29 @@ pub struct RolloutArgs {
     /// Ticks (default: the scenario's herding.horizon).
     #[arg(long, value_parser = flags::field::<usize>("herding.horizon"))]
     horizon: Option<usize>,
+    #[command(flatten)]
+    world: super::world::WorldArgs,
 }
 
 const POLICY: &str = "The leaders' policy";
 
-/// Runs one in-process episode and returns its trace (the reference that runs are checked against).
+/// Runs one in-process episode in the scenario's world and returns its trace (the reference
+/// that runs are checked against).
 pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, horizon: usize) -> Result<Vec<TraceLine>, CliError> {
     let p = &s.herding;
     let mut s = s.clone();
     s.run.policy = spec.clone();
     let mut policy = s.leader_policy().map_err(anyhow::Error::msg)?;
-    let mut state: ArenaState = agents::eval::eval_start(p, seed, episode);
+    let mut world = crate::world::worlds(&s).make(p);
+    world.reset(&agents::eval::eval_start(p, seed, episode));
+    let mut state: ArenaState = world.state();
     // one random stream per leader, as every leader process has its own
     let mut rngs: Vec<Rng> = (0..p.leaders).map(|i| Rng::derive(Stream::Policy, seed, episode, i as u64)).collect();
     let mut out = vec![];
     for tick in 0..horizon {
         let actions: Vec<usize> = (0..p.leaders).map(|i| policy.heading(&state, i, &mut rngs[i])).collect();
-        let next = model::step(&state, &actions, p);
+        world.step_headings(&actions, p);
+        let next = world.state();
         let reward = model::reward(&state, &next, p);
         let actions = actions.iter().map(|&k| k as i64).collect();
         out.push(TraceLine {
@@ -60,11 +66,17 @@ pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, h
     Ok(out)
 }
 
-/// `swarm rollout`.
-pub fn rollout(a: RolloutArgs) -> Result<(), CliError> {
+/// The scenario of `swarm rollout` with `a`'s flags applied, validated.
+pub fn rollout_scenario(a: &RolloutArgs) -> Result<Scenario, CliError> {
     let mut b = a.scenario.read()?;
     b.set("seed", "seed", a.seed, |s, v| s.seed = v);
-    let s = b.check()?;
+    a.world.apply(&mut b);
+    Ok(b.check()?)
+}
+
+/// `swarm rollout`.
+pub fn rollout(a: RolloutArgs) -> Result<(), CliError> {
+    let s = rollout_scenario(&a)?;
     let trace = rollout_trace(&s, &a.policy, s.seed, a.episode, a.horizon.unwrap_or(s.herding.horizon))?;
     let mut out = std::io::stdout().lock();
     for line in trace {

@@ -2,7 +2,7 @@
 
 use super::flags::{self, Build};
 use super::print::print_summary;
-use super::{CliError, EngineArg, RecordArgs, ScenarioArg};
+use super::{CliError, RecordArgs, ScenarioArg};
 use agents::policy::PolicySpec;
 use clap::Args;
 use std::path::PathBuf;
@@ -25,12 +25,8 @@ pub struct RunArgs {
     /// Seed (default: the scenario's). Arena a of round r starts from evaluation start r*B + a.
     #[arg(long, value_parser = flags::field::<u64>("seed"))]
     seed: Option<u64>,
-    /// Robot discs collide (on) or are points (off); walls always hold (default: the scenario's).
-    #[arg(long, value_parser = ["on", "off"])]
-    collisions: Option<String>,
-    /// The world's integrator (default: the scenario's run.engine, rapier).
-    #[arg(long, value_enum)]
-    engine: Option<EngineArg>,
+    #[command(flatten)]
+    world: super::world::WorldArgs,
     /// Run folder (default: runs/<name>-<time>-<tag>).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -50,8 +46,7 @@ pub fn run_scenario(a: &RunArgs) -> Result<(crate::scenario::Scenario, crate::su
     b.set("arenas", "run.arenas", a.arenas, |s, v| s.run.arenas = v);
     b.set("seed", "seed", a.seed, |s, v| s.seed = v);
     set_total_episodes(&mut b, a.episodes)?;
-    b.set("collisions", "run.collisions", a.collisions.as_deref(), |s, c| s.run.collisions = c == "on");
-    b.set("engine", "run.engine", a.engine, |s, e| s.run.engine = e.into());
+    a.world.apply(&mut b);
     let record = a.record.apply(b.scenario());
     Ok((b.check()?, record))
 }

@@ -2,13 +2,13 @@
 
 use super::flags;
 use super::print::{print_recording, print_report};
-use super::{CliError, EngineArg, RecordArgs, ScenarioArg};
+use super::{CliError, RecordArgs, ScenarioArg};
 use crate::msg::LearnerProgress;
 use crate::progress::Progress;
 use crate::rundir::{ProgressLog, ProgressRow, Summary};
-use crate::scenario::{Engine, Scenario};
+use crate::scenario::Scenario;
 use crate::supervisor::{Launch, RecordOptions};
-use agents::eval::{evaluate, EvalConfig, EvalReport};
+use agents::eval::{evaluate_with, EvalConfig, EvalReport};
 use agents::policy::Greedy;
 use anyhow::anyhow;
 use clap::Args;
@@ -36,11 +36,13 @@ pub struct TrainArgs {
     /// Continue the training run whose learner checkpoint this is (through processes).
     #[arg(long, value_name = "CKPT")]
     resume: Option<PathBuf>,
-    /// The world's integrator: `ideal` (the paper's point masses; equals in-process training
-    /// bit for bit) or `rapier` (discs, collisions). Default: the scenario's run.engine when
-    /// the scenario file sets it, else ideal.
-    #[arg(long, value_enum)]
-    engine: Option<EngineArg>,
+    /// Start from the network of this Q-file instead of random weights (fine-tuning; default:
+    /// the scenario's train.init, none).
+    #[arg(long, value_name = "Q.json")]
+    init: Option<PathBuf>,
+    /// The world the episodes are played and validated in.
+    #[command(flatten)]
+    world: super::world::WorldArgs,
     /// Run folder (through processes; default runs/<name>-<time>-<tag>, the Q-network is
     /// DIR/qnet.json) or, with --in-process, the Q-network file (default qnet.json; a path not
     /// ending in .json is taken as a folder, which gets progress.csv too).
@@ -85,12 +87,11 @@ pub fn train_scenario(a: &TrainArgs) -> Result<(Scenario, RecordOptions), CliErr
     b.set("arenas", "train.arenas", a.arenas, |s, v| s.train.arenas = v);
     b.set("seed", "seed", a.seed, |s, v| s.seed = v);
     b.set("episodes", "train.episodes", a.episodes, |s, e| s.train.episodes = e);
-    if !b.writes("run.engine") {
-        // the point masses unless the scenario says otherwise: through processes, training then
-        // equals in-process training bit for bit
-        b.scenario().run.engine = Engine::Ideal;
-    }
-    b.set("engine", "run.engine", a.engine, |s, e| s.run.engine = e.into());
+    b.set("init", "train.init", a.init.as_ref().map(|p| p.display().to_string()), |s, p| s.train.init = Some(p));
+    // the world of a training is the scenario's train_engine unless --engine says otherwise
+    let e = b.scenario().run.train_engine;
+    b.scenario().run.engine = e;
+    a.world.apply(&mut b);
     let s = b.scenario();
     // a training run plays the training's arenas
     s.run.arenas = s.train.arenas;
@@ -102,6 +103,15 @@ pub fn train_scenario(a: &TrainArgs) -> Result<(Scenario, RecordOptions), CliErr
     if s.run.record_every == 1 {
         // and records the trajectories of every 100th
         s.run.record_every = 100;
+    }
+    if let Some(init) = s.train.init.clone() {
+        // a network that cannot start this training is refused before any process starts; the
+        // learner process reads it from wherever it runs
+        let model = agents::nets::QModel::load(std::path::Path::new(&init)).map_err(anyhow::Error::from)?;
+        let full = std::fs::canonicalize(&init).map_err(|e| anyhow!("--init {init}: {e}"))?;
+        s.train.init = Some(full.display().to_string());
+        model.check_layout(&s.herding).map_err(|e| anyhow!("--init {init}: {e}"))?;
+        agents::learn::Learner::starting_from(s.herding.clone(), s.train.clone(), s.seed, model.net).map_err(|e| anyhow!("--init {init}: {e}"))?;
     }
     let record = a.record.apply(s);
     // lock-step training waits for the learner at every round: a fit is never a missed deadline
@@ -127,7 +137,9 @@ pub fn train(a: TrainArgs) -> Result<(), CliError> {
         let model = agents::nets::QModel::load(&done.qnet)?;
         let name = done.qnet.display().to_string();
         let mut policy = Greedy::new(model, s.herding.clone(), name.clone()).map_err(anyhow::Error::msg)?;
-        let r = evaluate(&s.herding, &mut policy, &EvalConfig { episodes: 1000, horizon: s.herding.horizon, seed: 0 });
+        // the held-out protocol in the world it was trained in
+        let config = EvalConfig { episodes: 1000, horizon: s.herding.horizon, seed: 0 };
+        let r = evaluate_with(&s.herding, &mut policy, &config, &crate::world::worlds(&s), |_, _| {});
         if !a.json {
             println!();
             print_report(&format!("greedy on {name} (swarm eval --policy {name})"), &r);
@@ -179,7 +191,8 @@ fn in_process(s: &Scenario, out: Option<PathBuf>) -> Result<TrainSummary, CliErr
     let mut recent = std::collections::VecDeque::new();
     let mut curve = curve_in.map(|d| ProgressLog::open(&d.progress(), 0)).transpose()?;
     let mut failed = None;
-    let learner = agents::learn::train_in_process(&s.herding, &s.train, s.seed, s.run.arenas, |fit| {
+    let learner = crate::learner::fresh(s).map_err(anyhow::Error::from)?;
+    let learner = agents::learn::continue_in_process(learner, total, s.seed, s.run.arenas, |fit| {
         if let Some(c) = curve.as_mut().filter(|_| failed.is_none()) {
             failed = c.push(&ProgressRow::of(fit, started.elapsed().as_secs_f64())).err();
         }

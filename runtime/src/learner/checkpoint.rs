@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 /// The checkpoint file's format tag.
 pub const CHECKPOINT_FORMAT: &str = "swarm-learner-checkpoint";
 /// The checkpoint file's version.
-pub const CHECKPOINT_VERSION: u32 = 2;
+pub const CHECKPOINT_VERSION: u32 = 3;
 /// The first bytes of a checkpoint file.
 const MAGIC: &[u8; 8] = b"SWARMCKP";
 
@@ -66,6 +66,8 @@ pub struct Checkpoint {
     pub seed: u64,
     /// Arenas per round of the run that wrote it.
     pub arenas: usize,
+    /// The world its episodes were played in ([`agents::model::Worlds::name`]).
+    pub world: String,
     /// The learner's whole state.
     pub learner: Learner,
 }
@@ -73,7 +75,14 @@ pub struct Checkpoint {
 impl Checkpoint {
     /// The checkpoint of `learner` in a run of `s`.
     pub fn of(learner: &Learner, s: &Scenario) -> Self {
-        Self { format: CHECKPOINT_FORMAT.into(), version: CHECKPOINT_VERSION, seed: s.seed, arenas: s.run.arenas, learner: learner.clone() }
+        Self {
+            format: CHECKPOINT_FORMAT.into(),
+            version: CHECKPOINT_VERSION,
+            seed: s.seed,
+            arenas: s.run.arenas,
+            world: crate::world::worlds(s).name().into(),
+            learner: learner.clone(),
+        }
     }
 
     /// Writes it atomically to each of `paths`, in order (encoded once).
@@ -126,6 +135,10 @@ impl Checkpoint {
                 "the checkpoint was made with seed {} and {} arenas; this run has seed {} and {} arenas",
                 self.seed, self.arenas, s.seed, s.run.arenas
             ));
+        }
+        let world = crate::world::worlds(s);
+        if self.world != world.name() {
+            return bad(format!("the checkpoint was trained in the world `{}`; this run plays in `{}`", self.world, world.name()));
         }
         if !self.learner.episodes_fitted().is_multiple_of(s.run.arenas as u64) {
             return bad(format!(

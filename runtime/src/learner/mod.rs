@@ -36,6 +36,23 @@ pub enum LearnerError {
     /// The trained Q-network could not be written.
     #[error("cannot write the Q-network: {0}")]
     QFile(String),
+    /// The network of `train.init` cannot start this training.
+    #[error("train.init: {0}")]
+    Init(String),
+}
+
+/// A learner of `s` before its first episode: random weights, or the network of `train.init`,
+/// validating in the world `s` plays in.
+pub fn fresh(s: &Scenario) -> Result<Learner, LearnerError> {
+    let learner = match &s.train.init {
+        None => Learner::new(s.herding.clone(), s.train.clone(), s.seed),
+        Some(path) => {
+            let model = agents::nets::QModel::load(std::path::Path::new(path)).map_err(|e| LearnerError::Init(e.to_string()))?;
+            model.check_layout(&s.herding).map_err(LearnerError::Init)?;
+            Learner::starting_from(s.herding.clone(), s.train.clone(), s.seed, model.net).map_err(LearnerError::Init)?
+        }
+    };
+    Ok(learner.with_worlds(crate::world::worlds(s)))
 }
 
 /// Runs the learner of `scenario` in run folder `dir`; `resume` continues a checkpoint.
@@ -58,8 +75,10 @@ pub fn run(
             c.check(scenario)?;
             c.learner
         }
-        None => Learner::new(scenario.herding.clone(), scenario.train.clone(), scenario.seed),
+        None => fresh(scenario)?,
     };
+    // validations run in the world the episodes are played in
+    let learner = learner.with_worlds(crate::world::worlds(scenario));
     stats.resumed_from = learner.episodes_fitted();
     // what this run started from, kept across restarts of the learner within the run
     let base_received: Vec<u64> = match RunDir::read_json(&dir.learner_base()) {

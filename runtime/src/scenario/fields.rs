@@ -296,7 +296,10 @@ pub static FIELDS: &[Field] = &[
     f("herding.follower_speed_factor", Float, "x leader_speed", POSITIVE, "Follower speed cap as a fraction of u_l."),
     f("herding.lambda", Int, "ticks", ONE, "Label horizon lambda."),
     f("herding.horizon", Int, "ticks", ONE, "Episode length T."),
-    f("herding.success_radius", Float, "m", POSITIVE, "A follower within this distance of the anchor counts as herded (r)."),
+    f("herding.success_radius", Float, "m", POSITIVE, "A follower within this distance of the anchor counts as herded (r).")
+        .note("under the `density` rule: r for five followers"),
+    f("herding.success_radius_rule", Choice(&["fixed", "density"]), "", Any, "r = success_radius, or success_radius x sqrt(F / 5) (the paper's density).")
+        .default("fixed"),
     f("herding.robot_radius", Float, "m", NON_NEGATIVE, "Disc radius of every robot in the physical world."),
     // [train]
     f("train.episodes", Int, "episodes", ONE, "Training episodes, all arenas together (`swarm train --episodes`)."),
@@ -329,6 +332,7 @@ pub static FIELDS: &[Field] = &[
     f("train.validate_every", Int, "episodes", Any, "Episodes between validations; the best network is kept (0: none, the last is kept)."),
     f("train.validation_episodes", Int, "episodes", ONE, "Validation episodes, from a stream of their own.").when(VALIDATING, validating),
     f("train.validation_horizon", Int, "ticks", ONE, "Ticks of each validation episode.").when(VALIDATING, validating),
+    f("train.init", Ty::File, "", Any, "A Q-file the training starts from (fine-tuning); none: random weights.").default("none"),
     // [run]
     f("run.policy", Ty::Policy, "", Any, "The leaders' policy."),
     f("run.episodes", Int, "episodes per arena", ONE, "Rounds of `swarm run`, each arena once a round (`--episodes` gives the total)."),
@@ -337,8 +341,8 @@ pub static FIELDS: &[Field] = &[
     f("run.substeps", Int, "per tick", ONE, "Physics substeps per tick."),
     f("run.tick_deadline_ms", Int, "ms", ONE, "How long the world waits for a tick's commands before it holds the late robots still."),
     f("run.checkpoint_every", Int, "episodes", ONE, "Episodes between learner checkpoints."),
-    f("run.engine", Choice(&["rapier", "ideal"]), "", Any, "The world's integrator: rapier2d discs, or the paper's point masses.")
-        .note("`swarm train` trains on \"ideal\" unless the scenario file sets it (or `--engine`)"),
+    f("run.engine", Choice(&["rapier", "ideal"]), "", Any, "The world's integrator: rapier2d discs, or the paper's point masses."),
+    f("run.train_engine", Choice(&["ideal", "rapier"]), "", Any, "The integrator `swarm train` plays and validates in (`--engine` overrides it)."),
     f("run.mode", Choice(&["lock-step", "real-time"]), "", Any, "Every tick waits for every command, or a fixed tick rate."),
     f("run.rate_hz", Float, "Hz", Range::AboveUpTo(0.0, 10_000.0), "Ticks per second in real-time mode.")
         .when("mode = \"real-time\"", real_time),

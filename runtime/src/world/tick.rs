@@ -3,7 +3,6 @@
 //! writes the trace; an episode's end and the run's stop are published like a state.
 
 use super::commands::{check_command, log_refusal, Verdict};
-use super::engine::Arena;
 use super::publish::{for_recorder, publish, publish_arrivals, publish_headings, Metrics};
 use super::wake::FanOut;
 use super::{WorldError, WorldOptions};
@@ -11,7 +10,7 @@ use crate::msg::{ArenaCommand, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START
 use crate::rundir::{EpisodeMetrics, Percentiles, RunDir, RunDirError, TraceLine, WorldStats};
 use crate::scenario::{Mode, Scenario};
 use crate::transport::{self as ipc, IpcError, WorldPorts};
-use agents::model::{self, ArenaState};
+use agents::model::{self, ArenaState, World};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -35,7 +34,8 @@ pub(super) fn serve(
     let mut trace = Trace::create(dir.trace())?;
     greet(node, ports, robots, opts.startup_timeout, stats)?;
 
-    let mut worlds: Vec<Arena> = (0..arenas).map(|_| Arena::new(scenario)).collect();
+    let make = super::engine::worlds(scenario);
+    let mut worlds: Vec<Box<dyn World>> = (0..arenas).map(|_| make.make(p)).collect();
     let realtime = scenario.run.mode == Mode::RealTime;
     let period = Duration::from_secs_f64(1.0 / scenario.run.rate_hz);
     // in real time a command must arrive within its own tick; in lock-step within the deadline
@@ -126,7 +126,7 @@ fn state_header(scenario: &Scenario, flags: u32, tick: u64, round: u64, episode_
 }
 
 /// Resets every arena to its episode's start in round `round`; `states` becomes their states.
-fn reset(scenario: &Scenario, round: u64, worlds: &mut [Arena], states: &mut Vec<ArenaState>) {
+fn reset(scenario: &Scenario, round: u64, worlds: &mut [Box<dyn World>], states: &mut Vec<ArenaState>) {
     let (p, arenas) = (&scenario.herding, worlds.len() as u64);
     states.clear();
     for (a, w) in worlds.iter_mut().enumerate() {
@@ -256,7 +256,7 @@ impl Exchange {
         &self,
         scenario: &Scenario,
         tick: u64,
-        worlds: &mut [Arena],
+        worlds: &mut [Box<dyn World>],
         states: &mut [ArenaState],
         stats: &mut WorldStats,
         mut trace: Option<(&mut Vec<TraceLine>, u64, usize)>,
