@@ -60,13 +60,15 @@ fn eval_in_the_rapier_world_gives_what_the_processes_give_episode_by_episode() {
     let mine: Vec<_> = trace.iter().filter(|l| l["episode"] == 5).collect();
     assert_eq!(mine.len(), rollout.len());
     for (a, b) in mine.iter().zip(&rollout) {
-        assert_eq!((&a["tick"], &a["actions"], &a["leaders"], &a["followers"]), (&b["tick"], &b["actions"], &b["leaders"], &b["followers"]));
+        assert_eq!(
+            (&a["tick"], &a["actions"], &a["leaders"], &a["followers"]),
+            (&b["tick"], &b["actions"], &b["leaders"], &b["followers"])
+        );
     }
 }
 
 #[test]
 fn the_density_rule_widens_the_success_radius_with_the_flock() {
-    let dir = temp_dir("bodies-radius");
     let sc = format!("{ROOT}/scenarios/leaders-4.toml");
     let common = ["--policy", "drive", "--episodes", "20", "--engine", "ideal", "--json"];
     let with_rule = |rule: &str| last_json(&ok(&[["eval", sc.as_str()].as_slice(), &common, &["--radius-rule", rule]].concat()));
@@ -74,5 +76,7 @@ fn the_density_rule_widens_the_success_radius_with_the_flock() {
     assert_eq!(fixed["radius"].as_f64(), Some(0.5));
     // twenty followers: 0.5 m x sqrt(20 / 5)
     assert_eq!(density["radius"].as_f64(), Some(1.0));
-    assert!(density["chi"].as_f64().unwrap() > fixed["chi"].as_f64().unwrap(), "{fixed} {density}");
+    // the same trajectories (drive does not look at r): the wider circle holds the flock sooner
+    let first = |r: &serde_json::Value| r["median_first_success"].as_f64().unwrap();
+    assert!(first(&density) < first(&fixed), "{fixed} {density}");
 }

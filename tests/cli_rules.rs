@@ -60,7 +60,7 @@ const TINY: &str =
 #[test]
 fn train_keeps_the_files_engine_and_prints_its_summary_as_one_json_object() {
     let dir = temp_dir("cli-train");
-    let sc = scenario(&dir, &format!("{TINY}[run]\nengine = \"rapier\"\n"));
+    let sc = scenario(&dir, &format!("{TINY}[run]\ntrain_engine = \"rapier\"\n"));
     let run = dir.join("run");
     let out = ok(&["train", sc.to_str().unwrap(), "--no-eval", "--no-record", "--json", "--out", run.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -71,7 +71,7 @@ fn train_keeps_the_files_engine_and_prints_its_summary_as_one_json_object() {
     assert!(j["eval"].is_null());
     assert!(Path::new(j["qnet"].as_str().unwrap()).is_file());
     let written = Scenario::load(Some(&run.join("scenario.toml"))).unwrap();
-    assert_eq!(written.run.engine, Engine::Rapier, "the file's engine, not --engine's default");
+    assert_eq!(written.run.engine, Engine::Rapier, "the file's training engine, not --engine's default");
     // in process, evaluated: the same object, with the evaluation
     let q = dir.join("q.json");
     let out = ok(&["train", sc.to_str().unwrap(), "--in-process", "--json", "--out", q.to_str().unwrap()]);

@@ -47,7 +47,9 @@ fn a_team_of_leader_processes_plays_what_the_in_process_rollout_plays() {
     assert_eq!(trace.len(), 200);
     for episode in 0..2u64 {
         let e = episode.to_string();
-        let rollout = json_lines(&String::from_utf8(ok(&["rollout", &sc, "--policy", &policy, "--episode", &e, "--engine", "ideal"]).stdout).unwrap());
+        let rollout = json_lines(
+            &String::from_utf8(ok(&["rollout", &sc, "--policy", &policy, "--episode", &e, "--engine", "ideal"]).stdout).unwrap(),
+        );
         let ran: Vec<_> = trace.iter().filter(|l| l["episode"] == episode).collect();
         assert_eq!(ran.len(), rollout.len());
         for (a, b) in ran.iter().zip(&rollout) {

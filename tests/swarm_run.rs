@@ -120,7 +120,10 @@ fn batched_arenas_are_independent_episodes() {
     // arena a of round r is evaluation episode 3r + a: compare two of them with the rollout
     for episode in [1u64, 5] {
         let rollout = json_lines(
-            &String::from_utf8(ok(&["rollout", "--policy", "drive", "--seed", "1", "--episode", &episode.to_string(), "--engine", "ideal"]).stdout).unwrap(),
+            &String::from_utf8(
+                ok(&["rollout", "--policy", "drive", "--seed", "1", "--episode", &episode.to_string(), "--engine", "ideal"]).stdout,
+            )
+            .unwrap(),
         );
         let mine: Vec<_> = trace.iter().filter(|l| l["episode"] == episode).collect();
         assert_eq!(mine.len(), 100);
@@ -148,7 +151,8 @@ fn two_runs_at_once_do_not_see_each_other() {
     assert!(cb.wait().unwrap().success());
     for (run, seed) in [(&a, "10"), (&b, "11")] {
         let trace = json_lines(&std::fs::read_to_string(run.join("trace.jsonl")).unwrap());
-        let rollout = json_lines(&String::from_utf8(ok(&["rollout", "--policy", "drive", "--seed", seed, "--engine", "ideal"]).stdout).unwrap());
+        let rollout =
+            json_lines(&String::from_utf8(ok(&["rollout", "--policy", "drive", "--seed", seed, "--engine", "ideal"]).stdout).unwrap());
         assert_eq!(trace.len(), 100, "each run has exactly its own ticks");
         assert_eq!(trace[0]["followers"], rollout[0]["followers"]);
         let s = summary(run);

@@ -16,7 +16,9 @@ const SHORT: &str =
 
 /// [`SHORT`] in the rapier world of discs that collide, validated there too.
 fn short_rapier() -> String {
-    SHORT.replace("[run]\n", "[run]\ntrain_engine = \"rapier\"\ncollisions = true\n").replace("fit_steps = 10", "fit_steps = 10\nvalidate_every = 12\nvalidation_episodes = 8")
+    SHORT
+        .replace("[run]\n", "[run]\ntrain_engine = \"rapier\"\ncollisions = true\n")
+        .replace("fit_steps = 10", "fit_steps = 10\nvalidate_every = 12\nvalidation_episodes = 8")
 }
 
 /// [`SHORT`] with the paper's protocol instead of the learner's.

@@ -262,6 +262,20 @@ impl Default for Scenario {
     }
 }
 
+impl Scenario {
+    /// The builder of this scenario's arenas (its engine, collisions and substeps): the world
+    /// process steps them, and in process `swarm eval`, `swarm rollout`, in-process training and
+    /// the learner's validations play in them, so that every figure is of the world it names.
+    pub fn worlds(&self) -> agents::model::Worlds {
+        match self.run.engine {
+            Engine::Rapier => {
+                physics::rapier_worlds(physics::PhysicsConfig { collisions: self.run.collisions, substeps: self.run.substeps })
+            }
+            Engine::Ideal => agents::model::Worlds::points(),
+        }
+    }
+}
+
 /// Why a scenario could not be used.
 #[derive(Debug)]
 pub enum ScenarioError {

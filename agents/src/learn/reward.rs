@@ -46,7 +46,7 @@ mod tests {
         let r = shaped_reward(&s, &after, &h, &t);
         assert!((r - (0.095 + 0.19)).abs() < 1e-12, "{r}");
         after.followers[1] = [0.4, 0.0];
-        let bonus = TrainParams { success_bonus: 0.5, ..t };
+        let bonus = TrainParams { success_bonus: 0.5, ..t.clone() };
         assert!((shaped_reward(&s, &after, &h, &bonus) - shaped_reward(&s, &after, &h, &t) - 0.5).abs() < 1e-12);
     }
 }

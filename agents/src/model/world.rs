@@ -117,12 +117,15 @@ impl World for PointWorld {
     }
 }
 
+/// A function that builds a fresh world for a parameter set.
+type MakeWorld = dyn Fn(&HerdingParams) -> Box<dyn World> + Send + Sync;
+
 /// How to build the worlds of a run: one per arena, episode or validation start. Cheap to
 /// clone; its name says which world it builds (`points`, `rapier discs`, ...).
 #[derive(Clone)]
 pub struct Worlds {
     name: String,
-    make: Arc<dyn Fn(&HerdingParams) -> Box<dyn World> + Send + Sync>,
+    make: Arc<MakeWorld>,
 }
 
 impl Worlds {

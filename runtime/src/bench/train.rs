@@ -29,7 +29,7 @@ pub fn train(episodes: usize) -> anyhow::Result<()> {
         s.run.trace_every = 100;
         s.run.record = false;
         let t0 = Instant::now();
-        let worlds = crate::world::worlds(&s);
+        let worlds = s.worlds();
         let learner = agents::learn::Learner::new(s.herding.clone(), s.train.clone(), s.seed).with_worlds(worlds.clone());
         let inproc = agents::learn::continue_in_process(learner, episodes as u64, s.seed, arenas, |_| {});
         let inproc_s = t0.elapsed().as_secs_f64();

@@ -45,7 +45,7 @@ pub fn eval_scenario(a: &EvalArgs) -> Result<crate::scenario::Scenario, CliError
     b.set("policy", "run.policy", Some(a.policy.clone()), |s, p| s.run.policy = p);
     b.set("seed", "seed", a.seed, |s, v| s.seed = v);
     a.world.apply(&mut b);
-    Ok(b.check()?)
+    b.check()
 }
 
 /// `swarm eval`.
@@ -55,7 +55,7 @@ pub fn eval(a: EvalArgs) -> Result<(), CliError> {
     let mut bar = Progress::new(a.episodes as u64, "episodes");
     let config = EvalConfig { episodes: a.episodes, horizon: a.horizon.unwrap_or(s.herding.horizon), seed: s.seed };
     let mut lines = a.episodes_out.as_ref().map(|path| EpisodeLines::create(path)).transpose()?;
-    let r = evaluate_with(&s.herding, policy.as_mut(), &config, &crate::world::worlds(&s), |e, o| {
+    let r = evaluate_with(&s.herding, policy.as_mut(), &config, &s.worlds(), |e, o| {
         let n = e + 1;
         if let Some(l) = lines.as_mut() {
             l.push(e as u64, o);
@@ -115,7 +115,7 @@ impl EpisodeLines {
         use std::io::Write;
         match self.failed.take().map_or_else(|| self.out.flush(), Err) {
             Ok(()) => Ok(()),
-            Err(e) => Err(anyhow::anyhow!("cannot write {}: {e}", self.path.display()).into()),
+            Err(e) => Err(anyhow::anyhow!("cannot write {}: {e}", self.path.display())),
         }
     }
 }

@@ -40,7 +40,7 @@ pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, h
     let mut s = s.clone();
     s.run.policy = spec.clone();
     let mut policy = s.leader_policy().map_err(anyhow::Error::msg)?;
-    let mut world = crate::world::worlds(&s).make(p);
+    let mut world = s.worlds().make(p);
     world.reset(&agents::eval::eval_start(p, seed, episode));
     let mut state: ArenaState = world.state();
     // one random stream per leader, as every leader process has its own
@@ -71,7 +71,7 @@ pub fn rollout_scenario(a: &RolloutArgs) -> Result<Scenario, CliError> {
     let mut b = a.scenario.read()?;
     b.set("seed", "seed", a.seed, |s, v| s.seed = v);
     a.world.apply(&mut b);
-    Ok(b.check()?)
+    b.check()
 }
 
 /// `swarm rollout`.

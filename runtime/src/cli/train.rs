@@ -111,7 +111,8 @@ pub fn train_scenario(a: &TrainArgs) -> Result<(Scenario, RecordOptions), CliErr
         let full = std::fs::canonicalize(&init).map_err(|e| anyhow!("--init {init}: {e}"))?;
         s.train.init = Some(full.display().to_string());
         model.check_layout(&s.herding).map_err(|e| anyhow!("--init {init}: {e}"))?;
-        agents::learn::Learner::starting_from(s.herding.clone(), s.train.clone(), s.seed, model.net).map_err(|e| anyhow!("--init {init}: {e}"))?;
+        agents::learn::Learner::starting_from(s.herding.clone(), s.train.clone(), s.seed, model.net)
+            .map_err(|e| anyhow!("--init {init}: {e}"))?;
     }
     let record = a.record.apply(s);
     // lock-step training waits for the learner at every round: a fit is never a missed deadline
@@ -139,7 +140,7 @@ pub fn train(a: TrainArgs) -> Result<(), CliError> {
         let mut policy = Greedy::new(model, s.herding.clone(), name.clone()).map_err(anyhow::Error::msg)?;
         // the held-out protocol in the world it was trained in
         let config = EvalConfig { episodes: 1000, horizon: s.herding.horizon, seed: 0 };
-        let r = evaluate_with(&s.herding, &mut policy, &config, &crate::world::worlds(&s), |_, _| {});
+        let r = evaluate_with(&s.herding, &mut policy, &config, &s.worlds(), |_, _| {});
         if !a.json {
             println!();
             print_report(&format!("greedy on {name} (swarm eval --policy {name})"), &r);

@@ -80,7 +80,7 @@ impl Checkpoint {
             version: CHECKPOINT_VERSION,
             seed: s.seed,
             arenas: s.run.arenas,
-            world: crate::world::worlds(s).name().into(),
+            world: s.worlds().name().into(),
             learner: learner.clone(),
         }
     }
@@ -136,7 +136,7 @@ impl Checkpoint {
                 self.seed, self.arenas, s.seed, s.run.arenas
             ));
         }
-        let world = crate::world::worlds(s);
+        let world = s.worlds();
         if self.world != world.name() {
             return bad(format!("the checkpoint was trained in the world `{}`; this run plays in `{}`", self.world, world.name()));
         }

@@ -52,7 +52,7 @@ pub fn fresh(s: &Scenario) -> Result<Learner, LearnerError> {
             Learner::starting_from(s.herding.clone(), s.train.clone(), s.seed, model.net).map_err(LearnerError::Init)?
         }
     };
-    Ok(learner.with_worlds(crate::world::worlds(s)))
+    Ok(learner.with_worlds(s.worlds()))
 }
 
 /// Runs the learner of `scenario` in run folder `dir`; `resume` continues a checkpoint.
@@ -78,7 +78,7 @@ pub fn run(
         None => fresh(scenario)?,
     };
     // validations run in the world the episodes are played in
-    let learner = learner.with_worlds(crate::world::worlds(scenario));
+    let learner = learner.with_worlds(scenario.worlds());
     stats.resumed_from = learner.episodes_fitted();
     // what this run started from, kept across restarts of the learner within the run
     let base_received: Vec<u64> = match RunDir::read_json(&dir.learner_base()) {

@@ -298,8 +298,13 @@ pub static FIELDS: &[Field] = &[
     f("herding.horizon", Int, "ticks", ONE, "Episode length T."),
     f("herding.success_radius", Float, "m", POSITIVE, "A follower within this distance of the anchor counts as herded (r).")
         .note("under the `density` rule: r for five followers"),
-    f("herding.success_radius_rule", Choice(&["fixed", "density"]), "", Any, "r = success_radius, or success_radius x sqrt(F / 5) (the paper's density).")
-        .default("fixed"),
+    f(
+        "herding.success_radius_rule",
+        Choice(&["fixed", "density"]),
+        "",
+        Any,
+        "r = success_radius, or r x sqrt(F / 5): the paper's density.",
+    ),
     f("herding.robot_radius", Float, "m", NON_NEGATIVE, "Disc radius of every robot in the physical world."),
     // [train]
     f("train.episodes", Int, "episodes", ONE, "Training episodes, all arenas together (`swarm train --episodes`)."),
@@ -342,7 +347,13 @@ pub static FIELDS: &[Field] = &[
     f("run.tick_deadline_ms", Int, "ms", ONE, "How long the world waits for a tick's commands before it holds the late robots still."),
     f("run.checkpoint_every", Int, "episodes", ONE, "Episodes between learner checkpoints."),
     f("run.engine", Choice(&["rapier", "ideal"]), "", Any, "The world's integrator: rapier2d discs, or the paper's point masses."),
-    f("run.train_engine", Choice(&["ideal", "rapier"]), "", Any, "The integrator `swarm train` plays and validates in (`--engine` overrides it)."),
+    f(
+        "run.train_engine",
+        Choice(&["ideal", "rapier"]),
+        "",
+        Any,
+        "The integrator `swarm train` plays and validates in (`--engine` overrides it).",
+    ),
     f("run.mode", Choice(&["lock-step", "real-time"]), "", Any, "Every tick waits for every command, or a fixed tick rate."),
     f("run.rate_hz", Float, "Hz", Range::AboveUpTo(0.0, 10_000.0), "Ticks per second in real-time mode.")
         .when("mode = \"real-time\"", real_time),
@@ -407,6 +418,7 @@ mod tests {
                 remote: vec![RemoteHost { name: "b".into(), robots: vec![1], count: 0, endpoint: Some("tcp/127.0.0.2:7447".into()) }],
                 ..HostsParams::default()
             }),
+            train: agents::model::TrainParams { init: Some("models/default-seed0.json".into()), ..Default::default() },
             ..Scenario::default()
         }
     }

@@ -10,7 +10,6 @@ pub mod publish;
 pub mod tick;
 pub mod wake;
 
-pub use engine::worlds;
 pub use wake::{allowed_cpus, pin_world, FanOut};
 
 use crate::rundir::{RunDir, RunDirError, WorldStats};

@@ -34,7 +34,7 @@ pub(super) fn serve(
     let mut trace = Trace::create(dir.trace())?;
     greet(node, ports, robots, opts.startup_timeout, stats)?;
 
-    let make = super::engine::worlds(scenario);
+    let make = scenario.worlds();
     let mut worlds: Vec<Box<dyn World>> = (0..arenas).map(|_| make.make(p)).collect();
     let realtime = scenario.run.mode == Mode::RealTime;
     let period = Duration::from_secs_f64(1.0 / scenario.run.rate_hz);
