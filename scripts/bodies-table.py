@@ -25,6 +25,8 @@ ap.add_argument("--tag", default="", help="model file prefix, e.g. 'bodies-' for
 ap.add_argument("--worlds", default="ideal,rapier")
 ap.add_argument("--baselines", default="drive,greedy,split")
 ap.add_argument("--out", default="bench-results/bodies")
+ap.add_argument("--from-csv", nargs="*", default=None,
+                help="write OUT.md and OUT.csv from these CSV files of earlier runs instead of running")
 a = ap.parse_args()
 
 WORLDS = {"ideal": ["--engine", "ideal"], "rapier": ["--engine", "rapier", "--collisions", "on"]}
@@ -49,7 +51,15 @@ def evaluate(leaders, policy, world, rule, horizon):
 
 rows = []
 seeds = [int(s) for s in a.seeds.split(",")]
-for leaders in [int(x) for x in a.leaders.split(",")]:
+for path in a.from_csv or []:
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            for k in ("leaders", "followers", "horizon"):
+                r[k] = int(r[k])
+            for k in ("radius", "success", "chi", "j_ratio"):
+                r[k] = float(r[k])
+            rows.append(r)
+for leaders in [] if a.from_csv is not None else [int(x) for x in a.leaders.split(",")]:
     rules = ["fixed"] if leaders == 1 else ["fixed", "density"]
     horizons = [100, 300] if leaders == 1 else [100]
     baselines = [b for b in a.baselines.split(",") if b and not (b == "split" and leaders == 1)]
@@ -72,9 +82,10 @@ with open(a.out + ".csv", "w", newline="") as f:
 
 lines = [f"success@T on {a.episodes} held-out episodes (`swarm eval`, in process), per training seed; "
          f"models `{a.models}/{a.tag}*`; written by `scripts/bodies-table.py`.", ""]
-lines.append("| leaders + followers | world | r (m) | T | " + " | ".join(f"seed {s}" for s in seeds) + " | worst seed | "
-             + " | ".join(b for b in a.baselines.split(",") if b) + " |")
-lines.append("|" + "---|" * (5 + len(seeds) + len([b for b in a.baselines.split(",") if b])))
+names = [b for b in a.baselines.split(",") if b and any(r["policy"] == b for r in rows)]
+lines.append("| leaders + followers | world | r (m) | T | " + " | ".join(f"seed {s}" for s in seeds) + " | worst seed |"
+             + "".join(f" {b} |" for b in names))
+lines.append("|" + "---|" * (5 + len(seeds) + len(names)))
 keys = []
 for r in rows:
     k = (r["leaders"], r["world"], r["radius"], r["horizon"])
@@ -86,10 +97,10 @@ for k in keys:
     learned = [(s, by[f"seed {s}"]["success"]) for s in seeds if f"seed {s}" in by]
     worst = min(learned, key=lambda x: x[1]) if learned else None
     cells = [f"{by[f'seed {s}']['success']:.3f}" if f"seed {s}" in by else "-" for s in seeds]
-    base = [f"{by[b]['success']:.3f}" if b in by else "-" for b in a.baselines.split(",") if b]
+    base = [f"{by[b]['success']:.3f}" if b in by else "-" for b in names]
     w = f"**{worst[0]}: {worst[1]:.3f}**" if worst else "-"
-    lines.append(f"| {k[0]} + {5 * k[0]} | {WORLD_NAMES[k[1]]} | {k[2]} | {k[3]} | " + " | ".join(cells) + f" | {w} | "
-                 + " | ".join(base) + " |")
+    lines.append(f"| {k[0]} + {5 * k[0]} | {WORLD_NAMES[k[1]]} | {k[2]} | {k[3]} | " + " | ".join(cells) + f" | {w} |"
+                 + "".join(f" {b} |" for b in base))
 with open(a.out + ".md", "w") as f:
     f.write("\n".join(lines) + "\n")
 print("\n".join(lines))

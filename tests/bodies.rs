@@ -80,3 +80,26 @@ fn the_density_rule_widens_the_success_radius_with_the_flock() {
     let first = |r: &serde_json::Value| r["median_first_success"].as_f64().unwrap();
     assert!(first(&density) < first(&fixed), "{fixed} {density}");
 }
+
+#[test]
+fn a_fine_tuning_in_the_discs_starts_from_its_network_through_the_processes_as_in_process() {
+    let dir = temp_dir("bodies-init");
+    let text = "seed = 3\n[herding]\nhorizon = 20\n[train]\nepisodes = 4\narenas = 2\nfit_steps = 4\nvalidate_every = 2\nvalidation_episodes = 4\nvalidation_horizon = 20\n[run]\ntrain_engine = \"rapier\"\n";
+    let sc = scenario(&dir, text);
+    let init = format!("{ROOT}/models/default-seed0.json");
+    let run = dir.join("run");
+    ok(&["train", sc.to_str().unwrap(), "--init", &init, "--out", run.to_str().unwrap(), "--no-eval", "--no-record"]);
+    let q = dir.join("inproc.json");
+    ok(&["train", sc.to_str().unwrap(), "--init", &init, "--in-process", "--out", q.to_str().unwrap(), "--no-eval"]);
+    let through = std::fs::read(run.join("qnet.json")).unwrap();
+    assert_eq!(through, std::fs::read(&q).unwrap(), "through processes equals in process, bit for bit");
+    // it started from the network: not what the same training from random weights gives
+    let fresh = dir.join("fresh.json");
+    ok(&["train", sc.to_str().unwrap(), "--in-process", "--out", fresh.to_str().unwrap(), "--no-eval"]);
+    assert_ne!(through, std::fs::read(&fresh).unwrap());
+    // a network of another architecture is refused before any process starts
+    let team = format!("{ROOT}/models/leaders-2-seed0.json");
+    let out = swarm().args(["train", sc.to_str().unwrap(), "--init", &team, "--out", dir.join("bad").to_str().unwrap()]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--init") && !dir.join("bad").exists(), "{err}");
+}

@@ -178,7 +178,7 @@ pub struct RunParams {
     /// The world's integrator.
     pub engine: Engine,
     /// The integrator `swarm train` plays and validates in (its `--engine` overrides it):
-    /// training in the ideal model is some 60 times faster than in rapier discs.
+    /// training in rapier discs takes some 28 times as long as in the ideal model (`swarm bench train`).
     pub train_engine: Engine,
     /// Lock-step or real-time ticks.
     pub mode: Mode,

@@ -173,6 +173,25 @@ impl Learner {
         Ok(learner)
     }
 
+    /// Validates the network it starts from (a learner made by [`Learner::starting_from`],
+    /// before its first episode), so that a fine-tuning keeps the network it started from
+    /// unless training finds a better one.
+    pub fn validate_start(&mut self) {
+        if self.next_episode > 0 || self.train.validate_every == 0 {
+            return;
+        }
+        let (h, t, seed, worlds) = (&self.herding, &self.train, self.seed, &self.worlds);
+        match &mut self.method {
+            Method::Paper(_) => {}
+            Method::Deep(d) => {
+                d.validate(h, t, seed, 0, worlds);
+            }
+            Method::Team(d) => {
+                d.validate(h, t, seed, 0, worlds);
+            }
+        }
+    }
+
     /// The learner validating in the worlds of `worlds` (the point world by default): the
     /// world it is trained in.
     pub fn with_worlds(mut self, worlds: Worlds) -> Self {

@@ -49,7 +49,11 @@ pub fn fresh(s: &Scenario) -> Result<Learner, LearnerError> {
         Some(path) => {
             let model = agents::nets::QModel::load(std::path::Path::new(path)).map_err(|e| LearnerError::Init(e.to_string()))?;
             model.check_layout(&s.herding).map_err(LearnerError::Init)?;
-            Learner::starting_from(s.herding.clone(), s.train.clone(), s.seed, model.net).map_err(LearnerError::Init)?
+            let mut l = Learner::starting_from(s.herding.clone(), s.train.clone(), s.seed, model.net)
+                .map_err(LearnerError::Init)?
+                .with_worlds(s.worlds());
+            l.validate_start();
+            l
         }
     };
     Ok(learner.with_worlds(s.worlds()))

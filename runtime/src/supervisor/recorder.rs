@@ -22,7 +22,7 @@ pub fn start(launch: &Launch, spawner: &Spawner, node: &iceoryx2::prelude::Node<
     let exe = recorder_exe(launch);
     if !exe.is_file() {
         return Err(format!(
-            "no recorder binary at {} (build it with `cargo build --release --workspace`; the first build of rerun takes about 15 min)",
+            "no recorder binary at {} (build it with `cargo build --release --workspace`; a cold build takes about 10 min)",
             exe.display()
         ));
     }
