@@ -20,7 +20,7 @@ ap.add_argument("qfiles", nargs="+")
 a = ap.parse_args()
 
 def ev(scenario, policy, T):
-    r = subprocess.run([a.swarm, "eval", scenario, "--policy", policy, "--episodes", str(a.episodes), "--horizon", str(T), "--json"], check=True, capture_output=True, text=True)
+    r = subprocess.run([a.swarm, "eval", scenario, "--policy", policy, "--engine", "ideal", "--episodes", str(a.episodes), "--horizon", str(T), "--json"], check=True, capture_output=True, text=True)
     return json.loads(r.stdout)
 
 scenarios = sorted(glob.glob("scenarios/anchors/*.toml"))

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Measures the policy table of docs/results.md with `swarm eval` (1000 held-out episodes, T = 100 and 300).
+"""Measures the policy table of docs/results.md with `swarm eval` in the ideal model (1000 held-out episodes, T = 100 and 300).
 
 Usage: scripts/eval-table.py [--swarm PATH] [--scenario S.toml] [--label L] [--seeds 0,1,2,3,4]
                              [--episodes 1000] [--out DIR] [--models DIR] [--jobs 2]
@@ -28,7 +28,7 @@ os.makedirs(a.out, exist_ok=True)
 
 def ev(policy, horizon):
     scenario = [a.scenario] if a.scenario else []
-    r = subprocess.run([a.swarm, "eval"] + scenario + ["--policy", policy, "--episodes", str(a.episodes), "--horizon", str(horizon), "--json"], check=True, capture_output=True, text=True)
+    r = subprocess.run([a.swarm, "eval"] + scenario + ["--policy", policy, "--engine", "ideal", "--episodes", str(a.episodes), "--horizon", str(horizon), "--json"], check=True, capture_output=True, text=True)
     return json.loads(r.stdout)
 
 rows = []
