@@ -104,20 +104,18 @@ pub fn train_scenario(a: &TrainArgs) -> Result<(Scenario, RecordOptions), CliErr
         // and records the trajectories of every 100th
         s.run.record_every = 100;
     }
-    if let Some(init) = s.train.init.clone() {
-        // a network that cannot start this training is refused before any process starts; the
-        // learner process reads it from wherever it runs
-        let model = agents::nets::QModel::load(std::path::Path::new(&init)).map_err(anyhow::Error::from)?;
-        let full = std::fs::canonicalize(&init).map_err(|e| anyhow!("--init {init}: {e}"))?;
-        s.train.init = Some(full.display().to_string());
-        model.check_layout(&s.herding).map_err(|e| anyhow!("--init {init}: {e}"))?;
-        agents::learn::Learner::starting_from(s.herding.clone(), s.train.clone(), s.seed, model.net)
-            .map_err(|e| anyhow!("--init {init}: {e}"))?;
-    }
     let record = a.record.apply(s);
     // lock-step training waits for the learner at every round: a fit is never a missed deadline
     s.run.tick_deadline_ms = s.run.tick_deadline_ms.max(600_000);
-    Ok((b.check()?, record))
+    let mut s = b.check()?;
+    if let Some(init) = s.train.init.clone() {
+        // a network that cannot start this training is refused before any process starts; the
+        // learner process reads it from wherever it runs
+        let full = std::fs::canonicalize(&init).map_err(|e| anyhow!("--init {init}: {e}"))?;
+        s.train.init = Some(full.display().to_string());
+        crate::learner::initial(&s).map_err(|e| anyhow!("--init {init}: {e}"))?;
+    }
+    Ok((s, record))
 }
 
 /// `swarm train`.

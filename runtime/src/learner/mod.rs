@@ -41,22 +41,27 @@ pub enum LearnerError {
     Init(String),
 }
 
-/// A learner of `s` before its first episode: random weights, or the network of `train.init`,
-/// validating in the world `s` plays in.
-pub fn fresh(s: &Scenario) -> Result<Learner, LearnerError> {
+/// A learner of `s` before its first episode, validating in the world `s` plays in: random
+/// weights, or the network of `train.init` (refused when it cannot start this training).
+pub fn initial(s: &Scenario) -> Result<Learner, LearnerError> {
     let learner = match &s.train.init {
         None => Learner::new(s.herding.clone(), s.train.clone(), s.seed),
         Some(path) => {
             let model = agents::nets::QModel::load(std::path::Path::new(path)).map_err(|e| LearnerError::Init(e.to_string()))?;
             model.check_layout(&s.herding).map_err(LearnerError::Init)?;
-            let mut l = Learner::starting_from(s.herding.clone(), s.train.clone(), s.seed, model.net)
-                .map_err(LearnerError::Init)?
-                .with_worlds(s.worlds());
-            l.validate_start();
-            l
+            Learner::starting_from(s.herding.clone(), s.train.clone(), s.seed, model.net).map_err(LearnerError::Init)?
         }
     };
     Ok(learner.with_worlds(s.worlds()))
+}
+
+/// [`initial`], with the network of `train.init` validated as the first candidate to keep.
+pub fn fresh(s: &Scenario) -> Result<Learner, LearnerError> {
+    let mut learner = initial(s)?;
+    if s.train.init.is_some() {
+        learner.validate_start();
+    }
+    Ok(learner)
 }
 
 /// Runs the learner of `scenario` in run folder `dir`; `resume` continues a checkpoint.
@@ -77,12 +82,11 @@ pub fn run(
         Some(path) => {
             let c = Checkpoint::load(path)?;
             c.check(scenario)?;
-            c.learner
+            // a checkpoint does not hold the world its validations run in: the run's
+            c.learner.with_worlds(scenario.worlds())
         }
         None => fresh(scenario)?,
     };
-    // validations run in the world the episodes are played in
-    let learner = learner.with_worlds(scenario.worlds());
     stats.resumed_from = learner.episodes_fitted();
     // what this run started from, kept across restarts of the learner within the run
     let base_received: Vec<u64> = match RunDir::read_json(&dir.learner_base()) {
