@@ -1,0 +1,225 @@
+//! Single-integrator barrier certificates with a rectangular boundary, as the Robotarium's
+//! `create_single_integrator_barrier_certificate_with_boundary` states them: the velocities
+//! closest to the wanted ones (least squares) such that every pair of points keeps
+//! `h_ij = |x_i - x_j|^2 - r_s^2` from falling faster than `gain h_ij^3`, and every point keeps
+//! its distance to each wall (less r_s / 2) from falling faster than `0.4 gain d^3`. The QP is
+//! solved by `clarabel`; when the wanted velocities already satisfy every constraint they are
+//! the QP's answer and are returned as they are.
+//!
+//! ```
+//! use robotarium::barrier::{Barrier, Boundary};
+//! let b = Barrier::robotarium(Boundary { x_min: -1.5, x_max: 1.5, y_min: -1.0, y_max: 1.0 });
+//! // two robots 0.2 m apart driving into each other slow down
+//! let x = [[0.0, 0.0], [0.2, 0.0]];
+//! let u = b.filter(&[[0.1, 0.0], [-0.1, 0.0]], &x).unwrap();
+//! assert!(u.velocities[0][0] < 0.1 && u.solved);
+//! // far apart, nothing changes
+//! let x = [[-1.0, 0.0], [1.0, 0.0]];
+//! let u = b.filter(&[[0.1, 0.0], [-0.1, 0.0]], &x).unwrap();
+//! assert_eq!(u.velocities, vec![[0.1, 0.0], [-0.1, 0.0]]);
+//! ```
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+use std::fmt;
+
+/// The walls the points must stay within (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Boundary {
+    /// The left wall.
+    pub x_min: f64,
+    /// The right wall.
+    pub x_max: f64,
+    /// The bottom wall.
+    pub y_min: f64,
+    /// The top wall.
+    pub y_max: f64,
+}
+
+/// The certificate's constants.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Barrier {
+    /// How fast a pair or a wall may be approached (larger: later, harder braking).
+    pub gain: f64,
+    /// How far apart the points stay (m).
+    pub safety_radius: f64,
+    /// Wanted velocities above this magnitude are scaled down to it first (m/s).
+    pub magnitude_limit: f64,
+    /// The walls.
+    pub boundary: Boundary,
+}
+
+/// The certificate's answer for one iteration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Filtered {
+    /// One velocity per point.
+    pub velocities: Vec<[f64; 2]>,
+    /// True when the QP was solved (false: the wanted velocities satisfied every constraint).
+    pub solved: bool,
+}
+
+/// Why the QP gave no answer.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BarrierError {
+    /// The solver could not be set up (its message).
+    Setup(String),
+    /// The solver stopped without a solution (its status).
+    Unsolved(String),
+    /// A position or a wanted velocity is NaN or infinite.
+    NonFinite,
+}
+
+impl fmt::Display for BarrierError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Setup(e) => write!(f, "barrier certificate: the QP could not be set up: {e}"),
+            Self::Unsolved(s) => write!(f, "barrier certificate: the QP was not solved ({s})"),
+            Self::NonFinite => write!(f, "barrier certificate: a position or velocity is not finite"),
+        }
+    }
+}
+
+impl std::error::Error for BarrierError {}
+
+impl Barrier {
+    /// The Robotarium's defaults (gain 100, safety radius 0.17 m, magnitude limit 0.2 m/s)
+    /// inside `boundary`.
+    pub fn robotarium(boundary: Boundary) -> Self {
+        Self { gain: 100.0, safety_radius: 0.17, magnitude_limit: 0.2, boundary }
+    }
+
+    /// The constraints `A u <= b` at the points `x`: one row per pair, then four per point
+    /// (top, bottom, right, left wall), as `(row, [(column, value)], b)`.
+    fn constraints(&self, x: &[[f64; 2]]) -> Vec<(Vec<(usize, f64)>, f64)> {
+        let n = x.len();
+        let (g, r) = (self.gain, self.safety_radius);
+        let mut rows = Vec::with_capacity(n * (n - 1) / 2 + 4 * n);
+        for i in 0..n {
+            for j in i + 1..n {
+                let e = [x[i][0] - x[j][0], x[i][1] - x[j][1]];
+                let h = e[0] * e[0] + e[1] * e[1] - r * r;
+                let coeffs = vec![(2 * i, -2.0 * e[0]), (2 * i + 1, -2.0 * e[1]), (2 * j, 2.0 * e[0]), (2 * j + 1, 2.0 * e[1])];
+                rows.push((coeffs, g * h.powi(3)));
+            }
+        }
+        let bd = self.boundary;
+        let wall = |d: f64| 0.4 * g * d.powi(3);
+        for (k, p) in x.iter().enumerate() {
+            rows.push((vec![(2 * k + 1, 1.0)], wall(bd.y_max - r / 2.0 - p[1])));
+            rows.push((vec![(2 * k + 1, -1.0)], wall(-bd.y_min - r / 2.0 + p[1])));
+            rows.push((vec![(2 * k, 1.0)], wall(bd.x_max - r / 2.0 - p[0])));
+            rows.push((vec![(2 * k, -1.0)], wall(-bd.x_min - r / 2.0 + p[0])));
+        }
+        rows
+    }
+
+    /// The velocities closest to `wanted` that keep the points at `x` apart and inside.
+    pub fn filter(&self, wanted: &[[f64; 2]], x: &[[f64; 2]]) -> Result<Filtered, BarrierError> {
+        self.filter_with(wanted, x, false)
+    }
+
+    /// [`Barrier::filter`]; with `always_solve` the QP is solved even when the wanted
+    /// velocities satisfy every constraint (for tests of the solver itself).
+    pub fn filter_with(&self, wanted: &[[f64; 2]], x: &[[f64; 2]], always_solve: bool) -> Result<Filtered, BarrierError> {
+        assert_eq!(wanted.len(), x.len(), "one wanted velocity per point");
+        if wanted.iter().chain(x).flatten().any(|v| !v.is_finite()) {
+            return Err(BarrierError::NonFinite);
+        }
+        let n = x.len();
+        // wanted velocities above the magnitude limit are scaled to it, as rps does before its QP
+        let u: Vec<[f64; 2]> = wanted
+            .iter()
+            .map(|&v| {
+                let m = (v[0] * v[0] + v[1] * v[1]).sqrt();
+                if m > self.magnitude_limit {
+                    [v[0] * self.magnitude_limit / m, v[1] * self.magnitude_limit / m]
+                } else {
+                    v
+                }
+            })
+            .collect();
+        let rows = self.constraints(x);
+        let satisfied = rows.iter().all(|(c, b)| c.iter().map(|&(j, a)| a * u[j / 2][j % 2]).sum::<f64>() <= *b);
+        if satisfied && !always_solve {
+            return Ok(Filtered { velocities: u, solved: false });
+        }
+        // minimise |v - u|^2 = v' v - 2 u' v + const: P = 2 I, q = -2 u; A v + s = b, s >= 0
+        let m = rows.len();
+        let p = CscMatrix::new(2 * n, 2 * n, (0..=2 * n).collect(), (0..2 * n).collect(), vec![2.0; 2 * n]);
+        let q: Vec<f64> = u.iter().flat_map(|v| [-2.0 * v[0], -2.0 * v[1]]).collect();
+        let mut by_col: Vec<Vec<(usize, f64)>> = vec![vec![]; 2 * n];
+        for (row, (coeffs, _)) in rows.iter().enumerate() {
+            for &(col, a) in coeffs {
+                by_col[col].push((row, a));
+            }
+        }
+        let mut colptr = vec![0];
+        let (mut rowval, mut nzval) = (vec![], vec![]);
+        for col in &by_col {
+            for &(r, a) in col {
+                rowval.push(r);
+                nzval.push(a);
+            }
+            colptr.push(rowval.len());
+        }
+        let a = CscMatrix::new(m, 2 * n, colptr, rowval, nzval);
+        let b: Vec<f64> = rows.iter().map(|(_, b)| *b).collect();
+        let settings = DefaultSettingsBuilder::default().verbose(false).build().map_err(|e| BarrierError::Setup(e.to_string()))?;
+        let cones = [NonnegativeConeT(m)];
+        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| BarrierError::Setup(format!("{e:?}")))?;
+        solver.solve();
+        match solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+            s => return Err(BarrierError::Unsolved(format!("{s:?}"))),
+        }
+        let v = &solver.solution.x;
+        Ok(Filtered { velocities: (0..n).map(|i| [v[2 * i], v[2 * i + 1]]).collect(), solved: true })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arena() -> Barrier {
+        Barrier::robotarium(Boundary { x_min: -1.5, x_max: 1.5, y_min: -1.0, y_max: 1.0 })
+    }
+
+    /// Far from each other and the walls, the QP itself answers the wanted velocities.
+    #[test]
+    fn the_qp_answers_the_wanted_velocities_when_nothing_is_near() {
+        let x = [[-1.0, -0.5], [0.0, 0.5], [1.0, -0.5]];
+        let want = [[0.1, 0.05], [-0.05, 0.0], [0.0, -0.1]];
+        let f = arena().filter_with(&want, &x, true).unwrap();
+        assert!(f.solved);
+        for (v, w) in f.velocities.iter().zip(want) {
+            assert!((v[0] - w[0]).abs() < 1e-6 && (v[1] - w[1]).abs() < 1e-6, "{v:?} vs {w:?}");
+        }
+    }
+
+    /// Two points driving head on: the answer satisfies the pair's constraint (to the solver's
+    /// tolerance) and is the least change: symmetric.
+    #[test]
+    fn a_head_on_pair_brakes_symmetrically() {
+        let x = [[0.0, 0.0], [0.19, 0.0]];
+        let f = arena().filter(&[[0.2, 0.0], [-0.2, 0.0]], &x).unwrap();
+        assert!(f.solved);
+        let (a, b) = (f.velocities[0], f.velocities[1]);
+        assert!((a[0] + b[0]).abs() < 1e-6, "{a:?} {b:?}");
+        let e = [x[0][0] - x[1][0], 0.0];
+        let h = e[0] * e[0] - 0.17f64.powi(2);
+        let lhs = -2.0 * e[0] * (a[0] - b[0]);
+        assert!(lhs <= 100.0 * h.powi(3) + 1e-6, "{lhs} > {}", 100.0 * h.powi(3));
+    }
+
+    #[test]
+    fn a_point_at_a_wall_may_not_leave() {
+        let f = arena().filter(&[[0.2, 0.0]], &[[1.5 - 0.085, 0.0]]).unwrap();
+        assert!(f.velocities[0][0] < 1e-6, "{:?}", f.velocities);
+    }
+
+    #[test]
+    fn non_finite_input_is_refused() {
+        assert_eq!(arena().filter(&[[f64::NAN, 0.0]], &[[0.0, 0.0]]), Err(BarrierError::NonFinite));
+    }
+}
