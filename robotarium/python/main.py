@@ -1,27 +1,26 @@
 """A learned herding leader on the Robotarium (written out by `swarm export robotarium`).
 
-The leaders pick one of eight headings from the exported set network (greedy on its Q values,
-the whole state seen, as `agents::policy::Greedy`); the followers flee from every leader within
-delta by eq. 7 (docs/model.md). One model step holds those velocities for
-`iterations_per_step` Robotarium iterations, each through the rps barrier certificate (the
-paper arena's walls), the single-integrator to unicycle mapping and a wheel-speed limit.
+The leaders take the heading of the largest Q value of the exported set network (the whole
+state seen, as agents::policy::Greedy); the followers flee every leader within delta (eq. 7 of
+docs/model.md). A model step holds those velocities for `iterations_per_step` iterations, each
+through the rps barrier certificate (the paper arena's walls), the single-integrator to unicycle
+mapping and a wheel-speed limit. Paper frame: [0, width] x [0, height]; rps frame: the paper
+frame minus (width/2, height/2). Positions are single-integrator points; leaders come first.
 
-Frames: the paper frame is [0, width] x [0, height] (metres), the rps frame is the paper frame
-minus (width/2, height/2). A robot's herding position is its single-integrator point. Robot
-order everywhere: leaders first, then followers.
-
-    python3 main.py                    the experiment: figure, real time, EXPORT["start"]
-    python3 main.py --starts FILE.json [--horizon T]
-                                       headless, one episode per start, one JSON line each
-    python3 main.py --forward FILE.json
-                                       the network's Q values of each state, one JSON line each
+    python3 main.py                                  the experiment (figure, real time, EXPORT["start"])
+    python3 main.py --starts FILE.json [--horizon T] headless, one JSON line per start
+    python3 main.py --forward FILE.json              the Q values of each state, one JSON line each
 """
 import contextlib
 import json
 import math
 import sys
 
-import numpy as np
+try:
+    import numpy as np
+except ImportError:
+    print("main.py: numpy is not installed (pip install numpy)", file=sys.stderr)
+    sys.exit(2)
 
 try:  # the Robotarium's package; --forward needs numpy only
     import rps.robotarium as robotarium
@@ -40,11 +39,9 @@ FOLLOWER_FEATURES = 8  # agents/src/nets/set_views.rs
 GLOBAL_FEATURES = 9
 STRICT_OFFSET = 0.025  # the current Robotarium's collider: this far ahead of the centre,
 STRICT_DIAMETER = 0.135  # this wide
-ERROR_KEYS = {  # our name: (PyPI rps key, current Robotarium key)
-    "boundary": ("boundary", "robots_outside_boundaries"),
-    "collision": ("collision", "robots_too_close"),
-    "actuator": ("actuator", "exceeded_actuator_limits"),
-}
+ERROR_KEYS = {"boundary": ("boundary", "robots_outside_boundaries"),  # (PyPI rps, current Robotarium)
+              "collision": ("collision", "robots_too_close"), "actuator": ("actuator", "exceeded_actuator_limits")}
+_NETS = {}  # id(export) -> (export, SetNet)
 
 
 class UsageError(Exception):
@@ -53,35 +50,39 @@ class UsageError(Exception):
 
 # ---------------------------------------------------------------- the export
 
+HERDING_FLOATS = ("width", "height", "delta", "leader_speed", "follower_speed_cap", "herd_radius")
+ROBOT_FLOATS = ("dt", "projection_distance", "barrier_gain", "safety_radius", "magnitude_limit", "waypoint_gain",
+                "waypoint_speed", "arrival_error", "max_wheel_velocity", "wheel_radius", "base_length",
+                "angular_velocity_limit")
+
+
 def check_export(ex):
-    """Raises UsageError unless `ex` is a usable export; returns it."""
+    """The export with its numbers as float and int; UsageError unless it is usable."""
     if ex is None:
         raise UsageError("this main.py has no EXPORT: write it with `swarm export robotarium`")
     try:
-        net, h, rb = ex["network"], ex["herding"], ex["robot"]
+        net, h0, r0 = ex["network"], ex["herding"], ex["robot"]
         if net.get("kind") != "sets":
-            raise UsageError(f"network kind {net.get('kind')!r} is not supported: this script runs only "
-                             "the set network (kind \"sets\")")
-        L, F = int(h["leaders"]), int(h["followers"])
-        if L < 1 or F < 1:
-            raise UsageError(f"the export has {L} leaders and {F} followers: need at least one of each")
-        want = param_count(int(net["embed"]), int(net["hidden"]))
-        if len(net["params"]) != want:
-            raise UsageError(f"the network has {len(net['params'])} parameters, expected {want} for "
-                             f"embed {net['embed']} and hidden {net['hidden']}")
-        for key in ("width", "height", "delta", "leader_speed", "follower_speed_cap", "herd_radius", "horizon"):
-            float(h[key])
-        for key in ("dt", "iterations_per_step", "projection_distance", "barrier_gain", "safety_radius",
-                    "magnitude_limit", "waypoint_gain", "waypoint_speed", "arrival_error",
-                    "waypoint_iterations", "max_wheel_velocity", "wheel_radius", "base_length",
-                    "angular_velocity_limit"):
-            float(rb[key])
-        if len(ex["staging"]) != L + F or any(len(p) != 3 for p in ex["staging"]):
-            raise UsageError(f"the export's staging has {len(ex['staging'])} poses, expected {L + F} [x, y, theta]")
-        check_start(ex["start"], ex, "the export's start")
+            raise UsageError(f"network kind {net.get('kind')!r} is not supported: this script runs only the set network (\"sets\")")
+        h = {k: float(h0[k]) for k in HERDING_FLOATS}
+        h.update({k: int(h0[k]) for k in ("leaders", "followers", "horizon")}, anchor=[float(v) for v in h0["anchor"]])
+        rb = {k: float(r0[k]) for k in ROBOT_FLOATS}
+        rb.update({k: int(r0[k]) for k in ("iterations_per_step", "waypoint_iterations")})
+        L, F = h["leaders"], h["followers"]
+        if min(L, F, h["horizon"], rb["iterations_per_step"]) < 1 or len(h["anchor"]) != 2:
+            raise UsageError("the export needs leaders, followers, horizon and iterations_per_step >= 1 and an anchor [x, y]")
+        e, hid = int(net["embed"]), int(net["hidden"])
+        want = (FOLLOWER_FEATURES + 1) * e + (2 * e + GLOBAL_FEATURES + 1) * hid + (hid + 1) * HEADINGS  # SetNet::param_count
+        if len(net["params"]) != want or not np.isfinite(np.asarray(net["params"], dtype=float)).all():
+            raise UsageError(f"the network has {len(net['params'])} parameters, expected {want} finite ones for embed {e}, hidden {hid}")
+        stage = np.asarray(ex["staging"], dtype=float)
+        if stage.shape != (L + F, 3) or not np.isfinite(stage).all():
+            raise UsageError(f"the export's staging must hold {L + F} poses [x, y, theta] of finite numbers")
+        out = dict(ex, herding=h, robot=rb)
+        check_start(ex["start"], out, "the export's start")
     except (KeyError, TypeError, ValueError) as e:
         raise UsageError(f"the export is malformed: {type(e).__name__} {e}") from None
-    return ex
+    return out
 
 
 def check_start(s, ex, name):
@@ -89,22 +90,16 @@ def check_start(s, ex, name):
     h = ex["herding"]
     if not isinstance(s, dict):
         raise UsageError(f"{name} is not an object with \"leaders\" and \"followers\"")
-    for key, n in (("leaders", int(h["leaders"])), ("followers", int(h["followers"]))):
+    for key, n in (("leaders", h["leaders"]), ("followers", h["followers"])):
         pts = s.get(key)
         if not isinstance(pts, list) or len(pts) != n:
-            got = len(pts) if isinstance(pts, list) else "no"
-            raise UsageError(f"{name} has {got} {key}, the export has {n}")
+            raise UsageError(f"{name} has {len(pts) if isinstance(pts, list) else 'no'} {key}, the export has {n}")
         for p in pts:
             if not (isinstance(p, list) and len(p) == 2 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in p)):
                 raise UsageError(f"{name}: {key} entry {p!r} is not a point [x, y] of finite numbers")
 
 
 # ---------------------------------------------------------------- the network
-
-def param_count(embed, hidden):
-    """agents::nets::SetNet::param_count."""
-    return FOLLOWER_FEATURES * embed + embed + (2 * embed + GLOBAL_FEATURES) * hidden + hidden + hidden * HEADINGS + HEADINGS
-
 
 class SetNet:
     """agents::nets::SetNet in float64: W_e, b_e, W_h, b_h, W_o, b_o, row-major, inputs along rows."""
@@ -116,16 +111,13 @@ class SetNet:
         we, be, wh, bh, wo, bo = np.split(p, cuts[:-1])
         self.we, self.be = we.reshape(FOLLOWER_FEATURES, e), be
         self.wh, self.bh = wh.reshape(2 * e + GLOBAL_FEATURES, h), bh
-        self.wo, self.bo = wo.reshape(h, HEADINGS), bo
-        self.embed = e
+        self.wo, self.bo, self.embed = wo.reshape(h, HEADINGS), bo, e
 
     def forward(self, rows, glob):
         """The eight outputs (mirrored frame) of one view: followers' rows (F x 8), globals (9)."""
         z = np.maximum(rows @ self.we + self.be, 0.0)  # the shared ReLU embedding
-        if len(rows):
-            mean, mx = z.mean(axis=0), z.max(axis=0)  # embeddings are >= 0: a max from 0 is the max
-        else:
-            mean = mx = np.zeros(self.embed)
+        # mean and max pooling (0 without followers; embeddings are >= 0: a max from 0 is the max)
+        mean, mx = (z.mean(axis=0), z.max(axis=0)) if len(rows) else (np.zeros(self.embed),) * 2
         pooled = np.concatenate([mean, mx, glob])
         hid = np.maximum(pooled @ self.wh + self.bh, 0.0)
         return hid @ self.wo + self.bo
@@ -142,13 +134,9 @@ def mirror(q, flips, h):
 
 
 def mirror_heading(k, flips):
-    """Frame::heading: heading k in the other frame (its own inverse)."""
-    k %= HEADINGS
-    if flips[0]:
-        k = (HEADINGS + 4 - k) % HEADINGS
-    if flips[1]:
-        k = (HEADINGS - k) % HEADINGS
-    return k
+    """Frame::heading: heading k in the other frame (its own inverse): phi -> pi - phi, -phi."""
+    k = (HEADINGS + 4 - k) % HEADINGS if flips[0] else k % HEADINGS
+    return (HEADINGS - k) % HEADINGS if flips[1] else k
 
 
 def encode(leader, followers, h):
@@ -159,29 +147,24 @@ def encode(leader, followers, h):
     for j, f in enumerate(followers):
         f = mirror(f, flips, h)
         d, g = f - l, f - a
-        dn, gn = math.hypot(d[0], d[1]), math.hypot(g[0], g[1])
-        inside = 1.0 if dn <= h["delta"] else 0.0
-        out = 1.0 if gn > h["herd_radius"] else 0.0
-        rows[j] = [d[0], d[1], dn, g[0], g[1], gn, inside, out]
+        dn, gn = math.sqrt(d[0] * d[0] + d[1] * d[1]), math.sqrt(g[0] * g[0] + g[1] * g[1])  # as model::norm
+        # within delta of the leader, outside the success radius
+        rows[j] = [d[0], d[1], dn, g[0], g[1], gn, float(dn <= h["delta"]), float(gn > h["herd_radius"])]
     la = l - a
-    glob = np.array([la[0], la[1], math.hypot(la[0], la[1]), l[0], h["width"] - l[0], l[1], h["height"] - l[1], a[0], a[1]])
+    lan = math.sqrt(la[0] * la[0] + la[1] * la[1])
+    glob = np.array([la[0], la[1], lan, l[0], h["width"] - l[0], l[1], h["height"] - l[1], a[0], a[1]])
     return rows, glob
-
-
-_NETS = {}
 
 
 def q_values(P_leaders, P_followers, leader_index, export=None):
     """Q of each heading of leader `leader_index` (world heading order, as SetNet::heading_values):
     the whole state is seen, the other leaders are not part of the set network's input."""
     ex = EXPORT if export is None else export
-    net = _NETS.get(id(ex))
-    if net is None:
-        net = _NETS[id(ex)] = (ex, SetNet(ex["network"]))  # the export is kept alive with its net
+    if id(ex) not in _NETS:
+        _NETS[id(ex)] = (ex, SetNet(ex["network"]))  # the export is kept alive with its net: ids stay unique
     h = ex["herding"]
     rows, glob = encode(np.asarray(P_leaders[leader_index], float), np.asarray(P_followers, float).reshape(-1, 2), h)
-    q = net[1].forward(rows, glob)
-    flips = frame_flips(h)
+    q, flips = _NETS[id(ex)][1].forward(rows, glob), frame_flips(h)
     return np.array([q[mirror_heading(k, flips)] for k in range(HEADINGS)])
 
 
@@ -196,15 +179,13 @@ def follower_step(f, leaders, h):
         d2 = d[0] * d[0] + d[1] * d[1]
         if 0.0 < d2 <= h["delta"] * h["delta"]:
             v += d / d2
-    cap = h["follower_speed_cap"]
-    n2 = v[0] * v[0] + v[1] * v[1]
+    cap, n2 = h["follower_speed_cap"], v[0] * v[0] + v[1] * v[1]  # model::cap_speed
     return v * (cap / math.sqrt(n2)) if n2 > cap * cap else v
 
 
 def desired_velocities(P, ex, step_time):
     """2 x N velocities (m/s) of one model step from the paper-frame points P (N x 2)."""
-    h = ex["herding"]
-    L = int(h["leaders"])
+    h, L = ex["herding"], ex["herding"]["leaders"]
     leaders, dxi = P[:L], np.zeros((2, len(P)))
     for i in range(L):
         k = int(np.argmax(q_values(leaders, P[L:], i, ex)))  # first maximum on ties
@@ -217,23 +198,22 @@ def desired_velocities(P, ex, step_time):
 # ---------------------------------------------------------------- the robots
 
 class Swarm:
-    """A Robotarium and the per-iteration pipeline: barrier, unicycle mapping, wheel limit.
-
-    get_poses is called exactly once before each step: the last poses read are kept until the
-    next step, so the arrival check and the first herding step share one read."""
+    """A Robotarium and the per-iteration pipeline: barrier, unicycle mapping, wheel limit. get_poses
+    is called once before each step: the poses read are kept until the step, so the arrival check
+    and the first herding step share one read."""
 
     def __init__(self, r, ex):
         rb, h = ex["robot"], ex["herding"]
-        self.r, self.rb, self.n = r, rb, int(h["leaders"]) + int(h["followers"])
-        self.w, self.h = float(h["width"]), float(h["height"])
+        self.r, self.rb, self.n = r, rb, h["leaders"] + h["followers"]
+        self.w, self.h = h["width"], h["height"]
         self.offset = np.array([self.w / 2, self.h / 2])
         walls = np.array([-self.w / 2, self.w / 2, -self.h / 2, self.h / 2])  # the paper arena, rps frame
         make = getattr(_barriers, "create_single_integrator_barrier_certificate_with_boundary", None) \
             or _barriers.create_si_barrier_certificate_with_boundary  # PyPI rps / current Robotarium
-        self.barrier = make(barrier_gain=float(rb["barrier_gain"]), safety_radius=float(rb["safety_radius"]),
-                            magnitude_limit=float(rb["magnitude_limit"]), boundary_points=walls)
+        self.barrier = make(barrier_gain=rb["barrier_gain"], safety_radius=rb["safety_radius"],
+                            magnitude_limit=rb["magnitude_limit"], boundary_points=walls)
         # the current Robotarium's mapping has no angular limit: it is applied below, as PyPI rps does
-        self.si_to_uni, self.uni_to_si = create_si_to_uni_mapping(projection_distance=float(rb["projection_distance"]))
+        self.si_to_uni, self.uni_to_si = create_si_to_uni_mapping(projection_distance=rb["projection_distance"])
         self.x = None  # poses read since the last step
         self.strict, self.min_dist, self.min_margin = 0, math.inf, math.inf
 
@@ -243,7 +223,7 @@ class Swarm:
             self.x = np.array(self.r.get_poses(), dtype=float)  # a copy: PyPI rps hands out its own array
             c = self.x[:2].T
             d = np.sqrt(((c[:, None, :] - c[None, :, :]) ** 2).sum(-1))[np.triu_indices(self.n, 1)]
-            self.min_dist = min(self.min_dist, float(d.min()) if d.size else math.inf)
+            self.min_dist = min(self.min_dist, float(d.min()))  # N >= 2
             p = c + self.offset
             self.min_margin = min(self.min_margin, float(np.min([p[:, 0], self.w - p[:, 0], p[:, 1], self.h - p[:, 1]])))
         return self.x
@@ -255,32 +235,35 @@ class Swarm:
     def iterate(self, dxi):
         """One iteration with the desired single-integrator velocities dxi (2 x N, rps frame)."""
         x, rb = self.poses(), self.rb
-        dxi = np.asarray(self.barrier(np.array(dxi, dtype=float), self.uni_to_si(x)), dtype=float).reshape(2, self.n)
+        try:
+            dxi = np.asarray(self.barrier(np.array(dxi, dtype=float), self.uni_to_si(x)), dtype=float).reshape(2, self.n)
+        except (ValueError, ArithmeticError):  # PyPI rps's QP failed: hold still, as the current
+            dxi = np.zeros((2, self.n))  # Robotarium's certificate and the Rust world do
         dxu = self.si_to_uni(dxi, x)
-        lim = float(rb["angular_velocity_limit"])
-        dxu[1] = np.clip(dxu[1], -lim, lim)
-        R, Lb = float(rb["wheel_radius"]), float(rb["base_length"])
+        dxu[1] = np.clip(dxu[1], -rb["angular_velocity_limit"], rb["angular_velocity_limit"])
+        R, Lb, wmax = rb["wheel_radius"], rb["base_length"], rb["max_wheel_velocity"]
         wheels = np.abs(np.vstack([2 * dxu[0] - Lb * dxu[1], 2 * dxu[0] + Lb * dxu[1]]) / (2 * R)).max(axis=0)
-        s = np.where(wheels > 0, np.minimum(1.0, float(rb["max_wheel_velocity"]) / np.where(wheels > 0, wheels, 1.0)), 1.0)
-        dxu = dxu * s
+        # s = min(1, wmax / max wheel); 1e-12 under it where it binds, or rounding can leave a
+        # wheel 2e-15 over the limit and the Robotarium counts an actuator error
+        s = np.where(wheels > wmax, wmax / np.where(wheels > wmax, wheels, 1.0) * (1.0 - 1e-12), 1.0)
         ahead = x[:2] + STRICT_OFFSET * np.vstack([np.cos(x[2]), np.sin(x[2])])  # as the Robotarium validates
         d2 = ((ahead[:, :, None] - ahead[:, None, :]) ** 2).sum(0)[np.triu_indices(self.n, 1)]
         self.strict += int(np.any(d2 <= STRICT_DIAMETER ** 2))
-        self.r.set_velocities(np.arange(self.n), dxu)
+        self.r.set_velocities(np.arange(self.n), dxu * s)
         self.r.step()
         self.x = None
 
 
 def waypoints(sw, targets, rb):
     """Drives every single-integrator point to `targets` (2 x N, rps frame): (iterations, arrived)."""
-    ctrl = create_si_position_controller(x_velocity_gain=float(rb["waypoint_gain"]), y_velocity_gain=float(rb["waypoint_gain"]),
-                                         velocity_magnitude_limit=float(rb["waypoint_speed"]))
+    ctrl = create_si_position_controller(x_velocity_gain=rb["waypoint_gain"], y_velocity_gain=rb["waypoint_gain"],
+                                         velocity_magnitude_limit=rb["waypoint_speed"])
     n = 0
     while True:
         si = sw.si()  # the check reads the poses the next step (here or in the episode) will use
-        if np.all(np.linalg.norm(si - targets, axis=0) <= float(rb["arrival_error"])):
+        if np.all(((si - targets) ** 2).sum(axis=0) <= rb["arrival_error"] ** 2):
             return n, True
-        if n >= int(rb["waypoint_iterations"]):
+        if n >= rb["waypoint_iterations"]:
             return n, False
         sw.iterate(ctrl(si, targets))
         n += 1
@@ -288,40 +271,28 @@ def waypoints(sw, targets, rb):
 
 def herd(sw, ex, horizon):
     """`horizon` model steps; the final points (N x 2, paper frame), success and chi."""
-    h, rb = ex["herding"], ex["robot"]
-    steps = int(rb["iterations_per_step"])
-    step_time = steps * float(rb["dt"])
+    h, steps = ex["herding"], ex["robot"]["iterations_per_step"]
+    step_time = steps * ex["robot"]["dt"]
     for _ in range(horizon):
         P = sw.si().T + sw.offset
         dxi = desired_velocities(P, ex, step_time)
         for _ in range(steps):
             sw.iterate(dxi)
     P = sw.si().T + sw.offset
-    F = P[int(h["leaders"]):]
-    d2 = ((F - np.asarray(h["anchor"], float)) ** 2).sum(axis=1)
-    inside = d2 <= float(h["herd_radius"]) ** 2
+    inside = ((P[h["leaders"]:] - np.array(h["anchor"])) ** 2).sum(axis=1) <= h["herd_radius"] ** 2
     return P, bool(inside.all()), float(inside.mean())
 
 
 def _error_counts(errors):
-    out = {}
-    for name, keys in ERROR_KEYS.items():
-        out[name] = int(sum(errors.get(k, 0) for k in keys))
-    return out
-
-
-def _end(r):
-    """call_at_scripts_end (PyPI rps) or debug (the current Robotarium)."""
-    (getattr(r, "call_at_scripts_end", None) or r.debug)()
+    return {name: int(sum(errors.get(k, 0) for k in keys)) for name, keys in ERROR_KEYS.items()}
 
 
 def run_episode(ex, start, horizon, headless):
     """One Robotarium, the waypoint phase to `start`, one episode: the result as a dict."""
     if robotarium is None:
         raise UsageError(f"the Robotarium package rps is not installed ({_RPS_MISSING})")
-    h = ex["herding"]
-    N = int(h["leaders"]) + int(h["followers"])
-    kw = {"number_of_robots": N, "show_figure": not headless, "sim_in_real_time": not headless}
+    h, L = ex["herding"], ex["herding"]["leaders"]
+    kw = {"number_of_robots": L + h["followers"], "show_figure": not headless, "sim_in_real_time": not headless}
     if headless:  # staging poses; on the testbed the Robotarium places the robots itself
         stage = np.array(ex["staging"], dtype=float).T
         stage[:2] -= np.array([[h["width"] / 2], [h["height"] / 2]])
@@ -335,7 +306,6 @@ def run_episode(ex, start, horizon, headless):
     targets = np.vstack([np.array(start["leaders"], float), np.array(start["followers"], float)]).T - sw.offset[:, None]
     n, arrived = waypoints(sw, targets, ex["robot"])
     P, success, chi = herd(sw, ex, horizon)
-    L = int(h["leaders"])
     res = {"leaders": P[:L].tolist(), "followers": P[L:].tolist(), "success": success, "chi": chi,
            "waypoint_iterations": n, "arrived": arrived}
     if headless:
@@ -343,25 +313,28 @@ def run_episode(ex, start, horizon, headless):
         res["errors"] = {k: after[k] - before[k] for k in after}
     res.update({"strict_collisions": sw.strict, "min_centre_distance": sw.min_dist, "min_wall_margin": sw.min_margin})
     with contextlib.redirect_stdout(sys.stderr) if headless else contextlib.nullcontext():
-        _end(r)
+        (getattr(r, "call_at_scripts_end", None) or r.debug)()  # PyPI rps / the current Robotarium
     return res
 
 
 # ---------------------------------------------------------------- the command line
 
-def _load_json(path):
+def _load_list(path, what):
+    """The JSON list in the file `path`; UsageError when it cannot be read or is not a list."""
     try:
         with open(path) as f:
-            return json.load(f)
+            v = json.load(f)
     except OSError as e:
         raise UsageError(f"cannot read {path}: {e.strerror or e}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise UsageError(f"{path} is not valid JSON: {e}") from None
+    if not isinstance(v, list):
+        raise UsageError(f"{path} must hold a JSON list of {what}")
+    return v
 
 
 def _parse(argv):
-    opts = {}
-    i = 0
+    opts, i = {}, 0
     while i < len(argv):
         a = argv[i]
         if a in ("-h", "--help"):
@@ -374,19 +347,15 @@ def _parse(argv):
         opts[a[2:]] = argv[i + 1]
         i += 2
     if "horizon" in opts:
-        try:
-            opts["horizon"] = int(opts["horizon"])
-        except ValueError:
-            opts["horizon"] = 0
-        if opts["horizon"] < 1:
-            raise UsageError(f"--horizon must be a positive integer, got {argv[argv.index('--horizon') + 1]!r}")
+        t = opts["horizon"]
+        if not (t.isdigit() and int(t) > 0):
+            raise UsageError(f"--horizon must be a positive integer, got {t!r}")
+        opts["horizon"] = int(t)
     return opts
 
 
 def _forward(ex, path):
-    states = _load_json(path)
-    if not isinstance(states, list):
-        raise UsageError(f"{path} must hold a JSON list of states")
+    states = _load_list(path, "states")
     for i, s in enumerate(states):
         check_start(s, ex, f"{path}: state {i}")
         k = s.get("leader")
@@ -402,13 +371,11 @@ def main(argv=None):
     try:
         opts = _parse(argv)
         ex = check_export(EXPORT)
-        horizon = opts.get("horizon", int(ex["herding"]["horizon"]))
+        horizon = opts.get("horizon", ex["herding"]["horizon"])
         if "forward" in opts:
             _forward(ex, opts["forward"])
         elif "starts" in opts:
-            starts = _load_json(opts["starts"])
-            if not isinstance(starts, list):
-                raise UsageError(f"{opts['starts']} must hold a JSON list of starts")
+            starts = _load_list(opts["starts"], "starts")
             for i, s in enumerate(starts):
                 check_start(s, ex, f"{opts['starts']}: start {i}")
             for i, s in enumerate(starts):

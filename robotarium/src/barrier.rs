@@ -139,42 +139,112 @@ impl Barrier {
             })
             .collect();
         let rows = self.constraints(x);
-        let satisfied = rows.iter().all(|(c, b)| c.iter().map(|&(j, a)| a * u[j / 2][j % 2]).sum::<f64>() <= *b);
-        if satisfied && !always_solve {
+        let slack = |v: &[[f64; 2]], (c, b): &(Vec<(usize, f64)>, f64)| b - c.iter().map(|&(j, a)| a * v[j / 2][j % 2]).sum::<f64>();
+        if rows.iter().all(|r| slack(&u, r) >= 0.0) && !always_solve {
             return Ok(Filtered { velocities: u, solved: false });
         }
-        // minimise |v - u|^2 = v' v - 2 u' v + const: P = 2 I, q = -2 u; A v + s = b, s >= 0
-        let m = rows.len();
-        let p = CscMatrix::new(2 * n, 2 * n, (0..=2 * n).collect(), (0..2 * n).collect(), vec![2.0; 2 * n]);
-        let q: Vec<f64> = u.iter().flat_map(|v| [-2.0 * v[0], -2.0 * v[1]]).collect();
-        let mut by_col: Vec<Vec<(usize, f64)>> = vec![vec![]; 2 * n];
-        for (row, (coeffs, _)) in rows.iter().enumerate() {
-            for &(col, a) in coeffs {
-                by_col[col].push((row, a));
+        // The QP only over the constraints that can bind: those within NEAR of binding at the
+        // wanted velocities. A constraint left out that the answer violates is added and the QP
+        // solved again, so the answer is the whole QP's (a constraint that does not bind at the
+        // optimum does not move it). The QP splits into the groups of robots its pair
+        // constraints link: each group is solved alone.
+        let mut keep: Vec<bool> = rows.iter().map(|r| always_solve || slack(&u, r) < NEAR).collect();
+        loop {
+            let mut v = u.clone();
+            for group in groups(n, &rows, &keep) {
+                let kept: Vec<&(Vec<(usize, f64)>, f64)> =
+                    rows.iter().zip(&keep).filter(|((c, _), &k)| k && group.contains(&(c[0].0 / 2))).map(|(r, _)| r).collect();
+                let x = solve(&group, &u, &kept)?;
+                for (&i, xi) in group.iter().zip(x) {
+                    v[i] = xi;
+                }
+            }
+            let mut added = false;
+            for (r, k) in rows.iter().zip(keep.iter_mut()) {
+                if !*k && slack(&v, r) < 0.0 {
+                    *k = true;
+                    added = true;
+                }
+            }
+            if !added {
+                return Ok(Filtered { velocities: v, solved: true });
             }
         }
-        let mut colptr = vec![0];
-        let (mut rowval, mut nzval) = (vec![], vec![]);
-        for col in &by_col {
-            for &(r, a) in col {
-                rowval.push(r);
-                nzval.push(a);
-            }
-            colptr.push(rowval.len());
-        }
-        let a = CscMatrix::new(m, 2 * n, colptr, rowval, nzval);
-        let b: Vec<f64> = rows.iter().map(|(_, b)| *b).collect();
-        let settings = DefaultSettingsBuilder::default().verbose(false).build().map_err(|e| BarrierError::Setup(e.to_string()))?;
-        let cones = [NonnegativeConeT(m)];
-        let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| BarrierError::Setup(format!("{e:?}")))?;
-        solver.solve();
-        match solver.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-            s => return Err(BarrierError::Unsolved(format!("{s:?}"))),
-        }
-        let v = &solver.solution.x;
-        Ok(Filtered { velocities: (0..n).map(|i| [v[2 * i], v[2 * i + 1]]).collect(), solved: true })
     }
+}
+
+/// A constraint whose slack at the wanted velocities is below this may bind (m^2/s).
+const NEAR: f64 = 0.05;
+
+/// The groups of robots that the kept constraints link (a pair constraint links its two
+/// robots); robots under no kept constraint are in no group.
+fn groups(n: usize, rows: &[(Vec<(usize, f64)>, f64)], keep: &[bool]) -> Vec<Vec<usize>> {
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let mut involved = vec![false; n];
+    for ((c, _), _) in rows.iter().zip(keep).filter(|(_, &k)| k) {
+        let robots: Vec<usize> = c.iter().map(|&(j, _)| j / 2).collect();
+        for &r in &robots {
+            involved[r] = true;
+        }
+        let a = root(&mut parent, robots[0]);
+        for &r in &robots[1..] {
+            let b = root(&mut parent, r);
+            parent[b] = a;
+        }
+    }
+    let mut by_root: Vec<Vec<usize>> = vec![vec![]; n];
+    for i in (0..n).filter(|&i| involved[i]) {
+        let r = root(&mut parent, i);
+        by_root[r].push(i);
+    }
+    by_root.into_iter().filter(|g| !g.is_empty()).collect()
+}
+
+/// The QP over the robots of `group` (ascending) and the constraints `rows` on them: minimise
+/// |v - u|^2 = v' v - 2 u' v + const, so P = 2 I and q = -2 u; A v + s = b with s >= 0.
+fn solve(group: &[usize], u: &[[f64; 2]], rows: &[&(Vec<(usize, f64)>, f64)]) -> Result<Vec<[f64; 2]>, BarrierError> {
+    let n = group.len();
+    let col = |j: usize| -> usize {
+        let at = group.binary_search(&(j / 2)).unwrap_or(0);
+        2 * at + j % 2
+    };
+    let m = rows.len();
+    let p = CscMatrix::new(2 * n, 2 * n, (0..=2 * n).collect(), (0..2 * n).collect(), vec![2.0; 2 * n]);
+    let q: Vec<f64> = group.iter().flat_map(|&i| [-2.0 * u[i][0], -2.0 * u[i][1]]).collect();
+    let mut by_col: Vec<Vec<(usize, f64)>> = vec![vec![]; 2 * n];
+    for (row, (coeffs, _)) in rows.iter().enumerate() {
+        for &(j, a) in coeffs {
+            by_col[col(j)].push((row, a));
+        }
+    }
+    let mut colptr = vec![0];
+    let (mut rowval, mut nzval) = (vec![], vec![]);
+    for c in &by_col {
+        for &(r, a) in c {
+            rowval.push(r);
+            nzval.push(a);
+        }
+        colptr.push(rowval.len());
+    }
+    let a = CscMatrix::new(m, 2 * n, colptr, rowval, nzval);
+    let b: Vec<f64> = rows.iter().map(|(_, b)| *b).collect();
+    let settings = DefaultSettingsBuilder::default().verbose(false).build().map_err(|e| BarrierError::Setup(e.to_string()))?;
+    let cones = [NonnegativeConeT(m)];
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| BarrierError::Setup(format!("{e:?}")))?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+        s => return Err(BarrierError::Unsolved(format!("{s:?}"))),
+    }
+    let v = &solver.solution.x;
+    Ok((0..n).map(|i| [v[2 * i], v[2 * i + 1]]).collect())
 }
 
 #[cfg(test)]

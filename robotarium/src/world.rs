@@ -67,8 +67,9 @@ impl Default for UnicycleConfig {
     }
 }
 
-/// A controlled point moving less than this in an iteration is standing still (m).
-const STILL: f64 = 1e-5;
+/// A controlled point moving less than this in an iteration is standing still (m): at the
+/// waypoint controller's gain a robot 2 cm from its start still moves 0.66 mm.
+const STILL: f64 = 1e-4;
 
 /// What the world did, summed since it was built.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -134,9 +135,9 @@ impl UnicycleWorld {
         self.poses.iter().map(|&q| si_point(q, PROJECTION_DISTANCE)).collect()
     }
 
-    /// One Robotarium iteration with these wanted single-integrator velocities; the largest
-    /// distance a controlled point moved.
-    fn iterate(&mut self, wanted: &[[f64; 2]]) -> f64 {
+    /// One Robotarium iteration with these wanted single-integrator velocities; how far each
+    /// controlled point moved.
+    fn iterate(&mut self, wanted: &[[f64; 2]]) -> Vec<f64> {
         let before = self.points();
         let dxi = match self.barrier.filter(wanted, &before) {
             Ok(f) => {
@@ -157,7 +158,7 @@ impl UnicycleWorld {
         }
         self.stats.iterations += 1;
         let after = self.points();
-        before.iter().zip(&after).map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()).fold(0.0, f64::max)
+        before.iter().zip(&after).map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).collect()
     }
 
     /// The waypoint phase: from the staging poses to `targets`.
@@ -167,7 +168,8 @@ impl UnicycleWorld {
         let mut n = 0;
         let arrived = loop {
             let x = self.points();
-            if x.iter().zip(targets).all(|(a, b)| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) <= err * err) {
+            let there: Vec<bool> = x.iter().zip(targets).map(|(a, b)| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) <= err * err).collect();
+            if there.iter().all(|&t| t) {
                 break true;
             }
             if n >= self.cfg.waypoint_iterations {
@@ -188,7 +190,8 @@ impl UnicycleWorld {
                 })
                 .collect();
             n += 1;
-            if self.iterate(&wanted) < STILL {
+            // the ones not there are held by the certificate: the phase is over
+            if self.iterate(&wanted).iter().zip(&there).all(|(&d, &t)| t || d < STILL) {
                 break false;
             }
         };

@@ -29,6 +29,9 @@ use std::path::Path;
 /// The paper's scenario, as shipped.
 pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/default.toml");
 
+/// The most robots a Robotarium experiment (and so a unicycle world) holds.
+pub const ROBOTARIUM_ROBOTS: usize = 50;
+
 /// Which world integrates the robots' commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -38,6 +41,19 @@ pub enum Engine {
     /// The paper's point masses integrated exactly as the herding model does (f64, one step per
     /// tick): training through processes then equals in-process training bit for bit.
     Ideal,
+}
+
+/// How a robot moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Kinematics {
+    /// At its commanded velocity in any direction: the model's points or rapier's discs
+    /// (`engine` says which).
+    Holonomic,
+    /// The Robotarium's GRITSbot: a unicycle at the testbed's time step, its wheel limits, the
+    /// near-identity map and barrier certificates, a waypoint phase before every episode
+    /// (the `robotarium` crate); `engine`, `collisions` and `substeps` do not apply.
+    Unicycle,
 }
 
 /// How the world paces ticks.
@@ -177,6 +193,8 @@ pub struct RunParams {
     pub checkpoint_every: usize,
     /// The world's integrator.
     pub engine: Engine,
+    /// How a robot moves: holonomic (points or discs, as `engine` says) or as a GRITSbot.
+    pub kinematics: Kinematics,
     /// The integrator `swarm train` plays and validates in (its `--engine` overrides it):
     /// training in rapier discs takes some 28 times as long as in the ideal model (`swarm bench train`).
     pub train_engine: Engine,
@@ -211,6 +229,7 @@ impl Default for RunParams {
             tick_deadline_ms: 2000,
             checkpoint_every: 500,
             engine: Engine::Rapier,
+            kinematics: Kinematics::Holonomic,
             train_engine: Engine::Ideal,
             trace_every: 1,
             training: false,
@@ -267,6 +286,9 @@ impl Scenario {
     /// process steps them, and in process `swarm eval`, `swarm rollout`, in-process training and
     /// the learner's validations play in them, so that every figure is of the world it names.
     pub fn worlds(&self) -> agents::model::Worlds {
+        if self.run.kinematics == Kinematics::Unicycle {
+            return robotarium::unicycle_worlds(robotarium::UnicycleConfig::default());
+        }
         match self.run.engine {
             Engine::Rapier => {
                 physics::rapier_worlds(physics::PhysicsConfig { collisions: self.run.collisions, substeps: self.run.substeps })
@@ -394,6 +416,13 @@ impl Scenario {
                 "herding.followers",
                 self.herding.followers.to_string(),
                 "training needs 2 * (followers + leaders) <= 64 (the transition message's input size)",
+            ));
+        }
+        if self.run.kinematics == Kinematics::Unicycle && robots > ROBOTARIUM_ROBOTS {
+            return Err(invalid(
+                "run.kinematics",
+                "\"unicycle\"".to_string(),
+                &format!("at most {ROBOTARIUM_ROBOTS} robots, as the Robotarium holds (this scenario has {robots})"),
             ));
         }
         if robots > crate::msg::MAX_ROBOTS {

@@ -1,9 +1,10 @@
-//! The flags that say which world a command plays in (`--engine`, `--collisions`) and what
+//! The flags that say which world a command plays in (`--engine`, `--kinematics`, `--collisions`) and what
 //! counts as herded there (`--radius`, `--radius-rule`), shared by every command that has them.
 //! A flag not given leaves the scenario's field as it is.
 
 use super::flags::{self, Build};
 use super::EngineArg;
+use crate::scenario::Kinematics;
 use agents::model::RadiusRule;
 use clap::Args;
 
@@ -14,6 +15,10 @@ pub struct WorldArgs {
     /// (default: the scenario's run.engine).
     #[arg(long, value_enum)]
     pub engine: Option<EngineArg>,
+    /// How a robot moves: `holonomic` (points or discs, as the engine says) or `unicycle` (the
+    /// Robotarium's GRITSbot with barrier certificates) (default: the scenario's run.kinematics).
+    #[arg(long, value_parser = ["holonomic", "unicycle"])]
+    pub kinematics: Option<String>,
     /// Robot discs collide (on) or are points (off); walls always hold (default: the
     /// scenario's run.collisions).
     #[arg(long, value_parser = ["on", "off"])]
@@ -31,6 +36,9 @@ impl WorldArgs {
     /// Applies the flags given to `b`'s scenario.
     pub fn apply(&self, b: &mut Build) {
         b.set("engine", "run.engine", self.engine, |s, e| s.run.engine = e.into());
+        b.set("kinematics", "run.kinematics", self.kinematics.as_deref(), |s, k| {
+            s.run.kinematics = if k == "unicycle" { Kinematics::Unicycle } else { Kinematics::Holonomic }
+        });
         b.set("collisions", "run.collisions", self.collisions.as_deref(), |s, c| s.run.collisions = c == "on");
         b.set("radius", "herding.success_radius", self.radius, |s, r| s.herding.success_radius = r);
         b.set("radius-rule", "herding.success_radius_rule", self.radius_rule.as_deref(), |s, r| {

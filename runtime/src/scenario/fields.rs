@@ -348,6 +348,13 @@ pub static FIELDS: &[Field] = &[
     f("run.checkpoint_every", Int, "episodes", ONE, "Episodes between learner checkpoints."),
     f("run.engine", Choice(&["rapier", "ideal"]), "", Any, "The world's integrator: rapier2d discs, or the paper's point masses."),
     f(
+        "run.kinematics",
+        Choice(&["holonomic", "unicycle"]),
+        "",
+        Any,
+        "How a robot moves: holonomic (points or discs, as `engine` says) or as the Robotarium's GRITSbot.",
+    ),
+    f(
         "run.train_engine",
         Choice(&["ideal", "rapier"]),
         "",
