@@ -39,6 +39,7 @@ FOLLOWER_FEATURES = 8  # agents/src/nets/set_views.rs
 GLOBAL_FEATURES = 9
 STRICT_OFFSET = 0.025  # the current Robotarium's collider: this far ahead of the centre,
 STRICT_DIAMETER = 0.135  # this wide
+STILL = 1e-4  # m per iteration: a point moving less stands still (the waypoint phase's end)
 ERROR_KEYS = {"boundary": ("boundary", "robots_outside_boundaries"),  # (PyPI rps, current Robotarium)
               "collision": ("collision", "robots_too_close"), "actuator": ("actuator", "exceeded_actuator_limits")}
 _NETS = {}  # id(export) -> (export, SetNet)
@@ -50,7 +51,7 @@ class UsageError(Exception):
 
 # ---------------------------------------------------------------- the export
 
-HERDING_FLOATS = ("width", "height", "delta", "leader_speed", "follower_speed_cap", "herd_radius")
+HERDING_FLOATS = ("width", "height", "dt", "delta", "leader_speed", "follower_speed_cap", "herd_radius")
 ROBOT_FLOATS = ("dt", "projection_distance", "barrier_gain", "safety_radius", "magnitude_limit", "waypoint_gain",
                 "waypoint_speed", "arrival_error", "max_wheel_velocity", "wheel_radius", "base_length",
                 "angular_velocity_limit")
@@ -189,9 +190,9 @@ def desired_velocities(P, ex, step_time):
     leaders, dxi = P[:L], np.zeros((2, len(P)))
     for i in range(L):
         k = int(np.argmax(q_values(leaders, P[L:], i, ex)))  # first maximum on ties
-        dxi[:, i] = h["leader_speed"] * DIRS[k] / step_time
+        dxi[:, i] = h["leader_speed"] * h["dt"] * DIRS[k] / step_time  # a model step's displacement
     for j in range(L, len(P)):
-        dxi[:, j] = follower_step(P[j], leaders, h) / step_time
+        dxi[:, j] = follower_step(P[j], leaders, h) * h["dt"] / step_time
     return dxi
 
 
@@ -261,12 +262,17 @@ def waypoints(sw, targets, rb):
     n = 0
     while True:
         si = sw.si()  # the check reads the poses the next step (here or in the episode) will use
-        if np.all(((si - targets) ** 2).sum(axis=0) <= rb["arrival_error"] ** 2):
+        there = ((si - targets) ** 2).sum(axis=0) <= rb["arrival_error"] ** 2
+        if np.all(there):
             return n, True
         if n >= rb["waypoint_iterations"]:
             return n, False
         sw.iterate(ctrl(si, targets))
         n += 1
+        # the robots not there are held by the certificate (none moved 0.1 mm): the phase is over
+        moved = np.sqrt(((sw.si() - si) ** 2).sum(axis=0))
+        if np.all(there | (moved < STILL)):
+            return n, False
 
 
 def herd(sw, ex, horizon):

@@ -54,13 +54,19 @@ pub fn wheel_speeds(v: f64, omega: f64) -> (f64, f64) {
     ((2.0 * v - l * omega) / (2.0 * r), (2.0 * v + l * omega) / (2.0 * r))
 }
 
-/// (v, omega) scaled down together until neither wheel exceeds [`MAX_WHEEL_VELOCITY`]: the
-/// robot keeps its path's curvature and slows down, and `rps` counts no actuator error.
+/// The distance between the wheels in the current Robotarium (m): its actuator check uses it,
+/// the PyPI simulator's uses [`BASE_LENGTH`]; the wheel limit keeps to the wider, so both pass.
+pub const CURRENT_BASE_LENGTH: f64 = 0.11;
+
+/// (v, omega) scaled down together until neither wheel exceeds [`MAX_WHEEL_VELOCITY`] (at
+/// either base length, and a hair below, so that rounding cannot tip a wheel over): the
+/// robot keeps its path's curvature and slows down, and the Robotarium counts no actuator
+/// error.
 pub fn wheel_limit(v: f64, omega: f64) -> (f64, f64) {
-    let (a, b) = wheel_speeds(v, omega);
-    let m = a.abs().max(b.abs());
+    let (r, l) = (WHEEL_RADIUS, CURRENT_BASE_LENGTH.max(BASE_LENGTH));
+    let m = ((2.0 * v - l * omega) / (2.0 * r)).abs().max(((2.0 * v + l * omega) / (2.0 * r)).abs());
     if m > MAX_WHEEL_VELOCITY {
-        let s = MAX_WHEEL_VELOCITY / m;
+        let s = MAX_WHEEL_VELOCITY / m * (1.0 - 1e-12);
         (v * s, omega * s)
     } else {
         (v, omega)
@@ -102,7 +108,9 @@ mod tests {
     fn the_wheel_limit_keeps_the_curvature_and_meets_the_limit() {
         let (v, w) = wheel_limit(0.1, 3.0);
         let (a, b) = wheel_speeds(v, w);
-        assert!((a.abs().max(b.abs()) - MAX_WHEEL_VELOCITY).abs() < 1e-12);
+        assert!(a.abs().max(b.abs()) < MAX_WHEEL_VELOCITY, "the PyPI check passes");
+        let wide = |v: f64, w: f64| (2.0 * v + CURRENT_BASE_LENGTH * w) / (2.0 * WHEEL_RADIUS);
+        assert!(wide(v, w) < MAX_WHEEL_VELOCITY && wide(v, w) > MAX_WHEEL_VELOCITY * (1.0 - 1e-9), "the current one too, at its limit");
         assert!((w / v - 30.0).abs() < 1e-12);
         assert_eq!(wheel_limit(0.1, 0.5), (0.1, 0.5), "within the limit nothing changes");
     }

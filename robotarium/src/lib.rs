@@ -8,9 +8,11 @@
 //! - [`UnicycleWorld`]: an [`agents::model::World`] of GRITSbots (`[run] kinematics =
 //!   "unicycle"`): every command that plays episodes (the world process, `swarm eval`,
 //!   `swarm rollout`, training) plays them on it, with the waypoint phase before each episode.
+//! - [`export`]: a learned leader as a Robotarium experiment (`swarm export robotarium`).
 #![warn(missing_docs)]
 
 pub mod barrier;
+pub mod export;
 pub mod gritsbot;
 mod world;
 

@@ -73,3 +73,59 @@ pub(crate) fn he_fill(weights: &mut [f32], fan_in: usize, gain: f64, rng: &mut R
         *x = (s * rng.normal()) as f32;
     }
 }
+
+/// The number type of a single forward pass: f32 as the networks run, f64 for the reference
+/// that an exported network (numpy, float64) is checked against. The same operations in the
+/// same order either way.
+pub trait Real: Copy + PartialOrd + std::ops::Add<Output = Self> + std::ops::Mul<Output = Self> + std::ops::AddAssign + std::ops::MulAssign {
+    /// Zero.
+    const ZERO: Self;
+    /// `v` in this type.
+    fn of_f64(v: f64) -> Self;
+    /// A parameter (stored as f32) in this type.
+    fn of_f32(v: f32) -> Self;
+    /// This value as f64.
+    fn to_f64(self) -> f64;
+    /// The larger of the two (`f32::max`).
+    fn maximum(self, other: Self) -> Self;
+    /// 1 / n in this type.
+    fn recip_count(n: usize) -> Self;
+}
+
+impl Real for f32 {
+    const ZERO: Self = 0.0;
+    fn of_f64(v: f64) -> Self {
+        v as f32
+    }
+    fn of_f32(v: f32) -> Self {
+        v
+    }
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+    fn maximum(self, other: Self) -> Self {
+        self.max(other)
+    }
+    fn recip_count(n: usize) -> Self {
+        1.0 / n as f32
+    }
+}
+
+impl Real for f64 {
+    const ZERO: Self = 0.0;
+    fn of_f64(v: f64) -> Self {
+        v
+    }
+    fn of_f32(v: f32) -> Self {
+        v as f64
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
+    fn maximum(self, other: Self) -> Self {
+        self.max(other)
+    }
+    fn recip_count(n: usize) -> Self {
+        1.0 / n as f64
+    }
+}

@@ -3,7 +3,7 @@
 //! layout, initial weights, the single forward pass, and the batch passes on `sgemm` (both
 //! networks) and on the AVX-512 kernels (the set network).
 
-use super::dense::{column_sums, fill_rows, gemm, he_fill, relu};
+use super::dense::{column_sums, fill_rows, gemm, he_fill, relu, Real};
 use crate::kernels::setnet::{self as kernels, Finish, Init, Strided};
 use crate::model::{Rng, HEADINGS};
 
@@ -67,21 +67,21 @@ impl Head {
         he_fill(&mut params[self.wo()..self.bo()], self.hidden, 0.1, rng);
     }
 
-    /// The eight outputs of one pooled input (plain loops: no batch).
-    pub(crate) fn forward_one(&self, p: &[f32], pooled: &[f32]) -> [f32; HEADINGS] {
+    /// The eight outputs of one pooled input (plain loops: no batch), in f32 as the networks
+    /// run or in f64 (the reference of an exported network).
+    pub(crate) fn forward_one<T: Real>(&self, p: &[f32], pooled: &[T]) -> [T; HEADINGS] {
         let (h, wh, wo, bo) = (self.hidden, self.at, self.wo(), self.bo());
-        let mut hid = p[self.bh()..self.bh() + h].to_vec();
+        let mut hid: Vec<T> = p[self.bh()..self.bh() + h].iter().map(|&w| T::of_f32(w)).collect();
         for (i, &x) in pooled.iter().enumerate() {
-            for (hk, w) in hid.iter_mut().zip(&p[wh + i * h..wh + (i + 1) * h]) {
-                *hk += x * w;
+            for (hk, &w) in hid.iter_mut().zip(&p[wh + i * h..wh + (i + 1) * h]) {
+                *hk += x * T::of_f32(w);
             }
         }
-        let mut q = [0.0f32; HEADINGS];
-        q.copy_from_slice(&p[bo..bo + HEADINGS]);
+        let mut q: [T; HEADINGS] = std::array::from_fn(|k| T::of_f32(p[bo + k]));
         for (i, &x) in hid.iter().enumerate() {
-            let x = x.max(0.0);
-            for (qk, w) in q.iter_mut().zip(&p[wo + i * HEADINGS..wo + (i + 1) * HEADINGS]) {
-                *qk += x * w;
+            let x = x.maximum(T::ZERO);
+            for (qk, &w) in q.iter_mut().zip(&p[wo + i * HEADINGS..wo + (i + 1) * HEADINGS]) {
+                *qk += x * T::of_f32(w);
             }
         }
         q

@@ -18,6 +18,7 @@ mod team_views;
 mod teamnet;
 
 pub use batch::BatchQNet;
+pub use dense::Real;
 pub use qfile::{fnv1a, QFile, QFileError, QModel, FORMAT, FORMAT_VERSION};
 pub use qfunction::{q_view, Layout, QFunction};
 pub use qnet::{Grads, QNet};

@@ -3,6 +3,7 @@
 //! ([`GLOBAL_FEATURES`]), all in the mirrored frame; and batches of such views ([`Views`]),
 //! pushed from states or from the replay's raw f32 states.
 
+use super::dense::Real;
 use crate::model::{norm, ArenaState, Frame, HerdingParams, Vec2};
 
 /// Numbers per follower: f - l (2), |f - l|, f - anchor (2), |f - anchor|, within delta of the
@@ -14,19 +15,19 @@ pub const GLOBAL_FEATURES: usize = 9;
 
 /// Writes leader `leader`'s view of `s` into `followers` (F rows of [`FOLLOWER_FEATURES`]) and
 /// `global` ([`GLOBAL_FEATURES`]).
-pub fn encode(s: &ArenaState, leader: usize, p: &HerdingParams, followers: &mut [f32], global: &mut [f32]) {
+pub fn encode<T: Real>(s: &ArenaState, leader: usize, p: &HerdingParams, followers: &mut [T], global: &mut [T]) {
     encode_points(s.followers.iter().copied(), s.leaders[leader], p, Frame::of(p), followers, global);
 }
 
 /// [`encode`] of the leader at `leader` and the followers at `points`, `frame` being
 /// `Frame::of(p)`.
-fn encode_points(
+fn encode_points<T: Real>(
     points: impl Iterator<Item = Vec2>,
     leader: Vec2,
     p: &HerdingParams,
     frame: Frame,
-    followers: &mut [f32],
-    global: &mut [f32],
+    followers: &mut [T],
+    global: &mut [T],
 ) {
     let a = frame.point(p.anchor);
     let l = frame.point(leader);
@@ -38,13 +39,13 @@ fn encode_points(
         let inside = if dn <= p.delta { 1.0 } else { 0.0 };
         let out = if gn > p.herd_radius() { 1.0 } else { 0.0 };
         for (x, v) in row.iter_mut().zip([d[0], d[1], dn, g[0], g[1], gn, inside, out]) {
-            *x = v as f32;
+            *x = T::of_f64(v);
         }
     }
     let la = [l[0] - a[0], l[1] - a[1]];
     let values = [la[0], la[1], norm(la), l[0], p.width - l[0], l[1], p.height - l[1], a[0], a[1]];
     for (x, v) in global.iter_mut().zip(values) {
-        *x = v as f32;
+        *x = T::of_f64(v);
     }
 }
 

@@ -26,7 +26,7 @@
 //! assert_eq!(q, net.heading_values(&t, 0, &p)); // the followers' order does not matter
 //! ```
 
-use super::dense::he_fill;
+use super::dense::{he_fill, Real};
 use super::head::{Head, HeadScratch, OutputPairs};
 use super::set_views::{encode, Views, FOLLOWER_FEATURES, GLOBAL_FEATURES};
 use super::sets::{embed_rows, embed_rows_backward, pool_rows, pool_rows_backward};
@@ -138,29 +138,32 @@ impl SetNet {
         3.0 * self.forward_flops(followers) + 2.0 * self.forward_flops(followers) - first
     }
 
-    /// The eight outputs for one encoded view, in the mirrored frame (plain loops: no batch).
-    pub fn forward_one(&self, followers: &[f32], global: &[f32]) -> [f32; HEADINGS] {
+    /// The eight outputs for one encoded view, in the mirrored frame (plain loops: no batch),
+    /// in f32 as the network runs or in f64 (the reference of an exported network).
+    pub fn forward_one<T: Real>(&self, followers: &[T], global: &[T]) -> [T; HEADINGS] {
         let (e, o, head) = (self.embed, self.offsets(), self.head());
         let p = &self.params;
         let nf = followers.len() / FOLLOWER_FEATURES;
-        let mut pooled = vec![0.0f32; head.width()];
-        let mut z = vec![0.0f32; e];
+        let mut pooled = vec![T::ZERO; head.width()];
+        let mut z = vec![T::ZERO; e];
         for (j, row) in followers.chunks_exact(FOLLOWER_FEATURES).enumerate() {
-            z.copy_from_slice(&p[o.be..o.be + e]);
+            for (zk, &b) in z.iter_mut().zip(&p[o.be..o.be + e]) {
+                *zk = T::of_f32(b);
+            }
             for (i, &x) in row.iter().enumerate() {
-                for (zk, w) in z.iter_mut().zip(&p[o.we + i * e..o.we + (i + 1) * e]) {
-                    *zk += x * w;
+                for (zk, &w) in z.iter_mut().zip(&p[o.we + i * e..o.we + (i + 1) * e]) {
+                    *zk += x * T::of_f32(w);
                 }
             }
             for (k, &zk) in z.iter().enumerate() {
-                let a = zk.max(0.0);
+                let a = zk.maximum(T::ZERO);
                 pooled[k] += a;
                 if j == 0 || a > pooled[e + k] {
                     pooled[e + k] = a;
                 }
             }
         }
-        let inv = 1.0 / nf.max(1) as f32;
+        let inv = T::recip_count(nf.max(1));
         for x in &mut pooled[..e] {
             *x *= inv;
         }
@@ -170,12 +173,22 @@ impl SetNet {
 
     /// Q of each heading of leader `leader` in `s`, in the world's heading order.
     pub fn heading_values(&self, s: &ArenaState, leader: usize, p: &HerdingParams) -> [f64; HEADINGS] {
-        let mut followers = vec![0.0f32; s.followers.len() * FOLLOWER_FEATURES];
-        let mut global = [0.0f32; GLOBAL_FEATURES];
+        self.heading_values_in::<f32>(s, leader, p)
+    }
+
+    /// [`SetNet::heading_values`] computed in f64 from the same f32 parameters: the reference an
+    /// exported network (numpy, float64) is checked against. Within f32 rounding of the other.
+    pub fn heading_values_f64(&self, s: &ArenaState, leader: usize, p: &HerdingParams) -> [f64; HEADINGS] {
+        self.heading_values_in::<f64>(s, leader, p)
+    }
+
+    fn heading_values_in<T: Real>(&self, s: &ArenaState, leader: usize, p: &HerdingParams) -> [f64; HEADINGS] {
+        let mut followers = vec![T::ZERO; s.followers.len() * FOLLOWER_FEATURES];
+        let mut global = [T::ZERO; GLOBAL_FEATURES];
         encode(s, leader, p, &mut followers, &mut global);
         let q = self.forward_one(&followers, &global);
         let frame = Frame::of(p);
-        std::array::from_fn(|k| q[frame.heading(k)] as f64)
+        std::array::from_fn(|k| q[frame.heading(k)].to_f64())
     }
 
     /// True when the batch passes can run on [`kernels`] (bit for bit the `sgemm` ones).

@@ -8,6 +8,7 @@ pub mod child;
 pub mod completions;
 pub mod echo;
 pub mod eval;
+pub mod export;
 pub mod flags;
 pub mod host;
 pub mod logs;
@@ -56,6 +57,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Run one episode in process and print it as JSON lines, one tick a line.
     Rollout(rollout::RolloutArgs),
+    /// Write what a learned leader needs elsewhere: `robotarium`, a Robotarium experiment script.
+    Export(export::ExportArgs),
     /// Print the embedded default scenario (a template for your own), or `--reference`: every field's type, default, range and unit.
     Scenario(scenario::ScenarioArgs),
     /// Launch a swarm: a world process, one process per robot, over iceoryx2.
@@ -217,6 +220,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Plot(a) => plot::plot(a),
         Command::Eval(a) => eval::eval(a),
         Command::Rollout(a) => rollout::rollout(a),
+        Command::Export(a) => export::export(a),
         Command::Scenario(a) => scenario::scenario(a),
         Command::Completions(a) => completions::completions(a),
         Command::Bench(a) => bench::bench(a),
