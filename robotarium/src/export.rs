@@ -114,11 +114,7 @@ pub fn write(dir: &Path, e: &Experiment) -> Result<Vec<PathBuf>, ExportError> {
     check_world(e.p)?;
     std::fs::create_dir_all(dir).map_err(|err| ExportError::Io(dir.to_path_buf(), err))?;
     let starts: Vec<serde_json::Value> = e.held_out.iter().map(start_json).collect();
-    let files = [
-        ("main.py", script(e)),
-        ("starts.json", serde_json::Value::Array(starts).to_string()),
-        ("README.md", readme(e)),
-    ];
+    let files = [("main.py", script(e)), ("starts.json", serde_json::Value::Array(starts).to_string()), ("README.md", readme(e))];
     let mut out = vec![];
     for (name, text) in files {
         let path = dir.join(name);

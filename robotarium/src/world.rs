@@ -244,7 +244,9 @@ impl World for UnicycleWorld {
 
 /// The builder of unicycle worlds of `cfg` for every command that plays episodes.
 pub fn unicycle_worlds(cfg: UnicycleConfig) -> Worlds {
-    Worlds::new("unicycles (GRITSbots, barrier certificates)", move |p: &HerdingParams| Box::new(UnicycleWorld::new(p, cfg)) as Box<dyn World>)
+    Worlds::new("unicycles (GRITSbots, barrier certificates)", move |p: &HerdingParams| {
+        Box::new(UnicycleWorld::new(p, cfg)) as Box<dyn World>
+    })
 }
 
 #[cfg(test)]
@@ -264,11 +266,8 @@ mod tests {
         for it in 0..2000 {
             // every 100 iterations each robot picks a random point to rush to at full speed
             let x = w.points();
-            let targets: Vec<[f64; 2]> = if it % 100 == 0 || it == 0 {
-                (0..12).map(|_| [rng.range(0.0, 3.0), rng.range(0.0, 2.0)]).collect()
-            } else {
-                x.clone()
-            };
+            let targets: Vec<[f64; 2]> =
+                if it % 100 == 0 || it == 0 { (0..12).map(|_| [rng.range(0.0, 3.0), rng.range(0.0, 2.0)]).collect() } else { x.clone() };
             let wanted: Vec<[f64; 2]> = if it % 100 == 0 {
                 targets.iter().zip(&x).map(|(t, a)| agents::model::cap_speed([(t[0] - a[0]) * 10.0, (t[1] - a[1]) * 10.0], 0.2)).collect()
             } else {

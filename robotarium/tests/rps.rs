@@ -25,7 +25,13 @@ fn python(test: &str) -> Option<String> {
 
 /// Runs `script` with `input` on stdin; its stdout as JSON.
 fn run(py: &str, script: &str, input: &serde_json::Value) -> serde_json::Value {
-    let mut child = Command::new(py).args(["-c", script]).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("python runs");
+    let mut child = Command::new(py)
+        .args(["-c", script])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python runs");
     child.stdin.take().expect("stdin").write_all(input.to_string().as_bytes()).expect("write stdin");
     let out = child.wait_with_output().expect("python finishes");
     assert!(out.status.success(), "python failed: {}", String::from_utf8_lossy(&out.stderr));

@@ -77,7 +77,9 @@ pub(crate) fn he_fill(weights: &mut [f32], fan_in: usize, gain: f64, rng: &mut R
 /// The number type of a single forward pass: f32 as the networks run, f64 for the reference
 /// that an exported network (numpy, float64) is checked against. The same operations in the
 /// same order either way.
-pub trait Real: Copy + PartialOrd + std::ops::Add<Output = Self> + std::ops::Mul<Output = Self> + std::ops::AddAssign + std::ops::MulAssign {
+pub trait Real:
+    Copy + PartialOrd + std::ops::Add<Output = Self> + std::ops::Mul<Output = Self> + std::ops::AddAssign + std::ops::MulAssign
+{
     /// Zero.
     const ZERO: Self;
     /// `v` in this type.

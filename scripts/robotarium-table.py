@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""The learned leader (1 leader, 5 followers, models/default-seedS.json) on GRITSbots, per
+training seed, in two worlds:
+
+- `world`: the swarm's unicycle world (`swarm eval --kinematics unicycle`, the arena code the
+  world process runs; the waypoint phase, barrier certificates on clarabel), held-out starts
+  0.. of the evaluation stream, success and chi at 100 and 300 model steps; the baselines
+  `drive` and `greedy` beside them;
+- `rps`: the Robotarium's own simulator running the exported script (`swarm export
+  robotarium`, then `python3 main.py --starts`), the first N held-out starts, success and chi at
+  300 model steps, and the error counts the Robotarium reports (boundary, collision, actuator)
+  with the current Robotarium's stricter collision check computed from the poses.
+
+Usage: scripts/robotarium-table.py world|rps [--swarm PATH] [--python PY] [--seeds 0,1,2,3,4]
+       [--episodes 200] [--starts 10] [--out bench-results/robotarium]
+       scripts/robotarium-table.py table [--out bench-results/robotarium]
+
+`world` and `rps` write OUT-world.csv / OUT-rps.csv (they can run at the same time, one core
+each); `table` writes OUT.md from both.
+"""
+import argparse, csv, json, os, subprocess, sys, tempfile, time
+
+ap = argparse.ArgumentParser()
+ap.add_argument("part", choices=["world", "rps", "table"])
+ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
+ap.add_argument("--python", default=os.environ.get("SWARM_PYTHON", "python3"))
+ap.add_argument("--seeds", default="0,1,2,3,4")
+ap.add_argument("--episodes", type=int, default=200)
+ap.add_argument("--starts", type=int, default=10)
+ap.add_argument("--baselines", default="drive,greedy")
+ap.add_argument("--out", default="bench-results/robotarium")
+a = ap.parse_args()
+seeds = [int(s) for s in a.seeds.split(",")]
+
+
+def write_csv(path, rows):
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print(f"wrote {path}", file=sys.stderr)
+
+
+def world():
+    rows = []
+    policies = [(f"seed {s}", f"models/default-seed{s}.json") for s in seeds] + [(b, b) for b in a.baselines.split(",") if b]
+    for name, policy in policies:
+        for horizon in (100, 300):
+            t = time.time()
+            args = [a.swarm, "eval", "--policy", policy, "--kinematics", "unicycle", "--horizon", str(horizon),
+                    "--episodes", str(a.episodes), "--json"]
+            r = json.loads(subprocess.run(args, check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1])
+            rows.append({"policy": name, "horizon": horizon, "episodes": a.episodes, "success": r["success"],
+                         "chi": r["chi"], "seconds": round(time.time() - t, 1)})
+            print(rows[-1], file=sys.stderr)
+    write_csv(f"{a.out}-world.csv", rows)
+
+
+def rps():
+    rows = []
+    for s in seeds:
+        with tempfile.TemporaryDirectory() as d:
+            subprocess.run([a.swarm, "export", "robotarium", "--policy", f"models/default-seed{s}.json", "--out", d,
+                            "--horizon", "300", "--starts", str(a.starts)], check=True, capture_output=True)
+            t = time.time()
+            r = subprocess.run([a.python, f"{d}/main.py", "--starts", f"{d}/starts.json"], check=True,
+                               capture_output=True, text=True)
+            eps = [json.loads(line) for line in r.stdout.splitlines() if line.startswith("{")]
+        n = len(eps)
+        rows.append({
+            "policy": f"seed {s}", "horizon": 300, "episodes": n,
+            "success": sum(e["success"] for e in eps) / n, "chi": sum(e["chi"] for e in eps) / n,
+            "boundary": sum(e["errors"]["boundary"] for e in eps), "collision": sum(e["errors"]["collision"] for e in eps),
+            "actuator": sum(e["errors"]["actuator"] for e in eps), "strict_collisions": sum(e["strict_collisions"] for e in eps),
+            "min_centre_distance": round(min(e["min_centre_distance"] for e in eps), 4),
+            "min_wall_margin": round(min(e["min_wall_margin"] for e in eps), 4),
+            "arrived": sum(e["arrived"] for e in eps), "seconds": round(time.time() - t, 1),
+        })
+        print(rows[-1], file=sys.stderr)
+    write_csv(f"{a.out}-rps.csv", rows)
+
+
+def table():
+    def read(part):
+        path = f"{a.out}-{part}.csv"
+        return list(csv.DictReader(open(path))) if os.path.exists(path) else []
+    w, r = read("world"), read("rps")
+    out = ["# The learned leader on GRITSbots", "",
+           "Written by `scripts/robotarium-table.py` (its docstring says how). One leader, five followers,",
+           "r = 0.5 m; `models/default-seedS.json` (trained in the ideal model, not fine-tuned).", ""]
+    if w:
+        out += [f"## The swarm's unicycle world (`swarm eval --kinematics unicycle`, {w[0]['episodes']} held-out starts)", "",
+                "| policy | success@100 | success@300 | chi@300 |", "|---|---|---|---|"]
+        by = {(x["policy"], x["horizon"]): x for x in w}
+        for p in dict.fromkeys(x["policy"] for x in w):
+            h1, h3 = by.get((p, "100")), by.get((p, "300"))
+            out.append(f"| {p} | {float(h1['success']):.3f} | {float(h3['success']):.3f} | {float(h3['chi']):.3f} |")
+        learned = [x for x in w if x["policy"].startswith("seed") and x["horizon"] == "300"]
+        if learned:
+            worst = min(learned, key=lambda x: float(x["success"]))
+            out += ["", f"Worst seed at 300 steps: {worst['policy']} ({float(worst['success']):.3f}).", ""]
+    if r:
+        out += [f"## The Robotarium's simulator (`rps`, PyPI 0.0.0) on the exported script, {r[0]['episodes']} held-out starts per seed", "",
+                "| policy | success@300 | chi@300 | boundary | collision | actuator | strict collisions | closest centres (m) | smallest wall margin (m) | arrived |",
+                "|---|---|---|---|---|---|---|---|---|---|"]
+        for x in r:
+            out.append(f"| {x['policy']} | {float(x['success']):.3f} | {float(x['chi']):.3f} | {x['boundary']} | {x['collision']} | "
+                       f"{x['actuator']} | {x['strict_collisions']} | {x['min_centre_distance']} | {x['min_wall_margin']} | {x['arrived']}/{x['episodes']} |")
+        worst = min(r, key=lambda x: float(x["success"]))
+        out += ["", f"Worst seed: {worst['policy']} ({float(worst['success']):.3f}).", ""]
+    open(f"{a.out}.md", "w").write("\n".join(out) + "\n")
+    print(f"wrote {a.out}.md", file=sys.stderr)
+
+
+{"world": world, "rps": rps, "table": table}[a.part]()
