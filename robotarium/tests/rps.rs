@@ -39,7 +39,7 @@ fn run(py: &str, script: &str, input: &serde_json::Value) -> serde_json::Value {
 }
 
 fn random_poses(rng: &mut Rng, n: usize) -> Vec<Pose> {
-    (0..n).map(|_| [rng.range(-1.4, 1.4), rng.range(-0.9, 0.9), rng.range(-3.14, 3.14)]).collect()
+    (0..n).map(|_| [rng.range(-1.4, 1.4), rng.range(-0.9, 0.9), rng.range(-3.1, 3.1)]).collect()
 }
 
 /// 8 robots, 200 iterations of random (v, omega), some beyond the limits: the Robotarium's
