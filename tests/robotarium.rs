@@ -85,6 +85,10 @@ fn the_unicycle_world_gives_in_process_what_the_processes_give() {
     assert_eq!(mine.len(), 30);
     for (a, b) in mine.iter().zip(&rollout) {
         assert_eq!((&a["actions"], &a["leaders"], &a["followers"]), (&b["actions"], &b["leaders"], &b["followers"]));
+        // the trace has every robot's heading: six of them, not all facing the same way
+        assert_eq!(a["headings"], b["headings"]);
+        let h: Vec<f64> = serde_json::from_value(a["headings"].clone()).unwrap();
+        assert!(h.len() == 6 && h.iter().any(|&x| (x - h[0]).abs() > 0.1), "{h:?}");
     }
 }
 
@@ -150,12 +154,12 @@ fn the_exported_script_runs_clean_in_the_robotarium_simulator_with_the_rust_netw
 #[test]
 fn export_refuses_what_the_robotarium_cannot_run() {
     let dir = temp_dir("robotarium-refuse");
+    // a team network where every leader sees everything: not what the swarm would run
     let team = format!("{ROOT}/models/leaders-2-seed0.json");
-    let sc = format!("{ROOT}/scenarios/leaders-2.toml");
     let out = dir.join("team");
-    let o = swarm().args(["export", "robotarium", &sc, "--policy", &team, "--out", out.to_str().unwrap()]).output().unwrap();
+    let o = swarm().args(["export", "robotarium", "--policy", &team, "--out", out.to_str().unwrap()]).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("set networks") && !out.exists(), "{err}");
+    assert!(!o.status.success() && err.contains("visibility") && !out.exists(), "{err}");
     let wide = scenario(&dir, "[herding]\nwidth = 4.0\n");
     let o = swarm()
         .args([
@@ -176,4 +180,57 @@ fn export_refuses_what_the_robotarium_cannot_run() {
     let o = swarm().args(["eval", many.to_str().unwrap(), "--policy", "drive", "--episodes", "1"]).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("run.kinematics") && err.contains("50"), "{err}");
+}
+
+#[test]
+fn a_team_exported_runs_each_leader_on_its_own_view_as_the_swarm_does() {
+    let dir = temp_dir("robotarium-team");
+    let sc = format!("{ROOT}/scenarios/bodies/leaders-2.toml");
+    let policy = format!("{ROOT}/models/bodies-leaders-2-seed0.json");
+    let out = dir.join("exp");
+    ok(&["export", "robotarium", &sc, "--policy", &policy, "--out", out.to_str().unwrap(), "--starts", "1", "--horizon", "6"]);
+    // the states of a rollout of the team on GRITSbots, each leader's heading from its own view
+    let rollout = ok(&["rollout", &sc, "--policy", &policy, "--kinematics", "unicycle", "--horizon", "6"]);
+    let lines = json_lines(&String::from_utf8(rollout.stdout).unwrap());
+    let states: Vec<serde_json::Value> = lines
+        .iter()
+        .flat_map(|l| (0..2).map(move |i| serde_json::json!({"leaders": l["leaders"], "followers": l["followers"], "leader": i})))
+        .collect();
+    let Some(py) = python("a_team_exported_runs_each_leader_on_its_own_view_as_the_swarm_does") else { return };
+    let file = dir.join("states.json");
+    std::fs::write(&file, serde_json::to_string(&states).unwrap()).unwrap();
+    let script = out.join("main.py");
+    let q = std::process::Command::new(&py).args([script.to_str().unwrap(), "--forward", file.to_str().unwrap()]).output().unwrap();
+    assert!(q.status.success(), "{}", String::from_utf8_lossy(&q.stderr));
+    let q = json_lines(&String::from_utf8(q.stdout).unwrap());
+    let model = agents::nets::QModel::load(Path::new(&policy)).unwrap();
+    let agents::nets::QFunction::Team(net) = &model.net else { panic!("a team network") };
+    let p = agents::model::HerdingParams { leaders: 2, followers: 10, ..Default::default() };
+    assert_eq!(q.len(), 2 * lines.len());
+    let mut worst: f64 = 0.0;
+    for (k, (qpy, st)) in q.iter().zip(&states).enumerate() {
+        let s: agents::model::ArenaState =
+            serde_json::from_value(serde_json::json!({"leaders": st["leaders"], "followers": st["followers"]})).unwrap();
+        let leader = k % 2;
+        let qpy: Vec<f64> = serde_json::from_value(qpy["q"].clone()).unwrap();
+        let reference = net.view_values_f64(&agents::model::leader_view(&s, leader, &p), &p);
+        for (a, b) in qpy.iter().zip(reference) {
+            worst = worst.max((a - b).abs());
+        }
+        let argmax = |v: &[f64]| (0..8).fold(0, |m, k| if v[k] > v[m] { k } else { m });
+        assert_eq!(argmax(&qpy) as i64, lines[k / 2]["actions"][leader].as_i64().unwrap(), "state {k}");
+    }
+    assert!(worst <= 1e-9, "numpy differs from the Rust f64 forward by {worst}");
+    let run = std::process::Command::new(&py)
+        .args([script.to_str().unwrap(), "--starts", out.join("starts.json").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success() && err.contains("No errors in your simulation!"), "{err}");
+    let ep = &json_lines(&String::from_utf8(run.stdout).unwrap())[0];
+    assert_eq!(
+        (&ep["errors"], &ep["strict_collisions"]),
+        (&serde_json::json!({"boundary": 0, "collision": 0, "actuator": 0}), &serde_json::json!(0)),
+        "{ep}"
+    );
 }

@@ -1,8 +1,10 @@
 """A learned herding leader on the Robotarium (written out by `swarm export robotarium`).
 
-The leaders take the heading of the largest Q value of the exported set network (the whole
-state seen, as agents::policy::Greedy); the followers flee every leader within delta (eq. 7 of
-docs/model.md). A model step holds those velocities for `iterations_per_step` iterations, each
+The leaders take the heading of the largest Q value of the exported network: a set network
+("sets") sees the whole state (agents::policy::Greedy); a team network ("team") is run
+decentralised, each leader on its own view, the followers and other leaders within delta of it
+(agents::policy::{Decentralised, TeamGreedy}). The followers flee every leader within delta (eq. 7
+of docs/model.md). A model step holds those velocities for `iterations_per_step` iterations, each
 through the rps barrier certificate (the paper arena's walls), the single-integrator to unicycle
 mapping and a wheel-speed limit. Paper frame: [0, width] x [0, height]; rps frame: the paper
 frame minus (width/2, height/2). Positions are single-integrator points; leaders come first.
@@ -10,6 +12,11 @@ frame minus (width/2, height/2). Positions are single-integrator points; leaders
     python3 main.py                                  the experiment (figure, real time, EXPORT["start"])
     python3 main.py --starts FILE.json [--horizon T] headless, one JSON line per start
     python3 main.py --forward FILE.json              the Q values of each state, one JSON line each
+
+--forward prints, for each state {"leaders", "followers", "leader"}, the eight Q values of that
+leader in the world's heading order (SetNet / TeamNet::heading_values). For a team network they
+come from the leader's view alone; a leader that sees no follower (and no leader) gets the
+network's values of its empty view, which is also what it acts on: TeamGreedy has no fallback.
 """
 import contextlib
 import json
@@ -37,12 +44,15 @@ D = 0.7071067811865476  # agents::model::heading_dir: exact diagonals
 DIRS = np.array([(1, 0), (D, D), (0, 1), (-D, D), (-1, 0), (-D, -D), (0, -1), (D, -D)], dtype=float)
 FOLLOWER_FEATURES = 8  # agents/src/nets/set_views.rs
 GLOBAL_FEATURES = 9
+TEAM_FOLLOWER_FEATURES = 7  # agents/src/nets/team_views.rs
+TEAM_LEADER_FEATURES = 6
+TEAM_GLOBAL_FEATURES = 11
 STRICT_OFFSET = 0.025  # the current Robotarium's collider: this far ahead of the centre,
 STRICT_DIAMETER = 0.135  # this wide
 STILL = 1e-4  # m per iteration: a point moving less stands still (the waypoint phase's end)
 ERROR_KEYS = {"boundary": ("boundary", "robots_outside_boundaries"),  # (PyPI rps, current Robotarium)
               "collision": ("collision", "robots_too_close"), "actuator": ("actuator", "exceeded_actuator_limits")}
-_NETS = {}  # id(export) -> (export, SetNet)
+_NETS = {}  # id(export) -> (export, SetNet or TeamNet)
 
 
 class UsageError(Exception):
@@ -63,8 +73,8 @@ def check_export(ex):
         raise UsageError("this main.py has no EXPORT: write it with `swarm export robotarium`")
     try:
         net, h0, r0 = ex["network"], ex["herding"], ex["robot"]
-        if net.get("kind") != "sets":
-            raise UsageError(f"network kind {net.get('kind')!r} is not supported: this script runs only the set network (\"sets\")")
+        if net.get("kind") not in NETWORKS:
+            raise UsageError(f"network kind {net.get('kind')!r} is not supported: this script runs \"sets\" and \"team\"")
         h = {k: float(h0[k]) for k in HERDING_FLOATS}
         h.update({k: int(h0[k]) for k in ("leaders", "followers", "horizon")}, anchor=[float(v) for v in h0["anchor"]])
         rb = {k: float(r0[k]) for k in ROBOT_FLOATS}
@@ -73,7 +83,7 @@ def check_export(ex):
         if min(L, F, h["horizon"], rb["iterations_per_step"]) < 1 or len(h["anchor"]) != 2:
             raise UsageError("the export needs leaders, followers, horizon and iterations_per_step >= 1 and an anchor [x, y]")
         e, hid = int(net["embed"]), int(net["hidden"])
-        want = (FOLLOWER_FEATURES + 1) * e + (2 * e + GLOBAL_FEATURES + 1) * hid + (hid + 1) * HEADINGS  # SetNet::param_count
+        want = NETWORKS[net["kind"]].param_count(e, hid)
         if len(net["params"]) != want or not np.isfinite(np.asarray(net["params"], dtype=float)).all():
             raise UsageError(f"the network has {len(net['params'])} parameters, expected {want} finite ones for embed {e}, hidden {hid}")
         stage = np.asarray(ex["staging"], dtype=float)
@@ -102,8 +112,21 @@ def check_start(s, ex, name):
 
 # ---------------------------------------------------------------- the network
 
+def pool(rows, w, b):
+    """sets.rs: the shared ReLU layer of each row, pooled by mean and max (0 for no rows; the
+    embeddings are >= 0: a max from 0 is the max)."""
+    if not len(rows):
+        return np.zeros(2 * len(b))
+    z = np.maximum(rows @ w + b, 0.0)
+    return np.concatenate([z.mean(axis=0), z.max(axis=0)])
+
+
 class SetNet:
     """agents::nets::SetNet in float64: W_e, b_e, W_h, b_h, W_o, b_o, row-major, inputs along rows."""
+
+    @staticmethod
+    def param_count(e, h):  # SetNet::param_count
+        return (FOLLOWER_FEATURES + 1) * e + (2 * e + GLOBAL_FEATURES + 1) * h + (h + 1) * HEADINGS
 
     def __init__(self, net):
         e, h = int(net["embed"]), int(net["hidden"])
@@ -112,16 +135,46 @@ class SetNet:
         we, be, wh, bh, wo, bo = np.split(p, cuts[:-1])
         self.we, self.be = we.reshape(FOLLOWER_FEATURES, e), be
         self.wh, self.bh = wh.reshape(2 * e + GLOBAL_FEATURES, h), bh
-        self.wo, self.bo, self.embed = wo.reshape(h, HEADINGS), bo, e
+        self.wo, self.bo = wo.reshape(h, HEADINGS), bo
 
     def forward(self, rows, glob):
         """The eight outputs (mirrored frame) of one view: followers' rows (F x 8), globals (9)."""
-        z = np.maximum(rows @ self.we + self.be, 0.0)  # the shared ReLU embedding
-        # mean and max pooling (0 without followers; embeddings are >= 0: a max from 0 is the max)
-        mean, mx = (z.mean(axis=0), z.max(axis=0)) if len(rows) else (np.zeros(self.embed),) * 2
-        pooled = np.concatenate([mean, mx, glob])
+        pooled = np.concatenate([pool(rows, self.we, self.be), glob])  # the shared ReLU embedding, pooled
         hid = np.maximum(pooled @ self.wh + self.bh, 0.0)
         return hid @ self.wo + self.bo
+
+
+class TeamNet:
+    """agents::nets::TeamNet in float64: W_f, b_f, W_l, b_l, W_h, b_h, W_o, b_o, row-major, inputs
+    along rows. The visible followers and the other visible leaders are each a set (a ReLU layer
+    per kind, pooled by mean and max); then the head (head.rs) on [mean_f, max_f, mean_l, max_l,
+    the 11 globals]: a ReLU layer of `hidden` units and eight outputs (mirrored frame)."""
+
+    @staticmethod
+    def param_count(e, h):  # TeamNet::param_count
+        return (TEAM_FOLLOWER_FEATURES + TEAM_LEADER_FEATURES + 2) * e + (4 * e + TEAM_GLOBAL_FEATURES + 1) * h \
+            + (h + 1) * HEADINGS
+
+    def __init__(self, net):
+        e, h = int(net["embed"]), int(net["hidden"])
+        p = np.asarray(net["params"], dtype=np.float64)
+        sizes = [TEAM_FOLLOWER_FEATURES * e, e, TEAM_LEADER_FEATURES * e, e, (4 * e + TEAM_GLOBAL_FEATURES) * h, h,
+                 h * HEADINGS, HEADINGS]
+        wf, bf, wl, bl, wh, bh, wo, bo = np.split(p, np.cumsum(sizes)[:-1])
+        self.wf, self.bf = wf.reshape(TEAM_FOLLOWER_FEATURES, e), bf
+        self.wl, self.bl = wl.reshape(TEAM_LEADER_FEATURES, e), bl
+        self.wh, self.bh = wh.reshape(4 * e + TEAM_GLOBAL_FEATURES, h), bh
+        self.wo, self.bo = wo.reshape(h, HEADINGS), bo
+
+    def forward(self, frows, lrows, glob):
+        """The eight outputs (mirrored frame) of one view: follower rows (n x 7), leader rows
+        (m x 6), globals (11); either set may be empty."""
+        pooled = np.concatenate([pool(frows, self.wf, self.bf), pool(lrows, self.wl, self.bl), glob])
+        hid = np.maximum(pooled @ self.wh + self.bh, 0.0)
+        return hid @ self.wo + self.bo
+
+
+NETWORKS = {"sets": SetNet, "team": TeamNet}
 
 
 def frame_flips(h):
@@ -157,16 +210,65 @@ def encode(leader, followers, h):
     return rows, glob
 
 
+def within_delta(l, r, h):
+    """model::within_delta: |r - l|^2 <= delta^2 (the rule of eq. 7)."""
+    d = r - l
+    return d[0] * d[0] + d[1] * d[1] <= h["delta"] * h["delta"]
+
+
+def leader_view(leaders, followers, i, h):
+    """model::leader_view, world frame: leader i, the other leaders and the followers within delta
+    of it, each in their order in the state."""
+    me = leaders[i]
+    others = [o for j, o in enumerate(leaders) if j != i and within_delta(me, o, h)]
+    return me, others, [f for f in followers if within_delta(me, f, h)]
+
+
+def encode_team(me, others, followers, h):
+    """team_views::encode_view: the follower rows, leader rows and globals of one view, mirrored frame."""
+    flips = frame_flips(h)
+    a, l = mirror(h["anchor"], flips, h), mirror(me, flips, h)
+    norm = lambda v: math.sqrt(v[0] * v[0] + v[1] * v[1])  # as model::norm
+    frows, lrows = np.zeros((len(followers), TEAM_FOLLOWER_FEATURES)), np.zeros((len(others), TEAM_LEADER_FEATURES))
+    for j, f in enumerate(followers):
+        f = mirror(f, flips, h)
+        d, g = f - l, f - a
+        gn = norm(g)
+        frows[j] = [d[0], d[1], norm(d), g[0], g[1], gn, float(gn > h["herd_radius"])]  # outside the success radius
+    for j, o in enumerate(others):
+        o = mirror(o, flips, h)
+        d, g = o - l, o - a
+        lrows[j] = [d[0], d[1], norm(d), g[0], g[1], norm(g)]
+    la = l - a  # then a tenth of the followers seen, half the other leaders seen
+    glob = np.array([la[0], la[1], norm(la), l[0], h["width"] - l[0], l[1], h["height"] - l[1], a[0], a[1],
+                     0.1 * len(followers), 0.5 * len(others)])
+    return frows, lrows, glob
+
+
 def q_values(P_leaders, P_followers, leader_index, export=None):
-    """Q of each heading of leader `leader_index` (world heading order, as SetNet::heading_values):
-    the whole state is seen, the other leaders are not part of the set network's input."""
+    """Q of each heading of leader `leader_index` (world heading order, as heading_values). "sets":
+    the whole state is seen, the other leaders are not part of the input; "team": only the
+    leader's view (within delta), possibly empty."""
     ex = EXPORT if export is None else export
-    if id(ex) not in _NETS:
-        _NETS[id(ex)] = (ex, SetNet(ex["network"]))  # the export is kept alive with its net: ids stay unique
-    h = ex["herding"]
-    rows, glob = encode(np.asarray(P_leaders[leader_index], float), np.asarray(P_followers, float).reshape(-1, 2), h)
-    q, flips = _NETS[id(ex)][1].forward(rows, glob), frame_flips(h)
+    if id(ex) not in _NETS:  # the export is kept alive with its net: ids stay unique
+        _NETS[id(ex)] = (ex, NETWORKS[ex["network"]["kind"]](ex["network"]))
+    h, net = ex["herding"], _NETS[id(ex)][1]
+    leaders, followers = np.asarray(P_leaders, float).reshape(-1, 2), np.asarray(P_followers, float).reshape(-1, 2)
+    if ex["network"]["kind"] == "team":
+        q = net.forward(*encode_team(*leader_view(leaders, followers, leader_index, h), h))
+    else:
+        q = net.forward(*encode(leaders[leader_index], followers, h))
+    flips = frame_flips(h)
     return np.array([q[mirror_heading(k, flips)] for k in range(HEADINGS)])
+
+
+def argmax(q):
+    """model::argmax: the index of the largest value, ties to the lowest index (the first maximum)."""
+    best = 0
+    for k in range(1, len(q)):
+        if q[k] > q[best]:
+            best = k
+    return best
 
 
 # ---------------------------------------------------------------- the herding model
@@ -188,8 +290,8 @@ def desired_velocities(P, ex, step_time):
     """2 x N velocities (m/s) of one model step from the paper-frame points P (N x 2)."""
     h, L = ex["herding"], ex["herding"]["leaders"]
     leaders, dxi = P[:L], np.zeros((2, len(P)))
-    for i in range(L):
-        k = int(np.argmax(q_values(leaders, P[L:], i, ex)))  # first maximum on ties
+    for i in range(L):  # every leader on the same state; a team leader on its view, empty or not
+        k = argmax(q_values(leaders, P[L:], i, ex))  # (TeamGreedy: no fallback for an empty view)
         dxi[:, i] = h["leader_speed"] * h["dt"] * DIRS[k] / step_time  # a model step's displacement
     for j in range(L, len(P)):
         dxi[:, j] = follower_step(P[j], leaders, h) * h["dt"] / step_time

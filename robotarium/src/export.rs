@@ -6,12 +6,14 @@
 //! The script does what [`crate::UnicycleWorld`] does, with the Robotarium's own barrier
 //! certificates (cvxopt, loose tolerances) in place of clarabel: the same staging poses,
 //! waypoint phase, model step of 30 iterations, map to (v, omega) and wheel limit; its network
-//! is the set network's forward pass in float64 ([`agents::nets::SetNet::heading_values_f64`]).
+//! is the set network's forward pass in float64 ([`agents::nets::SetNet::heading_values_f64`]),
+//! each leader on the whole state, or the team network's
+//! ([`agents::nets::TeamNet::view_values_f64`]), each leader on its own view.
 
 use crate::gritsbot::{ANGULAR_VELOCITY_LIMIT, CURRENT_BASE_LENGTH, DT, MAX_WHEEL_VELOCITY, PROJECTION_DISTANCE, WHEEL_RADIUS};
 use crate::{staging, UnicycleConfig};
 use agents::model::{ArenaState, HerdingParams};
-use agents::nets::SetNet;
+use agents::nets::QFunction;
 use serde_json::json;
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -26,8 +28,9 @@ pub const ROBOTARIUM_ARENA: [f64; 2] = [3.2, 2.0];
 /// What is exported.
 #[derive(Debug, Clone)]
 pub struct Experiment<'a> {
-    /// The leader's network.
-    pub net: &'a SetNet,
+    /// The leaders' network: a set network (each leader on the whole state) or a team network
+    /// (each leader on its own view).
+    pub net: &'a QFunction,
     /// The herding world (its arena must fit in the Robotarium's).
     pub p: &'a HerdingParams,
     /// The GRITSbot world's constants.
@@ -43,6 +46,8 @@ pub struct Experiment<'a> {
 pub enum ExportError {
     /// The world does not fit the Robotarium.
     World(String),
+    /// The network is of a kind the script does not run.
+    Network(String),
     /// A file could not be written.
     Io(PathBuf, std::io::Error),
 }
@@ -51,6 +56,7 @@ impl fmt::Display for ExportError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::World(why) => write!(f, "cannot export to the Robotarium: {why}"),
+            Self::Network(why) => write!(f, "cannot export to the Robotarium: {why}"),
             Self::Io(path, e) => write!(f, "cannot write {}: {e}", path.display()),
         }
     }
@@ -66,12 +72,21 @@ pub fn start_json(s: &ArenaState) -> serde_json::Value {
 /// The `EXPORT` dictionary of `e` (JSON): the network (its f32 parameters as the f64 numbers
 /// they are, so that Python reads them exactly), the herding world, the robot's constants,
 /// the staging poses and the experiment's start.
-pub fn export_json(e: &Experiment) -> serde_json::Value {
+pub fn export_json(e: &Experiment) -> Result<serde_json::Value, ExportError> {
     let p = e.p;
     let c = e.cfg;
-    let params: Vec<f64> = e.net.params.iter().map(|&x| x as f64).collect();
-    json!({
-        "network": { "kind": "sets", "embed": e.net.embed, "hidden": e.net.hidden, "params": params },
+    let (kind, embed, hidden, params) = match e.net {
+        QFunction::Sets(n) => ("sets", n.embed, n.hidden, &n.params),
+        QFunction::Team(n) => ("team", n.embed, n.hidden, &n.params),
+        QFunction::Paper(_) => {
+            return Err(ExportError::Network(
+                "the paper's network; the script runs set and team networks (network = \"sets\" or \"team\")".into(),
+            ))
+        }
+    };
+    let params: Vec<f64> = params.iter().map(|&x| x as f64).collect();
+    Ok(json!({
+        "network": { "kind": kind, "embed": embed, "hidden": hidden, "params": params },
         "herding": {
             "width": p.width, "height": p.height, "dt": p.dt, "anchor": p.anchor, "delta": p.delta,
             "leader_speed": p.leader_speed, "follower_speed_cap": p.follower_speed_cap(),
@@ -86,13 +101,13 @@ pub fn export_json(e: &Experiment) -> serde_json::Value {
         },
         "staging": staging(p.leaders + p.followers, p),
         "start": start_json(&e.start),
-    })
+    }))
 }
 
 /// `main.py` of `e`: [`SCRIPT`] with its export line filled.
-pub fn script(e: &Experiment) -> String {
-    let line = format!("EXPORT = json.loads(r\"\"\"{}\"\"\")", export_json(e));
-    SCRIPT.replacen(MARKER, &line, 1)
+pub fn script(e: &Experiment) -> Result<String, ExportError> {
+    let line = format!("EXPORT = json.loads(r\"\"\"{}\"\"\")", export_json(e)?);
+    Ok(SCRIPT.replacen(MARKER, &line, 1))
 }
 
 /// Checks that `p` can run on the Robotarium: its arena fits and its robots are at most 50.
@@ -114,7 +129,7 @@ pub fn write(dir: &Path, e: &Experiment) -> Result<Vec<PathBuf>, ExportError> {
     check_world(e.p)?;
     std::fs::create_dir_all(dir).map_err(|err| ExportError::Io(dir.to_path_buf(), err))?;
     let starts: Vec<serde_json::Value> = e.held_out.iter().map(start_json).collect();
-    let files = [("main.py", script(e)), ("starts.json", serde_json::Value::Array(starts).to_string()), ("README.md", readme(e))];
+    let files = [("main.py", script(e)?), ("starts.json", serde_json::Value::Array(starts).to_string()), ("README.md", readme(e))];
     let mut out = vec![];
     for (name, text) in files {
         let path = dir.join(name);
@@ -165,15 +180,19 @@ mod tests {
     #[test]
     fn the_script_has_one_export_line_and_exact_weights() {
         let p = HerdingParams::default();
-        let net = SetNet::random(4, 6, &mut Rng::new(3));
+        let net = QFunction::Sets(agents::nets::SetNet::random(4, 6, &mut Rng::new(3)));
         let s = ArenaState::random(&p, &mut Rng::new(4));
         let e = Experiment { net: &net, p: &p, cfg: UnicycleConfig::default(), start: s.clone(), held_out: vec![s] };
         assert_eq!(SCRIPT.matches(MARKER).count(), 1);
-        let text = script(&e);
+        let text = script(&e).unwrap();
         assert!(!text.contains(MARKER));
-        let v = export_json(&e);
+        let v = export_json(&e).unwrap();
         let back: Vec<f64> = serde_json::from_value(v["network"]["params"].clone()).unwrap();
-        assert!(back.iter().zip(&net.params).all(|(&a, &b)| a == b as f64), "the weights are the f32 values exactly");
+        let QFunction::Sets(n) = &net else { unreachable!() };
+        assert!(
+            back.len() == n.params.len() && back.iter().zip(&n.params).all(|(&a, &b)| a == b as f64),
+            "the weights are the f32 values exactly"
+        );
     }
 
     #[test]

@@ -232,6 +232,10 @@ impl World for UnicycleWorld {
         rejected
     }
 
+    fn headings(&self) -> Option<Vec<f64>> {
+        Some(self.poses.iter().map(|q| q[2]).collect())
+    }
+
     fn write_state(&self, out: &mut ArenaState) {
         let x = self.points();
         let l = self.p.leaders;

@@ -34,6 +34,12 @@ pub trait World: Send {
     /// Where every robot is, into `out` (its buffers reused).
     fn write_state(&self, out: &mut ArenaState);
 
+    /// Every robot's heading (rad; leaders, then followers) where its robots have one (a
+    /// unicycle's); `None` for points and discs.
+    fn headings(&self) -> Option<Vec<f64>> {
+        None
+    }
+
     /// Where every robot is.
     fn state(&self) -> ArenaState {
         let mut s = ArenaState { leaders: vec![], followers: vec![] };

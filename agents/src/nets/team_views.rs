@@ -4,6 +4,7 @@
 //! ([`TEAM_GLOBAL_FEATURES`]), in the mirrored frame; and batches of such views ([`TeamViews`]),
 //! each with its own number of robots.
 
+use super::dense::Real;
 use crate::model::{leader_view, norm, ArenaState, Frame, HerdingParams, LeaderView};
 
 /// Numbers per visible follower: f - l (2), |f - l|, f - anchor (2), |f - anchor|, outside the
@@ -17,13 +18,13 @@ pub const TEAM_LEADER_FEATURES: usize = 6;
 pub const TEAM_GLOBAL_FEATURES: usize = 11;
 
 /// Appends the encoding of `view` (in the mirrored `frame`) to the three row buffers.
-pub(crate) fn encode_view(
+pub(crate) fn encode_view<T: Real>(
     view: &LeaderView,
     p: &HerdingParams,
     frame: Frame,
-    followers: &mut Vec<f32>,
-    leaders: &mut Vec<f32>,
-    global: &mut Vec<f32>,
+    followers: &mut Vec<T>,
+    leaders: &mut Vec<T>,
+    global: &mut Vec<T>,
 ) {
     let a = frame.point(p.anchor);
     let l = frame.point(view.me);
@@ -33,18 +34,18 @@ pub(crate) fn encode_view(
         let g = [f[0] - a[0], f[1] - a[1]];
         let gn = norm(g);
         let out = if gn > p.herd_radius() { 1.0 } else { 0.0 };
-        followers.extend([d[0], d[1], norm(d), g[0], g[1], gn, out].map(|v| v as f32));
+        followers.extend([d[0], d[1], norm(d), g[0], g[1], gn, out].map(T::of_f64));
     }
     for &o in &view.leaders {
         let o = frame.point(o);
         let d = [o[0] - l[0], o[1] - l[1]];
         let g = [o[0] - a[0], o[1] - a[1]];
-        leaders.extend([d[0], d[1], norm(d), g[0], g[1], norm(g)].map(|v| v as f32));
+        leaders.extend([d[0], d[1], norm(d), g[0], g[1], norm(g)].map(T::of_f64));
     }
     let la = [l[0] - a[0], l[1] - a[1]];
     let counts = [0.1 * view.followers.len() as f64, 0.5 * view.leaders.len() as f64];
     let values = [la[0], la[1], norm(la), l[0], p.width - l[0], l[1], p.height - l[1], a[0], a[1], counts[0], counts[1]];
-    global.extend(values.map(|v| v as f32));
+    global.extend(values.map(T::of_f64));
 }
 
 /// A batch of encoded views, each with its own number of followers and leaders.

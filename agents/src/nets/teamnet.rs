@@ -14,7 +14,7 @@
 //! assert_eq!(net.view_values(&leader_view(&s, 0, &p), &p), net.heading_values(&s, 0, &p));
 //! ```
 
-use super::dense::he_fill;
+use super::dense::{he_fill, Real};
 use super::head::{Head, HeadScratch};
 use super::sets::{embed_rows, embed_rows_backward, pool_rows, pool_rows_backward};
 use super::team_views::{encode_view, TeamViews, TEAM_FOLLOWER_FEATURES, TEAM_GLOBAL_FEATURES, TEAM_LEADER_FEATURES};
@@ -111,29 +111,32 @@ impl TeamNet {
         Head { at: self.offsets().wh, sets: 4 * self.embed, globals: TEAM_GLOBAL_FEATURES, hidden: self.hidden }
     }
 
-    /// The eight outputs (mirrored frame) of one encoded view (plain loops).
-    fn forward_one(&self, followers: &[f32], leaders: &[f32], global: &[f32]) -> [f32; HEADINGS] {
+    /// The eight outputs (mirrored frame) of one encoded view (plain loops), in f32 as the
+    /// network runs or in f64 (the reference of an exported network).
+    fn forward_one<T: Real>(&self, followers: &[T], leaders: &[T], global: &[T]) -> [T; HEADINGS] {
         let (e, o, head) = (self.embed, self.offsets(), self.head());
         let p = &self.params;
-        let mut pooled = vec![0.0f32; head.width()];
-        let mut z = vec![0.0f32; e];
+        let mut pooled = vec![T::ZERO; head.width()];
+        let mut z = vec![T::ZERO; e];
         let sets = [(followers, TEAM_FOLLOWER_FEATURES, o.wf, o.bf, 0), (leaders, TEAM_LEADER_FEATURES, o.wl, o.bl, 2 * e)];
         for (rows, features, w, b, at) in sets {
             let count = rows.len() / features;
             for row in rows.chunks_exact(features) {
-                z.copy_from_slice(&p[b..b + e]);
+                for (zk, &bk) in z.iter_mut().zip(&p[b..b + e]) {
+                    *zk = T::of_f32(bk);
+                }
                 for (i, &x) in row.iter().enumerate() {
-                    for (zk, wk) in z.iter_mut().zip(&p[w + i * e..w + (i + 1) * e]) {
-                        *zk += x * wk;
+                    for (zk, &wk) in z.iter_mut().zip(&p[w + i * e..w + (i + 1) * e]) {
+                        *zk += x * T::of_f32(wk);
                     }
                 }
                 for (k, &zk) in z.iter().enumerate() {
-                    let a = zk.max(0.0);
+                    let a = zk.maximum(T::ZERO);
                     pooled[at + k] += a;
-                    pooled[at + e + k] = pooled[at + e + k].max(a);
+                    pooled[at + e + k] = pooled[at + e + k].maximum(a);
                 }
             }
-            let inv = 1.0 / count.max(1) as f32;
+            let inv = T::recip_count(count.max(1));
             for x in &mut pooled[at..at + e] {
                 *x *= inv;
             }
@@ -144,11 +147,21 @@ impl TeamNet {
 
     /// Q of each heading (in the world's heading order) of the leader whose view is `view`.
     pub fn view_values(&self, view: &LeaderView, p: &HerdingParams) -> [f64; HEADINGS] {
+        self.view_values_in::<f32>(view, p)
+    }
+
+    /// [`TeamNet::view_values`] computed in f64 from the same f32 parameters: the reference an
+    /// exported network (numpy, float64) is checked against.
+    pub fn view_values_f64(&self, view: &LeaderView, p: &HerdingParams) -> [f64; HEADINGS] {
+        self.view_values_in::<f64>(view, p)
+    }
+
+    fn view_values_in<T: Real>(&self, view: &LeaderView, p: &HerdingParams) -> [f64; HEADINGS] {
         let frame = Frame::of(p);
         let (mut f, mut l, mut g) = (vec![], vec![], vec![]);
-        encode_view(view, p, frame, &mut f, &mut l, &mut g);
+        encode_view::<T>(view, p, frame, &mut f, &mut l, &mut g);
         let q = self.forward_one(&f, &l, &g);
-        std::array::from_fn(|k| q[frame.heading(k)] as f64)
+        std::array::from_fn(|k| q[frame.heading(k)].to_f64())
     }
 
     /// Q of each heading of leader `leader` in `s`: [`TeamNet::view_values`] of its view.

@@ -3,6 +3,7 @@
 
 use super::flags;
 use super::{CliError, ScenarioArg};
+use crate::scenario::Visibility;
 use agents::nets::{QFunction, QModel};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
@@ -27,7 +28,9 @@ pub struct RobotariumArgs {
     /// The scenario (its arena, robots, anchor, delta, horizon).
     #[command(flatten)]
     pub scenario: ScenarioArg,
-    /// The leader's Q-network (a set network, `network = "sets"`).
+    /// The leaders' Q-network: a set network (`network = "sets"`; every leader decides on the
+    /// whole state) or a team network in a scenario with `visibility = "delta"` (each leader on
+    /// its own view).
     #[arg(long, value_name = "Q.json")]
     policy: PathBuf,
     /// The folder written.
@@ -59,16 +62,21 @@ fn robotarium(a: RobotariumArgs) -> Result<(), CliError> {
     let p = &s.herding;
     let model = QModel::load(&a.policy)?;
     model.check_layout(p).map_err(anyhow::Error::msg)?;
-    let QFunction::Sets(net) = &model.net else {
-        anyhow::bail!(
-            "{}: a network of kind {:?}; the Robotarium script runs set networks (network = \"sets\") only",
+    // the script runs a set network on the whole state, a team network on each leader's view:
+    // what the swarm's leaders do with them under the scenario's visibility
+    let delta = s.run.visibility == Visibility::Delta;
+    match (&model.net, delta) {
+        (QFunction::Sets(_), false) | (QFunction::Team(_), true) => {}
+        (net, _) => anyhow::bail!(
+            "{}: a network of kind {:?} with visibility = {:?}; the Robotarium script runs a set network with full visibility or a team network with visibility = \"delta\"",
             a.policy.display(),
-            model.net.layout().network
-        );
-    };
+            net.layout().network,
+            if delta { "delta" } else { "full" }
+        ),
+    }
     let held_out = (0..a.starts as u64).map(|e| agents::eval::eval_start(p, s.seed, e)).collect();
     let e = robotarium::export::Experiment {
-        net,
+        net: &model.net,
         p,
         cfg: robotarium::UnicycleConfig::default(),
         start: agents::eval::eval_start(p, s.seed, 0),

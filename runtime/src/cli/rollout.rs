@@ -48,6 +48,7 @@ pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, h
     let mut out = vec![];
     for tick in 0..horizon {
         let actions: Vec<usize> = (0..p.leaders).map(|i| policy.heading(&state, i, &mut rngs[i])).collect();
+        let headings = world.headings();
         world.step_headings(&actions, p);
         let next = world.state();
         let reward = model::reward(&state, &next, p);
@@ -60,6 +61,7 @@ pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, h
             followers: state.followers.clone(),
             actions,
             reward,
+            headings,
         });
         state = next;
     }

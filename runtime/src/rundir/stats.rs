@@ -138,6 +138,10 @@ pub struct TraceLine {
     pub actions: Vec<i64>,
     /// J(t) - J(t+1).
     pub reward: f64,
+    /// Every robot's heading (rad; leaders, then followers) where the world's robots have one
+    /// (GRITSbots); absent for points and discs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub headings: Option<Vec<f64>>,
 }
 
 /// What the recorder saw and did, written to `recording.stats.json` when it closes the

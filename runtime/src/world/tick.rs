@@ -276,6 +276,7 @@ impl Exchange {
                     fv[r - leaders] = v;
                 }
             }
+            let headings = trace.as_ref().and_then(|_| w.headings());
             let bad = w.step(&lv, &fv) as u64;
             if bad > 0 {
                 stats.rejected_commands += bad;
@@ -293,6 +294,7 @@ impl Exchange {
                     followers: states[a].followers.clone(),
                     actions,
                     reward: model::reward(&states[a], &next, p),
+                    headings,
                 });
             }
             states[a] = next;
