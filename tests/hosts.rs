@@ -626,8 +626,9 @@ fn an_agent_whose_supervisor_falls_silent_stops_its_robots_after_the_scenarios_s
     assert_eq!(agent_rc, Some(1), "{logs}");
     assert!(read(&dir.join("agent.stderr")).contains("the supervisor fell silent for 0.6 s"), "{logs}");
     assert!(left.is_empty(), "robots left on b: {left:?}");
-    // 0.6 s of silence, then SIGTERM to its robots (they end at once; SIGKILL after 2 s)
-    assert!(agent_s > 0.6 && agent_s < 3.0, "the agent ended after {agent_s:.2} s\n{logs}");
+    // 0.6 s of silence, then SIGTERM to its robots (they end at once; SIGKILL after 2 s); the
+    // silence counts from the last keep-alive heard, up to one period (0.2 s) before the SIGSTOP
+    assert!(agent_s > 0.4 && agent_s < 3.0, "the agent ended after {agent_s:.2} s\n{logs}");
 }
 
 #[test]
