@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The learned leader (1 leader, 5 followers, models/default-seedS.json) on GRITSbots, per
+"""The learned leader (1 leader, 5 followers, models/default-seedS.json or --model) on GRITSbots, per
 training seed, in two worlds:
 
 - `world`: the swarm's unicycle world (`swarm eval --kinematics unicycle`, the arena code the
@@ -12,7 +12,8 @@ training seed, in two worlds:
   with the current Robotarium's stricter collision check computed from the poses.
 
 Usage: scripts/robotarium-table.py world|rps [--swarm PATH] [--python PY] [--seeds 0,1,2,3,4]
-       [--episodes 200] [--starts 10] [--out bench-results/robotarium]
+       [--episodes 200] [--starts 10] [--model models/default-seed{S}.json] [--baselines drive,greedy]
+       [--out bench-results/robotarium]
        scripts/robotarium-table.py table [--out bench-results/robotarium]
 
 `world` and `rps` write OUT-world.csv / OUT-rps.csv (they can run at the same time, one core
@@ -28,9 +29,13 @@ ap.add_argument("--seeds", default="0,1,2,3,4")
 ap.add_argument("--episodes", type=int, default=200)
 ap.add_argument("--starts", type=int, default=10)
 ap.add_argument("--baselines", default="drive,greedy")
+ap.add_argument("--model", default="models/default-seed{S}.json", help="the network of seed {S}")
+ap.add_argument("--scenario", default=None, help="a scenario file (a team: scenarios/bodies/leaders-2.toml)")
+ap.add_argument("--horizons", default="100,300")
 ap.add_argument("--out", default="bench-results/robotarium")
 a = ap.parse_args()
 seeds = [int(s) for s in a.seeds.split(",")]
+scenario = [a.scenario] if a.scenario else []
 
 
 def write_csv(path, rows):
@@ -43,11 +48,11 @@ def write_csv(path, rows):
 
 def world():
     rows = []
-    policies = [(f"seed {s}", f"models/default-seed{s}.json") for s in seeds] + [(b, b) for b in a.baselines.split(",") if b]
+    policies = [(f"seed {s}", a.model.replace("{S}", str(s))) for s in seeds] + [(b, b) for b in a.baselines.split(",") if b]
     for name, policy in policies:
-        for horizon in (100, 300):
+        for horizon in [int(h) for h in a.horizons.split(",")]:
             t = time.time()
-            args = [a.swarm, "eval", "--policy", policy, "--kinematics", "unicycle", "--horizon", str(horizon),
+            args = [a.swarm, "eval", *scenario, "--policy", policy, "--kinematics", "unicycle", "--horizon", str(horizon),
                     "--episodes", str(a.episodes), "--json"]
             r = json.loads(subprocess.run(args, check=True, capture_output=True, text=True).stdout.strip().splitlines()[-1])
             rows.append({"policy": name, "horizon": horizon, "episodes": a.episodes, "success": r["success"],
@@ -60,7 +65,7 @@ def rps():
     rows = []
     for s in seeds:
         with tempfile.TemporaryDirectory() as d:
-            subprocess.run([a.swarm, "export", "robotarium", "--policy", f"models/default-seed{s}.json", "--out", d,
+            subprocess.run([a.swarm, "export", "robotarium", *scenario, "--policy", a.model.replace("{S}", str(s)), "--out", d,
                             "--horizon", "300", "--starts", str(a.starts)], check=True, capture_output=True)
             t = time.time()
             r = subprocess.run([a.python, f"{d}/main.py", "--starts", f"{d}/starts.json"], check=True,
@@ -85,16 +90,18 @@ def table():
         path = f"{a.out}-{part}.csv"
         return list(csv.DictReader(open(path))) if os.path.exists(path) else []
     w, r = read("world"), read("rps")
-    out = ["# The learned leader on GRITSbots", "",
-           "Written by `scripts/robotarium-table.py` (its docstring says how). One leader, five followers,",
-           "r = 0.5 m; `models/default-seedS.json` (trained in the ideal model, not fine-tuned).", ""]
+    who = f"the scenario `{a.scenario}`" if a.scenario else "one leader, five followers"
+    out = ["# Learned leaders on GRITSbots", "",
+           f"Written by `scripts/robotarium-table.py` (its docstring says how): {who}, the scenario's success radius;",
+           f"`{a.model.replace('{S}', 'S')}`.", ""]
     if w:
         out += [f"## The swarm's unicycle world (`swarm eval --kinematics unicycle`, {w[0]['episodes']} held-out starts)", "",
                 "| policy | success@100 | success@300 | chi@300 |", "|---|---|---|---|"]
         by = {(x["policy"], x["horizon"]): x for x in w}
+        cell = lambda x, k: f"{float(x[k]):.3f}" if x else "-"
         for p in dict.fromkeys(x["policy"] for x in w):
             h1, h3 = by.get((p, "100")), by.get((p, "300"))
-            out.append(f"| {p} | {float(h1['success']):.3f} | {float(h3['success']):.3f} | {float(h3['chi']):.3f} |")
+            out.append(f"| {p} | {cell(h1, 'success')} | {cell(h3, 'success')} | {cell(h3, 'chi')} |")
         learned = [x for x in w if x["policy"].startswith("seed") and x["horizon"] == "300"]
         if learned:
             worst = min(learned, key=lambda x: float(x["success"]))

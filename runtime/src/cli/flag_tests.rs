@@ -14,13 +14,31 @@ fn parse(args: &str) -> Command {
     try_parse(args).unwrap_or_else(|e| panic!("swarm {args}: {e}"))
 }
 
+/// A scenario file in a fresh folder, removed with it when dropped.
+struct ScenarioFile(PathBuf);
+
+impl std::ops::Deref for ScenarioFile {
+    type Target = PathBuf;
+    fn deref(&self) -> &PathBuf {
+        &self.0
+    }
+}
+
+impl Drop for ScenarioFile {
+    fn drop(&mut self) {
+        if let Some(dir) = self.0.parent() {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
+}
+
 /// A scenario file of `text` in a fresh folder.
-fn scenario_file(name: &str, text: &str) -> PathBuf {
+fn scenario_file(name: &str, text: &str) -> ScenarioFile {
     let dir = std::env::temp_dir().join(format!("swarm-flags-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("s.toml");
     std::fs::write(&p, text).unwrap();
-    p
+    ScenarioFile(p)
 }
 
 fn stress(args: &str) -> Result<Scenario, CliError> {
@@ -163,8 +181,8 @@ fn durations_say_their_unit_in_the_flag_name() {
 #[test]
 fn a_flag_not_given_leaves_the_scenario_as_its_file_writes_it() {
     let text = "[herding]\nhorizon = 37\n[run]\nengine = \"ideal\"\ntick_deadline_ms = 1500\nkill_rate_hz = 0.25\nmode = \"real-time\"\nrate_hz = 30.0\n[restart.robot]\npolicy = \"always\"\n";
-    let f = scenario_file("kept", text);
-    let f = f.display();
+    let file = scenario_file("kept", text);
+    let f = file.display();
     let s = stress(&format!("{f}")).unwrap();
     assert_eq!((s.herding.horizon, s.run.engine, s.run.tick_deadline_ms, s.run.kill_rate_hz), (37, Engine::Ideal, 1500, 0.25));
     assert_eq!((s.run.mode, s.run.rate_hz, s.restart.robot.policy), (Mode::RealTime, 30.0, crate::scenario::RestartKind::Always));
@@ -179,22 +197,33 @@ fn a_flag_not_given_leaves_the_scenario_as_its_file_writes_it() {
 
 #[test]
 fn the_world_and_its_radius_follow_the_scenario_unless_a_flag_is_given() {
+    use crate::scenario::Kinematics::{Holonomic, Unicycle};
     use agents::model::RadiusRule;
     let world = |s: &Scenario| (s.run.engine, s.run.collisions, s.herding.success_radius, s.herding.success_radius_rule);
     let written = "[herding]\nsuccess_radius = 0.6\nsuccess_radius_rule = \"density\"\n[run]\nengine = \"ideal\"\ncollisions = false\n";
-    let f = scenario_file("world", written);
-    let f = f.display().to_string();
+    let file = scenario_file("world", written);
+    let f = file.display().to_string();
     let flags = format!("{f} --engine rapier --collisions on --radius 0.4 --radius-rule fixed");
+    let gritsbots = scenario_file("gritsbots", &format!("{written}kinematics = \"unicycle\"\n"));
+    let g = gritsbots.display().to_string();
     type Parse = fn(&str) -> Result<Scenario, CliError>;
-    for (cmd, parse) in [("run", run as Parse), ("eval", eval), ("rollout", rollout)] {
-        assert_eq!(world(&parse(&f).unwrap()), (Engine::Ideal, false, 0.6, RadiusRule::Density), "swarm {cmd} without the flags");
-        assert_eq!(world(&parse(&flags).unwrap()), (Engine::Rapier, true, 0.4, RadiusRule::Fixed), "swarm {cmd} with them");
-        // the embedded default: rapier discs, r = 0.5 m for every flock
-        assert_eq!(world(&parse("").unwrap()), (Engine::Rapier, true, 0.5, RadiusRule::Fixed), "swarm {cmd}");
+    for (cmd, parse) in [("run", run as Parse), ("eval", eval), ("rollout", rollout), ("train", train)] {
+        if cmd != "train" {
+            assert_eq!(world(&parse(&f).unwrap()), (Engine::Ideal, false, 0.6, RadiusRule::Density), "swarm {cmd} without the flags");
+            assert_eq!(world(&parse(&flags).unwrap()), (Engine::Rapier, true, 0.4, RadiusRule::Fixed), "swarm {cmd} with them");
+            // the embedded default: rapier discs, r = 0.5 m for every flock
+            assert_eq!(world(&parse("").unwrap()), (Engine::Rapier, true, 0.5, RadiusRule::Fixed), "swarm {cmd}");
+        }
+        // the robots' kinematics: the file's unless --kinematics is given
+        assert_eq!(parse(&g).unwrap().run.kinematics, Unicycle, "swarm {cmd}");
+        assert_eq!(parse(&format!("{g} --engine rapier")).unwrap().run.kinematics, Unicycle, "swarm {cmd}");
+        assert_eq!(parse(&format!("{g} --kinematics holonomic")).unwrap().run.kinematics, Holonomic, "swarm {cmd}");
+        assert_eq!(parse(&format!("{f} --kinematics unicycle")).unwrap().run.kinematics, Unicycle, "swarm {cmd}");
+        assert_eq!(parse(&f).unwrap().run.kinematics, Holonomic, "swarm {cmd}");
     }
     // a training plays in the scenario's train_engine, the embedded default's ideal model
-    let trains = scenario_file("trains", &format!("{written}train_engine = \"rapier\"\n"));
-    let trains = trains.display().to_string();
+    let trains_file = scenario_file("trains", &format!("{written}train_engine = \"rapier\"\n"));
+    let trains = trains_file.display().to_string();
     assert_eq!(world(&train(&trains).unwrap()), (Engine::Rapier, false, 0.6, RadiusRule::Density));
     assert_eq!(world(&train(&f).unwrap()), (Engine::Ideal, false, 0.6, RadiusRule::Density));
     assert_eq!(world(&train(&format!("{trains} --engine ideal --collisions on")).unwrap()).0, Engine::Ideal);
