@@ -28,6 +28,7 @@ ap.add_argument("--python", default=os.environ.get("SWARM_PYTHON", "python3"))
 ap.add_argument("--seeds", default="0,1,2,3,4")
 ap.add_argument("--episodes", type=int, default=200)
 ap.add_argument("--starts", type=int, default=10)
+ap.add_argument("--first", type=int, default=0, help="rps: skip the first K held-out starts (to add to an earlier run)")
 ap.add_argument("--baselines", default="drive,greedy")
 ap.add_argument("--model", default="models/default-seed{S}.json", help="the network of seed {S}")
 ap.add_argument("--scenario", default=None, help="a scenario file (a team: scenarios/bodies/leaders-2.toml)")
@@ -66,7 +67,11 @@ def rps():
     for s in seeds:
         with tempfile.TemporaryDirectory() as d:
             subprocess.run([a.swarm, "export", "robotarium", *scenario, "--policy", a.model.replace("{S}", str(s)), "--out", d,
-                            "--horizon", "300", "--starts", str(a.starts)], check=True, capture_output=True)
+                            "--horizon", "300", "--starts", str(a.first + a.starts)], check=True, capture_output=True)
+            with open(f"{d}/starts.json") as f:
+                starts = json.load(f)[a.first:]
+            with open(f"{d}/starts.json", "w") as f:
+                json.dump(starts, f)
             t = time.time()
             r = subprocess.run([a.python, f"{d}/main.py", "--starts", f"{d}/starts.json"], check=True,
                                capture_output=True, text=True)
@@ -82,14 +87,31 @@ def rps():
             "arrived": sum(e["arrived"] for e in eps), "seconds": round(time.time() - t, 1),
         })
         print(rows[-1], file=sys.stderr)
-    write_csv(f"{a.out}-rps.csv", rows)
+    write_csv(f"{a.out}-rps{f'-from{a.first}' if a.first else ''}.csv", rows)
 
 
 def table():
     def read(part):
         path = f"{a.out}-{part}.csv"
         return list(csv.DictReader(open(path))) if os.path.exists(path) else []
-    w, r = read("world"), read("rps")
+    w = read("world")
+    # the rps runs of this output (the first starts, and those added with --first), joined per policy
+    r = {}
+    for x in read("rps") + [y for k in range(1, 1000) for y in read(f"rps-from{k}")]:
+        n = int(x["episodes"])
+        if x["policy"] not in r:
+            r[x["policy"]] = dict(x, episodes=0, success=0.0, chi=0.0, arrived=0, seconds=0.0, boundary=0, collision=0,
+                                  actuator=0, strict_collisions=0, min_centre_distance=9.0, min_wall_margin=9.0)
+        t = r[x["policy"]]
+        for k in ("success", "chi"):
+            t[k] = (t[k] * t["episodes"] + float(x[k]) * n) / (t["episodes"] + n)
+        for k in ("boundary", "collision", "actuator", "strict_collisions", "arrived"):
+            t[k] += int(x[k])
+        for k in ("min_centre_distance", "min_wall_margin"):
+            t[k] = min(t[k], float(x[k]))
+        t["seconds"] += float(x["seconds"])
+        t["episodes"] += n
+    r = list(r.values())
     who = f"the scenario `{a.scenario}`" if a.scenario else "one leader, five followers"
     out = ["# Learned leaders on GRITSbots", "",
            f"Written by `scripts/robotarium-table.py` (its docstring says how): {who}, the scenario's success radius;",
