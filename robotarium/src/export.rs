@@ -110,15 +110,16 @@ pub fn script(e: &Experiment) -> Result<String, ExportError> {
     Ok(SCRIPT.replacen(MARKER, &line, 1))
 }
 
-/// Checks that `p` can run on the Robotarium: its arena fits and its robots are at most 50.
+/// Checks that `p` can run on the Robotarium: its arena fits and its robots are at most
+/// [`crate::MAX_ROBOTS`].
 pub fn check_world(p: &HerdingParams) -> Result<(), ExportError> {
     let [w, h] = ROBOTARIUM_ARENA;
     if p.width > w || p.height > h {
         return Err(ExportError::World(format!("the arena is {} m x {} m, the Robotarium's {w} m x {h} m", p.width, p.height)));
     }
     let n = p.leaders + p.followers;
-    if n > 50 {
-        return Err(ExportError::World(format!("{n} robots, the Robotarium holds at most 50")));
+    if n > crate::MAX_ROBOTS {
+        return Err(ExportError::World(format!("{n} robots, the Robotarium holds at most {}", crate::MAX_ROBOTS)));
     }
     Ok(())
 }

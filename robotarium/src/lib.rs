@@ -16,4 +16,7 @@ pub mod export;
 pub mod gritsbot;
 mod world;
 
+/// The most robots a Robotarium experiment holds (and so a unicycle world).
+pub const MAX_ROBOTS: usize = 50;
+
 pub use world::{staging, unicycle_worlds, UnicycleConfig, UnicycleStats, UnicycleWorld};

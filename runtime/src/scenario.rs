@@ -29,9 +29,6 @@ use std::path::Path;
 /// The paper's scenario, as shipped.
 pub const DEFAULT_SCENARIO: &str = include_str!("../scenarios/default.toml");
 
-/// The most robots a Robotarium experiment (and so a unicycle world) holds.
-pub const ROBOTARIUM_ROBOTS: usize = 50;
-
 /// Which world integrates the robots' commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -418,11 +415,11 @@ impl Scenario {
                 "training needs 2 * (followers + leaders) <= 64 (the transition message's input size)",
             ));
         }
-        if self.run.kinematics == Kinematics::Unicycle && robots > ROBOTARIUM_ROBOTS {
+        if self.run.kinematics == Kinematics::Unicycle && robots > robotarium::MAX_ROBOTS {
             return Err(invalid(
                 "run.kinematics",
                 "\"unicycle\"".to_string(),
-                &format!("at most {ROBOTARIUM_ROBOTS} robots, as the Robotarium holds (this scenario has {robots})"),
+                &format!("at most {} robots, as the Robotarium holds (this scenario has {robots})", robotarium::MAX_ROBOTS),
             ));
         }
         if robots > crate::msg::MAX_ROBOTS {
