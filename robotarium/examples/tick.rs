@@ -9,7 +9,8 @@ fn main() {
     let mut st = None;
     for rep in 0..5 {
         let mut w = UnicycleWorld::new(&p, UnicycleConfig::default());
-        let s = ArenaState { leaders: vec![[2.6, 1.6]], followers: (0..5).map(|i| [1.0 + 0.12 * i as f64, 0.8 + 0.05 * i as f64]).collect() };
+        let s =
+            ArenaState { leaders: vec![[2.6, 1.6]], followers: (0..5).map(|i| [1.0 + 0.12 * i as f64, 0.8 + 0.05 * i as f64]).collect() };
         let t = Instant::now();
         w.reset(&s);
         for k in 0..100 {
