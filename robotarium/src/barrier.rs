@@ -140,7 +140,8 @@ impl Barrier {
             .collect();
         let rows = self.constraints(x);
         let slack = |v: &[[f64; 2]], (c, b): &(Vec<(usize, f64)>, f64)| b - c.iter().map(|&(j, a)| a * v[j / 2][j % 2]).sum::<f64>();
-        if rows.iter().all(|r| slack(&u, r) >= 0.0) && !always_solve {
+        let at_wanted: Vec<f64> = rows.iter().map(|r| slack(&u, r)).collect();
+        if at_wanted.iter().all(|&s| s >= 0.0) && !always_solve {
             return Ok(Filtered { velocities: u, solved: false });
         }
         // The QP only over the constraints that can bind: those within NEAR of binding at the
@@ -148,7 +149,7 @@ impl Barrier {
         // solved again, so the answer is the whole QP's (a constraint that does not bind at the
         // optimum does not move it). The QP splits into the groups of robots its pair
         // constraints link: each group is solved alone.
-        let mut keep: Vec<bool> = rows.iter().map(|r| always_solve || slack(&u, r) < NEAR).collect();
+        let mut keep: Vec<bool> = at_wanted.iter().map(|&s| always_solve || s < NEAR).collect();
         loop {
             let mut v = u.clone();
             for group in groups(n, &rows, &keep) {

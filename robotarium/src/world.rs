@@ -135,11 +135,10 @@ impl UnicycleWorld {
         self.poses.iter().map(|&q| si_point(q, PROJECTION_DISTANCE)).collect()
     }
 
-    /// One Robotarium iteration with these wanted single-integrator velocities; how far each
-    /// controlled point moved.
-    fn iterate(&mut self, wanted: &[[f64; 2]]) -> Vec<f64> {
-        let before = self.points();
-        let dxi = match self.barrier.filter(wanted, &before) {
+    /// One Robotarium iteration with these wanted single-integrator velocities, the robots'
+    /// controlled points being `x` ([`Self::points`]).
+    fn iterate(&mut self, wanted: &[[f64; 2]], x: &[[f64; 2]]) {
+        let dxi = match self.barrier.filter(wanted, x) {
             Ok(f) => {
                 self.stats.qp_solves += f.solved as u64;
                 f.velocities
@@ -157,8 +156,6 @@ impl UnicycleWorld {
             *pose = unicycle_step(*pose, v, w);
         }
         self.stats.iterations += 1;
-        let after = self.points();
-        before.iter().zip(&after).map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1])).collect()
     }
 
     /// The waypoint phase: from the staging poses to `targets`.
@@ -166,8 +163,8 @@ impl UnicycleWorld {
         self.poses = staging(targets.len(), &self.p);
         let (k, vmax, err) = (self.cfg.waypoint_gain, self.cfg.waypoint_speed, self.cfg.arrival_error);
         let mut n = 0;
+        let mut x = self.points();
         let arrived = loop {
-            let x = self.points();
             let there: Vec<bool> = x.iter().zip(targets).map(|(a, b)| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) <= err * err).collect();
             if there.iter().all(|&t| t) {
                 break true;
@@ -190,8 +187,11 @@ impl UnicycleWorld {
                 })
                 .collect();
             n += 1;
+            self.iterate(&wanted, &x);
+            let before = std::mem::replace(&mut x, self.points());
             // the ones not there are held by the certificate: the phase is over
-            if self.iterate(&wanted).iter().zip(&there).all(|(&d, &t)| t || d < STILL) {
+            let moved = |(a, b): (&[f64; 2], &[f64; 2])| (a[0] - b[0]).hypot(a[1] - b[1]);
+            if before.iter().zip(&x).map(moved).zip(&there).all(|(d, &t)| t || d < STILL) {
                 break false;
             }
         };
@@ -227,7 +227,8 @@ impl World for UnicycleWorld {
             wanted.push(want(v, p.follower_speed_cap()));
         }
         for _ in 0..self.cfg.iterations_per_step {
-            self.iterate(&wanted);
+            let x = self.points();
+            self.iterate(&wanted, &x);
         }
         rejected
     }
@@ -270,15 +271,14 @@ mod tests {
         for it in 0..2000 {
             // every 100 iterations each robot picks a random point to rush to at full speed
             let x = w.points();
-            let targets: Vec<[f64; 2]> =
-                if it % 100 == 0 || it == 0 { (0..12).map(|_| [rng.range(0.0, 3.0), rng.range(0.0, 2.0)]).collect() } else { x.clone() };
             let wanted: Vec<[f64; 2]> = if it % 100 == 0 {
+                let targets: Vec<[f64; 2]> = (0..12).map(|_| [rng.range(0.0, 3.0), rng.range(0.0, 2.0)]).collect();
                 targets.iter().zip(&x).map(|(t, a)| agents::model::cap_speed([(t[0] - a[0]) * 10.0, (t[1] - a[1]) * 10.0], 0.2)).collect()
             } else {
                 // keep rushing into the middle
                 x.iter().map(|a| agents::model::cap_speed([(1.5 - a[0]) * 10.0, (1.0 - a[1]) * 10.0], 0.2)).collect()
             };
-            w.iterate(&wanted);
+            w.iterate(&wanted, &x);
             let x = w.points();
             for i in 0..x.len() {
                 min_wall = min_wall.min(x[i][0]).min(x[i][1]).min(3.0 - x[i][0]).min(2.0 - x[i][1]);
@@ -293,11 +293,16 @@ mod tests {
         assert!(min_wall > 0.0, "a point left the arena: {min_wall}");
     }
 
+    /// A start of the default world whose robots are farther apart than the safety radius.
+    fn separated_start() -> ArenaState {
+        ArenaState { leaders: vec![[2.6, 1.6]], followers: (0..5).map(|i| [1.0 + 0.25 * i as f64, 0.8]).collect() }
+    }
+
     #[test]
     fn the_waypoint_phase_reaches_separated_starts() {
         let p = HerdingParams::default();
         let mut w = UnicycleWorld::new(&p, UnicycleConfig::default());
-        let s = ArenaState { leaders: vec![[2.6, 1.6]], followers: (0..5).map(|i| [1.0 + 0.25 * i as f64, 0.8]).collect() };
+        let s = separated_start();
         w.reset(&s);
         let st = w.stats();
         assert!(st.last_arrived && st.last_waypoint_iterations > 50, "{st:?}");
@@ -311,8 +316,7 @@ mod tests {
     fn a_non_finite_command_is_refused_and_the_robot_holds() {
         let p = HerdingParams::default();
         let mut w = UnicycleWorld::new(&p, UnicycleConfig::default());
-        let s = ArenaState { leaders: vec![[2.6, 1.6]], followers: (0..5).map(|i| [1.0 + 0.25 * i as f64, 0.8]).collect() };
-        w.reset(&s);
+        w.reset(&separated_start());
         let before = w.state();
         assert_eq!(w.step(&[[f64::NAN, 0.0]], &[[0.0; 2]; 5]), 1);
         let after = w.state();
