@@ -29,6 +29,38 @@ fn episodes(run: &Path) -> Vec<serde_json::Value> {
     e
 }
 
+/// The Q values `script --forward` prints for `states` (each `{"leaders", "followers", "leader"}`).
+fn forward(py: &str, script: &Path, dir: &Path, states: &[serde_json::Value]) -> Vec<Vec<f64>> {
+    let file = dir.join("states.json");
+    std::fs::write(&file, serde_json::to_string(states).unwrap()).unwrap();
+    let q = std::process::Command::new(py).args([script.to_str().unwrap(), "--forward", file.to_str().unwrap()]).output().unwrap();
+    assert!(q.status.success(), "{}", String::from_utf8_lossy(&q.stderr));
+    json_lines(&String::from_utf8(q.stdout).unwrap()).iter().map(|l| serde_json::from_value(l["q"].clone()).unwrap()).collect()
+}
+
+/// The robots' positions of a state as JSON.
+fn state_of(v: &serde_json::Value) -> agents::model::ArenaState {
+    serde_json::from_value(serde_json::json!({"leaders": v["leaders"], "followers": v["followers"]})).unwrap()
+}
+
+/// The first of the largest values, as the leaders pick their heading.
+fn argmax(v: &[f64]) -> i64 {
+    (0..v.len()).fold(0, |m, k| if v[k] > v[m] { k } else { m }) as i64
+}
+
+/// The first episode `script --starts starts` prints, checked to run clean: "No errors" from
+/// the simulator, no error of `rps`, no collision by the current Robotarium's check.
+fn clean_episode(py: &str, script: &Path, starts: &Path) -> serde_json::Value {
+    let run = std::process::Command::new(py).args([script.to_str().unwrap(), "--starts", starts.to_str().unwrap()]).output().unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{err}");
+    assert!(err.contains("No errors in your simulation!"), "{err}");
+    let ep = json_lines(&String::from_utf8(run.stdout).unwrap())[0].clone();
+    assert_eq!(ep["errors"], serde_json::json!({"boundary": 0, "collision": 0, "actuator": 0}), "{ep}");
+    assert_eq!(ep["strict_collisions"], 0, "{ep}");
+    ep
+}
+
 #[test]
 fn the_unicycle_world_gives_in_process_what_the_processes_give() {
     let dir = temp_dir("robotarium-run");
@@ -109,40 +141,26 @@ fn the_exported_script_runs_clean_in_the_robotarium_simulator_with_the_rust_netw
     let states: Vec<serde_json::Value> =
         lines.iter().map(|l| serde_json::json!({"leaders": l["leaders"], "followers": l["followers"], "leader": 0})).collect();
     let Some(py) = python("the_exported_script_runs_clean_in_the_robotarium_simulator_with_the_rust_network") else { return };
-    let file = dir.join("states.json");
-    std::fs::write(&file, serde_json::to_string(&states).unwrap()).unwrap();
     let script = out.join("main.py");
-    let q = std::process::Command::new(&py).args([script.to_str().unwrap(), "--forward", file.to_str().unwrap()]).output().unwrap();
-    assert!(q.status.success(), "{}", String::from_utf8_lossy(&q.stderr));
-    let q = json_lines(&String::from_utf8(q.stdout).unwrap());
+    let q = forward(&py, &script, &dir, &states);
     let model = agents::nets::QModel::load(Path::new(&policy)).unwrap();
     let agents::nets::QFunction::Sets(net) = &model.net else { panic!("a set network") };
     let p = agents::model::HerdingParams::default();
     assert_eq!(q.len(), lines.len());
     let mut worst: f64 = 0.0;
     for ((qpy, line), l) in q.iter().zip(&lines).zip(&states) {
-        let s: agents::model::ArenaState =
-            serde_json::from_value(serde_json::json!({"leaders": l["leaders"], "followers": l["followers"]})).unwrap();
-        let qpy: Vec<f64> = serde_json::from_value(qpy["q"].clone()).unwrap();
-        let reference = net.heading_values_f64(&s, 0, &p);
+        let reference = net.heading_values_f64(&state_of(l), 0, &p);
         for (a, b) in qpy.iter().zip(reference) {
             worst = worst.max((a - b).abs());
         }
         // and it picks the heading the swarm's leader picked in that state
-        let argmax = |v: &[f64]| (0..8).fold(0, |m, k| if v[k] > v[m] { k } else { m });
-        assert_eq!(argmax(&qpy) as i64, line["actions"][0].as_i64().unwrap(), "state {l}");
+        assert_eq!(argmax(qpy), line["actions"][0].as_i64().unwrap(), "state {l}");
     }
     assert!(worst <= 1e-9, "numpy differs from the Rust f64 forward by {worst}");
     // one short episode in rps: no Robotarium error, the current simulator's check passes too
     let one = dir.join("one.json");
     std::fs::write(&one, serde_json::to_string(&starts[..1]).unwrap()).unwrap();
-    let run = std::process::Command::new(&py).args([script.to_str().unwrap(), "--starts", one.to_str().unwrap()]).output().unwrap();
-    let err = String::from_utf8_lossy(&run.stderr);
-    assert!(run.status.success(), "{err}");
-    assert!(err.contains("No errors in your simulation!"), "{err}");
-    let ep = &json_lines(&String::from_utf8(run.stdout).unwrap())[0];
-    assert_eq!(ep["errors"], serde_json::json!({"boundary": 0, "collision": 0, "actuator": 0}), "{ep}");
-    assert_eq!(ep["strict_collisions"], 0, "{ep}");
+    let ep = clean_episode(&py, &script, &one);
     assert!(ep["min_wall_margin"].as_f64().unwrap() > 0.0 && ep["min_centre_distance"].as_f64().unwrap() > 0.11, "{ep}");
     // a bad starts file is one line and exit code 2
     std::fs::write(&one, "[{\"leaders\": []}]").unwrap();
@@ -197,40 +215,21 @@ fn a_team_exported_runs_each_leader_on_its_own_view_as_the_swarm_does() {
         .flat_map(|l| (0..2).map(move |i| serde_json::json!({"leaders": l["leaders"], "followers": l["followers"], "leader": i})))
         .collect();
     let Some(py) = python("a_team_exported_runs_each_leader_on_its_own_view_as_the_swarm_does") else { return };
-    let file = dir.join("states.json");
-    std::fs::write(&file, serde_json::to_string(&states).unwrap()).unwrap();
     let script = out.join("main.py");
-    let q = std::process::Command::new(&py).args([script.to_str().unwrap(), "--forward", file.to_str().unwrap()]).output().unwrap();
-    assert!(q.status.success(), "{}", String::from_utf8_lossy(&q.stderr));
-    let q = json_lines(&String::from_utf8(q.stdout).unwrap());
+    let q = forward(&py, &script, &dir, &states);
     let model = agents::nets::QModel::load(Path::new(&policy)).unwrap();
     let agents::nets::QFunction::Team(net) = &model.net else { panic!("a team network") };
     let p = agents::model::HerdingParams { leaders: 2, followers: 10, ..Default::default() };
     assert_eq!(q.len(), 2 * lines.len());
     let mut worst: f64 = 0.0;
     for (k, (qpy, st)) in q.iter().zip(&states).enumerate() {
-        let s: agents::model::ArenaState =
-            serde_json::from_value(serde_json::json!({"leaders": st["leaders"], "followers": st["followers"]})).unwrap();
         let leader = k % 2;
-        let qpy: Vec<f64> = serde_json::from_value(qpy["q"].clone()).unwrap();
-        let reference = net.view_values_f64(&agents::model::leader_view(&s, leader, &p), &p);
+        let reference = net.view_values_f64(&agents::model::leader_view(&state_of(st), leader, &p), &p);
         for (a, b) in qpy.iter().zip(reference) {
             worst = worst.max((a - b).abs());
         }
-        let argmax = |v: &[f64]| (0..8).fold(0, |m, k| if v[k] > v[m] { k } else { m });
-        assert_eq!(argmax(&qpy) as i64, lines[k / 2]["actions"][leader].as_i64().unwrap(), "state {k}");
+        assert_eq!(argmax(qpy), lines[k / 2]["actions"][leader].as_i64().unwrap(), "state {k}");
     }
     assert!(worst <= 1e-9, "numpy differs from the Rust f64 forward by {worst}");
-    let run = std::process::Command::new(&py)
-        .args([script.to_str().unwrap(), "--starts", out.join("starts.json").to_str().unwrap()])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&run.stderr);
-    assert!(run.status.success() && err.contains("No errors in your simulation!"), "{err}");
-    let ep = &json_lines(&String::from_utf8(run.stdout).unwrap())[0];
-    assert_eq!(
-        (&ep["errors"], &ep["strict_collisions"]),
-        (&serde_json::json!({"boundary": 0, "collision": 0, "actuator": 0}), &serde_json::json!(0)),
-        "{ep}"
-    );
+    clean_episode(&py, &script, &out.join("starts.json"));
 }
