@@ -203,15 +203,15 @@ fn a_lock_step_run_over_two_hosts_writes_the_trace_of_one_host_byte_for_byte() {
     let Some(mut net) = Net::new(11, "a_lock_step_run_over_two_hosts_writes_the_trace_of_one_host_byte_for_byte") else { return };
     let dir = temp_dir("hosts-two");
     let reference = one_host_trace(&dir);
-    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let ep = format!("tls/{}:7447", net.addr('a'));
     let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"));
     let run = dir.join("two");
     let sup = net.start('a', &trace_run(Some(sc.to_str().unwrap()), run.to_str().unwrap()), &dir.join("supervisor"));
-    wait_for_file(&run.join("secret"), Duration::from_secs(30));
+    wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
     let work = dir.join("b-work");
     let agent = net.start(
         'b',
-        &["host", "--connect", &ep, "--secret", run.join("secret").to_str().unwrap(), "--name", "b", "--work", work.to_str().unwrap()],
+        &["host", "--connect", &ep, "--secret", run.join("hosts/b.json").to_str().unwrap(), "--work", work.to_str().unwrap()],
         &dir.join("agent"),
     );
     let sup_rc = net.wait(sup, Duration::from_secs(120));
@@ -267,12 +267,14 @@ fn a_lock_step_run_over_two_hosts_writes_the_trace_of_one_host_byte_for_byte() {
 }
 
 #[test]
-fn a_host_without_the_runs_secret_is_refused_and_endpoints_bind_only_what_the_scenario_names() {
-    let Some(mut net) = Net::new(12, "a_host_without_the_runs_secret_is_refused_and_endpoints_bind_only_what_the_scenario_names") else {
+fn a_host_without_its_credentials_of_the_run_is_refused_in_one_line_and_endpoints_bind_only_what_the_scenario_names() {
+    let Some(mut net) =
+        Net::new(12, "a_host_without_its_credentials_of_the_run_is_refused_in_one_line_and_endpoints_bind_only_what_the_scenario_names")
+    else {
         return;
     };
     let dir = temp_dir("hosts-secret");
-    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let ep = format!("tls/{}:7447", net.addr('a'));
     let sc = scenario(
         &dir,
         &format!("[hosts]\nlisten = [\"{ep}\"]\njoin_timeout_ms = 60000\n[[hosts.remote]]\nname = \"b\"\nrobots = [1, 2]\n"),
@@ -283,64 +285,57 @@ fn a_host_without_the_runs_secret_is_refused_and_endpoints_bind_only_what_the_sc
         &["run", sc.to_str().unwrap(), "--no-record", "--episodes", "1", "--policy", "drive", "--out", run.to_str().unwrap()],
         &dir.join("supervisor"),
     );
-    wait_for_file(&run.join("secret"), Duration::from_secs(30));
+    wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
     // the supervisor's host listens on the scenario's endpoint and nothing else
     std::thread::sleep(Duration::from_millis(300));
     let listening = net.run_in('a', "ss -Hlntu");
     let sockets: Vec<&str> = listening.lines().filter_map(|l| l.split_whitespace().nth(4)).collect();
     assert_eq!(sockets, [format!("{}:7447", net.addr('a'))], "listening sockets on host a:\n{listening}");
-    let secret = read(&run.join("secret"));
-    assert!(secret.starts_with("swarm:") && secret.trim().len() == 6 + 64, "{secret}");
-    let mode = std::fs::metadata(run.join("secret")).map(|m| std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o777).unwrap();
+    // b's own credentials: its name, TLS, a certificate, private to the user
+    let mine: serde_json::Value = serde_json::from_str(&read(&run.join("hosts/b.json"))).unwrap();
+    assert_eq!((mine["name"].as_str(), mine["link"].as_str()), (Some("b"), Some("tls")), "{mine}");
+    assert!(mine["tls"]["certificate"].as_str().unwrap_or("").starts_with("-----BEGIN CERTIFICATE-----"));
+    let mode =
+        std::fs::metadata(run.join("hosts/b.json")).map(|m| std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o777).unwrap();
     assert_eq!(mode, 0o600);
-    // a host with another secret is refused by zenoh's authentication, and says so
-    let wrong = dir.join("wrong-secret");
-    std::fs::write(&wrong, "swarm:0123456789abcdef\n").unwrap();
-    let bad = net.start(
-        'b',
-        &[
-            "host",
-            "--connect",
-            &ep,
-            "--secret",
-            wrong.to_str().unwrap(),
-            "--name",
-            "b",
-            "--wait-s",
-            "3",
-            "--work",
-            dir.join("bad").to_str().unwrap(),
-        ],
-        &dir.join("bad"),
-    );
+    let agent_args = |secret: &Path, work: &str, ep: &str, wait: &str| -> Vec<String> {
+        ["host", "--connect", ep, "--secret", secret.to_str().unwrap(), "--wait-s", wait, "--work", dir.join(work).to_str().unwrap()]
+            .map(String::from)
+            .to_vec()
+    };
+    // b with another run's credentials (its own name, another authority) is refused, and says
+    // so in one line within seconds
+    let other = dir.join("other");
+    ok(&["credentials", sc.to_str().unwrap(), "--out", other.to_str().unwrap()]);
+    let started = Instant::now();
+    let args = agent_args(&other.join("b.json"), "bad", &ep, "60");
+    let bad = net.start('b', &args.iter().map(String::as_str).collect::<Vec<_>>(), &dir.join("bad"));
     let bad_rc = net.wait(bad, Duration::from_secs(30));
     let bad_err = read(&dir.join("bad.stderr"));
     assert_eq!(bad_rc, Some(1), "{bad_err}");
+    assert!(started.elapsed() < Duration::from_secs(15), "refused after {:?}", started.elapsed());
     assert!(
-        bad_err.contains("host b: the supervisor at tcp/10.231.12.1:7447 did not answer within 3 s (or refused this host's secret)"),
+        bad_err.contains("host b: the supervisor at tls/10.231.12.1:7447 refused this host: its credentials")
+            && bad_err.contains("are not of the run there"),
         "{bad_err}"
     );
     assert_eq!(bad_err.lines().count(), 1, "one line: {bad_err}");
     assert!(!dir.join("bad").exists(), "the refused host joined nothing");
+    // an endpoint nobody listens on: a line every few seconds, then the wait's end in one line
+    let nobody = format!("tls/{}:7449", net.addr('a'));
+    let args = agent_args(&run.join("hosts/b.json"), "nobody", &nobody, "4");
+    let lone = net.start('b', &args.iter().map(String::as_str).collect::<Vec<_>>(), &dir.join("nobody"));
+    assert_eq!(net.wait(lone, Duration::from_secs(30)), Some(1));
+    let lone_err = read(&dir.join("nobody.stderr"));
+    let tries = lone_err.lines().filter(|l| l.contains(&format!("nobody listens at {nobody} yet"))).count();
+    assert!((2..=3).contains(&tries), "{lone_err}");
+    assert!(lone_err.lines().last().unwrap_or("").contains(&format!("nobody listened at {nobody} within 4 s")), "{lone_err}");
     // nothing of it reached the run: the supervisor still waits for host b, no robot started
     assert_eq!(net.wait(sup, Duration::from_millis(100)), None);
     assert!(!run.join("logs/follower1.log").exists());
-    // the right secret joins, and the run is as if the other had never been
-    let agent = net.start(
-        'b',
-        &[
-            "host",
-            "--connect",
-            &ep,
-            "--secret",
-            run.join("secret").to_str().unwrap(),
-            "--name",
-            "b",
-            "--work",
-            dir.join("good").to_str().unwrap(),
-        ],
-        &dir.join("agent"),
-    );
+    // its own credentials join, and the run is as if the others had never been
+    let args = agent_args(&run.join("hosts/b.json"), "good", &ep, "120");
+    let agent = net.start('b', &args.iter().map(String::as_str).collect::<Vec<_>>(), &dir.join("agent"));
     let sup_rc = net.wait(sup, Duration::from_secs(120));
     let logs = format!(
         "{}\n{}\nagent: {}",
@@ -360,7 +355,7 @@ fn a_lock_step_run_over_three_hosts_writes_the_trace_of_one_host_byte_for_byte()
     let mut net = net.third();
     let dir = temp_dir("hosts-three");
     let reference = one_host_trace(&dir);
-    let (ep_b, ep_c) = (format!("tcp/{}:7447", net.addr('a')), format!("tcp/{}:7447", net.addr_a_for_c()));
+    let (ep_b, ep_c) = (format!("tls/{}:7447", net.addr('a')), format!("tls/{}:7447", net.addr_a_for_c()));
     // counts take the highest ids left, hosts in order: b runs 4 and 5, c runs 2 and 3
     let text = format!(
         "[hosts]\nlisten = [\"{ep_b}\", \"{ep_c}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n"
@@ -369,13 +364,12 @@ fn a_lock_step_run_over_three_hosts_writes_the_trace_of_one_host_byte_for_byte()
     let run = dir.join("three");
     let args = trace_run(Some(sc.to_str().unwrap()), run.to_str().unwrap());
     let sup = net.start('a', &args, &dir.join("supervisor"));
-    wait_for_file(&run.join("secret"), Duration::from_secs(30));
-    let secret = run.join("secret");
+    wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
     let mut agents = vec![];
     for (host, ep) in [('b', &ep_b), ('c', &ep_c)] {
         let work = dir.join(format!("{host}-work"));
-        let name = host.to_string();
-        let a = ["host", "--connect", ep, "--secret", secret.to_str().unwrap(), "--name", &name, "--work", work.to_str().unwrap()];
+        let secret = run.join(format!("hosts/{host}.json"));
+        let a = ["host", "--connect", ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
         agents.push(net.start(host, &a, &dir.join(format!("agent-{host}"))));
     }
     let sup_rc = net.wait(sup, Duration::from_secs(120));
@@ -414,22 +408,23 @@ fn on_the_low_latency_transport_a_batch_too_big_for_one_message_goes_in_parts_an
     };
     net.low_latency = true;
     let dir = temp_dir("hosts-lowlatency");
-    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let ep = format!("tls/{}:7447", net.addr('a'));
     // 40 followers on b at B = 32: a state of 21 037 bytes fits one message, their batch of
     // 72 805 does not
-    let herd = "[herding]\nfollowers = 40\nhorizon = 20\n[run]\npolicy = \"drive\"\narenas = 32\nepisodes = 32\nrecord = false\n";
+    // (a long deadline: the test is about the parts of a batch, and a loaded machine may be late)
+    let herd = "[herding]\nfollowers = 40\nhorizon = 20\n[run]\npolicy = \"drive\"\narenas = 32\nepisodes = 32\nrecord = false\ntick_deadline_ms = 5000\n";
     let one = dir.join("one");
     ok(&["run", scenario_named(&dir, "one.toml", herd).to_str().unwrap(), "--out", one.to_str().unwrap()]);
     let hosts = format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 40\n");
     let sc = scenario_named(&dir, "two.toml", &format!("{herd}{hosts}"));
     let run = dir.join("two");
     let sup = net.start('a', &["run", sc.to_str().unwrap(), "--out", run.to_str().unwrap()], &dir.join("supervisor"));
-    wait_for_file(&run.join("secret"), Duration::from_secs(30));
+    wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
     let work = dir.join("b-work");
-    let secret = run.join("secret");
+    let secret = run.join("hosts/b.json");
     let agent = net.start(
         'b',
-        &["host", "--connect", &ep, "--secret", secret.to_str().unwrap(), "--name", "b", "--work", work.to_str().unwrap()],
+        &["host", "--connect", &ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()],
         &dir.join("agent"),
     );
     let rc = (net.wait(sup, Duration::from_secs(180)), net.wait(agent, Duration::from_secs(20)));
@@ -457,7 +452,7 @@ fn on_the_low_latency_transport_a_batch_too_big_for_one_message_goes_in_parts_an
 fn a_host_that_does_not_answer_fails_the_run_in_one_line() {
     let Some(mut net) = Net::new(13, "a_host_that_does_not_answer_fails_the_run_in_one_line") else { return };
     let dir = temp_dir("hosts-absent");
-    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let ep = format!("tls/{}:7447", net.addr('a'));
     let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\njoin_timeout_ms = 1500\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n"));
     let run = dir.join("run");
     let sup = net.start('a', &["run", sc.to_str().unwrap(), "--no-record", "--out", run.to_str().unwrap()], &dir.join("supervisor"));
@@ -487,16 +482,16 @@ fn processes_naming(needle: &str) -> Vec<u32> {
 /// Starts a supervisor on `a` running `sc` (extra `args`) and an agent `b` that connects; the
 /// run folder, the agent's work folder and the two process indices.
 fn start_two(net: &mut Net, dir: &Path, sc: &Path, args: &[&str]) -> (PathBuf, PathBuf, usize, usize) {
-    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let ep = format!("tls/{}:7447", net.addr('a'));
     let run = dir.join("run");
     let mut all = vec!["run", sc.to_str().unwrap(), "--no-record", "--out", run.to_str().unwrap()];
     all.extend_from_slice(args);
     let sup = net.start('a', &all, &dir.join("supervisor"));
-    wait_for_file(&run.join("secret"), Duration::from_secs(30));
+    wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
     let work = dir.join("b-work");
     let agent = net.start(
         'b',
-        &["host", "--connect", &ep, "--secret", run.join("secret").to_str().unwrap(), "--name", "b", "--work", work.to_str().unwrap()],
+        &["host", "--connect", &ep, "--secret", run.join("hosts/b.json").to_str().unwrap(), "--work", work.to_str().unwrap()],
         &dir.join("agent"),
     );
     (run, work, sup, agent)
@@ -512,23 +507,27 @@ fn logs_of(dir: &Path) -> String {
 }
 
 #[test]
-fn an_agent_that_listens_is_joined_by_the_supervisor_with_the_scenarios_secret() {
-    let Some(mut net) = Net::new(14, "an_agent_that_listens_is_joined_by_the_supervisor_with_the_scenarios_secret") else { return };
+fn an_agent_that_listens_is_joined_by_the_supervisor_with_credentials_made_ahead() {
+    let Some(mut net) = Net::new(14, "an_agent_that_listens_is_joined_by_the_supervisor_with_credentials_made_ahead") else { return };
     let dir = temp_dir("hosts-listen");
     let reference = one_host_trace(&dir);
-    let secret = dir.join("hosts-secret");
-    std::fs::write(&secret, "swarm:9b1f27c04d6e83a5\n").unwrap();
-    let ep_b = format!("tcp/{}:7448", net.addr('b'));
+    let ep_b = format!("tls/{}:7448", net.addr('b'));
+    // the supervisor binds nothing: it connects to the host's endpoint
+    let creds = dir.join("creds");
+    let sc = scenario(
+        &dir,
+        &format!(
+            "[hosts]\ncredentials = \"{}\"\n[[hosts.remote]]\nname = \"b\"\nrobots = [2, 4]\nendpoint = \"{ep_b}\"\n",
+            creds.display()
+        ),
+    );
+    ok(&["credentials", sc.to_str().unwrap(), "--out", creds.to_str().unwrap()]);
+    let secret = creds.join("b.json");
     let work = dir.join("b-work");
     let agent = net.start(
         'b',
-        &["host", "--listen", &ep_b, "--secret", secret.to_str().unwrap(), "--name", "b", "--work", work.to_str().unwrap()],
+        &["host", "--listen", &ep_b, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()],
         &dir.join("agent"),
-    );
-    // the supervisor binds nothing: it connects to the host's endpoint
-    let sc = scenario(
-        &dir,
-        &format!("[hosts]\nsecret = \"{}\"\n[[hosts.remote]]\nname = \"b\"\nrobots = [2, 4]\nendpoint = \"{ep_b}\"\n", secret.display()),
     );
     let run = dir.join("two");
     let sup = net.start('a', &trace_run(Some(sc.to_str().unwrap()), run.to_str().unwrap()), &dir.join("supervisor"));
@@ -536,7 +535,7 @@ fn an_agent_that_listens_is_joined_by_the_supervisor_with_the_scenarios_secret()
     let logs = logs_of(&dir);
     assert_eq!((sup_rc, net.wait(agent, Duration::from_secs(20))), (Some(0), Some(0)), "{logs}");
     assert_eq!(sha(&run.join("trace.jsonl")), sha(&reference), "{logs}");
-    assert_eq!(read(&run.join("secret")), read(&secret), "the run folder holds the secret the run used");
+    assert!(!run.join("hosts").exists(), "the run used the credentials made ahead, not a set of its own");
     assert!(work.join("two-b/logs/follower2.log").is_file() && work.join("two-b/logs/follower4.log").is_file());
     assert!(!work.join("two-b/logs/follower3.log").exists());
 }
@@ -545,7 +544,7 @@ fn an_agent_that_listens_is_joined_by_the_supervisor_with_the_scenarios_secret()
 fn a_robot_host_killed_mid_run_holds_its_robots_still_and_the_run_goes_on() {
     let Some(mut net) = Net::new(15, "a_robot_host_killed_mid_run_holds_its_robots_still_and_the_run_goes_on") else { return };
     let dir = temp_dir("hosts-killed");
-    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let ep = format!("tls/{}:7447", net.addr('a'));
     let sc =
         scenario(&dir, &format!("[run]\ntick_deadline_ms = 50\n[hosts]\nlisten = [\"{ep}\"]\nhost_silence_ms = 600\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n"));
     let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "3", "--policy", "drive"]);
@@ -573,7 +572,7 @@ fn a_robot_host_killed_mid_run_holds_its_robots_still_and_the_run_goes_on() {
 fn ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s() {
     let Some(mut net) = Net::new(16, "ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s") else { return };
     let dir = temp_dir("hosts-ctrl-c");
-    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let ep = format!("tls/{}:7447", net.addr('a'));
     let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"));
     let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "1000", "--policy", "drive"]);
     wait_for_trace(&run, 50);
@@ -602,7 +601,7 @@ fn ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s() {
 fn an_agent_whose_supervisor_falls_silent_stops_its_robots_after_the_scenarios_silence() {
     let Some(mut net) = Net::new(22, "an_agent_whose_supervisor_falls_silent_stops_its_robots_after_the_scenarios_silence") else { return };
     let dir = temp_dir("hosts-silent");
-    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let ep = format!("tls/{}:7447", net.addr('a'));
     let sc =
         scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\nsupervisor_silence_ms = 600\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"));
     let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "1000", "--policy", "drive"]);
@@ -640,7 +639,7 @@ fn the_link_down_for_a_second_and_up_again_loses_no_tick() {
         ok(&["run", "--no-record", "--episodes", "2", "--policy", "drive", "--out", run.to_str().unwrap()]);
         run.join("trace.jsonl")
     };
-    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let ep = format!("tls/{}:7447", net.addr('a'));
     let sc = scenario(
         &dir,
         &format!("[run]\ntick_deadline_ms = 8000\n[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"),
@@ -672,7 +671,7 @@ fn training_with_the_followers_on_another_host_gives_the_one_host_network_byte_f
     let dir = temp_dir("hosts-train");
     let one = dir.join("one");
     ok(&["train", "--episodes", "40", "--no-eval", "--no-record", "--out", one.to_str().unwrap()]);
-    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let ep = format!("tls/{}:7447", net.addr('a'));
     let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 5\n"));
     let run = dir.join("two");
     let sup = net.start(
@@ -680,20 +679,10 @@ fn training_with_the_followers_on_another_host_gives_the_one_host_network_byte_f
         &["train", sc.to_str().unwrap(), "--episodes", "40", "--no-eval", "--no-record", "--out", run.to_str().unwrap()],
         &dir.join("supervisor"),
     );
-    wait_for_file(&run.join("secret"), Duration::from_secs(30));
+    wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
     let agent = net.start(
         'b',
-        &[
-            "host",
-            "--connect",
-            &ep,
-            "--secret",
-            run.join("secret").to_str().unwrap(),
-            "--name",
-            "b",
-            "--work",
-            dir.join("w").to_str().unwrap(),
-        ],
+        &["host", "--connect", &ep, "--secret", run.join("hosts/b.json").to_str().unwrap(), "--work", dir.join("w").to_str().unwrap()],
         &dir.join("agent"),
     );
     let sup_rc = net.wait(sup, Duration::from_secs(120));
@@ -710,7 +699,7 @@ fn a_robot_host_killed_and_started_again_rejoins_and_its_robots_restart_by_their
         return;
     };
     let dir = temp_dir("hosts-rejoin");
-    let ep = format!("tcp/{}:7447", net.addr('a'));
+    let ep = format!("tls/{}:7447", net.addr('a'));
     let sc = scenario(
         &dir,
         &format!(
@@ -725,7 +714,7 @@ fn a_robot_host_killed_and_started_again_rejoins_and_its_robots_restart_by_their
     let work2 = dir.join("b-work-2");
     let again = net.start(
         'b',
-        &["host", "--connect", &ep, "--secret", run.join("secret").to_str().unwrap(), "--name", "b", "--work", work2.to_str().unwrap()],
+        &["host", "--connect", &ep, "--secret", run.join("hosts/b.json").to_str().unwrap(), "--work", work2.to_str().unwrap()],
         &dir.join("agent2"),
     );
     let sup_rc = net.wait(sup, Duration::from_secs(120));

@@ -1,13 +1,14 @@
 //! `swarm host`: the agent of a robot host. It opens a zenoh session (listening on, or
-//! connecting to, the one endpoint it is given, with the run's secret), greets the supervisor
+//! connecting to, the one endpoint it is given, with its own credentials of the run), greets the supervisor
 //! until a run is handed to it, then makes the run's folder and namespace on this host, starts
 //! the relay (which creates the services the robots open), starts, signals and reaps the
 //! robots the supervisor asks for and reports their exits. At the run's end (or when the
 //! supervisor falls silent, or on SIGINT/SIGTERM) it stops its robots, hands their statistics
 //! and logs over, removes the run's shared memory and exits.
 
+use crate::credentials::{self, Credentials};
 use crate::relay::{HostRelay, HostSide};
-use crate::session::{self, ctl_key, report_key, Endpoints};
+use crate::session::{self, ctl_key, report_key, Endpoints, Role, FILE_CHUNK};
 use crate::wire::{self, FromHost, ToHost};
 use anyhow::{anyhow, Context};
 use runtime::child::{ChildArgs, HostArgs};
@@ -20,16 +21,64 @@ use std::time::{Duration, Instant};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
-/// This host's name: `--name`, else the kernel's host name.
-fn host_name(a: &HostArgs) -> anyhow::Result<String> {
-    let name = match &a.name {
-        Some(n) => n.clone(),
-        None => std::fs::read_to_string("/proc/sys/kernel/hostname").map(|s| s.trim().to_string()).unwrap_or_default(),
-    };
-    if name.is_empty() || name.len() > 64 || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
-        return Err(anyhow!("host name {name:?}: give --name NAME (letters, digits, - and _), as in the scenario's [[hosts.remote]]"));
+/// This host's credentials and name: the name they prove, which `--name` (if given) must be.
+fn identity(a: &HostArgs) -> anyhow::Result<(Credentials, String)> {
+    let c = credentials::read(&a.secret).map_err(|e| anyhow!(e))?;
+    if c.name == credentials::SUPERVISOR {
+        return Err(anyhow!("{} are the supervisor's credentials: give this host its own, hosts/<name>.json", a.secret.display()));
     }
-    Ok(name)
+    if let Some(n) = a.name.as_ref().filter(|n| **n != c.name) {
+        return Err(anyhow!("--name {n}, but {} are the credentials of host {}", a.secret.display(), c.name));
+    }
+    let name = c.name.clone();
+    Ok((c, name))
+}
+
+/// A random number of this agent's own.
+fn instance() -> u64 {
+    use std::io::Read;
+    let mut b = [0u8; 8];
+    if std::fs::File::open("/dev/urandom").and_then(|mut f| f.read_exact(&mut b)).is_err() {
+        // the pid and the time are unique enough to tell two agents of one host apart
+        let t = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
+        return t ^ (u64::from(std::process::id()) << 32);
+    }
+    u64::from_le_bytes(b)
+}
+
+/// The address of a `tls/HOST:PORT` or `tcp/HOST:PORT` endpoint.
+fn address(ep: &str) -> Option<&str> {
+    ep.split_once('/').map(|(_, a)| a).filter(|a| a.rsplit_once(':').is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok()))
+}
+
+/// Waits until something listens at `ep`, saying so every few seconds; gives up after `wait_s`
+/// (0: never).
+fn wait_for_listener(name: &str, ep: &str, wait_s: u64) -> anyhow::Result<()> {
+    use std::net::ToSocketAddrs;
+    let addr = address(ep).ok_or_else(|| anyhow!("the endpoint {ep} is not tls/ADDRESS:PORT"))?;
+    let started = Instant::now();
+    let mut said: Option<Instant> = None;
+    loop {
+        let addrs: Vec<std::net::SocketAddr> = addr.to_socket_addrs().map(|a| a.collect()).unwrap_or_default();
+        let why = match addrs.first() {
+            None => format!("{addr} does not resolve"),
+            Some(sa) => match std::net::TcpStream::connect_timeout(sa, Duration::from_secs(2)) {
+                Ok(_) => return Ok(()),
+                Err(e) => e.to_string(),
+            },
+        };
+        if termination_requested() {
+            return Err(anyhow!("interrupted (SIGINT/SIGTERM) while waiting for the supervisor at {ep}"));
+        }
+        if wait_s > 0 && started.elapsed() > Duration::from_secs(wait_s) {
+            return Err(anyhow!("host {name}: nobody listened at {ep} within {wait_s} s ({why})"));
+        }
+        if said.is_none_or(|t| t.elapsed() >= Duration::from_secs(3)) {
+            said = Some(Instant::now());
+            eprintln!("swarm host {name}: nobody listens at {ep} yet ({why}); trying again every second");
+        }
+        std::thread::sleep(Duration::from_millis(1000));
+    }
 }
 
 /// A run this host has joined.
@@ -41,28 +90,42 @@ struct Joined {
     spawner: Spawner,
     relay: Option<HostRelay>,
     procs: Vec<Proc>,
+    /// The request that started each of `procs`.
+    seqs: Vec<u64>,
     robots: Vec<usize>,
     /// The scenario's `[hosts] supervisor_silence_ms`.
     silence: Duration,
 }
 
+/// How long a session to an endpoint where something listens may take to open before the
+/// agent takes it as refused.
+const REFUSED_WITHIN: Duration = Duration::from_secs(5);
+
 /// `swarm host`.
 pub fn agent(a: HostArgs) -> anyhow::Result<()> {
-    let name = host_name(&a)?;
+    let (creds, name) = identity(&a)?;
     let exe = std::env::current_exe().context("cannot find the swarm binary")?;
+    if let Some(ep) = &a.connect {
+        wait_for_listener(&name, ep, a.wait_s)?;
+    }
+    // something listens at the endpoint: a session that does not open now was refused
     let ends = Endpoints {
         listen: a.listen.iter().cloned().collect(),
         connect: a.connect.iter().cloned().collect(),
-        connect_timeout_ms: a.wait_s.saturating_mul(1000),
+        connect_timeout_ms: REFUSED_WITHIN.as_millis() as u64,
     };
-    let config = session::config(&ends, &a.secret).map_err(|e| anyhow!(e))?;
-    let sess = session::open(config).map_err(|e| match &a.connect {
-        Some(ep) => {
+    let sess = session::open_as(&ends, &creds, Role::Host).map_err(|e| match &a.connect {
+        Some(ep) if !e.contains("is not TLS") && !e.contains("is not plain TCP") => {
             tracing::debug!("zenoh: {e}");
-            anyhow!("host {name}: the supervisor at {ep} did not answer within {} s (or refused this host's secret)", a.wait_s)
+            anyhow!(
+                "host {name}: the supervisor at {ep} refused this host: its credentials {} are not of the run there \
+                 (another run's, or its certificate is not of the run's authority)",
+                a.secret.display()
+            )
         }
-        None => anyhow!("host {name}: {e}"),
+        _ => anyhow!("host {name}: {e}"),
     })?;
+    let me = instance();
     let ctl = sess.declare_subscriber(ctl_key(&name)).wait().map_err(|e| anyhow!("cannot subscribe to the supervisor: {e}"))?;
     let report = |m: &FromHost| {
         if let Err(e) = sess.put(report_key(&name), wire::encode(m)).congestion_control(CongestionControl::Block).wait() {
@@ -88,7 +151,7 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
         }
         if last_hello.is_none_or(|t| t.elapsed() >= Duration::from_millis(200)) {
             last_hello = Some(Instant::now());
-            report(&FromHost::Hello { pid: std::process::id(), joined: joined.is_some() });
+            report(&FromHost::Hello { instance: me, pid: std::process::id(), joined: joined.is_some() });
         }
         match joined.as_mut() {
             None if a.wait_s > 0 && started.elapsed() > Duration::from_secs(a.wait_s) => {
@@ -100,7 +163,7 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
             Some(j) => {
                 for (k, st) in reap(&mut j.procs) {
                     let p = &j.procs[k];
-                    report(&FromHost::Exited { id: p.id, pid: p.child.id(), status: st.into_raw() });
+                    report(&FromHost::Exited { seq: j.seqs[k], id: p.id, pid: p.child.id(), status: st.into_raw() });
                 }
             }
             None => {}
@@ -110,15 +173,29 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
             Ok(None) => continue,
             Err(e) => break Err(anyhow!("the zenoh session ended: {e}")),
         };
-        let m = match wire::decode::<ToHost>(&sample.payload().to_bytes()) {
+        let bytes = sample.payload().to_bytes();
+        let (to, m) = match wire::decode::<(u64, ToHost)>(&bytes) {
             Ok(m) => m,
             Err(e) => {
+                if let Some(v) = wire::protocol_of(&bytes).filter(|&v| v != wire::PROTOCOL) {
+                    break Err(anyhow!(
+                        "the supervisor speaks protocol {v}, this agent protocol {} (a swarm binary of another version)",
+                        wire::PROTOCOL
+                    ));
+                }
                 tracing::warn!("host: {e}");
                 continue;
             }
         };
+        // what the supervisor says to another agent of this name is not for this one
+        if to != me {
+            continue;
+        }
         heard = Instant::now();
         match m {
+            ToHost::Duplicate { of_pid } => {
+                break Err(anyhow!("another agent named {name} (pid {of_pid}) is in the run already; this one leaves"));
+            }
             ToHost::Alive => {}
             ToHost::Join { run, tag, prefix, scenario, robots, batch_deadline_ms } => match &joined {
                 Some(j) if j.run == run => report(&FromHost::Ready),
@@ -154,6 +231,7 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
                     Ok(p) => {
                         report(&FromHost::Spawned { seq, pid: Some(p.child.id()), why: None });
                         j.procs.push(p);
+                        j.seqs.push(seq);
                     }
                     Err(e) => report(&FromHost::Spawned { seq, pid: None, why: Some(e.to_string()) }),
                 }
@@ -226,7 +304,7 @@ fn join(
     let relay = HostRelay::start(sess, side).map_err(|e| anyhow!(e))?;
     let spawner = Spawner { exe: exe.to_path_buf(), dir: dir.clone(), base: ChildArgs::new(dir.path(), tag, prefix), hosts: None };
     let silence = s.hosts.as_ref().map_or(Duration::from_secs(5), |h| h.supervisor_silence());
-    Ok(Joined { host: name.into(), run, dir, ns, spawner, relay: Some(relay), procs: vec![], robots, silence })
+    Ok(Joined { host: name.into(), run, dir, ns, spawner, relay: Some(relay), procs: vec![], seqs: vec![], robots, silence })
 }
 
 /// Leaves a run: every robot stopped (SIGTERM, SIGKILL 2 s later) and its exit reported, the
@@ -237,7 +315,7 @@ fn leave(mut j: Joined, report: &dyn Fn(&FromHost)) {
     for k in live {
         let p = &j.procs[k];
         if let Some(st) = p.status {
-            report(&FromHost::Exited { id: p.id, pid: p.child.id(), status: st.into_raw() });
+            report(&FromHost::Exited { seq: j.seqs[k], id: p.id, pid: p.child.id(), status: st.into_raw() });
         }
     }
     if let Some(r) = j.relay.take() {
@@ -253,13 +331,27 @@ fn leave(mut j: Joined, report: &dyn Fn(&FromHost)) {
     logs.dedup();
     files.extend(logs);
     let host_stats = format!("relay-{}-stats.json", j.host);
+    let hand_over = |name: &str, bytes: Vec<u8>| {
+        // in parts, each one message of its own (a file at most as large as the supervisor takes)
+        let bytes = &bytes[..bytes.len().min(crate::supervisor::MAX_FILE)];
+        // an empty file is one empty part
+        let mut at = 0;
+        loop {
+            let part = &bytes[at..bytes.len().min(at + FILE_CHUNK)];
+            report(&FromHost::File { name: name.to_string(), at: at as u64, bytes: part.to_vec() });
+            at += part.len();
+            if at >= bytes.len() {
+                break;
+            }
+        }
+    };
     for f in files {
         if let Ok(bytes) = std::fs::read(j.dir.path().join(&f)) {
-            report(&FromHost::File { name: f, bytes });
+            hand_over(&f, bytes);
         }
     }
     if let Ok(bytes) = std::fs::read(j.dir.path().join("relay-stats.json")) {
-        report(&FromHost::File { name: host_stats, bytes });
+        hand_over(&host_stats, bytes);
     }
     drop(j.spawner);
     if let Err(alive) = j.ns.remove_all() {

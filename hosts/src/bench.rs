@@ -5,7 +5,8 @@
 //! one host and with the followers on another, at B = 1 and B = 32; the tick of 200 robots on 1,
 //! 2 and 4 hosts; bytes and messages per second each way, the relays' CPU per tick.
 
-use crate::session::{self, Endpoints};
+use crate::credentials::{self, Link, SUPERVISOR};
+use crate::session::{self, Endpoints, Role};
 use anyhow::{anyhow, Context};
 use runtime::rundir::{Percentiles, Summary};
 use runtime::supervisor::remote::HostsBench;
@@ -141,10 +142,12 @@ fn sizes(s: &str) -> anyhow::Result<(usize, usize)> {
 /// prints the percentiles as JSON.
 fn ping(ep: &str, secret: &Path, rounds: usize, sz: &str) -> anyhow::Result<()> {
     let (out, _) = sizes(sz)?;
-    let s = session::open(session::config(&Endpoints { listen: vec![ep.into()], ..Default::default() }, secret).map_err(|e| anyhow!(e))?)
-        .map_err(|e| anyhow!(e))?;
-    let publisher = session::tick_publisher(&s, "swarm/bench/ping".into()).map_err(|e| anyhow!(e))?;
-    let sub = s.declare_subscriber("swarm/bench/pong").wait().map_err(|e| anyhow!("{e}"))?;
+    let creds = credentials::read(&credentials::file_of(secret, SUPERVISOR)).map_err(|e| anyhow!(e))?;
+    let s =
+        session::open_as(&Endpoints { listen: vec![ep.into()], ..Default::default() }, &creds, Role::Supervisor).map_err(|e| anyhow!(e))?;
+    // the keys a run's state and a robot host's batches go on, under the run's access control
+    let publisher = session::tick_publisher(&s, session::STATE_KEY.into()).map_err(|e| anyhow!(e))?;
+    let sub = s.declare_subscriber(session::cmd_key(PONG)).wait().map_err(|e| anyhow!("{e}"))?;
     // the pong side is up once it answers
     let until = Instant::now() + Duration::from_secs(30);
     loop {
@@ -178,13 +181,11 @@ fn ping(ep: &str, secret: &Path, rounds: usize, sz: &str) -> anyhow::Result<()> 
 /// The pong side: answers each ping with BACK bytes until an empty one.
 fn pong(ep: &str, secret: &Path, sz: &str) -> anyhow::Result<()> {
     let (_, back) = sizes(sz)?;
-    let s = session::open(
-        session::config(&Endpoints { connect: vec![ep.into()], connect_timeout_ms: 30_000, ..Default::default() }, secret)
-            .map_err(|e| anyhow!(e))?,
-    )
-    .map_err(|e| anyhow!(e))?;
-    let publisher = session::tick_publisher(&s, "swarm/bench/pong".into()).map_err(|e| anyhow!(e))?;
-    let sub = s.declare_subscriber("swarm/bench/ping").wait().map_err(|e| anyhow!("{e}"))?;
+    let creds = credentials::read(&credentials::file_of(secret, PONG)).map_err(|e| anyhow!(e))?;
+    let ends = Endpoints { connect: vec![ep.into()], connect_timeout_ms: 30_000, ..Default::default() };
+    let s = session::open_as(&ends, &creds, Role::Host).map_err(|e| anyhow!(e))?;
+    let publisher = session::tick_publisher(&s, session::cmd_key(PONG)).map_err(|e| anyhow!(e))?;
+    let sub = s.declare_subscriber(session::STATE_KEY).wait().map_err(|e| anyhow!("{e}"))?;
     let reply = vec![2u8; back];
     loop {
         let Some(m) = sub.recv_timeout(Duration::from_secs(60)).map_err(|e| anyhow!("{e}"))? else {
@@ -198,6 +199,9 @@ fn pong(ep: &str, secret: &Path, sz: &str) -> anyhow::Result<()> {
     let _ = s.close().wait();
     Ok(())
 }
+
+/// The robot host of the raw round trip.
+const PONG: &str = "pong";
 
 /// The bytes of a state and of a command batch of `remote` robots at `arenas` arenas.
 fn message_sizes(robots: usize, remote: usize, arenas: usize) -> (usize, usize) {
@@ -231,7 +235,7 @@ fn host_name(k: usize) -> String {
 fn tick_run(em: &mut Emulated, exe: &Path, dir: &Path, c: Config, ticks: usize) -> anyhow::Result<Measured> {
     let name = format!("r{}-h{}-b{}{}", c.followers + 1, c.hosts, c.arenas, if em.low_latency { "-ll" } else { "" });
     let run = dir.join(&name);
-    // a round before this one left its folder, and its secret would be taken for this run's
+    // a round before this one left its folder, and its credentials would be taken for this run's
     let _ = std::fs::remove_dir_all(&run);
     let port = 7447;
     let episodes = ticks.div_ceil(100).max(1);
@@ -240,7 +244,7 @@ fn tick_run(em: &mut Emulated, exe: &Path, dir: &Path, c: Config, ticks: usize) 
         c.followers, c.arenas
     );
     if c.hosts > 1 {
-        let listen: Vec<String> = (1..c.hosts).map(|k| format!("\"tcp/{}:{port}\"", world_addr(k))).collect();
+        let listen: Vec<String> = (1..c.hosts).map(|k| format!("\"tls/{}:{port}\"", world_addr(k))).collect();
         text += &format!("[hosts]\nlisten = [{}]\n", listen.join(", "));
         for k in 1..c.hosts {
             text += &format!("[[hosts.remote]]\nname = \"{}\"\ncount = {}\n", host_name(k), c.per_host);
@@ -253,17 +257,17 @@ fn tick_run(em: &mut Emulated, exe: &Path, dir: &Path, c: Config, ticks: usize) 
     let mut agents = vec![];
     if c.hosts > 1 {
         let until = Instant::now() + Duration::from_secs(30);
-        while !run.join("secret").exists() {
+        while !credentials::file_of(&run.join("hosts"), &host_name(c.hosts - 1)).exists() {
             if Instant::now() > until {
-                return Err(anyhow!("the supervisor wrote no secret"));
+                return Err(anyhow!("the supervisor wrote no credentials"));
             }
             std::thread::sleep(Duration::from_millis(20));
         }
         for k in 1..c.hosts {
             let work = dir.join(format!("{name}-work-{}", host_name(k)));
-            let ep = format!("tcp/{}:{port}", world_addr(k));
-            let secret = run.join("secret");
-            let args: Vec<String> = ["host", "--connect", &ep, "--secret", &secret.to_string_lossy(), "--name", &host_name(k)]
+            let ep = format!("tls/{}:{port}", world_addr(k));
+            let secret = credentials::file_of(&run.join("hosts"), &host_name(k));
+            let args: Vec<String> = ["host", "--connect", &ep, "--secret", &secret.to_string_lossy()]
                 .iter()
                 .map(|s| s.to_string())
                 .chain(["--work".to_string(), work.to_string_lossy().to_string()])
@@ -291,9 +295,11 @@ fn tick_run(em: &mut Emulated, exe: &Path, dir: &Path, c: Config, ticks: usize) 
 }
 
 fn raw(em: &mut Emulated, exe: &Path, dir: &Path, rounds: usize, out: usize, back: usize) -> anyhow::Result<Percentiles> {
-    let secret = dir.join("secret");
-    std::fs::write(&secret, "swarm:bench0123456789\n")?;
-    let ep = format!("tcp/{}:7550", world_addr(1));
+    let secret = dir.join("raw-credentials");
+    let (sup, hosts) =
+        credentials::make("bench", &[credentials::HostSpec { name: PONG.into(), listens: false }], Link::Tls).map_err(|e| anyhow!(e))?;
+    credentials::write_all(&secret, &sup, &hosts).map_err(|e| anyhow!(e))?;
+    let ep = format!("tls/{}:7550", world_addr(1));
     let sz = format!("{out}:{back}");
     let s = secret.to_string_lossy().to_string();
     let log = dir.join(format!("ping-{out}.log"));

@@ -11,6 +11,7 @@
 
 pub mod agent;
 pub mod bench;
+pub mod credentials;
 pub mod relay;
 pub mod session;
 pub mod supervisor;
@@ -28,6 +29,10 @@ impl HostsPlugin for Zenoh {
 
     fn agent(&self, args: runtime::child::HostArgs) -> Result<(), anyhow::Error> {
         agent::agent(args)
+    }
+
+    fn credentials(&self, scenario: &runtime::scenario::Scenario, out: &std::path::Path) -> Result<(), anyhow::Error> {
+        supervisor::make_credentials(scenario, out).map_err(anyhow::Error::msg)
     }
 
     fn bench(&self, args: runtime::supervisor::remote::HostsBench) -> Result<(), anyhow::Error> {

@@ -1,7 +1,10 @@
 //! The zenoh session of a host: peer mode, no multicast or gossip scouting (only the endpoints
-//! given), user/password authentication with the run's secret (zenoh's `transport/auth/usrpwd`),
-//! and the key expressions of a run.
+//! given), TLS with the run's own certificates on both ends of every link (or plain TCP when the
+//! scenario asks for it), each host's own name and password (zenoh's `transport/auth/usrpwd`),
+//! access control by the name a peer proved, a bound on every message; and the key
+//! expressions of a run.
 
+use crate::credentials::{Credentials, DictionaryFile, Link, SUPERVISOR};
 use std::path::Path;
 use zenoh::Wait;
 
@@ -26,17 +29,17 @@ pub fn report_key(host: &str) -> String {
 /// Every host's report key.
 pub const REPORT_KEYS: &str = "swarm/report/*";
 
-/// The user and password of a secret file (`USER:PASSWORD` on its first line).
-pub fn read_secret(path: &Path) -> Result<(String, String), String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read the secret {}: {e}", path.display()))?;
-    let line = text.lines().next().unwrap_or("").trim();
-    match line.split_once(':') {
-        Some((u, p)) if !u.is_empty() && !p.is_empty() && !p.contains(':') => Ok((u.to_string(), p.to_string())),
-        _ => Err(format!("the secret {} is not of the form USER:PASSWORD", path.display())),
-    }
-}
+/// The most bytes one message between hosts may have (zenoh's reassembly of a fragmented
+/// message stops there): a state or a command batch of the largest run, a report.
+pub const MAX_MESSAGE: usize = 8 << 20;
 
-/// A session's endpoints and credentials.
+/// The most bytes one report of a host may have (a file goes in chunks of [`FILE_CHUNK`]).
+pub const MAX_REPORT: usize = 1 << 20;
+
+/// The bytes of a file a host hands over per message.
+pub const FILE_CHUNK: usize = 256 << 10;
+
+/// A session's endpoints.
 #[derive(Debug, Clone, Default)]
 pub struct Endpoints {
     /// Bound, and nothing else.
@@ -47,15 +50,71 @@ pub struct Endpoints {
     pub connect_timeout_ms: u64,
 }
 
-/// The zenoh configuration: peer mode, the endpoints, no scouting, the secret (`secret` as
-/// the user/password this session opens with, and as the dictionary it accepts others with).
-pub fn config(ends: &Endpoints, secret: &Path) -> Result<zenoh::Config, String> {
-    let (user, password) = read_secret(secret)?;
-    fn json<T: serde::Serialize + ?Sized>(v: &T) -> String {
-        serde_json::to_string(v).unwrap_or_default()
+/// Who a session is in the run, for its access control.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The supervisor: it lets each robot host publish only its own reports and command
+    /// batches, and subscribe only to the state and its own control messages.
+    Supervisor,
+    /// A robot host: it takes messages from the supervisor only.
+    Host,
+}
+
+fn json<T: serde::Serialize + ?Sized>(v: &T) -> String {
+    serde_json::to_string(v).unwrap_or_default()
+}
+
+/// The access control of a session (zenoh's `access_control`): everything denied but what its
+/// role allows, each peer known by the name it proved (the common name of its certificate over
+/// TLS, its user name over plain TCP).
+pub fn access_control(c: &Credentials, role: Role) -> serde_json::Value {
+    use serde_json::json;
+    let subject = |name: &str| match (c.link, role) {
+        (Link::Tls, _) => json!({ "id": name, "cert_common_names": [name] }),
+        (Link::Tcp, Role::Supervisor) => json!({ "id": name, "usernames": [name] }),
+        // over plain TCP a robot host only connects (the supervisor proves nothing to the one
+        // who opens the link): its one peer is whoever answers at the endpoint it dialled
+        (Link::Tcp, Role::Host) => json!({ "id": name, "link_protocols": ["tcp"] }),
+    };
+    let rule = |id: String, messages: &[&str], flow: &str, keys: Vec<String>| json!({ "id": id, "messages": messages, "flows": [flow], "key_exprs": keys, "permission": "allow" });
+    let (mut rules, mut subjects, mut policies) = (vec![], vec![], vec![]);
+    // what goes out to a peer this session lets in is this session's own, whatever its key
+    rules.push(rule("out".into(), &["put", "declare_subscriber"], "egress", vec!["swarm/**".into()]));
+    match role {
+        Role::Supervisor => {
+            for h in c.hosts() {
+                rules.push(rule(format!("{h}-puts"), &["put"], "ingress", vec![report_key(h), cmd_key(h)]));
+                rules.push(rule(format!("{h}-subscribes"), &["declare_subscriber"], "ingress", vec![STATE_KEY.into(), ctl_key(h)]));
+                subjects.push(subject(h));
+                policies.push(json!({ "rules": ["out", format!("{h}-puts"), format!("{h}-subscribes")], "subjects": [h] }));
+            }
+        }
+        Role::Host => {
+            rules.push(rule("supervisor-puts".into(), &["put"], "ingress", vec![STATE_KEY.into(), ctl_key(&c.name)]));
+            rules.push(rule("supervisor-subscribes".into(), &["declare_subscriber"], "ingress", vec!["swarm/**".into()]));
+            subjects.push(subject(SUPERVISOR));
+            policies.push(json!({ "rules": ["out", "supervisor-puts", "supervisor-subscribes"], "subjects": [SUPERVISOR] }));
+        }
     }
-    let mut c = zenoh::Config::default();
-    let mut set = |key: &str, value: String| c.insert_json5(key, &value).map_err(|e| format!("zenoh configuration {key} = {value}: {e}"));
+    json!({ "enabled": true, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies })
+}
+
+/// The zenoh configuration of a session: peer mode, the endpoints, no scouting; the name and
+/// password of `c` (and the dictionary of those it lets in, `dictionary`); over TLS the run's
+/// authority, this session's certificate and key, on both ends of every link; the access
+/// control of `role`; a bound on every message.
+pub fn config(ends: &Endpoints, c: &Credentials, dictionary: &Path, role: Role) -> Result<zenoh::Config, String> {
+    let scheme = c.link.scheme();
+    for e in ends.listen.iter().chain(&ends.connect) {
+        if !e.starts_with(&format!("{scheme}/")) {
+            return Err(match c.link {
+                Link::Tls => format!("the endpoint {e} is not TLS: the run's hosts speak TLS (tls/ADDRESS:PORT)"),
+                Link::Tcp => format!("the endpoint {e} is not plain TCP: the run's hosts speak plain TCP (tcp/ADDRESS:PORT)"),
+            });
+        }
+    }
+    let mut cfg = zenoh::Config::default();
+    let mut set = |key: &str, value: String| cfg.insert_json5(key, &value).map_err(|e| format!("zenoh configuration {key}: {e}"));
     set("mode", json("peer"))?;
     set("listen/endpoints", json(&ends.listen))?;
     set("connect/endpoints", json(&ends.connect))?;
@@ -63,10 +122,32 @@ pub fn config(ends: &Endpoints, secret: &Path) -> Result<zenoh::Config, String> 
     set("connect/exit_on_failure", "true".into())?;
     set("scouting/multicast/enabled", "false".into())?;
     set("scouting/gossip/enabled", "false".into())?;
-    set("transport/auth/usrpwd/user", json(&user))?;
-    set("transport/auth/usrpwd/password", json(&password))?;
-    let dict = secret.to_str().ok_or_else(|| format!("the secret's path {} is not UTF-8", secret.display()))?;
+    set("transport/auth/usrpwd/user", json(&c.name))?;
+    set("transport/auth/usrpwd/password", json(&c.password))?;
+    let dict = dictionary.to_str().ok_or_else(|| format!("the dictionary's path {} is not UTF-8", dictionary.display()))?;
     set("transport/auth/usrpwd/dictionary_file", json(dict))?;
+    if let Some(t) = &c.tls {
+        set("transport/link/tls/root_ca_certificate_base64", json(&Credentials::base64(&t.ca)))?;
+        set("transport/link/tls/listen_certificate_base64", json(&Credentials::base64(&t.certificate)))?;
+        set("transport/link/tls/listen_private_key_base64", json(&Credentials::base64(&t.key)))?;
+        set("transport/link/tls/connect_certificate_base64", json(&Credentials::base64(&t.certificate)))?;
+        set("transport/link/tls/connect_private_key_base64", json(&Credentials::base64(&t.key)))?;
+        set("transport/link/tls/enable_mtls", "true".into())?;
+        // a peer is who its certificate of the run's authority names, at whatever address
+        set("transport/link/tls/verify_name_on_connect", "false".into())?;
+    }
+    set("access_control", access_control(c, role).to_string())?;
+    set("transport/link/rx/max_message_size", MAX_MESSAGE.to_string())?;
+    if role == Role::Supervisor {
+        let filter = serde_json::json!([{
+            "id": "reports",
+            "messages": ["put"],
+            "flows": ["ingress"],
+            "key_exprs": [REPORT_KEYS],
+            "size_limit": MAX_REPORT,
+        }]);
+        set("low_pass_filter", filter.to_string())?;
+    }
     // zenoh's low-latency transport (no QoS queues, no fragmentation: every message must fit
     // one 64 KiB batch), when every host of the run asks for it
     if low_latency() {
@@ -75,7 +156,15 @@ pub fn config(ends: &Endpoints, secret: &Path) -> Result<zenoh::Config, String> 
     }
     // zenoh's own tracing and admin space stay out of the run
     set("adminspace/enabled", "false".into())?;
-    Ok(c)
+    Ok(cfg)
+}
+
+/// Opens the session of `c` in `role` at `ends`: its dictionary is written for zenoh to read
+/// at opening and removed after.
+pub fn open_as(ends: &Endpoints, c: &Credentials, role: Role) -> Result<zenoh::Session, String> {
+    let dict = DictionaryFile::new(c)?;
+    let cfg = config(ends, c, dict.path(), role)?;
+    open(cfg)
 }
 
 /// True when this process asks for zenoh's low-latency transport (`SWARM_ZENOH_LOWLATENCY=1`).
@@ -129,20 +218,21 @@ mod tests {
     }
 
     #[test]
-    fn a_secret_is_user_and_password() {
-        let dir = std::env::temp_dir().join(format!("swarm-secret-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let f = dir.join("secret");
-        std::fs::write(&f, "swarm:abc123\n").unwrap();
-        assert_eq!(read_secret(&f).unwrap(), ("swarm".into(), "abc123".into()));
-        std::fs::write(&f, "nocolon\n").unwrap();
-        assert!(read_secret(&f).unwrap_err().contains("USER:PASSWORD"));
-        assert!(read_secret(&dir.join("none")).unwrap_err().contains("cannot read"));
-        std::fs::write(&f, "swarm:abc\n").unwrap();
-        let ends = Endpoints { listen: vec!["tcp/127.0.0.1:7447".into()], connect: vec![], connect_timeout_ms: 1000 };
-        let c = config(&ends, &f).unwrap();
-        assert_eq!(c.get_json("listen/endpoints").unwrap().replace(' ', ""), r#"["tcp/127.0.0.1:7447"]"#);
+    fn a_session_takes_its_credentials_and_refuses_an_endpoint_of_another_transport() {
+        use crate::credentials::{make, HostSpec};
+        let (sup, hosts) = make("r", &[HostSpec { name: "b".into(), listens: false }], Link::Tls).unwrap();
+        let ends = Endpoints { listen: vec!["tls/127.0.0.1:7447".into()], connect: vec![], connect_timeout_ms: 1000 };
+        let c = config(&ends, &sup, Path::new("/nonexistent"), Role::Supervisor).unwrap();
+        assert_eq!(c.get_json("listen/endpoints").unwrap().replace(' ', ""), r#"["tls/127.0.0.1:7447"]"#);
         assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
-        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(c.get_json("transport/link/tls/enable_mtls").unwrap(), "true");
+        assert_eq!(c.get_json("access_control/default_permission").unwrap(), "\"deny\"");
+        let tcp = Endpoints { connect: vec!["tcp/127.0.0.1:7447".into()], ..Default::default() };
+        let e = config(&tcp, &hosts[0], Path::new("/nonexistent"), Role::Host).unwrap_err();
+        assert!(e.contains("not TLS"), "{e}");
+        // the supervisor lets b publish its own keys only
+        let acl = access_control(&sup, Role::Supervisor).to_string();
+        assert!(acl.contains(r#""key_exprs":["swarm/report/b","swarm/cmd/b"]"#), "{acl}");
+        assert!(acl.contains(r#""cert_common_names":["b"]"#), "{acl}");
     }
 }

@@ -1,9 +1,17 @@
 //! The supervisor's side of the hosts: one zenoh session bound to what `[hosts]` names, the
 //! agents joined and handed the run, robots started and signalled through them, their exits as
 //! the agents report them, the world host's relay, and at the end the robots' files.
+//!
+//! Nothing a host says can grow what the supervisor holds without bound or reach beyond that
+//! host: a report names its host by its key, which only that host may publish on (the
+//! session's access control); answers are taken only to requests the supervisor made; files
+//! only of the host's own robots and relay, each under [`MAX_FILE`]; a second agent of a name
+//! already in the run is told to leave. Every message to a host goes through that host's own
+//! queue ([`Outbox`]), so that one host that stops reading holds up no other.
 
+use crate::credentials::{self, Credentials, HostSpec, Link, SUPERVISOR};
 use crate::relay::{RelayStats, WorldRelay, WorldSide};
-use crate::session::{self, ctl_key, Endpoints, REPORT_KEYS};
+use crate::session::{self, ctl_key, Endpoints, Role, REPORT_KEYS};
 use crate::wire::{self, FromHost, ToHost};
 use runtime::child::ChildArgs;
 use runtime::rundir::RunDir;
@@ -17,38 +25,156 @@ use std::time::{Duration, Instant};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
-/// Files a host handed over: (name in the run folder, contents).
-type Files = Vec<(String, Vec<u8>)>;
+/// The most bytes of one file a host may hand over.
+pub const MAX_FILE: usize = 16 << 20;
+
+/// The most bytes of files one host may hand over in all.
+pub const MAX_FILES: usize = 64 << 20;
+
+/// The most news kept between two reads of them.
+const MAX_NEWS: usize = 256;
+
+/// How long an agent's greetings may stop before another of its name takes its place.
+const TAKE_OVER: Duration = Duration::from_millis(1000);
+
+/// How long a second agent of a name greets beside the first before it is told to leave.
+const DUPLICATE: Duration = Duration::from_millis(2000);
+
+/// The agent the supervisor speaks with for a host.
+#[derive(Debug, Clone, Copy)]
+struct Agent {
+    instance: u64,
+    pid: u32,
+    last_hello: Instant,
+}
 
 /// One robot host as the supervisor knows it.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct HostState {
     name: String,
     last_heard: Option<Instant>,
-    agent_pid: u32,
+    agent: Option<Agent>,
+    /// Another agent of the same name that greets: since when, and told to leave already.
+    rival: Option<(Agent, Instant, bool)>,
     ready: Option<Result<(), String>>,
+    /// Spawn requests sent and not answered yet.
+    pending: Vec<u64>,
     spawned: HashMap<u64, Result<u32, String>>,
-    exits: HashMap<u32, i32>,
-    files: Files,
+    /// How the robots started there ended, by the number of the request that started them.
+    exits: HashMap<u64, i32>,
+    /// The files it may hand over (the statistics and logs of its robots, its relay's
+    /// statistics) and what came of each (none: nothing yet).
+    owned: HashMap<String, Option<Vec<u8>>>,
+    /// Bytes of files taken from it.
+    file_bytes: usize,
     bye: bool,
     lost: bool,
+    /// Why it cannot take part (another protocol).
+    broken: Option<String>,
     /// What it is sent to join the run (again, when a new agent comes up in its place).
     join: Option<ToHost>,
-    /// The pids of the robots started there.
-    pids: Vec<u32>,
+    /// The requests that started robots there.
+    started: Vec<u64>,
+}
+
+impl HostState {
+    fn new(name: String, owned: Vec<String>) -> Self {
+        Self {
+            name,
+            last_heard: None,
+            agent: None,
+            rival: None,
+            ready: None,
+            pending: vec![],
+            spawned: HashMap::new(),
+            exits: HashMap::new(),
+            owned: owned.into_iter().map(|f| (f, None)).collect(),
+            file_bytes: 0,
+            bye: false,
+            lost: false,
+            broken: None,
+            join: None,
+            started: vec![],
+        }
+    }
 }
 
 #[derive(Debug, Default)]
 struct Shared {
     hosts: Vec<HostState>,
     news: Vec<String>,
+    /// Messages for the agents, taken by [`on_report`]'s caller to its outboxes.
+    replies: Vec<(usize, u64, ToHost)>,
 }
+
+impl Shared {
+    fn news(&mut self, text: String) {
+        if self.news.len() < MAX_NEWS {
+            self.news.push(text);
+        }
+    }
+}
+
+/// The files robot host `robots` may hand over: its robots' statistics and logs, its relay's.
+fn owned_files(host: &str, robots: &[usize], leaders: usize) -> Vec<String> {
+    let mut f = vec![format!("relay-{host}-stats.json")];
+    for &r in robots {
+        f.push(format!("robot{r}-stats.json"));
+        f.push(format!("logs/{}{r}.log", if r < leaders { "leader" } else { "follower" }));
+    }
+    f
+}
+
+/// One host's queue of messages: a thread of its own puts them, so that a host whose link is
+/// congested holds up only its own messages; when its queue is full, what does not fit is
+/// dropped (the host is then lost, and a lost host needs no more words).
+struct Outbox {
+    tx: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Outbox {
+    fn new(session: &zenoh::Session, host: &str) -> Result<Self, String> {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(64);
+        let (session, key, name) = (session.clone(), ctl_key(host), host.to_string());
+        let thread = std::thread::Builder::new()
+            .name(format!("hosts-to-{host}"))
+            .spawn(move || {
+                for m in rx {
+                    if let Err(e) = session.put(key.clone(), m).congestion_control(CongestionControl::Block).wait() {
+                        tracing::warn!("hosts: cannot send to {name}: {e}");
+                    }
+                }
+            })
+            .map_err(|e| format!("cannot start the queue of host {host}: {e}"))?;
+        Ok(Self { tx: Some(tx), thread: Some(thread) })
+    }
+
+    fn send(&self, to: u64, m: &ToHost) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.try_send(wire::encode(&(to, m)));
+        }
+    }
+}
+
+impl Drop for Outbox {
+    fn drop(&mut self) {
+        self.tx = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// Every host's outbox, in the order of `[[hosts.remote]]`.
+type Outboxes = Arc<Vec<Outbox>>;
 
 type Board = Arc<(Mutex<Shared>, Condvar)>;
 
 /// The robot hosts of a run.
 pub struct RemoteHosts {
     session: zenoh::Session,
+    outboxes: Outboxes,
     board: Board,
     run: RemoteRun,
     seq: Mutex<u64>,
@@ -58,10 +184,76 @@ pub struct RemoteHosts {
     _reports: zenoh::pubsub::Subscriber<()>,
 }
 
-fn send(session: &zenoh::Session, host: &str, m: &ToHost) {
-    if let Err(e) = session.put(ctl_key(host), wire::encode(m)).congestion_control(CongestionControl::Block).wait() {
-        tracing::warn!("hosts: cannot send to {host}: {e}");
+/// Sends `m` to the agent host `k` speaks with (nothing before it has one).
+fn send(board: &Board, outboxes: &Outboxes, k: usize, m: &ToHost) {
+    let to = board.0.lock().ok().and_then(|s| s.hosts.get(k).and_then(|h| h.agent.map(|a| a.instance)));
+    if let (Some(to), Some(o)) = (to, outboxes.get(k)) {
+        o.send(to, m);
     }
+}
+
+/// The messages [`on_report`] left for the agents, sent.
+fn flush_replies(board: &Board, outboxes: &Outboxes) {
+    let replies = board.0.lock().map_or(vec![], |mut s| std::mem::take(&mut s.replies));
+    for (k, to, m) in replies {
+        if let Some(o) = outboxes.get(k) {
+            o.send(to, &m);
+        }
+    }
+}
+
+/// The credentials of the run: made ahead (`[hosts] credentials`, checked against the
+/// scenario's hosts) or made now into the run folder's `hosts/`.
+fn credentials(run: &RemoteRun) -> Result<(Credentials, std::path::PathBuf), String> {
+    let h = run.scenario.hosts.clone().unwrap_or_default();
+    let names: Vec<&str> = h.remote.iter().map(|r| r.name.as_str()).collect();
+    let link = Link::of(h.transport);
+    match &run.credentials {
+        Some(dir) => {
+            let c = credentials::read(&credentials::file_of(dir, SUPERVISOR))?;
+            let mut have = c.hosts();
+            have.sort_unstable();
+            let mut want = names.clone();
+            want.sort_unstable();
+            if c.name != SUPERVISOR || have != want {
+                return Err(format!(
+                    "the credentials in {} are for the hosts {have:?}, the scenario names {want:?}: make them again with `swarm credentials`",
+                    dir.display()
+                ));
+            }
+            if c.link != link {
+                return Err(format!(
+                    "the credentials in {} are for {}, the scenario's hosts.transport is {}",
+                    dir.display(),
+                    c.link.scheme(),
+                    link.scheme()
+                ));
+            }
+            Ok((c, dir.clone()))
+        }
+        None => {
+            let specs: Vec<HostSpec> = h.remote.iter().map(|r| HostSpec { name: r.name.clone(), listens: r.endpoint.is_some() }).collect();
+            let run_name = run.dir.name().unwrap_or_else(|| run.tag.clone());
+            let (sup, hosts) = credentials::make(&run_name, &specs, link)?;
+            let dir = run.dir.credentials();
+            credentials::write_all(&dir, &sup, &hosts)?;
+            Ok((sup, dir))
+        }
+    }
+}
+
+/// `swarm credentials`: the credentials of the scenario's hosts, made into `out`.
+pub fn make_credentials(scenario: &runtime::scenario::Scenario, out: &std::path::Path) -> Result<(), String> {
+    let h = scenario.hosts.clone().unwrap_or_default();
+    let specs: Vec<HostSpec> = h.remote.iter().map(|r| HostSpec { name: r.name.clone(), listens: r.endpoint.is_some() }).collect();
+    let set = out.file_name().map_or_else(|| "credentials".into(), |n| n.to_string_lossy().to_string());
+    let (sup, hosts) = credentials::make(&set, &specs, Link::of(h.transport))?;
+    credentials::write_all(out, &sup, &hosts)?;
+    for c in &hosts {
+        eprintln!("host {}: swarm host --secret {} ...", c.name, credentials::file_of(out, &c.name).display());
+    }
+    eprintln!("the scenario's [hosts] credentials = {:?}", out.display().to_string());
+    Ok(())
 }
 
 /// Waits on the board until `done` says so or `timeout` passes; what `done` returned last.
@@ -82,9 +274,9 @@ fn wait_on<T>(board: &Board, timeout: Duration, mut done: impl FnMut(&mut Shared
     }
 }
 
-/// Connects the run's hosts: binds the scenario's `listen` endpoints, connects to the hosts
-/// that listen, waits for every agent's greeting, hands each the run and waits until its
-/// services exist.
+/// Connects the run's hosts: makes (or takes) their credentials, binds the scenario's
+/// `listen` endpoints, connects to the hosts that listen, waits for every agent's greeting,
+/// hands each the run and waits until its services exist.
 pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
     let hosts_params = run.scenario.hosts.clone().unwrap_or_default();
     let names: Vec<String> = hosts_params.remote.iter().map(|h| h.name.clone()).collect();
@@ -97,40 +289,58 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         let poses = run.placement.len() * run.scenario.run.arenas.clamp(1, runtime::msg::MAX_ARENAS);
         session::fits_low_latency(wire::state_bytes(poses))?;
     }
-    let config = session::config(&ends, &run.secret)?;
-    let session = session::open(config).map_err(|e| {
+    let (creds, creds_dir) = credentials(run)?;
+    let session = session::open_as(&ends, &creds, Role::Supervisor).map_err(|e| {
         if ends.connect.is_empty() {
             e
         } else {
             format!("{e} (connecting to {})", ends.connect.join(", "))
         }
     })?;
+    let leaders = run.scenario.herding.leaders;
+    let robots_of = |k: usize| -> Vec<usize> { (0..run.placement.len()).filter(|&r| run.placement[r] == Some(k)).collect() };
     let board: Board = Arc::new((
-        Mutex::new(Shared { hosts: names.iter().map(|n| HostState { name: n.clone(), ..Default::default() }).collect(), news: vec![] }),
+        Mutex::new(Shared {
+            hosts: names.iter().enumerate().map(|(k, n)| HostState::new(n.clone(), owned_files(n, &robots_of(k), leaders))).collect(),
+            ..Default::default()
+        }),
         Condvar::new(),
     ));
-    let b2 = board.clone();
+    let outboxes: Outboxes = Arc::new(names.iter().map(|n| Outbox::new(&session, n)).collect::<Result<Vec<_>, _>>()?);
+    let (b2, o2) = (board.clone(), outboxes.clone());
     let reports = session
         .declare_subscriber(REPORT_KEYS)
-        .callback(move |sample| on_report(&b2, sample.key_expr().as_str(), &sample.payload().to_bytes()))
+        .callback(move |sample| {
+            on_report(&b2, sample.key_expr().as_str(), &sample.payload().to_bytes());
+            flush_replies(&b2, &o2);
+        })
         .wait()
         .map_err(|e| format!("cannot subscribe to the hosts' reports: {e}"))?;
     // every host greets (its agent repeats its greeting every 200 ms)
-    let joined = wait_on(&board, run.join_timeout, |s| s.hosts.iter().all(|h| h.last_heard.is_some()).then_some(()));
+    let joined = wait_on(&board, run.join_timeout, |s| {
+        if let Some(h) = s.hosts.iter().find(|h| h.broken.is_some()) {
+            return Some(Err(format!("host {}: {}", h.name, h.broken.clone().unwrap_or_default())));
+        }
+        s.hosts.iter().all(|h| h.agent.is_some()).then_some(Ok(()))
+    });
     if joined.is_none() && runtime::transport::termination_requested() {
         return Err("interrupted (SIGINT/SIGTERM) while waiting for the hosts".into());
+    }
+    if let Some(Err(e)) = joined {
+        return Err(e);
     }
     if joined.is_none() {
         let missing: Vec<String> = board
             .0
             .lock()
-            .map_or_else(|_| names.clone(), |s| s.hosts.iter().filter(|h| h.last_heard.is_none()).map(|h| h.name.clone()).collect());
+            .map_or_else(|_| names.clone(), |s| s.hosts.iter().filter(|h| h.agent.is_none()).map(|h| h.name.clone()).collect());
+        let file = credentials::file_of(&creds_dir, "NAME");
         let how = match hosts_params.listen.first() {
-            Some(ep) => format!("`swarm host --connect {ep} --secret {} --name NAME`", run.secret.display()),
-            None => "`swarm host --listen ENDPOINT --secret FILE --name NAME` at the host's endpoint".into(),
+            Some(ep) => format!("`swarm host --connect {ep} --secret {}`", file.display()),
+            None => format!("`swarm host --listen ENDPOINT --secret {}` at the host's endpoint", file.display()),
         };
         return Err(format!(
-            "host(s) {} did not answer within {:.0} s (start each with {how}; a host with another secret is refused)",
+            "host(s) {} did not answer within {:.0} s (start each with {how}; a host without its credentials of this run is refused)",
             missing.join(", "),
             run.join_timeout.as_secs_f64()
         ));
@@ -152,7 +362,7 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         tag: format!("{}h{k}", run.tag),
         prefix: run.prefix.clone(),
         scenario: scenario_text.clone(),
-        robots: (0..run.placement.len()).filter(|&r| run.placement[r] == Some(k)).collect(),
+        robots: robots_of(k),
         batch_deadline_ms: deadline_ms,
     };
     if let Ok(mut s) = board.0.lock() {
@@ -175,7 +385,7 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
             return Err(format!("host(s) {} did not take the run within 60 s", who.join(", ")));
         }
         for &k in &pending {
-            send(&session, &names[k], &join(k));
+            send(&board, &outboxes, k, &join(k));
         }
         wait_on(&board, Duration::from_millis(500), |s| pending.iter().all(|&k| s.hosts[k].ready.is_some()).then_some(()));
     }
@@ -188,15 +398,16 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
     }
     let stop = Arc::new(AtomicBool::new(false));
     let alive = {
-        let (session, board, stop, names) = (session.clone(), board.clone(), stop.clone(), names.clone());
+        let (board, outboxes, stop) = (board.clone(), outboxes.clone(), stop.clone());
         let silence = hosts_params.host_silence();
         std::thread::Builder::new()
             .name("hosts-alive".into())
-            .spawn(move || keep_alive(&session, &board, &stop, &names, silence))
+            .spawn(move || keep_alive(&board, &outboxes, &stop, silence))
             .map_err(|e| format!("cannot start the hosts' watch: {e}"))?
     };
     Ok(RemoteHosts {
         session,
+        outboxes,
         board,
         run: run.clone(),
         seq: Mutex::new(0),
@@ -207,75 +418,179 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
     })
 }
 
-/// An agent's message.
+/// A greeting: the agent the host speaks with, a new one in its place, or a second of its name.
+fn on_hello(s: &mut Shared, k: usize, instance: u64, pid: u32, joined: bool) {
+    let now = Instant::now();
+    let me = Agent { instance, pid, last_hello: now };
+    let h = &mut s.hosts[k];
+    let current = match h.agent.as_mut() {
+        None => {
+            h.agent = Some(me);
+            return;
+        }
+        Some(a) if a.instance == instance => {
+            a.last_hello = now;
+            a.pid = pid;
+            return;
+        }
+        Some(a) => *a,
+    };
+    // another agent of this name: it takes the place of one that fell silent (the host was
+    // restarted), and is told to leave if the first goes on greeting beside it
+    if current.last_hello.elapsed() >= TAKE_OVER {
+        let had_joined = h.ready.is_some();
+        h.agent = Some(me);
+        h.rival = None;
+        if had_joined && !joined {
+            // its robots are gone; the run is handed to it again and its robots restart by
+            // their policy
+            h.ready = None;
+            for &q in &h.started {
+                h.exits.entry(q).or_insert(libc::SIGKILL);
+            }
+            let text = format!("host {} has a new agent: its robots count as killed and restart by the robots' policy", h.name);
+            s.news(text);
+        }
+        return;
+    }
+    let first_seen = match &mut h.rival {
+        Some((a, since, _)) if a.instance == instance => {
+            a.last_hello = now;
+            *since
+        }
+        _ => {
+            h.rival = Some((me, now, false));
+            now
+        }
+    };
+    if first_seen.elapsed() >= DUPLICATE {
+        if let Some((a, _, told)) = h.rival.as_mut() {
+            if !*told {
+                *told = true;
+                let text = format!(
+                    "a second agent named {} (pid {}) greets beside the one in the run (pid {}): it was told to leave",
+                    h.name, a.pid, current.pid
+                );
+                s.replies.push((k, a.instance, ToHost::Duplicate { of_pid: current.pid }));
+                s.news(text);
+            }
+        }
+    }
+}
+
+/// A part of a file a host hands over: taken when the host owns the file, the parts come in
+/// order and the file and the host's files stay under their caps.
+fn on_file(s: &mut Shared, k: usize, name: String, at: u64, bytes: Vec<u8>) {
+    let h = &mut s.hosts[k];
+    let why = match h.owned.get_mut(&name).map(|f| f.get_or_insert_with(Vec::new)) {
+        None => Some(format!("host {} sent a file that is not its own ({name:?}); not written", h.name)),
+        Some(f) if f.len() as u64 != at => Some(format!("host {} sent a part of {name} out of order; not written", h.name)),
+        Some(f) if f.len() + bytes.len() > MAX_FILE || h.file_bytes + bytes.len() > MAX_FILES => Some(format!(
+            "host {} sent more of {name} than a host may ({} MiB a file, {} MiB in all); the rest is not written",
+            h.name,
+            MAX_FILE >> 20,
+            MAX_FILES >> 20
+        )),
+        Some(f) => {
+            h.file_bytes += bytes.len();
+            f.extend_from_slice(&bytes);
+            None
+        }
+    };
+    if let Some(w) = why {
+        eprintln!("swarm: {w}");
+    }
+}
+
+/// An agent's message: `key` names the host (only that host may publish on it).
 fn on_report(board: &Board, key: &str, bytes: &[u8]) {
     let Some(name) = key.strip_prefix("swarm/report/") else { return };
-    let Ok(m) = wire::decode::<FromHost>(bytes) else {
-        tracing::warn!("hosts: a malformed report from {name}");
-        return;
-    };
     let (lock, cv) = &**board;
     let Ok(mut s) = lock.lock() else { return };
     let Some(k) = s.hosts.iter().position(|h| h.name == name) else { return };
-    let back = s.hosts[k].lost;
-    let h = &mut s.hosts[k];
-    h.last_heard = Some(Instant::now());
-    h.lost = false;
-    let mut renewed = false;
-    match m {
-        FromHost::Hello { pid, joined } => {
-            // a new agent in the place of one that had joined (the host was restarted): its
-            // robots are gone, the run is handed to it again, its robots restart by their policy
-            if h.ready.is_some() && !joined && pid != h.agent_pid {
-                renewed = true;
-                h.ready = None;
-                for &p in &h.pids {
-                    h.exits.entry(p).or_insert(libc::SIGKILL);
+    let m = match wire::decode::<FromHost>(bytes) {
+        Ok(m) => m,
+        Err(e) => {
+            match wire::protocol_of(bytes) {
+                Some(v) if v != wire::PROTOCOL => {
+                    s.hosts[k].broken = Some(format!(
+                        "its agent speaks protocol {v}, this supervisor protocol {} (a swarm binary of another version)",
+                        wire::PROTOCOL
+                    ));
+                    cv.notify_all();
                 }
+                _ => tracing::warn!("hosts: {e} from {name}"),
             }
-            h.agent_pid = pid;
+            return;
         }
+    };
+    // what an agent other than the one the run speaks with says is heard only as a greeting
+    let from_agent = match &m {
+        FromHost::Hello { instance, pid, joined } => {
+            on_hello(&mut s, k, *instance, *pid, *joined);
+            s.hosts[k].agent.is_some_and(|a| a.instance == *instance)
+        }
+        _ => true,
+    };
+    if !from_agent {
+        cv.notify_all();
+        return;
+    }
+    let back = s.hosts[k].lost;
+    s.hosts[k].last_heard = Some(Instant::now());
+    s.hosts[k].lost = false;
+    if let FromHost::File { name, at, bytes } = m {
+        on_file(&mut s, k, name, at, bytes);
+        cv.notify_all();
+        return;
+    }
+    let h = &mut s.hosts[k];
+    match m {
+        FromHost::Hello { .. } | FromHost::File { .. } => {}
         FromHost::Ready => h.ready = Some(Ok(())),
-        FromHost::Refused { why } => h.ready = Some(Err(why)),
+        FromHost::Refused { why } => h.ready = Some(Err(why.chars().take(1000).collect())),
         FromHost::Spawned { seq, pid, why } => {
-            let r = match (pid, why) {
-                (Some(p), _) => Ok(p),
-                (None, w) => Err(w.unwrap_or_else(|| "no reason given".into())),
-            };
-            h.spawned.insert(seq, r);
+            // only the answer to a request made and not answered yet
+            if let Some(i) = h.pending.iter().position(|&q| q == seq) {
+                h.pending.swap_remove(i);
+                let r = match (pid, why) {
+                    (Some(p), _) => Ok(p),
+                    (None, w) => Err(w.map_or_else(|| "no reason given".into(), |w| w.chars().take(1000).collect())),
+                };
+                h.spawned.insert(seq, r);
+            }
         }
-        FromHost::Exited { pid, status, .. } => {
-            h.exits.insert(pid, status);
+        FromHost::Exited { seq, status, .. } => {
+            // only of a robot started there
+            if h.started.contains(&seq) {
+                h.exits.insert(seq, status);
+            }
         }
-        FromHost::File { name, bytes } => h.files.push((name, bytes)),
         FromHost::Bye => h.bye = true,
     }
     if back {
-        let text = format!("host {name} answers again");
-        s.news.push(text);
-    }
-    if renewed {
-        s.news.push(format!("host {name} has a new agent: its robots count as killed and restart by the robots' policy"));
+        s.news(format!("host {name} answers again"));
     }
     cv.notify_all();
 }
 
 /// Tells every host the supervisor is alive, and marks the silent ones lost.
-fn keep_alive(session: &zenoh::Session, board: &Board, stop: &AtomicBool, names: &[String], silence: Duration) {
+fn keep_alive(board: &Board, outboxes: &Outboxes, stop: &AtomicBool, silence: Duration) {
     while !stop.load(Ordering::Relaxed) {
-        for n in names {
-            send(session, n, &ToHost::Alive);
+        for k in 0..outboxes.len() {
+            send(board, outboxes, k, &ToHost::Alive);
         }
         // a host whose new agent has not joined yet is asked again
-        let rejoin: Vec<(String, ToHost)> = board.0.lock().map_or(vec![], |s| {
+        let rejoin: Vec<(usize, ToHost)> = board.0.lock().map_or(vec![], |s| {
             s.hosts
                 .iter()
-                .filter(|h| h.ready.is_none() && h.last_heard.is_some())
-                .filter_map(|h| Some((h.name.clone(), h.join.clone()?)))
+                .enumerate()
+                .filter(|(_, h)| h.ready.is_none() && h.agent.is_some())
+                .filter_map(|(k, h)| Some((k, h.join.clone()?)))
                 .collect()
         });
-        for (n, m) in rejoin {
-            send(session, &n, &m);
+        for (k, m) in rejoin {
+            send(board, outboxes, k, &m);
         }
         if let Ok(mut s) = board.0.lock() {
             let mut news = vec![];
@@ -290,7 +605,9 @@ fn keep_alive(session: &zenoh::Session, board: &Board, stop: &AtomicBool, names:
                     ));
                 }
             }
-            s.news.extend(news);
+            for n in news {
+                s.news(n);
+            }
         }
         board.1.notify_all();
         std::thread::sleep(Duration::from_millis(200));
@@ -299,10 +616,11 @@ fn keep_alive(session: &zenoh::Session, board: &Board, stop: &AtomicBool, names:
 
 /// A robot on a robot host.
 struct Remote {
-    session: zenoh::Session,
+    outboxes: Outboxes,
     board: Board,
     host: usize,
     name: String,
+    seq: u64,
     pid: u32,
 }
 
@@ -315,10 +633,10 @@ impl RemoteChild for Remote {
     }
     fn try_wait(&mut self) -> Option<ExitStatus> {
         let s = self.board.0.lock().ok()?;
-        s.hosts.get(self.host)?.exits.get(&self.pid).map(|&st| ExitStatus::from_raw(st))
+        s.hosts.get(self.host)?.exits.get(&self.seq).map(|&st| ExitStatus::from_raw(st))
     }
     fn signal(&self, sig: i32) {
-        send(&self.session, &self.name, &ToHost::Signal { pid: self.pid, sig });
+        send(&self.board, &self.outboxes, self.host, &ToHost::Signal { pid: self.pid, sig });
     }
     fn lost(&self) -> bool {
         self.board.0.lock().map_or(true, |s| s.hosts.get(self.host).is_none_or(|h| h.lost))
@@ -364,23 +682,29 @@ impl Hosts for RemoteHosts {
             None => None,
         });
         joined.unwrap_or_else(|| Err(format!("host {name} did not take the run again within 10 s")))?;
-        send(&self.session, &name, &m);
+        if let Ok(mut s) = self.board.0.lock() {
+            s.hosts[host].pending.push(seq);
+        }
+        send(&self.board, &self.outboxes, host, &m);
         let got = wait_on(&self.board, Duration::from_secs(10), |s| {
             let h = &mut s.hosts[host];
             if h.lost {
                 return Some(Err(format!("host {name} is lost")));
             }
             let r = h.spawned.remove(&seq)?;
-            if let Ok(pid) = r {
-                h.pids.push(pid);
+            if r.is_ok() {
+                h.started.push(seq);
             }
             Some(r)
         });
+        if let Ok(mut s) = self.board.0.lock() {
+            s.hosts[host].pending.retain(|&q| q != seq);
+        }
         let pid = match got {
             Some(r) => r?,
             None => return Err(format!("host {name} did not answer within 10 s")),
         };
-        Ok(Box::new(Remote { session: self.session.clone(), board: self.board.clone(), host, name, pid }))
+        Ok(Box::new(Remote { outboxes: self.outboxes.clone(), board: self.board.clone(), host, name, seq, pid }))
     }
 
     fn news(&self) -> Vec<String> {
@@ -388,14 +712,11 @@ impl Hosts for RemoteHosts {
     }
 
     fn finish(&self, dir: &RunDir) {
-        let names: Vec<(usize, String, bool)> =
-            self.board.0.lock().map_or(vec![], |s| s.hosts.iter().enumerate().map(|(k, h)| (k, h.name.clone(), h.lost)).collect());
-        for (_, n, lost) in &names {
-            if !lost {
-                send(&self.session, n, &ToHost::End);
-            }
+        let live: Vec<usize> =
+            self.board.0.lock().map_or(vec![], |s| s.hosts.iter().enumerate().filter(|(_, h)| !h.lost).map(|(k, _)| k).collect());
+        for &k in &live {
+            send(&self.board, &self.outboxes, k, &ToHost::End);
         }
-        let live: Vec<usize> = names.iter().filter(|(_, _, lost)| !lost).map(|(k, _, _)| *k).collect();
         if wait_on(&self.board, Duration::from_secs(10), |s| live.iter().all(|&k| s.hosts[k].bye || s.hosts[k].lost).then_some(()))
             .is_none()
         {
@@ -409,27 +730,17 @@ impl Hosts for RemoteHosts {
         if let Some(stats) = relay {
             let _ = RunDir::write_json(&dir.path().join("relay-stats.json"), &stats);
         }
-        let files: Vec<(String, Files)> = self
-            .board
-            .0
-            .lock()
-            .map_or(vec![], |mut s| s.hosts.iter_mut().map(|h| (h.name.clone(), std::mem::take(&mut h.files))).collect());
-        for (host, fs) in files {
-            for (name, bytes) in fs {
-                // only plain names inside the run folder
-                let rel = std::path::Path::new(&name);
-                let plain = rel.components().all(|c| matches!(c, std::path::Component::Normal(_)));
-                if !plain {
-                    eprintln!("swarm: host {host} sent a file outside the run folder ({name}); not written");
-                    continue;
-                }
-                let path = dir.path().join(rel);
-                if let Some(parent) = path.parent() {
-                    let _ = std::fs::create_dir_all(parent);
-                }
-                if let Err(e) = RunDir::write(&path, &bytes) {
-                    eprintln!("swarm: {e}");
-                }
+        let files: Vec<(String, Vec<u8>)> = self.board.0.lock().map_or(vec![], |mut s| {
+            s.hosts.iter_mut().flat_map(|h| std::mem::take(&mut h.owned)).filter_map(|(name, bytes)| Some((name, bytes?))).collect()
+        });
+        for (name, bytes) in files {
+            // the names are the supervisor's own (owned_files): plain, inside the run folder
+            let path = dir.path().join(&name);
+            if let Some(parent) = path.parent() {
+                let _ = std::fs::create_dir_all(parent);
+            }
+            if let Err(e) = RunDir::write(&path, &bytes) {
+                eprintln!("swarm: {e}");
             }
         }
     }
@@ -445,5 +756,93 @@ impl Drop for RemoteHosts {
             r.stop();
         }
         let _ = self.session.close().wait();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn board(owned: &[&str]) -> Shared {
+        Shared { hosts: vec![HostState::new("b".into(), owned.iter().map(|s| s.to_string()).collect())], ..Default::default() }
+    }
+
+    #[test]
+    fn a_host_hands_over_only_its_own_files_in_order_and_under_the_caps() {
+        let mut s = board(&["robot2-stats.json", "logs/follower2.log"]);
+        on_file(&mut s, 0, "robot2-stats.json".into(), 0, b"{}".to_vec());
+        on_file(&mut s, 0, "secret".into(), 0, b"forged".to_vec());
+        on_file(&mut s, 0, "hosts/supervisor.json".into(), 0, b"forged".to_vec());
+        on_file(&mut s, 0, "../x".into(), 0, b"forged".to_vec());
+        assert_eq!(s.hosts[0].owned.len(), 2, "nothing but what it owns");
+        assert_eq!(s.hosts[0].owned["robot2-stats.json"].as_deref(), Some(&b"{}"[..]));
+        // a part out of order is dropped, a second part in order is appended
+        on_file(&mut s, 0, "logs/follower2.log".into(), 5, b"late".to_vec());
+        on_file(&mut s, 0, "logs/follower2.log".into(), 0, b"first".to_vec());
+        on_file(&mut s, 0, "logs/follower2.log".into(), 5, b" second".to_vec());
+        assert_eq!(s.hosts[0].owned["logs/follower2.log"].as_deref(), Some(&b"first second"[..]));
+        // beyond a file's cap nothing more is taken
+        let big = vec![b'x'; FILE_PART];
+        let mut at = 12u64;
+        for _ in 0..(MAX_FILE / FILE_PART + 2) {
+            on_file(&mut s, 0, "logs/follower2.log".into(), at, big.clone());
+            at = s.hosts[0].owned["logs/follower2.log"].as_ref().map_or(0, Vec::len) as u64;
+        }
+        assert!(s.hosts[0].owned["logs/follower2.log"].as_ref().map_or(0, Vec::len) <= MAX_FILE);
+        assert!(s.hosts[0].file_bytes <= MAX_FILES);
+    }
+
+    const FILE_PART: usize = crate::session::FILE_CHUNK;
+
+    #[test]
+    fn a_second_agent_of_a_name_is_told_to_leave_and_a_restarted_one_takes_over() {
+        let mut s = board(&[]);
+        on_hello(&mut s, 0, 1, 100, false);
+        assert_eq!(s.hosts[0].agent.map(|a| a.instance), Some(1));
+        s.hosts[0].ready = Some(Ok(()));
+        s.hosts[0].started = vec![7];
+        // a second agent while the first greets: not taken, and after a while told to leave
+        on_hello(&mut s, 0, 2, 200, false);
+        on_hello(&mut s, 0, 1, 100, true);
+        assert_eq!(s.hosts[0].agent.map(|a| a.instance), Some(1));
+        assert!(s.replies.is_empty());
+        if let Some((_, since, _)) = s.hosts[0].rival.as_mut() {
+            *since -= DUPLICATE;
+        }
+        on_hello(&mut s, 0, 2, 200, false);
+        assert_eq!(s.replies.len(), 1);
+        assert!(matches!(s.replies[0], (0, 2, ToHost::Duplicate { of_pid: 100 })));
+        assert_eq!(s.hosts[0].ready, Some(Ok(())), "the run's agent keeps the run");
+        assert!(s.hosts[0].exits.is_empty());
+        // the first falls silent (its host restarted): the next one takes its place
+        if let Some(a) = s.hosts[0].agent.as_mut() {
+            a.last_hello -= TAKE_OVER;
+        }
+        on_hello(&mut s, 0, 3, 300, false);
+        assert_eq!(s.hosts[0].agent.map(|a| a.instance), Some(3));
+        assert_eq!(s.hosts[0].ready, None, "handed the run again");
+        assert_eq!(s.hosts[0].exits.get(&7), Some(&libc::SIGKILL), "its robots count as killed");
+    }
+
+    #[test]
+    fn answers_to_requests_never_made_and_exits_of_robots_never_started_are_not_kept() {
+        let b: Board = Arc::new((Mutex::new(board(&[])), Condvar::new()));
+        let say = |m: &FromHost| on_report(&b, "swarm/report/b", &wire::encode(m));
+        say(&FromHost::Hello { instance: 1, pid: 10, joined: false });
+        for q in 0..1000 {
+            say(&FromHost::Spawned { seq: q, pid: Some(5), why: None });
+            say(&FromHost::Exited { seq: q, id: 0, pid: 5, status: 0 });
+        }
+        let s = b.0.lock().unwrap();
+        assert!(s.hosts[0].spawned.is_empty() && s.hosts[0].exits.is_empty());
+        drop(s);
+        b.0.lock().unwrap().hosts[0].pending.push(4);
+        say(&FromHost::Spawned { seq: 4, pid: Some(44), why: None });
+        assert_eq!(b.0.lock().unwrap().hosts[0].spawned.get(&4), Some(&Ok(44)));
+        // another version of the protocol is named
+        let mut old = wire::encode(&FromHost::Bye);
+        old[..4].copy_from_slice(&1u32.to_le_bytes());
+        on_report(&b, "swarm/report/b", &old);
+        assert!(b.0.lock().unwrap().hosts[0].broken.as_deref().unwrap_or("").contains("protocol 1"));
     }
 }

@@ -258,6 +258,11 @@ pub enum ToHost {
         /// How long the relay waits for its robots' commands, ms.
         batch_deadline_ms: u64,
     },
+    /// Another agent of this host's name is in the run: leave.
+    Duplicate {
+        /// The pid of the agent that is.
+        of_pid: u32,
+    },
     /// Start a robot.
     Spawn {
         /// Answered with this number.
@@ -289,6 +294,9 @@ pub enum ToHost {
 pub enum FromHost {
     /// Waiting for a run (every 200 ms until joined), or alive (every 200 ms after).
     Hello {
+        /// A random number of this agent's own, drawn when it starts: what the supervisor's
+        /// messages to it carry, so that a second agent of the same name is not taken for it.
+        instance: u64,
         /// The agent's pid.
         pid: u32,
         /// Joined a run already.
@@ -312,6 +320,8 @@ pub enum FromHost {
     },
     /// A robot ended with the raw wait status `status`.
     Exited {
+        /// The number of the request that started it.
+        seq: u64,
         /// Robot id.
         id: usize,
         /// Its pid.
@@ -319,30 +329,52 @@ pub enum FromHost {
         /// The wait status (`ExitStatusExt::into_raw`).
         status: i32,
     },
-    /// A file of the host's run folder, relative to it (robot statistics, logs).
+    /// A part of a file of the host's run folder, relative to it (robot statistics, logs): the
+    /// parts of a file come in order, each at most [`crate::session::FILE_CHUNK`] bytes.
     File {
         /// `robot3-stats.json`, `logs/follower3.log`.
         name: String,
-        /// Its contents.
+        /// Where in the file this part starts.
+        at: u64,
+        /// Its bytes.
         bytes: Vec<u8>,
     },
     /// Every file was sent; the agent leaves.
     Bye,
 }
 
-/// Encodes a control message.
+/// The version of the control messages: the first four bytes of each, so that a supervisor and
+/// an agent of different versions tell each other so instead of misreading each other.
+pub const PROTOCOL: u32 = 2;
+
+/// The most bytes a control message decodes to.
+const CONTROL_LIMIT: u64 = 2 << 20;
+
+/// Encodes a control message after the protocol version.
 pub fn encode<T: Serialize>(m: &T) -> Vec<u8> {
-    bincode::serialize(m).unwrap_or_default()
+    let mut out = PROTOCOL.to_le_bytes().to_vec();
+    out.extend(bincode::serialize(m).unwrap_or_default());
+    out
 }
 
-/// Decodes a control message (at most 64 MiB).
+/// The protocol version a control message was written in.
+pub fn protocol_of(bytes: &[u8]) -> Option<u32> {
+    Some(u32::from_le_bytes(bytes.get(..4)?.try_into().ok()?))
+}
+
+/// Decodes a control message of this [`PROTOCOL`] (at most 2 MiB of it).
 pub fn decode<T: for<'de> Deserialize<'de>>(bytes: &[u8]) -> Result<T, Malformed> {
     use bincode::Options;
+    match protocol_of(bytes) {
+        Some(PROTOCOL) => {}
+        Some(v) => return Err(malformed("control message", format!("protocol {v}, this swarm speaks protocol {PROTOCOL}"))),
+        None => return Err(malformed("control message", "too short")),
+    }
     bincode::DefaultOptions::new()
         .with_fixint_encoding()
-        .allow_trailing_bytes()
-        .with_limit(64 << 20)
-        .deserialize(bytes)
+        .reject_trailing_bytes()
+        .with_limit(CONTROL_LIMIT)
+        .deserialize(&bytes[4..])
         .map_err(|e| malformed("control message", e.to_string()))
 }
 
@@ -392,9 +424,20 @@ mod tests {
 
     #[test]
     fn control_messages_round_trip_and_garbage_is_refused() {
-        let m = ToHost::Spawn { seq: 3, role: "follower".into(), id: 7, incarnation: 1, startup_timeout_ms: 60_000 };
-        assert_eq!(decode::<ToHost>(&encode(&m)).unwrap(), m);
+        let m = (9u64, ToHost::Spawn { seq: 3, role: "follower".into(), id: 7, incarnation: 1, startup_timeout_ms: 60_000 });
+        assert_eq!(decode::<(u64, ToHost)>(&encode(&m)).unwrap(), m);
         assert!(decode::<ToHost>(&[0xff; 3]).is_err());
         assert!(decode::<FromHost>(&[]).is_err());
+        // another version says which
+        let mut old = encode(&FromHost::Bye);
+        old[..4].copy_from_slice(&1u32.to_le_bytes());
+        assert_eq!(protocol_of(&old), Some(1));
+        let e = decode::<FromHost>(&old).unwrap_err().to_string();
+        assert!(e.contains("protocol 1, this swarm speaks protocol 2"), "{e}");
+        // a length beyond the limit is refused before anything is allocated
+        let mut huge = encode(&FromHost::File { name: "x".into(), at: 0, bytes: vec![] });
+        let n = huge.len();
+        huge[n - 8..].copy_from_slice(&u64::MAX.to_le_bytes());
+        assert!(decode::<FromHost>(&huge).is_err());
     }
 }

@@ -114,16 +114,19 @@ impl ChildArgs {
 /// namespace on its host, relays the tick and starts the robots the supervisor places on it).
 #[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
 pub struct HostArgs {
-    /// Listen for the supervisor on this zenoh endpoint (tcp/ADDRESS:PORT); only it is bound.
+    /// Listen for the supervisor on this zenoh endpoint (tls/ADDRESS:PORT, or tcp/ over plain
+    /// TCP); only it is bound.
     #[arg(long, value_name = "ENDPOINT", conflicts_with = "connect", required_unless_present = "connect")]
     pub listen: Option<String>,
     /// Connect to the supervisor's host at this zenoh endpoint (one of its `[hosts] listen`).
     #[arg(long, value_name = "ENDPOINT")]
     pub connect: Option<String>,
-    /// The run's secret (`secret` in the supervisor's run folder, or the scenario's `[hosts] secret`).
+    /// This host's credentials: `hosts/<name>.json` in the supervisor's run folder, or in the
+    /// folder `swarm credentials` made.
     #[arg(long, value_name = "FILE")]
     pub secret: PathBuf,
-    /// This host's name in the scenario's `[[hosts.remote]]` (default: the host name).
+    /// This host's name in the scenario's `[[hosts.remote]]` (default: the name its credentials
+    /// prove; given, it must be that name).
     #[arg(long)]
     pub name: Option<String>,
     /// Where the host's run folders go (`<work>/<run>-<name>`: scenario, logs, robot statistics).

@@ -17,7 +17,7 @@ mod hosts;
 mod reference;
 
 pub use fields::InvalidField;
-pub use hosts::{HostsParams, RemoteHost};
+pub use hosts::{HostsParams, RemoteHost, Transport};
 pub use reference::reference;
 
 use agents::model::{HerdingParams, TrainParams};
@@ -496,7 +496,7 @@ mod tests {
 
     #[test]
     fn hosts_place_robots_by_id_and_by_count_and_refuse_what_cannot_be() {
-        let text = "[hosts]\nlisten = [\"tcp/10.0.0.1:7447\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [1]\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n";
+        let text = "[hosts]\nlisten = [\"tls/10.0.0.1:7447\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [1]\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n";
         let s = Scenario::from_toml(text, "h.toml").unwrap();
         let h = s.hosts.as_ref().unwrap();
         // 6 robots: 1 on b, the two highest free ids on c
@@ -506,26 +506,37 @@ mod tests {
         let cases = [
             ("[hosts]\nlisten = [\"10.0.0.1:7447\"]\n", "hosts.listen[0]"),
             ("[hosts]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n", "hosts.remote[0].endpoint"),
-            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b c\"\ncount = 1\n", "hosts.remote[0].name"),
-            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [6]\n", "hosts.remote[0].robots"),
-            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 7\n", "hosts.remote[0].count"),
+            ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b c\"\ncount = 1\n", "hosts.remote[0].name"),
+            ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [6]\n", "hosts.remote[0].robots"),
+            ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 7\n", "hosts.remote[0].count"),
             (
-                "[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [2]\n[[hosts.remote]]\nname = \"b\"\nrobots = [3]\n",
+                "[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [2]\n[[hosts.remote]]\nname = \"b\"\nrobots = [3]\n",
                 "hosts.remote[1].name",
             ),
-            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [2, 2]\n", "a robot on one host only"),
-            ("[hosts]\nlisten = [\"tcp/a:1\"]\nfoo = 1\n", "unknown field `foo`"),
-            ("[hosts]\nlisten = [\"tcp/a:1\"]\nhost_silence_ms = 300\n", "hosts.host_silence_ms"),
-            ("[hosts]\nlisten = [\"tcp/a:1\"]\nsupervisor_silence_ms = 1\n", "hosts.supervisor_silence_ms"),
+            ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [2, 2]\n", "a robot on one host only"),
+            ("[hosts]\nlisten = [\"tls/a:1\"]\nfoo = 1\n", "unknown field `foo`"),
+            ("[hosts]\nlisten = [\"tls/a:1\"]\nhost_silence_ms = 300\n", "hosts.host_silence_ms"),
+            ("[hosts]\nlisten = [\"tls/a:1\"]\nsupervisor_silence_ms = 1\n", "hosts.supervisor_silence_ms"),
+            // plain TCP only when asked for by name, and then only hosts that connect
+            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n", "hosts.transport = \"tcp\""),
+            ("[hosts]\ntransport = \"tcp\"\nlisten = [\"tls/a:1\"]\n", "a zenoh TCP endpoint"),
+            (
+                "[hosts]\ntransport = \"tcp\"\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\nendpoint = \"tcp/b:2\"\n",
+                "no endpoint over plain TCP",
+            ),
+            ("[hosts]\ntransport = \"udp\"\n", "hosts.transport"),
+            ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"supervisor\"\ncount = 1\n", "hosts.remote[0].name"),
         ];
         for (text, want) in cases {
             let e = Scenario::from_toml(text, "h.toml").unwrap_err().to_string();
             assert!(e.contains(want), "{text:?} gave {e}");
         }
         // training keeps its leaders beside the learner
-        let mut t = Scenario::from_toml("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0]\n", "t").unwrap();
+        let mut t = Scenario::from_toml("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0]\n", "t").unwrap();
         t.run.training = true;
         assert!(t.validate().unwrap_err().to_string().contains("leaders of a training run"));
+        let tcp = "[hosts]\ntransport = \"tcp\"\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n";
+        assert_eq!(Scenario::from_toml(tcp, "t").unwrap().hosts.unwrap().transport, Transport::Tcp);
     }
 
     #[test]

@@ -81,6 +81,8 @@ enum Command {
     Top(top::TopArgs),
     /// The agent of a robot host: joins a run over zenoh, relays its tick, runs the robots the supervisor places here.
     Host(crate::child::HostArgs),
+    /// Make the credentials of a scenario's hosts ahead, for agents that listen and so start before the run.
+    Credentials(host::CredentialsArgs),
     /// Print a shell's completion script, e.g. `swarm completions bash > ~/.local/share/bash-completion/completions/swarm`.
     Completions(completions::CompletionsArgs),
     /// (internal) The world process of a run; started by the supervisor.
@@ -237,6 +239,7 @@ fn dispatch(cli: Cli) -> Result<(), CliError> {
         Command::Stop(a) => stop::stop(a),
         Command::Logs(a) => logs::logs(a),
         Command::Host(a) => host::host(a),
+        Command::Credentials(a) => host::credentials(a),
     }
 }
 

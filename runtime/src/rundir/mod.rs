@@ -13,7 +13,7 @@
 //! | `recorder.ready`, `recording.rrd`, `recording.stats.json` | recorder | empty, rerun, [`RecordingStats`] |
 //! | `summary.json` | supervisor, at the end, whatever happened | [`Summary`] |
 //! | `stress-report.json` | `swarm stress` | its report |
-//! | `secret` | supervisor, when robots run on other hosts | `swarm:<password>`, mode 0600 |
+//! | `hosts/<name>.json`, `hosts/supervisor.json` | supervisor, when robots run on other hosts | each host's credentials, mode 0600 |
 //! | `logs/<role>[<id>].log` | every child's stdout and stderr | text |
 
 mod progress;
@@ -143,9 +143,10 @@ impl RunDir {
     pub fn summary(&self) -> PathBuf {
         self.root.join("summary.json")
     }
-    /// `secret`: the run's secret (`swarm:<password>`, mode 0600) that robot hosts join with.
-    pub fn secret(&self) -> PathBuf {
-        self.root.join("secret")
+    /// `hosts/`: every host's credentials (`<name>.json`, mode 0600), each robot host's to start
+    /// its agent with, and the supervisor's own (`supervisor.json`).
+    pub fn credentials(&self) -> PathBuf {
+        self.root.join("hosts")
     }
     /// `stress-report.json`.
     pub fn stress_report(&self) -> PathBuf {

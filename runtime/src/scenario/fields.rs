@@ -390,9 +390,17 @@ pub static FIELDS: &[Field] = &[
     f("faults[].ticks", Int, "ticks", Any, "Ticks of bad commands (nan, huge)."),
     // [hosts]
     f("hosts.listen", Texts, "", Any, "Zenoh endpoints this host listens on for agents started with `swarm host --connect`.")
-        .note("each tcp/ADDRESS:PORT"),
-    f("hosts.secret", Ty::File, "", Any, "A file of the run's secret for agents started first (none: a new one in the run folder).")
-        .default("none"),
+        .note("each tls/ADDRESS:PORT (tcp/ADDRESS:PORT when transport = \"tcp\")"),
+    f("hosts.transport", Choice(&["tls", "tcp"]), "", Any, "Between hosts: TLS with the run's own certificates, or plain TCP.")
+        .note("tcp: hosts connect to `listen`, none listens"),
+    f(
+        "hosts.credentials",
+        Ty::File,
+        "",
+        Any,
+        "A folder made by `swarm credentials` for agents started first (none: a new set in the run folder).",
+    )
+    .default("none"),
     f("hosts.batch_deadline_ms", Int, "ms", Any, "A robot host's wait for its robots' commands (0: 9/10 of the world's deadline)."),
     f("hosts.join_timeout_ms", Int, "ms", Any, "How long the supervisor waits for every host to join (0: the start-up timeout)."),
     f("hosts.host_silence_ms", Int, "ms", SILENCE, "A robot host is lost after this long without a word (0: 2000)."),
@@ -405,7 +413,7 @@ pub static FIELDS: &[Field] = &[
     f("hosts.remote[].count", Int, "robots", Any, "Or how many robots it runs: the highest ids no host has taken, hosts in order.")
         .note("no more robots than the scenario has"),
     f("hosts.remote[].endpoint", Text, "", Any, "Where its agent listens (`swarm host --listen`); none: it connects to `listen`.")
-        .note("tcp/ADDRESS:PORT; needed when `listen` is empty")
+        .note("tls/ADDRESS:PORT; needed when `listen` is empty")
         .default("none"),
 ];
 
@@ -415,14 +423,14 @@ mod tests {
     use crate::scenario::{Fault, FaultKind, HostsParams, RemoteHost};
 
     /// The default scenario with every optional part present: one fault, `[hosts]` with a
-    /// secret and one remote host with an endpoint.
+    /// credentials folder and one remote host with an endpoint.
     fn full() -> Scenario {
         Scenario {
             faults: vec![Fault { target: "learner".into(), kind: FaultKind::Stall, at: 3, duration_ms: 5, ticks: 1 }],
             hosts: Some(HostsParams {
-                listen: vec!["tcp/127.0.0.1:7447".into()],
-                secret: Some("secret".into()),
-                remote: vec![RemoteHost { name: "b".into(), robots: vec![1], count: 0, endpoint: Some("tcp/127.0.0.2:7447".into()) }],
+                listen: vec!["tls/127.0.0.1:7447".into()],
+                credentials: Some("credentials".into()),
+                remote: vec![RemoteHost { name: "b".into(), robots: vec![1], count: 0, endpoint: Some("tls/127.0.0.2:7447".into()) }],
                 ..HostsParams::default()
             }),
             train: agents::model::TrainParams { init: Some("models/default-seed0.json".into()), ..Default::default() },

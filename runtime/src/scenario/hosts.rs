@@ -10,13 +10,16 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HostsParams {
-    /// The zenoh endpoints (`tcp/ADDRESS:PORT`) this host listens on for agents started with
-    /// `swarm host --connect`; nothing else is bound.
+    /// The zenoh endpoints (`tls/ADDRESS:PORT`, or `tcp/` over plain TCP) this host listens on
+    /// for agents started with `swarm host --connect`; nothing else is bound.
     pub listen: Vec<String>,
-    /// A file holding the run's secret (`swarm:<password>`), for agents that listen and so
-    /// were started before the run; without it the supervisor generates a fresh one into the
-    /// run folder (`secret`).
-    pub secret: Option<std::path::PathBuf>,
+    /// What carries the bytes between hosts: TLS with the run's own certificates (the
+    /// default), or plain TCP when asked for by name.
+    pub transport: Transport,
+    /// A folder of credentials made ahead (`swarm credentials`), for agents that listen and so
+    /// were started before the run; without it the supervisor makes a fresh set into the run
+    /// folder (`hosts/`).
+    pub credentials: Option<std::path::PathBuf>,
     /// How long a robot host's relay waits for its robots' commands before it sends the batch
     /// it has, milliseconds; 0: nine tenths of the world's deadline.
     pub batch_deadline_ms: u64,
@@ -29,6 +32,29 @@ pub struct HostsParams {
     pub supervisor_silence_ms: u64,
     /// The robot hosts.
     pub remote: Vec<RemoteHost>,
+}
+
+/// What carries the bytes between hosts (`[hosts] transport`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Transport {
+    /// TLS: every link encrypted, both ends proving their name with a certificate of the run's
+    /// own authority.
+    #[default]
+    Tls,
+    /// Plain TCP: names proven by password, every byte in the clear; only for hosts that
+    /// connect to the supervisor (over plain TCP it cannot tell who answers at an endpoint).
+    Tcp,
+}
+
+impl Transport {
+    /// The zenoh locator scheme of its endpoints.
+    pub fn scheme(self) -> &'static str {
+        match self {
+            Transport::Tls => "tls",
+            Transport::Tcp => "tcp",
+        }
+    }
 }
 
 /// One robot host of `[hosts]` (`[[hosts.remote]]`).
@@ -87,28 +113,45 @@ impl HostsParams {
     /// leaders; in training they stay on this host, beside the learner).
     pub fn validate(&self, robots: usize, leaders: usize, training: bool) -> Result<(), InvalidParam> {
         let bad = |field: String, value: String, expected: &'static str| InvalidParam { field, value, expected };
+        let scheme = self.transport.scheme();
+        let expected: &'static str = match self.transport {
+            Transport::Tls => "a zenoh TLS endpoint tls/ADDRESS:PORT (or hosts.transport = \"tcp\" and tcp/ADDRESS:PORT for plain TCP)",
+            Transport::Tcp => "a zenoh TCP endpoint tcp/ADDRESS:PORT (hosts.transport = \"tcp\")",
+        };
         let endpoint_ok = |e: &str| {
-            e.strip_prefix("tcp/").and_then(|a| a.rsplit_once(':')).is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok())
+            e.strip_prefix(scheme)
+                .and_then(|a| a.strip_prefix('/'))
+                .and_then(|a| a.rsplit_once(':'))
+                .is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok())
         };
         // (the silences' range, 0 or at least 400 ms, is in the table of fields: the hosts speak
         // every 200 ms, and a silence shorter than two of those is no silence)
         for (i, e) in self.listen.iter().enumerate() {
             if !endpoint_ok(e) {
-                return Err(bad(format!("hosts.listen[{i}]"), format!("{e:?}"), "a zenoh TCP endpoint tcp/ADDRESS:PORT"));
+                return Err(bad(format!("hosts.listen[{i}]"), format!("{e:?}"), expected));
             }
         }
         for (k, h) in self.remote.iter().enumerate() {
             let name_ok =
                 !h.name.is_empty() && h.name.len() <= 64 && h.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-            if !name_ok {
-                return Err(bad(format!("hosts.remote[{k}].name"), format!("{:?}", h.name), "letters, digits, - and _ (at most 64)"));
+            if !name_ok || h.name == "supervisor" {
+                return Err(bad(
+                    format!("hosts.remote[{k}].name"),
+                    format!("{:?}", h.name),
+                    "letters, digits, - and _ (at most 64), not \"supervisor\"",
+                ));
             }
             if self.remote[..k].iter().any(|o| o.name == h.name) {
                 return Err(bad(format!("hosts.remote[{k}].name"), format!("{:?}", h.name), "a name used once"));
             }
             match &h.endpoint {
-                Some(e) if !endpoint_ok(e) => {
-                    return Err(bad(format!("hosts.remote[{k}].endpoint"), format!("{e:?}"), "a zenoh TCP endpoint tcp/ADDRESS:PORT"))
+                Some(e) if !endpoint_ok(e) => return Err(bad(format!("hosts.remote[{k}].endpoint"), format!("{e:?}"), expected)),
+                Some(e) if self.transport == Transport::Tcp => {
+                    return Err(bad(
+                        format!("hosts.remote[{k}].endpoint"),
+                        format!("{e:?}"),
+                        "no endpoint over plain TCP: the supervisor cannot tell who answers there (use TLS, or let the host connect)",
+                    ))
                 }
                 None if self.listen.is_empty() => {
                     return Err(bad(

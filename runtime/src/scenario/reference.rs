@@ -126,7 +126,7 @@ mod tests {
             "| `rate_hz` | number | `20.0` | above 0, at most 10000 (when mode = \"real-time\") | Hz |",
             "| `host_silence_ms` | integer | `0` | 0, or at least 400 | ms |",
             "| `target` | string | required |",
-            "| `secret` | path | none |",
+            "| `credentials` | path | none |",
         ] {
             assert!(r.contains(row), "no {row:?} in\n{r}");
         }

@@ -169,8 +169,8 @@ pub fn run(mut launch: Launch) -> Result<Summary, RunError> {
     }
 }
 
-/// The run's robot hosts, when `[hosts]` places robots elsewhere: the secret written into the
-/// run folder, every host joined (or the reason why not).
+/// The run's robot hosts, when `[hosts]` places robots elsewhere: every host joined (or the
+/// reason why not).
 fn connect_hosts(
     s: &Scenario,
     dir: &RunDir,
@@ -184,14 +184,13 @@ fn connect_hosts(
     })?;
     let robots = s.herding.leaders + s.herding.followers;
     let placement = h.placement(robots).map_err(|e| Failure::Scenario(e.to_string()))?;
-    remote::write_secret(&dir.secret(), h.secret.as_deref()).map_err(Failure::Hosts)?;
     let join_timeout = if h.join_timeout_ms > 0 { Duration::from_millis(h.join_timeout_ms) } else { startup };
     let run = remote::RemoteRun {
         scenario: s.clone(),
         dir: dir.clone(),
         tag: tag.into(),
         prefix: prefix.into(),
-        secret: dir.secret(),
+        credentials: h.credentials.clone(),
         join_timeout,
         placement,
     };

@@ -22,8 +22,9 @@ pub struct RemoteRun {
     pub tag: String,
     /// The service prefix (`swarm/<run>`).
     pub prefix: String,
-    /// The run's secret (`swarm:<password>`), a file in the run folder.
-    pub secret: PathBuf,
+    /// The scenario's credentials made ahead (`[hosts] credentials`); none: the hosts make a
+    /// fresh set into the run folder's `hosts/`.
+    pub credentials: Option<PathBuf>,
     /// How long to wait for the hosts to join.
     pub join_timeout: Duration,
     /// Where every robot runs: `None` here, `Some(k)` on `[[hosts.remote]]` number k.
@@ -66,6 +67,8 @@ pub trait HostsPlugin: Sync {
     fn connect(&self, run: &RemoteRun) -> Result<Box<dyn Hosts>, String>;
     /// `swarm host`: the host agent.
     fn agent(&self, args: crate::child::HostArgs) -> Result<(), anyhow::Error>;
+    /// `swarm credentials`: the credentials of a scenario's hosts, made ahead into `out`.
+    fn credentials(&self, scenario: &Scenario, out: &std::path::Path) -> Result<(), anyhow::Error>;
     /// `swarm bench hosts`.
     fn bench(&self, args: HostsBench) -> Result<(), anyhow::Error>;
 }
@@ -81,7 +84,7 @@ pub struct HostsBench {
     pub ping: Option<String>,
     /// The pong side (internal), connecting to this endpoint.
     pub pong: Option<String>,
-    /// The round trip's secret (internal).
+    /// The round trip's credentials folder (internal).
     pub secret: Option<PathBuf>,
     /// The round trip's bytes out and back, `OUT:BACK` (internal).
     pub sizes: Option<String>,
@@ -97,37 +100,4 @@ pub fn install(p: &'static dyn HostsPlugin) {
 /// The installed implementation, if any.
 pub fn plugin() -> Option<&'static dyn HostsPlugin> {
     PLUGIN.get().copied()
-}
-
-/// The run's secret: a fresh `swarm:<64 hex digits>` from the kernel's random source, or the
-/// one the scenario names, written to `path` (mode 0600).
-pub fn write_secret(path: &std::path::Path, from: Option<&std::path::Path>) -> Result<(), String> {
-    use std::io::{Read, Write};
-    use std::os::unix::fs::OpenOptionsExt;
-    let text = match from {
-        Some(f) => {
-            let t = std::fs::read_to_string(f).map_err(|e| format!("cannot read the hosts' secret {}: {e}", f.display()))?;
-            let t = t.trim().to_string();
-            if !t.split_once(':').is_some_and(|(u, p)| !u.is_empty() && !p.is_empty() && !p.contains(':')) {
-                return Err(format!("the hosts' secret {} is not of the form USER:PASSWORD", f.display()));
-            }
-            t
-        }
-        None => {
-            let mut bytes = [0u8; 32];
-            std::fs::File::open("/dev/urandom")
-                .and_then(|mut f| f.read_exact(&mut bytes))
-                .map_err(|e| format!("cannot read /dev/urandom for the run's secret: {e}"))?;
-            let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
-            format!("swarm:{hex}")
-        }
-    };
-    let mut f = std::fs::OpenOptions::new()
-        .write(true)
-        .create(true)
-        .truncate(true)
-        .mode(0o600)
-        .open(path)
-        .map_err(|e| format!("cannot write the run's secret {}: {e}", path.display()))?;
-    writeln!(f, "{text}").map_err(|e| format!("cannot write the run's secret {}: {e}", path.display()))
 }
