@@ -569,6 +569,61 @@ fn a_robot_host_killed_mid_run_holds_its_robots_still_and_the_run_goes_on() {
 }
 
 #[test]
+fn a_robot_host_that_stops_reading_holds_up_no_other_host() {
+    let Some(net) = Net::new(23, "a_robot_host_that_stops_reading_holds_up_no_other_host") else { return };
+    let mut net = net.third();
+    let dir = temp_dir("hosts-stalled");
+    let (ep_b, ep_c) = (format!("tls/{}:7447", net.addr('a')), format!("tls/{}:7447", net.addr_a_for_c()));
+    // c stops its robots after 1 s without the supervisor: were the keep-alives held up
+    // behind b, c would stop
+    let text = format!(
+        "[run]\ntick_deadline_ms = 50\n[hosts]\nlisten = [\"{ep_b}\", \"{ep_c}\"]\nhost_silence_ms = 600\nsupervisor_silence_ms = 1000\n\
+         [[hosts.remote]]\nname = \"b\"\ncount = 2\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n"
+    );
+    let sc = scenario(&dir, &text);
+    let run = dir.join("run");
+    let sup = net.start(
+        'a',
+        &["run", sc.to_str().unwrap(), "--no-record", "--episodes", "3", "--policy", "drive", "--out", run.to_str().unwrap()],
+        &dir.join("supervisor"),
+    );
+    wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
+    let mut agents = vec![];
+    for (host, ep) in [('b', &ep_b), ('c', &ep_c)] {
+        let work = dir.join(format!("{host}-work"));
+        let secret = run.join(format!("hosts/{host}.json"));
+        let a = ["host", "--connect", ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
+        agents.push(net.start(host, &a, &dir.join(format!("agent-{host}"))));
+    }
+    wait_for_trace(&run, 60);
+    // b's agent (its relay and its link) stops reading and writing, its socket stays open
+    let b_pid = net.procs[agents[0]].id() as i32;
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(b_pid, libc::SIGSTOP) };
+    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    // SAFETY: as above; b goes on (and finds its supervisor gone) or is killed by the harness
+    unsafe { libc::kill(b_pid, libc::SIGCONT) };
+    let c_rc = net.wait(agents[1], Duration::from_secs(20));
+    let logs = format!(
+        "supervisor: {}\nagent b: {}\nagent c: {}",
+        read(&dir.join("supervisor.stderr")),
+        read(&dir.join("agent-b.stderr")),
+        read(&dir.join("agent-c.stderr"))
+    );
+    assert_eq!((sup_rc, c_rc), (Some(0), Some(0)), "{logs}");
+    assert!(read(&dir.join("supervisor.stderr")).contains("host b is lost (no word for 0.6 s)"), "{logs}");
+    assert!(!read(&dir.join("supervisor.stderr")).contains("host c is lost"), "{logs}");
+    assert!(!read(&dir.join("agent-c.stderr")).contains("fell silent"), "{logs}");
+    let s = summary(&run);
+    assert_eq!(s["status"], "ok", "{logs}");
+    assert_eq!(read(&run.join("trace.jsonl")).lines().count(), 300, "{logs}");
+    // c's robots answered every tick: its relay sent a batch each tick
+    let c: serde_json::Value = serde_json::from_str(&read(&run.join("relay-c-stats.json"))).unwrap();
+    let ticks = s["ticks"].as_u64().unwrap();
+    assert_eq!((c["tick_batches"].as_u64(), c["tick_commands"].as_u64()), (Some(ticks), Some(2 * ticks)), "{c}\n{logs}");
+}
+
+#[test]
 fn ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s() {
     let Some(mut net) = Net::new(16, "ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s") else { return };
     let dir = temp_dir("hosts-ctrl-c");

@@ -113,6 +113,7 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
         listen: a.listen.iter().cloned().collect(),
         connect: a.connect.iter().cloned().collect(),
         connect_timeout_ms: REFUSED_WITHIN.as_millis() as u64,
+        ..Default::default()
     };
     let sess = session::open_as(&ends, &creds, Role::Host).map_err(|e| match &a.connect {
         Some(ep) if !e.contains("is not TLS") && !e.contains("is not plain TCP") => {

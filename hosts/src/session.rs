@@ -48,6 +48,9 @@ pub struct Endpoints {
     pub connect: Vec<String>,
     /// How long opening waits for the `connect` endpoints, ms.
     pub connect_timeout_ms: u64,
+    /// How long a message may wait for room in a peer's queue before that peer's link is
+    /// closed (a peer that stops reading holds nobody up longer), ms; 0: zenoh's 5 s.
+    pub stall_ms: u64,
 }
 
 /// Who a session is in the run, for its access control.
@@ -138,6 +141,9 @@ pub fn config(ends: &Endpoints, c: &Credentials, dictionary: &Path, role: Role) 
     }
     set("access_control", access_control(c, role).to_string())?;
     set("transport/link/rx/max_message_size", MAX_MESSAGE.to_string())?;
+    if ends.stall_ms > 0 {
+        set("transport/link/tx/queue/congestion_control/block/wait_before_close", (ends.stall_ms * 1000).to_string())?;
+    }
     if role == Role::Supervisor {
         let filter = serde_json::json!([{
             "id": "reports",
@@ -221,11 +227,12 @@ mod tests {
     fn a_session_takes_its_credentials_and_refuses_an_endpoint_of_another_transport() {
         use crate::credentials::{make, HostSpec};
         let (sup, hosts) = make("r", &[HostSpec { name: "b".into(), listens: false }], Link::Tls).unwrap();
-        let ends = Endpoints { listen: vec!["tls/127.0.0.1:7447".into()], connect: vec![], connect_timeout_ms: 1000 };
+        let ends = Endpoints { listen: vec!["tls/127.0.0.1:7447".into()], connect: vec![], connect_timeout_ms: 1000, stall_ms: 600 };
         let c = config(&ends, &sup, Path::new("/nonexistent"), Role::Supervisor).unwrap();
         assert_eq!(c.get_json("listen/endpoints").unwrap().replace(' ', ""), r#"["tls/127.0.0.1:7447"]"#);
         assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
         assert_eq!(c.get_json("transport/link/tls/enable_mtls").unwrap(), "true");
+        assert_eq!(c.get_json("transport/link/tx/queue/congestion_control/block/wait_before_close").unwrap(), "600000");
         assert_eq!(c.get_json("access_control/default_permission").unwrap(), "\"deny\"");
         let tcp = Endpoints { connect: vec!["tcp/127.0.0.1:7447".into()], ..Default::default() };
         let e = config(&tcp, &hosts[0], Path::new("/nonexistent"), Role::Host).unwrap_err();

@@ -284,6 +284,7 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         listen: hosts_params.listen.clone(),
         connect: hosts_params.remote.iter().filter_map(|h| h.endpoint.clone()).collect(),
         connect_timeout_ms: run.join_timeout.as_millis() as u64,
+        stall_ms: hosts_params.host_silence().as_millis() as u64,
     };
     if session::low_latency() {
         let poses = run.placement.len() * run.scenario.run.arenas.clamp(1, runtime::msg::MAX_ARENAS);

@@ -17,7 +17,7 @@ fn hosts() -> [HostSpec; 2] {
 }
 
 fn connect(ep: &str) -> Endpoints {
-    Endpoints { listen: vec![], connect: vec![ep.into()], connect_timeout_ms: 1500 }
+    Endpoints { listen: vec![], connect: vec![ep.into()], connect_timeout_ms: 1500, stall_ms: 0 }
 }
 
 /// Everything `sub` has received so far, as (key, payload).
