@@ -720,14 +720,31 @@ fn the_link_down_for_a_second_and_up_again_loses_no_tick() {
 
 #[test]
 fn training_with_the_followers_on_another_host_gives_the_one_host_network_byte_for_byte() {
-    let Some(mut net) = Net::new(18, "training_with_the_followers_on_another_host_gives_the_one_host_network_byte_for_byte") else {
-        return;
-    };
-    let dir = temp_dir("hosts-train");
+    train_over_two_hosts(18, "training_with_the_followers_on_another_host_gives_the_one_host_network_byte_for_byte", "count = 5");
+}
+
+#[test]
+fn training_with_the_leader_on_another_host_gives_the_one_host_network_byte_for_byte() {
+    let b =
+        train_over_two_hosts(24, "training_with_the_leader_on_another_host_gives_the_one_host_network_byte_for_byte", "robots = [0, 5]");
+    // the leader's transitions went through b's relay, the learner's weights came back
+    let Some(b) = b else { return };
+    let (samples, weights) = (b["transition_samples"].as_u64().unwrap_or(0), b["weights"].as_u64().unwrap_or(0));
+    // a sample per tick of each of 40 episodes; new weights after every round fitted
+    assert!(samples >= 40, "{b}");
+    assert!(weights >= 2, "{b}");
+}
+
+/// Trains 40 episodes of the embedded default with robots placed on host b by `placement`
+/// (`count = 5`, `robots = [0]`), and checks that the network and the checkpoint are the
+/// one-host run's byte for byte; the statistics of b's relay.
+fn train_over_two_hosts(k: u8, test: &str, placement: &str) -> Option<serde_json::Value> {
+    let mut net = Net::new(k, test)?;
+    let dir = temp_dir(&format!("hosts-train-{k}"));
     let one = dir.join("one");
     ok(&["train", "--episodes", "40", "--no-eval", "--no-record", "--out", one.to_str().unwrap()]);
     let ep = format!("tls/{}:7447", net.addr('a'));
-    let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 5\n"));
+    let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\n{placement}\n"));
     let run = dir.join("two");
     let sup = net.start(
         'a',
@@ -740,12 +757,13 @@ fn training_with_the_followers_on_another_host_gives_the_one_host_network_byte_f
         &["host", "--connect", &ep, "--secret", run.join("hosts/b.json").to_str().unwrap(), "--work", dir.join("w").to_str().unwrap()],
         &dir.join("agent"),
     );
-    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let sup_rc = net.wait(sup, Duration::from_secs(180));
     let logs = logs_of(&dir);
     assert_eq!((sup_rc, net.wait(agent, Duration::from_secs(20))), (Some(0), Some(0)), "{logs}");
     for f in ["qnet.json", "checkpoint.bin"] {
         assert_eq!(sha(&run.join(f)), sha(&one.join(f)), "{f} differs\n{logs}");
     }
+    Some(serde_json::from_str(&read(&run.join("relay-b-stats.json"))).expect("b's relay statistics"))
 }
 
 #[test]

@@ -301,6 +301,12 @@ fn join(
         cap,
         robots: robots.clone(),
         batch_deadline: Duration::from_millis(batch_deadline_ms.max(1)),
+        // the learner's services here when this host runs leaders of a training run
+        training: (s.run.training && robots.iter().any(|&r| r < s.herding.leaders)).then_some(crate::learning::Training {
+            leaders: s.herding.leaders,
+            arenas: s.run.arenas,
+            horizon: s.herding.horizon,
+        }),
     };
     let relay = HostRelay::start(sess, side).map_err(|e| anyhow!(e))?;
     let spawner = Spawner { exe: exe.to_path_buf(), dir: dir.clone(), base: ChildArgs::new(dir.path(), tag, prefix), hosts: None };

@@ -12,6 +12,7 @@
 pub mod agent;
 pub mod bench;
 pub mod credentials;
+pub mod learning;
 pub mod relay;
 pub mod session;
 pub mod supervisor;

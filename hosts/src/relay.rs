@@ -20,6 +20,7 @@
 //! `express` (not held back to be batched with others), at the real-time priority. Nothing
 //! is put from inside a zenoh callback (a blocking put there waits on zenoh's own threads).
 
+use crate::learning::{world_learning, HostLearning, Training};
 use crate::session::{self, cmd_key, STATE_KEY};
 use crate::wire::{self, Batch};
 use iceoryx2::port::notifier::Notifier;
@@ -60,6 +61,13 @@ pub struct RelayStats {
     /// CPU time of the relay's work, seconds: its threads and its callbacks on zenoh's
     /// threads (not zenoh's own work).
     pub cpu_s: f64,
+    /// Training: leaders' transitions samples passed on (sent by a robot host, delivered to the
+    /// learner on the world's host).
+    #[serde(default)]
+    pub transition_samples: u64,
+    /// Training: new weights passed on (sent on the world's host, published on a robot host).
+    #[serde(default)]
+    pub weights: u64,
 }
 
 /// CPU time of the calling thread, seconds.
@@ -87,12 +95,12 @@ fn start_thread(name: &str, body: impl FnOnce(mpsc::Sender<Result<(), String>>) 
 
 /// Tells [`start_thread`] how a thread's set-up went; what it made, or None when the thread
 /// is to end.
-fn set_up_done<T>(ready: &mpsc::Sender<Result<(), String>>, set_up: Result<T, String>) -> Option<T> {
+pub(crate) fn set_up_done<T>(ready: &mpsc::Sender<Result<(), String>>, set_up: Result<T, String>) -> Option<T> {
     let _ = ready.send(set_up.as_ref().map(|_| ()).map_err(|e| e.clone()));
     set_up.ok()
 }
 
-/// The world host's relay: its two threads.
+/// The world host's relay: its threads (states out, batches in, and in training the learner's side).
 pub struct WorldRelay {
     stop: Arc<AtomicBool>,
     threads: Vec<JoinHandle<()>>,
@@ -115,6 +123,8 @@ pub struct WorldSide {
     pub placement: Vec<Option<usize>>,
     /// The robot hosts' names.
     pub hosts: Vec<String>,
+    /// The run's training, when leaders run on robot hosts.
+    pub training: Option<Training>,
 }
 
 impl WorldRelay {
@@ -124,27 +134,28 @@ impl WorldRelay {
         let stop = Arc::new(AtomicBool::new(false));
         let stats = Arc::new(Mutex::new(RelayStats::default()));
         let mut threads = vec![];
-        {
-            let (session, side, stop, stats) = (session.clone(), side.clone(), stop.clone(), stats.clone());
-            threads.push(start_thread("relay-state", move |ready| states_out(session, side, stop, stats, ready))?);
-        }
-        {
-            let (session, stop2, stats2) = (session.clone(), stop.clone(), stats.clone());
-            match start_thread("relay-commands", move |ready| commands_in(session, side, stop2, stats2, ready)) {
-                Ok(h) => threads.push(h),
-                Err(e) => {
-                    stop.store(true, Ordering::Relaxed);
-                    for t in threads {
-                        let _ = t.join();
-                    }
-                    return Err(e);
-                }
+        let started = (|| -> Result<(), String> {
+            let (s1, side1, stop1, stats1) = (session.clone(), side.clone(), stop.clone(), stats.clone());
+            threads.push(start_thread("relay-state", move |ready| states_out(s1, side1, stop1, stats1, ready))?);
+            let (s2, side2, stop2, stats2) = (session.clone(), side.clone(), stop.clone(), stats.clone());
+            threads.push(start_thread("relay-commands", move |ready| commands_in(s2, side2, stop2, stats2, ready))?);
+            if let Some(t) = side.training {
+                let (s3, side3, stop3, stats3) = (session.clone(), side.clone(), stop.clone(), stats.clone());
+                threads.push(start_thread("relay-learning", move |ready| world_learning(s3, side3, t, stop3, stats3, ready))?);
             }
+            Ok(())
+        })();
+        if let Err(e) = started {
+            stop.store(true, Ordering::Relaxed);
+            for t in threads {
+                let _ = t.join();
+            }
+            return Err(e);
         }
         Ok(Self { stop, threads, stats })
     }
 
-    /// Stops both threads; what they counted.
+    /// Stops its threads; what they counted.
     pub fn stop(self) -> RelayStats {
         self.stop.store(true, Ordering::Relaxed);
         for t in self.threads {
@@ -324,6 +335,8 @@ pub struct HostSide {
     pub robots: Vec<usize>,
     /// How long to wait for the local robots' commands.
     pub batch_deadline: Duration,
+    /// The run's training, when leaders run here.
+    pub training: Option<Training>,
 }
 
 /// A robot host's relay: its thread.
@@ -456,9 +469,13 @@ fn host_loop(
             })
             .wait()
             .map_err(|e| format!("cannot subscribe to the states: {e}"))?;
-        Ok((node, cmd, cmd_ev, states, handler, publisher))
+        let learning = match side.training {
+            Some(t) => Some(HostLearning::start(&session, &ns, &side.prefix, &side.host, t)?),
+            None => None,
+        };
+        Ok((node, cmd, cmd_ev, states, handler, publisher, learning))
     };
-    let Some((node, cmd, cmd_ev, states, handler, publisher)) = set_up_done(&ready, set_up()) else { return };
+    let Some((node, cmd, cmd_ev, states, handler, publisher, mut learning)) = set_up_done(&ready, set_up()) else { return };
     let limit = if session::low_latency() { session::LOW_LATENCY_MAX_MESSAGE } else { usize::MAX };
     let mut c = Collector::new(&cmd, side.cap.robots, limit);
     let mut cpu0 = thread_cpu_s();
@@ -483,6 +500,9 @@ fn host_loop(
             c.begin(t, side.batch_deadline, &publisher, &stats);
         }
         c.finish(&publisher, &stats);
+        if let Some(l) = learning.as_mut() {
+            l.pump(&stats);
+        }
         if let Ok(mut s) = stats.lock() {
             let now = thread_cpu_s();
             s.cpu_s += now - cpu0;
@@ -492,6 +512,7 @@ fn host_loop(
     let _ = states.undeclare().wait();
     // as on the world's host: the callback's ports go (after any call still running) before the node
     drop(handler.lock().map(|mut h| h.take()));
+    drop(learning);
     drop(c);
     drop(cmd_ev);
     drop(cmd);

@@ -26,6 +26,17 @@ pub fn report_key(host: &str) -> String {
     format!("swarm/report/{host}")
 }
 
+/// The key of the transitions of robot host `host`'s leaders, to the learner.
+pub fn learn_key(host: &str) -> String {
+    format!("swarm/learn/{host}")
+}
+
+/// Every host's transitions key.
+pub const LEARN_KEYS: &str = "swarm/learn/*";
+
+/// The key of the learner's weights, to every robot host with leaders.
+pub const WEIGHTS_KEY: &str = "swarm/weights";
+
 /// Every host's report key.
 pub const REPORT_KEYS: &str = "swarm/report/*";
 
@@ -86,14 +97,19 @@ pub fn access_control(c: &Credentials, role: Role) -> serde_json::Value {
     match role {
         Role::Supervisor => {
             for h in c.hosts() {
-                rules.push(rule(format!("{h}-puts"), &["put"], "ingress", vec![report_key(h), cmd_key(h)]));
-                rules.push(rule(format!("{h}-subscribes"), &["declare_subscriber"], "ingress", vec![STATE_KEY.into(), ctl_key(h)]));
+                rules.push(rule(format!("{h}-puts"), &["put"], "ingress", vec![report_key(h), cmd_key(h), learn_key(h)]));
+                rules.push(rule(
+                    format!("{h}-subscribes"),
+                    &["declare_subscriber"],
+                    "ingress",
+                    vec![STATE_KEY.into(), ctl_key(h), WEIGHTS_KEY.into()],
+                ));
                 subjects.push(subject(h));
                 policies.push(json!({ "rules": ["out", format!("{h}-puts"), format!("{h}-subscribes")], "subjects": [h] }));
             }
         }
         Role::Host => {
-            rules.push(rule("supervisor-puts".into(), &["put"], "ingress", vec![STATE_KEY.into(), ctl_key(&c.name)]));
+            rules.push(rule("supervisor-puts".into(), &["put"], "ingress", vec![STATE_KEY.into(), ctl_key(&c.name), WEIGHTS_KEY.into()]));
             rules.push(rule("supervisor-subscribes".into(), &["declare_subscriber"], "ingress", vec!["swarm/**".into()]));
             subjects.push(subject(SUPERVISOR));
             policies.push(json!({ "rules": ["out", "supervisor-puts", "supervisor-subscribes"], "subjects": [SUPERVISOR] }));
@@ -239,7 +255,7 @@ mod tests {
         assert!(e.contains("not TLS"), "{e}");
         // the supervisor lets b publish its own keys only
         let acl = access_control(&sup, Role::Supervisor).to_string();
-        assert!(acl.contains(r#""key_exprs":["swarm/report/b","swarm/cmd/b"]"#), "{acl}");
+        assert!(acl.contains(r#""key_exprs":["swarm/report/b","swarm/cmd/b","swarm/learn/b"]"#), "{acl}");
         assert!(acl.contains(r#""cert_common_names":["b"]"#), "{acl}");
     }
 }

@@ -31,6 +31,9 @@ pub const MAX_FILE: usize = 16 << 20;
 /// The most bytes of files one host may hand over in all.
 pub const MAX_FILES: usize = 64 << 20;
 
+/// The shortest time a message to a host may wait for room before the host's link is closed.
+const STALL: Duration = Duration::from_secs(5);
+
 /// The most news kept between two reads of them.
 const MAX_NEWS: usize = 256;
 
@@ -284,7 +287,9 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         listen: hosts_params.listen.clone(),
         connect: hosts_params.remote.iter().filter_map(|h| h.endpoint.clone()).collect(),
         connect_timeout_ms: run.join_timeout.as_millis() as u64,
-        stall_ms: hosts_params.host_silence().as_millis() as u64,
+        // a link blocked this long is closed: no shorter than 5 s (zenoh's own), as a loaded
+        // host may be slow to read for a second or two without being gone
+        stall_ms: hosts_params.host_silence().max(STALL).as_millis() as u64,
     };
     if session::low_latency() {
         let poses = run.placement.len() * run.scenario.run.arenas.clamp(1, runtime::msg::MAX_ARENAS);
@@ -659,6 +664,8 @@ impl Hosts for RemoteHosts {
             arenas: self.run.scenario.run.arenas,
             placement: self.run.placement.clone(),
             hosts: names,
+            training: (self.run.scenario.run.training && self.run.placement.iter().take(p.leaders).any(Option::is_some))
+                .then_some(crate::learning::Training { leaders: p.leaders, arenas: self.run.scenario.run.arenas, horizon: p.horizon }),
         };
         let relay = WorldRelay::start(&self.session, side)?;
         if let Ok(mut r) = self.relay.lock() {

@@ -4,13 +4,20 @@
 //! order of their `#[repr(C)]` types; every length is checked against the bytes that came, so
 //! that nothing a peer sends can make a reader index out of bounds.
 
-use runtime::msg::{ArenaCommand, CommandHeader, Pose, StateHeader, MAX_ARENAS, MAX_ROBOTS};
+use runtime::msg::{
+    ArenaCommand, CommandHeader, Pose, StateHeader, TransitionHeader, TransitionRecord, Weights, MAX_ARENAS, MAX_INPUT, MAX_PARAMS,
+    MAX_ROBOTS,
+};
 use serde::{Deserialize, Serialize};
 
 /// The first byte of a state message.
 const STATE_TAG: u8 = 0x53;
 /// The first byte of a command batch.
 const BATCH_TAG: u8 = 0x43;
+/// The first byte of a robot host's leaders' transitions.
+const TRANSITIONS_TAG: u8 = 0x54;
+/// The first byte of the learner's weights.
+const WEIGHTS_TAG: u8 = 0x57;
 /// Bytes of an encoded [`StateHeader`].
 pub const STATE_HEADER_BYTES: usize = 40;
 /// Bytes of an encoded [`CommandHeader`].
@@ -239,6 +246,160 @@ pub fn decode_batch(bytes: &[u8], mut each: impl FnMut(&CommandHeader, &[ArenaCo
     check(&mut each)
 }
 
+/// A robot host's leaders' transitions as they are collected: each sample a leader sent (its
+/// header and records), one after another; a record carries only the inputs in use.
+#[derive(Debug, Clone)]
+pub struct Transitions {
+    bytes: Vec<u8>,
+    count: u32,
+}
+
+impl Default for Transitions {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Transitions {
+    /// An empty message.
+    pub fn new() -> Self {
+        let mut t = Self { bytes: Vec::with_capacity(4096), count: 0 };
+        t.clear();
+        t
+    }
+
+    /// Empties it.
+    pub fn clear(&mut self) {
+        self.bytes.clear();
+        self.bytes.push(TRANSITIONS_TAG);
+        self.bytes.extend_from_slice(&0u32.to_le_bytes());
+        self.count = 0;
+    }
+
+    /// Samples in it.
+    pub fn len(&self) -> usize {
+        self.count as usize
+    }
+
+    /// True when it has no sample.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// Adds one sample of a leader.
+    pub fn push(&mut self, h: &TransitionHeader, records: &[TransitionRecord]) {
+        let b = &mut self.bytes;
+        for v in [h.version, h.leader] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b.extend_from_slice(&h.tick.to_le_bytes());
+        for v in [h.resend, h.reserved, records.len() as u32] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        for r in records {
+            let n = (r.input_len as usize).min(MAX_INPUT);
+            b.extend_from_slice(&r.episode.to_le_bytes());
+            for v in [r.arena, r.tick, r.action, n as u32] {
+                b.extend_from_slice(&v.to_le_bytes());
+            }
+            b.extend_from_slice(&r.reward.to_le_bytes());
+            for x in &r.input[..n] {
+                b.extend_from_slice(&x.to_le_bytes());
+            }
+        }
+        self.count += 1;
+        self.bytes[1..5].copy_from_slice(&self.count.to_le_bytes());
+    }
+
+    /// The bytes to send.
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+}
+
+/// Calls `each` with every sample of a transitions message (at most `max_records` records a
+/// sample); the message is checked whole first, so that a malformed one delivers nothing.
+pub fn decode_transitions(
+    bytes: &[u8],
+    max_records: usize,
+    mut each: impl FnMut(&TransitionHeader, &[TransitionRecord]),
+) -> Result<usize, Malformed> {
+    let what = "transitions";
+    let mut records: Vec<TransitionRecord> = Vec::new();
+    let mut pass = |deliver: bool, each: &mut dyn FnMut(&TransitionHeader, &[TransitionRecord])| -> Result<usize, Malformed> {
+        let mut r = Reader { bytes, at: 0, what };
+        if r.u8()? != TRANSITIONS_TAG {
+            return Err(malformed(what, "not transitions"));
+        }
+        let count = r.u32()? as usize;
+        for _ in 0..count {
+            let h = TransitionHeader { version: r.u32()?, leader: r.u32()?, tick: r.u64()?, resend: r.u32()?, reserved: r.u32()? };
+            let n = r.u32()? as usize;
+            if n > max_records {
+                return Err(malformed(what, format!("{n} records in a sample, at most {max_records}")));
+            }
+            records.clear();
+            for _ in 0..n {
+                let mut t = TransitionRecord { episode: r.u64()?, arena: r.u32()?, tick: r.u32()?, action: r.u32()?, ..Default::default() };
+                let k = r.u32()? as usize;
+                if k > MAX_INPUT {
+                    return Err(malformed(what, format!("{k} inputs, at most {MAX_INPUT}")));
+                }
+                t.input_len = k as u32;
+                t.reward = r.f64()?;
+                for x in t.input.iter_mut().take(k) {
+                    *x = r.f64()?;
+                }
+                records.push(t);
+            }
+            if deliver {
+                each(&h, &records);
+            }
+        }
+        if r.rest() != 0 {
+            return Err(malformed(what, format!("{} bytes after the last sample", r.rest())));
+        }
+        Ok(count)
+    };
+    pass(false, &mut |_, _| {})?;
+    pass(true, &mut each)
+}
+
+/// The learner's weights: the header's fields, then the parameters in use.
+pub fn encode_weights(out: &mut Vec<u8>, w: &Weights) {
+    let n = (w.len as usize).min(MAX_PARAMS);
+    out.clear();
+    out.push(WEIGHTS_TAG);
+    for v in [w.version, w.network, w.inputs, w.hidden, w.embed, n as u32] {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    for v in [w.weights_version, w.checkpointed, w.incarnation] {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+    for p in &w.params[..n] {
+        out.extend_from_slice(&p.to_le_bytes());
+    }
+}
+
+/// Weights as [`encode_weights`] wrote them, into `w` (parameters beyond `len` zero).
+pub fn decode_weights(bytes: &[u8], w: &mut Weights) -> Result<(), Malformed> {
+    let what = "weights";
+    let mut r = Reader { bytes, at: 0, what };
+    if r.u8()? != WEIGHTS_TAG {
+        return Err(malformed(what, "not weights"));
+    }
+    let (version, network, inputs, hidden, embed, len) = (r.u32()?, r.u32()?, r.u32()?, r.u32()?, r.u32()?, r.u32()? as usize);
+    if len > MAX_PARAMS || r.rest() != 24 + 8 * len {
+        return Err(malformed(what, format!("{len} parameters announced, {} bytes follow", r.rest())));
+    }
+    let (weights_version, checkpointed, incarnation) = (r.u64()?, r.u64()?, r.u64()?);
+    *w = Weights { version, network, inputs, hidden, embed, len: len as u32, weights_version, checkpointed, incarnation, params: w.params };
+    for k in 0..MAX_PARAMS {
+        w.params[k] = if k < len { r.f64()? } else { 0.0 };
+    }
+    Ok(())
+}
+
 /// The supervisor to an agent.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum ToHost {
@@ -420,6 +581,44 @@ mod tests {
         huge[1..5].copy_from_slice(&u32::MAX.to_le_bytes());
         assert!(decode_batch(&huge, |_, _| n += 1).is_err());
         assert_eq!(n, 0);
+    }
+
+    #[test]
+    fn transitions_and_weights_come_back_as_they_went_and_broken_ones_deliver_nothing() {
+        let mut t = Transitions::new();
+        let h = TransitionHeader { version: 3, leader: 1, tick: 40, resend: 0, reserved: 0 };
+        let mut r = TransitionRecord { episode: 7, arena: 1, tick: 39, action: 5, input_len: 3, reward: -0.25, ..Default::default() };
+        r.input[..3].copy_from_slice(&[0.5, -1.0, 2.0]);
+        t.push(&h, &[r, r]);
+        t.push(&TransitionHeader { leader: 0, ..h }, &[r]);
+        let mut got = vec![];
+        assert_eq!(decode_transitions(t.bytes(), 4, |h, rs| got.push((*h, rs.to_vec()))).unwrap(), 2);
+        assert_eq!(got[0], (h, vec![r, r]));
+        assert_eq!(got[1].0.leader, 0);
+        let mut n = 0;
+        assert!(decode_transitions(&t.bytes()[..t.bytes().len() - 1], 4, |_, _| n += 1).is_err());
+        assert!(decode_transitions(t.bytes(), 1, |_, _| n += 1).is_err(), "more records than an arena count allows");
+        assert_eq!(n, 0);
+        let mut w = Weights {
+            version: 3,
+            network: 1,
+            inputs: 12,
+            hidden: 8,
+            embed: 4,
+            len: 3,
+            weights_version: 9,
+            checkpointed: 5,
+            incarnation: 2,
+            params: [0.0; MAX_PARAMS],
+        };
+        w.params[..3].copy_from_slice(&[1.0, -2.0, 3.5]);
+        let mut out = vec![];
+        encode_weights(&mut out, &w);
+        assert_eq!(out.len(), 1 + 24 + 24 + 24);
+        let mut back = Weights { params: [7.0; MAX_PARAMS], ..w };
+        decode_weights(&out, &mut back).unwrap();
+        assert_eq!(back, w);
+        assert!(decode_weights(&out[..out.len() - 8], &mut back).is_err());
     }
 
     #[test]

@@ -109,9 +109,8 @@ impl HostsParams {
         Ok(at)
     }
 
-    /// Checks names, endpoints and the placement of `robots` robots (`leaders` of them
-    /// leaders; in training they stay on this host, beside the learner).
-    pub fn validate(&self, robots: usize, leaders: usize, training: bool) -> Result<(), InvalidParam> {
+    /// Checks names, endpoints and the placement of `robots` robots.
+    pub fn validate(&self, robots: usize) -> Result<(), InvalidParam> {
         let bad = |field: String, value: String, expected: &'static str| InvalidParam { field, value, expected };
         let scheme = self.transport.scheme();
         let expected: &'static str = match self.transport {
@@ -163,16 +162,9 @@ impl HostsParams {
                 _ => {}
             }
         }
-        let at = self.placement(robots)?;
-        if training {
-            if let Some(r) = (0..leaders.min(robots)).find(|&r| at[r].is_some()) {
-                return Err(bad(
-                    "hosts.remote".into(),
-                    format!("leader {r}"),
-                    "leaders of a training run on the learner's host (transitions and weights are not bridged)",
-                ));
-            }
-        }
+        // (leaders of a training run may run anywhere: the relays carry their transitions and
+        // the learner's weights)
+        self.placement(robots)?;
         Ok(())
     }
 }
