@@ -408,14 +408,15 @@ fn on_the_low_latency_transport_a_batch_too_big_for_one_message_goes_in_parts_an
     };
     net.low_latency = true;
     let dir = temp_dir("hosts-lowlatency");
-    let ep = format!("tls/{}:7447", net.addr('a'));
+    // zenoh's low-latency transport runs over plain TCP only
+    let ep = format!("tcp/{}:7447", net.addr('a'));
     // 40 followers on b at B = 32: a state of 21 037 bytes fits one message, their batch of
     // 72 805 does not
     // (a long deadline: the test is about the parts of a batch, and a loaded machine may be late)
     let herd = "[herding]\nfollowers = 40\nhorizon = 20\n[run]\npolicy = \"drive\"\narenas = 32\nepisodes = 32\nrecord = false\ntick_deadline_ms = 5000\n";
     let one = dir.join("one");
     ok(&["run", scenario_named(&dir, "one.toml", herd).to_str().unwrap(), "--out", one.to_str().unwrap()]);
-    let hosts = format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 40\n");
+    let hosts = format!("[hosts]\ntransport = \"tcp\"\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 40\n");
     let sc = scenario_named(&dir, "two.toml", &format!("{herd}{hosts}"));
     let run = dir.join("two");
     let sup = net.start('a', &["run", sc.to_str().unwrap(), "--out", run.to_str().unwrap()], &dir.join("supervisor"));
@@ -446,6 +447,13 @@ fn on_the_low_latency_transport_a_batch_too_big_for_one_message_goes_in_parts_an
     assert_eq!(net.wait(sup, Duration::from_secs(60)), Some(1));
     let err = read(&dir.join("big.stderr"));
     assert!(err.contains("a state of this run is 102445 bytes"), "{err}");
+    // and not over TLS
+    let tls_hosts = format!("[hosts]\nlisten = [\"tls/{}:7447\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 40\n", net.addr('a'));
+    let tls = scenario_named(&dir, "tls.toml", &format!("{herd}{tls_hosts}"));
+    let sup = net.start('a', &["run", tls.to_str().unwrap(), "--out", dir.join("tls").to_str().unwrap()], &dir.join("tls"));
+    assert_eq!(net.wait(sup, Duration::from_secs(60)), Some(1));
+    let err = read(&dir.join("tls.stderr"));
+    assert!(err.contains("SWARM_ZENOH_LOWLATENCY=1 works over plain TCP only"), "{err}");
 }
 
 #[test]

@@ -101,12 +101,10 @@ struct Joined {
 /// agent takes it as refused.
 const REFUSED_WITHIN: Duration = Duration::from_secs(5);
 
-/// `swarm host`.
-pub fn agent(a: HostArgs) -> anyhow::Result<()> {
-    let (creds, name) = identity(&a)?;
-    let exe = std::env::current_exe().context("cannot find the swarm binary")?;
+/// The agent's session: at its endpoint, once something listens at the supervisor's.
+fn open_session(a: &HostArgs, creds: &Credentials, name: &str) -> anyhow::Result<zenoh::Session> {
     if let Some(ep) = &a.connect {
-        wait_for_listener(&name, ep, a.wait_s)?;
+        wait_for_listener(name, ep, a.wait_s)?;
     }
     // something listens at the endpoint: a session that does not open now was refused
     let ends = Endpoints {
@@ -115,7 +113,7 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
         connect_timeout_ms: REFUSED_WITHIN.as_millis() as u64,
         ..Default::default()
     };
-    let sess = session::open_as(&ends, &creds, Role::Host).map_err(|e| match &a.connect {
+    session::open_as(&ends, creds, Role::Host).map_err(|e| match &a.connect {
         Some(ep) if !e.contains("is not TLS") && !e.contains("is not plain TCP") => {
             tracing::debug!("zenoh: {e}");
             anyhow!(
@@ -125,7 +123,14 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
             )
         }
         _ => anyhow!("host {name}: {e}"),
-    })?;
+    })
+}
+
+/// `swarm host`.
+pub fn agent(a: HostArgs) -> anyhow::Result<()> {
+    let (creds, name) = identity(&a)?;
+    let exe = std::env::current_exe().context("cannot find the swarm binary")?;
+    let sess = open_session(&a, &creds, &name)?;
     let me = instance();
     let ctl = sess.declare_subscriber(ctl_key(&name)).wait().map_err(|e| anyhow!("cannot subscribe to the supervisor: {e}"))?;
     let report = |m: &FromHost| {
@@ -211,30 +216,8 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
                 },
             },
             ToHost::Spawn { seq, role, id, incarnation, startup_timeout_ms } => {
-                let Some(j) = joined.as_mut() else { continue };
-                let role: &'static str = match role.as_str() {
-                    "leader" => "leader",
-                    "follower" => "follower",
-                    _ => {
-                        report(&FromHost::Spawned { seq, pid: None, why: Some(format!("unknown role {role:?}")) });
-                        continue;
-                    }
-                };
-                if !j.robots.contains(&id) {
-                    report(&FromHost::Spawned { seq, pid: None, why: Some(format!("robot {id} is not placed on this host")) });
-                    continue;
-                }
-                match j.spawner.spawn(role, id, |c| {
-                    c.id = Some(id);
-                    c.incarnation = incarnation;
-                    c.startup_timeout_ms = startup_timeout_ms;
-                }) {
-                    Ok(p) => {
-                        report(&FromHost::Spawned { seq, pid: Some(p.child.id()), why: None });
-                        j.procs.push(p);
-                        j.seqs.push(seq);
-                    }
-                    Err(e) => report(&FromHost::Spawned { seq, pid: None, why: Some(e.to_string()) }),
+                if let Some(j) = joined.as_mut() {
+                    report(&spawn(j, seq, &role, id, incarnation, startup_timeout_ms));
                 }
             }
             ToHost::Signal { pid, sig } => {
@@ -259,6 +242,32 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
     std::thread::sleep(Duration::from_millis(100));
     let _ = sess.close().wait();
     outcome
+}
+
+/// Starts robot `id` as `role` for the request `seq`; the answer to report.
+fn spawn(j: &mut Joined, seq: u64, role: &str, id: usize, incarnation: u32, startup_timeout_ms: u64) -> FromHost {
+    let refused = |why: String| FromHost::Spawned { seq, pid: None, why: Some(why) };
+    let role: &'static str = match role {
+        "leader" => "leader",
+        "follower" => "follower",
+        _ => return refused(format!("unknown role {role:?}")),
+    };
+    if !j.robots.contains(&id) {
+        return refused(format!("robot {id} is not placed on this host"));
+    }
+    match j.spawner.spawn(role, id, |c| {
+        c.id = Some(id);
+        c.incarnation = incarnation;
+        c.startup_timeout_ms = startup_timeout_ms;
+    }) {
+        Ok(p) => {
+            let pid = p.child.id();
+            j.procs.push(p);
+            j.seqs.push(seq);
+            FromHost::Spawned { seq, pid: Some(pid), why: None }
+        }
+        Err(e) => refused(e.to_string()),
+    }
 }
 
 /// Joins a run: its folder `<work>/<run>-<host>` with the scenario, its namespace here, the

@@ -37,6 +37,8 @@ struct Emulated {
     procs: Vec<Child>,
     /// Every process on zenoh's low-latency transport (`SWARM_ZENOH_LOWLATENCY=1`).
     low_latency: bool,
+    /// What carries the bytes between the emulated hosts.
+    link: Link,
 }
 
 impl Emulated {
@@ -46,7 +48,8 @@ impl Emulated {
             return Err(anyhow!("swarm bench hosts needs root (it makes network namespaces)"));
         }
         let tag = std::process::id() % 100_000;
-        let e = Emulated { ns: (0..hosts).map(|k| format!("swbench{tag}h{k}")).collect(), procs: vec![], low_latency: false };
+        let e =
+            Emulated { ns: (0..hosts).map(|k| format!("swbench{tag}h{k}")).collect(), procs: vec![], low_latency: false, link: Link::Tls };
         let mut steps = vec![];
         for n in &e.ns {
             steps.push(format!("ip netns add {n}"));
@@ -244,8 +247,8 @@ fn tick_run(em: &mut Emulated, exe: &Path, dir: &Path, c: Config, ticks: usize) 
         c.followers, c.arenas
     );
     if c.hosts > 1 {
-        let listen: Vec<String> = (1..c.hosts).map(|k| format!("\"tls/{}:{port}\"", world_addr(k))).collect();
-        text += &format!("[hosts]\nlisten = [{}]\n", listen.join(", "));
+        let listen: Vec<String> = (1..c.hosts).map(|k| format!("\"{}/{}:{port}\"", em.link.scheme(), world_addr(k))).collect();
+        text += &format!("[hosts]\ntransport = \"{}\"\nlisten = [{}]\n", em.link.scheme(), listen.join(", "));
         for k in 1..c.hosts {
             text += &format!("[[hosts.remote]]\nname = \"{}\"\ncount = {}\n", host_name(k), c.per_host);
         }
@@ -265,7 +268,7 @@ fn tick_run(em: &mut Emulated, exe: &Path, dir: &Path, c: Config, ticks: usize) 
         }
         for k in 1..c.hosts {
             let work = dir.join(format!("{name}-work-{}", host_name(k)));
-            let ep = format!("tls/{}:{port}", world_addr(k));
+            let ep = format!("{}/{}:{port}", em.link.scheme(), world_addr(k));
             let secret = credentials::file_of(&run.join("hosts"), &host_name(k));
             let args: Vec<String> = ["host", "--connect", &ep, "--secret", &secret.to_string_lossy()]
                 .iter()
@@ -297,9 +300,9 @@ fn tick_run(em: &mut Emulated, exe: &Path, dir: &Path, c: Config, ticks: usize) 
 fn raw(em: &mut Emulated, exe: &Path, dir: &Path, rounds: usize, out: usize, back: usize) -> anyhow::Result<Percentiles> {
     let secret = dir.join("raw-credentials");
     let (sup, hosts) =
-        credentials::make("bench", &[credentials::HostSpec { name: PONG.into(), listens: false }], Link::Tls).map_err(|e| anyhow!(e))?;
+        credentials::make("bench", &[credentials::HostSpec { name: PONG.into(), listens: false }], em.link).map_err(|e| anyhow!(e))?;
     credentials::write_all(&secret, &sup, &hosts).map_err(|e| anyhow!(e))?;
-    let ep = format!("tls/{}:7550", world_addr(1));
+    let ep = format!("{}/{}:7550", em.link.scheme(), world_addr(1));
     let sz = format!("{out}:{back}");
     let s = secret.to_string_lossy().to_string();
     let log = dir.join(format!("ping-{out}.log"));
@@ -452,10 +455,15 @@ fn run(ticks: usize, repeats: usize) -> anyhow::Result<()> {
     let result = (|| -> anyhow::Result<()> {
         let mut em = Emulated::new(4)?;
         println!("emulated hosts: network namespaces, the world's host joined to each robot host by its own veth pair (10.231.200-202.0/24), a private /dev/shm each; 2 cores shared by all");
-        for low_latency in [false, true] {
+        // TLS (the default), plain TCP, and zenoh's low-latency transport (plain TCP only)
+        for (link, low_latency) in [(Link::Tls, false), (Link::Tcp, false), (Link::Tcp, true)] {
             em.low_latency = low_latency;
-            let transport =
-                if low_latency { "zenoh's low-latency transport (SWARM_ZENOH_LOWLATENCY=1)" } else { "zenoh's default transport" };
+            em.link = link;
+            let transport = match (link, low_latency) {
+                (_, true) => "zenoh's low-latency transport (SWARM_ZENOH_LOWLATENCY=1), plain TCP",
+                (Link::Tls, false) => "zenoh's default transport, TLS (the default)",
+                (Link::Tcp, false) => "zenoh's default transport, plain TCP ([hosts] transport = \"tcp\")",
+            };
             println!();
             println!("{transport}:");
             small_table(&mut em, &exe, &dir, ticks, repeats)?;

@@ -171,8 +171,12 @@ pub fn config(ends: &Endpoints, c: &Credentials, dictionary: &Path, role: Role) 
         set("low_pass_filter", filter.to_string())?;
     }
     // zenoh's low-latency transport (no QoS queues, no fragmentation: every message must fit
-    // one 64 KiB batch), when every host of the run asks for it
+    // one 64 KiB batch), when every host of the run asks for it; over plain TCP only: over TLS
+    // a tick's batch of the low-latency test went missing once in 640 ticks (zenoh 1.10.2)
     if low_latency() {
+        if c.link == Link::Tls {
+            return Err("SWARM_ZENOH_LOWLATENCY=1 works over plain TCP only ([hosts] transport = \"tcp\"), not over TLS".into());
+        }
         set("transport/unicast/lowlatency", "true".into())?;
         set("transport/unicast/qos/enabled", "false".into())?;
     }

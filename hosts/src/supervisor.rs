@@ -322,35 +322,7 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         })
         .wait()
         .map_err(|e| format!("cannot subscribe to the hosts' reports: {e}"))?;
-    // every host greets (its agent repeats its greeting every 200 ms)
-    let joined = wait_on(&board, run.join_timeout, |s| {
-        if let Some(h) = s.hosts.iter().find(|h| h.broken.is_some()) {
-            return Some(Err(format!("host {}: {}", h.name, h.broken.clone().unwrap_or_default())));
-        }
-        s.hosts.iter().all(|h| h.agent.is_some()).then_some(Ok(()))
-    });
-    if joined.is_none() && runtime::transport::termination_requested() {
-        return Err("interrupted (SIGINT/SIGTERM) while waiting for the hosts".into());
-    }
-    if let Some(Err(e)) = joined {
-        return Err(e);
-    }
-    if joined.is_none() {
-        let missing: Vec<String> = board
-            .0
-            .lock()
-            .map_or_else(|_| names.clone(), |s| s.hosts.iter().filter(|h| h.agent.is_none()).map(|h| h.name.clone()).collect());
-        let file = credentials::file_of(&creds_dir, "NAME");
-        let how = match hosts_params.listen.first() {
-            Some(ep) => format!("`swarm host --connect {ep} --secret {}`", file.display()),
-            None => format!("`swarm host --listen ENDPOINT --secret {}` at the host's endpoint", file.display()),
-        };
-        return Err(format!(
-            "host(s) {} did not answer within {:.0} s (start each with {how}; a host without its credentials of this run is refused)",
-            missing.join(", "),
-            run.join_timeout.as_secs_f64()
-        ));
-    }
+    await_greetings(&board, run, &names, &creds_dir)?;
     let deadline_ms = match hosts_params.batch_deadline_ms {
         0 => {
             let world = match run.scenario.run.mode {
@@ -376,32 +348,7 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
             h.join = Some(join(k));
         }
     }
-    // a host joins once its agent has seen the request: sent again until every host answered
-    let until = Instant::now() + Duration::from_secs(60);
-    loop {
-        let pending: Vec<usize> = board.0.lock().map_or(vec![], |s| (0..names.len()).filter(|&k| s.hosts[k].ready.is_none()).collect());
-        if pending.is_empty() {
-            break;
-        }
-        if runtime::transport::termination_requested() {
-            return Err("interrupted (SIGINT/SIGTERM) while the hosts joined".into());
-        }
-        if Instant::now() >= until {
-            let who: Vec<&str> = pending.iter().map(|&k| names[k].as_str()).collect();
-            return Err(format!("host(s) {} did not take the run within 60 s", who.join(", ")));
-        }
-        for &k in &pending {
-            send(&board, &outboxes, k, &join(k));
-        }
-        wait_on(&board, Duration::from_millis(500), |s| pending.iter().all(|&k| s.hosts[k].ready.is_some()).then_some(()));
-    }
-    if let Ok(s) = board.0.lock() {
-        for h in &s.hosts {
-            if let Some(Err(why)) = &h.ready {
-                return Err(format!("host {} refused the run: {why}", h.name));
-            }
-        }
-    }
+    hand_over(&board, &outboxes, &names, &join)?;
     let stop = Arc::new(AtomicBool::new(false));
     let alive = {
         let (board, outboxes, stop) = (board.clone(), outboxes.clone(), stop.clone());
@@ -422,6 +369,73 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         alive: Mutex::new(Some(alive)),
         _reports: reports,
     })
+}
+
+/// Waits until every host's agent greeted (its agent repeats its greeting every 200 ms), or
+/// says in one line which did not and how to start them.
+fn await_greetings(board: &Board, run: &RemoteRun, names: &[String], creds_dir: &std::path::Path) -> Result<(), String> {
+    let hosts_params = run.scenario.hosts.clone().unwrap_or_default();
+    let joined = wait_on(board, run.join_timeout, |s| {
+        if let Some(h) = s.hosts.iter().find(|h| h.broken.is_some()) {
+            return Some(Err(format!("host {}: {}", h.name, h.broken.clone().unwrap_or_default())));
+        }
+        s.hosts.iter().all(|h| h.agent.is_some()).then_some(Ok(()))
+    });
+    if joined.is_none() && runtime::transport::termination_requested() {
+        return Err("interrupted (SIGINT/SIGTERM) while waiting for the hosts".into());
+    }
+    if let Some(Err(e)) = joined {
+        return Err(e);
+    }
+    if joined.is_none() {
+        let missing: Vec<String> = board
+            .0
+            .lock()
+            .map_or_else(|_| names.to_vec(), |s| s.hosts.iter().filter(|h| h.agent.is_none()).map(|h| h.name.clone()).collect());
+        let file = credentials::file_of(creds_dir, "NAME");
+        let how = match hosts_params.listen.first() {
+            Some(ep) => format!("`swarm host --connect {ep} --secret {}`", file.display()),
+            None => format!("`swarm host --listen ENDPOINT --secret {}` at the host's endpoint", file.display()),
+        };
+        return Err(format!(
+            "host(s) {} did not answer within {:.0} s (start each with {how}; a host without its credentials of this run is refused)",
+            missing.join(", "),
+            run.join_timeout.as_secs_f64()
+        ));
+    }
+    Ok(())
+}
+
+/// Hands every host the run (`join(k)` for host k), again until each answered, and fails in
+/// one line for a host that refused it or did not answer within 60 s.
+fn hand_over(board: &Board, outboxes: &Outboxes, names: &[String], join: &dyn Fn(usize) -> ToHost) -> Result<(), String> {
+    // a host joins once its agent has seen the request: sent again until every host answered
+    let until = Instant::now() + Duration::from_secs(60);
+    loop {
+        let pending: Vec<usize> = board.0.lock().map_or(vec![], |s| (0..names.len()).filter(|&k| s.hosts[k].ready.is_none()).collect());
+        if pending.is_empty() {
+            break;
+        }
+        if runtime::transport::termination_requested() {
+            return Err("interrupted (SIGINT/SIGTERM) while the hosts joined".into());
+        }
+        if Instant::now() >= until {
+            let who: Vec<&str> = pending.iter().map(|&k| names[k].as_str()).collect();
+            return Err(format!("host(s) {} did not take the run within 60 s", who.join(", ")));
+        }
+        for &k in &pending {
+            send(board, outboxes, k, &join(k));
+        }
+        wait_on(board, Duration::from_millis(500), |s| pending.iter().all(|&k| s.hosts[k].ready.is_some()).then_some(()));
+    }
+    if let Ok(s) = board.0.lock() {
+        for h in &s.hosts {
+            if let Some(Err(why)) = &h.ready {
+                return Err(format!("host {} refused the run: {why}", h.name));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// A greeting: the agent the host speaks with, a new one in its place, or a second of its name.
