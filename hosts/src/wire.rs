@@ -621,6 +621,110 @@ mod tests {
         assert!(decode_weights(&out[..out.len() - 8], &mut back).is_err());
     }
 
+    /// A small deterministic generator of test bytes (xorshift64*).
+    struct Bytes(u64);
+
+    impl Bytes {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+        }
+        fn fill(&mut self, n: usize) -> Vec<u8> {
+            (0..n).map(|_| self.next() as u8).collect()
+        }
+    }
+
+    /// Every decoder on `bytes`: whether each accepted them (none may panic).
+    fn decode_all(bytes: &[u8]) -> [bool; 6] {
+        let state = decode_state_header(bytes, 64).map(|(_, n)| (0..n).map(|i| state_pose(bytes, i).x).sum::<f64>()).is_ok();
+        let batch = decode_batch(bytes, |_, _| {}).is_ok();
+        let learn = decode_transitions(bytes, 8, |_, _| {}).is_ok();
+        let mut w = Box::new(Weights {
+            version: 0,
+            network: 0,
+            inputs: 0,
+            hidden: 0,
+            embed: 0,
+            len: 0,
+            weights_version: 0,
+            checkpointed: 0,
+            incarnation: 0,
+            params: [0.0; MAX_PARAMS],
+        });
+        let weights = decode_weights(bytes, &mut w).is_ok();
+        let from = decode::<FromHost>(bytes).is_ok();
+        let to = decode::<(u64, ToHost)>(bytes).is_ok();
+        [state, batch, learn, weights, from, to]
+    }
+
+    #[test]
+    fn every_decoder_refuses_random_and_cut_bytes_without_a_panic() {
+        let mut g = Bytes(0x9e37_79b9_7f4a_7c15);
+        // random bytes of every length up to 300, with and without each message's first byte
+        let tags = [STATE_TAG, BATCH_TAG, TRANSITIONS_TAG, WEIGHTS_TAG];
+        let mut accepted = 0;
+        for k in 0..4000 {
+            let mut b = g.fill(k % 300);
+            if !b.is_empty() && k % 2 == 0 {
+                b[0] = tags[k % 4];
+            }
+            accepted += decode_all(&b).iter().filter(|&&ok| ok).count();
+        }
+        // a random message is a valid one only by a fluke: an empty batch or list of samples
+        // (tag and a zero count) and nothing else
+        assert!(accepted <= 8, "{accepted} random inputs accepted");
+        // every valid message cut short anywhere, and with one byte flipped
+        let mut valid: Vec<Vec<u8>> = vec![];
+        let mut st = vec![];
+        encode_state(
+            &mut st,
+            &StateHeader { version: 3, flags: 0, tick: 9, round: 1, episode_tick: 2, arenas: 1, leaders: 1, followers: 2 },
+            &[Pose { x: 1.0, y: 2.0 }; 3],
+        );
+        valid.push(st);
+        let mut b = Batch::new();
+        b.push(&CommandHeader::new(4, 10, 1), &[ArenaCommand::default()]);
+        valid.push(b.bytes().to_vec());
+        let mut t = Transitions::new();
+        t.push(
+            &TransitionHeader { version: 3, leader: 0, tick: 4, resend: 0, reserved: 0 },
+            &[TransitionRecord { input_len: 4, ..Default::default() }],
+        );
+        valid.push(t.bytes().to_vec());
+        let mut w = vec![];
+        encode_weights(
+            &mut w,
+            &Weights {
+                version: 3,
+                network: 1,
+                inputs: 4,
+                hidden: 2,
+                embed: 2,
+                len: 5,
+                weights_version: 1,
+                checkpointed: 0,
+                incarnation: 1,
+                params: [0.5; MAX_PARAMS],
+            },
+        );
+        valid.push(w);
+        valid.push(encode(&FromHost::File { name: "logs/leader0.log".into(), at: 0, bytes: vec![1, 2, 3] }));
+        valid.push(encode(&(7u64, ToHost::Spawn { seq: 1, role: "leader".into(), id: 0, incarnation: 0, startup_timeout_ms: 10 })));
+        for (kind, v) in valid.iter().enumerate() {
+            assert!(decode_all(v)[kind], "message {kind} is not accepted whole");
+            for cut in 0..v.len() {
+                assert!(!decode_all(&v[..cut])[kind], "message {kind} cut at {cut} of {} was accepted", v.len());
+            }
+            for i in 0..v.len() {
+                let mut m = v.clone();
+                m[i] ^= 1 << (g.next() % 8);
+                decode_all(&m);
+            }
+        }
+    }
+
     #[test]
     fn control_messages_round_trip_and_garbage_is_refused() {
         let m = (9u64, ToHost::Spawn { seq: 3, role: "follower".into(), id: 7, incarnation: 1, startup_timeout_ms: 60_000 });
