@@ -631,6 +631,129 @@ fn a_robot_host_that_stops_reading_holds_up_no_other_host() {
     assert_eq!((c["tick_batches"].as_u64(), c["tick_commands"].as_u64()), (Some(ticks), Some(2 * ticks)), "{c}\n{logs}");
 }
 
+/// The hosts crate's hostile client (`hosts/examples/hostile.rs`), as `cargo test` built it.
+fn hostile_client() -> PathBuf {
+    let dir = Path::new(env!("CARGO_BIN_EXE_swarm")).parent().expect("the target folder").join("examples");
+    let mut found: Vec<(std::time::SystemTime, PathBuf)> = std::fs::read_dir(&dir)
+        .map(|d| {
+            d.filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("hostile")) && p.extension().is_none())
+                .filter_map(|p| Some((std::fs::metadata(&p).ok()?.modified().ok()?, p)))
+                .collect()
+        })
+        .unwrap_or_default();
+    found.sort();
+    found.pop().map(|(_, p)| p).unwrap_or_else(|| panic!("no hostile client in {} (cargo test builds the examples)", dir.display()))
+}
+
+#[test]
+fn a_hostile_host_with_its_own_credentials_harms_nobody_else_and_each_attempt_is_said() {
+    let Some(net) = Net::new(25, "a_hostile_host_with_its_own_credentials_harms_nobody_else_and_each_attempt_is_said") else { return };
+    let mut net = net.third();
+    let dir = temp_dir("hosts-hostile");
+    // long enough a lock-step run for every attempt to happen while it runs
+    let reference = dir.join("one");
+    ok(&["run", "--no-record", "--episodes", "800", "--arenas", "2", "--policy", "drive", "--out", reference.to_str().unwrap()]);
+    let (ep_b, ep_c) = (format!("tls/{}:7447", net.addr('a')), format!("tls/{}:7447", net.addr_a_for_c()));
+    let text = format!(
+        "[hosts]\nlisten = [\"{ep_b}\", \"{ep_c}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n"
+    );
+    let sc = scenario(&dir, &text);
+    let run = dir.join("run");
+    let sup = net.start(
+        'a',
+        &[
+            "run",
+            sc.to_str().unwrap(),
+            "--no-record",
+            "--episodes",
+            "800",
+            "--arenas",
+            "2",
+            "--policy",
+            "drive",
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        &dir.join("supervisor"),
+    );
+    wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
+    let before = sha(&run.join("hosts/supervisor.json"));
+    let mut agents = vec![];
+    for (host, ep) in [('b', &ep_b), ('c', &ep_c)] {
+        let secret = run.join(format!("hosts/{host}.json"));
+        let work = dir.join(format!("{host}-work"));
+        let a = ["host", "--connect", ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
+        agents.push(net.start(host, &a, &dir.join(format!("agent-{host}"))));
+    }
+    // b's robots are 4 and 5: the hostile twin of b, with b's own credentials, from b's host
+    let hostile = hostile_client();
+    let secret = run.join("hosts/b.json");
+    let mut h = Command::new("ip");
+    h.args(["netns", "exec", net.ns('b')]).arg(&hostile);
+    h.args(["--connect", &ep_b, "--secret", secret.to_str().unwrap(), "--other", "c", "--owned", "logs/follower5.log"]);
+    let hostile_out = dir.join("hostile.stdout");
+    h.stdout(std::fs::File::create(&hostile_out).unwrap()).stderr(std::fs::File::create(dir.join("hostile.stderr")).unwrap());
+    wait_for_trace(&run, 20);
+    let mut child = h.spawn().unwrap();
+    let until = Instant::now() + Duration::from_secs(60);
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break Some(st);
+        }
+        if Instant::now() > until {
+            let _ = child.kill();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let said = read(&hostile_out);
+    assert!(status.is_some_and(|s| s.success()) && said.contains("hostile: done"), "{said}{}", read(&dir.join("hostile.stderr")));
+    // it tried everything while the run ran
+    assert_eq!(net.wait(sup, Duration::from_millis(10)), None, "the run ended before the hostile host was done\n{said}");
+    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let rcs: Vec<Option<i32>> = agents.into_iter().map(|k| net.wait(k, Duration::from_secs(20))).collect();
+    let err = read(&dir.join("supervisor.stderr"));
+    let logs = format!(
+        "hostile: {said}\nsupervisor: {err}\nagent b: {}\nagent c: {}",
+        read(&dir.join("agent-b.stderr")),
+        read(&dir.join("agent-c.stderr"))
+    );
+    // the run finished, every tick of it, its files intact (b's own robots may have missed a
+    // tick or two while its twin flooded b's link with 200 MB)
+    assert_eq!((sup_rc, rcs), (Some(0), vec![Some(0), Some(0)]), "{logs}");
+    let s = summary(&run);
+    assert_eq!(s["status"].as_str(), Some("ok"), "{logs}");
+    let lines = |f: &Path| read(f).lines().count();
+    assert_eq!(lines(&run.join("trace.jsonl")), lines(&reference.join("trace.jsonl")), "{logs}");
+    assert_eq!(sha(&run.join("hosts/supervisor.json")), before);
+    for f in ["summary.json", "trace.jsonl", "hosts/supervisor.json"] {
+        assert!(!read(&run.join(f)).contains("forged"), "{f}");
+    }
+    assert!(!dir.join("outside").exists());
+    assert!(std::fs::metadata(run.join("logs/follower5.log")).map_or(0, |m| m.len()) <= 16 << 20);
+    // c's robots never stopped, nor missed a tick
+    assert!(!read(&dir.join("agent-c.stderr")).contains("fell silent"), "{logs}");
+    let c: serde_json::Value = serde_json::from_str(&read(&run.join("relay-c-stats.json"))).unwrap();
+    let ticks = s["ticks"].as_u64().unwrap();
+    // (its 200 MB cost the supervisor's host CPU and bandwidth, shared here with every other
+    // emulated host on 2 cores: c's robots may miss a few ticks of 40 000 while it lasts)
+    let answered = c["tick_batches"].as_u64().unwrap_or(0);
+    assert!(answered + 40 >= ticks, "c answered {answered} of {ticks} ticks: {c}");
+    // each attempt the supervisor could see is said, by name, once
+    for line in [
+        "a second agent named b (pid 4242) greets beside the one in the run",
+        "host b sent a file that is not its own (\"summary.json\")",
+        "host b sent a file that is not its own (\"hosts/supervisor.json\")",
+        "host b sent a file that is not its own (\"trace.jsonl\")",
+        "host b sent a file that is not its own (\"../outside\")",
+        "host b sent more of logs/follower5.log than a host may",
+    ] {
+        assert_eq!(err.matches(line).count(), 1, "{line:?} in\n{logs}");
+    }
+}
+
 #[test]
 fn ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s() {
     let Some(mut net) = Net::new(16, "ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s") else { return };

@@ -134,7 +134,7 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
     let me = instance();
     let ctl = sess.declare_subscriber(ctl_key(&name)).wait().map_err(|e| anyhow!("cannot subscribe to the supervisor: {e}"))?;
     let report = |m: &FromHost| {
-        if let Err(e) = sess.put(report_key(&name), wire::encode(m)).congestion_control(CongestionControl::Block).wait() {
+        if let Err(e) = sess.put(report_key(&name), wire::encode(&(me, m))).congestion_control(CongestionControl::Block).wait() {
             tracing::warn!("host: cannot report to the supervisor: {e}");
         }
     };
@@ -157,7 +157,7 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
         }
         if last_hello.is_none_or(|t| t.elapsed() >= Duration::from_millis(200)) {
             last_hello = Some(Instant::now());
-            report(&FromHost::Hello { instance: me, pid: std::process::id(), joined: joined.is_some() });
+            report(&FromHost::Hello { pid: std::process::id(), joined: joined.is_some() });
         }
         match joined.as_mut() {
             None if a.wait_s > 0 && started.elapsed() > Duration::from_secs(a.wait_s) => {

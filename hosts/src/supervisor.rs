@@ -34,6 +34,9 @@ pub const MAX_FILES: usize = 64 << 20;
 /// The shortest time a message to a host may wait for room before the host's link is closed.
 const STALL: Duration = Duration::from_secs(5);
 
+/// The most refusals of a host's files said.
+const MAX_SAID: usize = 64;
+
 /// The most news kept between two reads of them.
 const MAX_NEWS: usize = 256;
 
@@ -70,6 +73,8 @@ struct HostState {
     owned: HashMap<String, Option<Vec<u8>>>,
     /// Bytes of files taken from it.
     file_bytes: usize,
+    /// The refusals of its files said already (each said once, at most [`MAX_SAID`]).
+    said: std::collections::HashSet<String>,
     bye: bool,
     lost: bool,
     /// Why it cannot take part (another protocol).
@@ -93,6 +98,7 @@ impl HostState {
             exits: HashMap::new(),
             owned: owned.into_iter().map(|f| (f, None)).collect(),
             file_bytes: 0,
+            said: std::collections::HashSet::new(),
             bye: false,
             lost: false,
             broken: None,
@@ -503,13 +509,18 @@ fn on_hello(s: &mut Shared, k: usize, instance: u64, pid: u32, joined: bool) {
 fn on_file(s: &mut Shared, k: usize, name: String, at: u64, bytes: Vec<u8>) {
     let h = &mut s.hosts[k];
     let why = match h.owned.get_mut(&name).map(|f| f.get_or_insert_with(Vec::new)) {
-        None => Some(format!("host {} sent a file that is not its own ({name:?}); not written", h.name)),
-        Some(f) if f.len() as u64 != at => Some(format!("host {} sent a part of {name} out of order; not written", h.name)),
-        Some(f) if f.len() + bytes.len() > MAX_FILE || h.file_bytes + bytes.len() > MAX_FILES => Some(format!(
-            "host {} sent more of {name} than a host may ({} MiB a file, {} MiB in all); the rest is not written",
-            h.name,
-            MAX_FILE >> 20,
-            MAX_FILES >> 20
+        None => Some(("not its own", format!("host {} sent a file that is not its own ({name:?}); not written", h.name))),
+        Some(f) if f.len() as u64 != at => {
+            Some(("out of order", format!("host {} sent a part of {name} out of order; not written", h.name)))
+        }
+        Some(f) if f.len() + bytes.len() > MAX_FILE || h.file_bytes + bytes.len() > MAX_FILES => Some((
+            "too much",
+            format!(
+                "host {} sent more of {name} than a host may ({} MiB a file, {} MiB in all); the rest is not written",
+                h.name,
+                MAX_FILE >> 20,
+                MAX_FILES >> 20
+            ),
         )),
         Some(f) => {
             h.file_bytes += bytes.len();
@@ -517,8 +528,11 @@ fn on_file(s: &mut Shared, k: usize, name: String, at: u64, bytes: Vec<u8>) {
             None
         }
     };
-    if let Some(w) = why {
-        eprintln!("swarm: {w}");
+    // each refusal said once per file and kind
+    if let Some((kind, w)) = why {
+        if h.said.len() < MAX_SAID && h.said.insert(format!("{kind} {name}")) {
+            eprintln!("swarm: {w}");
+        }
     }
 }
 
@@ -528,7 +542,7 @@ fn on_report(board: &Board, key: &str, bytes: &[u8]) {
     let (lock, cv) = &**board;
     let Ok(mut s) = lock.lock() else { return };
     let Some(k) = s.hosts.iter().position(|h| h.name == name) else { return };
-    let m = match wire::decode::<FromHost>(bytes) {
+    let (from, m) = match wire::decode::<(u64, FromHost)>(bytes) {
         Ok(m) => m,
         Err(e) => {
             match wire::protocol_of(bytes) {
@@ -544,14 +558,12 @@ fn on_report(board: &Board, key: &str, bytes: &[u8]) {
             return;
         }
     };
-    // what an agent other than the one the run speaks with says is heard only as a greeting
-    let from_agent = match &m {
-        FromHost::Hello { instance, pid, joined } => {
-            on_hello(&mut s, k, *instance, *pid, *joined);
-            s.hosts[k].agent.is_some_and(|a| a.instance == *instance)
-        }
-        _ => true,
-    };
+    // every message carries its agent's instance: what an agent other than the one the run
+    // speaks with says is heard only as a greeting
+    if let FromHost::Hello { pid, joined, .. } = &m {
+        on_hello(&mut s, k, from, *pid, *joined);
+    }
+    let from_agent = s.hosts[k].agent.is_some_and(|a| a.instance == from);
     if !from_agent {
         cv.notify_all();
         return;
@@ -849,8 +861,8 @@ mod tests {
     #[test]
     fn answers_to_requests_never_made_and_exits_of_robots_never_started_are_not_kept() {
         let b: Board = Arc::new((Mutex::new(board(&[])), Condvar::new()));
-        let say = |m: &FromHost| on_report(&b, "swarm/report/b", &wire::encode(m));
-        say(&FromHost::Hello { instance: 1, pid: 10, joined: false });
+        let say = |m: &FromHost| on_report(&b, "swarm/report/b", &wire::encode(&(1u64, m)));
+        say(&FromHost::Hello { pid: 10, joined: false });
         for q in 0..1000 {
             say(&FromHost::Spawned { seq: q, pid: Some(5), why: None });
             say(&FromHost::Exited { seq: q, id: 0, pid: 5, status: 0 });
@@ -861,8 +873,12 @@ mod tests {
         b.0.lock().unwrap().hosts[0].pending.push(4);
         say(&FromHost::Spawned { seq: 4, pid: Some(44), why: None });
         assert_eq!(b.0.lock().unwrap().hosts[0].spawned.get(&4), Some(&Ok(44)));
+        // another agent of the name answers nothing for the one the run speaks with
+        b.0.lock().unwrap().hosts[0].pending.push(5);
+        on_report(&b, "swarm/report/b", &wire::encode(&(2u64, FromHost::Spawned { seq: 5, pid: Some(55), why: None })));
+        assert!(b.0.lock().unwrap().hosts[0].spawned.is_empty());
         // another version of the protocol is named
-        let mut old = wire::encode(&FromHost::Bye);
+        let mut old = wire::encode(&(1u64, FromHost::Bye));
         old[..4].copy_from_slice(&1u32.to_le_bytes());
         on_report(&b, "swarm/report/b", &old);
         assert!(b.0.lock().unwrap().hosts[0].broken.as_deref().unwrap_or("").contains("protocol 1"));

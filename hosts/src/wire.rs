@@ -454,10 +454,10 @@ pub enum ToHost {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum FromHost {
     /// Waiting for a run (every 200 ms until joined), or alive (every 200 ms after).
+    /// (Every message of an agent goes as `(instance, message)`: a random number the agent
+    /// drew when it started, which the supervisor's messages to it carry back, so that a
+    /// second agent of the same name is never taken for it.)
     Hello {
-        /// A random number of this agent's own, drawn when it starts: what the supervisor's
-        /// messages to it carry, so that a second agent of the same name is not taken for it.
-        instance: u64,
         /// The agent's pid.
         pid: u32,
         /// Joined a run already.
