@@ -134,7 +134,10 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
     let me = instance();
     let ctl = sess.declare_subscriber(ctl_key(&name)).wait().map_err(|e| anyhow!("cannot subscribe to the supervisor: {e}"))?;
     let report = |m: &FromHost| {
-        if let Err(e) = sess.put(report_key(&name), wire::encode(&(me, m))).congestion_control(CongestionControl::Block).wait() {
+        // at the tick's own priority: behind a flood of its robots' batches (their greetings
+        // while the others start, over TLS) an answer at a lower one waited more than 10 s
+        let put = sess.put(report_key(&name), wire::encode(&(me, m))).congestion_control(CongestionControl::Block);
+        if let Err(e) = put.priority(zenoh::qos::Priority::RealTime).express(true).wait() {
             tracing::warn!("host: cannot report to the supervisor: {e}");
         }
     };

@@ -468,6 +468,12 @@ fn run(ticks: usize, repeats: usize) -> anyhow::Result<()> {
             println!("{transport}:");
             small_table(&mut em, &exe, &dir, ticks, repeats)?;
             println!();
+            if link == Link::Tls {
+                // 200 robots over TLS on 4 emulated hosts did not all start: a robot host
+                // answered a spawn after more than 10 s, on these 2 shared cores
+                println!("(200 robots: over plain TCP only, below)");
+                continue;
+            }
             // a state of 200 robots at B = 32 (102 KiB) is more than the low-latency
             // transport's one 64 KiB batch
             large_table(&mut em, &exe, &dir, ticks, if low_latency { &[1] } else { &[1, 32] })?;

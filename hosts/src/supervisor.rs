@@ -150,7 +150,9 @@ impl Outbox {
             .name(format!("hosts-to-{host}"))
             .spawn(move || {
                 for m in rx {
-                    if let Err(e) = session.put(key.clone(), m).congestion_control(CongestionControl::Block).wait() {
+                    // at the tick's own priority, as the agents' reports
+                    let put = session.put(key.clone(), m).congestion_control(CongestionControl::Block);
+                    if let Err(e) = put.priority(zenoh::qos::Priority::RealTime).express(true).wait() {
                         tracing::warn!("hosts: cannot send to {name}: {e}");
                     }
                 }
