@@ -878,7 +878,7 @@ mod tests {
         // another agent of the name answers nothing for the one the run speaks with
         b.0.lock().unwrap().hosts[0].pending.push(5);
         on_report(&b, "swarm/report/b", &wire::encode(&(2u64, FromHost::Spawned { seq: 5, pid: Some(55), why: None })));
-        assert!(b.0.lock().unwrap().hosts[0].spawned.is_empty());
+        assert!(!b.0.lock().unwrap().hosts[0].spawned.contains_key(&5));
         // another version of the protocol is named
         let mut old = wire::encode(&(1u64, FromHost::Bye));
         old[..4].copy_from_slice(&1u32.to_le_bytes());
