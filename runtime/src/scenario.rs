@@ -524,7 +524,7 @@ mod tests {
                 "[hosts]\ntransport = \"tcp\"\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\nendpoint = \"tcp/b:2\"\n",
                 "no endpoint over plain TCP",
             ),
-            ("[hosts]\ntransport = \"udp\"\n", "hosts.transport"),
+            ("[hosts]\ntransport = \"udp\"\n", "unknown variant `udp`, expected `tls` or `tcp`"),
             ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"supervisor\"\ncount = 1\n", "hosts.remote[0].name"),
         ];
         for (text, want) in cases {
