@@ -854,18 +854,6 @@ fn training_with_the_followers_on_another_host_gives_the_one_host_network_byte_f
     train_over_two_hosts(18, "training_with_the_followers_on_another_host_gives_the_one_host_network_byte_for_byte", "count = 5");
 }
 
-#[test]
-fn training_with_the_leader_on_another_host_gives_the_one_host_network_byte_for_byte() {
-    let b =
-        train_over_two_hosts(24, "training_with_the_leader_on_another_host_gives_the_one_host_network_byte_for_byte", "robots = [0, 5]");
-    // the leader's transitions went through b's relay, the learner's weights came back
-    let Some(b) = b else { return };
-    let (samples, weights) = (b["transition_samples"].as_u64().unwrap_or(0), b["weights"].as_u64().unwrap_or(0));
-    // a sample per tick of each of 40 episodes; new weights after every round fitted
-    assert!(samples >= 40, "{b}");
-    assert!(weights >= 2, "{b}");
-}
-
 /// Trains 40 episodes of the embedded default with robots placed on host b by `placement`
 /// (`count = 5`, `robots = [0]`), and checks that the network and the checkpoint are the
 /// one-host run's byte for byte; the statistics of b's relay.

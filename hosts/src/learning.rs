@@ -144,12 +144,21 @@ pub fn world_learning(
         let node = ns.node("relay-learning").map_err(|e| e.to_string())?;
         let names = ServiceNames::new(side.prefix.clone());
         let ports = ipc::leader_learning_ports(&node, &names, t.arenas, Duration::from_secs(60)).map_err(|e| e.to_string())?;
-        let from_hosts =
-            session.declare_subscriber(LEARN_KEYS).wait().map_err(|e| format!("cannot subscribe to the leaders' transitions: {e}"))?;
+        // zenoh's receiving thread never waits for this one: what comes goes into a channel
+        // without bound (a round of every remote leader's at most: they wait for the learner),
+        // so that a learner slow to take samples holds up no command batch of the same link
+        let (tx, from_hosts) = mpsc::channel::<(String, Vec<u8>)>();
+        let sub = session
+            .declare_subscriber(LEARN_KEYS)
+            .callback(move |s| {
+                let _ = tx.send((s.key_expr().as_str().to_string(), s.payload().to_bytes().to_vec()));
+            })
+            .wait()
+            .map_err(|e| format!("cannot subscribe to the leaders' transitions: {e}"))?;
         let publisher = session::tick_publisher(&session, WEIGHTS_KEY.into())?;
-        Ok((node, ports, from_hosts, publisher))
+        Ok((node, ports, from_hosts, sub, publisher))
     };
-    let Some((node, ports, from_hosts, publisher)) = crate::relay::set_up_done(&ready, set_up()) else { return };
+    let Some((node, ports, from_hosts, sub, publisher)) = crate::relay::set_up_done(&ready, set_up()) else { return };
     let mut newest: Option<Vec<u8>> = None;
     let mut pending: std::collections::VecDeque<(TransitionHeader, Vec<TransitionRecord>)> = std::collections::VecDeque::new();
     let mut sent_at = Instant::now();
@@ -175,9 +184,8 @@ pub fn world_learning(
             }
         }
         // what came from the hosts, checked, in the order it came
-        while let Ok(Some(sample)) = from_hosts.try_recv() {
-            let from = sample.key_expr().as_str().strip_prefix("swarm/learn/").and_then(|h| side.hosts.iter().position(|n| n == h));
-            let bytes = sample.payload().to_bytes();
+        while let Ok((key, bytes)) = from_hosts.try_recv() {
+            let from = key.strip_prefix("swarm/learn/").and_then(|h| side.hosts.iter().position(|n| n == h));
             let mut refused = 0;
             let decoded = wire::decode_transitions(&bytes, max_records, |h: &TransitionHeader, records: &[TransitionRecord]| {
                 // a host speaks for its own leaders only
@@ -224,6 +232,7 @@ pub fn world_learning(
             }
         }
     }
+    let _ = sub.undeclare().wait();
     drop(ports);
     drop(node);
 }

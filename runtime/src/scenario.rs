@@ -426,7 +426,7 @@ impl Scenario {
             return Err(invalid("herding.followers", robots.to_string(), "leaders + followers at most 1024"));
         }
         if let Some(h) = &self.hosts {
-            h.validate(robots)?;
+            h.validate(robots, self.herding.leaders, self.run.training)?;
         }
         Ok(())
     }
@@ -531,10 +531,10 @@ mod tests {
             let e = Scenario::from_toml(text, "h.toml").unwrap_err().to_string();
             assert!(e.contains(want), "{text:?} gave {e}");
         }
-        // training may place its leaders on another host
+        // training keeps its leaders beside the learner
         let mut t = Scenario::from_toml("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0]\n", "t").unwrap();
         t.run.training = true;
-        assert!(t.validate().is_ok());
+        assert!(t.validate().unwrap_err().to_string().contains("leaders of a training run"));
         let tcp = "[hosts]\ntransport = \"tcp\"\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n";
         assert_eq!(Scenario::from_toml(tcp, "t").unwrap().hosts.unwrap().transport, Transport::Tcp);
     }

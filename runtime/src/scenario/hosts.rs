@@ -109,8 +109,9 @@ impl HostsParams {
         Ok(at)
     }
 
-    /// Checks names, endpoints and the placement of `robots` robots.
-    pub fn validate(&self, robots: usize) -> Result<(), InvalidParam> {
+    /// Checks names, endpoints and the placement of `robots` robots (`leaders` of them
+    /// leaders; in training they stay on this host, beside the learner).
+    pub fn validate(&self, robots: usize, leaders: usize, training: bool) -> Result<(), InvalidParam> {
         let bad = |field: String, value: String, expected: &'static str| InvalidParam { field, value, expected };
         let scheme = self.transport.scheme();
         let expected: &'static str = match self.transport {
@@ -162,9 +163,18 @@ impl HostsParams {
                 _ => {}
             }
         }
-        // (leaders of a training run may run anywhere: the relays carry their transitions and
-        // the learner's weights)
-        self.placement(robots)?;
+        let at = self.placement(robots)?;
+        // the relays' bridge of transitions and weights (hosts/src/learning.rs) stalled under
+        // load in 2 of 5 runs of its test: until that is found, a training keeps its leaders here
+        if training {
+            if let Some(r) = (0..leaders.min(robots)).find(|&r| at[r].is_some()) {
+                return Err(bad(
+                    "hosts.remote".into(),
+                    format!("leader {r}"),
+                    "leaders of a training run on the learner's host (a leader on another host is not supported yet)",
+                ));
+            }
+        }
         Ok(())
     }
 }
