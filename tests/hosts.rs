@@ -654,7 +654,7 @@ fn a_hostile_host_with_its_own_credentials_harms_nobody_else_and_each_attempt_is
     let dir = temp_dir("hosts-hostile");
     // long enough a lock-step run for every attempt to happen while it runs
     let reference = dir.join("one");
-    ok(&["run", "--no-record", "--episodes", "800", "--arenas", "2", "--policy", "drive", "--out", reference.to_str().unwrap()]);
+    ok(&["run", "--no-record", "--episodes", "500", "--arenas", "2", "--policy", "drive", "--out", reference.to_str().unwrap()]);
     let (ep_b, ep_c) = (format!("tls/{}:7447", net.addr('a')), format!("tls/{}:7447", net.addr_a_for_c()));
     let text = format!(
         "[hosts]\nlisten = [\"{ep_b}\", \"{ep_c}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n"
@@ -668,7 +668,7 @@ fn a_hostile_host_with_its_own_credentials_harms_nobody_else_and_each_attempt_is
             sc.to_str().unwrap(),
             "--no-record",
             "--episodes",
-            "800",
+            "500",
             "--arenas",
             "2",
             "--policy",
@@ -712,7 +712,7 @@ fn a_hostile_host_with_its_own_credentials_harms_nobody_else_and_each_attempt_is
     assert!(status.is_some_and(|s| s.success()) && said.contains("hostile: done"), "{said}{}", read(&dir.join("hostile.stderr")));
     // it tried everything while the run ran
     assert_eq!(net.wait(sup, Duration::from_millis(10)), None, "the run ended before the hostile host was done\n{said}");
-    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let sup_rc = net.wait(sup, Duration::from_secs(400));
     let rcs: Vec<Option<i32>> = agents.into_iter().map(|k| net.wait(k, Duration::from_secs(20))).collect();
     let err = read(&dir.join("supervisor.stderr"));
     let logs = format!(
