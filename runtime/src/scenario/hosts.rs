@@ -165,7 +165,7 @@ impl HostsParams {
         }
         let at = self.placement(robots)?;
         // the relays' bridge of transitions and weights (hosts/src/learning.rs) stalled under
-        // load in 2 of 5 runs of its test: until that is found, a training keeps its leaders here
+        // load in 3 of 6 runs of its test: until that is found, a training keeps its leaders here
         if training {
             if let Some(r) = (0..leaders.min(robots)).find(|&r| at[r].is_some()) {
                 return Err(bad(
