@@ -447,13 +447,14 @@ fn on_the_low_latency_transport_a_batch_too_big_for_one_message_goes_in_parts_an
     assert_eq!(net.wait(sup, Duration::from_secs(60)), Some(1));
     let err = read(&dir.join("big.stderr"));
     assert!(err.contains("a state of this run is 102445 bytes"), "{err}");
-    // and not over TLS
-    let tls_hosts = format!("[hosts]\nlisten = [\"tls/{}:7447\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 40\n", net.addr('a'));
-    let tls = scenario_named(&dir, "tls.toml", &format!("{herd}{tls_hosts}"));
-    let sup = net.start('a', &["run", tls.to_str().unwrap(), "--out", dir.join("tls").to_str().unwrap()], &dir.join("tls"));
+    // and not over QUIC
+    let quic_hosts =
+        format!("[hosts]\ntransport = \"quic\"\nlisten = [\"quic/{}:7447\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 40\n", net.addr('a'));
+    let quic = scenario_named(&dir, "quic.toml", &format!("{herd}{quic_hosts}"));
+    let sup = net.start('a', &["run", quic.to_str().unwrap(), "--out", dir.join("quic").to_str().unwrap()], &dir.join("quic"));
     assert_eq!(net.wait(sup, Duration::from_secs(60)), Some(1));
-    let err = read(&dir.join("tls.stderr"));
-    assert!(err.contains("SWARM_ZENOH_LOWLATENCY=1 works over plain TCP only"), "{err}");
+    let err = read(&dir.join("quic.stderr"));
+    assert!(err.contains("SWARM_ZENOH_LOWLATENCY=1 works over plain TCP only") && err.contains("not over quic"), "{err}");
 }
 
 #[test]
@@ -854,6 +855,18 @@ fn training_with_the_followers_on_another_host_gives_the_one_host_network_byte_f
     train_over_two_hosts(18, "training_with_the_followers_on_another_host_gives_the_one_host_network_byte_for_byte", "count = 5");
 }
 
+#[test]
+fn training_with_the_leader_on_another_host_gives_the_one_host_network_byte_for_byte() {
+    let b =
+        train_over_two_hosts(24, "training_with_the_leader_on_another_host_gives_the_one_host_network_byte_for_byte", "robots = [0, 5]");
+    // the leader's transitions went through b's relay, the learner's weights came back
+    let Some(b) = b else { return };
+    let (samples, weights) = (b["transition_samples"].as_u64().unwrap_or(0), b["weights"].as_u64().unwrap_or(0));
+    // a sample per tick of each of 40 episodes; new weights after every round fitted
+    assert!(samples >= 40, "{b}");
+    assert!(weights >= 2, "{b}");
+}
+
 /// Trains 40 episodes of the embedded default with robots placed on host b by `placement`
 /// (`count = 5`, `robots = [0]`), and checks that the network and the checkpoint are the
 /// one-host run's byte for byte; the statistics of b's relay.
@@ -862,8 +875,10 @@ fn train_over_two_hosts(k: u8, test: &str, placement: &str) -> Option<serde_json
     let dir = temp_dir(&format!("hosts-train-{k}"));
     let one = dir.join("one");
     ok(&["train", "--episodes", "40", "--no-eval", "--no-record", "--out", one.to_str().unwrap()]);
-    let ep = format!("tls/{}:7447", net.addr('a'));
-    let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\n{placement}\n"));
+    // over QUIC: in training every tick waits for every robot, and a TLS link that zenoh closes
+    // under load (docs/hosts.md) loses the tick's state; QUIC's links hold
+    let ep = format!("quic/{}:7447", net.addr('a'));
+    let sc = scenario(&dir, &format!("[hosts]\ntransport = \"quic\"\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\n{placement}\n"));
     let run = dir.join("two");
     let sup = net.start(
         'a',

@@ -46,7 +46,7 @@ fn instance() -> u64 {
     u64::from_le_bytes(b)
 }
 
-/// The address of a `tls/HOST:PORT` or `tcp/HOST:PORT` endpoint.
+/// The address of a `quic/HOST:PORT`, `tls/HOST:PORT` or `tcp/HOST:PORT` endpoint.
 fn address(ep: &str) -> Option<&str> {
     ep.split_once('/').map(|(_, a)| a).filter(|a| a.rsplit_once(':').is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok()))
 }
@@ -55,13 +55,18 @@ fn address(ep: &str) -> Option<&str> {
 /// (0: never).
 fn wait_for_listener(name: &str, ep: &str, wait_s: u64) -> anyhow::Result<()> {
     use std::net::ToSocketAddrs;
-    let addr = address(ep).ok_or_else(|| anyhow!("the endpoint {ep} is not tls/ADDRESS:PORT"))?;
+    let addr = address(ep).ok_or_else(|| anyhow!("the endpoint {ep} is not quic/, tls/ or tcp/ADDRESS:PORT"))?;
+    let quic = ep.starts_with("quic/");
     let started = Instant::now();
     let mut said: Option<Instant> = None;
     loop {
         let addrs: Vec<std::net::SocketAddr> = addr.to_socket_addrs().map(|a| a.collect()).unwrap_or_default();
         let why = match addrs.first() {
             None => format!("{addr} does not resolve"),
+            Some(sa) if quic => match udp_listens(sa) {
+                Ok(()) => return Ok(()),
+                Err(e) => e,
+            },
             Some(sa) => match std::net::TcpStream::connect_timeout(sa, Duration::from_secs(2)) {
                 Ok(_) => return Ok(()),
                 Err(e) => e.to_string(),
@@ -78,6 +83,30 @@ fn wait_for_listener(name: &str, ep: &str, wait_s: u64) -> anyhow::Result<()> {
             eprintln!("swarm host {name}: nobody listens at {ep} yet ({why}); trying again every second");
         }
         std::thread::sleep(Duration::from_millis(1000));
+    }
+}
+
+/// Whether something takes UDP datagrams at `sa` (a QUIC endpoint): one byte is sent, which
+/// no QUIC listener answers; a port where nothing listens answers with ICMP "port unreachable",
+/// which the connected socket reports as refused. A network that drops datagrams silently
+/// looks like a listener: the session's open then says refused.
+fn udp_listens(sa: &std::net::SocketAddr) -> Result<(), String> {
+    let local = if sa.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
+    let s = std::net::UdpSocket::bind(local).map_err(|e| e.to_string())?;
+    s.connect(sa).map_err(|e| e.to_string())?;
+    s.set_read_timeout(Some(Duration::from_millis(300))).map_err(|e| e.to_string())?;
+    let refused = |e: &std::io::Error| e.kind() == std::io::ErrorKind::ConnectionRefused;
+    let nobody = "nothing takes UDP datagrams there (ICMP port unreachable)".to_string();
+    match s.send(&[0]) {
+        Err(e) if refused(&e) => return Err(nobody),
+        Err(e) => return Err(e.to_string()),
+        Ok(_) => {}
+    }
+    let mut b = [0u8; 64];
+    match s.recv(&mut b) {
+        Err(e) if refused(&e) => Err(nobody),
+        // an answer, or none in time: something took it
+        _ => Ok(()),
     }
 }
 
@@ -114,7 +143,7 @@ fn open_session(a: &HostArgs, creds: &Credentials, name: &str) -> anyhow::Result
         ..Default::default()
     };
     session::open_as(&ends, creds, Role::Host).map_err(|e| match &a.connect {
-        Some(ep) if !e.contains("is not TLS") && !e.contains("is not plain TCP") => {
+        Some(ep) if !e.contains("is not QUIC") && !e.contains("is not TLS") && !e.contains("is not plain TCP") => {
             tracing::debug!("zenoh: {e}");
             anyhow!(
                 "host {name}: the supervisor at {ep} refused this host: its credentials {} are not of the run there \
@@ -243,7 +272,7 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
     }
     // the last reports reach the supervisor before the session goes
     std::thread::sleep(Duration::from_millis(100));
-    let _ = sess.close().wait();
+    session::close_within(&sess, Duration::from_millis(500));
     outcome
 }
 

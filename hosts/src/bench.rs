@@ -455,13 +455,14 @@ fn run(ticks: usize, repeats: usize) -> anyhow::Result<()> {
     let result = (|| -> anyhow::Result<()> {
         let mut em = Emulated::new(4)?;
         println!("emulated hosts: network namespaces, the world's host joined to each robot host by its own veth pair (10.231.200-202.0/24), a private /dev/shm each; 2 cores shared by all");
-        // TLS (the default), plain TCP, and zenoh's low-latency transport (plain TCP only)
-        for (link, low_latency) in [(Link::Tls, false), (Link::Tcp, false), (Link::Tcp, true)] {
+        // TLS (the default), QUIC, plain TCP, and zenoh's low-latency transport (plain TCP only)
+        for (link, low_latency) in [(Link::Tls, false), (Link::Quic, false), (Link::Tcp, false), (Link::Tcp, true)] {
             em.low_latency = low_latency;
             em.link = link;
             let transport = match (link, low_latency) {
                 (_, true) => "zenoh's low-latency transport (SWARM_ZENOH_LOWLATENCY=1), plain TCP",
                 (Link::Tls, false) => "zenoh's default transport, TLS (the default)",
+                (Link::Quic, false) => "zenoh's default transport, QUIC ([hosts] transport = \"quic\")",
                 (Link::Tcp, false) => "zenoh's default transport, plain TCP ([hosts] transport = \"tcp\")",
             };
             println!();
@@ -469,9 +470,9 @@ fn run(ticks: usize, repeats: usize) -> anyhow::Result<()> {
             small_table(&mut em, &exe, &dir, ticks, repeats)?;
             println!();
             if link == Link::Tls {
-                // 200 robots over TLS on 4 emulated hosts did not all start: a robot host
-                // answered a spawn after more than 10 s, on these 2 shared cores
-                println!("(200 robots: over plain TCP only, below)");
+                // 200 robots over TLS on 4 emulated hosts did not all start: zenoh 1.10.2's TLS
+                // link fails under load (docs/hosts.md) and the messages on it are lost
+                println!("(200 robots: over QUIC and plain TCP only)");
                 continue;
             }
             // a state of 200 robots at B = 32 (102 KiB) is more than the low-latency

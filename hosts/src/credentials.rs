@@ -25,16 +25,19 @@ pub const FORMAT: u32 = 1;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Link {
-    /// TLS with certificates of the run's authority on both ends (the default).
+    /// QUIC (TLS 1.3 over UDP) with certificates of the run's authority on both ends (the default).
+    Quic,
+    /// TLS over TCP with the same certificates.
     Tls,
     /// Plain TCP: names proven by password only, every byte in the clear.
     Tcp,
 }
 
 impl Link {
-    /// The zenoh locator scheme of its endpoints (`tls/...`, `tcp/...`).
+    /// The zenoh locator scheme of its endpoints (`quic/...`, `tls/...`, `tcp/...`).
     pub fn scheme(self) -> &'static str {
         match self {
+            Link::Quic => "quic",
             Link::Tls => "tls",
             Link::Tcp => "tcp",
         }
@@ -43,9 +46,15 @@ impl Link {
     /// The link of the scenario's `[hosts] transport`.
     pub fn of(transport: runtime::scenario::Transport) -> Self {
         match transport {
+            runtime::scenario::Transport::Quic => Link::Quic,
             runtime::scenario::Transport::Tls => Link::Tls,
             runtime::scenario::Transport::Tcp => Link::Tcp,
         }
+    }
+
+    /// True when both ends prove their name with a certificate (QUIC, TLS).
+    pub fn encrypted(self) -> bool {
+        self != Link::Tcp
     }
 }
 
@@ -140,7 +149,7 @@ pub fn make(run: &str, hosts: &[HostSpec], link: Link) -> Result<(Credentials, V
         return Err(format!("a robot host cannot be named {:?}: the supervisor is", h.name));
     }
     let ca = match link {
-        Link::Tls => {
+        Link::Quic | Link::Tls => {
             let (params, key, pem) = certificate(&format!("swarm run {run}"), None)?;
             Some((rcgen::Issuer::new(params, key), pem))
         }
@@ -235,9 +244,9 @@ pub fn read(path: &Path) -> Result<Credentials, String> {
         return bad("a password is not of the form the supervisor writes".into());
     }
     match (&c.tls, c.link) {
-        (None, Link::Tls) => return bad("TLS without a certificate".into()),
+        (None, Link::Quic | Link::Tls) => return bad(format!("{} without a certificate", c.link.scheme())),
         (Some(_), Link::Tcp) => return bad("a certificate for plain TCP".into()),
-        (Some(t), Link::Tls) => {
+        (Some(t), Link::Quic | Link::Tls) => {
             for (what, pem, tag) in
                 [("authority", &t.ca, "CERTIFICATE"), ("certificate", &t.certificate, "CERTIFICATE"), ("key", &t.key, "PRIVATE KEY")]
             {
@@ -304,7 +313,7 @@ mod tests {
     #[test]
     fn a_run_gets_one_identity_per_host_and_the_files_read_back() {
         let hosts = [HostSpec { name: "b".into(), listens: false }, HostSpec { name: "c".into(), listens: true }];
-        let (sup, hs) = make("run-1", &hosts, Link::Tls).unwrap();
+        let (sup, hs) = make("run-1", &hosts, Link::Quic).unwrap();
         assert_eq!(sup.hosts(), vec!["b", "c"]);
         assert_ne!(hs[0].password, hs[1].password);
         assert_eq!(sup.accept[0], ("b".to_string(), hs[0].password.clone()));
@@ -322,7 +331,7 @@ mod tests {
         assert_eq!(read(&file_of(&dir, "b")).unwrap(), hs[0]);
         assert_eq!(read(&file_of(&dir, SUPERVISOR)).unwrap(), sup);
         // another run's authority
-        let (_, other) = make("run-2", &hosts, Link::Tls).unwrap();
+        let (_, other) = make("run-2", &hosts, Link::Quic).unwrap();
         assert_ne!(other[0].tls.as_ref().unwrap().ca, t0.ca);
         // broken files say what is wrong
         std::fs::write(dir.join("x.json"), "swarm:abc\n").unwrap();
@@ -334,7 +343,7 @@ mod tests {
         let mut bad = hs[0].clone();
         bad.tls = None;
         std::fs::write(dir.join("y.json"), serde_json::to_string(&bad).unwrap()).unwrap();
-        assert!(read(&dir.join("y.json")).unwrap_err().contains("TLS without a certificate"));
+        assert!(read(&dir.join("y.json")).unwrap_err().contains("quic without a certificate"));
         assert!(make("r", &[HostSpec { name: SUPERVISOR.into(), listens: false }], Link::Tcp).is_err());
         let (_, tcp) = make("r", &hosts, Link::Tcp).unwrap();
         assert!(tcp[0].tls.is_none());

@@ -1,5 +1,5 @@
 //! The zenoh session of a host: peer mode, no multicast or gossip scouting (only the endpoints
-//! given), TLS with the run's own certificates on both ends of every link (or plain TCP when the
+//! given), QUIC (or TLS) with the run's own certificates on both ends of every link (or plain TCP when the
 //! scenario asks for it), each host's own name and password (zenoh's `transport/auth/usrpwd`),
 //! access control by the name a peer proved, a bound on every message; and the key
 //! expressions of a run.
@@ -80,11 +80,11 @@ fn json<T: serde::Serialize + ?Sized>(v: &T) -> String {
 
 /// The access control of a session (zenoh's `access_control`): everything denied but what its
 /// role allows, each peer known by the name it proved (the common name of its certificate over
-/// TLS, its user name over plain TCP).
+/// QUIC and TLS, its user name over plain TCP).
 pub fn access_control(c: &Credentials, role: Role) -> serde_json::Value {
     use serde_json::json;
     let subject = |name: &str| match (c.link, role) {
-        (Link::Tls, _) => json!({ "id": name, "cert_common_names": [name] }),
+        (Link::Quic | Link::Tls, _) => json!({ "id": name, "cert_common_names": [name] }),
         (Link::Tcp, Role::Supervisor) => json!({ "id": name, "usernames": [name] }),
         // over plain TCP a robot host only connects (the supervisor proves nothing to the one
         // who opens the link): its one peer is whoever answers at the endpoint it dialled
@@ -119,7 +119,7 @@ pub fn access_control(c: &Credentials, role: Role) -> serde_json::Value {
 }
 
 /// The zenoh configuration of a session: peer mode, the endpoints, no scouting; the name and
-/// password of `c` (and the dictionary of those it lets in, `dictionary`); over TLS the run's
+/// password of `c` (and the dictionary of those it lets in, `dictionary`); over QUIC and TLS the run's
 /// authority, this session's certificate and key, on both ends of every link; the access
 /// control of `role`; a bound on every message.
 pub fn config(ends: &Endpoints, c: &Credentials, dictionary: &Path, role: Role) -> Result<zenoh::Config, String> {
@@ -127,6 +127,7 @@ pub fn config(ends: &Endpoints, c: &Credentials, dictionary: &Path, role: Role) 
     for e in ends.listen.iter().chain(&ends.connect) {
         if !e.starts_with(&format!("{scheme}/")) {
             return Err(match c.link {
+                Link::Quic => format!("the endpoint {e} is not QUIC: the run's hosts speak QUIC (quic/ADDRESS:PORT)"),
                 Link::Tls => format!("the endpoint {e} is not TLS: the run's hosts speak TLS (tls/ADDRESS:PORT)"),
                 Link::Tcp => format!("the endpoint {e} is not plain TCP: the run's hosts speak plain TCP (tcp/ADDRESS:PORT)"),
             });
@@ -172,10 +173,14 @@ pub fn config(ends: &Endpoints, c: &Credentials, dictionary: &Path, role: Role) 
     }
     // zenoh's low-latency transport (no QoS queues, no fragmentation: every message must fit
     // one 64 KiB batch), when every host of the run asks for it; over plain TCP only: over TLS
-    // a tick's batch of the low-latency test went missing once in 640 ticks (zenoh 1.10.2)
+    // a tick's batch of the low-latency test went missing once in 640 ticks (zenoh 1.10.2), and
+    // QUIC was not tried with it
     if low_latency() {
-        if c.link == Link::Tls {
-            return Err("SWARM_ZENOH_LOWLATENCY=1 works over plain TCP only ([hosts] transport = \"tcp\"), not over TLS".into());
+        if c.link.encrypted() {
+            return Err(format!(
+                "SWARM_ZENOH_LOWLATENCY=1 works over plain TCP only ([hosts] transport = \"tcp\"), not over {}",
+                c.link.scheme()
+            ));
         }
         set("transport/unicast/lowlatency", "true".into())?;
         set("transport/unicast/qos/enabled", "false".into())?;
@@ -231,6 +236,25 @@ pub fn open(config: zenoh::Config) -> Result<zenoh::Session, String> {
     zenoh::open(config).wait().map_err(|e| format!("cannot open the zenoh session: {e}"))
 }
 
+/// Closes `session`, waiting at most `within`: over QUIC a peer that went away without a word
+/// answers nothing (no reset, as over TCP), and zenoh's close would wait its own 10 s for it.
+/// The process is about to end; what the close did not finish ends with it.
+pub fn close_within(session: &zenoh::Session, within: std::time::Duration) {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let s = session.clone();
+    let closing = std::thread::Builder::new().name("zenoh-close".into()).spawn(move || {
+        let _ = s.close().wait();
+        let _ = tx.send(());
+    });
+    if let Ok(t) = closing {
+        if rx.recv_timeout(within).is_ok() {
+            let _ = t.join();
+        } else {
+            tracing::debug!("zenoh: the session did not close within {within:?}");
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -246,17 +270,19 @@ mod tests {
     #[test]
     fn a_session_takes_its_credentials_and_refuses_an_endpoint_of_another_transport() {
         use crate::credentials::{make, HostSpec};
-        let (sup, hosts) = make("r", &[HostSpec { name: "b".into(), listens: false }], Link::Tls).unwrap();
-        let ends = Endpoints { listen: vec!["tls/127.0.0.1:7447".into()], connect: vec![], connect_timeout_ms: 1000, stall_ms: 600 };
+        let (sup, hosts) = make("r", &[HostSpec { name: "b".into(), listens: false }], Link::Quic).unwrap();
+        let ends = Endpoints { listen: vec!["quic/127.0.0.1:7447".into()], connect: vec![], connect_timeout_ms: 1000, stall_ms: 600 };
         let c = config(&ends, &sup, Path::new("/nonexistent"), Role::Supervisor).unwrap();
-        assert_eq!(c.get_json("listen/endpoints").unwrap().replace(' ', ""), r#"["tls/127.0.0.1:7447"]"#);
+        assert_eq!(c.get_json("listen/endpoints").unwrap().replace(' ', ""), r#"["quic/127.0.0.1:7447"]"#);
         assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
         assert_eq!(c.get_json("transport/link/tls/enable_mtls").unwrap(), "true");
         assert_eq!(c.get_json("transport/link/tx/queue/congestion_control/block/wait_before_close").unwrap(), "600000");
         assert_eq!(c.get_json("access_control/default_permission").unwrap(), "\"deny\"");
         let tcp = Endpoints { connect: vec!["tcp/127.0.0.1:7447".into()], ..Default::default() };
         let e = config(&tcp, &hosts[0], Path::new("/nonexistent"), Role::Host).unwrap_err();
-        assert!(e.contains("not TLS"), "{e}");
+        assert!(e.contains("not QUIC"), "{e}");
+        let tls = Endpoints { connect: vec!["tls/127.0.0.1:7447".into()], ..Default::default() };
+        assert!(config(&tls, &hosts[0], Path::new("/nonexistent"), Role::Host).unwrap_err().contains("not QUIC"));
         // the supervisor lets b publish its own keys only
         let acl = access_control(&sup, Role::Supervisor).to_string();
         assert!(acl.contains(r#""key_exprs":["swarm/report/b","swarm/cmd/b","swarm/learn/b"]"#), "{acl}");

@@ -791,7 +791,7 @@ impl Drop for RemoteHosts {
         if let Some(r) = self.relay.lock().ok().and_then(|mut r| r.take()) {
             r.stop();
         }
-        let _ = self.session.close().wait();
+        session::close_within(&self.session, Duration::from_secs(1));
     }
 }
 

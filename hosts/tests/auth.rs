@@ -47,11 +47,11 @@ fn arrives(
     false
 }
 
-#[test]
-fn loopback_a_session_without_credentials_of_the_run_is_refused() {
-    let (sup, hs) = make("run", &hosts(), Link::Tls).unwrap();
-    let (_, other_run) = make("other", &hosts(), Link::Tls).unwrap();
-    let ep = format!("tls/127.0.0.1:{}", free_port());
+/// Sessions without the run's credentials try to join over `link`.
+fn a_session_without_credentials_of_the_run_is_refused(link: Link) {
+    let (sup, hs) = make("run", &hosts(), link).unwrap();
+    let (_, other_run) = make("other", &hosts(), link).unwrap();
+    let ep = format!("{}/127.0.0.1:{}", link.scheme(), free_port());
     let listener = session::open_as(&Endpoints { listen: vec![ep.clone()], ..Default::default() }, &sup, Role::Supervisor).unwrap();
     let sub = listener.declare_subscriber("swarm/**").wait().unwrap();
 
@@ -62,11 +62,11 @@ fn loopback_a_session_without_credentials_of_the_run_is_refused() {
     let mut wrong = hs[0].clone();
     wrong.password = "0".repeat(64);
     assert!(session::open_as(&connect(&ep), &wrong, Role::Host).is_err(), "a wrong password was let in");
-    // no TLS, no authentication: refused too
+    // no certificate, no authentication: refused too
     let mut plain = zenoh::Config::default();
     for (k, v) in [
         ("mode", "\"peer\"".to_string()),
-        ("connect/endpoints", format!("[\"{}\"]", ep.replace("tls/", "tcp/"))),
+        ("connect/endpoints", format!("[\"{}\"]", ep.replace(&format!("{}/", link.scheme()), "tcp/"))),
         ("connect/timeout_ms", "1500".into()),
         ("connect/exit_on_failure", "true".into()),
         ("scouting/multicast/enabled", "false".into()),
@@ -83,6 +83,16 @@ fn loopback_a_session_without_credentials_of_the_run_is_refused() {
     // b's own credentials: in, and its report arrives
     let ok = session::open_as(&connect(&ep), &hs[0], Role::Host).expect("b's credentials open");
     assert!(arrives(&ok, "swarm/report/b", &sub), "b's report did not arrive");
+}
+
+#[test]
+fn loopback_over_quic_a_session_without_credentials_of_the_run_is_refused() {
+    a_session_without_credentials_of_the_run_is_refused(Link::Quic);
+}
+
+#[test]
+fn loopback_over_tls_a_session_without_credentials_of_the_run_is_refused() {
+    a_session_without_credentials_of_the_run_is_refused(Link::Tls);
 }
 
 /// A host of the run that holds only its own credentials tries to speak for another host and
@@ -132,6 +142,11 @@ fn a_host_cannot_speak_or_hear_for_another(link: Link) {
 }
 
 #[test]
+fn loopback_over_quic_a_host_speaks_and_hears_only_for_itself() {
+    a_host_cannot_speak_or_hear_for_another(Link::Quic);
+}
+
+#[test]
 fn loopback_over_tls_a_host_speaks_and_hears_only_for_itself() {
     a_host_cannot_speak_or_hear_for_another(Link::Tls);
 }
@@ -141,11 +156,11 @@ fn loopback_over_plain_tcp_a_host_speaks_and_hears_only_for_itself() {
     a_host_cannot_speak_or_hear_for_another(Link::Tcp);
 }
 
-#[test]
-fn loopback_a_host_that_listens_lets_in_the_supervisor_only() {
+/// A host that listens over `link` is reached by others of the run.
+fn a_host_that_listens_lets_in_the_supervisor_only(link: Link) {
     let specs = [HostSpec { name: "b".into(), listens: true }, HostSpec { name: "c".into(), listens: false }];
-    let (sup, hs) = make("run", &specs, Link::Tls).unwrap();
-    let ep = format!("tls/127.0.0.1:{}", free_port());
+    let (sup, hs) = make("run", &specs, link).unwrap();
+    let ep = format!("{}/127.0.0.1:{}", link.scheme(), free_port());
     let b = session::open_as(&Endpoints { listen: vec![ep.clone()], ..Default::default() }, &hs[0], Role::Host).unwrap();
     let at_b = b.declare_subscriber("swarm/ctl/b").wait().unwrap();
     // c, a host of the same run, is not let in at b
@@ -165,4 +180,14 @@ fn loopback_a_host_that_listens_lets_in_the_supervisor_only() {
     let s = session::open_as(&connect(&ep), &sup, Role::Supervisor).expect("the supervisor connects to b");
     assert!(arrives(&s, "swarm/ctl/b", &at_b));
     let _: &Credentials = &sup;
+}
+
+#[test]
+fn loopback_over_quic_a_host_that_listens_lets_in_the_supervisor_only() {
+    a_host_that_listens_lets_in_the_supervisor_only(Link::Quic);
+}
+
+#[test]
+fn loopback_over_tls_a_host_that_listens_lets_in_the_supervisor_only() {
+    a_host_that_listens_lets_in_the_supervisor_only(Link::Tls);
 }

@@ -518,25 +518,34 @@ mod tests {
             ("[hosts]\nlisten = [\"tls/a:1\"]\nhost_silence_ms = 300\n", "hosts.host_silence_ms"),
             ("[hosts]\nlisten = [\"tls/a:1\"]\nsupervisor_silence_ms = 1\n", "hosts.supervisor_silence_ms"),
             // plain TCP only when asked for by name, and then only hosts that connect
-            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n", "hosts.transport = \"tcp\""),
+            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n", "a zenoh TLS endpoint"),
+            ("[hosts]\ntransport = \"quic\"\nlisten = [\"tls/a:1\"]\n", "a zenoh QUIC endpoint"),
             ("[hosts]\ntransport = \"tcp\"\nlisten = [\"tls/a:1\"]\n", "a zenoh TCP endpoint"),
             (
                 "[hosts]\ntransport = \"tcp\"\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\nendpoint = \"tcp/b:2\"\n",
                 "no endpoint over plain TCP",
             ),
-            ("[hosts]\ntransport = \"udp\"\n", "unknown variant `udp`, expected `tls` or `tcp`"),
+            ("[hosts]\ntransport = \"udp\"\n", "unknown variant `udp`, expected one of `tls`, `quic`, `tcp`"),
             ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"supervisor\"\ncount = 1\n", "hosts.remote[0].name"),
         ];
         for (text, want) in cases {
             let e = Scenario::from_toml(text, "h.toml").unwrap_err().to_string();
             assert!(e.contains(want), "{text:?} gave {e}");
         }
-        // training keeps its leaders beside the learner
+        // over TLS training keeps its leaders beside the learner; over QUIC they may go
         let mut t = Scenario::from_toml("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0]\n", "t").unwrap();
         t.run.training = true;
-        assert!(t.validate().unwrap_err().to_string().contains("leaders of a training run"));
+        assert!(t.validate().unwrap_err().to_string().contains("leaders of a training run on the learner's host, or hosts.transport"));
+        let mut q = Scenario::from_toml(
+            "[hosts]\ntransport = \"quic\"\nlisten = [\"quic/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0]\n",
+            "t",
+        )
+        .unwrap();
+        q.run.training = true;
+        assert!(q.validate().is_ok(), "{:?}", q.validate());
         let tcp = "[hosts]\ntransport = \"tcp\"\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n";
         assert_eq!(Scenario::from_toml(tcp, "t").unwrap().hosts.unwrap().transport, Transport::Tcp);
+        assert_eq!(Scenario::from_toml(text, "t").unwrap().hosts.unwrap().transport, Transport::Tls, "TLS unless told");
     }
 
     #[test]

@@ -98,6 +98,13 @@ impl<C: Commands, S: Sink> Collector<C, S> {
             return;
         }
         self.seq = t.seq;
+        tracing::trace!(
+            "relay: tick {} begins (state {}, answered {}, collecting {:?})",
+            t.tick,
+            t.seq,
+            t.answered,
+            self.until.map(|_| self.tick)
+        );
         if self.until.is_some() {
             self.send(stats, true);
         }
@@ -123,6 +130,7 @@ impl<C: Commands, S: Sink> Collector<C, S> {
                     let collecting = self.until.is_some();
                     self.put(stats, collecting, false);
                 }
+                tracing::trace!("relay: robot {}'s command of tick {} taken", h.robot, h.tick);
                 self.batch.push(&h, &a);
                 // the greetings carry HELLO_TICK, above every tick
                 if h.tick != HELLO_TICK {
@@ -161,6 +169,7 @@ impl<C: Commands, S: Sink> Collector<C, S> {
         if self.batch.is_empty() {
             return;
         }
+        tracing::trace!("relay: batch of {} commands out (for tick {:?}: {for_tick}, last {last})", self.batch.len(), self.tick);
         let sent = self.sink.put(self.batch.bytes());
         if let Ok(mut s) = stats.lock() {
             match sent {

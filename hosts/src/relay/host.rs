@@ -109,6 +109,7 @@ impl StatesIn {
                     // the tick is known before any robot can see the state, even one awake already
                     *seq += 1;
                     let answered = h.flags & (FLAG_EPISODE_END | FLAG_STOP) == 0;
+                    tracing::trace!("relay: state {} of tick {} (flags {:#x}) in", *seq, h.tick, h.flags);
                     if let Ok(mut t) = tick.lock() {
                         *t = Some(TickStart { seq: *seq, tick: h.tick, answered, at: Instant::now() });
                     }

@@ -106,6 +106,7 @@ fn states_out(
             // encoded straight from shared memory, which is given back before the put
             let mut buf = vec![];
             wire::encode_state(&mut buf, sample.user_header(), sample.payload());
+            tracing::trace!("relay: state of tick {} (flags {:#x}) out", sample.user_header().tick, sample.user_header().flags);
             drop(sample);
             local.states += 1;
             local.state_bytes += buf.len() as u64;
@@ -161,6 +162,7 @@ impl CommandsIn {
                     *s.user_header_mut() = *h;
                     s.write_from_fn(|a| cmds[a]).send().map_err(|e| format!("{e:?}"))
                 });
+                tracing::trace!("relay: robot {r}'s command of tick {} in from host {}", h.tick, side.hosts[from]);
                 match sent {
                     Ok(_) => delivered.push(r),
                     Err(e) => tracing::warn!("relay: cannot write robot {r}'s command: {e}"),

@@ -200,6 +200,10 @@ pub fn main() -> i32 {
         }
         Err(e) => e.exit(),
     };
+    let child = matches!(cli.command, Command::World(_) | Command::Robot(_) | Command::Learner(_) | Command::BenchEcho(_));
+    if !child {
+        init_terminal_logging();
+    }
     match dispatch(cli) {
         Ok(()) => 0,
         Err(e) => {
@@ -207,6 +211,21 @@ pub fn main() -> i32 {
             1
         }
     }
+}
+
+/// What the supervisor's own threads (the hosts' relays and queues among them) warn of, on its
+/// stderr: a message it could not deliver is said, not lost in silence. `RUST_LOG` filters it
+/// (default: warnings of the project's own crates; the children log to their files).
+fn init_terminal_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("hosts=warn,runtime=warn,agents=warn,robotarium=warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .with_target(false)
+        .without_time()
+        .try_init();
 }
 
 /// A flag's refused value as one line: `invalid value '0' for '--episodes <EPISODES>': at least 1 ...`.

@@ -390,9 +390,15 @@ pub static FIELDS: &[Field] = &[
     f("faults[].ticks", Int, "ticks", Any, "Ticks of bad commands (nan, huge)."),
     // [hosts]
     f("hosts.listen", Texts, "", Any, "Zenoh endpoints this host listens on for agents started with `swarm host --connect`.")
-        .note("each tls/ADDRESS:PORT (tcp/ADDRESS:PORT when transport = \"tcp\")"),
-    f("hosts.transport", Choice(&["tls", "tcp"]), "", Any, "Between hosts: TLS with the run's own certificates, or plain TCP.")
-        .note("tcp: hosts connect to `listen`, none listens"),
+        .note("each tls/ADDRESS:PORT (quic/ or tcp/ADDRESS:PORT when transport says so)"),
+    f(
+        "hosts.transport",
+        Choice(&["tls", "quic", "tcp"]),
+        "",
+        Any,
+        "Between hosts: TLS or QUIC with the run's own certificates, or plain TCP.",
+    )
+    .note("tcp: hosts connect to `listen`, none listens"),
     f(
         "hosts.credentials",
         Ty::File,
@@ -413,7 +419,7 @@ pub static FIELDS: &[Field] = &[
     f("hosts.remote[].count", Int, "robots", Any, "Or how many robots it runs: the highest ids no host has taken, hosts in order.")
         .note("no more robots than the scenario has"),
     f("hosts.remote[].endpoint", Text, "", Any, "Where its agent listens (`swarm host --listen`); none: it connects to `listen`.")
-        .note("tls/ADDRESS:PORT; needed when `listen` is empty")
+        .note("tls/ADDRESS:PORT (as `listen`); needed when `listen` is empty")
         .default("none"),
 ];
 

@@ -38,10 +38,15 @@ pub struct HostsParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Transport {
-    /// TLS: every link encrypted, both ends proving their name with a certificate of the run's
-    /// own authority.
+    /// TLS over TCP: every link encrypted, both ends proving their name with a certificate of
+    /// the run's own authority. zenoh 1.10.2's TLS link reads and writes one rustls connection
+    /// from two threads at once: under heavy CPU load a write can fail, the link is closed and
+    /// opened again, and the messages on it are lost (`docs/hosts.md`).
     #[default]
     Tls,
+    /// QUIC (TLS 1.3 over UDP) with the same certificates: no such failure under load, but a
+    /// host that stops reading holds up the others (`docs/hosts.md`).
+    Quic,
     /// Plain TCP: names proven by password, every byte in the clear; only for hosts that
     /// connect to the supervisor (over plain TCP it cannot tell who answers at an endpoint).
     Tcp,
@@ -51,9 +56,15 @@ impl Transport {
     /// The zenoh locator scheme of its endpoints.
     pub fn scheme(self) -> &'static str {
         match self {
+            Transport::Quic => "quic",
             Transport::Tls => "tls",
             Transport::Tcp => "tcp",
         }
+    }
+
+    /// True when its links carry the run's certificates (QUIC, TLS).
+    pub fn encrypted(self) -> bool {
+        self != Transport::Tcp
     }
 }
 
@@ -115,7 +126,10 @@ impl HostsParams {
         let bad = |field: String, value: String, expected: &'static str| InvalidParam { field, value, expected };
         let scheme = self.transport.scheme();
         let expected: &'static str = match self.transport {
-            Transport::Tls => "a zenoh TLS endpoint tls/ADDRESS:PORT (or hosts.transport = \"tcp\" and tcp/ADDRESS:PORT for plain TCP)",
+            Transport::Tls => {
+                "a zenoh TLS endpoint tls/ADDRESS:PORT (or hosts.transport = \"quic\" or \"tcp\" and quic/ or tcp/ADDRESS:PORT)"
+            }
+            Transport::Quic => "a zenoh QUIC endpoint quic/ADDRESS:PORT (hosts.transport = \"quic\")",
             Transport::Tcp => "a zenoh TCP endpoint tcp/ADDRESS:PORT (hosts.transport = \"tcp\")",
         };
         let endpoint_ok = |e: &str| {
@@ -146,13 +160,11 @@ impl HostsParams {
             }
             match &h.endpoint {
                 Some(e) if !endpoint_ok(e) => return Err(bad(format!("hosts.remote[{k}].endpoint"), format!("{e:?}"), expected)),
-                Some(e) if self.transport == Transport::Tcp => {
-                    return Err(bad(
-                        format!("hosts.remote[{k}].endpoint"),
-                        format!("{e:?}"),
-                        "no endpoint over plain TCP: the supervisor cannot tell who answers there (use TLS, or let the host connect)",
-                    ))
-                }
+                Some(e) if self.transport == Transport::Tcp => return Err(bad(
+                    format!("hosts.remote[{k}].endpoint"),
+                    format!("{e:?}"),
+                    "no endpoint over plain TCP: the supervisor cannot tell who answers there (use QUIC or TLS, or let the host connect)",
+                )),
                 None if self.listen.is_empty() => {
                     return Err(bad(
                         format!("hosts.remote[{k}].endpoint"),
@@ -166,12 +178,14 @@ impl HostsParams {
         let at = self.placement(robots)?;
         // the relays' bridge of transitions and weights (hosts/src/learning.rs) stalled under
         // load in 3 of 6 runs of its test: until that is found, a training keeps its leaders here
-        if training {
+        // a training tick waits for every leader and its transitions go with the ticks: over a
+        // link zenoh closes under load (its TLS link, docs/hosts.md) they would be lost
+        if training && self.transport == Transport::Tls {
             if let Some(r) = (0..leaders.min(robots)).find(|&r| at[r].is_some()) {
                 return Err(bad(
                     "hosts.remote".into(),
                     format!("leader {r}"),
-                    "leaders of a training run on the learner's host (a leader on another host is not supported yet)",
+                    "leaders of a training run on the learner's host, or hosts.transport = \"quic\" (or \"tcp\") for a leader on another host",
                 ));
             }
         }
