@@ -59,6 +59,9 @@ pub(crate) struct Collector<C: Commands, S: Sink> {
     tick: Option<u64>,
     until: Option<Instant>,
     batch: Batch,
+    /// The last tick answered and the parts its commands went in, kept to be sent again when
+    /// the world's host asks (its state came a second time: the batch was lost on the way).
+    answered: Option<(u64, Vec<Vec<u8>>)>,
 }
 
 impl<C: Commands, S: Sink> Collector<C, S> {
@@ -83,6 +86,7 @@ impl<C: Commands, S: Sink> Collector<C, S> {
             tick: None,
             until: None,
             batch: Batch::new(),
+            answered: None,
         }
     }
 
@@ -113,6 +117,31 @@ impl<C: Commands, S: Sink> Collector<C, S> {
         }
         self.tick = Some(t.tick);
         self.until = Some(t.at + deadline);
+        self.answered = Some((t.tick, vec![]));
+    }
+
+    /// The state of `tick` came again: the world's host has not had this host's answer. The
+    /// parts of it that went are sent again (the world's host drops a command it already has);
+    /// a tick still being collected goes when it is done, as ever.
+    pub fn resend(&mut self, tick: u64, stats: &Mutex<RelayStats>) {
+        if self.until.is_some() {
+            return;
+        }
+        let Some((t, parts)) = &self.answered else { return };
+        if *t != tick || parts.is_empty() {
+            return;
+        }
+        tracing::debug!("relay: the batch of tick {tick} again ({} parts)", parts.len());
+        let mut again = 0;
+        for p in parts {
+            match self.sink.put(p) {
+                Ok(()) => again += 1,
+                Err(e) => tracing::warn!("relay: cannot send the command batch again: {e}"),
+            }
+        }
+        if let Ok(mut s) = stats.lock() {
+            s.resent += again;
+        }
     }
 
     /// Takes what waits in the queues of the robots `ids` (every queue with `all`) into the
@@ -171,6 +200,9 @@ impl<C: Commands, S: Sink> Collector<C, S> {
         }
         tracing::trace!("relay: batch of {} commands out (for tick {:?}: {for_tick}, last {last})", self.batch.len(), self.tick);
         let sent = self.sink.put(self.batch.bytes());
+        if let (true, Ok(()), Some((_, parts))) = (for_tick, &sent, self.answered.as_mut()) {
+            parts.push(self.batch.bytes().to_vec());
+        }
         if let Ok(mut s) = stats.lock() {
             match sent {
                 Ok(()) => {
@@ -283,6 +315,35 @@ mod tests {
         drop(c);
         assert_eq!(sent.0, vec![vec![(1, HELLO_TICK)], vec![(2, 1)]]);
         assert_eq!(stats.lock().unwrap().partial_batches, 1);
+    }
+
+    #[test]
+    fn a_state_that_comes_again_sends_its_tick_again_once_it_went() {
+        let t0 = Instant::now();
+        let stats = Mutex::new(RelayStats::default());
+        let mut sent = Sent::default();
+        let mut c = Collector::new(Queues(vec![(1, VecDeque::new()), (2, VecDeque::new())]), &mut sent, 3, usize::MAX);
+        c.begin(tick(1, 5, t0), Duration::from_secs(10), &stats);
+        c.cmd.0[0].1.push_back(command(1, 5));
+        c.drain(false, &[1], &stats);
+        // asked again while robot 2 has not answered: nothing yet
+        c.resend(5, &stats);
+        c.cmd.0[1].1.push_back(command(2, 5));
+        c.drain(false, &[2], &stats);
+        c.finish(t0, &stats);
+        // asked again for this tick: the same batch; for another tick: nothing
+        c.resend(5, &stats);
+        c.resend(4, &stats);
+        // a late command between ticks is not part of the tick's answer
+        c.cmd.0[0].1.push_back(command(1, HELLO_TICK));
+        c.drain(true, &[], &stats);
+        c.finish(t0, &stats);
+        c.resend(5, &stats);
+        drop(c);
+        let tick5 = vec![(1, 5), (2, 5)];
+        assert_eq!(sent.0, vec![tick5.clone(), tick5.clone(), vec![(1, HELLO_TICK)], tick5]);
+        let s = stats.lock().unwrap().clone();
+        assert_eq!((s.tick_batches, s.resent), (1, 2));
     }
 
     #[test]

@@ -85,6 +85,11 @@ struct StatesIn {
     max_poses: usize,
     tick: Arc<Mutex<Option<TickStart>>>,
     seq: u64,
+    /// The last state published: the same again is the world's host asking for this host's
+    /// answer (it did not come), not a new tick.
+    last: Option<runtime::msg::StateHeader>,
+    /// The tick whose answer the world's host asked for again, for the relay's thread.
+    again: Arc<Mutex<Option<u64>>>,
     stats: Arc<Mutex<RelayStats>>,
 }
 
@@ -101,7 +106,14 @@ impl StatesIn {
                 tracing::warn!("relay: {e}");
                 refused = 1;
             }
+            Ok((h, _)) if self.last == Some(h) => {
+                tracing::debug!("relay: the state of tick {} again", h.tick);
+                if let Ok(mut a) = self.again.lock() {
+                    *a = Some(h.tick);
+                }
+            }
             Ok((h, n)) => {
+                self.last = Some(h);
                 let (seq, tick) = (&mut self.seq, &self.tick);
                 let published = self.state.loan_slice_uninit(n.max(1)).map_err(|e| format!("{e:?}")).and_then(|mut s| {
                     *s.user_header_mut() = h;
@@ -142,6 +154,7 @@ fn host_loop(
     ready: mpsc::Sender<Result<(), String>>,
 ) {
     let tick: Arc<Mutex<Option<TickStart>>> = Arc::new(Mutex::new(None));
+    let again: Arc<Mutex<Option<u64>>> = Arc::new(Mutex::new(None));
     let set_up = || -> Result<_, String> {
         let ns = Namespace::new(&side.tag).map_err(|e| e.to_string())?;
         let node = ns.node_of::<SvcSync>("relay").map_err(|e| e.to_string())?;
@@ -155,6 +168,8 @@ fn host_loop(
             max_poses: side.cap.poses.max(1),
             tick: tick.clone(),
             seq: 0,
+            last: None,
+            again: again.clone(),
             stats: stats.clone(),
         })));
         let h2 = handler.clone();
@@ -200,6 +215,9 @@ fn host_loop(
             c.begin(t, side.batch_deadline, &stats);
         }
         c.finish(Instant::now(), &stats);
+        if let Some(t) = again.lock().ok().and_then(|mut a| a.take()) {
+            c.resend(t, &stats);
+        }
         if let Some(l) = learning.as_mut() {
             l.pump(&stats);
         }

@@ -66,6 +66,13 @@ pub struct RelayStats {
     /// Training: new weights passed on (sent on the world's host, published on a robot host).
     #[serde(default)]
     pub weights: u64,
+    /// Sent again: states whose answer was late (world host), batches of a state that came
+    /// again (robot host): what a link closed and opened again had lost on the way.
+    #[serde(default)]
+    pub resent: u64,
+    /// Commands that came a second time (world host), not passed to the world again.
+    #[serde(default)]
+    pub duplicates: u64,
 }
 
 /// CPU time of the calling thread, seconds.

@@ -6,12 +6,22 @@ use crate::learning::{world_learning, Training};
 use crate::session::{self, STATE_KEY};
 use crate::wire;
 use iceoryx2::prelude::*;
+use runtime::msg::{FLAG_EPISODE_END, FLAG_STOP, HELLO_TICK};
 use runtime::transport::{self as ipc, Namespace, ServiceNames, SvcSync};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use zenoh::Wait;
+
+/// How long a state waits for every robot host's answer before it is put again: a link that
+/// zenoh closed and opened again lost what was on it (its TLS link does so under load), and a
+/// lock-step tick would wait for ever. A host whose answer was only slow sends it twice; the
+/// second is dropped.
+const RESEND: Duration = Duration::from_millis(500);
+
+/// Per robot: its last tick whose command reached the world, plus one (0: none yet).
+type Delivered = Arc<Vec<AtomicU64>>;
 
 /// The world host's relay: its threads (states out, batches in, and in training the learner's side).
 pub struct WorldRelay {
@@ -47,11 +57,12 @@ impl WorldRelay {
         let stop = Arc::new(AtomicBool::new(false));
         let stats = Arc::new(Mutex::new(RelayStats::default()));
         let mut threads = vec![];
+        let delivered: Delivered = Arc::new((0..side.robots).map(|_| AtomicU64::new(0)).collect());
         let started = (|| -> Result<(), String> {
-            let (s1, side1, stop1, stats1) = (session.clone(), side.clone(), stop.clone(), stats.clone());
-            threads.push(start_thread("relay-state", move |ready| states_out(s1, side1, stop1, stats1, ready))?);
-            let (s2, side2, stop2, stats2) = (session.clone(), side.clone(), stop.clone(), stats.clone());
-            threads.push(start_thread("relay-commands", move |ready| commands_in(s2, side2, stop2, stats2, ready))?);
+            let (s1, side1, stop1, stats1, d1) = (session.clone(), side.clone(), stop.clone(), stats.clone(), delivered.clone());
+            threads.push(start_thread("relay-state", move |ready| states_out(s1, side1, stop1, stats1, d1, ready))?);
+            let (s2, side2, stop2, stats2, d2) = (session.clone(), side.clone(), stop.clone(), stats.clone(), delivered.clone());
+            threads.push(start_thread("relay-commands", move |ready| commands_in(s2, side2, stop2, stats2, d2, ready))?);
             if let Some(t) = side.training {
                 let (s3, side3, stop3, stats3) = (session.clone(), side.clone(), stop.clone(), stats.clone());
                 threads.push(start_thread("relay-learning", move |ready| world_learning(s3, side3, t, stop3, stats3, ready))?);
@@ -79,14 +90,19 @@ impl WorldRelay {
     }
 }
 
-/// The world's states, each put once for every robot host.
+/// The world's states, each put once for every robot host (again after [`RESEND`] while a
+/// robot host's answer to it has not come).
 fn states_out(
     session: zenoh::Session,
     side: WorldSide,
     stop: Arc<AtomicBool>,
     stats: Arc<Mutex<RelayStats>>,
+    delivered: Delivered,
     ready: mpsc::Sender<Result<(), String>>,
 ) {
+    let remote: Vec<usize> = (0..side.robots).filter(|&r| side.placement.get(r).copied().flatten().is_some()).collect();
+    // the last state the robot hosts answer, until they all did: its tick, bytes, when put
+    let mut waiting: Option<(u64, zenoh::bytes::ZBytes, Instant)> = None;
     let set_up = || -> Result<_, String> {
         let ns = Namespace::new(&side.tag).map_err(|e| e.to_string())?;
         let node = ns.node("relay-state").map_err(|e| e.to_string())?;
@@ -106,17 +122,34 @@ fn states_out(
             // encoded straight from shared memory, which is given back before the put
             let mut buf = vec![];
             wire::encode_state(&mut buf, sample.user_header(), sample.payload());
-            tracing::trace!("relay: state of tick {} (flags {:#x}) out", sample.user_header().tick, sample.user_header().flags);
+            let h = *sample.user_header();
+            tracing::trace!("relay: state of tick {} (flags {:#x}) out", h.tick, h.flags);
             drop(sample);
             local.states += 1;
             local.state_bytes += buf.len() as u64;
-            if let Err(e) = publisher.put(buf).wait() {
+            let bytes = zenoh::bytes::ZBytes::from(buf);
+            let answered = h.flags & (FLAG_EPISODE_END | FLAG_STOP) == 0;
+            waiting = (answered && !remote.is_empty()).then(|| (h.tick, bytes.clone(), Instant::now()));
+            if let Err(e) = publisher.put(bytes).wait() {
                 tracing::warn!("relay: cannot send a state: {e}");
+            }
+        }
+        if let Some((tick, bytes, at)) = &mut waiting {
+            if remote.iter().all(|&r| delivered[r].load(Ordering::Relaxed) > *tick) {
+                waiting = None;
+            } else if at.elapsed() >= RESEND {
+                tracing::debug!("relay: the state of tick {tick} again (a robot host's answer is {:?} late)", at.elapsed());
+                local.resent += 1;
+                *at = Instant::now();
+                if let Err(e) = publisher.put(bytes.clone()).wait() {
+                    tracing::warn!("relay: cannot send a state: {e}");
+                }
             }
         }
         if let Ok(mut s) = stats.lock() {
             s.states = local.states;
             s.state_bytes = local.state_bytes;
+            s.resent = local.resent;
             let now = thread_cpu_s();
             s.cpu_s += now - cpu0;
             cpu0 = now;
@@ -133,6 +166,8 @@ struct CommandsIn {
     arenas: usize,
     /// The robots whose command of the batch is written.
     delivered: Vec<usize>,
+    /// Each robot's last tick written, shared with the states' thread.
+    ticks: Delivered,
     stats: Arc<Mutex<RelayStats>>,
 }
 
@@ -142,10 +177,10 @@ impl CommandsIn {
         let cpu0 = thread_cpu_s();
         let from = sample.key_expr().as_str().strip_prefix("swarm/cmd/").and_then(|h| self.side.hosts.iter().position(|n| n == h));
         let bytes = sample.payload().to_bytes();
-        let mut refused = 0;
+        let (mut refused, mut duplicates) = (0, 0);
         self.delivered.clear();
         if let Some(from) = from {
-            let (ports, side, arenas, delivered) = (&self.ports, &self.side, self.arenas, &mut self.delivered);
+            let (ports, side, arenas, delivered, ticks) = (&self.ports, &self.side, self.arenas, &mut self.delivered, &self.ticks);
             let decoded = wire::decode_batch(&bytes, |h, cmds| {
                 let r = h.robot as usize;
                 // a host speaks for its own robots only
@@ -158,13 +193,24 @@ impl CommandsIn {
                     refused += 1;
                     return;
                 }
+                // a batch sent again (its state came twice): what the world has, it keeps
+                let tick = ticks.get(r);
+                if h.tick != HELLO_TICK && tick.is_some_and(|t| h.tick < t.load(Ordering::Relaxed)) {
+                    duplicates += 1;
+                    return;
+                }
                 let sent = p.loan_slice_uninit(n).map_err(|e| format!("{e:?}")).and_then(|mut s| {
                     *s.user_header_mut() = *h;
                     s.write_from_fn(|a| cmds[a]).send().map_err(|e| format!("{e:?}"))
                 });
                 tracing::trace!("relay: robot {r}'s command of tick {} in from host {}", h.tick, side.hosts[from]);
                 match sent {
-                    Ok(_) => delivered.push(r),
+                    Ok(_) => {
+                        delivered.push(r);
+                        if let (Some(t), true) = (tick, h.tick != HELLO_TICK) {
+                            t.fetch_max(h.tick + 1, Ordering::Relaxed);
+                        }
+                    }
                     Err(e) => tracing::warn!("relay: cannot write robot {r}'s command: {e}"),
                 }
             });
@@ -187,6 +233,7 @@ impl CommandsIn {
             }
             s.commands += self.delivered.len() as u64;
             s.refused += refused;
+            s.duplicates += duplicates;
             s.cpu_s += thread_cpu_s() - cpu0;
         }
     }
@@ -199,6 +246,7 @@ fn commands_in(
     side: WorldSide,
     stop: Arc<AtomicBool>,
     stats: Arc<Mutex<RelayStats>>,
+    ticks: Delivered,
     ready: mpsc::Sender<Result<(), String>>,
 ) {
     let remote: Vec<usize> = (0..side.robots).filter(|&r| side.placement.get(r).copied().flatten().is_some()).collect();
@@ -209,7 +257,8 @@ fn commands_in(
         let ports = ipc::world_relay_command_ports(&node, &names, side.robots, &remote, side.arenas, Duration::from_secs(10))
             .map_err(|e| e.to_string())?;
         let arenas = side.arenas.clamp(1, runtime::msg::MAX_ARENAS);
-        let handler = Arc::new(Mutex::new(Some(CommandsIn { ports, side: side.clone(), arenas, delivered: vec![], stats: stats.clone() })));
+        let handler =
+            Arc::new(Mutex::new(Some(CommandsIn { ports, side: side.clone(), arenas, delivered: vec![], ticks, stats: stats.clone() })));
         let h2 = handler.clone();
         let sub = session
             .declare_subscriber("swarm/cmd/*")
