@@ -249,7 +249,13 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
             },
             ToHost::Spawn { seq, role, id, incarnation, startup_timeout_ms } => {
                 if let Some(j) = joined.as_mut() {
-                    report(&spawn(j, seq, &role, id, incarnation, startup_timeout_ms));
+                    // a request asked again (its answer was lost on the way) is answered again,
+                    // not started twice
+                    let started = j.seqs.iter().position(|&q| q == seq).map(|k| j.procs[k].child.id());
+                    match started {
+                        Some(pid) => report(&FromHost::Spawned { seq, pid: Some(pid), why: None }),
+                        None => report(&spawn(j, seq, &role, id, incarnation, startup_timeout_ms)),
+                    }
                 }
             }
             ToHost::Signal { pid, sig } => {

@@ -138,20 +138,20 @@ fn owned_files(host: &str, robots: &[usize], leaders: usize) -> Vec<String> {
 /// congested holds up only its own messages; when its queue is full, what does not fit is
 /// dropped (the host is then lost, and a lost host needs no more words).
 struct Outbox {
-    tx: Option<std::sync::mpsc::SyncSender<Vec<u8>>>,
+    tx: Option<std::sync::mpsc::SyncSender<(Vec<u8>, CongestionControl)>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl Outbox {
     fn new(session: &zenoh::Session, host: &str) -> Result<Self, String> {
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<u8>>(64);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(Vec<u8>, CongestionControl)>(64);
         let (session, key, name) = (session.clone(), ctl_key(host), host.to_string());
         let thread = std::thread::Builder::new()
             .name(format!("hosts-to-{host}"))
             .spawn(move || {
-                for m in rx {
+                for (m, cc) in rx {
                     // at the tick's own priority, as the agents' reports
-                    let put = session.put(key.clone(), m).congestion_control(CongestionControl::Block);
+                    let put = session.put(key.clone(), m).congestion_control(cc);
                     if let Err(e) = put.priority(zenoh::qos::Priority::RealTime).express(true).wait() {
                         tracing::warn!("hosts: cannot send to {name}: {e}");
                     }
@@ -162,8 +162,12 @@ impl Outbox {
     }
 
     fn send(&self, to: u64, m: &ToHost) {
+        // a keep-alive is dropped where a link is congested, rather than wait: another comes in
+        // 0.2 s, and a twin of the host that subscribed to its key and stopped reading holds up
+        // only itself (everything else is asked again, or waits its turn)
+        let cc = if matches!(m, ToHost::Alive) { CongestionControl::Drop } else { CongestionControl::Block };
         if let Some(tx) = &self.tx {
-            let _ = tx.try_send(wire::encode(&(to, m)));
+            let _ = tx.try_send((wire::encode(&(to, m)), cc));
         }
     }
 }
@@ -181,6 +185,10 @@ impl Drop for Outbox {
 type Outboxes = Arc<Vec<Outbox>>;
 
 type Board = Arc<(Mutex<Shared>, Condvar)>;
+
+/// How long a request to a host waits for its answer before it is sent again (and the end of a
+/// run for the host's goodbye).
+const SPAWN_AGAIN: Duration = Duration::from_secs(2);
 
 /// The robot hosts of a run.
 pub struct RemoteHosts {
@@ -721,18 +729,27 @@ impl Hosts for RemoteHosts {
         if let Ok(mut s) = self.board.0.lock() {
             s.hosts[host].pending.push(seq);
         }
-        send(&self.board, &self.outboxes, host, &m);
-        let got = wait_on(&self.board, Duration::from_secs(10), |s| {
-            let h = &mut s.hosts[host];
-            if h.lost {
-                return Some(Err(format!("host {name} is lost")));
+        // asked again every 2 s until 10 s: a link that zenoh closed and opened again lost
+        // what was on it (the agent answers a request it has seen with the same robot)
+        let asked = Instant::now();
+        let got = loop {
+            send(&self.board, &self.outboxes, host, &m);
+            let got = wait_on(&self.board, SPAWN_AGAIN, |s| {
+                let h = &mut s.hosts[host];
+                if h.lost {
+                    return Some(Err(format!("host {name} is lost")));
+                }
+                let r = h.spawned.remove(&seq)?;
+                if r.is_ok() {
+                    h.started.push(seq);
+                }
+                Some(r)
+            });
+            if got.is_some() || asked.elapsed() >= Duration::from_secs(10) {
+                break got;
             }
-            let r = h.spawned.remove(&seq)?;
-            if r.is_ok() {
-                h.started.push(seq);
-            }
-            Some(r)
-        });
+            tracing::debug!("hosts: no answer from {name} to request {seq} in {SPAWN_AGAIN:?}; asked again");
+        };
         if let Ok(mut s) = self.board.0.lock() {
             s.hosts[host].pending.retain(|&q| q != seq);
         }
@@ -750,12 +767,25 @@ impl Hosts for RemoteHosts {
     fn finish(&self, dir: &RunDir) {
         let live: Vec<usize> =
             self.board.0.lock().map_or(vec![], |s| s.hosts.iter().enumerate().filter(|(_, h)| !h.lost).map(|(k, _)| k).collect());
-        for &k in &live {
-            send(&self.board, &self.outboxes, k, &ToHost::End);
-        }
-        if wait_on(&self.board, Duration::from_secs(10), |s| live.iter().all(|&k| s.hosts[k].bye || s.hosts[k].lost).then_some(()))
-            .is_none()
-        {
+        // the end is said again every 2 s to the hosts that have not said goodbye (a word lost
+        // with a link zenoh closed); an agent that has left hears nothing more
+        let ending = Instant::now();
+        let done = loop {
+            let waiting: Vec<usize> =
+                self.board.0.lock().map_or(vec![], |s| live.iter().copied().filter(|&k| !s.hosts[k].bye && !s.hosts[k].lost).collect());
+            if waiting.is_empty() {
+                break true;
+            }
+            if ending.elapsed() >= Duration::from_secs(10) {
+                break false;
+            }
+            for &k in &waiting {
+                send(&self.board, &self.outboxes, k, &ToHost::End);
+            }
+            let all_done = |s: &mut Shared| live.iter().all(|&k| s.hosts[k].bye || s.hosts[k].lost).then_some(());
+            let _ = wait_on(&self.board, SPAWN_AGAIN.min(Duration::from_secs(10).saturating_sub(ending.elapsed())), all_done);
+        };
+        if !done {
             eprintln!("swarm: not every host handed over its files within 10 s");
         }
         self.stop.store(true, Ordering::Relaxed);
