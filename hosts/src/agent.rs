@@ -251,9 +251,15 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
                 if let Some(j) = joined.as_mut() {
                     // a request asked again (its answer was lost on the way) is answered again,
                     // not started twice
-                    let started = j.seqs.iter().position(|&q| q == seq).map(|k| j.procs[k].child.id());
-                    match started {
-                        Some(pid) => report(&FromHost::Spawned { seq, pid: Some(pid), why: None }),
+                    match j.seqs.iter().position(|&q| q == seq) {
+                        Some(k) => {
+                            let p = &j.procs[k];
+                            report(&FromHost::Spawned { seq, pid: Some(p.child.id()), why: None });
+                            // its exit, if it came before the answer did, is said again after it
+                            if let Some(st) = p.status {
+                                report(&FromHost::Exited { seq, id: p.id, pid: p.child.id(), status: st.into_raw() });
+                            }
+                        }
                         None => report(&spawn(j, seq, &role, id, incarnation, startup_timeout_ms)),
                     }
                 }

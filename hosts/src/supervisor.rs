@@ -599,6 +599,10 @@ fn on_report(board: &Board, key: &str, bytes: &[u8]) {
                     (Some(p), _) => Ok(p),
                     (None, w) => Err(w.map_or_else(|| "no reason given".into(), |w| w.chars().take(1000).collect())),
                 };
+                // started from now: its exit may come before the spawn's thread reads the answer
+                if r.is_ok() {
+                    h.started.push(seq);
+                }
                 h.spawned.insert(seq, r);
             }
         }
@@ -739,11 +743,7 @@ impl Hosts for RemoteHosts {
                 if h.lost {
                     return Some(Err(format!("host {name} is lost")));
                 }
-                let r = h.spawned.remove(&seq)?;
-                if r.is_ok() {
-                    h.started.push(seq);
-                }
-                Some(r)
+                h.spawned.remove(&seq)
             });
             if got.is_some() || asked.elapsed() >= Duration::from_secs(10) {
                 break got;
@@ -905,6 +905,9 @@ mod tests {
         b.0.lock().unwrap().hosts[0].pending.push(4);
         say(&FromHost::Spawned { seq: 4, pid: Some(44), why: None });
         assert_eq!(b.0.lock().unwrap().hosts[0].spawned.get(&4), Some(&Ok(44)));
+        // a robot that dies before the spawn's thread read its answer: its exit is kept
+        say(&FromHost::Exited { seq: 4, id: 0, pid: 44, status: 9 });
+        assert_eq!(b.0.lock().unwrap().hosts[0].exits.get(&4), Some(&9));
         // another agent of the name answers nothing for the one the run speaks with
         b.0.lock().unwrap().hosts[0].pending.push(5);
         on_report(&b, "swarm/report/b", &wire::encode(&(2u64, FromHost::Spawned { seq: 5, pid: Some(55), why: None })));
