@@ -20,8 +20,16 @@ use zenoh::Wait;
 /// second is dropped.
 const RESEND: Duration = Duration::from_millis(500);
 
-/// Per robot: its last tick whose command reached the world, plus one (0: none yet).
-type Delivered = Arc<Vec<AtomicU64>>;
+/// What the world host's relay has seen of the ticks, shared by its two threads.
+struct Ticks {
+    /// Per robot: its last tick whose command reached the world, plus one (0: none yet).
+    delivered: Vec<AtomicU64>,
+    /// The newest tick whose state went out, plus one: a command of a later tick (a host that
+    /// lies) is the world's to refuse, and moves nothing here.
+    sent: AtomicU64,
+}
+
+type Delivered = Arc<Ticks>;
 
 /// The world host's relay: its threads (states out, batches in, and in training the learner's side).
 pub struct WorldRelay {
@@ -57,7 +65,8 @@ impl WorldRelay {
         let stop = Arc::new(AtomicBool::new(false));
         let stats = Arc::new(Mutex::new(RelayStats::default()));
         let mut threads = vec![];
-        let delivered: Delivered = Arc::new((0..side.robots).map(|_| AtomicU64::new(0)).collect());
+        let delivered: Delivered =
+            Arc::new(Ticks { delivered: (0..side.robots).map(|_| AtomicU64::new(0)).collect(), sent: AtomicU64::new(0) });
         let started = (|| -> Result<(), String> {
             let (s1, side1, stop1, stats1, d1) = (session.clone(), side.clone(), stop.clone(), stats.clone(), delivered.clone());
             threads.push(start_thread("relay-state", move |ready| states_out(s1, side1, stop1, stats1, d1, ready))?);
@@ -130,12 +139,13 @@ fn states_out(
             let bytes = zenoh::bytes::ZBytes::from(buf);
             let answered = h.flags & (FLAG_EPISODE_END | FLAG_STOP) == 0;
             waiting = (answered && !remote.is_empty()).then(|| (h.tick, bytes.clone(), Instant::now()));
+            delivered.sent.fetch_max(h.tick.saturating_add(1), Ordering::Relaxed);
             if let Err(e) = publisher.put(bytes).wait() {
                 tracing::warn!("relay: cannot send a state: {e}");
             }
         }
         if let Some((tick, bytes, at)) = &mut waiting {
-            if remote.iter().all(|&r| delivered[r].load(Ordering::Relaxed) > *tick) {
+            if remote.iter().all(|&r| delivered.delivered[r].load(Ordering::Relaxed) > *tick) {
                 waiting = None;
             } else if at.elapsed() >= RESEND {
                 tracing::debug!("relay: the state of tick {tick} again (a robot host's answer is {:?} late)", at.elapsed());
@@ -194,7 +204,7 @@ impl CommandsIn {
                     return;
                 }
                 // a batch sent again (its state came twice): what the world has, it keeps
-                let tick = ticks.get(r);
+                let tick = ticks.delivered.get(r);
                 if h.tick != HELLO_TICK && tick.is_some_and(|t| h.tick < t.load(Ordering::Relaxed)) {
                     duplicates += 1;
                     return;
@@ -207,7 +217,7 @@ impl CommandsIn {
                 match sent {
                     Ok(_) => {
                         delivered.push(r);
-                        if let (Some(t), true) = (tick, h.tick != HELLO_TICK) {
+                        if let (Some(t), true) = (tick, h.tick < ticks.sent.load(Ordering::Relaxed)) {
                             t.fetch_max(h.tick + 1, Ordering::Relaxed);
                         }
                     }
