@@ -113,7 +113,6 @@ impl StatesIn {
                 }
             }
             Ok((h, n)) => {
-                self.last = Some(h);
                 let (seq, tick) = (&mut self.seq, &self.tick);
                 let published = self.state.loan_slice_uninit(n.max(1)).map_err(|e| format!("{e:?}")).and_then(|mut s| {
                     *s.user_header_mut() = h;
@@ -130,6 +129,8 @@ impl StatesIn {
                 match published {
                     Err(e) => tracing::warn!("relay: cannot publish the state of tick {}: {e}", h.tick),
                     Ok(_) => {
+                        // (a state that could not be published is not one seen: its repeat is)
+                        self.last = Some(h);
                         received = bytes.len() as u64;
                         let _ = self.state_ev.notify();
                     }
