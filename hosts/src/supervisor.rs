@@ -745,7 +745,8 @@ impl Hosts for RemoteHosts {
                 }
                 h.spawned.remove(&seq)
             });
-            if got.is_some() || asked.elapsed() >= Duration::from_secs(10) {
+            // (SIGINT/SIGTERM ends every wait at once, and the asking too)
+            if got.is_some() || asked.elapsed() >= Duration::from_secs(10) || runtime::transport::termination_requested() {
                 break got;
             }
             tracing::debug!("hosts: no answer from {name} to request {seq} in {SPAWN_AGAIN:?}; asked again");
@@ -770,18 +771,21 @@ impl Hosts for RemoteHosts {
         // the end is said again every 2 s to the hosts that have not said goodbye (a word lost
         // with a link zenoh closed); an agent that has left hears nothing more
         let ending = Instant::now();
+        let mut sent = false;
         let done = loop {
             let waiting: Vec<usize> =
                 self.board.0.lock().map_or(vec![], |s| live.iter().copied().filter(|&k| !s.hosts[k].bye && !s.hosts[k].lost).collect());
             if waiting.is_empty() {
                 break true;
             }
-            if ending.elapsed() >= Duration::from_secs(10) {
+            // (after SIGINT/SIGTERM the end is said once, and not waited for)
+            if ending.elapsed() >= Duration::from_secs(10) || (sent && runtime::transport::termination_requested()) {
                 break false;
             }
             for &k in &waiting {
                 send(&self.board, &self.outboxes, k, &ToHost::End);
             }
+            sent = true;
             let all_done = |s: &mut Shared| live.iter().all(|&k| s.hosts[k].bye || s.hosts[k].lost).then_some(());
             let _ = wait_on(&self.board, SPAWN_AGAIN.min(Duration::from_secs(10).saturating_sub(ending.elapsed())), all_done);
         };
