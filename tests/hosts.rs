@@ -365,13 +365,7 @@ fn a_lock_step_run_over_three_hosts_writes_the_trace_of_one_host_byte_for_byte()
     let args = trace_run(Some(sc.to_str().unwrap()), run.to_str().unwrap());
     let sup = net.start('a', &args, &dir.join("supervisor"));
     wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
-    let mut agents = vec![];
-    for (host, ep) in [('b', &ep_b), ('c', &ep_c)] {
-        let work = dir.join(format!("{host}-work"));
-        let secret = run.join(format!("hosts/{host}.json"));
-        let a = ["host", "--connect", ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
-        agents.push(net.start(host, &a, &dir.join(format!("agent-{host}"))));
-    }
+    let agents = start_agents(&mut net, &dir, &run, &[('b', &ep_b), ('c', &ep_c)]);
     let sup_rc = net.wait(sup, Duration::from_secs(120));
     let rcs: Vec<Option<i32>> = agents.into_iter().map(|k| net.wait(k, Duration::from_secs(20))).collect();
     let logs = format!(
@@ -488,6 +482,19 @@ fn processes_naming(needle: &str) -> Vec<u32> {
     out
 }
 
+/// Starts the agent of each `(host, endpoint)`, connecting there with its credentials of `run`,
+/// working in `dir/<host>-work`, its output in `dir/agent-<host>.*`; their process indices.
+fn start_agents(net: &mut Net, dir: &Path, run: &Path, hosts: &[(char, &String)]) -> Vec<usize> {
+    let mut agents = vec![];
+    for &(host, ep) in hosts {
+        let secret = run.join(format!("hosts/{host}.json"));
+        let work = dir.join(format!("{host}-work"));
+        let a = ["host", "--connect", ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
+        agents.push(net.start(host, &a, &dir.join(format!("agent-{host}"))));
+    }
+    agents
+}
+
 /// Starts a supervisor on `a` running `sc` (extra `args`) and an agent `b` that connects; the
 /// run folder, the agent's work folder and the two process indices.
 fn start_two(net: &mut Net, dir: &Path, sc: &Path, args: &[&str]) -> (PathBuf, PathBuf, usize, usize) {
@@ -597,13 +604,7 @@ fn a_robot_host_that_stops_reading_holds_up_no_other_host() {
         &dir.join("supervisor"),
     );
     wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
-    let mut agents = vec![];
-    for (host, ep) in [('b', &ep_b), ('c', &ep_c)] {
-        let work = dir.join(format!("{host}-work"));
-        let secret = run.join(format!("hosts/{host}.json"));
-        let a = ["host", "--connect", ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
-        agents.push(net.start(host, &a, &dir.join(format!("agent-{host}"))));
-    }
+    let agents = start_agents(&mut net, &dir, &run, &[('b', &ep_b), ('c', &ep_c)]);
     wait_for_trace(&run, 60);
     // b's agent (its relay and its link) stops reading and writing, its socket stays open
     let b_pid = net.procs[agents[0]].id() as i32;
@@ -681,13 +682,7 @@ fn a_hostile_host_with_its_own_credentials_harms_nobody_else_and_each_attempt_is
     );
     wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
     let before = sha(&run.join("hosts/supervisor.json"));
-    let mut agents = vec![];
-    for (host, ep) in [('b', &ep_b), ('c', &ep_c)] {
-        let secret = run.join(format!("hosts/{host}.json"));
-        let work = dir.join(format!("{host}-work"));
-        let a = ["host", "--connect", ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
-        agents.push(net.start(host, &a, &dir.join(format!("agent-{host}"))));
-    }
+    let agents = start_agents(&mut net, &dir, &run, &[('b', &ep_b), ('c', &ep_c)]);
     // b's robots are 4 and 5: the hostile twin of b, with b's own credentials, from b's host
     let hostile = hostile_client();
     let secret = run.join("hosts/b.json");

@@ -25,9 +25,9 @@ pub const FORMAT: u32 = 1;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Link {
-    /// QUIC (TLS 1.3 over UDP) with certificates of the run's authority on both ends (the default).
+    /// QUIC (TLS 1.3 over UDP) with certificates of the run's authority on both ends.
     Quic,
-    /// TLS over TCP with the same certificates.
+    /// TLS over TCP with the same certificates (the default).
     Tls,
     /// Plain TCP: names proven by password only, every byte in the clear.
     Tcp,

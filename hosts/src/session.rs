@@ -1,5 +1,5 @@
 //! The zenoh session of a host: peer mode, no multicast or gossip scouting (only the endpoints
-//! given), QUIC (or TLS) with the run's own certificates on both ends of every link (or plain TCP when the
+//! given), TLS (or QUIC) with the run's own certificates on both ends of every link (or plain TCP when the
 //! scenario asks for it), each host's own name and password (zenoh's `transport/auth/usrpwd`),
 //! access control by the name a peer proved, a bound on every message; and the key
 //! expressions of a run.

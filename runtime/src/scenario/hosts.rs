@@ -61,11 +61,6 @@ impl Transport {
             Transport::Tcp => "tcp",
         }
     }
-
-    /// True when its links carry the run's certificates (QUIC, TLS).
-    pub fn encrypted(self) -> bool {
-        self != Transport::Tcp
-    }
 }
 
 /// One robot host of `[hosts]` (`[[hosts.remote]]`).
