@@ -19,7 +19,7 @@ fn a_number_out_of_range_is_refused_in_one_line_before_any_process_starts() {
     let dir = temp_dir("cli-refused");
     let out = dir.join("run");
     let o = out.to_str().unwrap();
-    let crowd = scenario(&dir, "[hosts]\nlisten = [\"tls/127.0.0.1:7447\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 40\n");
+    let crowd = scenario(&dir, "[hosts]\nlisten = [\"quic/127.0.0.1:7447\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 40\n");
     let crowd = crowd.to_str().unwrap();
     for (args, says) in [
         (vec!["train", "--episodes", "0", "--out", o], "invalid value '0' for '--episodes <EPISODES>': at least 1"),

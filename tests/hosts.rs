@@ -190,6 +190,21 @@ fn one_host_trace(dir: &Path) -> PathBuf {
     run.join("trace.jsonl")
 }
 
+/// Waits until the supervisor's `processes.json` holds `n` live robots of `host`: their starts
+/// were answered (a robot can tick before the answer to its start comes in).
+fn wait_for_robots_of(run: &Path, host: &str, n: usize) {
+    let until = Instant::now() + Duration::from_secs(30);
+    loop {
+        let table: serde_json::Value = serde_json::from_str(&read(&run.join("processes.json"))).unwrap_or_default();
+        let live = table["processes"].as_array().map_or(0, |ps| ps.iter().filter(|p| p["host"] == host && p["alive"] == true).count());
+        if live == n {
+            return;
+        }
+        assert!(Instant::now() < until, "{n} robots of host {host} never showed in processes.json: {table}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 fn wait_for_file(p: &Path, d: Duration) {
     let until = Instant::now() + d;
     while !p.exists() {
@@ -203,7 +218,7 @@ fn a_lock_step_run_over_two_hosts_writes_the_trace_of_one_host_byte_for_byte() {
     let Some(mut net) = Net::new(11, "a_lock_step_run_over_two_hosts_writes_the_trace_of_one_host_byte_for_byte") else { return };
     let dir = temp_dir("hosts-two");
     let reference = one_host_trace(&dir);
-    let ep = format!("tls/{}:7447", net.addr('a'));
+    let ep = format!("quic/{}:7447", net.addr('a'));
     let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"));
     let run = dir.join("two");
     let sup = net.start('a', &trace_run(Some(sc.to_str().unwrap()), run.to_str().unwrap()), &dir.join("supervisor"));
@@ -277,7 +292,9 @@ fn a_host_without_its_credentials_of_the_run_is_refused_in_one_line_and_endpoint
     let ep = format!("tls/{}:7447", net.addr('a'));
     let sc = scenario(
         &dir,
-        &format!("[hosts]\nlisten = [\"{ep}\"]\njoin_timeout_ms = 60000\n[[hosts.remote]]\nname = \"b\"\nrobots = [1, 2]\n"),
+        &format!(
+            "[hosts]\ntransport = \"tls\"\nlisten = [\"{ep}\"]\njoin_timeout_ms = 60000\n[[hosts.remote]]\nname = \"b\"\nrobots = [1, 2]\n"
+        ),
     );
     let run = dir.join("run");
     let sup = net.start(
@@ -355,7 +372,7 @@ fn a_lock_step_run_over_three_hosts_writes_the_trace_of_one_host_byte_for_byte()
     let mut net = net.third();
     let dir = temp_dir("hosts-three");
     let reference = one_host_trace(&dir);
-    let (ep_b, ep_c) = (format!("tls/{}:7447", net.addr('a')), format!("tls/{}:7447", net.addr_a_for_c()));
+    let (ep_b, ep_c) = (format!("quic/{}:7447", net.addr('a')), format!("quic/{}:7447", net.addr_a_for_c()));
     // counts take the highest ids left, hosts in order: b runs 4 and 5, c runs 2 and 3
     let text = format!(
         "[hosts]\nlisten = [\"{ep_b}\", \"{ep_c}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n"
@@ -455,7 +472,7 @@ fn on_the_low_latency_transport_a_batch_too_big_for_one_message_goes_in_parts_an
 fn a_host_that_does_not_answer_fails_the_run_in_one_line() {
     let Some(mut net) = Net::new(13, "a_host_that_does_not_answer_fails_the_run_in_one_line") else { return };
     let dir = temp_dir("hosts-absent");
-    let ep = format!("tls/{}:7447", net.addr('a'));
+    let ep = format!("quic/{}:7447", net.addr('a'));
     let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\njoin_timeout_ms = 1500\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n"));
     let run = dir.join("run");
     let sup = net.start('a', &["run", sc.to_str().unwrap(), "--no-record", "--out", run.to_str().unwrap()], &dir.join("supervisor"));
@@ -498,7 +515,7 @@ fn start_agents(net: &mut Net, dir: &Path, run: &Path, hosts: &[(char, &String)]
 /// Starts a supervisor on `a` running `sc` (extra `args`) and an agent `b` that connects; the
 /// run folder, the agent's work folder and the two process indices.
 fn start_two(net: &mut Net, dir: &Path, sc: &Path, args: &[&str]) -> (PathBuf, PathBuf, usize, usize) {
-    let ep = format!("tls/{}:7447", net.addr('a'));
+    let ep = format!("quic/{}:7447", net.addr('a'));
     let run = dir.join("run");
     let mut all = vec!["run", sc.to_str().unwrap(), "--no-record", "--out", run.to_str().unwrap()];
     all.extend_from_slice(args);
@@ -527,7 +544,7 @@ fn an_agent_that_listens_is_joined_by_the_supervisor_with_credentials_made_ahead
     let Some(mut net) = Net::new(14, "an_agent_that_listens_is_joined_by_the_supervisor_with_credentials_made_ahead") else { return };
     let dir = temp_dir("hosts-listen");
     let reference = one_host_trace(&dir);
-    let ep_b = format!("tls/{}:7448", net.addr('b'));
+    let ep_b = format!("quic/{}:7448", net.addr('b'));
     // the supervisor binds nothing: it connects to the host's endpoint
     let creds = dir.join("creds");
     let sc = scenario(
@@ -560,7 +577,7 @@ fn an_agent_that_listens_is_joined_by_the_supervisor_with_credentials_made_ahead
 fn a_robot_host_killed_mid_run_holds_its_robots_still_and_the_run_goes_on() {
     let Some(mut net) = Net::new(15, "a_robot_host_killed_mid_run_holds_its_robots_still_and_the_run_goes_on") else { return };
     let dir = temp_dir("hosts-killed");
-    let ep = format!("tls/{}:7447", net.addr('a'));
+    let ep = format!("quic/{}:7447", net.addr('a'));
     let sc =
         scenario(&dir, &format!("[run]\ntick_deadline_ms = 50\n[hosts]\nlisten = [\"{ep}\"]\nhost_silence_ms = 600\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n"));
     let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "3", "--policy", "drive"]);
@@ -589,7 +606,7 @@ fn a_robot_host_that_stops_reading_holds_up_no_other_host() {
     let Some(net) = Net::new(23, "a_robot_host_that_stops_reading_holds_up_no_other_host") else { return };
     let mut net = net.third();
     let dir = temp_dir("hosts-stalled");
-    let (ep_b, ep_c) = (format!("tls/{}:7447", net.addr('a')), format!("tls/{}:7447", net.addr_a_for_c()));
+    let (ep_b, ep_c) = (format!("quic/{}:7447", net.addr('a')), format!("quic/{}:7447", net.addr_a_for_c()));
     // c stops its robots after 1 s without the supervisor: were the keep-alives held up
     // behind b, c would stop
     let text = format!(
@@ -657,7 +674,7 @@ fn a_hostile_host_with_its_own_credentials_harms_nobody_else_and_each_attempt_is
     // long enough a lock-step run for every attempt to happen while it runs
     let reference = dir.join("one");
     ok(&["run", "--no-record", "--episodes", "500", "--arenas", "2", "--policy", "drive", "--out", reference.to_str().unwrap()]);
-    let (ep_b, ep_c) = (format!("tls/{}:7447", net.addr('a')), format!("tls/{}:7447", net.addr_a_for_c()));
+    let (ep_b, ep_c) = (format!("quic/{}:7447", net.addr('a')), format!("quic/{}:7447", net.addr_a_for_c()));
     let text = format!(
         "[hosts]\nlisten = [\"{ep_b}\", \"{ep_c}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 2\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n"
     );
@@ -754,7 +771,7 @@ fn a_hostile_host_with_its_own_credentials_harms_nobody_else_and_each_attempt_is
 fn ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s() {
     let Some(mut net) = Net::new(16, "ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s") else { return };
     let dir = temp_dir("hosts-ctrl-c");
-    let ep = format!("tls/{}:7447", net.addr('a'));
+    let ep = format!("quic/{}:7447", net.addr('a'));
     let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"));
     let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "1000", "--policy", "drive"]);
     wait_for_trace(&run, 50);
@@ -783,7 +800,7 @@ fn ctrl_c_at_the_supervisor_ends_every_process_on_every_host_within_2_s() {
 fn an_agent_whose_supervisor_falls_silent_stops_its_robots_after_the_scenarios_silence() {
     let Some(mut net) = Net::new(22, "an_agent_whose_supervisor_falls_silent_stops_its_robots_after_the_scenarios_silence") else { return };
     let dir = temp_dir("hosts-silent");
-    let ep = format!("tls/{}:7447", net.addr('a'));
+    let ep = format!("quic/{}:7447", net.addr('a'));
     let sc =
         scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\nsupervisor_silence_ms = 600\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"));
     let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "1000", "--policy", "drive"]);
@@ -821,7 +838,7 @@ fn the_link_down_for_a_second_and_up_again_loses_no_tick() {
         ok(&["run", "--no-record", "--episodes", "2", "--policy", "drive", "--out", run.to_str().unwrap()]);
         run.join("trace.jsonl")
     };
-    let ep = format!("tls/{}:7447", net.addr('a'));
+    let ep = format!("quic/{}:7447", net.addr('a'));
     let sc = scenario(
         &dir,
         &format!("[run]\ntick_deadline_ms = 8000\n[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 3\n"),
@@ -873,7 +890,7 @@ fn train_over_two_hosts(k: u8, test: &str, placement: &str) -> Option<serde_json
     // over QUIC: in training every tick waits for every robot, and a TLS link that zenoh closes
     // under load (docs/hosts.md) loses the tick's state; QUIC's links hold
     let ep = format!("quic/{}:7447", net.addr('a'));
-    let sc = scenario(&dir, &format!("[hosts]\ntransport = \"quic\"\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\n{placement}\n"));
+    let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\n{placement}\n"));
     let run = dir.join("two");
     let sup = net.start(
         'a',
@@ -901,7 +918,7 @@ fn a_robot_host_killed_and_started_again_rejoins_and_its_robots_restart_by_their
         return;
     };
     let dir = temp_dir("hosts-rejoin");
-    let ep = format!("tls/{}:7447", net.addr('a'));
+    let ep = format!("quic/{}:7447", net.addr('a'));
     let sc = scenario(
         &dir,
         &format!(
@@ -910,6 +927,9 @@ fn a_robot_host_killed_and_started_again_rejoins_and_its_robots_restart_by_their
     );
     let (run, work, sup, agent) = start_two(&mut net, &dir, &sc, &["--episodes", "4", "--policy", "drive"]);
     wait_for_trace(&run, 40);
+    // (a start whose answer was still on its way when b died is asked again of the new agent,
+    // and is a first start there, not a restart)
+    wait_for_robots_of(&run, "b", 2);
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(net.procs[agent].id() as i32, libc::SIGKILL) };
     std::thread::sleep(Duration::from_millis(300));

@@ -49,7 +49,7 @@ impl Emulated {
         }
         let tag = std::process::id() % 100_000;
         let e =
-            Emulated { ns: (0..hosts).map(|k| format!("swbench{tag}h{k}")).collect(), procs: vec![], low_latency: false, link: Link::Tls };
+            Emulated { ns: (0..hosts).map(|k| format!("swbench{tag}h{k}")).collect(), procs: vec![], low_latency: false, link: Link::Quic };
         let mut steps = vec![];
         for n in &e.ns {
             steps.push(format!("ip netns add {n}"));
@@ -455,14 +455,14 @@ fn run(ticks: usize, repeats: usize) -> anyhow::Result<()> {
     let result = (|| -> anyhow::Result<()> {
         let mut em = Emulated::new(4)?;
         println!("emulated hosts: network namespaces, the world's host joined to each robot host by its own veth pair (10.231.200-202.0/24), a private /dev/shm each; 2 cores shared by all");
-        // TLS (the default), QUIC, plain TCP, and zenoh's low-latency transport (plain TCP only)
-        for (link, low_latency) in [(Link::Tls, false), (Link::Quic, false), (Link::Tcp, false), (Link::Tcp, true)] {
+        // QUIC (the default), TLS, plain TCP, and zenoh's low-latency transport (plain TCP only)
+        for (link, low_latency) in [(Link::Quic, false), (Link::Tls, false), (Link::Tcp, false), (Link::Tcp, true)] {
             em.low_latency = low_latency;
             em.link = link;
             let transport = match (link, low_latency) {
                 (_, true) => "zenoh's low-latency transport (SWARM_ZENOH_LOWLATENCY=1), plain TCP",
-                (Link::Tls, false) => "zenoh's default transport, TLS (the default)",
-                (Link::Quic, false) => "zenoh's default transport, QUIC ([hosts] transport = \"quic\")",
+                (Link::Quic, false) => "zenoh's default transport, QUIC (the default)",
+                (Link::Tls, false) => "zenoh's default transport, TLS ([hosts] transport = \"tls\")",
                 (Link::Tcp, false) => "zenoh's default transport, plain TCP ([hosts] transport = \"tcp\")",
             };
             println!();

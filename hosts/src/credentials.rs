@@ -21,42 +21,8 @@ pub const SUPERVISOR: &str = "supervisor";
 /// The format of a credentials file (its `swarm_credentials` field).
 pub const FORMAT: u32 = 1;
 
-/// What carries the bytes between hosts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Link {
-    /// QUIC (TLS 1.3 over UDP) with certificates of the run's authority on both ends.
-    Quic,
-    /// TLS over TCP with the same certificates (the default).
-    Tls,
-    /// Plain TCP: names proven by password only, every byte in the clear.
-    Tcp,
-}
-
-impl Link {
-    /// The zenoh locator scheme of its endpoints (`quic/...`, `tls/...`, `tcp/...`).
-    pub fn scheme(self) -> &'static str {
-        match self {
-            Link::Quic => "quic",
-            Link::Tls => "tls",
-            Link::Tcp => "tcp",
-        }
-    }
-
-    /// The link of the scenario's `[hosts] transport`.
-    pub fn of(transport: runtime::scenario::Transport) -> Self {
-        match transport {
-            runtime::scenario::Transport::Quic => Link::Quic,
-            runtime::scenario::Transport::Tls => Link::Tls,
-            runtime::scenario::Transport::Tcp => Link::Tcp,
-        }
-    }
-
-    /// True when both ends prove their name with a certificate (QUIC, TLS).
-    pub fn encrypted(self) -> bool {
-        self != Link::Tcp
-    }
-}
+/// What carries a host's bytes: the scenario's `[hosts] transport`.
+pub use runtime::scenario::Transport as Link;
 
 /// A certificate and its key, PEM.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

@@ -176,7 +176,7 @@ pub fn config(ends: &Endpoints, c: &Credentials, dictionary: &Path, role: Role) 
     // a tick's batch of the low-latency test went missing once in 640 ticks (zenoh 1.10.2), and
     // QUIC was not tried with it
     if low_latency() {
-        if c.link.encrypted() {
+        if c.link != Link::Tcp {
             return Err(format!(
                 "SWARM_ZENOH_LOWLATENCY=1 works over plain TCP only ([hosts] transport = \"tcp\"), not over {}",
                 c.link.scheme()

@@ -9,7 +9,7 @@
 //! already in the run is told to leave. Every message to a host goes through that host's own
 //! queue ([`Outbox`]), so that one host that stops reading holds up no other.
 
-use crate::credentials::{self, Credentials, HostSpec, Link, SUPERVISOR};
+use crate::credentials::{self, Credentials, HostSpec, SUPERVISOR};
 use crate::relay::{RelayStats, WorldRelay, WorldSide};
 use crate::session::{self, ctl_key, Endpoints, Role, REPORT_KEYS};
 use crate::wire::{self, FromHost, ToHost};
@@ -226,7 +226,7 @@ fn flush_replies(board: &Board, outboxes: &Outboxes) {
 fn credentials(run: &RemoteRun) -> Result<(Credentials, std::path::PathBuf), String> {
     let h = run.scenario.hosts.clone().unwrap_or_default();
     let names: Vec<&str> = h.remote.iter().map(|r| r.name.as_str()).collect();
-    let link = Link::of(h.transport);
+    let link = h.transport;
     match &run.credentials {
         Some(dir) => {
             let c = credentials::read(&credentials::file_of(dir, SUPERVISOR))?;
@@ -266,7 +266,7 @@ pub fn make_credentials(scenario: &runtime::scenario::Scenario, out: &std::path:
     let h = scenario.hosts.clone().unwrap_or_default();
     let specs: Vec<HostSpec> = h.remote.iter().map(|r| HostSpec { name: r.name.clone(), listens: r.endpoint.is_some() }).collect();
     let set = out.file_name().map_or_else(|| "credentials".into(), |n| n.to_string_lossy().to_string());
-    let (sup, hosts) = credentials::make(&set, &specs, Link::of(h.transport))?;
+    let (sup, hosts) = credentials::make(&set, &specs, h.transport)?;
     credentials::write_all(out, &sup, &hosts)?;
     for c in &hosts {
         eprintln!("host {}: swarm host --secret {} ...", c.name, credentials::file_of(out, &c.name).display());

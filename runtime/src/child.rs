@@ -114,8 +114,8 @@ impl ChildArgs {
 /// namespace on its host, relays the tick and starts the robots the supervisor places on it).
 #[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
 pub struct HostArgs {
-    /// Listen for the supervisor on this zenoh endpoint (tls/ADDRESS:PORT, or tcp/ over plain
-    /// TCP); only it is bound.
+    /// Listen for the supervisor on this zenoh endpoint (quic/ADDRESS:PORT; tls/ or tcp/ when
+    /// the run's transport is TLS or plain TCP); only it is bound.
     #[arg(long, value_name = "ENDPOINT", conflicts_with = "connect", required_unless_present = "connect")]
     pub listen: Option<String>,
     /// Connect to the supervisor's host at this zenoh endpoint (one of its `[hosts] listen`).

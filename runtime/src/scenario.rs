@@ -496,7 +496,7 @@ mod tests {
 
     #[test]
     fn hosts_place_robots_by_id_and_by_count_and_refuse_what_cannot_be() {
-        let text = "[hosts]\nlisten = [\"tls/10.0.0.1:7447\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [1]\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n";
+        let text = "[hosts]\nlisten = [\"quic/10.0.0.1:7447\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [1]\n[[hosts.remote]]\nname = \"c\"\ncount = 2\n";
         let s = Scenario::from_toml(text, "h.toml").unwrap();
         let h = s.hosts.as_ref().unwrap();
         // 6 robots: 1 on b, the two highest free ids on c
@@ -506,46 +506,46 @@ mod tests {
         let cases = [
             ("[hosts]\nlisten = [\"10.0.0.1:7447\"]\n", "hosts.listen[0]"),
             ("[hosts]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n", "hosts.remote[0].endpoint"),
-            ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b c\"\ncount = 1\n", "hosts.remote[0].name"),
-            ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [6]\n", "hosts.remote[0].robots"),
-            ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 7\n", "hosts.remote[0].count"),
+            ("[hosts]\nlisten = [\"quic/a:1\"]\n[[hosts.remote]]\nname = \"b c\"\ncount = 1\n", "hosts.remote[0].name"),
+            ("[hosts]\nlisten = [\"quic/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [6]\n", "hosts.remote[0].robots"),
+            ("[hosts]\nlisten = [\"quic/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 7\n", "hosts.remote[0].count"),
             (
-                "[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [2]\n[[hosts.remote]]\nname = \"b\"\nrobots = [3]\n",
+                "[hosts]\nlisten = [\"quic/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [2]\n[[hosts.remote]]\nname = \"b\"\nrobots = [3]\n",
                 "hosts.remote[1].name",
             ),
-            ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [2, 2]\n", "a robot on one host only"),
-            ("[hosts]\nlisten = [\"tls/a:1\"]\nfoo = 1\n", "unknown field `foo`"),
-            ("[hosts]\nlisten = [\"tls/a:1\"]\nhost_silence_ms = 300\n", "hosts.host_silence_ms"),
-            ("[hosts]\nlisten = [\"tls/a:1\"]\nsupervisor_silence_ms = 1\n", "hosts.supervisor_silence_ms"),
+            ("[hosts]\nlisten = [\"quic/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [2, 2]\n", "a robot on one host only"),
+            ("[hosts]\nlisten = [\"quic/a:1\"]\nfoo = 1\n", "unknown field `foo`"),
+            ("[hosts]\nlisten = [\"quic/a:1\"]\nhost_silence_ms = 300\n", "hosts.host_silence_ms"),
+            ("[hosts]\nlisten = [\"quic/a:1\"]\nsupervisor_silence_ms = 1\n", "hosts.supervisor_silence_ms"),
             // plain TCP only when asked for by name, and then only hosts that connect
-            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n", "a zenoh TLS endpoint"),
-            ("[hosts]\ntransport = \"quic\"\nlisten = [\"tls/a:1\"]\n", "a zenoh QUIC endpoint"),
+            ("[hosts]\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n", "a zenoh QUIC endpoint"),
+            ("[hosts]\ntransport = \"tls\"\nlisten = [\"quic/a:1\"]\n", "a zenoh TLS endpoint"),
             ("[hosts]\ntransport = \"tcp\"\nlisten = [\"tls/a:1\"]\n", "a zenoh TCP endpoint"),
             (
                 "[hosts]\ntransport = \"tcp\"\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\nendpoint = \"tcp/b:2\"\n",
                 "no endpoint over plain TCP",
             ),
-            ("[hosts]\ntransport = \"udp\"\n", "unknown variant `udp`, expected one of `tls`, `quic`, `tcp`"),
-            ("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"supervisor\"\ncount = 1\n", "hosts.remote[0].name"),
+            ("[hosts]\ntransport = \"udp\"\n", "unknown variant `udp`, expected one of `quic`, `tls`, `tcp`"),
+            ("[hosts]\nlisten = [\"quic/a:1\"]\n[[hosts.remote]]\nname = \"supervisor\"\ncount = 1\n", "hosts.remote[0].name"),
         ];
         for (text, want) in cases {
             let e = Scenario::from_toml(text, "h.toml").unwrap_err().to_string();
             assert!(e.contains(want), "{text:?} gave {e}");
         }
         // over TLS training keeps its leaders beside the learner; over QUIC they may go
-        let mut t = Scenario::from_toml("[hosts]\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0]\n", "t").unwrap();
-        t.run.training = true;
-        assert!(t.validate().unwrap_err().to_string().contains("leaders of a training run on the learner's host, or hosts.transport"));
-        let mut q = Scenario::from_toml(
-            "[hosts]\ntransport = \"quic\"\nlisten = [\"quic/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0]\n",
+        let mut t = Scenario::from_toml(
+            "[hosts]\ntransport = \"tls\"\nlisten = [\"tls/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0]\n",
             "t",
         )
         .unwrap();
+        t.run.training = true;
+        assert!(t.validate().unwrap_err().to_string().contains("leaders of a training run on the learner's host over TLS"));
+        let mut q = Scenario::from_toml("[hosts]\nlisten = [\"quic/a:1\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0]\n", "t").unwrap();
         q.run.training = true;
         assert!(q.validate().is_ok(), "{:?}", q.validate());
         let tcp = "[hosts]\ntransport = \"tcp\"\nlisten = [\"tcp/a:1\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 1\n";
         assert_eq!(Scenario::from_toml(tcp, "t").unwrap().hosts.unwrap().transport, Transport::Tcp);
-        assert_eq!(Scenario::from_toml(text, "t").unwrap().hosts.unwrap().transport, Transport::Tls, "TLS unless told");
+        assert_eq!(Scenario::from_toml(text, "t").unwrap().hosts.unwrap().transport, Transport::Quic, "QUIC unless told");
     }
 
     #[test]

@@ -233,7 +233,7 @@ fn the_world_and_its_radius_follow_the_scenario_unless_a_flag_is_given() {
 
 #[test]
 fn flags_are_applied_before_the_scenario_is_validated() {
-    let hosts = "[hosts]\nlisten = [\"tls/127.0.0.1:7447\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 40\n";
+    let hosts = "[hosts]\nlisten = [\"quic/127.0.0.1:7447\"]\n[[hosts.remote]]\nname = \"b\"\ncount = 40\n";
     let f = scenario_file("hosts", hosts);
     let s = stress(&format!("{} --leaders 4 --followers 76", f.display())).expect("80 robots, 40 of them on b");
     let placed = s.hosts.as_ref().unwrap().placement(80).unwrap();

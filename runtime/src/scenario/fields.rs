@@ -390,13 +390,13 @@ pub static FIELDS: &[Field] = &[
     f("faults[].ticks", Int, "ticks", Any, "Ticks of bad commands (nan, huge)."),
     // [hosts]
     f("hosts.listen", Texts, "", Any, "Zenoh endpoints this host listens on for agents started with `swarm host --connect`.")
-        .note("each tls/ADDRESS:PORT (quic/ or tcp/ADDRESS:PORT when transport says so)"),
+        .note("each quic/ADDRESS:PORT (tls/ or tcp/ADDRESS:PORT when transport says so)"),
     f(
         "hosts.transport",
-        Choice(&["tls", "quic", "tcp"]),
+        Choice(&["quic", "tls", "tcp"]),
         "",
         Any,
-        "Between hosts: TLS or QUIC with the run's own certificates, or plain TCP.",
+        "Between hosts: QUIC or TLS with the run's own certificates, or plain TCP.",
     )
     .note("tcp: hosts connect to `listen`, none listens"),
     f(
@@ -419,7 +419,7 @@ pub static FIELDS: &[Field] = &[
     f("hosts.remote[].count", Int, "robots", Any, "Or how many robots it runs: the highest ids no host has taken, hosts in order.")
         .note("no more robots than the scenario has"),
     f("hosts.remote[].endpoint", Text, "", Any, "Where its agent listens (`swarm host --listen`); none: it connects to `listen`.")
-        .note("tls/ADDRESS:PORT (as `listen`); needed when `listen` is empty")
+        .note("quic/ADDRESS:PORT (as `listen`); needed when `listen` is empty")
         .default("none"),
 ];
 
@@ -434,9 +434,9 @@ mod tests {
         Scenario {
             faults: vec![Fault { target: "learner".into(), kind: FaultKind::Stall, at: 3, duration_ms: 5, ticks: 1 }],
             hosts: Some(HostsParams {
-                listen: vec!["tls/127.0.0.1:7447".into()],
+                listen: vec!["quic/127.0.0.1:7447".into()],
                 credentials: Some("credentials".into()),
-                remote: vec![RemoteHost { name: "b".into(), robots: vec![1], count: 0, endpoint: Some("tls/127.0.0.2:7447".into()) }],
+                remote: vec![RemoteHost { name: "b".into(), robots: vec![1], count: 0, endpoint: Some("quic/127.0.0.2:7447".into()) }],
                 ..HostsParams::default()
             }),
             train: agents::model::TrainParams { init: Some("models/default-seed0.json".into()), ..Default::default() },

@@ -10,11 +10,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HostsParams {
-    /// The zenoh endpoints (`tls/ADDRESS:PORT`, or `tcp/` over plain TCP) this host listens on
-    /// for agents started with `swarm host --connect`; nothing else is bound.
+    /// The zenoh endpoints (`quic/ADDRESS:PORT`; `tls/` or `tcp/` when `transport` says so) this
+    /// host listens on for agents started with `swarm host --connect`; nothing else is bound.
     pub listen: Vec<String>,
-    /// What carries the bytes between hosts: TLS with the run's own certificates (the
-    /// default), or plain TCP when asked for by name.
+    /// What carries the bytes between hosts: QUIC with the run's own certificates (the
+    /// default), TLS over TCP with the same, or plain TCP when asked for by name.
     pub transport: Transport,
     /// A folder of credentials made ahead (`swarm credentials`), for agents that listen and so
     /// were started before the run; without it the supervisor makes a fresh set into the run
@@ -38,15 +38,14 @@ pub struct HostsParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Transport {
-    /// TLS over TCP: every link encrypted, both ends proving their name with a certificate of
-    /// the run's own authority. zenoh 1.10.2's TLS link reads and writes one rustls connection
-    /// from two threads at once: under heavy CPU load a write can fail, the link is closed and
-    /// opened again, and the messages on it are lost (`docs/hosts.md`).
+    /// QUIC (TLS 1.3 over UDP): every link encrypted, both ends proving their name with a
+    /// certificate of the run's own authority.
     #[default]
-    Tls,
-    /// QUIC (TLS 1.3 over UDP) with the same certificates: no such failure under load, but a
-    /// host that stops reading holds up the others (`docs/hosts.md`).
     Quic,
+    /// TLS over TCP with the same certificates. zenoh 1.10.2's TLS link reads and writes one
+    /// rustls connection from two threads at once: under heavy CPU load a write can fail, the
+    /// link is closed and opened again, and the messages on it are lost (`docs/hosts.md`).
+    Tls,
     /// Plain TCP: names proven by password, every byte in the clear; only for hosts that
     /// connect to the supervisor (over plain TCP it cannot tell who answers at an endpoint).
     Tcp,
@@ -121,10 +120,10 @@ impl HostsParams {
         let bad = |field: String, value: String, expected: &'static str| InvalidParam { field, value, expected };
         let scheme = self.transport.scheme();
         let expected: &'static str = match self.transport {
-            Transport::Tls => {
-                "a zenoh TLS endpoint tls/ADDRESS:PORT (or hosts.transport = \"quic\" or \"tcp\" and quic/ or tcp/ADDRESS:PORT)"
+            Transport::Quic => {
+                "a zenoh QUIC endpoint quic/ADDRESS:PORT (or hosts.transport = \"tls\" or \"tcp\" and tls/ or tcp/ADDRESS:PORT)"
             }
-            Transport::Quic => "a zenoh QUIC endpoint quic/ADDRESS:PORT (hosts.transport = \"quic\")",
+            Transport::Tls => "a zenoh TLS endpoint tls/ADDRESS:PORT (hosts.transport = \"tls\")",
             Transport::Tcp => "a zenoh TCP endpoint tcp/ADDRESS:PORT (hosts.transport = \"tcp\")",
         };
         let endpoint_ok = |e: &str| {
@@ -171,16 +170,14 @@ impl HostsParams {
             }
         }
         let at = self.placement(robots)?;
-        // the relays' bridge of transitions and weights (hosts/src/learning.rs) stalled under
-        // load in 3 of 6 runs of its test: until that is found, a training keeps its leaders here
-        // a training tick waits for every leader and its transitions go with the ticks: over a
+        // a training tick waits for every leader, and its transitions go with the ticks: over a
         // link zenoh closes under load (its TLS link, docs/hosts.md) they would be lost
         if training && self.transport == Transport::Tls {
             if let Some(r) = (0..leaders.min(robots)).find(|&r| at[r].is_some()) {
                 return Err(bad(
                     "hosts.remote".into(),
                     format!("leader {r}"),
-                    "leaders of a training run on the learner's host, or hosts.transport = \"quic\" (or \"tcp\") for a leader on another host",
+                    "leaders of a training run on the learner's host over TLS (hosts.transport = \"quic\", the default, or \"tcp\" for a leader on another host)",
                 ));
             }
         }
