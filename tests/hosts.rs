@@ -887,8 +887,8 @@ fn train_over_two_hosts(k: u8, test: &str, placement: &str) -> Option<serde_json
     let dir = temp_dir(&format!("hosts-train-{k}"));
     let one = dir.join("one");
     ok(&["train", "--episodes", "40", "--no-eval", "--no-record", "--out", one.to_str().unwrap()]);
-    // over QUIC: in training every tick waits for every robot, and a TLS link that zenoh closes
-    // under load (docs/hosts.md) loses the tick's state; QUIC's links hold
+    // (over QUIC, the default: in training every tick waits for every robot, and a TLS link that
+    // zenoh closes under load, docs/hosts.md, loses the tick's state)
     let ep = format!("quic/{}:7447", net.addr('a'));
     let sc = scenario(&dir, &format!("[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\n{placement}\n"));
     let run = dir.join("two");
@@ -910,6 +910,83 @@ fn train_over_two_hosts(k: u8, test: &str, placement: &str) -> Option<serde_json
         assert_eq!(sha(&run.join(f)), sha(&one.join(f)), "{f} differs\n{logs}");
     }
     Some(serde_json::from_str(&read(&run.join("relay-b-stats.json"))).expect("b's relay statistics"))
+}
+
+#[test]
+fn a_robot_host_killed_in_training_fails_the_run_named_and_its_resumption_gives_the_one_host_network_byte_for_byte() {
+    let Some(mut net) =
+        Net::new(26, "a_robot_host_killed_in_training_fails_the_run_named_and_its_resumption_gives_the_one_host_network_byte_for_byte")
+    else {
+        return;
+    };
+    let dir = temp_dir("hosts-train-killed");
+    // (followers restart on failure: only the leader's death can end the run)
+    let base = "[train]\nepisodes = 80\n[run]\ncheckpoint_every = 12\n[restart.robot]\npolicy = \"on-failure\"\nbackoff_ms = 10\n";
+    let one = dir.join("one");
+    ok(&["train", scenario_named(&dir, "one.toml", base).to_str().unwrap(), "--no-eval", "--no-record", "--out", one.to_str().unwrap()]);
+    let ep = format!("quic/{}:7447", net.addr('a'));
+    let sc = scenario(&dir, &format!("{base}[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0, 5]\n"));
+    let train = |net: &mut Net, run: &Path, extra: &[&str], tag: &str| -> (usize, usize) {
+        let mut args = vec!["train", sc.to_str().unwrap(), "--no-eval", "--no-record", "--out", run.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let sup = net.start('a', &args, &dir.join(format!("supervisor-{tag}")));
+        wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
+        let secret = run.join("hosts/b.json");
+        let work = dir.join(format!("work-{tag}"));
+        let a = ["host", "--connect", &ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
+        (sup, net.start('b', &a, &dir.join(format!("agent-{tag}"))))
+    };
+    let logs = |tags: &[&str]| -> String {
+        tags.iter()
+            .map(|t| {
+                format!(
+                    "supervisor {t}: {}\nagent {t}: {}",
+                    read(&dir.join(format!("supervisor-{t}.stderr"))),
+                    read(&dir.join(format!("agent-{t}.stderr")))
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    // b, which runs the leader, dies once the learner has checkpointed 24 episodes (4 arenas a round)
+    let run = dir.join("killed");
+    let (sup, agent) = train(&mut net, &run, &[], "killed");
+    let until = Instant::now() + Duration::from_secs(120);
+    while !run.join("checkpoint-000024.bin").exists() {
+        assert!(Instant::now() < until, "no checkpoint of 24 episodes\n{}", logs(&["killed"]));
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(net.procs[agent].id() as i32, libc::SIGKILL) };
+    std::thread::sleep(Duration::from_millis(300));
+    let again = {
+        let secret = run.join("hosts/b.json");
+        let work = dir.join("work-again");
+        let a = ["host", "--connect", &ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
+        net.start('b', &a, &dir.join("agent-again"))
+    };
+    // a training leader holds open transitions: it is not restarted, and the run fails naming it
+    let sup_rc = net.wait(sup, Duration::from_secs(120));
+    let all = format!("{}\nagent again: {}", logs(&["killed"]), read(&dir.join("agent-again.stderr")));
+    assert_eq!(sup_rc, Some(1), "{all}");
+    assert_eq!(net.wait(again, Duration::from_secs(20)), Some(0), "the new agent leaves with the run\n{all}");
+    let s = summary(&run);
+    assert!(s["status"].as_str().unwrap_or("").contains("leader 0"), "{}\n{all}", s["status"]);
+    assert!(read(&dir.join("supervisor-killed.stderr")).contains("host b has a new agent"), "{all}");
+    let fitted = s["episodes_fitted"].as_u64().unwrap_or(0);
+    assert!((24..80).contains(&fitted), "killed mid-run: {fitted} episodes fitted\n{all}");
+    // resumed over the two hosts from the checkpoint it left: the uninterrupted one-host run
+    let resumed = dir.join("resumed");
+    let ckpt = run.join("checkpoint.bin");
+    let (sup, agent) = train(&mut net, &resumed, &["--resume", ckpt.to_str().unwrap()], "resumed");
+    let rc = (net.wait(sup, Duration::from_secs(180)), net.wait(agent, Duration::from_secs(20)));
+    let all = logs(&["killed", "resumed"]);
+    assert_eq!(rc, (Some(0), Some(0)), "{all}");
+    let from: serde_json::Value = serde_json::from_str(&read(&resumed.join("learner-stats.json"))).unwrap();
+    assert!(from["resumed_from"].as_u64().is_some_and(|e| e >= 24 && e.is_multiple_of(12)), "{from}");
+    for f in ["qnet.json", "checkpoint.bin"] {
+        assert_eq!(sha(&resumed.join(f)), sha(&one.join(f)), "{f} differs\n{all}");
+    }
 }
 
 #[test]

@@ -320,6 +320,8 @@ impl Running {
                     self.events.emit(EVENT_WARN, role, id, pid, "restarting", text);
                     pending.push((at, role, id, incarnation));
                 }
+                // the first failure is the run's (two robots of a host that died end together)
+                Decision::Fail { .. } if self.failure.is_some() => {}
                 Decision::Fail { exhausted } => {
                     let why = match exhausted {
                         Some((n, window)) => format!(" and was restarted {n} times within {window} s, the most allowed"),
