@@ -734,7 +734,7 @@ fn a_hostile_host_with_its_own_credentials_harms_nobody_else_and_each_attempt_is
         read(&dir.join("agent-c.stderr"))
     );
     // the run finished, every tick of it, its files intact (b's own robots may have missed a
-    // tick or two while its twin flooded b's link with 48 MB)
+    // tick or two while its twin flooded b's link with 124 MB)
     assert_eq!((sup_rc, rcs), (Some(0), vec![Some(0), Some(0)]), "{logs}");
     let s = summary(&run);
     assert_eq!(s["status"].as_str(), Some("ok"), "{logs}");
@@ -750,7 +750,7 @@ fn a_hostile_host_with_its_own_credentials_harms_nobody_else_and_each_attempt_is
     assert!(!read(&dir.join("agent-c.stderr")).contains("fell silent"), "{logs}");
     let c: serde_json::Value = serde_json::from_str(&read(&run.join("relay-c-stats.json"))).unwrap();
     let ticks = s["ticks"].as_u64().unwrap();
-    // (its 48 MB cost the supervisor's host CPU and bandwidth, shared here with every other
+    // (its 124 MB cost the supervisor's host CPU and bandwidth, shared here with every other
     // emulated host on 2 cores: c's robots may miss a few ticks of 40 000 while it lasts)
     let answered = c["tick_batches"].as_u64().unwrap_or(0);
     assert!(answered + 40 >= ticks, "c answered {answered} of {ticks} ticks: {c}");

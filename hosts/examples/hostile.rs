@@ -4,7 +4,7 @@
 //! - greets as a second agent of that host's name;
 //! - speaks as the host's real agent (whose instance it reads from the supervisor's messages to it):
 //!   hands over files it does not own (`summary.json`, `hosts/supervisor.json`, `trace.jsonl`)
-//!   and 24 MB of one it does (over its 16 MiB cap), in parts, and once as one message;
+//!   and 100 MB of one it does (over its 16 MiB cap), in parts, and 24 MB as one message;
 //! - publishes a state with the stop flag, another host's command batch, report and control
 //!   message;
 //! - subscribes to the state and to its own and another host's control messages, and never
@@ -63,10 +63,10 @@ fn run() -> Result<(), String> {
         println!("hostile: handing over {name}");
         report(&FromHost::File { name: name.into(), at: 0, bytes: b"forged".to_vec() })?;
     }
-    println!("hostile: handing over 24 MB of {owned} in parts");
+    println!("hostile: handing over 100 MB of {owned} in parts");
     let part = vec![b'x'; session::FILE_CHUNK];
     // (these wait for room, so that every part reaches the supervisor)
-    for k in 0..(24 << 20) / session::FILE_CHUNK {
+    for k in 0..(100 << 20) / session::FILE_CHUNK {
         let m = FromHost::File { name: owned.clone(), at: (k * session::FILE_CHUNK) as u64, bytes: part.clone() };
         s.put(session::report_key(&me), wire::encode(&(agent, m)))
             .congestion_control(zenoh::qos::CongestionControl::Block)
