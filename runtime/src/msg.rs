@@ -15,7 +15,7 @@
 //! | `<prefix>/weights` | pub/sub        | [`Weights`] (history 1)                  | learner   | leaders     |
 //! | `<prefix>/weights_ev` | event       | -                                        | learner   | leaders     |
 //! | `<prefix>/progress`| pub/sub        | [`LearnerProgress`] (history 1, `transport::PROGRESS_DEPTH` deep, one per fitted episode) | learner | supervisor, recorder |
-//! | `<prefix>/frames`  | pub/sub, slice | header [`StateHeader`], payload `[Pose]`: a copy of every state, [`frames_depth`] deep | world | recorder |
+//! | `<prefix>/frames`  | pub/sub, slice | header [`StateHeader`], payload `[FramePose]`: a copy of every state with each robot's heading, [`frames_depth`] deep | world | recorder |
 //! | `<prefix>/headings`| pub/sub, slice | header [`StateHeader`], payload `[LeaderHeading]`: the leaders' accepted commands of a tick, as deep | world | recorder |
 //! | `<prefix>/metrics` | pub/sub, slice | header [`MetricsHeader`], payload `[ArenaMetrics]`, [`METRICS_DEPTH`] deep | world | recorder |
 //! | `<prefix>/arrivals` | pub/sub, slice | header [`StateHeader`], payload `[f32]`: per robot, us from the tick's start to its command (NaN: none), [`ARRIVALS_DEPTH`] deep | world | `swarm top` |
@@ -66,7 +66,7 @@ pub const METRICS_DEPTH: usize = 4096;
 /// 16 and 1024. The recorder polls them (it is not woken every tick); a state service with a
 /// deep buffer would cost every robot's subscriber as much memory.
 pub fn frames_depth(poses: usize) -> usize {
-    ((4usize << 20) / (poses.max(1) * std::mem::size_of::<Pose>())).clamp(16, 1024)
+    ((4usize << 20) / (poses.max(1) * std::mem::size_of::<FramePose>())).clamp(16, 1024)
 }
 
 /// Arrivals samples (one per tick) a subscriber of `arrivals` may fall behind: `swarm top` wants
@@ -87,6 +87,27 @@ pub struct Pose {
     pub x: f64,
     /// y, metres.
     pub y: f64,
+}
+
+/// A robot in a frame for the recorder: where it is, as in the state, and which way its body
+/// faces (rad, counter-clockwise from +x) where it has a heading (a unicycle's); NaN for points
+/// and discs.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("swarm::FramePose")]
+pub struct FramePose {
+    /// x, metres.
+    pub x: f64,
+    /// y, metres.
+    pub y: f64,
+    /// The body's heading, rad; NaN: none.
+    pub theta: f64,
+}
+
+impl Default for FramePose {
+    fn default() -> Self {
+        Self { x: 0.0, y: 0.0, theta: f64::NAN }
+    }
 }
 
 /// The header of a state sample; the poses follow as the slice payload.

@@ -228,6 +228,8 @@ pub struct ArenaColumns {
     pub delta: Polylines,
     /// `arena/<a>/headings/<id>`, per leader.
     pub headings: Vec<Arrows>,
+    /// `arena/<a>/bodies`: which way each robot faces (unicycles only).
+    pub bodies: Arrows,
     /// `metrics/J/<a>`.
     pub j: Series,
     /// `metrics/reward/<a>`.
@@ -252,6 +254,7 @@ impl ArenaColumns {
         for (id, h) in self.headings.iter_mut().enumerate() {
             h.flush(rec, &paths::headings(a, id))?;
         }
+        self.bodies.flush(rec, &paths::bodies(a))?;
         self.j.flush(rec, &paths::metric("J", a))?;
         self.reward.flush(rec, &paths::metric("reward", a))?;
         self.chi.flush(rec, &paths::metric("chi", a))

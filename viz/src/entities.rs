@@ -52,6 +52,10 @@ pub mod paths {
     pub fn delta(a: usize) -> String {
         format!("arena/{a}/delta")
     }
+    /// Which way each robot's body faces (robots with a heading: unicycles).
+    pub fn bodies(a: usize) -> String {
+        format!("arena/{a}/bodies")
+    }
     /// Leader `id`'s candidate headings.
     pub fn headings(a: usize, id: usize) -> String {
         format!("arena/{a}/headings/{id}")
@@ -222,6 +226,7 @@ fn log_arena(rec: &RecordingStream, p: &HerdingParams, layout: &Layout, a: usize
     for id in 0..p.leaders {
         rec.log_static(paths::headings(a, id), &rr::Arrows2D::update_fields().with_show_labels(false))?;
     }
+    rec.log_static(paths::bodies(a), &rr::Arrows2D::update_fields().with_show_labels(false))?;
     Ok(())
 }
 

@@ -58,6 +58,7 @@
 //! | `arena/<a>/success_radius` | `LineStrips2D`, the circle of radius r (inside the arena) | static |
 //! | `arena/<a>/start/leaders`, `arena/<a>/start/followers` | `Boxes2D`, the start regions | static |
 //! | `arena/<a>/leaders`, `arena/<a>/followers` | `Points2D`: positions per frame; radius (the robot's) and colour static | traced episodes |
+//! | `arena/<a>/bodies` | `Arrows2D`: from each robot's disc (its position in the state), which way it faces (1.5 robot radii long, in its role's colour), robots with a heading only (unicycles) | traced episodes of a unicycle world |
 //! | `arena/<a>/graph` | `LineStrips2D`: a segment per follower-leader pair within delta, its radius growing with 1/distance | traced episodes |
 //! | `arena/<a>/delta` | `LineStrips2D`: every leader's delta-disk, the circle of radius delta around it | traced episodes |
 //! | `arena/<a>/headings/<leader id>` | `Arrows2D`: the candidate headings (length u_l dt) the policy gave a value, coloured by it; all 8 in grey for a policy without values, the chosen one in the leaders' colour; the chosen one thick | traced episodes |

@@ -13,7 +13,7 @@ use crate::stats::RecorderStats;
 use agents::model::HerdingParams;
 use frames::Frame;
 use rr::RecordingStream;
-use runtime::msg::{ArenaMetrics, Command, MetricsHeader, Pose, StateHeader};
+use runtime::msg::{ArenaMetrics, Command, FramePose, MetricsHeader, StateHeader};
 use runtime::scenario::Scenario;
 use series::RunColumns;
 use std::collections::VecDeque;
@@ -30,8 +30,8 @@ pub(crate) fn wall_ns() -> i64 {
 pub struct State {
     /// The header.
     pub header: StateHeader,
-    /// Every pose, arena-major, leaders first.
-    pub poses: Vec<Pose>,
+    /// Every pose, arena-major, leaders first, with the robot's heading (NaN: none).
+    pub poses: Vec<FramePose>,
     /// When it was taken out of shared memory, nanoseconds since the epoch (the `wall_time`
     /// timeline).
     pub received_ns: i64,
@@ -296,7 +296,11 @@ pub(crate) mod testing {
             leaders: p.leaders as u32,
             followers: p.followers as u32,
         };
-        State { header, poses: (0..n).map(|i| Pose { x: 0.5 + 0.1 * i as f64, y: 0.5 }).collect(), received_ns: tick as i64 * 1000 }
+        State {
+            header,
+            poses: (0..n).map(|i| FramePose { x: 0.5 + 0.1 * i as f64, y: 0.5, theta: f64::NAN }).collect(),
+            received_ns: tick as i64 * 1000,
+        }
     }
 
     /// A metrics sample of `s`, every arena with `j`, chi 0.5 and a reward but at the start.

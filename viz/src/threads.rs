@@ -254,10 +254,10 @@ fn record_wake(recorder: &mut Recorder, wake: &Wake, behind: bool) -> rr::Record
 mod tests {
     use super::*;
     use crate::record::State;
-    use runtime::msg::{LearnerProgress, Pose, StateHeader};
+    use runtime::msg::{FramePose, LearnerProgress, StateHeader};
 
     fn wake(states: usize, bytes: usize) -> Wake {
-        let s = State { header: StateHeader::default(), poses: vec![Pose::default()], received_ns: 0 };
+        let s = State { header: StateHeader::default(), poses: vec![FramePose::default()], received_ns: 0 };
         Wake { states: vec![s; states], metrics: vec![], progress: vec![(LearnerProgress::default(), 1)], bytes, ..Wake::default() }
     }
 

@@ -190,6 +190,10 @@ fn records_a_real_run_and_rerun_reads_it_back() {
                 assert_eq!(got, want, "{name}: graph edges at tick {tick} of episode {episode}");
             }
         }
+        // points have no heading: no arrows of bodies
+        for a in 0..ARENAS {
+            assert!(rows(&all, &format!("/arena/{a}/bodies")).is_empty(), "{name}: body arrows of points");
+        }
         // every frame of a traced episode was drawn or counted as skipped (or its state lost)
         let want_frames = (traced_per_arena.iter().sum::<u64>() * (HORIZON + 1)) as usize;
         assert!(
@@ -272,6 +276,44 @@ fn records_a_real_run_and_rerun_reads_it_back() {
         eprintln!("{name}: {frames} frames ({skipped} skipped), {sets} heading sets, {checked} frames checked against the trace");
     }
     std::thread::sleep(Duration::from_millis(50));
+    run.clean_up();
+}
+
+/// GRITSbots have headings: each robot's arrow in `arena/0/bodies` points the way the world's
+/// trace says it faces, tick by tick; points and discs draw none (the run above).
+#[test]
+fn a_unicycle_run_draws_each_robot_the_way_the_world_has_it_facing() {
+    let Some(cli) = rerun_cli_or_skip() else {
+        return;
+    };
+    let dir = temp_dir("record-unicycle");
+    let text = "name = \"viz-unicycle\"\nseed = 5\n[herding]\nfollowers = 2\nhorizon = 6\n\
+                [run]\npolicy = \"drive\"\nepisodes = 1\nkinematics = \"unicycle\"\n";
+    let run = Run::new(&dir, Scenario::from_toml(text, "test").unwrap());
+    run.run_all(&[("recorder", vec![])]);
+    let trace = run.trace();
+    let name = dir.join("recording.rrd").display().to_string();
+    let all = rows_by_entity(&rerun(&cli, &["rrd", "print", "-vvv", &name]));
+    let bodies = rows(&all, "/arena/0/bodies");
+    assert!(!bodies.is_empty(), "no heading arrows in {name}");
+    let mut checked = 0;
+    for r in &bodies {
+        let (origins, vectors) = (numbers(&r["Arrows2D:origins"]), numbers(&r["Arrows2D:vectors"]));
+        assert_eq!((origins.len(), vectors.len()), (6, 6), "an arrow per robot: {r:?}");
+        let Some(line) = trace.get(&(int(r, "episode"), int(r, "tick"))) else { continue };
+        let (faces, at) =
+            (line["headings"].as_array().unwrap(), line["leaders"].as_array().unwrap().iter().chain(line["followers"].as_array().unwrap()));
+        for (k, (theta, p)) in faces.iter().zip(at).enumerate() {
+            let theta = theta.as_f64().unwrap();
+            let (vx, vy) = (vectors[2 * k], vectors[2 * k + 1]);
+            assert!(close((vx * vx + vy * vy).sqrt(), 1.5 * 0.055), "robot {k}: length of {vx}, {vy}");
+            let off = (vy.atan2(vx) - theta + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+            assert!(off.abs() < 1e-5, "robot {k} at tick {}: arrow {}, trace {theta}", int(r, "tick"), vy.atan2(vx));
+            assert!(close(origins[2 * k], p[0].as_f64().unwrap()) && close(origins[2 * k + 1], p[1].as_f64().unwrap()), "robot {k}");
+        }
+        checked += 1;
+    }
+    assert!(checked >= 5, "{checked} frames checked against the trace");
     run.clean_up();
 }
 

@@ -4,8 +4,8 @@
 
 use super::{err, pause, IpcError, ServiceNames, Svc};
 use crate::msg::{
-    ArenaCommand, ArenaMetrics, Command, CommandHeader, LeaderHeading, LearnerProgress, MetricsHeader, Pose, StateHeader, SupervisorEvent,
-    ARRIVALS_DEPTH, METRICS_DEPTH,
+    ArenaCommand, ArenaMetrics, Command, CommandHeader, FramePose, LeaderHeading, LearnerProgress, MetricsHeader, Pose, StateHeader,
+    SupervisorEvent, ARRIVALS_DEPTH, METRICS_DEPTH,
 };
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -23,12 +23,12 @@ pub type StateSubscriber<S = Svc> = Subscriber<S, [Pose], StateHeader>;
 pub type CommandPublisher<S = Svc> = Publisher<S, [ArenaCommand], CommandHeader>;
 /// The world's command subscriber.
 pub type CommandSubscriber<S = Svc> = Subscriber<S, [ArenaCommand], CommandHeader>;
-/// The world's frames publisher (a copy of every state, for the recorder).
-pub type FramesPublisher = Publisher<Svc, [Pose], StateHeader>;
+/// The world's frames publisher (a copy of every state with the robots' headings, for the recorder).
+pub type FramesPublisher = Publisher<Svc, [FramePose], StateHeader>;
 /// The recorder's frames subscriber.
-pub type FramesSubscriber = Subscriber<Svc, [Pose], StateHeader>;
+pub type FramesSubscriber = Subscriber<Svc, [FramePose], StateHeader>;
 /// The frames service (its publisher count tells whether the world is alive).
-pub type FramesService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [Pose], StateHeader>;
+pub type FramesService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, [FramePose], StateHeader>;
 /// The world's headings publisher (the leaders' accepted commands, for the recorder).
 pub type HeadingsPublisher = Publisher<Svc, [LeaderHeading], StateHeader>;
 /// The recorder's headings subscriber.

@@ -3,10 +3,12 @@
 
 use super::engine::poses_of;
 use super::wake::FanOut;
-use crate::msg::{ArenaCommand, ArenaMetrics, LeaderHeading, MetricsHeader, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP};
+use crate::msg::{
+    ArenaCommand, ArenaMetrics, FramePose, LeaderHeading, MetricsHeader, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START, FLAG_STOP,
+};
 use crate::rundir::WorldStats;
 use crate::transport::{self as ipc, IpcError, WorldPorts};
-use agents::model::{self, ArenaState};
+use agents::model::{self, ArenaState, World};
 
 /// What the world remembers between its metrics samples.
 pub(super) struct Metrics {
@@ -69,10 +71,20 @@ pub(super) fn for_recorder(r: Result<(), IpcError>) {
     }
 }
 
-fn publish_frame(ports: &WorldPorts, header: StateHeader, states: &[ArenaState], n: usize) -> Result<(), IpcError> {
+/// The recorder's copy of the state, each robot with its heading where its world has them.
+fn publish_frame(
+    ports: &WorldPorts,
+    header: StateHeader,
+    states: &[ArenaState],
+    worlds: &[Box<dyn World>],
+    n: usize,
+) -> Result<(), IpcError> {
     let mut frame = ports.frames.loan_slice_uninit(n).map_err(ipc::err("loaning a frame"))?;
     *frame.user_header_mut() = header;
-    let mut poses = states.iter().flat_map(poses_of);
+    let mut poses = states.iter().zip(worlds).flat_map(|(s, w)| {
+        let headings = w.headings().unwrap_or_default();
+        poses_of(s).enumerate().map(move |(k, p)| FramePose { x: p.x, y: p.y, theta: headings.get(k).copied().unwrap_or(f64::NAN) })
+    });
     let frame = frame.write_from_fn(|_| poses.next().unwrap_or_default());
     frame.send().map_err(ipc::err("sending the frame"))?;
     Ok(())
@@ -108,11 +120,18 @@ pub(super) fn publish_arrivals(ports: &WorldPorts, header: &StateHeader, arrived
     Ok(())
 }
 
-/// Publishes the states for the robots (after their copy for the recorder) and wakes them.
-pub(super) fn publish(ports: &WorldPorts, fan: &FanOut, header: StateHeader, states: &[ArenaState]) -> Result<(), IpcError> {
+/// Publishes the states of `worlds` for the robots (after their copy for the recorder) and
+/// wakes them.
+pub(super) fn publish(
+    ports: &WorldPorts,
+    fan: &FanOut,
+    header: StateHeader,
+    states: &[ArenaState],
+    worlds: &[Box<dyn World>],
+) -> Result<(), IpcError> {
     let n = states.iter().map(|s| s.leaders.len() + s.followers.len()).sum::<usize>().max(1);
     // the recorder's copy first: a recorder that has a tick's headings has its frame
-    for_recorder(publish_frame(ports, header, states, n));
+    for_recorder(publish_frame(ports, header, states, worlds, n));
     let mut sample = ports.state.loan_slice_uninit(n).map_err(ipc::err("loaning a state sample"))?;
     *sample.user_header_mut() = header;
     let mut poses = states.iter().flat_map(poses_of);

@@ -54,7 +54,7 @@ pub(super) fn serve(
             let t0 = Instant::now();
             let header = state_header(scenario, if t == 0 { FLAG_EPISODE_START } else { 0 }, tick, round, t as u32);
             for_recorder(metrics.publish(ports, &header, &states, stats));
-            publish(ports, fan, header, &states)?;
+            publish(ports, fan, header, &states, &worlds)?;
             let Some(missing) = ex.collect(node, ports, tick, t0, t0 + deadline, stats)? else {
                 stats.stopped_early = Some("terminated by signal".into());
                 break 'rounds;
@@ -87,7 +87,7 @@ pub(super) fn serve(
         // the end of the episode: leaders close their last transition with it
         let end = state_header(scenario, FLAG_EPISODE_END, tick, round, p.horizon as u32);
         for_recorder(metrics.publish(ports, &end, &states, stats));
-        publish(ports, fan, end, &states)?;
+        publish(ports, fan, end, &states, &worlds)?;
         for (a, s) in states.iter().enumerate() {
             let chi = model::herded_fraction(&s.followers, p);
             stats.episodes.push(EpisodeMetrics {
@@ -104,7 +104,7 @@ pub(super) fn serve(
     // tell the robots to stop
     let header = state_header(scenario, FLAG_STOP, tick, 0, 0);
     for_recorder(metrics.publish(ports, &header, &states, stats));
-    publish(ports, fan, header, &states)?;
+    publish(ports, fan, header, &states, &worlds)?;
     stats.tick_latency_us = Percentiles::of(&mut lat);
     stats.tick_total_us = Percentiles::of(&mut total);
     Ok(())

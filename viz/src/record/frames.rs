@@ -1,13 +1,13 @@
 //! The visual frames: each state of a traced episode becomes a row of the leaders' and the
-//! followers' discs and of the delta-disk graph, and each leader's command of a drawn tick a row
-//! of its candidate headings.
+//! followers' discs, of the delta-disk graph and (robots with a heading) of which way each
+//! faces, and each leader's command of a drawn tick a row of its candidate headings.
 
 use super::{Recorder, State};
 use crate::columns::{Arrow, At};
-use crate::entities::{delta_circle, edge_radius, graph_edges, pt, value_colour, LEADER, NO_VALUE};
+use crate::entities::{delta_circle, edge_radius, graph_edges, pt, value_colour, FOLLOWER, LEADER, NO_VALUE};
 use crate::rr;
 use agents::model;
-use runtime::msg::{Command, StateHeader, FLAG_EPISODE_END, FLAG_STOP, HELLO_TICK, MAX_ARENAS, MSG_VERSION};
+use runtime::msg::{Command, FramePose, StateHeader, FLAG_EPISODE_END, FLAG_STOP, HELLO_TICK, MAX_ARENAS, MSG_VERSION};
 
 /// Frames of recent ticks kept for the commands that arrive after their state (every command
 /// of a hand-over is recorded after its states).
@@ -60,6 +60,26 @@ pub(crate) fn heading_arrows(values: &[f32; 8], chosen: i32, origin: [f32; 2], l
                 },
                 radius: if is_chosen { 0.011 } else { 0.005 },
                 label: if valued { format!("{k}: {v:.4}") } else { format!("{k}") },
+            }
+        })
+        .collect()
+}
+
+/// Which way each robot of one arena's `poses` (its `leaders` first) faces: an arrow from where
+/// it is, 1.5 `radius` long, in its role's colour; robots without a heading get none.
+pub(crate) fn body_arrows(poses: &[FramePose], leaders: usize, radius: f64) -> Vec<Arrow> {
+    poses
+        .iter()
+        .enumerate()
+        .filter(|(_, q)| q.theta.is_finite())
+        .map(|(k, q)| {
+            let len = 1.5 * radius;
+            Arrow {
+                origin: pt([q.x, q.y]),
+                vector: pt([len * q.theta.cos(), len * q.theta.sin()]),
+                colour: if k < leaders { LEADER } else { FOLLOWER },
+                radius: 0.004,
+                label: String::new(),
             }
         })
         .collect()
@@ -153,6 +173,11 @@ impl Recorder {
             cols.graph.push(at, edges.iter().map(|&(j, i)| ([pt(followers[j]), pt(leaders[i])], edge_radius(followers[j], leaders[i]))));
             let delta = self.p.delta;
             cols.delta.push(at, leaders.iter().map(|&l| (delta_circle(l, delta), 0.003)));
+            let (nl, n) = (self.p.leaders, self.p.leaders + self.p.followers);
+            let bodies = body_arrows(&s.poses[a * n..(a + 1) * n], nl, self.p.robot_radius);
+            if !bodies.is_empty() {
+                cols.bodies.push(at, bodies);
+            }
             self.stats.frames += 1;
             // the episode end expects no command: its tick belongs to the next round's start
             if h.flags & FLAG_EPISODE_END == 0 {
@@ -309,6 +334,22 @@ mod tests {
         // equal values: all in the middle colour
         let flat = heading_arrows(&[2.0; 8], 0, [0.0, 0.0], 0.5);
         assert!(flat.iter().all(|a| a.colour == value_colour(0.5)));
+    }
+
+    #[test]
+    fn a_robot_with_a_heading_gets_an_arrow_the_way_it_faces_and_one_without_none() {
+        let poses = [
+            FramePose { x: 1.0, y: 0.5, theta: std::f64::consts::FRAC_PI_2 },
+            FramePose { x: 2.0, y: 1.0, theta: f64::NAN },
+            FramePose { x: 0.5, y: 0.25, theta: std::f64::consts::PI },
+        ];
+        let arrows = body_arrows(&poses, 1, 0.1);
+        assert_eq!(arrows.len(), 2, "the robot without a heading has no arrow");
+        assert_eq!((arrows[0].origin, arrows[0].colour), (pt([1.0, 0.5]), LEADER));
+        assert!((arrows[0].vector[0]).abs() < 1e-6 && (arrows[0].vector[1] - 0.15).abs() < 1e-6, "{:?}", arrows[0].vector);
+        assert_eq!((arrows[1].origin, arrows[1].colour), (pt([0.5, 0.25]), FOLLOWER));
+        assert!((arrows[1].vector[0] + 0.15).abs() < 1e-6 && arrows[1].vector[1].abs() < 1e-6, "{:?}", arrows[1].vector);
+        assert!(body_arrows(&[FramePose::default(); 3], 1, 0.1).is_empty(), "points and discs: none");
     }
 
     #[test]
