@@ -211,72 +211,14 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
             Ok(None) => continue,
             Err(e) => break Err(anyhow!("the zenoh session ended: {e}")),
         };
-        let bytes = sample.payload().to_bytes();
-        let (to, m) = match wire::decode::<(u64, ToHost)>(&bytes) {
-            Ok(m) => m,
-            Err(e) => {
-                if let Some(v) = wire::protocol_of(&bytes).filter(|&v| v != wire::PROTOCOL) {
-                    break Err(anyhow!(
-                        "the supervisor speaks protocol {v}, this agent protocol {} (a swarm binary of another version)",
-                        wire::PROTOCOL
-                    ));
-                }
-                tracing::warn!("host: {e}");
-                continue;
-            }
+        let m = match for_me(&sample.payload().to_bytes(), me) {
+            Ok(Some(m)) => m,
+            Ok(None) => continue,
+            Err(e) => break Err(e),
         };
-        // what the supervisor says to another agent of this name is not for this one
-        if to != me {
-            continue;
-        }
         heard = Instant::now();
-        match m {
-            ToHost::Duplicate { of_pid } => {
-                break Err(anyhow!("another agent named {name} (pid {of_pid}) is in the run already; this one leaves"));
-            }
-            ToHost::Alive => {}
-            ToHost::Join { run, tag, prefix, scenario, robots, batch_deadline_ms } => match &joined {
-                Some(j) if j.run == run => report(&FromHost::Ready),
-                Some(j) => report(&FromHost::Refused { why: format!("this host runs {} already", j.run) }),
-                None => match join(&a, &name, &exe, &sess, run, tag, prefix, &scenario, robots, batch_deadline_ms) {
-                    Ok(j) => {
-                        eprintln!("swarm host {name}: joined {} with robots {:?} ({})", j.run, j.robots, j.dir.path().display());
-                        joined = Some(j);
-                        report(&FromHost::Ready);
-                    }
-                    Err(e) => report(&FromHost::Refused { why: format!("{e:#}") }),
-                },
-            },
-            ToHost::Spawn { seq, role, id, incarnation, startup_timeout_ms } => {
-                if let Some(j) = joined.as_mut() {
-                    // a request asked again (its answer was lost on the way) is answered again,
-                    // not started twice
-                    match j.seqs.iter().position(|&q| q == seq) {
-                        Some(k) => {
-                            let p = &j.procs[k];
-                            report(&FromHost::Spawned { seq, pid: Some(p.child.id()), why: None });
-                            // its exit, if it came before the answer did, is said again after it
-                            if let Some(st) = p.status {
-                                report(&FromHost::Exited { seq, id: p.id, pid: p.child.id(), status: st.into_raw() });
-                            }
-                        }
-                        None => report(&spawn(j, seq, &role, id, incarnation, startup_timeout_ms)),
-                    }
-                }
-            }
-            ToHost::Signal { pid, sig } => {
-                if let Some(p) = joined.as_ref().and_then(|j| j.procs.iter().find(|p| p.child.id() == pid && p.status.is_none())) {
-                    p.child.signal(sig);
-                }
-            }
-            ToHost::End => {
-                if let Some(j) = joined.take() {
-                    leave(j, &report);
-                }
-                report(&FromHost::Bye);
-                eprintln!("swarm host {name}: the run ended");
-                break Ok(());
-            }
+        if let Some(end) = on_message(&a, &name, &exe, &sess, &mut joined, &report, m) {
+            break end;
         }
     };
     if let Some(j) = joined.take() {
@@ -286,6 +228,86 @@ pub fn agent(a: HostArgs) -> anyhow::Result<()> {
     std::thread::sleep(Duration::from_millis(100));
     session::close_within(&sess, Duration::from_millis(500));
     outcome
+}
+
+/// A control message for this agent (`me`); `None` for one to another agent of the name or one
+/// malformed (said); an error for a supervisor of another protocol.
+fn for_me(bytes: &[u8], me: u64) -> anyhow::Result<Option<ToHost>> {
+    match wire::decode::<(u64, ToHost)>(bytes) {
+        // what the supervisor says to another agent of this name is not for this one
+        Ok((to, m)) => Ok((to == me).then_some(m)),
+        Err(e) => {
+            if let Some(v) = wire::protocol_of(bytes).filter(|&v| v != wire::PROTOCOL) {
+                return Err(anyhow!(
+                    "the supervisor speaks protocol {v}, this agent protocol {} (a swarm binary of another version)",
+                    wire::PROTOCOL
+                ));
+            }
+            tracing::warn!("host: {e}");
+            Ok(None)
+        }
+    }
+}
+
+/// Does what the supervisor's message `m` says; `Some` ends the agent with it.
+fn on_message(
+    a: &HostArgs,
+    name: &str,
+    exe: &std::path::Path,
+    sess: &zenoh::Session,
+    joined: &mut Option<Joined>,
+    report: &dyn Fn(&FromHost),
+    m: ToHost,
+) -> Option<anyhow::Result<()>> {
+    match m {
+        ToHost::Duplicate { of_pid } => {
+            return Some(Err(anyhow!("another agent named {name} (pid {of_pid}) is in the run already; this one leaves")));
+        }
+        ToHost::Alive => {}
+        ToHost::Join { run, tag, prefix, scenario, robots, batch_deadline_ms } => match joined {
+            Some(j) if j.run == run => report(&FromHost::Ready),
+            Some(j) => report(&FromHost::Refused { why: format!("this host runs {} already", j.run) }),
+            None => match join(a, name, exe, sess, run, tag, prefix, &scenario, robots, batch_deadline_ms) {
+                Ok(j) => {
+                    eprintln!("swarm host {name}: joined {} with robots {:?} ({})", j.run, j.robots, j.dir.path().display());
+                    *joined = Some(j);
+                    report(&FromHost::Ready);
+                }
+                Err(e) => report(&FromHost::Refused { why: format!("{e:#}") }),
+            },
+        },
+        ToHost::Spawn { seq, role, id, incarnation, startup_timeout_ms } => {
+            if let Some(j) = joined.as_mut() {
+                // a request asked again (its answer was lost on the way) is answered again,
+                // not started twice
+                match j.seqs.iter().position(|&q| q == seq) {
+                    Some(k) => {
+                        let p = &j.procs[k];
+                        report(&FromHost::Spawned { seq, pid: Some(p.child.id()), why: None });
+                        // its exit, if it came before the answer did, is said again after it
+                        if let Some(st) = p.status {
+                            report(&FromHost::Exited { seq, id: p.id, pid: p.child.id(), status: st.into_raw() });
+                        }
+                    }
+                    None => report(&spawn(j, seq, &role, id, incarnation, startup_timeout_ms)),
+                }
+            }
+        }
+        ToHost::Signal { pid, sig } => {
+            if let Some(p) = joined.as_ref().and_then(|j| j.procs.iter().find(|p| p.child.id() == pid && p.status.is_none())) {
+                p.child.signal(sig);
+            }
+        }
+        ToHost::End => {
+            if let Some(j) = joined.take() {
+                leave(j, report);
+            }
+            report(&FromHost::Bye);
+            eprintln!("swarm host {name}: the run ended");
+            return Some(Ok(()));
+        }
+    }
+    None
 }
 
 /// Starts robot `id` as `role` for the request `seq`; the answer to report.

@@ -299,14 +299,7 @@ fn wait_on<T>(board: &Board, timeout: Duration, mut done: impl FnMut(&mut Shared
 pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
     let hosts_params = run.scenario.hosts.clone().unwrap_or_default();
     let names: Vec<String> = hosts_params.remote.iter().map(|h| h.name.clone()).collect();
-    let ends = Endpoints {
-        listen: hosts_params.listen.clone(),
-        connect: hosts_params.remote.iter().filter_map(|h| h.endpoint.clone()).collect(),
-        connect_timeout_ms: run.join_timeout.as_millis() as u64,
-        // a link blocked this long is closed: no shorter than 5 s (zenoh's own), as a loaded
-        // host may be slow to read for a second or two without being gone
-        stall_ms: hosts_params.host_silence().max(STALL).as_millis() as u64,
-    };
+    let ends = endpoints(run, &hosts_params);
     if session::low_latency() {
         let poses = run.placement.len() * run.scenario.run.arenas.clamp(1, runtime::msg::MAX_ARENAS);
         session::fits_low_latency(wire::state_bytes(poses))?;
@@ -339,16 +332,7 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         .wait()
         .map_err(|e| format!("cannot subscribe to the hosts' reports: {e}"))?;
     await_greetings(&board, run, &names, &creds_dir)?;
-    let deadline_ms = match hosts_params.batch_deadline_ms {
-        0 => {
-            let world = match run.scenario.run.mode {
-                runtime::scenario::Mode::LockStep => run.scenario.run.tick_deadline_ms as f64,
-                runtime::scenario::Mode::RealTime => 1000.0 / run.scenario.run.rate_hz,
-            };
-            ((world * 0.9) as u64).max(1)
-        }
-        ms => ms,
-    };
+    let deadline_ms = batch_deadline_ms(run, &hosts_params);
     let scenario_text = std::fs::read_to_string(run.dir.scenario()).map_err(|e| format!("cannot read the run's scenario.toml: {e}"))?;
     let run_name = run.dir.name().unwrap_or_else(|| run.tag.clone());
     let join = |k: usize| ToHost::Join {
@@ -385,6 +369,33 @@ pub fn connect(run: &RemoteRun) -> Result<RemoteHosts, String> {
         alive: Mutex::new(Some(alive)),
         _reports: reports,
     })
+}
+
+/// What the supervisor's session binds and connects to.
+fn endpoints(run: &RemoteRun, hosts_params: &runtime::scenario::HostsParams) -> Endpoints {
+    Endpoints {
+        listen: hosts_params.listen.clone(),
+        connect: hosts_params.remote.iter().filter_map(|h| h.endpoint.clone()).collect(),
+        connect_timeout_ms: run.join_timeout.as_millis() as u64,
+        // a link blocked this long is closed: no shorter than 5 s (zenoh's own), as a loaded
+        // host may be slow to read for a second or two without being gone
+        stall_ms: hosts_params.host_silence().max(STALL).as_millis() as u64,
+    }
+}
+
+/// How long a robot host's relay waits for its robots' commands: the scenario's, or nine
+/// tenths of the world's deadline (its period in real time).
+fn batch_deadline_ms(run: &RemoteRun, hosts_params: &runtime::scenario::HostsParams) -> u64 {
+    match hosts_params.batch_deadline_ms {
+        0 => {
+            let world = match run.scenario.run.mode {
+                runtime::scenario::Mode::LockStep => run.scenario.run.tick_deadline_ms as f64,
+                runtime::scenario::Mode::RealTime => 1000.0 / run.scenario.run.rate_hz,
+            };
+            ((world * 0.9) as u64).max(1)
+        }
+        ms => ms,
+    }
 }
 
 /// Waits until every host's agent greeted (its agent repeats its greeting every 200 ms), or
