@@ -259,15 +259,14 @@ mod tests {
     use super::*;
     use agents::model::Rng;
 
-    /// A crowded run: 12 robots driving at each other and the walls for 2000 iterations; no pair
-    /// of controlled points comes closer than the safety radius (less the solver's tolerance)
-    /// and no point leaves the arena.
-    #[test]
-    fn a_crowded_run_keeps_everyone_apart_and_inside() {
+    /// A crowded run of `cfg`: 12 robots driving at each other and the walls for 2000
+    /// iterations; the closest two controlled points came, the closest two centres, the smallest
+    /// margin of a point to a wall, and the world's statistics.
+    fn crowded_run(cfg: UnicycleConfig) -> (f64, f64, f64, UnicycleStats) {
         let p = HerdingParams { leaders: 2, followers: 10, ..Default::default() };
-        let mut w = UnicycleWorld::new(&p, UnicycleConfig::default());
+        let mut w = UnicycleWorld::new(&p, cfg);
         let mut rng = Rng::new(7);
-        let (mut min_pair, mut min_wall) = (f64::INFINITY, f64::INFINITY);
+        let (mut min_pair, mut min_centres, mut min_wall) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
         for it in 0..2000 {
             // every 100 iterations each robot picks a random point to rush to at full speed
             let x = w.points();
@@ -280,17 +279,38 @@ mod tests {
             };
             w.iterate(&wanted, &x);
             let x = w.points();
+            let theta = w.headings().unwrap_or_default();
+            let c: Vec<[f64; 2]> =
+                x.iter().zip(&theta).map(|(q, t)| [q[0] - PROJECTION_DISTANCE * t.cos(), q[1] - PROJECTION_DISTANCE * t.sin()]).collect();
             for i in 0..x.len() {
                 min_wall = min_wall.min(x[i][0]).min(x[i][1]).min(3.0 - x[i][0]).min(2.0 - x[i][1]);
                 for j in i + 1..x.len() {
-                    min_pair = min_pair.min(((x[i][0] - x[j][0]).powi(2) + (x[i][1] - x[j][1]).powi(2)).sqrt());
+                    min_pair = min_pair.min((x[i][0] - x[j][0]).hypot(x[i][1] - x[j][1]));
+                    min_centres = min_centres.min((c[i][0] - c[j][0]).hypot(c[i][1] - c[j][1]));
                 }
             }
         }
-        let s = w.stats();
+        (min_pair, min_centres, min_wall, w.stats())
+    }
+
+    /// No pair of controlled points comes closer than the safety radius (less the solver's
+    /// tolerance) and no point leaves the arena.
+    #[test]
+    fn a_crowded_run_keeps_everyone_apart_and_inside() {
+        let (min_pair, _, min_wall, s) = crowded_run(UnicycleConfig::default());
         assert!(s.qp_solves > 500 && s.qp_failures == 0, "{s:?}");
         assert!(min_pair >= 0.17 - 2e-3, "closest pair {min_pair}");
         assert!(min_wall > 0.0, "a point left the arena: {min_wall}");
+    }
+
+    /// At a safety radius of 0.21 m the centres stay 0.11 m apart (the Robotarium's collision
+    /// check) however the robots face.
+    #[test]
+    fn a_safety_radius_of_0_21_m_keeps_the_centres_a_robot_apart() {
+        let (min_pair, min_centres, _, s) = crowded_run(UnicycleConfig { safety_radius: 0.21, ..Default::default() });
+        assert!(s.qp_failures == 0, "{s:?}");
+        assert!(min_pair >= 0.21 - 2e-3, "closest points {min_pair}");
+        assert!(min_centres >= 0.11 - 2e-3, "closest centres {min_centres}");
     }
 
     /// A start of the default world whose robots are farther apart than the safety radius.

@@ -192,6 +192,10 @@ pub struct RunParams {
     pub engine: Engine,
     /// How a robot moves: holonomic (points or discs, as `engine` says) or as a GRITSbot.
     pub kinematics: Kinematics,
+    /// How far apart the barrier certificate keeps the GRITSbots' controlled points, metres
+    /// (unicycle world and the exported script): the Robotarium's 0.17 m, or more (0.21 m keeps
+    /// their centres 0.11 m apart however they face).
+    pub safety_radius: f64,
     /// The integrator `swarm train` plays and validates in (its `--engine` overrides it):
     /// training in rapier discs takes some 28 times as long as in the ideal model (`swarm bench train`).
     pub train_engine: Engine,
@@ -227,6 +231,7 @@ impl Default for RunParams {
             checkpoint_every: 500,
             engine: Engine::Rapier,
             kinematics: Kinematics::Holonomic,
+            safety_radius: 0.17,
             train_engine: Engine::Ideal,
             trace_every: 1,
             training: false,
@@ -279,12 +284,17 @@ impl Default for Scenario {
 }
 
 impl Scenario {
+    /// The GRITSbot world's constants: the Robotarium's, with the scenario's safety radius.
+    pub fn unicycle(&self) -> robotarium::UnicycleConfig {
+        robotarium::UnicycleConfig { safety_radius: self.run.safety_radius, ..Default::default() }
+    }
+
     /// The builder of this scenario's arenas (its engine, collisions and substeps): the world
     /// process steps them, and in process `swarm eval`, `swarm rollout`, in-process training and
     /// the learner's validations play in them, so that every figure is of the world it names.
     pub fn worlds(&self) -> agents::model::Worlds {
         if self.run.kinematics == Kinematics::Unicycle {
-            return robotarium::unicycle_worlds(robotarium::UnicycleConfig::default());
+            return robotarium::unicycle_worlds(self.unicycle());
         }
         match self.run.engine {
             Engine::Rapier => {

@@ -78,7 +78,7 @@ fn robotarium(a: RobotariumArgs) -> Result<(), CliError> {
     let e = robotarium::export::Experiment {
         net: &model.net,
         p,
-        cfg: robotarium::UnicycleConfig::default(),
+        cfg: s.unicycle(),
         start: agents::eval::eval_start(p, s.seed, 0),
         held_out,
     };

@@ -355,6 +355,14 @@ pub static FIELDS: &[Field] = &[
         "How a robot moves: holonomic (points or discs, as `engine` says) or as the Robotarium's GRITSbot.",
     ),
     f(
+        "run.safety_radius",
+        Float,
+        "m",
+        Range::Within(0.17, 0.5),
+        "How far apart the barrier certificate keeps the GRITSbots' controlled points (unicycle world, exported script).",
+    )
+    .note("0.17: the Robotarium's; 0.21 keeps centres 0.11 m apart"),
+    f(
         "run.train_engine",
         Choice(&["ideal", "rapier"]),
         "",
