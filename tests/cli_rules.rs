@@ -53,6 +53,34 @@ fn flags_not_given_leave_the_scenario_files_fields_in_the_run() {
     assert_eq!(written.herding.horizon, 3, "--ticks sets the episode's length");
 }
 
+/// `--anchor` is where a run herds to: the run's scenario has it, and the world's J of every
+/// episode's start is the followers' mean squared distance to it; outside the arena it is refused.
+#[test]
+fn an_anchor_given_on_the_command_line_is_where_the_run_herds() {
+    let dir = temp_dir("cli-anchor");
+    let run = dir.join("run");
+    let o = run.to_str().unwrap();
+    ok(&["run", "--anchor", "3,2", "--episodes", "2", "--policy", "drive", "--engine", "ideal", "--no-record", "--out", o]);
+    let written = Scenario::load(Some(&run.join("scenario.toml"))).unwrap();
+    assert_eq!(written.herding.anchor, [3.0, 2.0]);
+    let stats: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("world-stats.json")).unwrap()).unwrap();
+    let trace = std::fs::read_to_string(run.join("trace.jsonl")).unwrap();
+    let starts: Vec<serde_json::Value> =
+        trace.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()).filter(|l| l["tick"] == 0).collect();
+    assert_eq!(starts.len(), 2, "{trace}");
+    for st in &starts {
+        let f = st["followers"].as_array().unwrap();
+        let j0 =
+            f.iter().map(|p| (p[0].as_f64().unwrap() - 3.0).powi(2) + (p[1].as_f64().unwrap() - 2.0).powi(2)).sum::<f64>() / f.len() as f64;
+        let e = stats["episodes"].as_array().unwrap().iter().find(|e| e["episode"] == st["episode"]).unwrap();
+        assert!((e["j0"].as_f64().unwrap() - j0).abs() < 1e-12, "J(0) of episode {}: {} against {j0}", st["episode"], e["j0"]);
+    }
+    let out = swarm().args(["eval", "--policy", "drive", "--anchor", "3.5,1"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("--anchor 3.5,1") && err.contains("inside the arena"), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+}
+
 /// A scenario that trains in a moment: 2 episodes of 5 ticks, 2 fit steps.
 const TINY: &str =
     "[herding]\nfollowers = 2\nhorizon = 5\n[train]\nepisodes = 2\narenas = 1\nfit_steps = 2\nbatch = 4\nvalidate_every = 0\n";

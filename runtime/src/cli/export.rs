@@ -75,13 +75,8 @@ fn robotarium(a: RobotariumArgs) -> Result<(), CliError> {
         ),
     }
     let held_out = (0..a.starts as u64).map(|e| agents::eval::eval_start(p, s.seed, e)).collect();
-    let e = robotarium::export::Experiment {
-        net: &model.net,
-        p,
-        cfg: s.unicycle(),
-        start: agents::eval::eval_start(p, s.seed, 0),
-        held_out,
-    };
+    let e =
+        robotarium::export::Experiment { net: &model.net, p, cfg: s.unicycle(), start: agents::eval::eval_start(p, s.seed, 0), held_out };
     for path in robotarium::export::write(&a.out, &e)? {
         println!("wrote {}", path.display());
     }

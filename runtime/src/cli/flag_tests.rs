@@ -220,6 +220,11 @@ fn the_world_and_its_radius_follow_the_scenario_unless_a_flag_is_given() {
         assert_eq!(parse(&format!("{g} --kinematics holonomic")).unwrap().run.kinematics, Holonomic, "swarm {cmd}");
         assert_eq!(parse(&format!("{f} --kinematics unicycle")).unwrap().run.kinematics, Unicycle, "swarm {cmd}");
         assert_eq!(parse(&f).unwrap().run.kinematics, Holonomic, "swarm {cmd}");
+        // the anchor: the file's unless --anchor is given, and only inside the arena
+        assert_eq!(parse(&f).unwrap().herding.anchor, [0.0, 0.0], "swarm {cmd}");
+        assert_eq!(parse(&format!("{f} --anchor 1.5,1")).unwrap().herding.anchor, [1.5, 1.0], "swarm {cmd}");
+        let outside = parse(&format!("{f} --anchor 3.5,1")).unwrap_err().to_string();
+        assert!(outside.contains("--anchor 3.5,1") && outside.contains("inside the arena"), "swarm {cmd}: {outside}");
     }
     // a training plays in the scenario's train_engine, the embedded default's ideal model
     let trains_file = scenario_file("trains", &format!("{written}train_engine = \"rapier\"\n"));

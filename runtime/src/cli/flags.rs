@@ -14,6 +14,30 @@ pub fn field<T: Number + Send + Sync + 'static>(path: &'static str) -> impl Fn(&
     move |s: &str| fields::field(path).parse_flag(s)
 }
 
+/// A point of the arena a flag names, `X,Y` in metres (`--anchor 1.5,1`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Point(pub [f64; 2]);
+
+impl std::str::FromStr for Point {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = || format!("{s:?} is not a point X,Y in metres (e.g. 1.5,1)");
+        let (x, y) = s.split_once(',').ok_or_else(bad)?;
+        let (x, y): (f64, f64) = (x.trim().parse().map_err(|_| bad())?, y.trim().parse().map_err(|_| bad())?);
+        if x.is_finite() && y.is_finite() {
+            Ok(Point([x, y]))
+        } else {
+            Err(bad())
+        }
+    }
+}
+
+impl Display for Point {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{},{}", self.0[0], self.0[1])
+    }
+}
+
 /// A value parser (clap's) for a number of the command's own: at least 1.
 pub fn at_least_one<T: Number + Send + Sync + 'static>(s: &str) -> Result<T, String> {
     within(s, Range::AtLeast(1.0))

@@ -1,5 +1,5 @@
 //! The flags that say which world a command plays in (`--engine`, `--kinematics`, `--collisions`) and what
-//! counts as herded there (`--radius`, `--radius-rule`), shared by every command that has them.
+//! counts as herded there (`--anchor`, `--radius`, `--radius-rule`), shared by every command that has them.
 //! A flag not given leaves the scenario's field as it is.
 
 use super::flags::{self, Build};
@@ -23,6 +23,10 @@ pub struct WorldArgs {
     /// scenario's run.collisions).
     #[arg(long, value_parser = ["on", "off"])]
     pub collisions: Option<String>,
+    /// The anchor the followers are driven to, `X,Y` in metres inside the arena, for every
+    /// episode; the start regions stay the scenario's (default: the scenario's herding.anchor).
+    #[arg(long, value_name = "X,Y")]
+    pub anchor: Option<flags::Point>,
     /// The success radius r, metres (default: the scenario's herding.success_radius).
     #[arg(long, value_name = "M", value_parser = flags::field::<f64>("herding.success_radius"))]
     pub radius: Option<f64>,
@@ -40,6 +44,7 @@ impl WorldArgs {
             s.run.kinematics = if k == "unicycle" { Kinematics::Unicycle } else { Kinematics::Holonomic }
         });
         b.set("collisions", "run.collisions", self.collisions.as_deref(), |s, c| s.run.collisions = c == "on");
+        b.set("anchor", "herding.anchor", self.anchor, |s, a| s.herding.anchor = a.0);
         b.set("radius", "herding.success_radius", self.radius, |s, r| s.herding.success_radius = r);
         b.set("radius-rule", "herding.success_radius_rule", self.radius_rule.as_deref(), |s, r| {
             s.herding.success_radius_rule = if r == "density" { RadiusRule::Density } else { RadiusRule::Fixed }
