@@ -5,7 +5,7 @@
 
 use super::RunInfo;
 use crate::msg::{
-    ArenaCommand, ArenaMetrics, CommandHeader, MetricsHeader, Pose, StateHeader, SupervisorEvent, TransitionHeader, TransitionRecord,
+    ArenaCommand, ArenaMetrics, CommandHeader, FramePose, MetricsHeader, StateHeader, SupervisorEvent, TransitionHeader, TransitionRecord,
     Weights,
 };
 use crate::transport::{self as ipc, IpcError, Namespace, ServiceNames, Svc};
@@ -49,7 +49,7 @@ impl std::str::FromStr for Service {
 }
 
 enum Sub {
-    Poses(Subscriber<Svc, [Pose], StateHeader>),
+    Poses(Subscriber<Svc, [FramePose], StateHeader>),
     Cmd(Subscriber<Svc, [ArenaCommand], CommandHeader>),
     Metrics(Subscriber<Svc, [ArenaMetrics], MetricsHeader>),
     Transitions(Subscriber<Svc, [TransitionRecord], TransitionHeader>),
@@ -86,7 +86,7 @@ where
     svc.subscriber_builder().create().map_err(ipc::err(format!("cannot subscribe to {leaf}")))
 }
 
-fn poses(p: &[Pose]) -> Vec<[f64; 2]> {
+fn poses(p: &[FramePose]) -> Vec<[f64; 2]> {
     p.iter().map(|q| [q.x, q.y]).collect()
 }
 
@@ -178,16 +178,20 @@ impl Observer {
     }
 }
 
-/// A state as JSON: its header, and per arena the leaders' and followers' positions (as in the
-/// trace).
-pub fn state_json(h: &StateHeader, p: &[Pose]) -> Value {
+/// A state as JSON: its header, and per arena the leaders' and followers' positions and, where
+/// the robots have them (GRITSbots), their headings (as in the trace).
+pub fn state_json(h: &StateHeader, p: &[FramePose]) -> Value {
     let (nl, nf) = (h.leaders as usize, h.followers as usize);
     let per = nl + nf;
     let arenas: Vec<Value> = (0..h.arenas as usize)
         .filter(|a| (a + 1) * per <= p.len())
         .map(|a| {
             let arena = &p[a * per..(a + 1) * per];
-            json!({"arena": a, "leaders": poses(&arena[..nl]), "followers": poses(&arena[nl..])})
+            let mut v = json!({"arena": a, "leaders": poses(&arena[..nl]), "followers": poses(&arena[nl..])});
+            if arena.iter().any(|q| q.theta.is_finite()) {
+                v["headings"] = json!(arena.iter().map(|q| q.theta).collect::<Vec<f64>>());
+            }
+            v
         })
         .collect();
     json!({"tick": h.tick, "round": h.round, "episode_tick": h.episode_tick, "flags": h.flags, "arenas": arenas})
@@ -208,10 +212,16 @@ mod tests {
     #[test]
     fn a_state_is_its_arenas_leaders_first() {
         let h = StateHeader { tick: 9, arenas: 2, leaders: 1, followers: 2, ..Default::default() };
-        let p: Vec<Pose> = (0..6).map(|i| Pose { x: i as f64, y: -(i as f64) }).collect();
+        let mut p: Vec<FramePose> = (0..6).map(|i| FramePose { x: i as f64, y: -(i as f64), theta: f64::NAN }).collect();
         let v = state_json(&h, &p);
         assert_eq!(v["tick"], 9);
         assert_eq!(v["arenas"][1]["leaders"], json!([[3.0, -3.0]]));
         assert_eq!(v["arenas"][1]["followers"], json!([[4.0, -4.0], [5.0, -5.0]]));
+        assert!(v["arenas"][1].get("headings").is_none(), "points have none");
+        // GRITSbots: every robot's heading, leaders first
+        for (k, q) in p.iter_mut().enumerate() {
+            q.theta = 0.5 * k as f64;
+        }
+        assert_eq!(state_json(&h, &p)["arenas"][1]["headings"], json!([1.5, 2.0, 2.5]));
     }
 }
