@@ -1,0 +1,96 @@
+#!/usr/bin/env python3
+"""Where a policy herds to: held-out success at a grid of anchors over the arena, as a CSV and a
+heat map (PNG).
+
+Every anchor of the grid (COLSxROWS points, at least MARGIN from the walls, the four corners
+added) gets a scenario of its own: the embedded default with `herding.anchor` there and the
+leader's start region, 0.5 m square, centred opposite the anchor through the arena's centre (as
+`scenarios/anchors/*.toml` place it), or in the upper-right corner, as the paper has it, when
+that point lies within 0.75 m of the centre; the followers start in the middle, as in the paper.
+Each is evaluated with `swarm eval --engine ideal` (or --engine ENGINE) on the same held-out
+episodes.
+
+Usage: scripts/anchor-heatmap.py --policy P [--swarm PATH] [--grid 7x5] [--margin 0.3]
+       [--episodes 1000] [--horizon 100] [--engine ideal] [--out bench-results/anchor-heatmap]
+Writes OUT.csv (anchor, success, chi) and OUT.png (needs matplotlib).
+"""
+import argparse, csv, json, os, subprocess, sys, tempfile
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--policy", required=True)
+ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
+ap.add_argument("--grid", default="7x5", help="COLSxROWS anchors inside the margin")
+ap.add_argument("--margin", type=float, default=0.3)
+ap.add_argument("--episodes", type=int, default=1000)
+ap.add_argument("--horizon", type=int, default=100)
+ap.add_argument("--engine", default="ideal")
+ap.add_argument("--out", default="bench-results/anchor-heatmap")
+a = ap.parse_args()
+W, H, SIDE = 3.0, 2.0, 0.5
+cols, rows = (int(v) for v in a.grid.lower().split("x"))
+if cols < 2 or rows < 2 or not 0 <= a.margin < min(W, H) / 2:
+    sys.exit(f"anchor-heatmap: --grid needs at least 2x2 and --margin below {min(W, H) / 2} m")
+
+
+def leader_start(ax, ay):
+    """The leader's start region for an anchor: opposite it, or the paper's upper-right corner."""
+    qx, qy = W - ax, H - ay
+    if ((qx - W / 2) ** 2 + (qy - H / 2) ** 2) ** 0.5 < 0.75:
+        qx, qy = W - SIDE / 2, H - SIDE / 2
+    x0 = min(max(qx - SIDE / 2, 0.0), W - SIDE)
+    y0 = min(max(qy - SIDE / 2, 0.0), H - SIDE)
+    return [round(x0, 6), round(y0, 6)], [round(x0 + SIDE, 6), round(y0 + SIDE, 6)]
+
+
+xs = [a.margin + (W - 2 * a.margin) * i / (cols - 1) for i in range(cols)]
+ys = [a.margin + (H - 2 * a.margin) * j / (rows - 1) for j in range(rows)]
+anchors = [(x, y) for y in ys for x in xs] + [(0.0, 0.0), (W, 0.0), (0.0, H), (W, H)]
+results = []
+with tempfile.TemporaryDirectory() as d:
+    for k, (ax, ay) in enumerate(anchors):
+        lo, hi = leader_start(ax, ay)
+        sc = os.path.join(d, f"anchor{k}.toml")
+        with open(sc, "w") as f:
+            f.write(f'name = "anchor-{k}"\n[herding]\nanchor = [{ax}, {ay}]\n'
+                    f"leader_start = {{ min = [{lo[0]}, {lo[1]}], max = [{hi[0]}, {hi[1]}] }}\n")
+        r = subprocess.run([a.swarm, "eval", sc, "--policy", a.policy, "--engine", a.engine, "--episodes", str(a.episodes),
+                            "--horizon", str(a.horizon), "--json"], capture_output=True, text=True)
+        if r.returncode != 0:
+            sys.exit(f"anchor-heatmap: swarm eval at ({ax}, {ay}) failed: {r.stderr.strip()}")
+        e = json.loads(r.stdout.strip().splitlines()[-1])
+        results.append({"x": round(ax, 4), "y": round(ay, 4), "success": e["success"], "chi": e["chi"],
+                        "leader_start_min": lo, "leader_start_max": hi})
+        print(f"({ax:.2f}, {ay:.2f}): success {e['success']:.3f}", file=sys.stderr)
+os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
+with open(f"{a.out}.csv", "w", newline="") as f:
+    w = csv.DictWriter(f, fieldnames=list(results[0]))
+    w.writeheader()
+    w.writerows(results)
+print(f"wrote {a.out}.csv", file=sys.stderr)
+try:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+except ImportError:
+    sys.exit("anchor-heatmap: no matplotlib here; the CSV is written, the PNG is not")
+fig, ax = plt.subplots(figsize=(7.5, 5.4))
+grid = [[next(r["success"] for r in results if abs(r["x"] - x) < 1e-9 and abs(r["y"] - y) < 1e-9) for x in xs] for y in ys]
+dx, dy = (xs[1] - xs[0]) / 2, (ys[1] - ys[0]) / 2
+im = ax.imshow(grid, origin="lower", extent=(xs[0] - dx, xs[-1] + dx, ys[0] - dy, ys[-1] + dy), vmin=0, vmax=1, cmap="viridis")
+corners = [r for r in results if r["x"] in (0.0, W) and r["y"] in (0.0, H)]
+ax.scatter([r["x"] for r in corners], [r["y"] for r in corners], c=[r["success"] for r in corners], vmin=0, vmax=1,
+           cmap="viridis", s=260, edgecolors="black", zorder=3, clip_on=False)
+for r in results:
+    ax.text(r["x"], r["y"], f"{r['success']:.2f}", ha="center", va="center", fontsize=7, zorder=4,
+            color="white" if r["success"] < 0.6 else "black")
+ax.add_patch(plt.Rectangle((0, 0), W, H, fill=False, lw=2, color="black"))
+ax.set_xlim(-0.15, W + 0.15)
+ax.set_ylim(-0.15, H + 0.15)
+ax.set_aspect("equal")
+ax.set_xlabel("anchor x (m)")
+ax.set_ylabel("anchor y (m)")
+ax.set_title(f"success@{a.horizon} of {os.path.basename(a.policy)} by anchor ({a.episodes} held-out episodes, {a.engine})", fontsize=9)
+fig.colorbar(im, ax=ax, label=f"success@{a.horizon}")
+fig.tight_layout()
+fig.savefig(f"{a.out}.png", dpi=110)
+print(f"wrote {a.out}.png", file=sys.stderr)
