@@ -10,7 +10,8 @@ use anyhow::anyhow;
 
 /// The run a child belongs to: its folder, scenario, namespace and service names.
 fn open(a: &ChildArgs) -> Result<(RunDir, Scenario, Namespace, ServiceNames), CliError> {
-    init_logging();
+    // each line with its UTC time stamp (`swarm logs` merges the files by it) and level
+    super::init_logging("info", true);
     let dir = RunDir::new(&a.run_dir);
     let s = Scenario::load(Some(&dir.scenario()))?;
     let ns = Namespace::new(&a.ns)?;
@@ -50,12 +51,4 @@ pub fn learner(a: ChildArgs) -> Result<(), CliError> {
 pub fn echo(a: ChildArgs) -> Result<(), CliError> {
     let ns = Namespace::new(&a.ns)?;
     crate::bench::ipc::echo(&ns, &ServiceNames::new(a.prefix))
-}
-
-/// The child's log lines: to its stderr (the run folder's log file), each with its UTC time
-/// stamp (`swarm logs` merges the files by it) and level; `RUST_LOG` filters them (default
-/// `info`).
-fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(false).with_target(false).try_init();
 }

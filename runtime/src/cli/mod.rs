@@ -202,7 +202,10 @@ pub fn main() -> i32 {
     };
     let child = matches!(cli.command, Command::World(_) | Command::Robot(_) | Command::Learner(_) | Command::BenchEcho(_));
     if !child {
-        init_terminal_logging();
+        // what the supervisor's own threads (the hosts' relays and queues among them) warn of:
+        // a message it could not deliver is said, not lost in silence (the children log to
+        // their files)
+        init_logging("hosts=warn,runtime=warn,agents=warn,robotarium=warn", false);
     }
     match dispatch(cli) {
         Ok(()) => 0,
@@ -213,19 +216,12 @@ pub fn main() -> i32 {
     }
 }
 
-/// What the supervisor's own threads (the hosts' relays and queues among them) warn of, on its
-/// stderr: a message it could not deliver is said, not lost in silence. `RUST_LOG` filters it
-/// (default: warnings of the project's own crates; the children log to their files).
-fn init_terminal_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("hosts=warn,runtime=warn,agents=warn,robotarium=warn"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(false)
-        .with_target(false)
-        .without_time()
-        .try_init();
+/// Log lines to stderr, filtered by `RUST_LOG` or else `default`; `timed`: each with its UTC
+/// time stamp (a child's, whose stderr is its log file), or none (the terminal's).
+fn init_logging(default: &str, timed: bool) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let fmt = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_ansi(false).with_target(false);
+    let _ = if timed { fmt.try_init() } else { fmt.without_time().try_init() };
 }
 
 /// A flag's refused value as one line: `invalid value '0' for '--episodes <EPISODES>': at least 1 ...`.
