@@ -129,11 +129,11 @@ def table():
             worst = min(learned, key=lambda x: float(x["success"]))
             out += ["", f"Worst seed at 300 steps: {worst['policy']} ({float(worst['success']):.3f}).", ""]
     if r:
-        out += [f"## The Robotarium's simulator (`rps`, PyPI 0.0.0) on the exported script, {r[0]['episodes']} held-out starts per seed", "",
-                "| policy | success@300 | chi@300 | boundary | collision | actuator | strict collisions | closest centres (m) | smallest wall margin (m) | arrived |",
-                "|---|---|---|---|---|---|---|---|---|---|"]
+        out += ["## The Robotarium's simulator (`rps`, PyPI 0.0.0) on the exported script, the first held-out starts", "",
+                "| policy | starts | success@300 | chi@300 | boundary | collision | actuator | strict collisions | closest centres (m) | smallest wall margin (m) | arrived |",
+                "|---|---|---|---|---|---|---|---|---|---|---|"]
         for x in r:
-            out.append(f"| {x['policy']} | {float(x['success']):.3f} | {float(x['chi']):.3f} | {x['boundary']} | {x['collision']} | "
+            out.append(f"| {x['policy']} | {x['episodes']} | {float(x['success']):.3f} | {float(x['chi']):.3f} | {x['boundary']} | {x['collision']} | "
                        f"{x['actuator']} | {x['strict_collisions']} | {x['min_centre_distance']} | {x['min_wall_margin']} | {x['arrived']}/{x['episodes']} |")
         worst = min(r, key=lambda x: float(x["success"]))
         out += ["", f"Worst seed: {worst['policy']} ({float(worst['success']):.3f}).", ""]
