@@ -926,15 +926,19 @@ fn a_robot_host_killed_in_training_fails_the_run_named_and_its_resumption_gives_
     ok(&["train", scenario_named(&dir, "one.toml", base).to_str().unwrap(), "--no-eval", "--no-record", "--out", one.to_str().unwrap()]);
     let ep = format!("quic/{}:7447", net.addr('a'));
     let sc = scenario(&dir, &format!("{base}[hosts]\nlisten = [\"{ep}\"]\n[[hosts.remote]]\nname = \"b\"\nrobots = [0, 5]\n"));
+    // b's agent for the run `run`, its work folder and stderr named by `tag`
+    let agent_of = |net: &mut Net, run: &Path, tag: &str| -> usize {
+        let secret = run.join("hosts/b.json");
+        let work = dir.join(format!("work-{tag}"));
+        let a = ["host", "--connect", &ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
+        net.start('b', &a, &dir.join(format!("agent-{tag}")))
+    };
     let train = |net: &mut Net, run: &Path, extra: &[&str], tag: &str| -> (usize, usize) {
         let mut args = vec!["train", sc.to_str().unwrap(), "--no-eval", "--no-record", "--out", run.to_str().unwrap()];
         args.extend_from_slice(extra);
         let sup = net.start('a', &args, &dir.join(format!("supervisor-{tag}")));
         wait_for_file(&run.join("hosts/supervisor.json"), Duration::from_secs(30));
-        let secret = run.join("hosts/b.json");
-        let work = dir.join(format!("work-{tag}"));
-        let a = ["host", "--connect", &ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
-        (sup, net.start('b', &a, &dir.join(format!("agent-{tag}"))))
+        (sup, agent_of(net, run, tag))
     };
     let logs = |tags: &[&str]| -> String {
         tags.iter()
@@ -959,12 +963,7 @@ fn a_robot_host_killed_in_training_fails_the_run_named_and_its_resumption_gives_
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(net.procs[agent].id() as i32, libc::SIGKILL) };
     std::thread::sleep(Duration::from_millis(300));
-    let again = {
-        let secret = run.join("hosts/b.json");
-        let work = dir.join("work-again");
-        let a = ["host", "--connect", &ep, "--secret", secret.to_str().unwrap(), "--work", work.to_str().unwrap()];
-        net.start('b', &a, &dir.join("agent-again"))
-    };
+    let again = agent_of(&mut net, &run, "again");
     // a training leader holds open transitions: it is not restarted, and the run fails naming it
     let sup_rc = net.wait(sup, Duration::from_secs(120));
     let all = format!("{}\nagent again: {}", logs(&["killed"]), read(&dir.join("agent-again.stderr")));
