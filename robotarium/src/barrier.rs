@@ -3,8 +3,16 @@
 //! closest to the wanted ones (least squares) such that every pair of points keeps
 //! `h_ij = |x_i - x_j|^2 - r_s^2` from falling faster than `gain h_ij^3`, and every point keeps
 //! its distance to each wall (less r_s / 2) from falling faster than `0.4 gain d^3`. The QP is
-//! solved by `clarabel`; when the wanted velocities already satisfy every constraint they are
-//! the QP's answer and are returned as they are.
+//! solved by `clarabel`, in one of two ways ([`Precision`]):
+//!
+//! - [`Precision::Rps`], the default: as `rps` solves it on the testbed. `rps` hands the whole
+//!   QP to cvxopt every iteration and stops its interior-point method at a relative gap of
+//!   1e-2. That answer is not the QP's optimum: it sits inside every constraint, so a robot near
+//!   a wall or a neighbour is pushed gently away from it (about 1 mm/s for a still follower in a
+//!   packed corner while the leader drives). Here clarabel solves the whole QP every iteration
+//!   and stops at the same gap, 1e-2 of the objective's size.
+//! - [`Precision::Exact`]: the QP's optimum to clarabel's default tolerances (1e-8); when the
+//!   wanted velocities already satisfy every constraint they are the answer and no solve runs.
 //!
 //! ```
 //! use robotarium::barrier::{Barrier, Boundary};
@@ -13,10 +21,10 @@
 //! let x = [[0.0, 0.0], [0.2, 0.0]];
 //! let u = b.filter(&[[0.1, 0.0], [-0.1, 0.0]], &x).unwrap();
 //! assert!(u.velocities[0][0] < 0.1 && u.solved);
-//! // far apart, nothing changes
+//! // far apart, nothing changes (to the loose solve's tolerance)
 //! let x = [[-1.0, 0.0], [1.0, 0.0]];
 //! let u = b.filter(&[[0.1, 0.0], [-0.1, 0.0]], &x).unwrap();
-//! assert_eq!(u.velocities, vec![[0.1, 0.0], [-0.1, 0.0]]);
+//! assert!((u.velocities[0][0] - 0.1).abs() < 1e-3 && (u.velocities[1][0] + 0.1).abs() < 1e-3);
 //! ```
 
 use clarabel::algebra::CscMatrix;
@@ -47,7 +55,31 @@ pub struct Barrier {
     pub magnitude_limit: f64,
     /// The walls.
     pub boundary: Boundary,
+    /// How the QP is solved.
+    pub precision: Precision,
 }
+
+/// How the certificate's QP is solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Precision {
+    /// As `rps` solves it: the whole QP every iteration, the interior-point method stopped where
+    /// cvxopt stops it under `rps`'s options (a duality gap of at most 1e-2 of the objective's
+    /// size |u|^2 or 1e-7, whichever is larger; feasibility 1e-2; at most 50 iterations). Its
+    /// answer is what the solver holds when it stops, as `rps` takes it.
+    #[default]
+    Rps,
+    /// The QP's optimum to clarabel's default tolerances (1e-8), solved only when the wanted
+    /// velocities break a constraint, over the constraints that can bind.
+    Exact,
+}
+
+/// The tolerances cvxopt runs with in `rps` (`rps/utilities/barrier_certificates.py`): a
+/// relative gap of 1e-2, an absolute gap of 1e-7 (cvxopt's default), feasibility 1e-2, 50
+/// iterations.
+const RPS_RELATIVE_GAP: f64 = 1e-2;
+const RPS_ABSOLUTE_GAP: f64 = 1e-7;
+const RPS_FEASIBILITY: f64 = 1e-2;
+const RPS_ITERATIONS: u32 = 50;
 
 /// The certificate's answer for one iteration.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,9 +115,9 @@ impl std::error::Error for BarrierError {}
 
 impl Barrier {
     /// The Robotarium's defaults (gain 100, safety radius 0.17 m, magnitude limit 0.2 m/s)
-    /// inside `boundary`.
+    /// inside `boundary`, solved as `rps` solves it.
     pub fn robotarium(boundary: Boundary) -> Self {
-        Self { gain: 100.0, safety_radius: 0.17, magnitude_limit: 0.2, boundary }
+        Self { gain: 100.0, safety_radius: 0.17, magnitude_limit: 0.2, boundary, precision: Precision::Rps }
     }
 
     /// The constraints `A u <= b` at the points `x`: one row per pair, then four per point
@@ -118,8 +150,9 @@ impl Barrier {
         self.filter_with(wanted, x, false)
     }
 
-    /// [`Barrier::filter`]; with `always_solve` the QP is solved even when the wanted
-    /// velocities satisfy every constraint (for tests of the solver itself).
+    /// [`Barrier::filter`]; with `always_solve` an exact certificate solves the QP even when the
+    /// wanted velocities satisfy every constraint (for tests of the solver itself). A
+    /// certificate of [`Precision::Rps`] always solves it.
     pub fn filter_with(&self, wanted: &[[f64; 2]], x: &[[f64; 2]], always_solve: bool) -> Result<Filtered, BarrierError> {
         assert_eq!(wanted.len(), x.len(), "one wanted velocity per point");
         if wanted.iter().chain(x).flatten().any(|v| !v.is_finite()) {
@@ -139,6 +172,13 @@ impl Barrier {
             })
             .collect();
         let rows = self.constraints(x);
+        if self.precision == Precision::Rps {
+            let all: Vec<usize> = (0..n).collect();
+            let uu: f64 = u.iter().flatten().map(|v| v * v).sum();
+            let tol = Tolerances::Rps { gap: (RPS_RELATIVE_GAP * uu).max(RPS_ABSOLUTE_GAP) };
+            let velocities = solve(&all, &u, &rows.iter().collect::<Vec<_>>(), tol)?;
+            return Ok(Filtered { velocities, solved: true });
+        }
         let slack = |v: &[[f64; 2]], (c, b): &(Vec<(usize, f64)>, f64)| b - c.iter().map(|&(j, a)| a * v[j / 2][j % 2]).sum::<f64>();
         let at_wanted: Vec<f64> = rows.iter().map(|r| slack(&u, r)).collect();
         if at_wanted.iter().all(|&s| s >= 0.0) && !always_solve {
@@ -155,7 +195,7 @@ impl Barrier {
             for group in groups(n, &rows, &keep) {
                 let kept: Vec<&(Vec<(usize, f64)>, f64)> =
                     rows.iter().zip(&keep).filter(|((c, _), &k)| k && group.contains(&(c[0].0 / 2))).map(|(r, _)| r).collect();
-                let x = solve(&group, &u, &kept)?;
+                let x = solve(&group, &u, &kept, Tolerances::Exact)?;
                 for (&i, xi) in group.iter().zip(x) {
                     v[i] = xi;
                 }
@@ -208,9 +248,20 @@ fn groups(n: usize, rows: &[(Vec<(usize, f64)>, f64)], keep: &[bool]) -> Vec<Vec
     by_root.into_iter().filter(|g| !g.is_empty()).collect()
 }
 
+/// Where the solver stops.
+#[derive(Debug, Clone, Copy)]
+enum Tolerances {
+    /// clarabel's defaults; only a solved (or almost solved) QP is an answer.
+    Exact,
+    /// `rps`'s: at this absolute duality gap (the relative test off), feasibility
+    /// [`RPS_FEASIBILITY`], [`RPS_ITERATIONS`]; whatever the solver holds when it stops is the
+    /// answer, as `rps` takes cvxopt's.
+    Rps { gap: f64 },
+}
+
 /// The QP over the robots of `group` (ascending) and the constraints `rows` on them: minimise
 /// |v - u|^2 = v' v - 2 u' v + const, so P = 2 I and q = -2 u; A v + s = b with s >= 0.
-fn solve(group: &[usize], u: &[[f64; 2]], rows: &[&(Vec<(usize, f64)>, f64)]) -> Result<Vec<[f64; 2]>, BarrierError> {
+fn solve(group: &[usize], u: &[[f64; 2]], rows: &[&(Vec<(usize, f64)>, f64)], tol: Tolerances) -> Result<Vec<[f64; 2]>, BarrierError> {
     let n = group.len();
     let col = |j: usize| -> usize {
         let at = group.binary_search(&(j / 2)).unwrap_or(0);
@@ -236,15 +287,22 @@ fn solve(group: &[usize], u: &[[f64; 2]], rows: &[&(Vec<(usize, f64)>, f64)]) ->
     }
     let a = CscMatrix::new(m, 2 * n, colptr, rowval, nzval);
     let b: Vec<f64> = rows.iter().map(|(_, b)| *b).collect();
-    let settings = DefaultSettingsBuilder::default().verbose(false).build().map_err(|e| BarrierError::Setup(e.to_string()))?;
+    let mut settings = DefaultSettingsBuilder::default();
+    settings.verbose(false);
+    if let Tolerances::Rps { gap } = tol {
+        settings.tol_gap_abs(gap).tol_gap_rel(0.0).tol_feas(RPS_FEASIBILITY).max_iter(RPS_ITERATIONS);
+    }
+    let settings = settings.build().map_err(|e| BarrierError::Setup(e.to_string()))?;
     let cones = [NonnegativeConeT(m)];
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| BarrierError::Setup(format!("{e:?}")))?;
     solver.solve();
-    match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-        s => return Err(BarrierError::Unsolved(format!("{s:?}"))),
-    }
     let v = &solver.solution.x;
+    match (solver.solution.status, tol) {
+        (SolverStatus::Solved | SolverStatus::AlmostSolved, _) => {}
+        // rps takes cvxopt's last iterate whatever its status
+        (SolverStatus::MaxIterations | SolverStatus::InsufficientProgress, Tolerances::Rps { .. }) if v.iter().all(|x| x.is_finite()) => {}
+        (s, _) => return Err(BarrierError::Unsolved(format!("{s:?}"))),
+    }
     Ok((0..n).map(|i| [v[2 * i], v[2 * i + 1]]).collect())
 }
 
@@ -252,8 +310,9 @@ fn solve(group: &[usize], u: &[[f64; 2]], rows: &[&(Vec<(usize, f64)>, f64)]) ->
 mod tests {
     use super::*;
 
+    /// The Robotarium's certificate solved exactly.
     fn arena() -> Barrier {
-        Barrier::robotarium(Boundary { x_min: -1.5, x_max: 1.5, y_min: -1.0, y_max: 1.0 })
+        Barrier { precision: Precision::Exact, ..Barrier::robotarium(Boundary { x_min: -1.5, x_max: 1.5, y_min: -1.0, y_max: 1.0 }) }
     }
 
     /// Far from each other and the walls, the QP itself answers the wanted velocities.

@@ -24,7 +24,7 @@
 //! assert!((w.state().leaders[0][0] - (s.leaders[0][0] - 0.1)).abs() < 0.01);
 //! ```
 
-use crate::barrier::{Barrier, Boundary};
+use crate::barrier::{Barrier, Boundary, Precision};
 use crate::gritsbot::{clip_velocities, si_point, si_to_uni, unicycle_step, wheel_limit, Pose, DT, PROJECTION_DISTANCE};
 use agents::model::{ArenaState, HerdingParams, Vec2, World, Worlds};
 
@@ -47,12 +47,15 @@ pub struct UnicycleConfig {
     pub arrival_error: f64,
     /// The waypoint phase's longest duration (iterations).
     pub waypoint_iterations: usize,
+    /// How the certificate's QP is solved: as `rps` solves it, or exactly.
+    pub precision: Precision,
 }
 
 impl Default for UnicycleConfig {
     /// The Robotarium's constants: 30 iterations per tick, the certificate's defaults (gain
     /// 100, 0.17 m, 0.2 m/s), `create_si_position_controller`'s gain and 0.15 m/s, arrival
-    /// within 2 cm, at most 1500 iterations (49.5 s) of waypoint driving.
+    /// within 2 cm, at most 1500 iterations (49.5 s) of waypoint driving, the certificate solved
+    /// as `rps` solves it.
     fn default() -> Self {
         Self {
             iterations_per_step: 30,
@@ -63,6 +66,7 @@ impl Default for UnicycleConfig {
             waypoint_speed: 0.15,
             arrival_error: 0.02,
             waypoint_iterations: 1500,
+            precision: Precision::Rps,
         }
     }
 }
@@ -116,7 +120,13 @@ impl UnicycleWorld {
     /// A world of `p`'s robots at their staging poses.
     pub fn new(p: &HerdingParams, cfg: UnicycleConfig) -> Self {
         let boundary = Boundary { x_min: 0.0, x_max: p.width, y_min: 0.0, y_max: p.height };
-        let barrier = Barrier { gain: cfg.barrier_gain, safety_radius: cfg.safety_radius, magnitude_limit: cfg.magnitude_limit, boundary };
+        let barrier = Barrier {
+            gain: cfg.barrier_gain,
+            safety_radius: cfg.safety_radius,
+            magnitude_limit: cfg.magnitude_limit,
+            boundary,
+            precision: cfg.precision,
+        };
         Self { p: p.clone(), cfg, barrier, poses: staging(p.leaders + p.followers, p), stats: UnicycleStats::default() }
     }
 
@@ -294,13 +304,15 @@ mod tests {
     }
 
     /// No pair of controlled points comes closer than the safety radius (less the solver's
-    /// tolerance) and no point leaves the arena.
+    /// tolerance) and no point leaves the arena, with the certificate solved either way.
     #[test]
     fn a_crowded_run_keeps_everyone_apart_and_inside() {
-        let (min_pair, _, min_wall, s) = crowded_run(UnicycleConfig::default());
-        assert!(s.qp_solves > 500 && s.qp_failures == 0, "{s:?}");
-        assert!(min_pair >= 0.17 - 2e-3, "closest pair {min_pair}");
-        assert!(min_wall > 0.0, "a point left the arena: {min_wall}");
+        for precision in [Precision::Rps, Precision::Exact] {
+            let (min_pair, _, min_wall, s) = crowded_run(UnicycleConfig { precision, ..Default::default() });
+            assert!(s.qp_solves > 500 && s.qp_failures == 0, "{precision:?}: {s:?}");
+            assert!(min_pair >= 0.17 - 2e-3, "{precision:?}: closest pair {min_pair}");
+            assert!(min_wall > 0.0, "{precision:?}: a point left the arena: {min_wall}");
+        }
     }
 
     /// At a safety radius of 0.21 m the centres stay 0.11 m apart (the Robotarium's collision

@@ -53,6 +53,17 @@ pub enum Kinematics {
     Unicycle,
 }
 
+/// How the GRITSbots' barrier certificate is solved (`robotarium::barrier::Precision`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Certificate {
+    /// As the Robotarium's simulator `rps` solves it: the whole QP every iteration, stopped at
+    /// cvxopt's loose gap, which leaves robots near walls and each other a gentle push apart.
+    Rps,
+    /// The QP's optimum (1e-8), solved only when a constraint would be broken.
+    Exact,
+}
+
 /// How the world paces ticks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -196,6 +207,9 @@ pub struct RunParams {
     /// (unicycle world and the exported script): the Robotarium's 0.17 m, or more (0.21 m keeps
     /// their centres 0.11 m apart however they face).
     pub safety_radius: f64,
+    /// How the unicycle world solves the barrier certificate: as `rps` does (the default: what
+    /// the testbed runs), or exactly.
+    pub certificate: Certificate,
     /// The integrator `swarm train` plays and validates in (its `--engine` overrides it):
     /// training in rapier discs takes some 28 times as long as in the ideal model (`swarm bench train`).
     pub train_engine: Engine,
@@ -232,6 +246,7 @@ impl Default for RunParams {
             engine: Engine::Rapier,
             kinematics: Kinematics::Holonomic,
             safety_radius: 0.17,
+            certificate: Certificate::Rps,
             train_engine: Engine::Ideal,
             trace_every: 1,
             training: false,
@@ -284,9 +299,14 @@ impl Default for Scenario {
 }
 
 impl Scenario {
-    /// The GRITSbot world's constants: the Robotarium's, with the scenario's safety radius.
+    /// The GRITSbot world's constants: the Robotarium's, with the scenario's safety radius and
+    /// certificate.
     pub fn unicycle(&self) -> robotarium::UnicycleConfig {
-        robotarium::UnicycleConfig { safety_radius: self.run.safety_radius, ..Default::default() }
+        let precision = match self.run.certificate {
+            Certificate::Rps => robotarium::barrier::Precision::Rps,
+            Certificate::Exact => robotarium::barrier::Precision::Exact,
+        };
+        robotarium::UnicycleConfig { safety_radius: self.run.safety_radius, precision, ..Default::default() }
     }
 
     /// The builder of this scenario's arenas (its engine, collisions and substeps): the world

@@ -363,6 +363,13 @@ pub static FIELDS: &[Field] = &[
     )
     .note("0.17: the Robotarium's; 0.21 keeps centres 0.11 m apart"),
     f(
+        "run.certificate",
+        Choice(&["rps", "exact"]),
+        "",
+        Any,
+        "How the unicycle world solves the barrier certificate: as the Robotarium's simulator does (loosely, every iteration), or exactly.",
+    ),
+    f(
         "run.train_engine",
         Choice(&["ideal", "rapier"]),
         "",
