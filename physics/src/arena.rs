@@ -151,13 +151,22 @@ impl RapierArena {
             self.vel[k] = wall_rule(self.pos[k], v, p);
         }
 
+        // A body is borrowed mutably only when its value changes: `bodies[h]` as `&mut` marks
+        // the body modified, and rapier then treats its island as changed (a full rebuild of its
+        // solver contact graph) even when the setter found nothing to do.
         for (k, &h) in self.bodies.iter().enumerate() {
             self.start[k] = self.to_rapier(self.pos[k]);
-            self.world.bodies[h].set_translation(self.start[k], true);
+            let body = &self.world.bodies[h];
+            if body.translation() != self.start[k] || body.next_position().translation != self.start[k] {
+                self.world.bodies[h].set_translation(self.start[k], true);
+            }
         }
         for _ in 0..self.cfg.substeps.max(1) {
             for (k, &h) in self.bodies.iter().enumerate() {
-                self.world.bodies[h].set_linvel(f32s(self.vel[k]), true);
+                let v = f32s(self.vel[k]);
+                if self.world.bodies[h].linvel() != v {
+                    self.world.bodies[h].set_linvel(v, true);
+                }
             }
             self.world.step();
         }
