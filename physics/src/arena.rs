@@ -227,6 +227,8 @@ impl RapierArena {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::ZERO;
         world.integration_parameters.dt = (p.dt / f64::from(self.cfg.substeps.max(1))) as f32;
+        // Nothing reads rapier's statistics.
+        world.physics_pipeline.counters.disable();
         if self.cfg.collisions {
             // Recycling keeps a pair's contact points while the pair moves less than 5 cm, about
             // a disc radius: discs sliding round each other then sank up to 6 mm into each other.
