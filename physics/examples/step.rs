@@ -5,9 +5,9 @@
 //! `-- REPS L F` times L leaders + F followers only).
 //!
 //! `-- --dump FILE` instead writes every robot's f64 position bits after every tick of a fixed
-//! set of runs (both team sizes and a crowded 4 + 60, collisions on and off, three starts each on
-//! one reused arena) to FILE, one tick a line: two builds that write equal files move every robot
-//! bit for bit alike.
+//! set of runs (both team sizes and a crowded 4 + 60, three starts each on one reused arena;
+//! collisions on and off at 10 substeps, on at 1 and at 3) to FILE, one tick a line: two builds
+//! that write equal files move every robot bit for bit alike.
 use agents::model::{follower_velocity, leader_velocity, ArenaState, HerdingParams, Rng, Vec2, HEADINGS};
 use physics::{PhysicsConfig, RapierArena};
 use std::fmt::Write as _;
@@ -83,8 +83,8 @@ fn line(arena: &RapierArena, out: &mut String) {
 
 fn dump(path: &str) {
     let mut out = String::new();
-    for collisions in [true, false] {
-        let cfg = PhysicsConfig { collisions, substeps: 10 };
+    for (collisions, substeps) in [(true, 10), (false, 10), (true, 1), (true, 3)] {
+        let cfg = PhysicsConfig { collisions, substeps };
         for (l, f) in [(1, 5), (2, 10)] {
             let p = team(l, f);
             let mut arena = RapierArena::new(&p, cfg, l, f);
