@@ -3,7 +3,8 @@
 training seed, in two worlds:
 
 - `world`: the swarm's unicycle world (`swarm eval --kinematics unicycle`, the arena code the
-  world process runs; the waypoint phase, barrier certificates on clarabel), held-out starts
+  world process runs; the waypoint phase, barrier certificates on clarabel, solved as the
+  scenario's `[run] certificate` says: by default as `rps` solves them), held-out starts
   0.. of the evaluation stream, success and chi at 100 and 300 model steps; the baselines
   `drive` and `greedy` beside them;
 - `rps`: the Robotarium's own simulator running the exported script (`swarm export
@@ -117,7 +118,7 @@ def table():
            f"Written by `scripts/robotarium-table.py` (its docstring says how): {who}, the scenario's success radius;",
            f"`{a.model.replace('{S}', 'S')}`.", ""]
     if w:
-        out += [f"## The swarm's unicycle world (`swarm eval --kinematics unicycle`, {w[0]['episodes']} held-out starts)", "",
+        out += [f"## The swarm's unicycle world (`swarm eval --kinematics unicycle`, the scenario's certificate, by default solved as `rps` solves it; {w[0]['episodes']} held-out starts)", "",
                 "| policy | success@100 | success@300 | chi@300 |", "|---|---|---|---|"]
         by = {(x["policy"], x["horizon"]): x for x in w}
         cell = lambda x, k: f"{float(x[k]):.3f}" if x else "-"
