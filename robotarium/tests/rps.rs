@@ -118,11 +118,14 @@ print(json.dumps({"dxu": u.T.tolist(), "si": uni_to_si(x).T.tolist()}))
     assert!(capped > 5, "the omega cap was exercised only {capped} times");
 }
 
+/// A state for the certificate: the wanted velocities and the points.
+type CertificateInput = (Vec<[f64; 2]>, Vec<[f64; 2]>);
+
 /// Herding-like states of 1 leader and 5 followers in the Robotarium's frame (walls at x = +-1.5,
 /// y = +-1): half with the followers packed into the corner, still, 0.17-0.2 m apart and near the
 /// walls while the leader drives; half with everyone at random, followers fleeing at random
 /// velocities. Each is (wanted velocities, points).
-fn herding_states(rng: &mut Rng, n: usize) -> Vec<(Vec<[f64; 2]>, Vec<[f64; 2]>)> {
+fn herding_states(rng: &mut Rng, n: usize) -> Vec<CertificateInput> {
     let packed = [[0.1, 0.1], [0.29, 0.1], [0.1, 0.29], [0.48, 0.1], [0.1, 0.48]];
     (0..n)
         .map(|k| {
@@ -186,7 +189,11 @@ print(json.dumps(out))
         }
     }
     let cos = dot / (nr * nl).sqrt();
-    eprintln!("mean |rps - exact| {:.3e}, |rps - ours| {:.3e}, cos of the deviations {cos:.3}, {still_push} of 500 still followers pushed out", off_exact / 1200.0, off_loose / 1200.0);
+    eprintln!(
+        "mean |rps - exact| {:.3e}, |rps - ours| {:.3e}, cos of the deviations {cos:.3}, {still_push} of 500 still followers pushed out",
+        off_exact / 1200.0,
+        off_loose / 1200.0
+    );
     assert!(off_loose < 0.6 * off_exact, "ours {off_loose} is not nearer rps than the optimum {off_exact}");
     assert!(cos > 0.8, "the deviations from the optimum point different ways: cos {cos}");
     assert!(still_push > 400, "only {still_push} of 500 still followers pushed out of the corner by both");
