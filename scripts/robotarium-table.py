@@ -18,7 +18,9 @@ Usage: scripts/robotarium-table.py world|rps [--swarm PATH] [--python PY] [--see
        scripts/robotarium-table.py table [--out bench-results/robotarium]
 
 `world` and `rps` write OUT-world.csv / OUT-rps.csv (they can run at the same time, one core
-each); `table` writes OUT.md from both.
+each); `table` writes OUT.md from both. `rps --baselines drive,greedy` runs the exported
+script's leaders on those baselines (`main.py --leader`) instead of the networks; give it its own
+--out, then add its rows to the seeds' rps file.
 """
 import argparse, csv, json, os, subprocess, sys, tempfile, time
 
@@ -30,7 +32,7 @@ ap.add_argument("--seeds", default="0,1,2,3,4")
 ap.add_argument("--episodes", type=int, default=200)
 ap.add_argument("--starts", type=int, default=10)
 ap.add_argument("--first", type=int, default=0, help="rps: skip the first K held-out starts (to add to an earlier run)")
-ap.add_argument("--baselines", default="drive,greedy")
+ap.add_argument("--baselines", default="drive,greedy", help="world: the baselines beside the seeds; rps: run these instead of the seeds' networks")
 ap.add_argument("--model", default="models/default-seed{S}.json", help="the network of seed {S}")
 ap.add_argument("--scenario", default=None, help="a scenario file (a team: scenarios/bodies/leaders-2.toml)")
 ap.add_argument("--horizons", default="100,300")
@@ -64,8 +66,13 @@ def world():
 
 
 def rps():
+    """The seeds' networks, or with --baselines given the baselines (the script's --leader: the
+    swarm's `greedy` is the script's `one-step`), on the first held-out starts."""
     rows = []
-    for s in seeds:
+    given = any(x.startswith("--baselines") for x in sys.argv)
+    runs = [(f"seed {s}", s, "network") for s in seeds] if not given else \
+        [(b, seeds[0], {"greedy": "one-step"}.get(b, b)) for b in a.baselines.split(",") if b]
+    for name, s, leader in runs:
         with tempfile.TemporaryDirectory() as d:
             subprocess.run([a.swarm, "export", "robotarium", *scenario, "--policy", a.model.replace("{S}", str(s)), "--out", d,
                             "--horizon", "300", "--starts", str(a.first + a.starts)], check=True, capture_output=True)
@@ -74,12 +81,12 @@ def rps():
             with open(f"{d}/starts.json", "w") as f:
                 json.dump(starts, f)
             t = time.time()
-            r = subprocess.run([a.python, f"{d}/main.py", "--starts", f"{d}/starts.json"], check=True,
+            r = subprocess.run([a.python, f"{d}/main.py", "--starts", f"{d}/starts.json", "--leader", leader], check=True,
                                capture_output=True, text=True)
             eps = [json.loads(line) for line in r.stdout.splitlines() if line.startswith("{")]
         n = len(eps)
         rows.append({
-            "policy": f"seed {s}", "horizon": 300, "episodes": n,
+            "policy": name, "horizon": 300, "episodes": n,
             "success": sum(e["success"] for e in eps) / n, "chi": sum(e["chi"] for e in eps) / n,
             "boundary": sum(e["errors"]["boundary"] for e in eps), "collision": sum(e["errors"]["collision"] for e in eps),
             "actuator": sum(e["errors"]["actuator"] for e in eps), "strict_collisions": sum(e["strict_collisions"] for e in eps),

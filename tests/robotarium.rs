@@ -169,6 +169,69 @@ fn the_exported_script_runs_clean_in_the_robotarium_simulator_with_the_rust_netw
     assert_eq!(String::from_utf8_lossy(&bad.stderr).trim().lines().count(), 1);
 }
 
+/// The exported script's leaders on the swarm's baselines (`--leader drive`, `--leader one-step`)
+/// pick, on every state of a unicycle-world rollout, the heading the swarm's `drive` and
+/// `greedy` picked there; and a short episode of each runs clean in `rps`.
+#[test]
+fn the_exported_script_runs_the_baselines_as_the_swarm_does() {
+    let dir = temp_dir("robotarium-baselines");
+    let out = dir.join("exp");
+    ok(&[
+        "export",
+        "robotarium",
+        "--policy",
+        &format!("{ROOT}/models/default-seed0.json"),
+        "--out",
+        out.to_str().unwrap(),
+        "--starts",
+        "1",
+        "--horizon",
+        "6",
+    ]);
+    let script = out.join("main.py");
+    let mut rollouts = vec![];
+    for (swarm, leader) in [("drive", "drive"), ("greedy", "one-step")] {
+        let r = ok(&["rollout", "--policy", swarm, "--kinematics", "unicycle", "--horizon", "60", "--episode", "2"]);
+        rollouts.push((leader, json_lines(&String::from_utf8(r.stdout).unwrap())));
+    }
+    let Some(py) = python("the_exported_script_runs_the_baselines_as_the_swarm_does") else { return };
+    for (leader, lines) in &rollouts {
+        let states: Vec<serde_json::Value> =
+            lines.iter().map(|l| serde_json::json!({"leaders": l["leaders"], "followers": l["followers"], "leader": 0})).collect();
+        let file = dir.join("states.json");
+        std::fs::write(&file, serde_json::to_string(&states).unwrap()).unwrap();
+        let run = std::process::Command::new(&py)
+            .args([script.to_str().unwrap(), "--forward", file.to_str().unwrap(), "--leader", leader])
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let theirs: Vec<i64> = json_lines(&String::from_utf8(run.stdout).unwrap()).iter().map(|l| l["heading"].as_i64().unwrap()).collect();
+        let ours: Vec<i64> = lines.iter().map(|l| l["actions"][0].as_i64().unwrap()).collect();
+        assert_eq!(theirs, ours, "{leader}: the script's headings differ from the swarm's");
+        // the baseline changes its heading during the rollout: the comparison is not of a constant
+        assert!(ours.iter().any(|&k| k != ours[0]), "{leader}: {ours:?}");
+        let ep = std::process::Command::new(&py)
+            .args([script.to_str().unwrap(), "--starts", out.join("starts.json").to_str().unwrap(), "--leader", leader])
+            .output()
+            .unwrap();
+        assert!(
+            ep.status.success() && String::from_utf8_lossy(&ep.stderr).contains("No errors in your simulation!"),
+            "{leader}: {}",
+            String::from_utf8_lossy(&ep.stderr)
+        );
+        let e = json_lines(&String::from_utf8(ep.stdout).unwrap())[0].clone();
+        assert_eq!(e["errors"], serde_json::json!({"boundary": 0, "collision": 0, "actuator": 0}), "{leader}: {e}");
+    }
+    // an unknown baseline is one line and exit code 2
+    let bad = std::process::Command::new(&py).args([script.to_str().unwrap(), "--leader", "wait"]).output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("--leader must be network, drive, one-step"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+}
+
 #[test]
 fn export_refuses_what_the_robotarium_cannot_run() {
     let dir = temp_dir("robotarium-refuse");

@@ -12,6 +12,14 @@ frame minus (width/2, height/2). Positions are single-integrator points; leaders
     python3 main.py                                  the experiment (figure, real time, EXPORT["start"])
     python3 main.py --starts FILE.json [--horizon T] headless, one JSON line per start
     python3 main.py --forward FILE.json              the Q values of each state, one JSON line each
+    ... --leader drive|one-step                      the leaders on a hand-made baseline instead of the network
+
+--leader picks the leaders' policy: "network" (the default), or one of the swarm's baselines on
+the whole state (agents::policy::{Drive, OneStep}): "drive" heads for a point delta - 0.05 m
+behind the followers' centre, on the far side from the anchor, then towards the anchor;
+"one-step" (the swarm's "greedy") takes the heading of the lowest mean cost two ticks on in the
+known model, the other leaders standing still. With a baseline, --forward prints each state's
+heading ({"heading": k}) instead of Q values.
 
 --forward prints, for each state {"leaders", "followers", "leader"}, the eight Q values of that
 leader in the world's heading order (SetNet / TeamNet::heading_values). For a team network they
@@ -271,6 +279,68 @@ def argmax(q):
     return best
 
 
+# ---------------------------------------------------------------- the baselines
+
+def heading_towards(d):
+    """baselines::heading_towards: the heading of the largest dot product with d (the first)."""
+    return argmax([DIRS[k][0] * d[0] + DIRS[k][1] * d[1] for k in range(HEADINGS)])
+
+
+def drive_heading(leaders, followers, i, h):
+    """agents::policy::Drive: the point delta - 0.05 m behind the followers' centre of mass, on the
+    far side from the anchor; within two steps of it, towards the anchor."""
+    n, c = float(len(followers)), [0.0, 0.0]
+    for f in followers:  # the order and rounding of the Rust fold
+        c = [c[0] + f[0] / n, c[1] + f[1] / n]
+    a, offset = h["anchor"], h["delta"] - 0.05
+    away = [c[0] - a[0], c[1] - a[1]]
+    norm = max(math.sqrt(away[0] * away[0] + away[1] * away[1]), 1e-12)
+    target = [c[0] + offset * away[0] / norm, c[1] + offset * away[1] / norm]
+    l = leaders[i]
+    to_target = [target[0] - l[0], target[1] - l[1]]
+    if math.sqrt(to_target[0] ** 2 + to_target[1] ** 2) <= 2.0 * h["leader_speed"] * h["dt"]:
+        return heading_towards([-away[0], -away[1]])
+    return heading_towards(to_target)
+
+
+def advance(q, v, h):
+    """model::advance: one tick under the wall rule (a component that would cross a wall is zeroed)."""
+    out = [v[0], v[1]]
+    for ax, limit in ((0, h["width"]), (1, h["height"])):
+        nxt = q[ax] + v[ax] * h["dt"]
+        if nxt < 0.0 or nxt > limit:
+            out[ax] = 0.0
+    return [q[0] + out[0] * h["dt"], q[1] + out[1] * h["dt"]]
+
+
+def one_step_heading(leaders, followers, i, h):
+    """agents::policy::OneStep: the heading whose mean cost J two ticks on (followers answer a
+    tick late) is lowest, the other leaders standing still; ties to the first."""
+    lead = [list(map(float, l)) for l in leaders]
+    after = lambda fs, ls: [advance(f, follower_step(np.array(f), np.array(ls), h), h) for f in fs]
+    f1 = after([list(map(float, f)) for f in followers], lead)
+    a, j = h["anchor"], []
+    for k in range(HEADINGS):
+        ls = [l[:] for l in lead]
+        ls[i] = advance(lead[i], [h["leader_speed"] * DIRS[k][0], h["leader_speed"] * DIRS[k][1]], h)
+        cost = 0.0
+        for f in after(f1, ls):
+            d = [f[0] - a[0], f[1] - a[1]]
+            cost += d[0] * d[0] + d[1] * d[1]
+        j.append(cost / len(followers))
+    return argmax([-v for v in j])  # model::argmin: the first of the lowest
+
+
+BASELINES = {"drive": drive_heading, "one-step": one_step_heading}
+
+
+def heading(leaders, followers, i, ex, leader_policy):
+    """The heading leader i takes: the network's largest Q value, or the baseline's."""
+    if leader_policy == "network":
+        return argmax(q_values(leaders, followers, i, ex))
+    return BASELINES[leader_policy](leaders, followers, i, ex["herding"])
+
+
 # ---------------------------------------------------------------- the herding model
 
 def follower_step(f, leaders, h):
@@ -286,12 +356,12 @@ def follower_step(f, leaders, h):
     return v * (cap / math.sqrt(n2)) if n2 > cap * cap else v
 
 
-def desired_velocities(P, ex, step_time):
+def desired_velocities(P, ex, step_time, leader_policy="network"):
     """2 x N velocities (m/s) of one model step from the paper-frame points P (N x 2)."""
     h, L = ex["herding"], ex["herding"]["leaders"]
     leaders, dxi = P[:L], np.zeros((2, len(P)))
     for i in range(L):  # every leader on the same state; a team leader on its view, empty or not
-        k = argmax(q_values(leaders, P[L:], i, ex))  # (TeamGreedy: no fallback for an empty view)
+        k = heading(leaders, P[L:], i, ex, leader_policy)  # (TeamGreedy: no fallback for an empty view)
         dxi[:, i] = h["leader_speed"] * h["dt"] * DIRS[k] / step_time  # a model step's displacement
     for j in range(L, len(P)):
         dxi[:, j] = follower_step(P[j], leaders, h) * h["dt"] / step_time
@@ -377,13 +447,13 @@ def waypoints(sw, targets, rb):
             return n, False
 
 
-def herd(sw, ex, horizon):
+def herd(sw, ex, horizon, leader_policy="network"):
     """`horizon` model steps; the final points (N x 2, paper frame), success and chi."""
     h, steps = ex["herding"], ex["robot"]["iterations_per_step"]
     step_time = steps * ex["robot"]["dt"]
     for _ in range(horizon):
         P = sw.si().T + sw.offset
-        dxi = desired_velocities(P, ex, step_time)
+        dxi = desired_velocities(P, ex, step_time, leader_policy)
         for _ in range(steps):
             sw.iterate(dxi)
     P = sw.si().T + sw.offset
@@ -395,7 +465,7 @@ def _error_counts(errors):
     return {name: int(sum(errors.get(k, 0) for k in keys)) for name, keys in ERROR_KEYS.items()}
 
 
-def run_episode(ex, start, horizon, headless):
+def run_episode(ex, start, horizon, headless, leader_policy="network"):
     """One Robotarium, the waypoint phase to `start`, one episode: the result as a dict."""
     if robotarium is None:
         raise UsageError(f"the Robotarium package rps is not installed ({_RPS_MISSING})")
@@ -413,7 +483,7 @@ def run_episode(ex, start, horizon, headless):
     sw = Swarm(r, ex)
     targets = np.vstack([np.array(start["leaders"], float), np.array(start["followers"], float)]).T - sw.offset[:, None]
     n, arrived = waypoints(sw, targets, ex["robot"])
-    P, success, chi = herd(sw, ex, horizon)
+    P, success, chi = herd(sw, ex, horizon, leader_policy)
     res = {"leaders": P[:L].tolist(), "followers": P[L:].tolist(), "success": success, "chi": chi,
            "waypoint_iterations": n, "arrived": arrived}
     if headless:
@@ -448,8 +518,8 @@ def _parse(argv):
         if a in ("-h", "--help"):
             print(__doc__.strip())
             sys.exit(0)
-        if a not in ("--starts", "--horizon", "--forward"):
-            raise UsageError(f"unknown argument {a!r} (expected --starts FILE, --horizon T, --forward FILE)")
+        if a not in ("--starts", "--horizon", "--forward", "--leader"):
+            raise UsageError(f"unknown argument {a!r} (expected --starts FILE, --horizon T, --forward FILE, --leader POLICY)")
         if i + 1 >= len(argv):
             raise UsageError(f"{a} needs a value")
         opts[a[2:]] = argv[i + 1]
@@ -459,10 +529,13 @@ def _parse(argv):
         if not (t.isdigit() and int(t) > 0):
             raise UsageError(f"--horizon must be a positive integer, got {t!r}")
         opts["horizon"] = int(t)
+    leader = opts.setdefault("leader", "network")
+    if leader != "network" and leader not in BASELINES:
+        raise UsageError(f"--leader must be network, {', '.join(BASELINES)}; got {leader!r}")
     return opts
 
 
-def _forward(ex, path):
+def _forward(ex, path, leader):
     states = _load_list(path, "states")
     for i, s in enumerate(states):
         check_start(s, ex, f"{path}: state {i}")
@@ -470,8 +543,12 @@ def _forward(ex, path):
         if not (isinstance(k, int) and not isinstance(k, bool) and 0 <= k < len(s["leaders"])):
             raise UsageError(f"{path}: state {i} has leader {k!r}, expected an index below {len(s['leaders'])}")
     for s in states:
-        q = q_values(np.array(s["leaders"], float), np.array(s["followers"], float), s["leader"], ex)
-        print(json.dumps({"q": [float(v) for v in q]}), flush=True)
+        leaders, followers = np.array(s["leaders"], float), np.array(s["followers"], float)
+        if leader == "network":
+            q = q_values(leaders, followers, s["leader"], ex)
+            print(json.dumps({"q": [float(v) for v in q]}), flush=True)
+        else:
+            print(json.dumps({"heading": heading(leaders, followers, s["leader"], ex, leader)}), flush=True)
 
 
 def main(argv=None):
@@ -479,18 +556,18 @@ def main(argv=None):
     try:
         opts = _parse(argv)
         ex = check_export(EXPORT)
-        horizon = opts.get("horizon", ex["herding"]["horizon"])
+        horizon, leader = opts.get("horizon", ex["herding"]["horizon"]), opts["leader"]
         if "forward" in opts:
-            _forward(ex, opts["forward"])
+            _forward(ex, opts["forward"], leader)
         elif "starts" in opts:
             starts = _load_list(opts["starts"], "starts")
             for i, s in enumerate(starts):
                 check_start(s, ex, f"{opts['starts']}: start {i}")
             for i, s in enumerate(starts):
-                res = run_episode(ex, s, horizon, headless=True)
+                res = run_episode(ex, s, horizon, True, leader)
                 print(json.dumps({"episode": i, **res}), flush=True)
         else:  # the experiment
-            res = run_episode(ex, ex["start"], horizon, headless=False)
+            res = run_episode(ex, ex["start"], horizon, False, leader)
             print(f"herding: success {res['success']}, chi {res['chi']:.2f}, waypoint iterations "
                   f"{res['waypoint_iterations']} (arrived {res['arrived']})")
     except UsageError as e:
