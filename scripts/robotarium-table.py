@@ -20,7 +20,7 @@ Usage: scripts/robotarium-table.py world|rps [--swarm PATH] [--python PY] [--see
 `world` and `rps` write OUT-world.csv / OUT-rps.csv (they can run at the same time, one core
 each); `table` writes OUT.md from both. `rps --baselines drive,greedy` runs the exported
 script's leaders on those baselines (`main.py --leader`) instead of the networks; give it its own
---out, then add its rows to the seeds' rps file.
+--out, then copy its rows to OUT-rps-baselines.csv, which `table` reads beside the seeds' files.
 """
 import argparse, csv, json, os, subprocess, sys, tempfile, time
 
@@ -105,7 +105,7 @@ def table():
     w = read("world")
     # the rps runs of this output (the first starts, and those added with --first), joined per policy
     r = {}
-    for x in read("rps") + [y for k in range(1, 1000) for y in read(f"rps-from{k}")]:
+    for x in read("rps") + [y for k in range(1, 1000) for y in read(f"rps-from{k}")] + read("rps-baselines"):
         n = int(x["episodes"])
         if x["policy"] not in r:
             r[x["policy"]] = dict(x, episodes=0, success=0.0, chi=0.0, arrived=0, seconds=0.0, boundary=0, collision=0,
@@ -143,7 +143,7 @@ def table():
         for x in r:
             out.append(f"| {x['policy']} | {x['episodes']} | {float(x['success']):.3f} | {float(x['chi']):.3f} | {x['boundary']} | {x['collision']} | "
                        f"{x['actuator']} | {x['strict_collisions']} | {x['min_centre_distance']} | {x['min_wall_margin']} | {x['arrived']}/{x['episodes']} |")
-        worst = min(r, key=lambda x: float(x["success"]))
+        worst = min([x for x in r if x["policy"].startswith("seed")] or r, key=lambda x: float(x["success"]))
         out += ["", f"Worst seed: {worst['policy']} ({float(worst['success']):.3f}).", ""]
     open(f"{a.out}.md", "w").write("\n".join(out) + "\n")
     print(f"wrote {a.out}.md", file=sys.stderr)
