@@ -211,7 +211,7 @@ pub struct RunParams {
     /// the testbed runs), or exactly.
     pub certificate: Certificate,
     /// The integrator `swarm train` plays and validates in (its `--engine` overrides it):
-    /// training in rapier discs takes some 28 times as long as in the ideal model (`swarm bench train`).
+    /// training in rapier discs takes some 30 times as long as in the ideal model (`swarm bench train`).
     pub train_engine: Engine,
     /// Lock-step or real-time ticks.
     pub mode: Mode,
