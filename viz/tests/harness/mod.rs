@@ -91,7 +91,7 @@ impl Proc {
         let start = Instant::now();
         loop {
             if let Some(st) = self.child.try_wait().unwrap() {
-                self.drain();
+                self.drain_to_end();
                 return st;
             }
             assert!(start.elapsed() < timeout, "{} did not exit within {timeout:?}", self.name);
@@ -99,10 +99,12 @@ impl Proc {
         }
     }
 
-    /// Reads the piped stdout lines that arrived.
-    pub fn drain(&mut self) {
+    /// Reads the piped stdout lines up to the end of the pipe, once the process has exited: its
+    /// last lines can still be on their way through the reader thread when it exits (at most 5 s).
+    fn drain_to_end(&mut self) {
         if let Some(rx) = &self.lines {
-            while let Ok(l) = rx.try_recv() {
+            let until = Instant::now() + Duration::from_secs(5);
+            while let Ok(l) = rx.recv_timeout(until.saturating_duration_since(Instant::now())) {
                 self.seen.push(l);
             }
         }
