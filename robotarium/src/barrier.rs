@@ -8,7 +8,7 @@
 //! - [`Precision::Rps`], the default: as `rps` solves it on the testbed. `rps` hands the whole
 //!   QP to cvxopt every iteration and stops its interior-point method at a relative gap of
 //!   1e-2. That answer is not the QP's optimum: it sits inside every constraint, so a robot near
-//!   a wall or a neighbour is pushed gently away from it (about 1 mm/s for a still follower in a
+//!   a wall or a neighbour is pushed gently away from it (up to 2 mm/s for a still follower in a
 //!   packed corner while the leader drives). Here clarabel solves the whole QP every iteration
 //!   and stops at the same gap, 1e-2 of the objective's size.
 //! - [`Precision::Exact`]: the QP's optimum to clarabel's default tolerances (1e-8); when the
