@@ -32,7 +32,7 @@ ap.add_argument("--seeds", default="0,1,2,3,4")
 ap.add_argument("--episodes", type=int, default=200)
 ap.add_argument("--starts", type=int, default=10)
 ap.add_argument("--first", type=int, default=0, help="rps: skip the first K held-out starts (to add to an earlier run)")
-ap.add_argument("--baselines", default="drive,greedy", help="world: the baselines beside the seeds; rps: run these instead of the seeds' networks")
+ap.add_argument("--baselines", default=None, help="world: the baselines beside the seeds (default drive,greedy); rps: run these instead of the seeds' networks")
 ap.add_argument("--model", default="models/default-seed{S}.json", help="the network of seed {S}")
 ap.add_argument("--scenario", default=None, help="a scenario file (a team: scenarios/bodies/leaders-2.toml)")
 ap.add_argument("--horizons", default="100,300")
@@ -52,7 +52,7 @@ def write_csv(path, rows):
 
 def world():
     rows = []
-    policies = [(f"seed {s}", a.model.replace("{S}", str(s))) for s in seeds] + [(b, b) for b in a.baselines.split(",") if b]
+    policies = [(f"seed {s}", a.model.replace("{S}", str(s))) for s in seeds] + [(b, b) for b in (a.baselines if a.baselines is not None else "drive,greedy").split(",") if b]
     for name, policy in policies:
         for horizon in [int(h) for h in a.horizons.split(",")]:
             t = time.time()
@@ -69,8 +69,7 @@ def rps():
     """The seeds' networks, or with --baselines given the baselines (the script's --leader: the
     swarm's `greedy` is the script's `one-step`), on the first held-out starts."""
     rows = []
-    given = any(x.startswith("--baselines") for x in sys.argv)
-    runs = [(f"seed {s}", s, "network") for s in seeds] if not given else \
+    runs = [(f"seed {s}", s, "network") for s in seeds] if a.baselines is None else \
         [(b, seeds[0], {"greedy": "one-step"}.get(b, b)) for b in a.baselines.split(",") if b]
     for name, s, leader in runs:
         with tempfile.TemporaryDirectory() as d:

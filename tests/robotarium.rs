@@ -29,13 +29,28 @@ fn episodes(run: &Path) -> Vec<serde_json::Value> {
     e
 }
 
-/// The Q values `script --forward` prints for `states` (each `{"leaders", "followers", "leader"}`).
-fn forward(py: &str, script: &Path, dir: &Path, states: &[serde_json::Value]) -> Vec<Vec<f64>> {
+/// The lines `script --forward` prints for `states` (each `{"leaders", "followers", "leader"}`),
+/// with `extra` arguments (`--leader drive`).
+fn forward_lines(py: &str, script: &Path, dir: &Path, states: &[serde_json::Value], extra: &[&str]) -> Vec<serde_json::Value> {
     let file = dir.join("states.json");
     std::fs::write(&file, serde_json::to_string(states).unwrap()).unwrap();
-    let q = std::process::Command::new(py).args([script.to_str().unwrap(), "--forward", file.to_str().unwrap()]).output().unwrap();
+    let q =
+        std::process::Command::new(py).args([script.to_str().unwrap(), "--forward", file.to_str().unwrap()]).args(extra).output().unwrap();
     assert!(q.status.success(), "{}", String::from_utf8_lossy(&q.stderr));
-    json_lines(&String::from_utf8(q.stdout).unwrap()).iter().map(|l| serde_json::from_value(l["q"].clone()).unwrap()).collect()
+    json_lines(&String::from_utf8(q.stdout).unwrap())
+}
+
+/// The Q values `script --forward` prints for `states`.
+fn forward(py: &str, script: &Path, dir: &Path, states: &[serde_json::Value]) -> Vec<Vec<f64>> {
+    forward_lines(py, script, dir, states, &[]).iter().map(|l| serde_json::from_value(l["q"].clone()).unwrap()).collect()
+}
+
+/// The `--forward` inputs of rollout lines: each line's state once per leader 0..`leaders`.
+fn leader_states(lines: &[serde_json::Value], leaders: usize) -> Vec<serde_json::Value> {
+    lines
+        .iter()
+        .flat_map(|l| (0..leaders).map(move |i| serde_json::json!({"leaders": l["leaders"], "followers": l["followers"], "leader": i})))
+        .collect()
 }
 
 /// The robots' positions of a state as JSON.
@@ -48,10 +63,12 @@ fn argmax(v: &[f64]) -> i64 {
     (0..v.len()).fold(0, |m, k| if v[k] > v[m] { k } else { m }) as i64
 }
 
-/// The first episode `script --starts starts` prints, checked to run clean: "No errors" from
-/// the simulator, no error of `rps`, no collision by the current Robotarium's check.
-fn clean_episode(py: &str, script: &Path, starts: &Path) -> serde_json::Value {
-    let run = std::process::Command::new(py).args([script.to_str().unwrap(), "--starts", starts.to_str().unwrap()]).output().unwrap();
+/// The first episode `script --starts starts` prints (with `extra` arguments), checked to run
+/// clean: "No errors" from the simulator, no error of `rps`, no collision by the current
+/// Robotarium's check.
+fn clean_episode(py: &str, script: &Path, starts: &Path, extra: &[&str]) -> serde_json::Value {
+    let run =
+        std::process::Command::new(py).args([script.to_str().unwrap(), "--starts", starts.to_str().unwrap()]).args(extra).output().unwrap();
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{err}");
     assert!(err.contains("No errors in your simulation!"), "{err}");
@@ -138,8 +155,7 @@ fn the_exported_script_runs_clean_in_the_robotarium_simulator_with_the_rust_netw
     // the states of a rollout in the unicycle world, the inputs the network is checked on
     let rollout = ok(&["rollout", "--policy", &policy, "--kinematics", "unicycle", "--horizon", "8"]);
     let lines = json_lines(&String::from_utf8(rollout.stdout).unwrap());
-    let states: Vec<serde_json::Value> =
-        lines.iter().map(|l| serde_json::json!({"leaders": l["leaders"], "followers": l["followers"], "leader": 0})).collect();
+    let states = leader_states(&lines, 1);
     let Some(py) = python("the_exported_script_runs_clean_in_the_robotarium_simulator_with_the_rust_network") else { return };
     let script = out.join("main.py");
     let q = forward(&py, &script, &dir, &states);
@@ -160,7 +176,7 @@ fn the_exported_script_runs_clean_in_the_robotarium_simulator_with_the_rust_netw
     // one short episode in rps: no Robotarium error, the current simulator's check passes too
     let one = dir.join("one.json");
     std::fs::write(&one, serde_json::to_string(&starts[..1]).unwrap()).unwrap();
-    let ep = clean_episode(&py, &script, &one);
+    let ep = clean_episode(&py, &script, &one, &[]);
     assert!(ep["min_wall_margin"].as_f64().unwrap() > 0.0 && ep["min_centre_distance"].as_f64().unwrap() > 0.11, "{ep}");
     // a bad starts file is one line and exit code 2
     std::fs::write(&one, "[{\"leaders\": []}]").unwrap();
@@ -196,31 +212,14 @@ fn the_exported_script_runs_the_baselines_as_the_swarm_does() {
     }
     let Some(py) = python("the_exported_script_runs_the_baselines_as_the_swarm_does") else { return };
     for (leader, lines) in &rollouts {
-        let states: Vec<serde_json::Value> =
-            lines.iter().map(|l| serde_json::json!({"leaders": l["leaders"], "followers": l["followers"], "leader": 0})).collect();
-        let file = dir.join("states.json");
-        std::fs::write(&file, serde_json::to_string(&states).unwrap()).unwrap();
-        let run = std::process::Command::new(&py)
-            .args([script.to_str().unwrap(), "--forward", file.to_str().unwrap(), "--leader", leader])
-            .output()
-            .unwrap();
-        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-        let theirs: Vec<i64> = json_lines(&String::from_utf8(run.stdout).unwrap()).iter().map(|l| l["heading"].as_i64().unwrap()).collect();
+        let states = leader_states(lines, 1);
+        let theirs: Vec<i64> =
+            forward_lines(&py, &script, &dir, &states, &["--leader", leader]).iter().map(|l| l["heading"].as_i64().unwrap()).collect();
         let ours: Vec<i64> = lines.iter().map(|l| l["actions"][0].as_i64().unwrap()).collect();
         assert_eq!(theirs, ours, "{leader}: the script's headings differ from the swarm's");
         // the baseline changes its heading during the rollout: the comparison is not of a constant
         assert!(ours.iter().any(|&k| k != ours[0]), "{leader}: {ours:?}");
-        let ep = std::process::Command::new(&py)
-            .args([script.to_str().unwrap(), "--starts", out.join("starts.json").to_str().unwrap(), "--leader", leader])
-            .output()
-            .unwrap();
-        assert!(
-            ep.status.success() && String::from_utf8_lossy(&ep.stderr).contains("No errors in your simulation!"),
-            "{leader}: {}",
-            String::from_utf8_lossy(&ep.stderr)
-        );
-        let e = json_lines(&String::from_utf8(ep.stdout).unwrap())[0].clone();
-        assert_eq!(e["errors"], serde_json::json!({"boundary": 0, "collision": 0, "actuator": 0}), "{leader}: {e}");
+        clean_episode(&py, &script, &out.join("starts.json"), &["--leader", leader]);
     }
     // an unknown baseline is one line and exit code 2
     let bad = std::process::Command::new(&py).args([script.to_str().unwrap(), "--leader", "wait"]).output().unwrap();
@@ -273,10 +272,7 @@ fn a_team_exported_runs_each_leader_on_its_own_view_as_the_swarm_does() {
     // the states of a rollout of the team on GRITSbots, each leader's heading from its own view
     let rollout = ok(&["rollout", &sc, "--policy", &policy, "--kinematics", "unicycle", "--horizon", "6"]);
     let lines = json_lines(&String::from_utf8(rollout.stdout).unwrap());
-    let states: Vec<serde_json::Value> = lines
-        .iter()
-        .flat_map(|l| (0..2).map(move |i| serde_json::json!({"leaders": l["leaders"], "followers": l["followers"], "leader": i})))
-        .collect();
+    let states = leader_states(&lines, 2);
     let Some(py) = python("a_team_exported_runs_each_leader_on_its_own_view_as_the_swarm_does") else { return };
     let script = out.join("main.py");
     let q = forward(&py, &script, &dir, &states);
@@ -294,5 +290,5 @@ fn a_team_exported_runs_each_leader_on_its_own_view_as_the_swarm_does() {
         assert_eq!(argmax(qpy), lines[k / 2]["actions"][leader].as_i64().unwrap(), "state {k}");
     }
     assert!(worst <= 1e-9, "numpy differs from the Rust f64 forward by {worst}");
-    clean_episode(&py, &script, &out.join("starts.json"));
+    clean_episode(&py, &script, &out.join("starts.json"), &[]);
 }
