@@ -68,6 +68,9 @@ impl<P: ViewPolicy> ViewPolicy for Blind<P> {
         let alone = LeaderView { leaders: vec![], ..view.clone() };
         self.0.heading_from_view(&alone, rng)
     }
+    fn set_anchor(&mut self, anchor: agents::model::Vec2) {
+        self.0.set_anchor(anchor)
+    }
 }
 
 /// A team network with every leader on its own view; any other network greedy on the whole state.

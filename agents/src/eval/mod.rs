@@ -3,4 +3,4 @@
 
 mod protocol;
 
-pub use protocol::{eval_start, evaluate, evaluate_with, run_episode, wilson, EpisodeOutcome, EvalConfig, EvalReport};
+pub use protocol::{eval_start, eval_world, evaluate, evaluate_with, run_episode, wilson, EpisodeOutcome, EvalConfig, EvalReport};

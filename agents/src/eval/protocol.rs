@@ -69,9 +69,16 @@ pub fn wilson(k: usize, n: usize) -> (f64, f64) {
     ((centre - half).max(0.0), (centre + half).min(1.0))
 }
 
-/// The start state of evaluation episode `episode` of the stream `seed`.
+/// The start state of evaluation episode `episode` of the stream `seed`, in that episode's
+/// world ([`eval_world`]).
 pub fn eval_start(p: &HerdingParams, seed: u64, episode: u64) -> ArenaState {
-    ArenaState::random(p, &mut Rng::derive(Stream::EvalInit, seed, episode, 0))
+    ArenaState::random(&eval_world(p, seed, episode), &mut Rng::derive(Stream::EvalInit, seed, episode, 0))
+}
+
+/// The world of evaluation episode `episode` of the stream `seed`: `p`, with that episode's
+/// anchor when `p` draws one per episode ([`HerdingParams::episode`]).
+pub fn eval_world(p: &HerdingParams, seed: u64, episode: u64) -> std::borrow::Cow<'_, HerdingParams> {
+    p.episode(Stream::EvalInit, seed, episode)
 }
 
 /// Median of a non-empty list.
@@ -144,9 +151,11 @@ pub fn evaluate_with(
     let (mut chi, mut ratio) = (0.0, 0.0);
     let mut firsts = vec![];
     for e in 0..cfg.episodes as u64 {
+        let pe = eval_world(p, cfg.seed, e);
         let start = eval_start(p, cfg.seed, e);
         let mut rng = Rng::derive(Stream::Policy, cfg.seed, e, 0);
-        let o = run_episode(p, policy, world.as_mut(), &start, cfg.horizon, &mut rng);
+        policy.set_anchor(pe.anchor);
+        let o = run_episode(&pe, policy, world.as_mut(), &start, cfg.horizon, &mut rng);
         if o.chi_end == 1.0 {
             successes += 1;
         }
@@ -216,6 +225,7 @@ mod tests {
             fn heading(&mut self, _: &ArenaState, _: usize, _: &mut Rng) -> usize {
                 1 // up-right, into the corner: the wall rule holds it there
             }
+            fn set_anchor(&mut self, _: model::Vec2) {}
         }
         let o = run_episode(&p, &mut Stay, &mut model::PointWorld::new(&p), &start, 50, &mut Rng::new(0));
         assert_eq!(o.first_success, Some(0));
@@ -223,6 +233,42 @@ mod tests {
         assert_eq!(o.j_end, o.j0);
         let r = evaluate(&p, &mut RandomPolicy, &EvalConfig { episodes: 20, horizon: 100, seed: 1 });
         assert!(r.j_ratio > 0.0 && r.chi >= 0.0 && r.chi <= 1.0);
+    }
+
+    #[test]
+    fn an_anchor_per_episode_is_each_episode_with_that_anchor_fixed() {
+        // a policy that reads the anchor (`drive`) follows each episode's: the protocol over a
+        // region equals, episode by episode, the protocol with that episode's anchor fixed
+        use crate::model::{LeaderStartRule, Region};
+        use crate::policy::Drive;
+        let region = Region { min: [0.0, 0.0], max: [3.0, 2.0] };
+        let p = HerdingParams { anchor_region: Some(region), leader_start_rule: LeaderStartRule::Behind, ..Default::default() };
+        let cfg = EvalConfig { episodes: 12, horizon: 150, seed: 4 };
+        let mut outcomes = vec![];
+        evaluate_with(&p, &mut Drive::new(p.clone()), &cfg, &Worlds::points(), |_, o| outcomes.push(*o));
+        let mut anchors = vec![];
+        for (e, o) in outcomes.iter().enumerate() {
+            let a = eval_world(&p, cfg.seed, e as u64).anchor;
+            anchors.push(a);
+            let mut fixed = p.clone();
+            fixed.fix_anchor(a);
+            let start = eval_start(&fixed, cfg.seed, e as u64);
+            assert_eq!(start, eval_start(&p, cfg.seed, e as u64), "episode {e}: the start follows the anchor only");
+            let mut rng = Rng::derive(Stream::Policy, cfg.seed, e as u64, 0);
+            let alone =
+                run_episode(&fixed, &mut Drive::new(fixed.clone()), &mut model::PointWorld::new(&fixed), &start, cfg.horizon, &mut rng);
+            assert_eq!(*o, alone, "episode {e} at {a:?}");
+        }
+        // the episodes did herd to different places, and the policy was not left at the first
+        assert!(anchors.windows(2).all(|w| w[0] != w[1]), "{anchors:?}");
+        let mut stale = vec![];
+        let mut drive = Drive::new(p.with_anchor(anchors[0]));
+        for e in 0..cfg.episodes as u64 {
+            let pe = eval_world(&p, cfg.seed, e);
+            let mut rng = Rng::derive(Stream::Policy, cfg.seed, e, 0);
+            stale.push(run_episode(&pe, &mut drive, &mut model::PointWorld::new(&pe), &eval_start(&p, cfg.seed, e), cfg.horizon, &mut rng));
+        }
+        assert_ne!(stale, outcomes, "a policy herding to the first anchor gives other outcomes");
     }
 
     #[test]

@@ -170,10 +170,20 @@ impl<N: BatchQNet> DoubleQ<N> {
         let stride = replay.stride;
         N::reset(&mut w.now, h.followers);
         N::reset(&mut w.next, h.followers);
+        // a goal-conditioned row ends with its episode's anchor: each row is seen in its world
+        let mut row_world = h.clone();
         for &i in picks {
             let leader = replay.leader[i] as usize;
-            N::push_raw(&mut w.now, &replay.state[i * stride..(i + 1) * stride], leader, h, frame);
-            N::push_raw(&mut w.next, &replay.next_state[i * stride..(i + 1) * stride], leader, h, frame);
+            let (now, next) = (&replay.state[i * stride..(i + 1) * stride], &replay.next_state[i * stride..(i + 1) * stride]);
+            if h.goal_conditioned() {
+                row_world.anchor = [now[stride - 2] as f64, now[stride - 1] as f64];
+                let frame = Frame::of(&row_world);
+                N::push_raw(&mut w.now, now, leader, &row_world, frame);
+                N::push_raw(&mut w.next, next, leader, &row_world, frame);
+            } else {
+                N::push_raw(&mut w.now, now, leader, h, frame);
+                N::push_raw(&mut w.next, next, leader, h, frame);
+            }
         }
         self.net.forward(&w.next, &mut w.act_next);
         self.target.forward(&w.next, &mut w.act_target);
@@ -246,6 +256,27 @@ mod tests {
         q.fit(&h, &t, 0, &mut Rng::new(3));
         let v = q.net.heading_values(&s, 0, &h)[3];
         assert!((v - 0.7).abs() < 0.02, "{v}");
+    }
+
+    #[test]
+    fn a_goal_conditioned_fit_sees_each_row_with_its_own_anchor() {
+        // one state under two anchors with two labels: each row is encoded in its episode's
+        // world (the anchor at the end of the row), so Q learns both; one anchor for every row
+        // would leave it at their mean
+        let region = crate::model::Region { min: [0.0, 0.0], max: [3.0, 2.0] };
+        let h = HerdingParams { anchor_region: Some(region), ..Default::default() };
+        let t = TrainParams { fit_steps: 300, batch: 8, discount: 0.0, ..Default::default() };
+        let s = ArenaState::random(&h, &mut Rng::new(1));
+        let (near, far) = (h.with_anchor([0.2, 0.3]), h.with_anchor([1.2, 0.8]));
+        let (mut a, mut b) = (vec![], vec![]);
+        s.write_q_input(&near, &mut a);
+        s.write_q_input(&far, &mut b);
+        let mut q = DeepQ::new(SetNet::random(8, 16, &mut Rng::new(2)), &h, &t);
+        q.add_episode(0, &[a.clone(), a.clone()], &[3, 3], &[0.7, 0.0], &t);
+        q.add_episode(0, &[b.clone(), b.clone()], &[3, 3], &[-0.4, 0.0], &t);
+        q.fit(&h, &t, 0, &mut Rng::new(3));
+        let (vn, vf) = (q.net.heading_values(&s, 0, &near)[3], q.net.heading_values(&s, 0, &far)[3]);
+        assert!((vn - 0.7).abs() < 0.05 && (vf + 0.4).abs() < 0.05, "{vn} {vf}");
     }
 
     #[test]

@@ -28,6 +28,7 @@ use crate::nets::{q_view, QFunction};
 /// stragglers along the walls). The coin has a stream of its own, so without it the starts are
 /// those of the paper's protocol.
 pub fn train_start(h: &HerdingParams, t: &TrainParams, seed: u64, episode: u64) -> ArenaState {
+    let h = &*h.episode(Stream::TrainInit, seed, episode);
     let mut rng = Rng::derive(Stream::TrainInit, seed, episode, 0);
     if t.wide_start_prob > 0.0 && Rng::derive(Stream::TrainInit, seed, episode, 1).chance(t.wide_start_prob) {
         let m = h.robot_radius.min(0.25 * h.width.min(h.height));
@@ -57,7 +58,7 @@ pub fn training_heading(
 /// The Q input of `s` under the training options (followers sorted or not).
 pub fn q_input(s: &ArenaState, sort: bool, p: &HerdingParams) -> Vec<f64> {
     let mut v = vec![];
-    q_view(s, sort, p.anchor).write_input(&mut v);
+    q_view(s, sort, p.anchor).write_q_input(p, &mut v);
     v
 }
 
@@ -84,18 +85,21 @@ pub fn continue_in_process(mut learner: Learner, episodes: u64, seed: u64, arena
         let first = learner.episodes_fitted();
         let net = learner.net();
         for episode in first..(first + arenas).min(episodes) {
-            world.reset(&train_start(&h, &t, seed, episode));
+            // the episode's world: its own anchor when the scenario draws one per episode
+            let h = h.episode(Stream::TrainInit, seed, episode);
+            let h = &*h;
+            world.reset(&train_start(h, &t, seed, episode));
             let mut s = world.state();
             let mut explorers: Vec<Explorer> = (0..h.leaders).map(|i| Explorer::new(&t, seed, episode, i)).collect();
             transitions.clear();
             for tick in 0..h.horizon {
                 for (i, hd) in headings.iter_mut().enumerate() {
-                    *hd = training_heading(&mut explorers[i], &net, &s, i, &h, t.sort_followers, &mut buf);
+                    *hd = training_heading(&mut explorers[i], &net, &s, i, h, t.sort_followers, &mut buf);
                 }
-                world.step_headings(&headings, &h);
+                world.step_headings(&headings, h);
                 world.write_state(&mut next);
-                let reward = reward(&s, &next, &h, &t);
-                let input = q_input(&s, t.sort_followers, &h);
+                let reward = reward(&s, &next, h, &t);
+                let input = q_input(&s, t.sort_followers, h);
                 for (leader, &action) in headings.iter().enumerate() {
                     transitions.push(Transition { episode, leader, tick, action, input: input.clone(), reward });
                 }

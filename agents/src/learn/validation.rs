@@ -28,9 +28,10 @@ impl Validation {
     }
 }
 
-/// The start of validation episode `episode` of the training run seeded `seed`.
+/// The start of validation episode `episode` of the training run seeded `seed`, in that
+/// episode's world ([`HerdingParams::episode`]).
 pub fn validation_start(h: &HerdingParams, seed: u64, episode: u64) -> ArenaState {
-    ArenaState::random(h, &mut Rng::derive(Stream::Validation, seed, episode, 0))
+    ArenaState::random(&h.episode(Stream::Validation, seed, episode), &mut Rng::derive(Stream::Validation, seed, episode, 0))
 }
 
 /// Runs `net` greedily, every leader on its own view of the state (one batched forward pass per
@@ -38,6 +39,8 @@ pub fn validation_start(h: &HerdingParams, seed: u64, episode: u64) -> ArenaStat
 /// each in a world of `worlds`: the network is chosen in the world it trains in.
 pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed: u64, episodes_fitted: u64, worlds: &Worlds) -> Validation {
     let n = t.validation_episodes;
+    // each episode's world: its own anchor when the scenario draws one per episode
+    let worlds_of: Vec<HerdingParams> = (0..n as u64).map(|e| h.episode(Stream::Validation, seed, e).into_owned()).collect();
     let mut arenas: Vec<Box<dyn World>> = (0..n as u64)
         .map(|e| {
             let mut w = worlds.make(h);
@@ -46,19 +49,21 @@ pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed:
         })
         .collect();
     let mut states: Vec<ArenaState> = arenas.iter().map(|w| w.state()).collect();
-    let j0: Vec<f64> = states.iter().map(|s| model::mean_cost(&s.followers, h.anchor)).collect();
-    let frame = Frame::of(h);
+    let j0: Vec<f64> = states.iter().zip(&worlds_of).map(|(s, p)| model::mean_cost(&s.followers, p.anchor)).collect();
+    let frames: Vec<Frame> = worlds_of.iter().map(Frame::of).collect();
     let mut views = N::Views::default();
     let mut act = N::Activations::default();
     let mut headings = vec![0; h.leaders];
     let ticks = t.validation_horizon.max(h.horizon);
-    let all_in = |states: &[ArenaState]| states.iter().filter(|s| model::herded_fraction(&s.followers, h) == 1.0).count() as f64 / n as f64;
+    let all_in = |states: &[ArenaState]| {
+        states.iter().zip(&worlds_of).filter(|(s, p)| model::herded_fraction(&s.followers, p) == 1.0).count() as f64 / n as f64
+    };
     let (mut success, mut success_long, mut j_ratio) = (0.0, 0.0, 0.0);
     for tick in 1..=ticks {
         N::reset(&mut views, h.followers);
-        for s in &states {
+        for ((s, p), &frame) in states.iter().zip(&worlds_of).zip(&frames) {
             for leader in 0..h.leaders {
-                N::push(&mut views, s, leader, h, frame);
+                N::push(&mut views, s, leader, p, frame);
             }
         }
         net.forward(&views, &mut act);
@@ -67,7 +72,7 @@ pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed:
             for (leader, k) in headings.iter_mut().enumerate() {
                 let row = &q[(e * h.leaders + leader) * HEADINGS..][..HEADINGS];
                 let best = (0..HEADINGS).fold(0, |b, c| if row[c] > row[b] { c } else { b });
-                *k = frame.heading(best);
+                *k = frames[e].heading(best);
             }
             w.step_headings(&headings, h);
             w.write_state(s);
@@ -77,7 +82,8 @@ pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed:
         }
         if tick == t.validation_horizon {
             success_long = all_in(&states);
-            j_ratio = states.iter().zip(&j0).map(|(s, j)| model::mean_cost(&s.followers, h.anchor) / j).sum::<f64>() / n as f64;
+            j_ratio = states.iter().zip(&j0).zip(&worlds_of).map(|((s, j), p)| model::mean_cost(&s.followers, p.anchor) / j).sum::<f64>()
+                / n as f64;
         }
     }
     Validation { episodes: episodes_fitted, success, success_long, j_ratio }

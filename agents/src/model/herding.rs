@@ -39,11 +39,20 @@ impl ArenaState {
         Self { leaders, followers }
     }
 
-    /// The Q-network input [f1x, f1y, ..., fFx, fFy, l1x, l1y, ...] into `out`.
+    /// The raw state [f1x, f1y, ..., fFx, fFy, l1x, l1y, ...] into `out`.
     pub fn write_input(&self, out: &mut Vec<f64>) {
         out.clear();
         for f in self.followers.iter().chain(self.leaders.iter()) {
             out.extend_from_slice(f);
+        }
+    }
+
+    /// The Q-network input of this state in the world `p` ([`HerdingParams::input_len`]
+    /// numbers): the raw state, then the anchor when every episode draws its own.
+    pub fn write_q_input(&self, p: &HerdingParams, out: &mut Vec<f64>) {
+        self.write_input(out);
+        if p.goal_conditioned() {
+            out.extend_from_slice(&p.anchor);
         }
     }
 }

@@ -13,7 +13,7 @@ mod world;
 
 pub use frame::Frame;
 pub use herding::*;
-pub use params::{HerdingParams, InvalidParam, RadiusRule, Region};
+pub use params::{HerdingParams, InvalidParam, LeaderStartRule, RadiusRule, Region};
 pub use rng::{splitmix64, Rng, Stream};
 pub use train_params::{NetworkKind, OptimiserKind, TargetKind, TrainParams};
 pub use view::{leader_view, within_delta, LeaderView};

@@ -12,7 +12,10 @@
 //! p.validate().unwrap();
 //! ```
 
+use super::herding::Vec2;
+use super::rng::{Rng, Stream};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::fmt;
 
 /// An axis-aligned rectangle `[min.x, max.x] x [min.y, max.y]` in metres.
@@ -47,6 +50,21 @@ pub enum RadiusRule {
     Density,
 }
 
+/// Where a leader starts relative to the anchor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LeaderStartRule {
+    /// In `leader_start`, wherever the anchor is.
+    #[default]
+    Fixed,
+    /// In a rectangle of `leader_start`'s size on the far side of the arena from the anchor:
+    /// centred where the ray from the anchor through the arena's centre leaves the arena
+    /// (towards the upper-right corner for an anchor at the centre), moved inside the arena.
+    /// The paper's corner task and the scenarios of `scenarios/anchors/` are this rule's
+    /// starts for their anchors.
+    Behind,
+}
+
 /// The herding world and task: arena, agents, dynamics, reward and episode length.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -55,8 +73,12 @@ pub struct HerdingParams {
     pub width: f64,
     /// Arena height H in metres (y runs over [0, H]).
     pub height: f64,
-    /// The anchor point f* the followers are driven to.
+    /// The anchor point f* the followers are driven to (each episode's, when
+    /// `anchor_region` is set: see [`HerdingParams::episode`]).
     pub anchor: [f64; 2],
+    /// When set, every episode draws its own anchor uniformly in this rectangle, and the
+    /// Q-networks are given the anchor as an input (a goal-conditioned Q).
+    pub anchor_region: Option<Region>,
     /// Length of one tick in seconds.
     pub dt: f64,
     /// Number of followers F.
@@ -67,6 +89,8 @@ pub struct HerdingParams {
     pub follower_start: Region,
     /// Where leaders start, uniformly.
     pub leader_start: Region,
+    /// Where a leader starts relative to the anchor ([`LeaderStartRule`]).
+    pub leader_start_rule: LeaderStartRule,
     /// Visibility radius delta of the delta-disk graph, metres.
     pub delta: f64,
     /// Leader speed u_l, m/s.
@@ -92,11 +116,13 @@ impl Default for HerdingParams {
             width: 3.0,
             height: 2.0,
             anchor: [0.0, 0.0],
+            anchor_region: None,
             dt: 1.0,
             followers: 5,
             leaders: 1,
             follower_start: Region { min: [1.0, 0.5], max: [2.0, 1.5] },
             leader_start: Region { min: [2.5, 1.5], max: [3.0, 2.0] },
+            leader_start_rule: LeaderStartRule::Fixed,
             delta: 1.5,
             leader_speed: 0.1,
             follower_speed_factor: 0.5,
@@ -155,9 +181,83 @@ impl HerdingParams {
         }
     }
 
-    /// Length of the Q-network input: 2F + 2L.
+    /// Length of the Q-network input: 2F + 2L, and the anchor's two numbers when every
+    /// episode draws its own ([`HerdingParams::goal_conditioned`]).
     pub fn input_len(&self) -> usize {
-        2 * (self.followers + self.leaders)
+        2 * (self.followers + self.leaders) + if self.goal_conditioned() { 2 } else { 0 }
+    }
+
+    /// True when every episode draws its own anchor, which the Q input then carries.
+    pub fn goal_conditioned(&self) -> bool {
+        self.anchor_region.is_some()
+    }
+
+    /// The world of episode `episode` of the start stream `starts` under the run seed `seed`:
+    /// its anchor drawn in `anchor_region` (when set; from a stream of its own, so that the
+    /// starts of a fixed anchor are the paper's), and its leader start by
+    /// `leader_start_rule`. Borrowed when neither changes anything.
+    pub fn episode(&self, starts: Stream, seed: u64, episode: u64) -> Cow<'_, HerdingParams> {
+        if self.anchor_region.is_none() && self.leader_start_rule == LeaderStartRule::Fixed {
+            return Cow::Borrowed(self);
+        }
+        let mut p = self.clone();
+        if let Some(r) = self.anchor_region {
+            let mut rng = Rng::derive(Stream::Anchor, seed, episode, starts as u64);
+            p.anchor = [rng.range(r.min[0], r.max[0]), rng.range(r.min[1], r.max[1])];
+        }
+        p.leader_start = p.leader_start_for(p.anchor);
+        Cow::Owned(p)
+    }
+
+    /// Puts the anchor of every episode at `a` (a goal-conditioned world stays one, its region
+    /// shrunk to the point, so that its networks still fit it).
+    pub fn fix_anchor(&mut self, a: Vec2) {
+        self.anchor = a;
+        if self.anchor_region.is_some() {
+            self.anchor_region = Some(Region { min: a, max: a });
+        }
+    }
+
+    /// True when every episode's anchor is `anchor`.
+    pub fn anchor_is_fixed(&self) -> bool {
+        self.anchor_region.is_none_or(|r| r.min == self.anchor && r.max == self.anchor)
+    }
+
+    /// The same world with the anchor at `anchor` (and the leader start its rule gives).
+    pub fn with_anchor(&self, anchor: Vec2) -> HerdingParams {
+        let mut p = self.clone();
+        p.anchor = anchor;
+        p.leader_start = p.leader_start_for(anchor);
+        p
+    }
+
+    /// The leader start region for an anchor at `a` under `leader_start_rule`.
+    pub fn leader_start_for(&self, a: Vec2) -> Region {
+        if self.leader_start_rule == LeaderStartRule::Fixed {
+            return self.leader_start;
+        }
+        let (w, h) = (self.width, self.height);
+        let c = [0.5 * w, 0.5 * h];
+        let mut d = [c[0] - a[0], c[1] - a[1]];
+        if d[0].abs() < 1e-9 && d[1].abs() < 1e-9 {
+            d = [c[0], c[1]];
+        }
+        // the largest s with c + s d inside the arena
+        let reach = |dk: f64, ck: f64, size: f64| {
+            if dk > 0.0 {
+                (size - ck) / dk
+            } else if dk < 0.0 {
+                -ck / dk
+            } else {
+                f64::INFINITY
+            }
+        };
+        let s = reach(d[0], c[0], w).min(reach(d[1], c[1], h));
+        let exit = [c[0] + s * d[0], c[1] + s * d[1]];
+        let half =
+            [0.5 * (self.leader_start.max[0] - self.leader_start.min[0]), 0.5 * (self.leader_start.max[1] - self.leader_start.min[1])];
+        let centre = [exit[0].clamp(half[0], w - half[0]), exit[1].clamp(half[1], h - half[1])];
+        Region { min: [centre[0] - half[0], centre[1] - half[1]], max: [centre[0] + half[0], centre[1] + half[1]] }
     }
 
     /// Checks every field; the error names the first bad one.
@@ -188,6 +288,12 @@ impl HerdingParams {
         if !(self.anchor.iter().all(|v| v.is_finite()) && arena.contains(self.anchor)) {
             return Err(bad("anchor", self.anchor, "must lie inside the arena [0, width] x [0, height]"));
         }
+        if let Some(r) = &self.anchor_region {
+            let finite = r.min.iter().chain(r.max.iter()).all(|v| v.is_finite());
+            if !finite || r.min[0] > r.max[0] || r.min[1] > r.max[1] || !(arena.contains(r.min) && arena.contains(r.max)) {
+                return Err(bad("anchor_region", r, "min must be <= max, all finite, inside the arena [0, width] x [0, height]"));
+            }
+        }
         for (name, r) in [("follower_start", &self.follower_start), ("leader_start", &self.leader_start)] {
             let finite = r.min.iter().chain(r.max.iter()).all(|v| v.is_finite());
             if !finite || r.min[0] > r.max[0] || r.min[1] > r.max[1] {
@@ -198,5 +304,77 @@ impl HerdingParams {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ArenaState;
+
+    #[test]
+    fn the_behind_rule_gives_the_starts_of_the_anchor_scenarios() {
+        // scenarios/anchors/: each anchor with the leader start its file writes out
+        let p = HerdingParams { leader_start_rule: LeaderStartRule::Behind, ..Default::default() };
+        let cases = [
+            ([0.0, 0.0], [2.5, 1.5], [3.0, 2.0]),
+            ([3.0, 0.0], [0.0, 1.5], [0.5, 2.0]),
+            ([0.0, 2.0], [2.5, 0.0], [3.0, 0.5]),
+            ([3.0, 2.0], [0.0, 0.0], [0.5, 0.5]),
+            ([1.5, 0.0], [1.25, 1.5], [1.75, 2.0]),
+            ([1.5, 2.0], [1.25, 0.0], [1.75, 0.5]),
+            ([0.0, 1.0], [2.5, 0.75], [3.0, 1.25]),
+            ([3.0, 1.0], [0.0, 0.75], [0.5, 1.25]),
+            ([1.5, 1.0], [2.5, 1.5], [3.0, 2.0]),
+        ];
+        for (a, min, max) in cases {
+            let r = p.leader_start_for(a);
+            for (got, want) in r.min.iter().chain(&r.max).zip(min.iter().chain(&max)) {
+                assert!((got - want).abs() < 1e-12, "anchor {a:?}: {r:?}");
+            }
+        }
+        // an anchor off the lines: the ray from (0.6, 1.2) through the centre leaves the arena
+        // at (3, 2/3), the start is centred there
+        let r = p.leader_start_for([0.6, 1.2]);
+        assert!((r.max[0] - 3.0).abs() < 1e-12 && (r.min[1] + r.max[1] - 4.0 / 3.0).abs() < 1e-12, "{r:?}");
+        // the fixed rule keeps the scenario's start
+        assert_eq!(HerdingParams::default().leader_start_for([3.0, 2.0]), HerdingParams::default().leader_start);
+    }
+
+    #[test]
+    fn episodes_draw_their_own_anchors_only_when_asked() {
+        let fixed = HerdingParams::default();
+        assert!(matches!(fixed.episode(Stream::EvalInit, 0, 3), Cow::Borrowed(_)));
+        assert_eq!(fixed.input_len(), 12);
+        let region = Region { min: [0.5, 0.25], max: [2.0, 1.75] };
+        let p = HerdingParams { anchor_region: Some(region), leader_start_rule: LeaderStartRule::Behind, ..Default::default() };
+        assert!(p.goal_conditioned() && !p.anchor_is_fixed());
+        assert_eq!(p.input_len(), 14);
+        let anchors: Vec<Vec2> = (0..200).map(|e| p.episode(Stream::EvalInit, 0, e).anchor).collect();
+        assert!(anchors.iter().all(|&a| region.contains(a)));
+        let spread =
+            |k: usize| anchors.iter().map(|a| a[k]).fold(f64::MIN, f64::max) - anchors.iter().map(|a| a[k]).fold(f64::MAX, f64::min);
+        assert!(spread(0) > 1.3 && spread(1) > 1.3, "{anchors:?}");
+        // the same key the same anchor; another start stream or seed another one
+        assert_eq!(p.episode(Stream::EvalInit, 0, 7).anchor, anchors[7]);
+        assert_ne!(p.episode(Stream::TrainInit, 0, 7).anchor, anchors[7]);
+        assert_ne!(p.episode(Stream::EvalInit, 1, 7).anchor, anchors[7]);
+        // each episode's leader starts behind the flock from its anchor
+        let e = p.episode(Stream::EvalInit, 0, 7);
+        assert_eq!(e.leader_start, p.leader_start_for(anchors[7]));
+        // the Q input ends with the episode's anchor
+        let s = ArenaState::random(&e, &mut Rng::new(1));
+        let mut v = vec![];
+        s.write_q_input(&e, &mut v);
+        assert_eq!(v.len(), 14);
+        assert_eq!(v[12..], anchors[7]);
+        // --anchor: every episode at the point, still goal-conditioned
+        let mut q = p.clone();
+        q.fix_anchor([2.5, 0.5]);
+        assert!(q.anchor_is_fixed() && q.goal_conditioned());
+        assert!((0..20).all(|e| q.episode(Stream::EvalInit, 0, e).anchor == [2.5, 0.5]));
+        // a region outside the arena is refused by name
+        let bad = HerdingParams { anchor_region: Some(Region { min: [0.0, 0.0], max: [3.5, 1.0] }), ..Default::default() };
+        assert_eq!(bad.validate().unwrap_err().field, "anchor_region");
     }
 }

@@ -38,6 +38,9 @@ pub enum Stream {
     Policy = 6,
     /// Starts of the learner's validation episodes (disjoint from training and evaluation).
     Validation = 7,
+    /// Each episode's anchor when the scenario draws one per episode (the start stream's
+    /// number as the key's last part).
+    Anchor = 8,
 }
 
 /// xoshiro256** (Blackman & Vigna).

@@ -102,7 +102,7 @@ impl QNet {
     ///
     /// The hidden pre-activation of everybody but the moving leader is computed once.
     pub fn heading_values(&self, s: &ArenaState, leader: usize, p: &HerdingParams, input: &mut Vec<f64>) -> [f64; HEADINGS] {
-        s.write_input(input);
+        s.write_q_input(p, input);
         let lx = 2 * (s.followers.len() + leader);
         let hidden = self.hidden();
         let w1 = self.w1.as_slice();

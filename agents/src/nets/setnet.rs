@@ -338,6 +338,45 @@ mod tests {
     }
 
     #[test]
+    fn mirrored_worlds_give_mirrored_values_wherever_the_anchor_is() {
+        // a goal-conditioned world: an anchor anywhere, mirrored with the robots (through the
+        // vertical and horizontal centre lines), gives the mirrored headings the same values
+        let region = crate::model::Region { min: [0.0, 0.0], max: [3.0, 2.0] };
+        let p = HerdingParams { anchor_region: Some(region), ..Default::default() };
+        let mut rng = Rng::new(12);
+        let net = SetNet::random(8, 16, &mut rng);
+        let mirrors: [(fn(Vec2) -> Vec2, fn(usize) -> usize); 3] = [
+            (|v| [3.0 - v[0], v[1]], |k| (HEADINGS + 4 - k) % HEADINGS),
+            (|v| [v[0], 2.0 - v[1]], |k| (HEADINGS - k) % HEADINGS),
+            (|v| [3.0 - v[0], 2.0 - v[1]], |k| (k + 4) % HEADINGS),
+        ];
+        for case in 0..40 {
+            // off the centre lines, where the frame's choice of quarter is a tie
+            let a = [
+                rng.range(0.0, 1.45) + if case % 2 == 0 { 0.0 } else { 1.55 },
+                rng.range(0.0, 0.95) + if case % 4 < 2 { 0.0 } else { 1.05 },
+            ];
+            let here = p.with_anchor(a);
+            let s = random_state(&here, &mut rng);
+            for (m, h) in mirrors {
+                let there = p.with_anchor(m(a));
+                let t = ArenaState {
+                    leaders: s.leaders.iter().map(|&v| m(v)).collect(),
+                    followers: s.followers.iter().map(|&v| m(v)).collect(),
+                };
+                let (x, y) = (net.heading_values(&s, 0, &here), net.heading_values(&t, 0, &there));
+                for k in 0..HEADINGS {
+                    assert!((x[k] - y[h(k)]).abs() < 1e-5, "anchor {a:?}: {x:?} {y:?}");
+                }
+            }
+            // and the network does see the anchor: moving it changes the values
+            let moved = p.with_anchor([a[0] + 0.3_f64.copysign(1.5 - a[0]), a[1]]);
+            let (x, y) = (net.heading_values(&s, 0, &here), net.heading_values(&s, 0, &moved));
+            assert!((0..HEADINGS).any(|k| (x[k] - y[k]).abs() > 1e-4), "{x:?} {y:?}");
+        }
+    }
+
+    #[test]
     fn the_batched_forward_matches_the_single_one() {
         let p = HerdingParams::default();
         let mut rng = Rng::new(5);

@@ -102,6 +102,8 @@ impl TeamViews {
     pub fn push_raw(&mut self, raw: &[f32], followers: usize, leader: usize, p: &HerdingParams, frame: Frame) {
         let point = |c: &[f32]| [c[0] as f64, c[1] as f64];
         let (f, l) = raw.split_at(2 * followers);
+        // a goal-conditioned input ends with the anchor, which is no leader
+        let l = &l[..2 * p.leaders];
         let s = ArenaState { followers: f.chunks_exact(2).map(point).collect(), leaders: l.chunks_exact(2).map(point).collect() };
         self.push(&s, leader, p, frame);
     }

@@ -29,6 +29,9 @@ impl Policy for OneStep {
     fn name(&self) -> String {
         "one-step".into()
     }
+    fn set_anchor(&mut self, anchor: Vec2) {
+        self.p.anchor = anchor;
+    }
     fn heading(&mut self, s: &ArenaState, leader: usize, _rng: &mut Rng) -> usize {
         let p = &self.p;
         let mut f1 = vec![];
@@ -81,6 +84,9 @@ pub fn heading_towards(d: Vec2) -> usize {
 impl Policy for Drive {
     fn name(&self) -> String {
         "drive".into()
+    }
+    fn set_anchor(&mut self, anchor: Vec2) {
+        self.p.anchor = anchor;
     }
     fn heading(&mut self, s: &ArenaState, leader: usize, _rng: &mut Rng) -> usize {
         let n = s.followers.len() as f64;
@@ -152,6 +158,9 @@ impl Policy for Planner {
     fn name(&self) -> String {
         format!("plan(depth={},hold={})", self.depth, self.hold)
     }
+    fn set_anchor(&mut self, anchor: Vec2) {
+        self.p.anchor = anchor;
+    }
     fn heading(&mut self, s: &ArenaState, leader: usize, _rng: &mut Rng) -> usize {
         let p = &self.p;
         let mut j = [0.0; HEADINGS];
@@ -212,6 +221,10 @@ impl Split {
 impl Policy for Split {
     fn name(&self) -> String {
         "split".into()
+    }
+    fn set_anchor(&mut self, anchor: Vec2) {
+        self.p.anchor = anchor;
+        self.drive.set_anchor(anchor);
     }
     fn heading(&mut self, s: &ArenaState, leader: usize, rng: &mut Rng) -> usize {
         let group = self.group(s, leader);

@@ -2,7 +2,7 @@
 //! gives the state.
 
 use super::rule::Policy;
-use crate::model::{argmax, ArenaState, HerdingParams, Rng, HEADINGS};
+use crate::model::{argmax, ArenaState, HerdingParams, Rng, Vec2, HEADINGS};
 use crate::nets::{q_view, QModel};
 
 /// Greedy on a Q-network (eq. 5).
@@ -46,6 +46,9 @@ impl Policy for Greedy {
     fn heading(&mut self, s: &ArenaState, leader: usize, _rng: &mut Rng) -> usize {
         self.last = self.values(s, leader);
         argmax(&self.last)
+    }
+    fn set_anchor(&mut self, anchor: Vec2) {
+        self.p.anchor = anchor;
     }
     fn last_values(&self) -> Option<[f64; HEADINGS]> {
         Some(self.last)

@@ -11,7 +11,7 @@
 //! assert_eq!(k, 5); // down-left, towards the point behind the flock
 //! ```
 
-use crate::model::{ArenaState, Rng, HEADINGS};
+use crate::model::{ArenaState, Rng, Vec2, HEADINGS};
 
 /// A leader's decision rule: which heading leader `leader` takes in state `s`.
 pub trait Policy {
@@ -19,6 +19,9 @@ pub trait Policy {
     fn name(&self) -> String;
     /// The heading index in 0..8; `rng` is the only randomness it may use.
     fn heading(&mut self, s: &ArenaState, leader: usize, rng: &mut Rng) -> usize;
+    /// Moves the anchor the policy herds to (each episode's, when the scenario draws one per
+    /// episode). Every policy that reads the anchor must follow it: no default.
+    fn set_anchor(&mut self, anchor: Vec2);
     /// The values the policy gave each heading at its last decision, if it scores headings.
     fn last_values(&self) -> Option<[f64; HEADINGS]> {
         None
@@ -32,6 +35,9 @@ impl<P: Policy + ?Sized> Policy for Box<P> {
     }
     fn heading(&mut self, s: &ArenaState, leader: usize, rng: &mut Rng) -> usize {
         (**self).heading(s, leader, rng)
+    }
+    fn set_anchor(&mut self, anchor: Vec2) {
+        (**self).set_anchor(anchor)
     }
     fn last_values(&self) -> Option<[f64; HEADINGS]> {
         (**self).last_values()
@@ -49,4 +55,5 @@ impl Policy for RandomPolicy {
     fn heading(&mut self, _s: &ArenaState, _leader: usize, rng: &mut Rng) -> usize {
         rng.below(HEADINGS)
     }
+    fn set_anchor(&mut self, _anchor: Vec2) {}
 }

@@ -5,7 +5,7 @@
 
 use super::baselines::heading_towards;
 use super::rule::Policy;
-use crate::model::{argmax, leader_view, ArenaState, HerdingParams, LeaderView, Rng, HEADINGS};
+use crate::model::{argmax, leader_view, ArenaState, HerdingParams, LeaderView, Rng, Vec2, HEADINGS};
 use crate::nets::TeamNet;
 
 /// A leader's decision rule that sees only its own view.
@@ -14,6 +14,8 @@ pub trait ViewPolicy {
     fn name(&self) -> String;
     /// The heading index in 0..8 of the leader whose view is `view`.
     fn heading_from_view(&mut self, view: &LeaderView, rng: &mut Rng) -> usize;
+    /// Moves the anchor the policy herds to ([`Policy::set_anchor`]).
+    fn set_anchor(&mut self, anchor: Vec2);
     /// The values the policy gave each heading at its last decision, if it scores headings.
     fn last_values(&self) -> Option<[f64; HEADINGS]> {
         None
@@ -44,6 +46,10 @@ impl<P: ViewPolicy> Policy for Decentralised<P> {
         let view = leader_view(s, leader, &self.p);
         self.policy.heading_from_view(&view, rng)
     }
+    fn set_anchor(&mut self, anchor: Vec2) {
+        self.p.anchor = anchor;
+        self.policy.set_anchor(anchor);
+    }
     fn last_values(&self) -> Option<[f64; HEADINGS]> {
         self.policy.last_values()
     }
@@ -71,6 +77,9 @@ impl ViewPolicy for TeamGreedy {
     fn heading_from_view(&mut self, view: &LeaderView, _rng: &mut Rng) -> usize {
         self.last = self.net.view_values(view, &self.p);
         argmax(&self.last)
+    }
+    fn set_anchor(&mut self, anchor: Vec2) {
+        self.p.anchor = anchor;
     }
     fn last_values(&self) -> Option<[f64; HEADINGS]> {
         Some(self.last)
@@ -104,6 +113,10 @@ impl<P: Policy> ViewPolicy for InView<P> {
             return heading_towards([c[0] - view.me[0], c[1] - view.me[1]]);
         }
         self.policy.heading(&view.to_state(), 0, rng)
+    }
+    fn set_anchor(&mut self, anchor: Vec2) {
+        self.p.anchor = anchor;
+        self.policy.set_anchor(anchor);
     }
     fn last_values(&self) -> Option<[f64; HEADINGS]> {
         self.policy.last_values()

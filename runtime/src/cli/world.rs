@@ -24,7 +24,8 @@ pub struct WorldArgs {
     #[arg(long, value_parser = ["on", "off"])]
     pub collisions: Option<String>,
     /// The anchor the followers are driven to, `X,Y` in metres inside the arena, for every
-    /// episode; the start regions stay the scenario's (default: the scenario's herding.anchor).
+    /// episode (also in a scenario that draws one per episode); the leaders start by the
+    /// scenario's herding.leader_start_rule (default: the scenario's anchor or anchor region).
     #[arg(long, value_name = "X,Y")]
     pub anchor: Option<flags::Point>,
     /// The success radius r, metres (default: the scenario's herding.success_radius).
@@ -44,7 +45,7 @@ impl WorldArgs {
             s.run.kinematics = if k == "unicycle" { Kinematics::Unicycle } else { Kinematics::Holonomic }
         });
         b.set("collisions", "run.collisions", self.collisions.as_deref(), |s, c| s.run.collisions = c == "on");
-        b.set("anchor", "herding.anchor", self.anchor, |s, a| s.herding.anchor = a.0);
+        b.set("anchor", "herding.anchor", self.anchor, |s, a| s.herding.fix_anchor(a.0));
         b.set("radius", "herding.success_radius", self.radius, |s, r| s.herding.success_radius = r);
         b.set("radius-rule", "herding.success_radius_rule", self.radius_rule.as_deref(), |s, r| {
             s.herding.success_radius_rule = if r == "density" { RadiusRule::Density } else { RadiusRule::Fixed }

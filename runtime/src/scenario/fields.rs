@@ -270,6 +270,7 @@ const ONE: Range = Range::AtLeast(1.0);
 const POSITIVE: Range = Range::Above(0.0);
 const NON_NEGATIVE: Range = Range::AtLeast(0.0);
 const RESTART: &[&str] = &["never", "on-failure", "always"];
+const LEADER_START_RULES: &[&str] = &["fixed", "behind"];
 const INSIDE: &str = "inside the arena [0, width] x [0, height]";
 const START: &str = "min <= max, inside the arena [0, width] x [0, height]";
 const SILENCE: Range = Range::ZeroOrAtLeast(400.0);
@@ -285,12 +286,15 @@ pub static FIELDS: &[Field] = &[
     f("herding.width", Float, "m", POSITIVE, "Arena width W (x runs over [0, W])."),
     f("herding.height", Float, "m", POSITIVE, "Arena height H (y runs over [0, H])."),
     f("herding.anchor", Point, "m", Any, "The anchor point f* the followers are driven to.").note(INSIDE),
+    f("herding.anchor_region", Region, "m", Any, "When set, every episode draws its own anchor uniformly in this rectangle and the networks are given it (a goal-conditioned Q); unset: `anchor` for every episode.")
+        .note(START),
     f("herding.dt", Float, "s", POSITIVE, "Length of one tick."),
     f("herding.followers", Int, "", ONE, "Number of followers F, each its own process.")
         .note("leaders + followers at most 1024; training: 2 (followers + leaders) at most 64"),
     f("herding.leaders", Int, "", ONE, "Number of leaders L, each its own process."),
     f("herding.follower_start", Region, "m", Any, "Where followers start, uniformly.").note(START),
     f("herding.leader_start", Region, "m", Any, "Where leaders start, uniformly.").note(START),
+    f("herding.leader_start_rule", Choice(LEADER_START_RULES), "", Any, "`fixed`: in `leader_start`; `behind`: a rectangle of `leader_start`'s size on the far side of the arena from each episode's anchor."),
     f("herding.delta", Float, "m", POSITIVE, "Visibility radius delta of the delta-disk graph."),
     f("herding.leader_speed", Float, "m/s", POSITIVE, "Leader speed u_l."),
     f("herding.follower_speed_factor", Float, "x leader_speed", POSITIVE, "Follower speed cap as a fraction of u_l."),
@@ -455,6 +459,10 @@ mod tests {
                 ..HostsParams::default()
             }),
             train: agents::model::TrainParams { init: Some("models/default-seed0.json".into()), ..Default::default() },
+            herding: agents::model::HerdingParams {
+                anchor_region: Some(agents::model::Region { min: [0.3, 0.3], max: [2.7, 1.7] }),
+                ..Default::default()
+            },
             ..Scenario::default()
         }
     }
