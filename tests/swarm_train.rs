@@ -21,6 +21,12 @@ fn short_rapier() -> String {
         .replace("fit_steps = 10", "fit_steps = 10\nvalidate_every = 12\nvalidation_episodes = 8")
 }
 
+/// `text` (a scenario with `[herding]`) with an anchor drawn per episode over the whole arena
+/// and the leader starting behind the flock from it.
+fn anywhere(text: &str) -> String {
+    text.replace("[herding]\n", "[herding]\nanchor_region = { min = [0.0, 0.0], max = [3.0, 2.0] }\nleader_start_rule = \"behind\"\n")
+}
+
 /// [`SHORT`] with the paper's protocol instead of the learner's.
 fn short_paper() -> String {
     let paper = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/paper.toml")).unwrap();
@@ -35,7 +41,15 @@ fn training_through_processes_equals_in_process_bit_for_bit() {
     let paper = scenario_named(&dir, "paper.toml", &short_paper());
     let sc = scenario(&dir, SHORT);
     let rapier = scenario_named(&dir, "rapier.toml", &short_rapier());
-    for (sc, arenas) in [(&sc, "1"), (&sc, "3"), (&paper, "1"), (&paper, "3"), (&rapier, "3")] {
+    // an anchor per episode: the set network, and the paper's, whose input then ends with it
+    // (the learner's validated there too)
+    let goal = scenario_named(
+        &dir,
+        "anywhere.toml",
+        &anywhere(SHORT).replace("fit_steps = 10", "fit_steps = 10\nvalidate_every = 12\nvalidation_episodes = 8"),
+    );
+    let goal_paper = scenario_named(&dir, "anywhere-paper.toml", &anywhere(&short_paper()));
+    for (sc, arenas) in [(&sc, "1"), (&sc, "3"), (&paper, "1"), (&paper, "3"), (&rapier, "3"), (&goal, "3"), (&goal_paper, "3")] {
         let name = sc.file_stem().unwrap().to_string_lossy().to_string();
         let run = dir.join(format!("run-{name}-b{arenas}"));
         let out = ok(&["train", sc.to_str().unwrap(), "--arenas", arenas, "--out", run.to_str().unwrap(), "--no-eval"]);

@@ -309,6 +309,15 @@ impl Scenario {
         robotarium::UnicycleConfig { safety_radius: self.run.safety_radius, precision, ..Default::default() }
     }
 
+    /// The world of arena `arena` in round `round` (episode round x arenas + arena): the
+    /// scenario's herding, with that episode's anchor when it draws one per episode (the same
+    /// stream its start comes from). The world, every robot and the recorder derive it from
+    /// the round of the state they receive, so none can disagree.
+    pub fn episode_world(&self, round: u64, arena: usize) -> std::borrow::Cow<'_, agents::model::HerdingParams> {
+        let starts = if self.run.training { agents::model::Stream::TrainInit } else { agents::model::Stream::EvalInit };
+        self.herding.episode(starts, self.seed, round * self.run.arenas as u64 + arena as u64)
+    }
+
     /// The builder of this scenario's arenas (its engine, collisions and substeps): the world
     /// process steps them, and in process `swarm eval`, `swarm rollout`, in-process training and
     /// the learner's validations play in them, so that every figure is of the world it names.

@@ -5,7 +5,7 @@
 
 use crate::layout::Layout;
 use crate::rr;
-use agents::model::HerdingParams;
+use agents::model::{HerdingParams, Region};
 use rr::RecordingStream;
 
 /// The entity paths the recorder logs to.
@@ -203,21 +203,11 @@ fn log_arena(rec: &RecordingStream, p: &HerdingParams, layout: &Layout, a: usize
     // the cell's outline also makes the viewer frame every cell whole, whatever is drawn at the time
     rec.log_static(paths::cell(a), &rr::LineStrips2D::new([cell_outline(p, layout)]).with_colors([rgba(CELL)]).with_radii([CELL_RADIUS]))?;
     rec.log_static(paths::walls(a), &rr::LineStrips2D::new([walls(p)]).with_colors([rgb(WALL)]).with_radii([WALL_RADIUS]))?;
-    rec.log_static(paths::anchor(a), &rr::Points2D::new([pt(p.anchor)]).with_colors([rgb(ANCHOR)]).with_radii([0.035f32]))?;
-    rec.log_static(
-        paths::success_radius(a),
-        &rr::LineStrips2D::new([success_circle(p)]).with_colors([rgba(SUCCESS)]).with_radii([0.005f32]),
-    )?;
-    for (who, region, c) in [("leaders", &p.leader_start, LEADER), ("followers", &p.follower_start, FOLLOWER)] {
-        let size = [region.max[0] - region.min[0], region.max[1] - region.min[1]];
-        rec.log_static(
-            paths::start(a, who),
-            &rr::Boxes2D::from_mins_and_sizes([pt(region.min)], [pt(size)])
-                .with_colors([rgba([c[0], c[1], c[2], START_ALPHA])])
-                .with_radii([0.004f32])
-                .with_labels([format!("{who} start")]),
-        )?;
+    // an anchor drawn per episode is logged at each episode's start instead ([`log_goal`])
+    if !p.goal_conditioned() {
+        log_goal(rec, p, a, true)?;
     }
+    rec.log_static(paths::start(a, "followers"), &start_box("followers", &p.follower_start, FOLLOWER))?;
     let r = p.robot_radius as f32;
     rec.log_static(paths::leaders(a), &rr::Points2D::update_fields().with_radii([r]).with_colors([rgb(LEADER)]))?;
     rec.log_static(paths::followers(a), &rr::Points2D::update_fields().with_radii([r]).with_colors([rgb(FOLLOWER)]))?;
@@ -228,6 +218,33 @@ fn log_arena(rec: &RecordingStream, p: &HerdingParams, layout: &Layout, a: usize
     }
     rec.log_static(paths::bodies(a), &rr::Arrows2D::update_fields().with_show_labels(false))?;
     Ok(())
+}
+
+/// A start region as a labelled box.
+fn start_box(who: &str, region: &Region, c: [u8; 3]) -> rr::Boxes2D {
+    let size = [region.max[0] - region.min[0], region.max[1] - region.min[1]];
+    rr::Boxes2D::from_mins_and_sizes([pt(region.min)], [pt(size)])
+        .with_colors([rgba([c[0], c[1], c[2], START_ALPHA])])
+        .with_radii([0.004f32])
+        .with_labels([format!("{who} start")])
+}
+
+/// Logs arena `a`'s anchor, success circle and leader start region of the world `p`: static
+/// (the scenario's, for the whole recording) or at the recording stream's current time (an
+/// episode's own, when the scenario draws one per episode).
+pub(crate) fn log_goal(rec: &RecordingStream, p: &HerdingParams, a: usize, fixed: bool) -> rr::RecordingStreamResult<()> {
+    let anchor = rr::Points2D::new([pt(p.anchor)]).with_colors([rgb(ANCHOR)]).with_radii([0.035f32]);
+    let circle = rr::LineStrips2D::new([success_circle(p)]).with_colors([rgba(SUCCESS)]).with_radii([0.005f32]);
+    let leaders = start_box("leaders", &p.leader_start, LEADER);
+    if fixed {
+        rec.log_static(paths::anchor(a), &anchor)?;
+        rec.log_static(paths::success_radius(a), &circle)?;
+        rec.log_static(paths::start(a, "leaders"), &leaders)
+    } else {
+        rec.log(paths::anchor(a), &anchor)?;
+        rec.log(paths::success_radius(a), &circle)?;
+        rec.log(paths::start(a, "leaders"), &leaders)
+    }
 }
 
 /// Sends the viewer layout (active and default): the arenas on the left; on the right J, chi,

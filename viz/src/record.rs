@@ -69,6 +69,8 @@ pub const FLUSH_AFTER: Duration = Duration::from_millis(200);
 pub struct Recorder {
     rec: RecordingStream,
     p: HerdingParams,
+    /// The scenario, for each episode's world (`Scenario::episode_world`).
+    scenario: Scenario,
     arenas: usize,
     last_round: u64,
     every: u64,
@@ -112,6 +114,7 @@ impl Recorder {
         Self {
             rec,
             p: scenario.herding.clone(),
+            scenario: scenario.clone(),
             arenas,
             last_round: rounds.saturating_sub(1) as u64,
             every: every.max(1),

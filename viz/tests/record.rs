@@ -317,6 +317,43 @@ fn a_unicycle_run_draws_each_robot_the_way_the_world_has_it_facing() {
     run.clean_up();
 }
 
+#[test]
+fn a_run_with_an_anchor_per_episode_draws_each_episodes_anchor() {
+    let Some(cli) = rerun_cli_or_skip() else {
+        return;
+    };
+    let dir = temp_dir("record-anchors");
+    let text = "name = \"viz-anchors\"\nseed = 9\n[herding]\nfollowers = 2\nhorizon = 4\n\
+                anchor_region = { min = [0.0, 0.0], max = [3.0, 2.0] }\nleader_start_rule = \"behind\"\n\
+                [run]\npolicy = \"drive\"\narenas = 2\nepisodes = 3\n";
+    let run = Run::new(&dir, Scenario::from_toml(text, "test").unwrap());
+    run.run_all(&[("recorder", vec![])]);
+    let trace = run.trace();
+    let name = dir.join("recording.rrd").display().to_string();
+    let all = rows_by_entity(&rerun(&cli, &["rrd", "print", "-vvv", &name]));
+    let mut seen = std::collections::BTreeSet::new();
+    for a in 0..2 {
+        // no static anchor: one row per episode, at its first tick, where the trace says
+        let anchors = rows(&all, &format!("/arena/{a}/anchor"));
+        assert_eq!(anchors.len(), 3, "arena {a}: {anchors:?}");
+        assert_eq!(all[&format!("/arena/{a}/anchor")].len(), 3, "arena {a}: a static anchor besides");
+        for r in &anchors {
+            let (episode, tick) = (int(r, "episode"), int(r, "tick"));
+            let line = &trace[&(episode, 0)];
+            assert_eq!(tick, line["tick"].as_u64().unwrap() + episode / 2 * 4, "episode {episode} drawn at its start");
+            let (got, want) =
+                (numbers(&r["Points2D:positions"]), [line["anchor"][0].as_f64().unwrap(), line["anchor"][1].as_f64().unwrap()]);
+            assert!(got.len() == 2 && close(got[0], want[0]) && close(got[1], want[1]), "episode {episode}: {got:?} vs {want:?}");
+            seen.insert(format!("{got:?}"));
+            // the circle and the leader's start move with it
+            assert_eq!(rows(&all, &format!("/arena/{a}/success_radius")).len(), 3);
+            assert_eq!(rows(&all, &format!("/arena/{a}/start/leaders")).len(), 3);
+        }
+    }
+    assert_eq!(seen.len(), 6, "six episodes, six anchors: {seen:?}");
+    run.clean_up();
+}
+
 /// The recorder's cost: the world's tick latency p50 without a recorder and with one at each
 /// CPU priority, runs interleaved in one session.
 /// `cargo test --release -p viz --test record -- --ignored --nocapture recorder_overhead`

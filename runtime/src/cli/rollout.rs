@@ -42,6 +42,9 @@ pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, h
     let mut policy = s.leader_policy().map_err(anyhow::Error::msg)?;
     let mut world = s.worlds().make(p);
     world.reset(&agents::eval::eval_start(p, seed, episode));
+    // the episode's own anchor when the scenario draws one per episode
+    let pe = agents::eval::eval_world(p, seed, episode);
+    policy.set_anchor(pe.anchor);
     let mut state: ArenaState = world.state();
     // one random stream per leader, as every leader process has its own
     let mut rngs: Vec<Rng> = (0..p.leaders).map(|i| Rng::derive(Stream::Policy, seed, episode, i as u64)).collect();
@@ -51,7 +54,7 @@ pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, h
         let headings = world.headings();
         world.step_headings(&actions, p);
         let next = world.state();
-        let reward = model::reward(&state, &next, p);
+        let reward = model::reward(&state, &next, &pe);
         let actions = actions.iter().map(|&k| k as i64).collect();
         out.push(TraceLine {
             arena: None,
@@ -62,6 +65,7 @@ pub fn rollout_trace(s: &Scenario, spec: &PolicySpec, seed: u64, episode: u64, h
             actions,
             reward,
             headings,
+            anchor: p.goal_conditioned().then_some(pe.anchor),
         });
         state = next;
     }

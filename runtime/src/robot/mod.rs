@@ -82,6 +82,7 @@ pub fn run(
         delta_view: scenario.run.visibility == Visibility::Delta,
         last_tick: None,
         rngs: vec![],
+        worlds: vec![],
         state: ArenaState { leaders: vec![], followers: vec![] },
         records: vec![],
         cmd: Command::new(id as u32, 0, arenas as u32),
@@ -121,6 +122,9 @@ struct Robot<'a> {
     /// Leaders decide from their own view only (`visibility = "delta"`).
     delta_view: bool,
     last_tick: Option<u64>,
+    /// Each arena's world this episode (`Scenario::episode_world`: its own anchor when the
+    /// scenario draws one per episode).
+    worlds: Vec<agents::model::HerdingParams>,
     /// One random stream per arena, for the episode at hand.
     rngs: Vec<Rng>,
     /// The arena at hand (a follower fills in the leaders only).
@@ -200,6 +204,7 @@ impl Robot<'_> {
     ) -> Result<bool, RobotError> {
         let (s, id, arenas) = (self.scenario, self.id, self.scenario.run.arenas as u64);
         self.rngs = (0..arenas).map(|a| Rng::derive(Stream::Policy, s.seed, h.round * arenas + a, id as u64)).collect();
+        self.worlds = (0..arenas as usize).map(|a| s.episode_world(h.round, a).into_owned()).collect();
         if let Some(tr) = self.trainee.as_mut() {
             // round r acts on the weights fitted after every episode of rounds < r
             let need = (h.round * arenas).min(s.train.episodes as u64);
@@ -213,7 +218,8 @@ impl Robot<'_> {
 
     /// This robot's command in arena `a` (its poses `arena`, leaders first) of state `h`.
     fn act(&mut self, a: usize, h: &StateHeader, end: bool, arena: &[Pose]) -> Result<(), RobotError> {
-        let (p, id, nl) = (&self.scenario.herding, self.id, h.leaders as usize);
+        // (a robot that joins on an episode's end state has no episode yet: the scenario's world)
+        let (p, id, nl) = (self.worlds.get(a).unwrap_or(&self.scenario.herding), self.id, h.leaders as usize);
         self.state.leaders.clear();
         self.state.leaders.extend(arena[..nl].iter().map(|q| [q.x, q.y]));
         if self.role == Role::Follower {
@@ -237,6 +243,7 @@ impl Robot<'_> {
         if let Some(pol) = self.policy.as_mut() {
             // with delta visibility the policy builds this leader's view first and sees nothing
             // else (`Scenario::leader_policy`)
+            pol.set_anchor(p.anchor);
             let k = pol.heading(&self.state, id, &mut self.rngs[a]);
             self.cmd.heading[a] = k as i32;
             self.cmd.velocity[a] = model::leader_velocity(k, p);
@@ -251,7 +258,7 @@ impl Robot<'_> {
     /// this state), then, unless the episode ended, explores and opens the next.
     fn train(&mut self, a: usize, h: &StateHeader, end: bool) -> Result<(), RobotError> {
         let (s, id) = (self.scenario, self.id);
-        let (p, total_episodes, arenas) = (&s.herding, s.train.episodes as u64, s.run.arenas as u64);
+        let (p, total_episodes, arenas) = (self.worlds.get(a).unwrap_or(&s.herding), s.train.episodes as u64, s.run.arenas as u64);
         let Some(tr) = self.trainee.as_mut() else { return Ok(()) };
         if let Some(OpenTransition { episode, tick, input, action, before }) = tr.open[a].take() {
             let mut r = TransitionRecord {

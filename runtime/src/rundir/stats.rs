@@ -142,6 +142,10 @@ pub struct TraceLine {
     /// (GRITSbots); absent for points and discs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub headings: Option<Vec<f64>>,
+    /// The episode's anchor, in a scenario that draws one per episode (absent otherwise: the
+    /// scenario's `herding.anchor`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anchor: Option<[f64; 2]>,
 }
 
 /// What the recorder saw and did, written to `recording.stats.json` when it closes the

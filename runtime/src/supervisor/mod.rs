@@ -203,13 +203,6 @@ fn connect_hosts(
 fn preflight(launch: &Launch) -> Result<u64, Failure> {
     let s = &launch.scenario;
     s.validate().map_err(|e| Failure::Scenario(e.to_string()))?;
-    if !s.herding.anchor_is_fixed() {
-        return Err(Failure::Scenario(
-            "invalid `herding.anchor_region`: an anchor drawn per episode is played in process for now (`swarm train --in-process`, \
-             `swarm eval`); the processes take one anchor for every episode: give `--anchor X,Y`"
-                .into(),
-        ));
-    }
     // a policy that cannot be built (a missing Q-file) fails before any process starts
     s.leader_policy().map_err(Failure::Policy)?;
     match &launch.resume {

@@ -17,12 +17,14 @@ pub(super) struct Metrics {
     prev_j: Vec<f64>,
     /// The last tick's exchange and whole duration, us.
     pub(super) prev_tick: (f64, f64),
+    /// Each arena's anchor this episode.
+    pub(super) anchors: Vec<model::Vec2>,
 }
 
 impl Metrics {
     /// Nothing published yet, for `arenas` arenas.
     pub(super) fn new(p: &agents::model::HerdingParams, arenas: usize) -> Self {
-        Self { p: p.clone(), prev_j: vec![f64::NAN; arenas], prev_tick: (f64::NAN, f64::NAN) }
+        Self { p: p.clone(), prev_j: vec![f64::NAN; arenas], prev_tick: (f64::NAN, f64::NAN), anchors: vec![p.anchor; arenas] }
     }
 
     /// Publishes the metrics of the state `h` of `states` (before the state itself: a recorder
@@ -46,6 +48,9 @@ impl Metrics {
         let stop = h.flags & FLAG_STOP != 0;
         let mut values = Vec::with_capacity(states.len());
         for (a, s) in states.iter().enumerate() {
+            if let Some(&anchor) = self.anchors.get(a) {
+                self.p.anchor = anchor;
+            }
             let j = model::mean_cost(&s.followers, self.p.anchor);
             let chi = model::herded_fraction(&s.followers, &self.p);
             let reward = if start || stop { f64::NAN } else { self.prev_j[a] - j };

@@ -48,7 +48,10 @@ pub(super) fn serve(
     let rounds = if scenario.run.training { scenario.train.episodes.div_ceil(arenas) as u64 } else { scenario.run.episodes as u64 };
     'rounds: for round in opts.start_round..rounds {
         reset(scenario, round, &mut worlds, &mut states);
-        let starts: Vec<f64> = states.iter().map(|s| model::mean_cost(&s.followers, p.anchor)).collect();
+        // each arena's anchor this episode (the scenario's, unless it draws one per episode)
+        let anchors: Vec<model::Vec2> = (0..arenas).map(|a| scenario.episode_world(round, a).anchor).collect();
+        metrics.anchors.clone_from(&anchors);
+        let starts: Vec<f64> = states.iter().zip(&anchors).map(|(s, &a)| model::mean_cost(&s.followers, a)).collect();
         let traced = round.is_multiple_of(scenario.run.trace_every as u64) || round + 1 == rounds;
         for t in 0..p.horizon {
             let t0 = Instant::now();
@@ -89,12 +92,12 @@ pub(super) fn serve(
         for_recorder(metrics.publish(ports, &end, &states, stats));
         publish(ports, fan, end, &states, &worlds)?;
         for (a, s) in states.iter().enumerate() {
-            let chi = model::herded_fraction(&s.followers, p);
+            let chi = model::herded_fraction(&s.followers, &scenario.episode_world(round, a));
             stats.episodes.push(EpisodeMetrics {
                 episode: round * arenas as u64 + a as u64,
                 arena: a,
                 j0: starts[a],
-                j_end: model::mean_cost(&s.followers, p.anchor),
+                j_end: model::mean_cost(&s.followers, anchors[a]),
                 chi,
                 success: chi == 1.0,
             });
@@ -131,6 +134,7 @@ fn reset(scenario: &Scenario, round: u64, worlds: &mut [Box<dyn World>], states:
     states.clear();
     for (a, w) in worlds.iter_mut().enumerate() {
         let episode = round * arenas + a as u64;
+        // each start in its episode's world (`Scenario::episode_world`)
         let start = if scenario.run.training {
             agents::learn::train_start(p, &scenario.train, scenario.seed, episode)
         } else {
@@ -286,6 +290,7 @@ impl Exchange {
             }
             let next = w.state();
             if let Some((lines, round, t)) = trace.as_mut() {
+                let pe = scenario.episode_world(*round, a);
                 lines.push(TraceLine {
                     arena: Some(a),
                     episode: *round * arenas as u64 + a as u64,
@@ -293,8 +298,9 @@ impl Exchange {
                     leaders: states[a].leaders.clone(),
                     followers: states[a].followers.clone(),
                     actions,
-                    reward: model::reward(&states[a], &next, p),
+                    reward: model::reward(&states[a], &next, &pe),
                     headings,
+                    anchor: p.goal_conditioned().then_some(pe.anchor),
                 });
             }
             states[a] = next;

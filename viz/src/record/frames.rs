@@ -113,7 +113,7 @@ impl Recorder {
             } else {
                 self.episode_ended = true;
             }
-            self.record_frame(s, wall, !behind || i == newest || s.header.flags & FLAG_EPISODE_END != 0);
+            self.record_frame(s, wall, !behind || i == newest || s.header.flags & FLAG_EPISODE_END != 0)?;
             self.buffered_one();
         }
         if self.stats.frames_skipped != self.logged_skipped || self.stats.states_lost != self.logged_lost {
@@ -152,13 +152,19 @@ impl Recorder {
 
     /// Buffers the frame of `s` in every arena with a traced episode (when `draw`; otherwise
     /// counts them as skipped) and keeps it for the leaders' commands of its tick.
-    fn record_frame(&mut self, s: &State, wall_ns: i64, draw: bool) {
+    fn record_frame(&mut self, s: &State, wall_ns: i64, draw: bool) -> rr::RecordingStreamResult<()> {
         let h = &s.header;
         let step = self.step(h.round, h.episode_tick);
         let mut frame = Frame { tick: h.tick, step, wall_ns, leaders: vec![None; self.arenas], got: vec![false; self.p.leaders] };
         for a in 0..self.arenas {
             if !self.traced(h.round, a) {
                 continue;
+            }
+            if self.p.goal_conditioned() && h.episode_tick == 0 && h.flags & FLAG_EPISODE_END == 0 {
+                // where this episode herds to, from its start on
+                let at = At { tick: h.tick, step, episode: self.episode(h.round, a), wall_ns };
+                self.set_times(at);
+                crate::entities::log_goal(&self.rec, &self.scenario.episode_world(h.round, a), a, false)?;
             }
             if !draw {
                 self.stats.frames_skipped += 1;
@@ -187,6 +193,7 @@ impl Recorder {
         if frame.leaders.iter().any(Option::is_some) {
             self.keep_frame(frame);
         }
+        Ok(())
     }
 
     /// Keeps `frame` (in place of an earlier one of its tick) for the commands of its tick; a
