@@ -39,6 +39,8 @@ struct Work<N: BatchQNet> {
     /// Replay entries of the current update and of the next one.
     picks: Vec<usize>,
     ahead: Vec<usize>,
+    /// The mirroring of each row of the update (its episode's, when every episode has its anchor).
+    frames: Vec<Frame>,
 }
 
 impl<N: BatchQNet> Default for Work<N> {
@@ -54,6 +56,7 @@ impl<N: BatchQNet> Default for Work<N> {
             dq: vec![],
             picks: vec![],
             ahead: vec![],
+            frames: vec![],
         }
     }
 }
@@ -170,8 +173,10 @@ impl<N: BatchQNet> DoubleQ<N> {
         let stride = replay.stride;
         N::reset(&mut w.now, h.followers);
         N::reset(&mut w.next, h.followers);
-        // a goal-conditioned row ends with its episode's anchor: each row is seen in its world
+        // a goal-conditioned row ends with its episode's anchor: each row is seen in its world,
+        // mirrored as its world is (the action too)
         let mut row_world = h.clone();
+        w.frames.clear();
         for &i in picks {
             let leader = replay.leader[i] as usize;
             let (now, next) = (&replay.state[i * stride..(i + 1) * stride], &replay.next_state[i * stride..(i + 1) * stride]);
@@ -180,9 +185,11 @@ impl<N: BatchQNet> DoubleQ<N> {
                 let frame = Frame::of(&row_world);
                 N::push_raw(&mut w.now, now, leader, &row_world, frame);
                 N::push_raw(&mut w.next, next, leader, &row_world, frame);
+                w.frames.push(frame);
             } else {
                 N::push_raw(&mut w.now, now, leader, h, frame);
                 N::push_raw(&mut w.next, next, leader, h, frame);
+                w.frames.push(frame);
             }
         }
         self.net.forward(&w.next, &mut w.act_next);
@@ -196,7 +203,7 @@ impl<N: BatchQNet> DoubleQ<N> {
             let online = &q_next[b * HEADINGS..(b + 1) * HEADINGS];
             let best = (0..HEADINGS).fold(0, |m, c| if online[c] > online[m] { c } else { m });
             let y = replay.label[i] + replay.discount[i] * q_target[b * HEADINGS + best];
-            let a = frame.heading(replay.action[i] as usize);
+            let a = w.frames[b].heading(replay.action[i] as usize);
             let e = q[b * HEADINGS + a] - y;
             let delta = t.huber as f32;
             loss += if e.abs() <= delta { 0.5 * e * e } else { delta * (e.abs() - 0.5 * delta) } as f64;
@@ -277,6 +284,25 @@ mod tests {
         q.fit(&h, &t, 0, &mut Rng::new(3));
         let (vn, vf) = (q.net.heading_values(&s, 0, &near)[3], q.net.heading_values(&s, 0, &far)[3]);
         assert!((vn - 0.7).abs() < 0.05 && (vf + 0.4).abs() < 0.05, "{vn} {vf}");
+    }
+
+    #[test]
+    fn a_goal_conditioned_fit_mirrors_each_rows_action_as_its_world_is_mirrored() {
+        // an anchor in the upper-right quarter: the network sees that world mirrored through
+        // the centre, so the world's heading 3 is the network's 7; the label must land on the
+        // world's heading 3, whatever the anchor of the world the learner was built with
+        let region = crate::model::Region { min: [0.0, 0.0], max: [3.0, 2.0] };
+        let h = HerdingParams { anchor_region: Some(region), ..Default::default() };
+        let t = TrainParams { fit_steps: 300, batch: 8, discount: 0.0, ..Default::default() };
+        let s = ArenaState::random(&h, &mut Rng::new(1));
+        let there = h.with_anchor([2.8, 1.7]);
+        let mut row = vec![];
+        s.write_q_input(&there, &mut row);
+        let mut q = DeepQ::new(SetNet::random(8, 16, &mut Rng::new(2)), &h, &t);
+        q.add_episode(0, &[row.clone(), row.clone()], &[3, 3], &[0.7, 0.0], &t);
+        q.fit(&h, &t, 0, &mut Rng::new(3));
+        let v = q.net.heading_values(&s, 0, &there);
+        assert!((v[3] - 0.7).abs() < 0.05, "{v:?}");
     }
 
     #[test]
