@@ -5,6 +5,7 @@
 use super::baselines::{Drive, OneStep, Planner, Split};
 use super::greedy::Greedy;
 use super::rule::{Policy, RandomPolicy};
+use super::search::SearchBound;
 use super::views::{Decentralised, InView, TeamGreedy};
 use crate::model::HerdingParams;
 use crate::nets::{QFunction, QModel};
@@ -32,6 +33,15 @@ pub enum PolicySpec {
     /// Several leaders: the followers split by angle around the anchor, each leader drives its
     /// share ([`Split`], full sight).
     Split,
+    /// The search upper bound with the known model ([`SearchBound`]): a measurement tool.
+    Search {
+        /// Sequences kept at every depth.
+        width: usize,
+        /// Macro-steps per sequence.
+        depth: usize,
+        /// Ticks per macro-step.
+        hold: usize,
+    },
     /// One-step greedy on each leader's own view ([`InView`]).
     GreedyView,
     /// Drive on each leader's own view.
@@ -40,6 +50,9 @@ pub enum PolicySpec {
 
 /// The planner's default search: 3 macro-steps of 3 ticks.
 pub const PLAN_DEFAULT: (usize, usize) = (3, 3);
+
+/// The search bound's default: a beam of 64 sequences of 8 macro-steps of 5 ticks.
+pub const SEARCH_DEFAULT: (usize, usize, usize) = (64, 8, 5);
 
 impl PolicySpec {
     /// Every form [`PolicySpec::from_str`](std::str::FromStr) accepts, as (form, an example of it,
@@ -54,6 +67,8 @@ impl PolicySpec {
         ("drive-view", "drive-view", "drive on each leader's own view"),
         ("plan", "plan", "the planner with the known model, 3 macro-steps of 3 ticks"),
         ("plan:DEPTHxHOLD", "plan:4x2", "the planner, DEPTH (1 ..= 6) macro-steps of HOLD ticks"),
+        ("search", "search", "the search upper bound, a measurement tool (one leader, about a millisecond a decision): beam search with the known model, 64 sequences of 8 macro-steps of 5 ticks"),
+        ("search:WIDTHxDEPTHxHOLD", "search:16x4x4", "the search bound, WIDTH (1 ..= 4096) sequences of DEPTH (1 ..= 32) macro-steps of HOLD (1 ..= 50) ticks"),
         ("FILE.json", "models/qnet.json", "greedy on the Q-network in this file (any path ending in .json or holding a /)"),
     ];
 }
@@ -80,8 +95,20 @@ impl std::str::FromStr for PolicySpec {
                 }
                 Self::Plan { depth, hold }
             }
+            "search" => Self::Search { width: SEARCH_DEFAULT.0, depth: SEARCH_DEFAULT.1, hold: SEARCH_DEFAULT.2 },
+            _ if s.starts_with("search:") => {
+                let parts: Vec<&str> = s[7..].split('x').collect();
+                let [w, d, h] = parts[..] else {
+                    return Err(format!("policy `{s}`: expected search:WIDTHxDEPTHxHOLD, e.g. search:64x8x5"));
+                };
+                let num = |name: &str, v: &str, max: usize| match v.parse::<usize>() {
+                    Ok(n) if (1..=max).contains(&n) => Ok(n),
+                    _ => Err(format!("policy `{s}`: {name} `{v}` must be a whole number in 1..={max}")),
+                };
+                Self::Search { width: num("width", w, 4096)?, depth: num("depth", d, 32)?, hold: num("hold", h, 50)? }
+            }
             _ if s.ends_with(".json") || s.contains('/') => Self::QFile(s.into()),
-            _ => return Err(format!("unknown policy `{s}`: expected random, greedy, one-step, drive, split, greedy-view, drive-view, plan, plan:DEPTHxHOLD or the path of a Q-network .json file")),
+            _ => return Err(format!("unknown policy `{s}`: expected random, greedy, one-step, drive, split, greedy-view, drive-view, plan, plan:DEPTHxHOLD, search, search:WIDTHxDEPTHxHOLD or the path of a Q-network .json file")),
         })
     }
 }
@@ -108,6 +135,7 @@ impl std::fmt::Display for PolicySpec {
             Self::Plan { depth, hold } => write!(f, "plan:{depth}x{hold}"),
             Self::QFile(p) => write!(f, "{}", p.display()),
             Self::Split => write!(f, "split"),
+            Self::Search { width, depth, hold } => write!(f, "search:{width}x{depth}x{hold}"),
             Self::GreedyView => write!(f, "greedy-view"),
             Self::DriveView => write!(f, "drive-view"),
         }
@@ -123,6 +151,7 @@ impl PolicySpec {
             Self::Drive => Box::new(Drive::new(p.clone())),
             Self::Plan { depth, hold } => Box::new(Planner::new(p.clone(), *depth, *hold)),
             Self::Split => Box::new(Split::new(p.clone())),
+            Self::Search { width, depth, hold } => Box::new(SearchBound::with(p.clone(), *width, *depth, *hold)),
             Self::GreedyView => {
                 let view = InView::new(OneStep::new(p.clone()), p.clone());
                 Box::new(Decentralised::new(view, p.clone()))
