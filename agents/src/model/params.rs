@@ -79,6 +79,10 @@ pub struct HerdingParams {
     /// When set, every episode draws its own anchor uniformly in this rectangle, and the
     /// Q-networks are given the anchor as an input (a goal-conditioned Q).
     pub anchor_region: Option<Region>,
+    /// Probability that each coordinate of a drawn anchor snaps to the nearer edge of
+    /// `anchor_region` (its walls, for the whole arena): 0.5 puts a quarter of the episodes'
+    /// anchors in a corner and half on a wall, which a uniform draw never does.
+    pub anchor_edge_prob: f64,
     /// Length of one tick in seconds.
     pub dt: f64,
     /// Number of followers F.
@@ -117,6 +121,7 @@ impl Default for HerdingParams {
             height: 2.0,
             anchor: [0.0, 0.0],
             anchor_region: None,
+            anchor_edge_prob: 0.0,
             dt: 1.0,
             followers: 5,
             leaders: 1,
@@ -204,6 +209,14 @@ impl HerdingParams {
         if let Some(r) = self.anchor_region {
             let mut rng = Rng::derive(Stream::Anchor, seed, episode, starts as u64);
             p.anchor = [rng.range(r.min[0], r.max[0]), rng.range(r.min[1], r.max[1])];
+            if self.anchor_edge_prob > 0.0 {
+                for k in 0..2 {
+                    if rng.chance(self.anchor_edge_prob) {
+                        let mid = 0.5 * (r.min[k] + r.max[k]);
+                        p.anchor[k] = if p.anchor[k] < mid { r.min[k] } else { r.max[k] };
+                    }
+                }
+            }
         }
         p.leader_start = p.leader_start_for(p.anchor);
         Cow::Owned(p)
@@ -293,6 +306,9 @@ impl HerdingParams {
             if !finite || r.min[0] > r.max[0] || r.min[1] > r.max[1] || !(arena.contains(r.min) && arena.contains(r.max)) {
                 return Err(bad("anchor_region", r, "min must be <= max, all finite, inside the arena [0, width] x [0, height]"));
             }
+        }
+        if !(0.0..=1.0).contains(&self.anchor_edge_prob) {
+            return Err(bad("anchor_edge_prob", self.anchor_edge_prob, "a probability in [0, 1]"));
         }
         for (name, r) in [("follower_start", &self.follower_start), ("leader_start", &self.leader_start)] {
             let finite = r.min.iter().chain(r.max.iter()).all(|v| v.is_finite());

@@ -288,6 +288,7 @@ pub static FIELDS: &[Field] = &[
     f("herding.anchor", Point, "m", Any, "The anchor point f* the followers are driven to.").note(INSIDE),
     f("herding.anchor_region", Region, "m", Any, "When set, every episode draws its own anchor uniformly in this rectangle and the networks are given it (a goal-conditioned Q); unset: `anchor` for every episode.")
         .note(START),
+    f("herding.anchor_edge_prob", Float, "", PROBABILITY, "Probability that each coordinate of a drawn anchor snaps to the nearer edge of `anchor_region` (0.5: a quarter of the anchors in a corner, half on a wall)."),
     f("herding.dt", Float, "s", POSITIVE, "Length of one tick."),
     f("herding.followers", Int, "", ONE, "Number of followers F, each its own process.")
         .note("leaders + followers at most 1024; training: 2 (followers + leaders) at most 64"),
@@ -461,6 +462,7 @@ mod tests {
             train: agents::model::TrainParams { init: Some("models/default-seed0.json".into()), ..Default::default() },
             herding: agents::model::HerdingParams {
                 anchor_region: Some(agents::model::Region { min: [0.3, 0.3], max: [2.7, 1.7] }),
+                anchor_edge_prob: 0.5,
                 ..Default::default()
             },
             ..Scenario::default()
