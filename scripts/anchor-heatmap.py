@@ -3,14 +3,14 @@
 heat map (PNG).
 
 Every anchor of the grid (COLSxROWS points, at least MARGIN from the walls, the four corners
-added) gets a scenario of its own: the embedded default with `herding.anchor` there and the
-leader's start region, 0.5 m square, centred opposite the anchor through the arena's centre (as
-`scenarios/anchors/*.toml` place it), or in the upper-right corner, as the paper has it, when
-that point lies within 0.75 m of the centre; the followers start in the middle, as in the paper.
-Each is evaluated with `swarm eval --engine ideal` (or --engine ENGINE) on the same held-out
-episodes.
+added) is evaluated with `swarm eval SCENARIO --anchor X,Y --engine ideal` (or --engine ENGINE)
+on the same held-out episodes. The leader starts where the model's `leader_start_rule =
+"behind"` puts it (behind the flock from the anchor, docs/model.md) and the followers in the
+middle, as in the paper. SCENARIO is the embedded default with that rule (for a network of one
+anchor) unless --scenario names one (`scenarios/anchors/anywhere.toml` for a goal-conditioned
+network).
 
-Usage: scripts/anchor-heatmap.py --policy P [--swarm PATH] [--grid 7x5] [--margin 0.3]
+Usage: scripts/anchor-heatmap.py --policy P [--scenario FILE] [--swarm PATH] [--grid 7x5] [--margin 0.3]
        [--episodes 1000] [--horizon 100] [--engine ideal] [--out bench-results/anchor-heatmap]
 Writes OUT.csv (anchor, success, chi) and OUT.png (needs matplotlib).
 """
@@ -18,6 +18,7 @@ import argparse, csv, json, os, subprocess, sys, tempfile
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--policy", required=True)
+ap.add_argument("--scenario", default=None, help="default: the embedded default with leader_start_rule = behind")
 ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
 ap.add_argument("--grid", default="7x5", help="COLSxROWS anchors inside the margin")
 ap.add_argument("--margin", type=float, default=0.3)
@@ -26,20 +27,10 @@ ap.add_argument("--horizon", type=int, default=100)
 ap.add_argument("--engine", default="ideal")
 ap.add_argument("--out", default="bench-results/anchor-heatmap")
 a = ap.parse_args()
-W, H, SIDE = 3.0, 2.0, 0.5
+W, H = 3.0, 2.0
 cols, rows = (int(v) for v in a.grid.lower().split("x"))
 if cols < 2 or rows < 2 or not 0 <= a.margin < min(W, H) / 2:
     sys.exit(f"anchor-heatmap: --grid needs at least 2x2 and --margin below {min(W, H) / 2} m")
-
-
-def leader_start(ax, ay):
-    """The leader's start region for an anchor: opposite it, or the paper's upper-right corner."""
-    qx, qy = W - ax, H - ay
-    if ((qx - W / 2) ** 2 + (qy - H / 2) ** 2) ** 0.5 < 0.75:
-        qx, qy = W - SIDE / 2, H - SIDE / 2
-    x0 = min(max(qx - SIDE / 2, 0.0), W - SIDE)
-    y0 = min(max(qy - SIDE / 2, 0.0), H - SIDE)
-    return [round(x0, 6), round(y0, 6)], [round(x0 + SIDE, 6), round(y0 + SIDE, 6)]
 
 
 xs = [a.margin + (W - 2 * a.margin) * i / (cols - 1) for i in range(cols)]
@@ -47,19 +38,18 @@ ys = [a.margin + (H - 2 * a.margin) * j / (rows - 1) for j in range(rows)]
 anchors = [(x, y) for y in ys for x in xs] + [(0.0, 0.0), (W, 0.0), (0.0, H), (W, H)]
 results = []
 with tempfile.TemporaryDirectory() as d:
-    for k, (ax, ay) in enumerate(anchors):
-        lo, hi = leader_start(ax, ay)
-        sc = os.path.join(d, f"anchor{k}.toml")
+    sc = a.scenario
+    if sc is None:
+        sc = os.path.join(d, "behind.toml")
         with open(sc, "w") as f:
-            f.write(f'name = "anchor-{k}"\n[herding]\nanchor = [{ax}, {ay}]\n'
-                    f"leader_start = {{ min = [{lo[0]}, {lo[1]}], max = [{hi[0]}, {hi[1]}] }}\n")
-        r = subprocess.run([a.swarm, "eval", sc, "--policy", a.policy, "--engine", a.engine, "--episodes", str(a.episodes),
-                            "--horizon", str(a.horizon), "--json"], capture_output=True, text=True)
+            f.write('name = "anchor-heatmap"\n[herding]\nleader_start_rule = "behind"\n')
+    for ax, ay in anchors:
+        r = subprocess.run([a.swarm, "eval", sc, "--anchor", f"{ax},{ay}", "--policy", a.policy, "--engine", a.engine,
+                            "--episodes", str(a.episodes), "--horizon", str(a.horizon), "--json"], capture_output=True, text=True)
         if r.returncode != 0:
             sys.exit(f"anchor-heatmap: swarm eval at ({ax}, {ay}) failed: {r.stderr.strip()}")
         e = json.loads(r.stdout.strip().splitlines()[-1])
-        results.append({"x": round(ax, 4), "y": round(ay, 4), "success": e["success"], "chi": e["chi"],
-                        "leader_start_min": lo, "leader_start_max": hi})
+        results.append({"x": round(ax, 4), "y": round(ay, 4), "success": e["success"], "chi": e["chi"]})
         print(f"({ax:.2f}, {ay:.2f}): success {e['success']:.3f}", file=sys.stderr)
 os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
 with open(f"{a.out}.csv", "w", newline="") as f:

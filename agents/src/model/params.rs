@@ -358,6 +358,29 @@ mod tests {
     }
 
     #[test]
+    fn an_edge_probability_puts_anchors_on_the_walls_and_in_the_corners() {
+        let arena = Region { min: [0.0, 0.0], max: [3.0, 2.0] };
+        let kinds = |q: f64| {
+            let p = HerdingParams { anchor_region: Some(arena), anchor_edge_prob: q, ..Default::default() };
+            let on = |v: f64, max: f64| v == 0.0 || v == max;
+            let mut n = [0usize; 3]; // interior, wall, corner
+            for e in 0..4000 {
+                let a = p.episode(Stream::TrainInit, 3, e).anchor;
+                assert!(arena.contains(a));
+                n[on(a[0], 3.0) as usize + on(a[1], 2.0) as usize] += 1;
+            }
+            n
+        };
+        assert_eq!(kinds(0.0), [4000, 0, 0]);
+        assert_eq!(kinds(1.0), [0, 0, 4000]);
+        // 0.5: a quarter in a corner, half on a wall, a quarter inside
+        let n = kinds(0.5);
+        assert!((n[0] as i64 - 1000).abs() < 120 && (n[1] as i64 - 2000).abs() < 150 && (n[2] as i64 - 1000).abs() < 120, "{n:?}");
+        let bad = HerdingParams { anchor_edge_prob: 1.5, ..Default::default() };
+        assert_eq!(bad.validate().unwrap_err().field, "anchor_edge_prob");
+    }
+
+    #[test]
     fn episodes_draw_their_own_anchors_only_when_asked() {
         let fixed = HerdingParams::default();
         assert!(matches!(fixed.episode(Stream::EvalInit, 0, 3), Cow::Borrowed(_)));
