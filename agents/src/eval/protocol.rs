@@ -295,4 +295,28 @@ mod tests {
         // more followers brought in at T (chi), and no fewer episodes with all of them in
         assert!(trained.chi > random.chi && trained.success >= random.success, "trained {trained:?} random {random:?}");
     }
+
+    #[test]
+    fn a_goal_conditioned_training_beats_random_at_anchors_it_never_saw() {
+        // anchors drawn over the whole arena (half the coordinates on a wall); evaluated at a
+        // two corners, each fixed, on the held-out starts (a wall takes many more episodes)
+        let region = crate::model::Region { min: [0.0, 0.0], max: [3.0, 2.0] };
+        let h = HerdingParams {
+            anchor_region: Some(region),
+            anchor_edge_prob: 0.5,
+            leader_start_rule: crate::model::LeaderStartRule::Behind,
+            ..Default::default()
+        };
+        let t =
+            TrainParams { episodes: 800, validate_every: 200, validation_episodes: 20, epsilon_decay_episodes: 500, ..Default::default() };
+        let learner = train_in_process(&h, &t, 0, 4, |_| {});
+        let cfg = EvalConfig { episodes: 100, horizon: 100, seed: 0 };
+        for a in [[3.0, 0.0], [0.0, 2.0]] {
+            let mut at = h.clone();
+            at.fix_anchor(a);
+            let trained = evaluate(&at, &mut Greedy::new(learner.model(), at.clone(), "q").unwrap(), &cfg);
+            let random = evaluate(&at, &mut RandomPolicy, &cfg);
+            assert!(trained.chi > random.chi && trained.success >= random.success, "anchor {a:?}: trained {trained:?} random {random:?}");
+        }
+    }
 }

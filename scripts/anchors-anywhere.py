@@ -1,0 +1,165 @@
+#!/usr/bin/env python3
+"""Herding to any point: held-out success of policies at the anchors of the measurement set, in
+the world of `scenarios/anchors/anywhere.toml` (the leader starts behind the flock from the
+anchor, the followers in the middle of the arena), each anchor fixed with `swarm eval --anchor`.
+
+The anchors: the four corners, the four wall midpoints, the centre, and 20 anchors drawn
+uniformly at least 0.3 m from the walls (Python's random.Random(29), so every run has the same).
+Each (policy, anchor) is evaluated at horizon 100 and at 300 on the same held-out episodes.
+
+Usage: scripts/anchors-anywhere.py --policy P [--policy P2 ...] [--episodes 1000] [--horizons 100,300]
+       [--swarm PATH] [--scenario scenarios/anchors/anywhere.toml] [--only corner,mid,centre,uniform]
+       [--csv bench-results/anchors-anywhere.csv]
+       scripts/anchors-anywhere.py --table FILE.csv [FILE2.csv ...] [--plot POLICY --png OUT.png]
+Appends to the CSV (policy, anchor, kind, success at each horizon with its 95 % Wilson interval,
+episodes, seconds per decision), so that runs side by side (one per policy) each write their
+own; `--table` prints the Markdown tables of the CSVs together: per anchor, and per kind of
+anchor the mean and the worst; with --plot, a map of the arena with POLICY's success@300 at each
+anchor (needs matplotlib).
+"""
+import argparse, csv, json, os, random, subprocess, sys, time
+
+W, H, MARGIN = 3.0, 2.0, 0.3
+
+
+def anchors():
+    out = [("corner", x, y) for x, y in [(0.0, 0.0), (W, 0.0), (0.0, H), (W, H)]]
+    out += [("mid", x, y) for x, y in [(W / 2, 0.0), (W / 2, H), (0.0, H / 2), (W, H / 2)]]
+    out.append(("centre", W / 2, H / 2))
+    rng = random.Random(29)
+    out += [("uniform", round(rng.uniform(MARGIN, W - MARGIN), 3), round(rng.uniform(MARGIN, H - MARGIN), 3)) for _ in range(20)]
+    return out
+
+
+def evaluate(a, policy, x, y, horizon):
+    cmd = [a.swarm, "eval", a.scenario, "--policy", policy, "--anchor", f"{x},{y}", "--episodes", str(a.episodes),
+           "--horizon", str(horizon), "--json"]
+    t0 = time.time()
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        sys.exit(f"anchors-anywhere: {' '.join(cmd)} failed: {r.stderr.strip()}")
+    return json.loads(r.stdout.strip().splitlines()[-1]), time.time() - t0
+
+
+def run(a):
+    kinds = set(a.only.split(","))
+    for policy in a.policy:
+        for kind, x, y in anchors():
+            if kind not in kinds:
+                continue
+            row = {"policy": policy, "kind": kind, "x": x, "y": y, "episodes": a.episodes}
+            secs, ticks = 0.0, 0
+            for t in (100, 300):
+                if t not in a.horizons:
+                    row.update({f"success{t}": "", f"low{t}": "", f"high{t}": ""})
+                    continue
+                e, s = evaluate(a, policy, x, y, t)
+                secs, ticks = secs + s, ticks + a.episodes * t
+                row.update({f"success{t}": e["success"], f"low{t}": e["success_low"], f"high{t}": e["success_high"]})
+            row["s_per_decision"] = f"{secs / ticks:.2e}"
+            print(f"{policy} {kind} ({x}, {y}): @100 {row['success100']} @300 {row['success300']}", file=sys.stderr)
+            os.makedirs(os.path.dirname(a.csv) or ".", exist_ok=True)
+            new = not os.path.exists(a.csv)
+            with open(a.csv, "a", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=list(row))
+                if new:
+                    w.writeheader()
+                w.writerow(row)
+
+
+def cell(v):
+    return "-" if v == "" else f"{float(v):.3f}"
+
+
+def table(files):
+    rows = []
+    for path in files:
+        with open(path) as f:
+            rows += list(csv.DictReader(f))
+    policies = list(dict.fromkeys(r["policy"] for r in rows))
+    points = list(dict.fromkeys((r["kind"], r["x"], r["y"]) for r in rows))
+    at = {(r["policy"], r["kind"], r["x"], r["y"]): r for r in rows}
+    name = lambda p: os.path.basename(p).removesuffix(".json")
+    print("| anchor | " + " | ".join(name(p) for p in policies) + " |")
+    print("|---|" + "---|" * len(policies))
+    for kind, x, y in points:
+        cells = []
+        for p in policies:
+            r = at.get((p, kind, x, y))
+            cells.append("" if r is None else f"{cell(r['success100'])} / {cell(r['success300'])}")
+        print(f"| {kind} ({float(x):g}, {float(y):g}) | " + " | ".join(cells) + " |")
+    print()
+    print("Per kind, the mean over its anchors of success@100 / success@300, and the worst anchor's @300:")
+    print()
+    print("| kind | " + " | ".join(name(p) for p in policies) + " |")
+    print("|---|" + "---|" * len(policies))
+    for kind in dict.fromkeys(k for k, _, _ in points):
+        cells = []
+        for p in policies:
+            rs = [at[(p, k, x, y)] for k, x, y in points if k == kind and (p, k, x, y) in at]
+            if not rs:
+                cells.append("")
+                continue
+            mean = lambda k: cell(sum(float(r[k]) for r in rs) / len(rs)) if all(r[k] != "" for r in rs) else "-"
+            worst = min((float(r["success300"]) for r in rs if r["success300"] != ""), default=None)
+            cells.append(f"{mean('success100')} / {mean('success300')}" + ("" if worst is None else f" (worst {worst:.3f})"))
+        print(f"| {kind} | " + " | ".join(cells) + " |")
+
+
+def plot(files, policy, png):
+    rows = []
+    for path in files:
+        with open(path) as f:
+            rows += [r for r in csv.DictReader(f) if r["policy"] == policy and r["success300"] != ""]
+    if not rows:
+        sys.exit(f"anchors-anywhere: no success@300 of {policy} in {files}")
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        sys.exit("anchors-anywhere: no matplotlib here; the table is printed, the map is not")
+    fig, ax = plt.subplots(figsize=(7.5, 5.4))
+    xs, ys, v = [float(r["x"]) for r in rows], [float(r["y"]) for r in rows], [float(r["success300"]) for r in rows]
+    sc = ax.scatter(xs, ys, c=v, vmin=0, vmax=1, cmap="viridis", s=420, edgecolors="black", zorder=3, clip_on=False)
+    for x, y, s in zip(xs, ys, v):
+        ax.text(x, y, f"{s:.2f}", ha="center", va="center", fontsize=7, zorder=4, color="white" if s < 0.6 else "black")
+    ax.add_patch(plt.Rectangle((0, 0), W, H, fill=False, lw=2, color="black"))
+    ax.set_xlim(-0.2, W + 0.2)
+    ax.set_ylim(-0.2, H + 0.2)
+    ax.set_aspect("equal")
+    ax.set_xlabel("anchor x (m)")
+    ax.set_ylabel("anchor y (m)")
+    ax.set_title(f"success@300 of {os.path.basename(policy)} by anchor ({rows[0]['episodes']} held-out episodes each, ideal model)", fontsize=9)
+    fig.colorbar(sc, ax=ax, label="success@300")
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    print(f"wrote {png}", file=sys.stderr)
+
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--policy", action="append", default=[])
+ap.add_argument("--episodes", type=int, default=1000)
+ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
+ap.add_argument("--scenario", default="scenarios/anchors/anywhere.toml")
+ap.add_argument("--only", default="corner,mid,centre,uniform")
+ap.add_argument("--horizons", default="100,300", help="100, 300 or both")
+ap.add_argument("--csv", default="bench-results/anchors-anywhere.csv")
+ap.add_argument("--table", nargs="+", metavar="CSV")
+ap.add_argument("--plot", help="with --table: the policy whose success@300 is drawn over the arena")
+ap.add_argument("--png", help="with --plot: the image written")
+a = ap.parse_args()
+try:
+    a.horizons = {int(t) for t in a.horizons.split(",")}
+except ValueError:
+    sys.exit(f"anchors-anywhere: --horizons {a.horizons}: expected 100, 300 or 100,300")
+if a.episodes < 1 or not a.horizons or not a.horizons <= {100, 300}:
+    sys.exit("anchors-anywhere: --episodes must be at least 1 and --horizons 100, 300 or both")
+if a.table:
+    table(a.table)
+    if a.plot:
+        plot(a.table, a.plot, a.png or "anchors-anywhere.png")
+elif not a.policy:
+    sys.exit("anchors-anywhere: give --policy (one or more) or --table")
+else:
+    run(a)
