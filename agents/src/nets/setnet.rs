@@ -345,7 +345,8 @@ mod tests {
         let p = HerdingParams { anchor_region: Some(region), ..Default::default() };
         let mut rng = Rng::new(12);
         let net = SetNet::random(8, 16, &mut rng);
-        let mirrors: [(fn(Vec2) -> Vec2, fn(usize) -> usize); 3] = [
+        type Mirror = (fn(Vec2) -> Vec2, fn(usize) -> usize);
+        let mirrors: [Mirror; 3] = [
             (|v| [3.0 - v[0], v[1]], |k| (HEADINGS + 4 - k) % HEADINGS),
             (|v| [v[0], 2.0 - v[1]], |k| (HEADINGS - k) % HEADINGS),
             (|v| [3.0 - v[0], 2.0 - v[1]], |k| (k + 4) % HEADINGS),
