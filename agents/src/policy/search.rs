@@ -337,8 +337,13 @@ impl Policy for SearchBound {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval::{eval_start, run_episode};
-    use crate::model::PointWorld;
+    use crate::model::Stream;
+
+    /// A start of the held-out stream (the evaluation room's `eval_start`, which this room may
+    /// not import), for fixed anchors.
+    fn eval_start(p: &HerdingParams, seed: u64, episode: u64) -> ArenaState {
+        ArenaState::random(p, &mut Rng::derive(Stream::EvalInit, seed, episode, 0))
+    }
 
     /// The headings of one episode of `horizon` ticks from `start`, the bound given `Rng::new(seed)`.
     fn headings_rng(p: &HerdingParams, bound: &mut SearchBound, start: &ArenaState, horizon: usize, seed: u64) -> Vec<usize> {
@@ -435,9 +440,16 @@ mod tests {
         let p = HerdingParams::default();
         let start = ArenaState { leaders: vec![[1.6, 1.3]], followers: vec![[0.6, 0.5], [0.7, 0.6], [0.5, 0.7], [0.8, 0.4], [0.6, 0.8]] };
         let mut bound = SearchBound::new(p.clone());
-        let o = run_episode(&p, &mut bound, &mut PointWorld::new(&p), &start, 100, &mut Rng::new(0));
-        assert_eq!(o.chi_end, 1.0, "{o:?}");
-        assert!(o.first_success.is_some_and(|t| t <= 60), "{o:?}");
+        let mut s = start.clone();
+        let mut first = None;
+        for (t, k) in headings(&p, &mut bound, &start, 100).into_iter().enumerate() {
+            s = model::step(&s, &[k], &p);
+            if first.is_none() && model::herded_fraction(&s.followers, &p) == 1.0 {
+                first = Some(t + 1);
+            }
+        }
+        assert_eq!(model::herded_fraction(&s.followers, &p), 1.0, "{s:?}");
+        assert!(first.is_some_and(|t| t <= 60), "{first:?}");
     }
 
     #[test]
