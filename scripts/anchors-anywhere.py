@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Herding to any point: held-out success of policies at the anchors of the measurement set, in
 the world of `scenarios/anchors/anywhere.toml` (the leader starts behind the flock from the
-anchor, the followers in the middle of the arena), each anchor fixed with `swarm eval --anchor`.
+anchor, the followers in the middle of the arena; rapier discs that collide, the embedded
+default's `run.engine`), each anchor fixed with `swarm eval --anchor`.
 
 The anchors: the four corners, the four wall midpoints, the centre, and 20 anchors drawn
 uniformly at least 0.3 m from the walls (Python's random.Random(29), so every run has the same).
@@ -11,7 +12,7 @@ Usage: scripts/anchors-anywhere.py --policy P [--policy P2 ...] [--episodes 1000
        [--swarm PATH] [--scenario scenarios/anchors/anywhere.toml] [--only corner,mid,centre,uniform]
        [--csv bench-results/anchors-anywhere.csv]
        scripts/anchors-anywhere.py --table FILE.csv [FILE2.csv ...] [--plot POLICY --png OUT.png]
-Appends to the CSV (policy, anchor, kind, success at each horizon with its 95 % Wilson interval,
+Appends to the CSV (skipping what it already holds, so that a run cut off goes on) (policy, anchor, kind, success at each horizon with its 95 % Wilson interval,
 episodes, seconds per decision), so that runs side by side (one per policy) each write their
 own; `--table` prints the Markdown tables of the CSVs together: per anchor, and per kind of
 anchor the mean and the worst; with --plot, a map of the arena with POLICY's success@300 at each
@@ -43,9 +44,13 @@ def evaluate(a, policy, x, y, horizon):
 
 def run(a):
     kinds = set(a.only.split(","))
+    done = set()
+    if os.path.exists(a.csv):
+        with open(a.csv) as f:
+            done = {(r["policy"], float(r["x"]), float(r["y"])) for r in csv.DictReader(f)}
     for policy in a.policy:
         for kind, x, y in anchors():
-            if kind not in kinds:
+            if kind not in kinds or (policy, float(x), float(y)) in done:
                 continue
             row = {"policy": policy, "kind": kind, "x": x, "y": y, "episodes": a.episodes}
             secs, ticks = 0.0, 0
@@ -121,7 +126,7 @@ def plot(files, policy, png):
         sys.exit("anchors-anywhere: no matplotlib here; the table is printed, the map is not")
     fig, ax = plt.subplots(figsize=(7.5, 5.4))
     xs, ys, v = [float(r["x"]) for r in rows], [float(r["y"]) for r in rows], [float(r["success300"]) for r in rows]
-    sc = ax.scatter(xs, ys, c=v, vmin=0, vmax=1, cmap="viridis", s=420, edgecolors="black", zorder=3, clip_on=False)
+    sc = ax.scatter(xs, ys, c=v, vmin=0, vmax=1, cmap="viridis", s=300, edgecolors="black", zorder=3, clip_on=False)
     for x, y, s in zip(xs, ys, v):
         ax.text(x, y, f"{s:.2f}", ha="center", va="center", fontsize=7, zorder=4, color="white" if s < 0.6 else "black")
     ax.add_patch(plt.Rectangle((0, 0), W, H, fill=False, lw=2, color="black"))
@@ -130,7 +135,9 @@ def plot(files, policy, png):
     ax.set_aspect("equal")
     ax.set_xlabel("anchor x (m)")
     ax.set_ylabel("anchor y (m)")
-    ax.set_title(f"success@300 of {os.path.basename(policy)} by anchor ({rows[0]['episodes']} held-out episodes each, ideal model)", fontsize=9)
+    n = sorted({int(r["episodes"]) for r in rows})
+    episodes = f"{n[0]}" if len(n) == 1 else f"{n[0]}-{n[-1]}"
+    ax.set_title(f"success@300 of {os.path.basename(policy)} by anchor ({episodes} held-out episodes each, the scenario's world)", fontsize=9)
     fig.colorbar(sc, ax=ax, label="success@300")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
