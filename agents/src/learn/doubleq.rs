@@ -180,17 +180,15 @@ impl<N: BatchQNet> DoubleQ<N> {
         for &i in picks {
             let leader = replay.leader[i] as usize;
             let (now, next) = (&replay.state[i * stride..(i + 1) * stride], &replay.next_state[i * stride..(i + 1) * stride]);
-            if h.goal_conditioned() {
+            let (world, frame) = if h.goal_conditioned() {
                 row_world.anchor = [now[stride - 2] as f64, now[stride - 1] as f64];
-                let frame = Frame::of(&row_world);
-                N::push_raw(&mut w.now, now, leader, &row_world, frame);
-                N::push_raw(&mut w.next, next, leader, &row_world, frame);
-                w.frames.push(frame);
+                (&row_world, Frame::of(&row_world))
             } else {
-                N::push_raw(&mut w.now, now, leader, h, frame);
-                N::push_raw(&mut w.next, next, leader, h, frame);
-                w.frames.push(frame);
-            }
+                (h, frame)
+            };
+            N::push_raw(&mut w.now, now, leader, world, frame);
+            N::push_raw(&mut w.next, next, leader, world, frame);
+            w.frames.push(frame);
         }
         self.net.forward(&w.next, &mut w.act_next);
         self.target.forward(&w.next, &mut w.act_target);

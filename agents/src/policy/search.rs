@@ -18,7 +18,7 @@
 //! The choices are a function of the states of the episode so far (the `rng` is never used): the same
 //! start in the same world gives the same headings. `swarm eval --policy search` measures it on
 //! the held-out starts (`search:WIDTHxDEPTHxHOLD` for other settings); its cost per decision is
-//! in `bench-results/anchors-anywhere.txt`.
+//! the `s_per_decision` column of `bench-results/anchors-anywhere-search.csv`.
 //!
 //! ```
 //! use agents::eval::{evaluate, EvalConfig};

@@ -10,7 +10,7 @@ use crate::msg::{ArenaCommand, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START
 use crate::rundir::{EpisodeMetrics, Percentiles, RunDir, RunDirError, TraceLine, WorldStats};
 use crate::scenario::{Mode, Scenario};
 use crate::transport::{self as ipc, IpcError, WorldPorts};
-use agents::model::{self, ArenaState, World};
+use agents::model::{self, ArenaState, HerdingParams, World};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -48,10 +48,12 @@ pub(super) fn serve(
     let rounds = if scenario.run.training { scenario.train.episodes.div_ceil(arenas) as u64 } else { scenario.run.episodes as u64 };
     'rounds: for round in opts.start_round..rounds {
         reset(scenario, round, &mut worlds, &mut states);
-        // each arena's anchor this episode (the scenario's, unless it draws one per episode)
-        let anchors: Vec<model::Vec2> = (0..arenas).map(|a| scenario.episode_world(round, a).anchor).collect();
-        metrics.anchors.clone_from(&anchors);
-        let starts: Vec<f64> = states.iter().zip(&anchors).map(|(s, &a)| model::mean_cost(&s.followers, a)).collect();
+        // each arena's world this episode (the scenario's, with its own anchor when it draws one
+        // per episode), derived once a round
+        let episode_worlds: Vec<HerdingParams> = (0..arenas).map(|a| scenario.episode_world(round, a).into_owned()).collect();
+        metrics.anchors.clear();
+        metrics.anchors.extend(episode_worlds.iter().map(|w| w.anchor));
+        let starts: Vec<f64> = states.iter().zip(&episode_worlds).map(|(s, w)| model::mean_cost(&s.followers, w.anchor)).collect();
         let traced = round.is_multiple_of(scenario.run.trace_every as u64) || round + 1 == rounds;
         for t in 0..p.horizon {
             let t0 = Instant::now();
@@ -68,7 +70,8 @@ pub(super) fn serve(
             for_recorder(publish_arrivals(ports, &header, &ex.arrived));
             stats.deadline_misses += missing as u64;
             let mut lines = vec![];
-            ex.apply(scenario, tick, &mut worlds, &mut states, stats, traced.then_some(&mut lines).map(|l| (l, round, t)));
+            let trace_to = traced.then_some(&mut lines).map(|l| (l, round, t, &episode_worlds[..]));
+            ex.apply(scenario, tick, &mut worlds, &mut states, stats, trace_to);
             // a line per tick reaches the disk: an interrupted run keeps its trace
             if traced {
                 trace.write(&lines)?;
@@ -91,13 +94,13 @@ pub(super) fn serve(
         let end = state_header(scenario, FLAG_EPISODE_END, tick, round, p.horizon as u32);
         for_recorder(metrics.publish(ports, &end, &states, stats));
         publish(ports, fan, end, &states, &worlds)?;
-        for (a, s) in states.iter().enumerate() {
-            let chi = model::herded_fraction(&s.followers, &scenario.episode_world(round, a));
+        for (a, (s, pe)) in states.iter().zip(&episode_worlds).enumerate() {
+            let chi = model::herded_fraction(&s.followers, pe);
             stats.episodes.push(EpisodeMetrics {
                 episode: round * arenas as u64 + a as u64,
                 arena: a,
                 j0: starts[a],
-                j_end: model::mean_cost(&s.followers, anchors[a]),
+                j_end: model::mean_cost(&s.followers, pe.anchor),
                 chi,
                 success: chi == 1.0,
             });
@@ -254,8 +257,8 @@ impl Exchange {
     }
 
     /// Applies the tick's commands to every arena (a robot without one holds still) and steps
-    /// it; `states` becomes the next states. With `trace` = (lines, round, episode tick), a
-    /// trace line per arena.
+    /// it; `states` becomes the next states. With `trace` = (lines, round, episode tick, each
+    /// arena's world this episode), a trace line per arena, its reward in its arena's world.
     fn apply(
         &self,
         scenario: &Scenario,
@@ -263,7 +266,7 @@ impl Exchange {
         worlds: &mut [Box<dyn World>],
         states: &mut [ArenaState],
         stats: &mut WorldStats,
-        mut trace: Option<(&mut Vec<TraceLine>, u64, usize)>,
+        mut trace: Option<(&mut Vec<TraceLine>, u64, usize, &[HerdingParams])>,
     ) {
         let p = &scenario.herding;
         let (leaders, followers, robots, arenas) = (p.leaders, p.followers, self.robots, self.arenas);
@@ -289,8 +292,8 @@ impl Exchange {
                 });
             }
             let next = w.state();
-            if let Some((lines, round, t)) = trace.as_mut() {
-                let pe = scenario.episode_world(*round, a);
+            if let Some((lines, round, t, episode_worlds)) = trace.as_mut() {
+                let pe = &episode_worlds[a];
                 lines.push(TraceLine {
                     arena: Some(a),
                     episode: *round * arenas as u64 + a as u64,
@@ -298,7 +301,7 @@ impl Exchange {
                     leaders: states[a].leaders.clone(),
                     followers: states[a].followers.clone(),
                     actions,
-                    reward: model::reward(&states[a], &next, &pe),
+                    reward: model::reward(&states[a], &next, pe),
                     headings,
                     anchor: p.goal_conditioned().then_some(pe.anchor),
                 });
