@@ -16,6 +16,8 @@ Writes OUT.csv (anchor, success, chi) and OUT.png (needs matplotlib).
 """
 import argparse, csv, json, os, subprocess, sys, tempfile
 
+from arena_plot import anchor_map
+
 ap = argparse.ArgumentParser()
 ap.add_argument("--policy", required=True)
 ap.add_argument("--scenario", default=None, help="default: the embedded default with leader_start_rule = behind")
@@ -57,30 +59,7 @@ with open(f"{a.out}.csv", "w", newline="") as f:
     w.writeheader()
     w.writerows(results)
 print(f"wrote {a.out}.csv", file=sys.stderr)
-try:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-except ImportError:
-    sys.exit("anchor-heatmap: no matplotlib here; the CSV is written, the PNG is not")
-fig, ax = plt.subplots(figsize=(7.5, 5.4))
 grid = [[next(r["success"] for r in results if abs(r["x"] - x) < 1e-9 and abs(r["y"] - y) < 1e-9) for x in xs] for y in ys]
-dx, dy = (xs[1] - xs[0]) / 2, (ys[1] - ys[0]) / 2
-im = ax.imshow(grid, origin="lower", extent=(xs[0] - dx, xs[-1] + dx, ys[0] - dy, ys[-1] + dy), vmin=0, vmax=1, cmap="viridis")
-corners = [r for r in results if r["x"] in (0.0, W) and r["y"] in (0.0, H)]
-ax.scatter([r["x"] for r in corners], [r["y"] for r in corners], c=[r["success"] for r in corners], vmin=0, vmax=1,
-           cmap="viridis", s=260, edgecolors="black", zorder=3, clip_on=False)
-for r in results:
-    ax.text(r["x"], r["y"], f"{r['success']:.2f}", ha="center", va="center", fontsize=7, zorder=4,
-            color="white" if r["success"] < 0.6 else "black")
-ax.add_patch(plt.Rectangle((0, 0), W, H, fill=False, lw=2, color="black"))
-ax.set_xlim(-0.15, W + 0.15)
-ax.set_ylim(-0.15, H + 0.15)
-ax.set_aspect("equal")
-ax.set_xlabel("anchor x (m)")
-ax.set_ylabel("anchor y (m)")
-ax.set_title(f"success@{a.horizon} of {os.path.basename(a.policy)} by anchor ({a.episodes} held-out episodes, {a.engine})", fontsize=9)
-fig.colorbar(im, ax=ax, label=f"success@{a.horizon}")
-fig.tight_layout()
-fig.savefig(f"{a.out}.png", dpi=110)
-print(f"wrote {a.out}.png", file=sys.stderr)
+corners = [(r["x"], r["y"], r["success"]) for r in results if r["x"] in (0.0, W) and r["y"] in (0.0, H)]
+anchor_map(f"{a.out}.png", f"success@{a.horizon} of {os.path.basename(a.policy)} by anchor ({a.episodes} held-out episodes, {a.engine})",
+           f"success@{a.horizon}", W, H, corners, grid=(xs, ys, grid))

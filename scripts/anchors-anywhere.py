@@ -20,6 +20,8 @@ anchor (needs matplotlib).
 """
 import argparse, csv, json, os, random, subprocess, sys, time
 
+from arena_plot import anchor_map
+
 W, H, MARGIN = 3.0, 2.0, 0.3
 
 
@@ -118,30 +120,11 @@ def plot(files, policy, png):
             rows += [r for r in csv.DictReader(f) if r["policy"] == policy and r["success300"] != ""]
     if not rows:
         sys.exit(f"anchors-anywhere: no success@300 of {policy} in {files}")
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        sys.exit("anchors-anywhere: no matplotlib here; the table is printed, the map is not")
-    fig, ax = plt.subplots(figsize=(7.5, 5.4))
-    xs, ys, v = [float(r["x"]) for r in rows], [float(r["y"]) for r in rows], [float(r["success300"]) for r in rows]
-    sc = ax.scatter(xs, ys, c=v, vmin=0, vmax=1, cmap="viridis", s=300, edgecolors="black", zorder=3, clip_on=False)
-    for x, y, s in zip(xs, ys, v):
-        ax.text(x, y, f"{s:.2f}", ha="center", va="center", fontsize=7, zorder=4, color="white" if s < 0.6 else "black")
-    ax.add_patch(plt.Rectangle((0, 0), W, H, fill=False, lw=2, color="black"))
-    ax.set_xlim(-0.2, W + 0.2)
-    ax.set_ylim(-0.2, H + 0.2)
-    ax.set_aspect("equal")
-    ax.set_xlabel("anchor x (m)")
-    ax.set_ylabel("anchor y (m)")
     n = sorted({int(r["episodes"]) for r in rows})
     episodes = f"{n[0]}" if len(n) == 1 else f"{n[0]}-{n[-1]}"
-    ax.set_title(f"success@300 of {os.path.basename(policy)} by anchor ({episodes} held-out episodes each, the scenario's world)", fontsize=9)
-    fig.colorbar(sc, ax=ax, label="success@300")
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    print(f"wrote {png}", file=sys.stderr)
+    marks = [(float(r["x"]), float(r["y"]), float(r["success300"])) for r in rows]
+    anchor_map(png, f"success@300 of {os.path.basename(policy)} by anchor ({episodes} held-out episodes each, the scenario's world)",
+               "success@300", W, H, marks, margin=0.2)
 
 
 ap = argparse.ArgumentParser()

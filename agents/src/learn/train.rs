@@ -19,8 +19,9 @@
 use super::explore::Explorer;
 use super::learner::{FitReport, Learner, Transition};
 use super::reward::reward;
-use crate::model::{argmax, ArenaState, HerdingParams, Region, Rng, Stream, TrainParams};
+use crate::model::{argmax, ArenaState, HerdingParams, Region, Rng, Stream, TrainParams, World};
 use crate::nets::{q_view, QFunction};
+use rayon::prelude::*;
 
 /// The start state of training episode `episode` of the run seeded `seed`: from the start
 /// regions, or with probability `wide_start_prob` with every robot uniform over the whole arena
@@ -71,40 +72,25 @@ pub fn train_in_process(h: &HerdingParams, t: &TrainParams, seed: u64, arenas: u
 
 /// Continues `learner` until `episodes` episodes are fitted, its episodes played in the worlds
 /// it validates in ([`Learner::with_worlds`]).
+///
+/// A round's episodes are played on threads (each in a world of its own, every leader on the
+/// round's weights) and fitted in episode order, so the network does not depend on how many
+/// threads played them.
 pub fn continue_in_process(mut learner: Learner, episodes: u64, seed: u64, arenas: usize, mut progress: impl FnMut(&FitReport)) -> Learner {
     let h = learner.herding().clone();
     let t = learner.train_params().clone();
     let arenas = arenas.max(1) as u64;
-    let mut buf = vec![];
-    let mut headings = vec![0; h.leaders];
-    let mut transitions = Vec::with_capacity(h.horizon * h.leaders);
     // the world the learner validates in is the world its episodes are played in
-    let mut world = learner.worlds().make(&h);
-    let mut next = ArenaState { leaders: vec![], followers: vec![] };
+    let mut worlds: Vec<Box<dyn World>> = (0..arenas).map(|_| learner.worlds().make(&h)).collect();
+    let mut played: Vec<Vec<Transition>> = vec![Vec::new(); arenas as usize];
     while learner.episodes_fitted() < episodes {
         let first = learner.episodes_fitted();
         let net = learner.net();
-        for episode in first..(first + arenas).min(episodes) {
-            // the episode's world: its own anchor when the scenario draws one per episode
-            let h = h.episode(Stream::TrainInit, seed, episode);
-            let h = &*h;
-            world.reset(&train_start(h, &t, seed, episode));
-            let mut s = world.state();
-            let mut explorers: Vec<Explorer> = (0..h.leaders).map(|i| Explorer::new(&t, seed, episode, i)).collect();
-            transitions.clear();
-            for tick in 0..h.horizon {
-                for (i, hd) in headings.iter_mut().enumerate() {
-                    *hd = training_heading(&mut explorers[i], &net, &s, i, h, t.sort_followers, &mut buf);
-                }
-                world.step_headings(&headings, h);
-                world.write_state(&mut next);
-                let reward = reward(&s, &next, h, &t);
-                let input = q_input(&s, t.sort_followers, h);
-                for (leader, &action) in headings.iter().enumerate() {
-                    transitions.push(Transition { episode, leader, tick, action, input: input.clone(), reward });
-                }
-                std::mem::swap(&mut s, &mut next);
-            }
+        let round = (first + arenas).min(episodes) - first;
+        worlds.par_iter_mut().zip(played.par_iter_mut()).take(round as usize).enumerate().for_each(|(a, (world, out))| {
+            play_training_episode(world.as_mut(), &net, &h, &t, seed, first + a as u64, out);
+        });
+        for transitions in &mut played[..round as usize] {
             for tr in transitions.drain(..) {
                 // The driver builds its transitions itself: they are well-formed by construction.
                 for fit in learner.observe(tr).expect("the in-process driver sends valid transitions") {
@@ -114,6 +100,42 @@ pub fn continue_in_process(mut learner: Learner, episodes: u64, seed: u64, arena
         }
     }
     learner
+}
+
+/// Plays training episode `episode` of the run seeded `seed` in `world`, every leader exploring
+/// around `net`; its transitions, tick by tick and leader by leader, into `out`.
+fn play_training_episode(
+    world: &mut dyn World,
+    net: &QFunction,
+    h: &HerdingParams,
+    t: &TrainParams,
+    seed: u64,
+    episode: u64,
+    out: &mut Vec<Transition>,
+) {
+    // the episode's world: its own anchor when the scenario draws one per episode
+    let h = h.episode(Stream::TrainInit, seed, episode);
+    let h = &*h;
+    let mut buf = vec![];
+    let mut headings = vec![0; h.leaders];
+    let mut next = ArenaState { leaders: vec![], followers: vec![] };
+    world.reset(&train_start(h, t, seed, episode));
+    let mut s = world.state();
+    let mut explorers: Vec<Explorer> = (0..h.leaders).map(|i| Explorer::new(t, seed, episode, i)).collect();
+    out.clear();
+    for tick in 0..h.horizon {
+        for (i, hd) in headings.iter_mut().enumerate() {
+            *hd = training_heading(&mut explorers[i], net, &s, i, h, t.sort_followers, &mut buf);
+        }
+        world.step_headings(&headings, h);
+        world.write_state(&mut next);
+        let reward = reward(&s, &next, h, t);
+        let input = q_input(&s, t.sort_followers, h);
+        for (leader, &action) in headings.iter().enumerate() {
+            out.push(Transition { episode, leader, tick, action, input: input.clone(), reward });
+        }
+        std::mem::swap(&mut s, &mut next);
+    }
 }
 
 #[cfg(test)]
@@ -173,5 +195,32 @@ mod tests {
         assert_eq!(all.len(), 8);
         let best = all.iter().skip(1).fold(all[0], |b, v| if v.beats(&b) { *v } else { b });
         assert_eq!(learner.best_validation(), Some(best));
+    }
+
+    #[test]
+    fn rounds_and_validations_played_on_threads_give_the_network_of_one_thread() {
+        let h = HerdingParams { horizon: 25, leaders: 2, followers: 4, ..Default::default() };
+        let t = TrainParams {
+            episodes: 10,
+            fit_steps: 3,
+            network: crate::model::NetworkKind::Team,
+            validate_every: 4,
+            validation_episodes: 7,
+            validation_horizon: 30,
+            epsilon_decay_episodes: 5,
+            ..Default::default()
+        };
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool");
+            pool.install(|| train_in_process(&h, &t, 11, 4, |_| {}))
+        };
+        let (one, three) = (on(1), on(3));
+        assert_eq!(one.episodes_fitted(), 10);
+        // validations after episodes 4 and 8 and the last, of the online and the averaged network
+        assert_eq!(one.validations().len(), 3);
+        assert_eq!(one.validations(), three.validations());
+        assert_eq!(one.average_validations(), three.average_validations());
+        assert_eq!(one.net(), three.net());
+        assert_eq!(one.model().net, three.model().net);
     }
 }

@@ -4,6 +4,7 @@
 
 use crate::model::{self, ArenaState, Frame, HerdingParams, Rng, Stream, TrainParams, World, Worlds, HEADINGS};
 use crate::nets::BatchQNet;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// One greedy validation of a network.
@@ -53,7 +54,6 @@ pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed:
     let frames: Vec<Frame> = worlds_of.iter().map(Frame::of).collect();
     let mut views = N::Views::default();
     let mut act = N::Activations::default();
-    let mut headings = vec![0; h.leaders];
     let ticks = t.validation_horizon.max(h.horizon);
     let all_in = |states: &[ArenaState]| {
         states.iter().zip(&worlds_of).filter(|(s, p)| model::herded_fraction(&s.followers, p) == 1.0).count() as f64 / n as f64
@@ -68,7 +68,9 @@ pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed:
         }
         net.forward(&views, &mut act);
         let q = N::q(&act);
-        for (e, (s, w)) in states.iter_mut().zip(&mut arenas).enumerate() {
+        // every episode's tick on threads: the arenas are independent
+        states.par_iter_mut().zip(arenas.par_iter_mut()).enumerate().for_each(|(e, (s, w))| {
+            let mut headings = vec![0; h.leaders];
             for (leader, k) in headings.iter_mut().enumerate() {
                 let row = &q[(e * h.leaders + leader) * HEADINGS..][..HEADINGS];
                 let best = (0..HEADINGS).fold(0, |b, c| if row[c] > row[b] { c } else { b });
@@ -76,7 +78,7 @@ pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed:
             }
             w.step_headings(&headings, h);
             w.write_state(s);
-        }
+        });
         if tick == h.horizon {
             success = all_in(&states);
         }

@@ -1,29 +1,40 @@
 //! Training through the processes against the in-process driver, with the weights compared.
 
 use super::supervised;
+use crate::scenario::{Engine, Scenario};
 use anyhow::anyhow;
 use std::time::Instant;
 
 /// The default protocol through the processes beside the in-process driver: in the point
 /// world at B = 1, 4 (the default) and 32, and in the rapier world of discs at B = 4, whose time
-/// is also given as a multiple of the point world's at the same B.
-pub fn train(episodes: usize) -> anyhow::Result<()> {
-    use crate::scenario::Engine;
+/// is also given as a multiple of the point world's at the same B. With `scenario`, that
+/// scenario's training instead (its network, validations and arenas), in points and in discs.
+pub fn train(episodes: usize, scenario: Option<Scenario>) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = std::env::var("RAYON_NUM_THREADS").ok().and_then(|v| v.parse::<usize>().ok()).filter(|&n| n > 0).unwrap_or(threads);
+    println!("{} episodes, {threads} thread(s) for the in-process arenas and the validations", episodes);
     println!("| world | arenas B | in process (s) | through processes (s) | ratio | transitions/s through processes | same weights | in process / points |");
     println!("|---|---|---|---|---|---|---|---|");
     let mut csv = vec![];
-    let configs = [(Engine::Ideal, 1usize), (Engine::Ideal, 4), (Engine::Ideal, 32), (Engine::Rapier, 4)];
+    let (base, configs) = match scenario {
+        Some(s) => {
+            let b = s.train.arenas;
+            (s, vec![(Engine::Ideal, b), (Engine::Rapier, b)])
+        }
+        None => (Scenario::default(), vec![(Engine::Ideal, 1usize), (Engine::Ideal, 4), (Engine::Ideal, 32), (Engine::Rapier, 4)]),
+    };
     let mut bar = crate::progress::Progress::new(configs.len() as u64, "configurations");
     let mut points_s = std::collections::BTreeMap::new();
     for (done, (engine, arenas)) in configs.into_iter().enumerate() {
         bar.update(done as u64, &format!("{engine:?}, B = {arenas}"));
-        let mut s = crate::scenario::Scenario { name: format!("bench-train-{engine:?}-b{arenas}").to_lowercase(), ..Default::default() };
+        let mut s = Scenario { name: format!("bench-train-{}-{engine:?}-b{arenas}", base.name).to_lowercase(), ..base.clone() };
         s.train.episodes = episodes;
         s.train.arenas = arenas;
         s.run.arenas = arenas;
         s.run.training = true;
         s.run.engine = engine;
+        s.run.train_engine = engine;
         s.run.collisions = true;
         s.run.tick_deadline_ms = 600_000;
         s.run.trace_every = 100;

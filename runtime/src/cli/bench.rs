@@ -15,7 +15,13 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
     match a.what {
         BenchWhat::Model => crate::bench::model::model(a.episodes),
         BenchWhat::Ipc => crate::bench::ipc::ipc(a.ticks),
-        BenchWhat::Train => crate::bench::train::train(a.episodes),
+        BenchWhat::Train => {
+            let scenario = match &a.scenario {
+                Some(path) => Some(crate::scenario::Scenario::load(Some(path)).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?),
+                None => None,
+            };
+            crate::bench::train::train(a.episodes, scenario)
+        }
         BenchWhat::Record => crate::bench::record::record(a.ticks, a.episodes, a.repeats),
         BenchWhat::Hosts => match crate::supervisor::remote::plugin() {
             Some(p) => p.bench(crate::supervisor::remote::HostsBench {
@@ -40,6 +46,10 @@ pub struct BenchArgs {
     /// Training episodes, all arenas together (model, train, record).
     #[arg(long, default_value_t = 4000, value_parser = flags::field::<usize>("train.episodes"))]
     episodes: usize,
+    /// (train) Time this scenario's training (its network, validations and arenas) in the ideal
+    /// model and in rapier discs instead of the default protocol's configurations.
+    #[arg(long, value_name = "SCENARIO.toml")]
+    scenario: Option<std::path::PathBuf>,
     /// Ticks per measured configuration (ipc, record, hosts).
     #[arg(long, default_value_t = 2000, value_parser = flags::at_least_one::<usize>)]
     ticks: usize,
