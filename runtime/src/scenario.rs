@@ -211,7 +211,8 @@ pub struct RunParams {
     /// the testbed runs), or exactly.
     pub certificate: Certificate,
     /// The integrator `swarm train` plays and validates in (its `--engine` overrides it):
-    /// training in rapier discs takes some 30 times as long as in the ideal model (`swarm bench train`).
+    /// the default protocol takes some 18 times as long in rapier discs as in the ideal model on
+    /// two cores, the 2-leader team's 3.5 times (`swarm bench train`).
     pub train_engine: Engine,
     /// Lock-step or real-time ticks.
     pub mode: Mode,
