@@ -17,7 +17,7 @@ pub fn bench(a: BenchArgs) -> Result<(), CliError> {
         BenchWhat::Ipc => crate::bench::ipc::ipc(a.ticks),
         BenchWhat::Train => {
             let scenario = match &a.scenario {
-                Some(path) => Some(crate::scenario::Scenario::load(Some(path)).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?),
+                Some(path) => Some(crate::scenario::Scenario::load(Some(path))?),
                 None => None,
             };
             crate::bench::train::train(a.episodes, scenario)

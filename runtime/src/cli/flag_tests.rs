@@ -130,6 +130,7 @@ const ZERO_IS_A_VALUE: &[&str] = &[
     "font",
     "episodes-out",
     "init",
+    "scenario",
 ];
 
 #[test]
