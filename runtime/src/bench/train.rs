@@ -31,6 +31,8 @@ pub fn train(episodes: usize, scenario: Option<Scenario>) -> anyhow::Result<()> 
         let mut s = Scenario { name: format!("bench-train-{}-{engine:?}-b{arenas}", base.name).to_lowercase(), ..base.clone() };
         s.train.episodes = episodes;
         s.train.arenas = arenas;
+        // from random weights in both worlds, so that they train alike
+        s.train.init = None;
         s.run.arenas = arenas;
         s.run.training = true;
         s.run.engine = engine;

@@ -12,12 +12,24 @@ pub fn about() -> String {
 
 /// `swarm bench`.
 pub fn bench(a: BenchArgs) -> Result<(), CliError> {
+    if a.scenario.is_some() && !matches!(a.what, BenchWhat::Train) {
+        return Err(anyhow::anyhow!("--scenario is taken by `swarm bench train` only"));
+    }
     match a.what {
         BenchWhat::Model => crate::bench::model::model(a.episodes),
         BenchWhat::Ipc => crate::bench::ipc::ipc(a.ticks),
         BenchWhat::Train => {
             let scenario = match &a.scenario {
-                Some(path) => Some(crate::scenario::Scenario::load(Some(path))?),
+                Some(path) => {
+                    let s = crate::scenario::Scenario::load(Some(path))?;
+                    if s.run.kinematics == crate::scenario::Kinematics::Unicycle {
+                        return Err(anyhow::anyhow!(
+                            "{}: run.kinematics = \"unicycle\": `swarm bench train --scenario` times the ideal model against rapier discs",
+                            path.display()
+                        ));
+                    }
+                    Some(s)
+                }
                 None => None,
             };
             crate::bench::train::train(a.episodes, scenario)
@@ -86,4 +98,32 @@ pub enum BenchWhat {
     /// two vs the tick of 1 + 5 robots on 1 and 2 hosts, and of 200 robots on 1, 2 and 4 hosts,
     /// B = 1 and 32.
     Hosts,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Bench {
+        #[command(flatten)]
+        a: BenchArgs,
+    }
+
+    fn refusal(args: &[&str]) -> String {
+        let a = Bench::try_parse_from(std::iter::once("bench").chain(args.iter().copied())).expect("the flags parse").a;
+        bench(a).expect_err("refused").to_string()
+    }
+
+    #[test]
+    fn a_scenario_is_refused_by_the_benches_that_do_not_take_one_and_in_the_unicycle_world() {
+        let e = refusal(&["model", "--scenario", "x.toml"]);
+        assert!(e.contains("--scenario") && e.contains("bench train"), "{e}");
+        let e = refusal(&["train", "--scenario", "/nonexistent/x.toml", "--episodes", "4"]);
+        assert!(e.contains("/nonexistent/x.toml") && e.contains("cannot read"), "{e}");
+        let unicycle = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/robotarium/leader.toml");
+        let e = refusal(&["train", "--scenario", unicycle, "--episodes", "4"]);
+        assert!(e.contains("unicycle") && e.contains("rapier"), "{e}");
+    }
 }
