@@ -2,6 +2,7 @@
 (`anchor-heatmap.py`, `anchors-anywhere.py`): an optional heat map over a grid of anchors,
 labelled discs at the anchors given, the walls, and a colour bar. Needs matplotlib.
 """
+import os
 import sys
 
 
@@ -13,7 +14,7 @@ def anchor_map(png, title, label, width, height, marks, grid=None, margin=0.15):
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        sys.exit(f"{label}: no matplotlib here; the figures are written, the map is not")
+        sys.exit(f"{os.path.basename(sys.argv[0])}: no matplotlib here; the figures are written, the map is not")
     fig, ax = plt.subplots(figsize=(7.5, 5.4))
     shown = None
     if grid is not None:

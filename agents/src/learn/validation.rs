@@ -69,16 +69,18 @@ pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed:
         net.forward(&views, &mut act);
         let q = N::q(&act);
         // every episode's tick on threads: the arenas are independent
-        states.par_iter_mut().zip(arenas.par_iter_mut()).enumerate().for_each(|(e, (s, w))| {
-            let mut headings = vec![0; h.leaders];
-            for (leader, k) in headings.iter_mut().enumerate() {
-                let row = &q[(e * h.leaders + leader) * HEADINGS..][..HEADINGS];
-                let best = (0..HEADINGS).fold(0, |b, c| if row[c] > row[b] { c } else { b });
-                *k = frames[e].heading(best);
-            }
-            w.step_headings(&headings, h);
-            w.write_state(s);
-        });
+        states.par_iter_mut().zip(arenas.par_iter_mut()).enumerate().for_each_init(
+            || vec![0; h.leaders],
+            |headings, (e, (s, w))| {
+                for (leader, k) in headings.iter_mut().enumerate() {
+                    let row = &q[(e * h.leaders + leader) * HEADINGS..][..HEADINGS];
+                    let best = (0..HEADINGS).fold(0, |b, c| if row[c] > row[b] { c } else { b });
+                    *k = frames[e].heading(best);
+                }
+                w.step_headings(headings, h);
+                w.write_state(s);
+            },
+        );
         if tick == h.horizon {
             success = all_in(&states);
         }

@@ -11,9 +11,7 @@ use std::time::Instant;
 /// scenario's training instead (its network, validations and arenas), in points and in discs.
 pub fn train(episodes: usize, scenario: Option<Scenario>) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let threads = std::env::var("RAYON_NUM_THREADS").ok().and_then(|v| v.parse::<usize>().ok()).filter(|&n| n > 0).unwrap_or(threads);
-    println!("{} episodes, {threads} thread(s) for the in-process arenas and the validations", episodes);
+    println!("{episodes} episodes, {} thread(s) for the in-process arenas and the validations", rayon::current_num_threads());
     println!("| world | arenas B | in process (s) | through processes (s) | ratio | transitions/s through processes | same weights | in process / points |");
     println!("|---|---|---|---|---|---|---|---|");
     let mut csv = vec![];
