@@ -111,6 +111,30 @@ def table(files):
             worst = min((float(r["success300"]) for r in rs if r["success300"] != ""), default=None)
             cells.append(f"{mean('success100')} / {mean('success300')}" + ("" if worst is None else f" (worst {worst:.3f})"))
         print(f"| {kind} | " + " | ".join(cells) + " |")
+    bound = {(k, x, y): at[("search", k, x, y)] for k, x, y in points if ("search", k, x, y) in at}
+    if bound:
+        print()
+        print("Anchors meeting the goal (success@300 >= 0.9 x the bound's and >= 0.95 where the bound reaches")
+        print("0.95; at the corners also success@100 >= 0.98), of those the bound was measured at:")
+        print()
+        print("| | " + " | ".join(name(p) for p in policies if p != "search") + " |")
+        print("|---|" + "---|" * (len(policies) - 1))
+        cells = []
+        for p in policies:
+            if p == "search":
+                continue
+            met = [meets(at[(p, *k)], b) for k, b in bound.items() if (p, *k) in at]
+            cells.append(f"{sum(met)} of {len(met)}")
+        print("| meeting the goal | " + " | ".join(cells) + " |")
+
+
+def meets(r, b):
+    """True when row `r` meets the goal at its anchor against the bound's row `b`."""
+    s, bs = float(r["success300"]), float(b["success300"])
+    ok = s >= 0.9 * bs and (bs < 0.95 or s >= 0.95)
+    if r["kind"] == "corner":
+        ok = ok and r["success100"] != "" and float(r["success100"]) >= 0.98
+    return ok
 
 
 def plot(files, policy, png):

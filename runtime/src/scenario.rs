@@ -333,6 +333,12 @@ impl Scenario {
             Engine::Ideal => agents::model::Worlds::points(),
         }
     }
+
+    /// True when a tick of [`Scenario::worlds`] costs more than a thread's hand-off (rapier's
+    /// discs, unicycles), so that a tick's arenas are worth stepping on threads.
+    pub fn worlds_are_heavy(&self) -> bool {
+        self.run.kinematics == Kinematics::Unicycle || self.run.engine == Engine::Rapier
+    }
 }
 
 /// Why a scenario could not be used.

@@ -111,6 +111,13 @@ pub struct TrainParams {
     pub shaping_max: f64,
     /// Reward for every tick that ends with every follower within the success radius.
     pub success_bonus: f64,
+    /// Penalty per tick for the followers left against a wall away from the anchor
+    /// (`greedy-n-step`; the paper's suggestion for anchors off the edges): `wall_penalty` times
+    /// the fraction of followers that end the tick within `wall_margin` of a wall and outside the
+    /// success radius (0: none).
+    pub wall_penalty: f64,
+    /// Distance from a wall within which a follower counts for `wall_penalty`, metres.
+    pub wall_margin: f64,
     /// Step of the exponential moving average of the online network's parameters, per update
     /// (`greedy-n-step`; 0: none). The averaged network is validated beside the online one
     /// and may be the one kept.
@@ -154,6 +161,8 @@ impl Default for TrainParams {
             huber: 1.0,
             shaping_max: 1.0,
             success_bonus: 0.05,
+            wall_penalty: 0.0,
+            wall_margin: 0.2,
             average_rate: 0.002,
             validate_every: 100,
             validation_episodes: 200,
@@ -245,7 +254,12 @@ impl TrainParams {
                 return Err(bad("n_step", self.n_step, "at least 1"));
             }
             positive("huber", self.huber)?;
-            for (name, v) in [("shaping_max", self.shaping_max), ("success_bonus", self.success_bonus)] {
+            for (name, v) in [
+                ("shaping_max", self.shaping_max),
+                ("success_bonus", self.success_bonus),
+                ("wall_penalty", self.wall_penalty),
+                ("wall_margin", self.wall_margin),
+            ] {
                 if !(v.is_finite() && v >= 0.0) {
                     return Err(bad(name, v, "must be a finite number >= 0"));
                 }

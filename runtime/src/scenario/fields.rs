@@ -338,6 +338,9 @@ pub static FIELDS: &[Field] = &[
     f("train.huber", Float, "", POSITIVE, "Width of the Huber loss's quadratic part.").when(DEEP, deep),
     f("train.shaping_max", Float, "", NON_NEGATIVE, "Weight of the farthest follower in the shaped reward's potential.").when(DEEP, deep),
     f("train.success_bonus", Float, "", NON_NEGATIVE, "Reward for every tick that ends with every follower herded.").when(DEEP, deep),
+    f("train.wall_penalty", Float, "", NON_NEGATIVE, "Penalty per tick times the fraction of followers within wall_margin of a wall, not herded (0: none).")
+        .when(DEEP, deep),
+    f("train.wall_margin", Float, "m", NON_NEGATIVE, "Distance from a wall within which a follower counts for wall_penalty.").when(DEEP, deep),
     f("train.average_rate", Float, "per update", PROBABILITY, "Step of the moving average of the network's parameters (0: none)."),
     f("train.validate_every", Int, "episodes", Any, "Episodes between validations; the best network is kept (0: none, the last is kept)."),
     f("train.validation_episodes", Int, "episodes", ONE, "Validation episodes, from a stream of their own.").when(VALIDATING, validating),

@@ -10,7 +10,7 @@ use crate::msg::{ArenaCommand, StateHeader, FLAG_EPISODE_END, FLAG_EPISODE_START
 use crate::rundir::{EpisodeMetrics, Percentiles, RunDir, RunDirError, TraceLine, WorldStats};
 use crate::scenario::{Mode, Scenario};
 use crate::transport::{self as ipc, IpcError, WorldPorts};
-use agents::model::{self, ArenaState, HerdingParams, World};
+use agents::model::{self, ArenaState, HerdingParams, Vec2, World};
 use std::io::Write;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -259,6 +259,8 @@ impl Exchange {
     /// Applies the tick's commands to every arena (a robot without one holds still) and steps
     /// it; `states` becomes the next states. With `trace` = (lines, round, episode tick, each
     /// arena's world this episode), a trace line per arena, its reward in its arena's world.
+    /// A world heavier than the ideal model's points (rapier's discs, unicycles) steps its
+    /// arenas on rayon's threads: they are independent, and the robots wait for the states.
     fn apply(
         &self,
         scenario: &Scenario,
@@ -269,29 +271,34 @@ impl Exchange {
         mut trace: Option<(&mut Vec<TraceLine>, u64, usize, &[HerdingParams])>,
     ) {
         let p = &scenario.herding;
-        let (leaders, followers, robots, arenas) = (p.leaders, p.followers, self.robots, self.arenas);
-        let mut lv = vec![[0.0; 2]; leaders];
-        let mut fv = vec![[0.0; 2]; followers];
-        for (a, w) in worlds.iter_mut().enumerate() {
-            let mut actions = vec![-1i64; leaders];
-            for r in 0..robots {
-                let v = if self.got[r] { self.cmds[r * arenas + a].velocity } else { [0.0, 0.0] };
-                if r < leaders {
-                    lv[r] = v;
-                    actions[r] = if self.got[r] { self.cmds[r * arenas + a].heading as i64 } else { -1 };
-                } else {
-                    fv[r - leaders] = v;
-                }
-            }
-            let headings = trace.as_ref().and_then(|_| w.headings());
-            let bad = w.step(&lv, &fv) as u64;
+        let (leaders, robots, arenas) = (p.leaders, self.robots, self.arenas);
+        // each arena's commands: leaders' and followers' velocities, the leaders' headings
+        let commands: Vec<ArenaCommands> = (0..arenas)
+            .map(|a| {
+                let v = |r: usize| if self.got[r] { self.cmds[r * arenas + a].velocity } else { [0.0, 0.0] };
+                let actions = (0..leaders).map(|r| if self.got[r] { self.cmds[r * arenas + a].heading as i64 } else { -1 }).collect();
+                ((0..leaders).map(v).collect(), (leaders..robots).map(v).collect(), actions)
+            })
+            .collect();
+        let traced = trace.is_some();
+        let step = |(w, (lv, fv, _)): (&mut Box<dyn World>, &ArenaCommands)| {
+            let headings = if traced { w.headings() } else { None };
+            let bad = w.step(lv, fv) as u64;
+            (headings, bad, w.state())
+        };
+        let stepped: Vec<(Option<Vec<f64>>, u64, ArenaState)> = if arenas > 1 && scenario.worlds_are_heavy() {
+            use rayon::prelude::*;
+            worlds.par_iter_mut().zip(&commands).map(step).collect()
+        } else {
+            worlds.iter_mut().zip(&commands).map(step).collect()
+        };
+        for (a, ((headings, bad, next), (_, _, actions))) in stepped.into_iter().zip(commands).enumerate() {
             if bad > 0 {
                 stats.rejected_commands += bad;
                 log_refusal(&mut stats.logged, || {
                     format!("tick {tick}: arena {a}: refused {bad} non-finite velocity command(s); those robots held still")
                 });
             }
-            let next = w.state();
             if let Some((lines, round, t, episode_worlds)) = trace.as_mut() {
                 let pe = &episode_worlds[a];
                 lines.push(TraceLine {
@@ -310,6 +317,10 @@ impl Exchange {
         }
     }
 }
+
+/// One arena's commands of a tick: the leaders' and the followers' velocities, the leaders'
+/// headings (-1 for a leader without a command).
+type ArenaCommands = (Vec<Vec2>, Vec<Vec2>, Vec<i64>);
 
 /// Waits until every robot has greeted (each robot's greeting proves its ports are connected).
 fn greet(
