@@ -128,10 +128,14 @@ def table(files):
         print("| meeting the goal | " + " | ".join(cells) + " |")
 
 
+def meets300(s, bs):
+    """True when success@300 `s` meets the goal against the bound's `bs` there."""
+    return s >= 0.9 * bs and (bs < 0.95 or s >= 0.95)
+
+
 def meets(r, b):
     """True when row `r` meets the goal at its anchor against the bound's row `b`."""
-    s, bs = float(r["success300"]), float(b["success300"])
-    ok = s >= 0.9 * bs and (bs < 0.95 or s >= 0.95)
+    ok = meets300(float(r["success300"]), float(b["success300"]))
     if r["kind"] == "corner":
         ok = ok and r["success100"] != "" and float(r["success100"]) >= 0.98
     return ok
@@ -151,29 +155,34 @@ def plot(files, policy, png):
                "success@300", W, H, marks, margin=0.2)
 
 
-ap = argparse.ArgumentParser()
-ap.add_argument("--policy", action="append", default=[])
-ap.add_argument("--episodes", type=int, default=1000)
-ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
-ap.add_argument("--scenario", default="scenarios/anchors/anywhere.toml")
-ap.add_argument("--only", default="corner,mid,centre,uniform")
-ap.add_argument("--horizons", default="100,300", help="100, 300 or both")
-ap.add_argument("--csv", default="bench-results/anchors-anywhere.csv")
-ap.add_argument("--table", nargs="+", metavar="CSV")
-ap.add_argument("--plot", help="with --table: the policy whose success@300 is drawn over the arena")
-ap.add_argument("--png", help="with --plot: the image written")
-a = ap.parse_args()
-try:
-    a.horizons = {int(t) for t in a.horizons.split(",")}
-except ValueError:
-    sys.exit(f"anchors-anywhere: --horizons {a.horizons}: expected 100, 300 or 100,300")
-if a.episodes < 1 or not a.horizons or not a.horizons <= {100, 300}:
-    sys.exit("anchors-anywhere: --episodes must be at least 1 and --horizons 100, 300 or both")
-if a.table:
-    table(a.table)
-    if a.plot:
-        plot(a.table, a.plot, a.png or "anchors-anywhere.png")
-elif not a.policy:
-    sys.exit("anchors-anywhere: give --policy (one or more) or --table")
-else:
-    run(a)
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--policy", action="append", default=[])
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
+    ap.add_argument("--scenario", default="scenarios/anchors/anywhere.toml")
+    ap.add_argument("--only", default="corner,mid,centre,uniform")
+    ap.add_argument("--horizons", default="100,300", help="100, 300 or both")
+    ap.add_argument("--csv", default="bench-results/anchors-anywhere.csv")
+    ap.add_argument("--table", nargs="+", metavar="CSV")
+    ap.add_argument("--plot", help="with --table: the policy whose success@300 is drawn over the arena")
+    ap.add_argument("--png", help="with --plot: the image written")
+    a = ap.parse_args()
+    try:
+        a.horizons = {int(t) for t in a.horizons.split(",")}
+    except ValueError:
+        sys.exit(f"anchors-anywhere: --horizons {a.horizons}: expected 100, 300 or 100,300")
+    if a.episodes < 1 or not a.horizons or not a.horizons <= {100, 300}:
+        sys.exit("anchors-anywhere: --episodes must be at least 1 and --horizons 100, 300 or both")
+    if a.table:
+        table(a.table)
+        if a.plot:
+            plot(a.table, a.plot, a.png or "anchors-anywhere.png")
+    elif not a.policy:
+        sys.exit("anchors-anywhere: give --policy (one or more) or --table")
+    else:
+        run(a)
+
+
+if __name__ == "__main__":
+    main()
