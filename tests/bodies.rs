@@ -97,6 +97,16 @@ fn a_fine_tuning_in_the_discs_starts_from_its_network_through_the_processes_as_i
     let fresh = dir.join("fresh.json");
     ok(&["train", sc.to_str().unwrap(), "--in-process", "--out", fresh.to_str().unwrap(), "--no-eval"]);
     assert_ne!(through, std::fs::read(&fresh).unwrap());
+    // a training at coarser substeps than the run's plays them in the world process as in
+    // process, and it is not the training at the run's substeps
+    let coarse = scenario_named(&dir, "coarse.toml", &text.replace("[run]\n", "[run]\ntrain_substeps = 4\ntrain_solver_iterations = 1\n"));
+    let coarse_run = dir.join("coarse-run");
+    ok(&["train", coarse.to_str().unwrap(), "--init", &init, "--out", coarse_run.to_str().unwrap(), "--no-eval", "--no-record"]);
+    let coarse_q = dir.join("coarse.json");
+    ok(&["train", coarse.to_str().unwrap(), "--init", &init, "--in-process", "--out", coarse_q.to_str().unwrap(), "--no-eval"]);
+    let coarse_through = std::fs::read(coarse_run.join("qnet.json")).unwrap();
+    assert_eq!(coarse_through, std::fs::read(&coarse_q).unwrap(), "coarse: through processes equals in process");
+    assert_ne!(coarse_through, through, "the training's substeps changed the world it played in");
     // a network of another architecture is refused before any process starts
     let team = format!("{ROOT}/models/leaders-2-seed0.json");
     let out = swarm().args(["train", sc.to_str().unwrap(), "--init", &team, "--out", dir.join("bad").to_str().unwrap()]).output().unwrap();

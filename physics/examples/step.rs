@@ -84,7 +84,7 @@ fn line(arena: &RapierArena, out: &mut String) {
 fn dump(path: &str) {
     let mut out = String::new();
     for (collisions, substeps) in [(true, 10), (false, 10), (true, 1), (true, 3)] {
-        let cfg = PhysicsConfig { collisions, substeps };
+        let cfg = PhysicsConfig::new(collisions, substeps);
         for (l, f) in [(1, 5), (2, 10)] {
             let p = team(l, f);
             let mut arena = RapierArena::new(&p, cfg, l, f);
@@ -110,7 +110,16 @@ fn main() {
         [_, l, f] => vec![(l.parse().expect("LEADERS"), f.parse().expect("FOLLOWERS"))],
         _ => vec![(1, 5), (2, 10)],
     };
-    let cfg = PhysicsConfig::default();
+    let cfg = match std::env::var("STEP_CONFIG") {
+        Ok(v) => {
+            let (a, b) = v.split_once(',').expect("STEP_CONFIG=SUBSTEPS,SOLVER_ITERATIONS");
+            PhysicsConfig {
+                solver_iterations: b.parse().expect("SOLVER_ITERATIONS"),
+                ..PhysicsConfig::new(true, a.parse().expect("SUBSTEPS"))
+            }
+        }
+        Err(_) => PhysicsConfig::default(),
+    };
     for (l, f) in teams {
         let p = team(l, f);
         let (mut best_tick, mut best_reset) = (f64::INFINITY, f64::INFINITY);

@@ -19,11 +19,21 @@ pub struct PhysicsConfig {
     pub collisions: bool,
     /// Rapier steps per tick (at least 1; 0 is taken as 1).
     pub substeps: u32,
+    /// Rapier's solver iterations per step (`num_solver_iterations`): 0 keeps rapier's 4 for
+    /// discs and 1 for points.
+    pub solver_iterations: u32,
+}
+
+impl PhysicsConfig {
+    /// Discs (`collisions` on) or points at `substeps` steps per tick, rapier's solver iterations.
+    pub const fn new(collisions: bool, substeps: u32) -> Self {
+        Self { collisions, substeps, solver_iterations: 0 }
+    }
 }
 
 impl Default for PhysicsConfig {
     fn default() -> Self {
-        Self { collisions: true, substeps: 10 }
+        Self::new(true, 10)
     }
 }
 
@@ -235,6 +245,9 @@ impl RapierArena {
             world.integration_parameters.contact_recycling = false;
             world.integration_parameters.contact_softness.natural_frequency = CONTACT_HZ;
             world.integration_parameters.static_contact_softness.natural_frequency = 2.0 * CONTACT_HZ;
+            if self.cfg.solver_iterations > 0 {
+                world.integration_parameters.num_solver_iterations = self.cfg.solver_iterations as usize;
+            }
         } else {
             // Nothing to solve between points: one solver pass per substep means one f32
             // position update per substep instead of four, so a quarter of the rounding.
@@ -295,7 +308,10 @@ impl World for RapierArena {
 /// The builder of rapier worlds of `cfg` for evaluation, validation and in-process training:
 /// the arena the world process steps.
 pub fn rapier_worlds(cfg: PhysicsConfig) -> Worlds {
-    let name = format!("rapier, collisions {}, {} substeps", if cfg.collisions { "on" } else { "off" }, cfg.substeps.max(1));
+    let mut name = format!("rapier, collisions {}, {} substeps", if cfg.collisions { "on" } else { "off" }, cfg.substeps.max(1));
+    if cfg.solver_iterations > 0 {
+        name += &format!(", {} solver iterations", cfg.solver_iterations);
+    }
     Worlds::new(name, move |p: &HerdingParams| Box::new(RapierArena::new(p, cfg, p.leaders, p.followers)) as Box<dyn World>)
 }
 

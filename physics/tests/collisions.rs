@@ -76,7 +76,7 @@ fn discs_at_ten_times_the_speeds_with_one_substep_never_overlap_or_leave() {
     // 0.1 m per substep, nearly a diameter: discs meeting head-on can pass through each other
     // within rapier; the correction pass must still leave no overlap.
     let p = HerdingParams { leader_speed: 1.0, follower_speed_factor: 1.0, dt: 0.1, ..HerdingParams::default() };
-    crowd(&p, PhysicsConfig { collisions: true, substeps: 1 });
+    crowd(&p, PhysicsConfig::new(true, 1));
 }
 
 #[test]

@@ -6,7 +6,7 @@ use agents::model::{ArenaState, HerdingParams, Vec2};
 use common::dist;
 use physics::{PhysicsConfig, RapierArena};
 
-const CONFIGS: [PhysicsConfig; 2] = [PhysicsConfig { collisions: true, substeps: 10 }, PhysicsConfig { collisions: false, substeps: 10 }];
+const CONFIGS: [PhysicsConfig; 2] = [PhysicsConfig::new(true, 10), PhysicsConfig::new(false, 10)];
 
 /// Rapier's f32 rounding over one tick: with collisions its solver takes four position steps
 /// per substep, without them one.

@@ -51,5 +51,5 @@ fn two_runs_with_collisions_are_bit_identical() {
 
 #[test]
 fn two_runs_without_collisions_are_bit_identical() {
-    check(PhysicsConfig { collisions: false, substeps: 10 });
+    check(PhysicsConfig::new(false, 10));
 }

@@ -7,7 +7,7 @@ use agents::model::{follower_velocity, leader_velocity, step, ArenaState, Herdin
 use common::{all, max_diff};
 use physics::{PhysicsConfig, RapierArena};
 
-const POINTS: PhysicsConfig = PhysicsConfig { collisions: false, substeps: 10 };
+const POINTS: PhysicsConfig = PhysicsConfig::new(false, 10);
 
 /// The physical tick for the ideal model's inputs: leaders on their headings, followers by eq. 7.
 fn physical_tick(arena: &mut RapierArena, s: &ArenaState, headings: &[usize], p: &HerdingParams) -> usize {

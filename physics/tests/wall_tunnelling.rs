@@ -53,5 +53,5 @@ fn a_disc_moving_three_diameters_per_substep_stops_at_every_wall() {
     // wall's face: far beyond rapier's prediction distance, only its CCD can stop the disc.
     // Unstopped it would sink 54 mm; rapier's CCD keeps it within its 5 mm slop.
     let p = HerdingParams { leader_speed: 0.35, ..HerdingParams::default() };
-    check_every_wall(&p, PhysicsConfig { collisions: true, substeps: 1 }, 0.351, 0.01, 20);
+    check_every_wall(&p, PhysicsConfig::new(true, 1), 0.351, 0.01, 20);
 }

@@ -195,6 +195,8 @@ pub struct RunParams {
     pub collisions: bool,
     /// Physics substeps per tick.
     pub substeps: u32,
+    /// Rapier's solver iterations per substep (0: rapier's own, 4).
+    pub solver_iterations: u32,
     /// How long the world waits for a tick's commands before it holds the late robots still.
     pub tick_deadline_ms: u64,
     /// Episodes between learner checkpoints.
@@ -214,6 +216,12 @@ pub struct RunParams {
     /// the default protocol takes some 18 times as long in rapier discs as in the ideal model on
     /// two cores, the 2-leader team's 3.5 times (`swarm bench train`).
     pub train_engine: Engine,
+    /// The substeps per tick `swarm train` plays and validates at in rapier (0: `substeps`): a
+    /// coarser world to train in than the one the robots run in.
+    pub train_substeps: u32,
+    /// The solver iterations `swarm train` plays and validates at in rapier (0:
+    /// `solver_iterations`).
+    pub train_solver_iterations: u32,
     /// Lock-step or real-time ticks.
     pub mode: Mode,
     /// Ticks per second in real-time mode.
@@ -242,6 +250,7 @@ impl Default for RunParams {
             arenas: 1,
             collisions: true,
             substeps: 10,
+            solver_iterations: 0,
             tick_deadline_ms: 2000,
             checkpoint_every: 500,
             engine: Engine::Rapier,
@@ -249,6 +258,8 @@ impl Default for RunParams {
             safety_radius: 0.17,
             certificate: Certificate::Rps,
             train_engine: Engine::Ideal,
+            train_substeps: 0,
+            train_solver_iterations: 0,
             trace_every: 1,
             training: false,
             mode: Mode::LockStep,
@@ -319,18 +330,39 @@ impl Scenario {
         self.herding.episode(starts, self.seed, round * self.run.arenas as u64 + arena as u64)
     }
 
-    /// The builder of this scenario's arenas (its engine, collisions and substeps): the world
-    /// process steps them, and in process `swarm eval`, `swarm rollout`, in-process training and
-    /// the learner's validations play in them, so that every figure is of the world it names.
+    /// The builder of this scenario's arenas (its engine, collisions and substeps; a training's
+    /// own substeps and solver iterations when `run.training` is set): the world process steps
+    /// them, and in process `swarm eval`, `swarm rollout`, in-process training and the learner's
+    /// validations play in them, so that every figure is of the world it names.
     pub fn worlds(&self) -> agents::model::Worlds {
+        self.worlds_for(self.run.training)
+    }
+
+    /// The arenas the robots run in outside training (`run.substeps`, `run.solver_iterations`),
+    /// even for a training's scenario: where `swarm train` evaluates what it trained.
+    pub fn run_worlds(&self) -> agents::model::Worlds {
+        self.worlds_for(false)
+    }
+
+    fn worlds_for(&self, training: bool) -> agents::model::Worlds {
         if self.run.kinematics == Kinematics::Unicycle {
             return robotarium::unicycle_worlds(self.unicycle());
         }
         match self.run.engine {
-            Engine::Rapier => {
-                physics::rapier_worlds(physics::PhysicsConfig { collisions: self.run.collisions, substeps: self.run.substeps })
-            }
+            Engine::Rapier => physics::rapier_worlds(self.physics(training)),
             Engine::Ideal => agents::model::Worlds::points(),
+        }
+    }
+
+    /// The rapier world's configuration, a training's (`run.train_substeps`,
+    /// `run.train_solver_iterations` where not 0) or the run's.
+    pub fn physics(&self, training: bool) -> physics::PhysicsConfig {
+        let r = &self.run;
+        let or = |train: u32, run: u32| if training && train > 0 { train } else { run };
+        physics::PhysicsConfig {
+            collisions: r.collisions,
+            substeps: or(r.train_substeps, r.substeps),
+            solver_iterations: or(r.train_solver_iterations, r.solver_iterations),
         }
     }
 
@@ -518,6 +550,30 @@ mod tests {
         ] {
             assert_eq!(Scenario::load(Some(&dir.join(file))).unwrap().train, change, "{file}");
         }
+    }
+
+    #[test]
+    fn a_training_plays_at_its_own_substeps_and_the_run_at_the_runs() {
+        let mut s = Scenario::default();
+        assert_eq!((s.physics(true), s.physics(false)), (physics::PhysicsConfig::default(), physics::PhysicsConfig::default()));
+        s.run.train_substeps = 4;
+        s.run.train_solver_iterations = 1;
+        let train = s.physics(true);
+        assert_eq!((train.substeps, train.solver_iterations, train.collisions), (4, 1, true));
+        assert_eq!(s.physics(false), physics::PhysicsConfig::default());
+        s.run.training = true;
+        assert_eq!(
+            (s.worlds().name().to_string(), s.run_worlds().name().to_string()),
+            (rapier_name(train), rapier_name(physics::PhysicsConfig::default()))
+        );
+        // the run's own solver iterations carry over to a training that does not set its own
+        s.run.train_solver_iterations = 0;
+        s.run.solver_iterations = 2;
+        assert_eq!((s.physics(true).solver_iterations, s.physics(false).solver_iterations), (2, 2));
+    }
+
+    fn rapier_name(c: physics::PhysicsConfig) -> String {
+        physics::rapier_worlds(c).name().to_string()
     }
 
     #[test]

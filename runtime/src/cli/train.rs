@@ -136,9 +136,9 @@ pub fn train(a: TrainArgs) -> Result<(), CliError> {
         let model = agents::nets::QModel::load(&done.qnet)?;
         let name = done.qnet.display().to_string();
         let mut policy = Greedy::new(model, s.herding.clone(), name.clone()).map_err(anyhow::Error::msg)?;
-        // the held-out protocol in the world it was trained in
+        // the held-out protocol in the world it was trained in, at the substeps the robots run at
         let config = EvalConfig { episodes: 1000, horizon: s.herding.horizon, seed: 0 };
-        let r = evaluate_with(&s.herding, &mut policy, &config, &s.worlds(), |_, _| {});
+        let r = evaluate_with(&s.herding, &mut policy, &config, &s.run_worlds(), |_, _| {});
         if !a.json {
             println!();
             print_report(&format!("greedy on {name} (swarm eval --policy {name})"), &r);

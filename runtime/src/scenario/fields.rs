@@ -269,6 +269,7 @@ const PROBABILITY: Range = Range::Within(0.0, 1.0);
 const ONE: Range = Range::AtLeast(1.0);
 const POSITIVE: Range = Range::Above(0.0);
 const NON_NEGATIVE: Range = Range::AtLeast(0.0);
+const SOLVER: Range = Range::Within(0.0, 64.0);
 const RESTART: &[&str] = &["never", "on-failure", "always"];
 const LEADER_START_RULES: &[&str] = &["fixed", "behind"];
 const INSIDE: &str = "inside the arena [0, width] x [0, height]";
@@ -352,6 +353,7 @@ pub static FIELDS: &[Field] = &[
     f("run.arenas", Int, "arenas", ARENAS, "Arenas B served by the same processes (`swarm run`, `swarm stress`)."),
     f("run.collisions", Bool, "", Any, "Robot discs collide with each other (walls always stop them)."),
     f("run.substeps", Int, "per tick", ONE, "Physics substeps per tick."),
+    f("run.solver_iterations", Int, "per substep", SOLVER, "Rapier's solver iterations per substep (0: rapier's own, 4)."),
     f("run.tick_deadline_ms", Int, "ms", ONE, "How long the world waits for a tick's commands before it holds the late robots still."),
     f("run.checkpoint_every", Int, "episodes", ONE, "Episodes between learner checkpoints."),
     f("run.engine", Choice(&["rapier", "ideal"]), "", Any, "The world's integrator: rapier2d discs, or the paper's point masses."),
@@ -383,6 +385,14 @@ pub static FIELDS: &[Field] = &[
         "",
         Any,
         "The integrator `swarm train` plays and validates in (`--engine` overrides it).",
+    ),
+    f("run.train_substeps", Int, "per tick", NON_NEGATIVE, "Substeps per tick `swarm train` plays and validates at in rapier (0: substeps)."),
+    f(
+        "run.train_solver_iterations",
+        Int,
+        "per substep",
+        SOLVER,
+        "Solver iterations per substep `swarm train` plays and validates at in rapier (0: solver_iterations).",
     ),
     f("run.mode", Choice(&["lock-step", "real-time"]), "", Any, "Every tick waits for every command, or a fixed tick rate."),
     f("run.rate_hz", Float, "Hz", Range::AboveUpTo(0.0, 10_000.0), "Ticks per second in real-time mode.")
