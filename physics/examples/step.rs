@@ -2,7 +2,8 @@
 //! start, then leaders on random headings held 10 ticks and followers on eq. 7), collisions on,
 //! 10 substeps, for 1 leader + 5 followers and 2 leaders + 10 followers
 //! (`cargo run --release -p physics --example step`; `-- REPS` repeats each run, best kept;
-//! `-- REPS L F` times L leaders + F followers only).
+//! `-- REPS L F` times L leaders + F followers only; `STEP_CONFIG=SUBSTEPS,SOLVER_ITERATIONS` in
+//! the environment times that configuration instead, e.g. `STEP_CONFIG=4,1`).
 //!
 //! `-- --dump FILE` instead writes every robot's f64 position bits after every tick of a fixed
 //! set of runs (both team sizes and a crowded 4 + 60, three starts each on one reused arena;

@@ -469,6 +469,13 @@ impl Scenario {
         self.herding.validate().map_err(prefix("herding"))?;
         self.train.validate().map_err(prefix("train"))?;
         let invalid = |field: &str, value: String, expected: &str| InvalidField { field: field.into(), value, expected: expected.into() };
+        if self.train.hindsight > 0 && !self.herding.goal_conditioned() {
+            return Err(invalid(
+                "train.hindsight",
+                self.train.hindsight.to_string(),
+                "0: relabelling needs an anchor per episode (herding.anchor_region)",
+            ));
+        }
         if self.run.visibility == Visibility::Delta && self.run.training && self.train.network != agents::model::NetworkKind::Team {
             return Err(invalid(
                 "run.visibility",
@@ -580,6 +587,7 @@ mod tests {
     fn errors_name_the_field_and_value() {
         let cases = [
             ("[herding]\nfollowers = 0\n", "herding.followers"),
+            ("[train]\nhindsight = 1\n", "train.hindsight"),
             ("[herding]\ndelta = -1.0\n", "herding.delta"),
             ("[herding]\nleader_start = { min = [2.5, 1.5], max = [3.5, 2.0] }\n", "herding.leader_start"),
             ("[train]\nepsilon = 1.5\n", "train.epsilon"),

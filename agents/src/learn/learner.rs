@@ -335,8 +335,8 @@ impl Learner {
                 let (loss, returns) = m.fit_episode(buf.steps, h, t, episode, &mut self.rng);
                 (loss, returns, None)
             }
-            Method::Deep(d) => fit_double_q(d, buf.steps, h, t, episode, &mut self.rng, (self.seed, &self.worlds)),
-            Method::Team(d) => fit_double_q(d, buf.steps, h, t, episode, &mut self.rng, (self.seed, &self.worlds)),
+            Method::Deep(d) => fit_double_q(d, buf.steps, h, t, episode, &mut self.rng, (self.seed, &self.worlds), true),
+            Method::Team(d) => fit_double_q(d, buf.steps, h, t, episode, &mut self.rng, (self.seed, &self.worlds), false),
         };
         self.next_episode += 1;
         FitReport {
@@ -350,9 +350,12 @@ impl Learner {
     }
 }
 
-/// One whole episode (every leader's steps) into a double-DQN learner, then a fit, the target
-/// network's sync and a validation when `episode` ends their periods; returns (loss, summed
-/// return, validation). A validation runs on the stream of the run's seed in its worlds.
+/// One whole episode (every leader's steps) into a double-DQN learner, with its hindsight
+/// copies when `relabels` (the set network's raw-state inputs) and `t.hindsight` ask for them,
+/// then a fit, the target network's sync and a validation when `episode` ends their periods;
+/// returns (loss, summed return, validation). A validation runs on the stream of the run's
+/// seed in its worlds.
+#[allow(clippy::too_many_arguments)]
 fn fit_double_q<N: BatchQNet>(
     d: &mut DoubleQ<N>,
     steps: Vec<Vec<Option<Step>>>,
@@ -361,6 +364,7 @@ fn fit_double_q<N: BatchQNet>(
     episode: u64,
     rng: &mut Rng,
     (seed, worlds): (u64, &Worlds),
+    relabels: bool,
 ) -> (f64, f64, Option<Validation>) {
     let mut returns = 0.0;
     for (leader, steps) in steps.into_iter().enumerate() {
@@ -370,6 +374,11 @@ fn fit_double_q<N: BatchQNet>(
         let inputs: Vec<Vec<f64>> = steps.into_iter().map(|s| s.0).collect();
         returns += rewards.iter().sum::<f64>();
         d.add_episode(leader, &inputs, &actions, &rewards, t);
+        if relabels {
+            for copy in super::hindsight::relabel(&inputs, h, t, rng) {
+                d.add_episode(leader, &copy.inputs, &actions, &copy.rewards, t);
+            }
+        }
     }
     let loss = d.fit(h, t, episode, rng);
     let done = episode + 1;
@@ -400,6 +409,26 @@ mod tests {
                 reward: 0.01 * tick as f64,
             })
             .collect()
+    }
+
+    #[test]
+    fn hindsight_adds_a_relabelled_copy_of_every_episode_to_the_replay() {
+        let region = crate::model::Region { min: [0.0, 0.0], max: [3.0, 2.0] };
+        let h = HerdingParams { horizon: 12, anchor_region: Some(region), ..Default::default() };
+        let t = TrainParams { fit_steps: 2, batch: 8, validate_every: 0, ..TrainParams::default() };
+        let fitted = |t: &TrainParams| {
+            let mut l = Learner::new(h.clone(), t.clone(), 1);
+            for e in 0..2 {
+                for tr in episode(&h, e, 0) {
+                    l.observe(tr).unwrap();
+                }
+            }
+            (l.samples(), l.net())
+        };
+        let (plain, plain_net) = fitted(&t);
+        let (relabelled, relabelled_net) = fitted(&TrainParams { hindsight: 1, ..t.clone() });
+        assert_eq!((plain, relabelled), (2 * 11, 4 * 11), "11 labelled ticks an episode, twice with a copy");
+        assert_ne!(plain_net, relabelled_net);
     }
 
     #[test]

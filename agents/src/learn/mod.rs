@@ -1,11 +1,12 @@
 //! The learn room: what trains a Q-network, above the networks. The one double DQN of the set
 //! and team networks (doubleq.rs) with its replay (replay.rs) and validation (validation.rs),
-//! the paper's method (paper.rs), the optimisers (optim.rs), the rewards (reward.rs), the
+//! the paper's method (paper.rs), hindsight relabelling (hindsight.rs), the optimisers (optim.rs), the rewards (reward.rs), the
 //! learner that takes transitions in any order and fits whole episodes (learner.rs), the
 //! training exploration (explore.rs) and the in-process training driver (train.rs).
 
 mod doubleq;
 mod explore;
+mod hindsight;
 mod learner;
 mod optim;
 mod paper;
@@ -16,6 +17,7 @@ mod validation;
 
 pub use doubleq::{DeepQ, DoubleQ, TeamQ};
 pub use explore::Explorer;
+pub use hindsight::{relabel, Relabelled};
 pub use learner::{FitReport, Learner, LearnerError, Transition};
 pub use optim::{Adam, Optimiser};
 pub use paper::Sample;

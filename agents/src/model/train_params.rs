@@ -118,6 +118,10 @@ pub struct TrainParams {
     pub wall_penalty: f64,
     /// Distance from a wall within which a follower counts for `wall_penalty`, metres.
     pub wall_margin: f64,
+    /// Relabelled copies of every training episode (hindsight experience replay; a
+    /// goal-conditioned `sets` network only): each copy takes the followers' centre at one of
+    /// its ticks as its anchor, the last tick's for the first copy (0: none).
+    pub hindsight: usize,
     /// Step of the exponential moving average of the online network's parameters, per update
     /// (`greedy-n-step`; 0: none). The averaged network is validated beside the online one
     /// and may be the one kept.
@@ -163,6 +167,7 @@ impl Default for TrainParams {
             success_bonus: 0.05,
             wall_penalty: 0.0,
             wall_margin: 0.2,
+            hindsight: 0,
             average_rate: 0.002,
             validate_every: 100,
             validation_episodes: 200,
@@ -267,6 +272,9 @@ impl TrainParams {
             if self.replay_capacity == 0 {
                 return Err(bad("replay_capacity", self.replay_capacity, "greedy-n-step needs a bounded replay (>= 1)"));
             }
+        }
+        if self.hindsight > 0 && self.network != NetworkKind::Sets {
+            return Err(bad("hindsight", self.hindsight, "0: relabelling needs network = \"sets\""));
         }
         if self.validate_every > 0 && (self.validation_episodes == 0 || self.validation_horizon == 0) {
             return Err(bad("validation_episodes", self.validation_episodes, "validation needs episodes >= 1 and validation_horizon >= 1"));

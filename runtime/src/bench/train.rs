@@ -6,27 +6,35 @@ use anyhow::anyhow;
 use std::time::Instant;
 
 /// The default protocol through the processes beside the in-process driver: in the point
-/// world at B = 1, 4 (the default) and 32, and in the rapier world of discs at B = 4, whose time
-/// is also given as a multiple of the point world's at the same B. With `scenario`, that
-/// scenario's training instead (its network, validations and arenas), in points and in discs.
+/// world at B = 1, 4 (the default) and 32, and in the rapier world of discs at B = 4, at the
+/// run's 10 substeps and at the team recipes' coarser 3 of one solver iteration; each disc
+/// time also as a multiple of the point world's at the same B. With `scenario`, that
+/// scenario's training instead (its network, validations, arenas and training substeps), in
+/// points and in discs.
 pub fn train(episodes: usize, scenario: Option<Scenario>) -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
     println!("{episodes} episodes, {} thread(s) for the in-process arenas and the validations", rayon::current_num_threads());
-    println!("| world | arenas B | in process (s) | through processes (s) | ratio | transitions/s through processes | same weights | in process / points |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!(
+        "| world | arenas B | in process (s) | through processes (s) | ratio | transitions/s through processes | same weights | in process / points | through processes / points |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
     let mut csv = vec![];
     let (base, configs) = match scenario {
         Some(s) => {
             let b = s.train.arenas;
-            (s, vec![(Engine::Ideal, b), (Engine::Rapier, b)])
+            let own = (s.run.train_substeps, s.run.train_solver_iterations);
+            (s, vec![(Engine::Ideal, b, own), (Engine::Rapier, b, own)])
         }
-        None => (Scenario::default(), vec![(Engine::Ideal, 1usize), (Engine::Ideal, 4), (Engine::Ideal, 32), (Engine::Rapier, 4)]),
+        None => (
+            Scenario::default(),
+            vec![(Engine::Ideal, 1usize, (0, 0)), (Engine::Ideal, 4, (0, 0)), (Engine::Ideal, 32, (0, 0)), (Engine::Rapier, 4, (0, 0)), (Engine::Rapier, 4, (3, 1))],
+        ),
     };
     let mut bar = crate::progress::Progress::new(configs.len() as u64, "configurations");
-    let mut points_s = std::collections::BTreeMap::new();
-    for (done, (engine, arenas)) in configs.into_iter().enumerate() {
+    let (mut points_s, mut points_proc_s) = (std::collections::BTreeMap::new(), std::collections::BTreeMap::new());
+    for (done, (engine, arenas, (substeps, iterations))) in configs.into_iter().enumerate() {
         bar.update(done as u64, &format!("{engine:?}, B = {arenas}"));
-        let mut s = Scenario { name: format!("bench-train-{}-{engine:?}-b{arenas}", base.name).to_lowercase(), ..base.clone() };
+        let mut s = Scenario { name: format!("bench-train-{}-{engine:?}-b{arenas}-s{substeps}", base.name).to_lowercase(), ..base.clone() };
         s.train.episodes = episodes;
         s.train.arenas = arenas;
         // from random weights in both worlds, so that they train alike
@@ -36,6 +44,8 @@ pub fn train(episodes: usize, scenario: Option<Scenario>) -> anyhow::Result<()> 
         s.run.engine = engine;
         s.run.train_engine = engine;
         s.run.collisions = true;
+        s.run.train_substeps = substeps;
+        s.run.train_solver_iterations = iterations;
         s.run.tick_deadline_ms = 600_000;
         s.run.trace_every = 100;
         s.run.record = false;
@@ -54,8 +64,12 @@ pub fn train(episodes: usize, scenario: Option<Scenario>) -> anyhow::Result<()> 
         })?;
         let same = through == inproc.model();
         let rate = sm.transitions_received as f64 / sm.wall_s;
+        if engine == Engine::Ideal {
+            points_proc_s.insert(arenas, sm.wall_s);
+        }
+        let proc_vs_points = points_proc_s.get(&arenas).map_or("-".to_string(), |p| format!("{:.2}", sm.wall_s / p));
         println!(
-            "| {} | {arenas} | {inproc_s:.2} | {:.2} | {:.2} | {rate:.0} | {} | {vs_points} |",
+            "| {} | {arenas} | {inproc_s:.2} | {:.2} | {:.2} | {rate:.0} | {} | {vs_points} | {proc_vs_points} |",
             worlds.name(),
             sm.wall_s,
             sm.wall_s / inproc_s,

@@ -342,6 +342,14 @@ pub static FIELDS: &[Field] = &[
     f("train.wall_penalty", Float, "", NON_NEGATIVE, "Penalty per tick times the fraction of followers within wall_margin of a wall, not herded (0: none).")
         .when(DEEP, deep),
     f("train.wall_margin", Float, "m", NON_NEGATIVE, "Distance from a wall within which a follower counts for wall_penalty.").when(DEEP, deep),
+    f(
+        "train.hindsight",
+        Int,
+        "copies per episode",
+        Range::Within(0.0, 16.0),
+        "Relabelled copies of each episode, anchored where its followers went (hindsight experience replay; 0: none).",
+    )
+    .note("network = \"sets\" and herding.anchor_region"),
     f("train.average_rate", Float, "per update", PROBABILITY, "Step of the moving average of the network's parameters (0: none)."),
     f("train.validate_every", Int, "episodes", Any, "Episodes between validations; the best network is kept (0: none, the last is kept)."),
     f("train.validation_episodes", Int, "episodes", ONE, "Validation episodes, from a stream of their own.").when(VALIDATING, validating),
