@@ -213,8 +213,9 @@ pub struct RunParams {
     /// the testbed runs), or exactly.
     pub certificate: Certificate,
     /// The integrator `swarm train` plays and validates in (its `--engine` overrides it):
-    /// the default protocol takes some 18 times as long in rapier discs as in the ideal model on
-    /// two cores, the 2-leader team's 3.5 times (`swarm bench train`).
+    /// the default protocol takes some 15 times as long in rapier discs as in the ideal model on
+    /// two cores, the 2-leader team's recipe in its coarser discs at most 2 times (`swarm bench
+    /// train`).
     pub train_engine: Engine,
     /// The substeps per tick `swarm train` plays and validates at in rapier (0: `substeps`): a
     /// coarser world to train in than the one the robots run in.
