@@ -75,7 +75,8 @@ mod tests {
 
     /// An episode of `ticks` ticks of heading 4 from a fixed start: its states' Q inputs.
     fn episode(h: &HerdingParams, ticks: usize) -> Vec<ArenaState> {
-        let mut s = ArenaState { leaders: vec![[2.6, 1.2]], followers: vec![[2.0, 1.0], [2.1, 0.9], [1.9, 1.1], [2.05, 1.05], [1.95, 0.95]] };
+        let mut s =
+            ArenaState { leaders: vec![[2.6, 1.2]], followers: vec![[2.0, 1.0], [2.1, 0.9], [1.9, 1.1], [2.05, 1.05], [1.95, 0.95]] };
         let mut out = vec![s.clone()];
         for _ in 1..ticks {
             s = step(&s, &[4], h);

@@ -27,7 +27,13 @@ pub fn train(episodes: usize, scenario: Option<Scenario>) -> anyhow::Result<()> 
         }
         None => (
             Scenario::default(),
-            vec![(Engine::Ideal, 1usize, (0, 0)), (Engine::Ideal, 4, (0, 0)), (Engine::Ideal, 32, (0, 0)), (Engine::Rapier, 4, (0, 0)), (Engine::Rapier, 4, (3, 1))],
+            vec![
+                (Engine::Ideal, 1usize, (0, 0)),
+                (Engine::Ideal, 4, (0, 0)),
+                (Engine::Ideal, 32, (0, 0)),
+                (Engine::Rapier, 4, (0, 0)),
+                (Engine::Rapier, 4, (3, 1)),
+            ],
         ),
     };
     let mut bar = crate::progress::Progress::new(configs.len() as u64, "configurations");
