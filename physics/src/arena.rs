@@ -19,8 +19,8 @@ pub struct PhysicsConfig {
     pub collisions: bool,
     /// Rapier steps per tick (at least 1; 0 is taken as 1).
     pub substeps: u32,
-    /// Rapier's solver iterations per step (`num_solver_iterations`): 0 keeps rapier's 4 for
-    /// discs and 1 for points.
+    /// Rapier's solver iterations per step for discs (`num_solver_iterations`; 0: rapier's 4).
+    /// Points always take 1: nothing touches them.
     pub solver_iterations: u32,
 }
 

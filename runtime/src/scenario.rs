@@ -195,7 +195,7 @@ pub struct RunParams {
     pub collisions: bool,
     /// Physics substeps per tick.
     pub substeps: u32,
-    /// Rapier's solver iterations per substep (0: rapier's own, 4).
+    /// Rapier's solver iterations per substep for discs (0: rapier's own, 4; points take 1).
     pub solver_iterations: u32,
     /// How long the world waits for a tick's commands before it holds the late robots still.
     pub tick_deadline_ms: u64,

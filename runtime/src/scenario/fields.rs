@@ -361,7 +361,7 @@ pub static FIELDS: &[Field] = &[
     f("run.arenas", Int, "arenas", ARENAS, "Arenas B served by the same processes (`swarm run`, `swarm stress`)."),
     f("run.collisions", Bool, "", Any, "Robot discs collide with each other (walls always stop them)."),
     f("run.substeps", Int, "per tick", ONE, "Physics substeps per tick."),
-    f("run.solver_iterations", Int, "per substep", SOLVER, "Rapier's solver iterations per substep (0: rapier's own, 4)."),
+    f("run.solver_iterations", Int, "per substep", SOLVER, "Rapier's solver iterations per substep for discs (0: rapier's own, 4; points take 1)."),
     f("run.tick_deadline_ms", Int, "ms", ONE, "How long the world waits for a tick's commands before it holds the late robots still."),
     f("run.checkpoint_every", Int, "episodes", ONE, "Episodes between learner checkpoints."),
     f("run.engine", Choice(&["rapier", "ideal"]), "", Any, "The world's integrator: rapier2d discs, or the paper's point masses."),
