@@ -81,18 +81,23 @@ fn the_density_rule_widens_the_success_radius_with_the_flock() {
     assert!(first(&density) < first(&fixed), "{fixed} {density}");
 }
 
+/// `scenario` fine-tuned from `init` through the processes and in process (into `dir`, files
+/// named after `name`): the two networks' bytes.
+fn fine_tuned_both_ways(dir: &std::path::Path, scenario: &std::path::Path, init: &str, name: &str) -> (Vec<u8>, Vec<u8>) {
+    let (run, q) = (dir.join(format!("{name}-run")), dir.join(format!("{name}-inproc.json")));
+    ok(&["train", scenario.to_str().unwrap(), "--init", init, "--out", run.to_str().unwrap(), "--no-eval", "--no-record"]);
+    ok(&["train", scenario.to_str().unwrap(), "--init", init, "--in-process", "--out", q.to_str().unwrap(), "--no-eval"]);
+    (std::fs::read(run.join("qnet.json")).unwrap(), std::fs::read(&q).unwrap())
+}
+
 #[test]
 fn a_fine_tuning_in_the_discs_starts_from_its_network_through_the_processes_as_in_process() {
     let dir = temp_dir("bodies-init");
     let text = "seed = 3\n[herding]\nhorizon = 20\n[train]\nepisodes = 4\narenas = 2\nfit_steps = 4\nvalidate_every = 2\nvalidation_episodes = 4\nvalidation_horizon = 20\n[run]\ntrain_engine = \"rapier\"\n";
     let sc = scenario(&dir, text);
     let init = format!("{ROOT}/models/default-seed0.json");
-    let run = dir.join("run");
-    ok(&["train", sc.to_str().unwrap(), "--init", &init, "--out", run.to_str().unwrap(), "--no-eval", "--no-record"]);
-    let q = dir.join("inproc.json");
-    ok(&["train", sc.to_str().unwrap(), "--init", &init, "--in-process", "--out", q.to_str().unwrap(), "--no-eval"]);
-    let through = std::fs::read(run.join("qnet.json")).unwrap();
-    assert_eq!(through, std::fs::read(&q).unwrap(), "through processes equals in process, bit for bit");
+    let (through, inproc) = fine_tuned_both_ways(&dir, &sc, &init, "run");
+    assert_eq!(through, inproc, "through processes equals in process, bit for bit");
     // it started from the network: not what the same training from random weights gives
     let fresh = dir.join("fresh.json");
     ok(&["train", sc.to_str().unwrap(), "--in-process", "--out", fresh.to_str().unwrap(), "--no-eval"]);
@@ -100,12 +105,8 @@ fn a_fine_tuning_in_the_discs_starts_from_its_network_through_the_processes_as_i
     // a training at coarser substeps than the run's plays them in the world process as in
     // process, and it is not the training at the run's substeps
     let coarse = scenario_named(&dir, "coarse.toml", &text.replace("[run]\n", "[run]\ntrain_substeps = 4\ntrain_solver_iterations = 1\n"));
-    let coarse_run = dir.join("coarse-run");
-    ok(&["train", coarse.to_str().unwrap(), "--init", &init, "--out", coarse_run.to_str().unwrap(), "--no-eval", "--no-record"]);
-    let coarse_q = dir.join("coarse.json");
-    ok(&["train", coarse.to_str().unwrap(), "--init", &init, "--in-process", "--out", coarse_q.to_str().unwrap(), "--no-eval"]);
-    let coarse_through = std::fs::read(coarse_run.join("qnet.json")).unwrap();
-    assert_eq!(coarse_through, std::fs::read(&coarse_q).unwrap(), "coarse: through processes equals in process");
+    let (coarse_through, coarse_inproc) = fine_tuned_both_ways(&dir, &coarse, &init, "coarse");
+    assert_eq!(coarse_through, coarse_inproc, "coarse: through processes equals in process");
     assert_ne!(coarse_through, through, "the training's substeps changed the world it played in");
     // a network of another architecture is refused before any process starts
     let team = format!("{ROOT}/models/leaders-2-seed0.json");

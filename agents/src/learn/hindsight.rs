@@ -29,7 +29,7 @@ pub fn relabel(inputs: &[Vec<f64>], h: &HerdingParams, t: &TrainParams, rng: &mu
     if t.hindsight == 0 || !h.goal_conditioned() || n < 2 {
         return vec![];
     }
-    let states: Vec<ArenaState> = inputs.iter().map(|v| state_of(v, h)).collect();
+    let states: Vec<ArenaState> = inputs.iter().map(|v| ArenaState::from_input(v, h.followers, h.leaders)).collect();
     (0..t.hindsight)
         .map(|copy| {
             let tick = if copy == 0 { n - 1 } else { 1 + rng.below(n - 1) };
@@ -49,12 +49,6 @@ pub fn relabel(inputs: &[Vec<f64>], h: &HerdingParams, t: &TrainParams, rng: &mu
             Relabelled { anchor, inputs, rewards }
         })
         .collect()
-}
-
-/// The state a goal-conditioned Q input holds: followers, then leaders, then the anchor.
-fn state_of(v: &[f64], h: &HerdingParams) -> ArenaState {
-    let point = |k: usize| [v[2 * k], v[2 * k + 1]];
-    ArenaState { followers: (0..h.followers).map(point).collect(), leaders: (h.followers..h.followers + h.leaders).map(point).collect() }
 }
 
 /// The mean of `points`.

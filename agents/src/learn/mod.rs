@@ -1,8 +1,9 @@
 //! The learn room: what trains a Q-network, above the networks. The one double DQN of the set
-//! and team networks (doubleq.rs) with its replay (replay.rs) and validation (validation.rs),
-//! the paper's method (paper.rs), hindsight relabelling (hindsight.rs), the optimisers (optim.rs), the rewards (reward.rs), the
-//! learner that takes transitions in any order and fits whole episodes (learner.rs), the
-//! training exploration (explore.rs) and the in-process training driver (train.rs).
+//! and team networks (doubleq.rs) with its replay (replay.rs), validation (validation.rs) and
+//! hindsight relabelling (hindsight.rs), the paper's method (paper.rs), the optimisers
+//! (optim.rs), the rewards (reward.rs), the learner that takes transitions in any order and
+//! fits whole episodes (learner.rs), the training exploration (explore.rs) and the in-process
+//! training driver (train.rs).
 
 mod doubleq;
 mod explore;

@@ -47,6 +47,15 @@ impl ArenaState {
         }
     }
 
+    /// The state of a raw input as [`ArenaState::write_input`] writes it (`followers` followers,
+    /// then `leaders` leaders, x and y), in f64 or the replay's f32; numbers after the leaders
+    /// (a goal-conditioned input's anchor) are not part of it.
+    pub fn from_input<T: Copy + Into<f64>>(raw: &[T], followers: usize, leaders: usize) -> Self {
+        let point = |c: &[T]| [c[0].into(), c[1].into()];
+        let (f, l) = raw.split_at(2 * followers);
+        Self { followers: f.chunks_exact(2).map(point).collect(), leaders: l[..2 * leaders].chunks_exact(2).map(point).collect() }
+    }
+
     /// The Q-network input of this state in the world `p` ([`HerdingParams::input_len`]
     /// numbers): the raw state, then the anchor when every episode draws its own.
     pub fn write_q_input(&self, p: &HerdingParams, out: &mut Vec<f64>) {

@@ -100,11 +100,8 @@ impl TeamViews {
     /// Appends leader `leader`'s view of the raw state `raw` (F followers then the leaders, x
     /// and y, as the learner's replay keeps them).
     pub fn push_raw(&mut self, raw: &[f32], followers: usize, leader: usize, p: &HerdingParams, frame: Frame) {
-        let point = |c: &[f32]| [c[0] as f64, c[1] as f64];
-        let (f, l) = raw.split_at(2 * followers);
         // a goal-conditioned input ends with the anchor, which is no leader
-        let l = &l[..2 * p.leaders];
-        let s = ArenaState { followers: f.chunks_exact(2).map(point).collect(), leaders: l.chunks_exact(2).map(point).collect() };
+        let s = ArenaState::from_input(raw, followers, p.leaders);
         self.push(&s, leader, p, frame);
     }
 
