@@ -49,7 +49,15 @@ fn training_through_processes_equals_in_process_bit_for_bit() {
         &anywhere(SHORT).replace("fit_steps = 10", "fit_steps = 10\nvalidate_every = 12\nvalidation_episodes = 8"),
     );
     let goal_paper = scenario_named(&dir, "anywhere-paper.toml", &anywhere(&short_paper()));
-    for (sc, arenas) in [(&sc, "1"), (&sc, "3"), (&paper, "1"), (&paper, "3"), (&rapier, "3"), (&goal, "3"), (&goal_paper, "3")] {
+    // the search bound's demonstrations, played by the learner process before its first fit
+    let demos = scenario_named(
+        &dir,
+        "demos.toml",
+        &anywhere(SHORT).replace("fit_steps = 10", "fit_steps = 10\ndemonstrations = 3\ndemonstration_margin = 0.5"),
+    );
+    for (sc, arenas) in
+        [(&sc, "1"), (&sc, "3"), (&paper, "1"), (&paper, "3"), (&rapier, "3"), (&goal, "3"), (&goal_paper, "3"), (&demos, "3")]
+    {
         let name = sc.file_stem().unwrap().to_string_lossy().to_string();
         let run = dir.join(format!("run-{name}-b{arenas}"));
         let out = ok(&["train", sc.to_str().unwrap(), "--arenas", arenas, "--out", run.to_str().unwrap(), "--no-eval"]);
@@ -67,6 +75,9 @@ fn training_through_processes_equals_in_process_bit_for_bit() {
         assert_eq!(s["transitions_refused"], 0);
         assert!(shm_of(s["namespace"].as_str().unwrap()).is_empty());
     }
+    // the demonstrations are part of the result
+    let no_demos = train_in_process(&dir, &scenario_named(&dir, "no-demos.toml", &anywhere(SHORT)), "3", "no-demos");
+    assert_ne!(std::fs::read(dir.join("inproc-demos-b3.json")).unwrap(), no_demos);
     // the world is part of the result: the same training in discs gives other weights
     assert_ne!(std::fs::read(dir.join("inproc-rapier-b3.json")).unwrap(), std::fs::read(dir.join("inproc-scenario-b3.json")).unwrap());
     // a different seed really gives different weights (the comparison above can fail)

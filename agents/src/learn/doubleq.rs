@@ -67,11 +67,17 @@ impl<N: BatchQNet> PartialEq for Work<N> {
     }
 }
 
-/// Draws `batch` replay entries uniformly into `picks` and fetches them into the cache.
-fn draw(replay: &Replay, batch: usize, picks: &mut Vec<usize>, rng: &mut Rng) {
-    let n = replay.len();
+/// Draws `batch` replay entries into `picks` and fetches them into the cache: uniformly, or,
+/// when the replay keeps demonstrations beside other samples, each from the demonstrations
+/// with probability `share` and uniformly from the rest otherwise.
+fn draw(replay: &Replay, batch: usize, share: f64, picks: &mut Vec<usize>, rng: &mut Rng) {
+    let (n, kept) = (replay.len(), replay.kept());
     picks.clear();
-    picks.extend((0..batch).map(|_| rng.below(n)));
+    if kept == 0 || kept == n {
+        picks.extend((0..batch).map(|_| rng.below(n)));
+    } else {
+        picks.extend((0..batch).map(|_| if rng.chance(share) { rng.below(kept) } else { kept + rng.below(n - kept) }));
+    }
     for &i in picks.iter() {
         replay.prefetch(i);
     }
@@ -140,6 +146,27 @@ impl<N: BatchQNet> DoubleQ<N> {
         }
     }
 
+    /// Keeps `demos` (leader 0's episodes) in the replay for good, with `t.replay_capacity`
+    /// samples besides them; before the first episode only (the replay must be empty, else
+    /// nothing changes and false is returned).
+    pub fn add_demonstrations(&mut self, demos: &[super::Demonstration], t: &TrainParams) -> bool {
+        if !self.replay.is_empty() {
+            return false;
+        }
+        let samples = demos.iter().map(|d| d.inputs.len().saturating_sub(1)).sum::<usize>();
+        self.replay = Replay::new(self.replay.stride, samples);
+        for d in demos {
+            self.add_episode(0, &d.inputs, &d.actions, &d.rewards, t);
+        }
+        self.replay.keep(t.replay_capacity);
+        true
+    }
+
+    /// Samples of the replay kept for good (the demonstrations').
+    pub fn demonstration_samples(&self) -> usize {
+        self.replay.kept()
+    }
+
     /// `fit_steps` minibatch updates after episode `episode`; returns the mean Huber loss.
     pub fn fit(&mut self, h: &HerdingParams, t: &TrainParams, episode: u64, rng: &mut Rng) -> f64 {
         let n = self.replay.len();
@@ -152,12 +179,12 @@ impl<N: BatchQNet> DoubleQ<N> {
         // that their replay entries can be fetched into the cache while the update before runs
         let (mut picks, mut ahead) = (std::mem::take(&mut self.work.picks), std::mem::take(&mut self.work.ahead));
         if t.fit_steps > 0 {
-            draw(&self.replay, batch, &mut picks, rng);
+            draw(&self.replay, batch, t.demonstration_share, &mut picks, rng);
         }
         let mut total = 0.0;
         for step in 0..t.fit_steps {
             if step + 1 < t.fit_steps {
-                draw(&self.replay, batch, &mut ahead, rng);
+                draw(&self.replay, batch, t.demonstration_share, &mut ahead, rng);
             }
             total += self.update(&picks, h, t) / batch as f64;
             std::mem::swap(&mut picks, &mut ahead);
@@ -206,6 +233,17 @@ impl<N: BatchQNet> DoubleQ<N> {
             let delta = t.huber as f32;
             loss += if e.abs() <= delta { 0.5 * e * e } else { delta * (e.abs() - 0.5 * delta) } as f64;
             w.dq[b * HEADINGS + a] = e.clamp(-delta, delta) / batch as f32;
+            if i < replay.kept() && t.demonstration_margin > 0.0 {
+                // the large-margin loss: max_c (Q(s, c) + margin [c != a]) - Q(s, a)
+                let (row, m) = (&q[b * HEADINGS..(b + 1) * HEADINGS], t.demonstration_margin as f32);
+                let over = |c: usize| row[c] + if c == a { 0.0 } else { m };
+                let top = (0..HEADINGS).fold(a, |best, c| if over(c) > over(best) { c } else { best });
+                if top != a {
+                    loss += (over(top) - row[a]) as f64;
+                    w.dq[b * HEADINGS + top] += 1.0 / batch as f32;
+                    w.dq[b * HEADINGS + a] -= 1.0 / batch as f32;
+                }
+            }
         }
         w.grad.resize(self.net.params().len(), 0.0);
         self.net.backward(&w.now, &w.act, &w.dq, &mut w.grad, &mut w.scratch);

@@ -335,7 +335,12 @@ impl Learner {
                 let (loss, returns) = m.fit_episode(buf.steps, h, t, episode, &mut self.rng);
                 (loss, returns, None)
             }
-            Method::Deep(d) => fit_double_q(d, buf.steps, h, t, episode, &mut self.rng, (self.seed, &self.worlds), true),
+            Method::Deep(d) => {
+                if episode == 0 && t.demonstrations > 0 && h.leaders == 1 {
+                    d.add_demonstrations(&super::demonstrations(h, t, self.seed), t);
+                }
+                fit_double_q(d, buf.steps, h, t, episode, &mut self.rng, (self.seed, &self.worlds), true)
+            }
             Method::Team(d) => fit_double_q(d, buf.steps, h, t, episode, &mut self.rng, (self.seed, &self.worlds), false),
         };
         self.next_episode += 1;
@@ -429,6 +434,54 @@ mod tests {
         let (relabelled, relabelled_net) = fitted(&TrainParams { hindsight: 1, ..t.clone() });
         assert_eq!((plain, relabelled), (2 * 11, 4 * 11), "11 labelled ticks an episode, twice with a copy");
         assert_ne!(plain_net, relabelled_net);
+    }
+
+    #[test]
+    fn demonstrations_stay_in_the_replay_and_the_margin_teaches_their_headings() {
+        let region = crate::model::Region { min: [0.0, 0.0], max: [3.0, 2.0] };
+        let h = HerdingParams {
+            horizon: 30,
+            anchor_region: Some(region),
+            leader_start_rule: crate::model::LeaderStartRule::Behind,
+            ..Default::default()
+        };
+        let t = TrainParams {
+            episodes: 12,
+            fit_steps: 40,
+            batch: 32,
+            validate_every: 0,
+            replay_capacity: 50,
+            demonstrations: 6,
+            demonstration_share: 1.0,
+            ..TrainParams::default()
+        };
+        let demos = crate::learn::demonstrations(&h, &t, 2);
+        // the share of the demonstrated headings the trained network takes greedily
+        let agreement = |t: &TrainParams| {
+            let l = crate::learn::train_in_process(&h, t, 2, 1, |_| {});
+            let Method::Deep(d) = &l.method else { panic!("a set network") };
+            // 6 demonstrations of 29 labelled ticks kept, beside a full replay of 50
+            assert_eq!((d.demonstration_samples(), l.samples()), (6 * 29, 6 * 29 + 50));
+            let (net, mut buf) = (l.net(), vec![]);
+            let (mut same, mut all) = (0, 0);
+            for demo in &demos {
+                let hd = HerdingParams { anchor: demo.anchor, ..h.clone() };
+                for (input, &a) in demo.inputs.iter().zip(&demo.actions) {
+                    let s = crate::model::ArenaState::from_input(input, h.followers, h.leaders);
+                    let view = crate::nets::q_view(&s, false, hd.anchor);
+                    same += usize::from(crate::model::argmax(&net.heading_values(&view, 0, &hd, &mut buf)) == a);
+                    all += 1;
+                }
+            }
+            (same as f64 / all as f64, net)
+        };
+        let (td, td_net) = agreement(&t);
+        let (margin, _) = agreement(&TrainParams { demonstration_margin: 0.5, ..t.clone() });
+        let (none, none_net) = agreement(&TrainParams { demonstration_share: 0.0, ..t.clone() });
+        // drawn from, the demonstrations change the fit; the margin makes their headings the
+        // network's own
+        assert_ne!(td_net, none_net);
+        assert!(margin > 0.6 && margin > td + 0.3, "margin {margin}, temporal differences alone {td}");
     }
 
     #[test]

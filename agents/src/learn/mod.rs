@@ -1,10 +1,12 @@
 //! The learn room: what trains a Q-network, above the networks. The one double DQN of the set
 //! and team networks (doubleq.rs) with its replay (replay.rs), validation (validation.rs) and
-//! hindsight relabelling (hindsight.rs), the paper's method (paper.rs), the optimisers
+//! hindsight relabelling (hindsight.rs) and the search bound's demonstrations
+//! (demonstrations.rs), the paper's method (paper.rs), the optimisers
 //! (optim.rs), the rewards (reward.rs), the learner that takes transitions in any order and
 //! fits whole episodes (learner.rs), the training exploration (explore.rs) and the in-process
 //! training driver (train.rs).
 
+mod demonstrations;
 mod doubleq;
 mod explore;
 mod hindsight;
@@ -16,6 +18,7 @@ mod reward;
 mod train;
 mod validation;
 
+pub use demonstrations::{demonstrate, demonstrations, Demonstration};
 pub use doubleq::{DeepQ, DoubleQ, TeamQ};
 pub use explore::Explorer;
 pub use hindsight::{relabel, Relabelled};

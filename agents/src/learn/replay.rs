@@ -1,5 +1,6 @@
 //! The learner's bounded replay ([`Replay`]): raw states as f32, the heading taken, the n-step
-//! label and its discount ([`n_step_label`]), the oldest overwritten when full.
+//! label and its discount ([`n_step_label`]), the oldest overwritten when full. Its first
+//! samples may be kept for good ([`Replay::keep`]: the demonstrations).
 //!
 //! ```
 //! use agents::learn::n_step_label;
@@ -32,6 +33,9 @@ pub struct Replay {
     capacity: usize,
     next: usize,
     len: usize,
+    /// The first `kept` samples are never overwritten.
+    #[serde(default)]
+    pub(crate) kept: usize,
     pub(crate) state: Vec<f32>,
     pub(crate) next_state: Vec<f32>,
     pub(crate) leader: Vec<u16>,
@@ -56,7 +60,20 @@ impl Replay {
         self.len == 0
     }
 
-    /// Adds a sample, overwriting the oldest when full.
+    /// Samples kept for good (the first ones, never overwritten).
+    pub fn kept(&self) -> usize {
+        self.kept
+    }
+
+    /// Keeps every sample held now for good, and `capacity` more samples besides, the oldest
+    /// of those overwritten when full.
+    pub fn keep(&mut self, capacity: usize) {
+        self.kept = self.len;
+        self.next = self.len;
+        self.capacity = self.len + capacity.max(1);
+    }
+
+    /// Adds a sample, overwriting the oldest that is not kept when full.
     pub fn push(&mut self, state: &[f64], leader: usize, action: usize, label: f64, discount: f64, next_state: &[f64]) {
         let i = self.next;
         let (lo, hi) = (i * self.stride, (i + 1) * self.stride);
@@ -79,7 +96,7 @@ impl Replay {
         self.action[i] = action as u8;
         self.label[i] = label as f32;
         self.discount[i] = discount as f32;
-        self.next = (i + 1) % self.capacity;
+        self.next = if i + 1 >= self.capacity { self.kept } else { i + 1 };
     }
 
     /// Fetches sample `i`'s entries into the cache (a hint: nothing changes).
@@ -118,5 +135,21 @@ mod tests {
         }
         assert_eq!(r.len(), 3);
         assert_eq!(r.label, vec![3.0, 4.0, 2.0]);
+    }
+
+    #[test]
+    fn kept_samples_are_never_overwritten() {
+        let mut r = Replay::new(1, 10);
+        for i in 0..2 {
+            r.push(&[i as f64], 0, 0, i as f64, 0.5, &[0.0]);
+        }
+        r.keep(3);
+        assert_eq!((r.kept(), r.len()), (2, 2));
+        for i in 2..9 {
+            r.push(&[i as f64], 0, 0, i as f64, 0.5, &[0.0]);
+        }
+        // 0 and 1 kept; 2..9 through three slots: 8, 6, 7 are the last three
+        assert_eq!(r.len(), 5);
+        assert_eq!(r.label, vec![0.0, 1.0, 8.0, 6.0, 7.0]);
     }
 }

@@ -29,9 +29,15 @@ use rayon::prelude::*;
 /// stragglers along the walls). The coin has a stream of its own, so without it the starts are
 /// those of the paper's protocol.
 pub fn train_start(h: &HerdingParams, t: &TrainParams, seed: u64, episode: u64) -> ArenaState {
-    let h = &*h.episode(Stream::TrainInit, seed, episode);
-    let mut rng = Rng::derive(Stream::TrainInit, seed, episode, 0);
-    if t.wide_start_prob > 0.0 && Rng::derive(Stream::TrainInit, seed, episode, 1).chance(t.wide_start_prob) {
+    start_on(Stream::TrainInit, h, t, seed, episode)
+}
+
+/// The start of episode `episode` of the stream `starts` drawn as training starts are
+/// ([`train_start`] is the training stream's).
+pub(crate) fn start_on(starts: Stream, h: &HerdingParams, t: &TrainParams, seed: u64, episode: u64) -> ArenaState {
+    let h = &*h.episode(starts, seed, episode);
+    let mut rng = Rng::derive(starts, seed, episode, 0);
+    if t.wide_start_prob > 0.0 && Rng::derive(starts, seed, episode, 1).chance(t.wide_start_prob) {
         let m = h.robot_radius.min(0.25 * h.width.min(h.height));
         let arena = Region { min: [m, m], max: [h.width - m, h.height - m] };
         let wide = HerdingParams { follower_start: arena, leader_start: arena, ..h.clone() };

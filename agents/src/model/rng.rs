@@ -41,6 +41,9 @@ pub enum Stream {
     /// Each episode's anchor when the scenario draws one per episode (the start stream's
     /// number as the key's last part).
     Anchor = 8,
+    /// Starts (and anchors) of the search bound's demonstrations to the learner (disjoint from
+    /// training, validation and evaluation).
+    Demonstration = 9,
 }
 
 /// xoshiro256** (Blackman & Vigna).

@@ -122,6 +122,16 @@ pub struct TrainParams {
     /// goal-conditioned `sets` network only): each copy takes the followers' centre at one of
     /// its ticks as its anchor, the last tick's for the first copy (0: none).
     pub hindsight: usize,
+    /// Episodes of the search bound ([`crate::policy::SearchBound`], one leader, the known
+    /// model) that the learner plays before its first fit and keeps in its replay for good
+    /// (learning from demonstrations, after Hester et al. 2018, "Deep Q-learning from
+    /// Demonstrations"; a `sets` network only; 0: none).
+    pub demonstrations: usize,
+    /// Share of every minibatch drawn from the demonstrations (when there are any).
+    pub demonstration_share: f64,
+    /// Margin of the large-margin loss on the demonstrations' samples: the demonstrated heading's
+    /// value is pushed above every other's plus this margin (0: the temporal-difference loss alone).
+    pub demonstration_margin: f64,
     /// Step of the exponential moving average of the online network's parameters, per update
     /// (`greedy-n-step`; 0: none). The averaged network is validated beside the online one
     /// and may be the one kept.
@@ -168,6 +178,9 @@ impl Default for TrainParams {
             wall_penalty: 0.0,
             wall_margin: 0.2,
             hindsight: 0,
+            demonstrations: 0,
+            demonstration_share: 0.25,
+            demonstration_margin: 0.0,
             average_rate: 0.002,
             validate_every: 100,
             validation_episodes: 200,
@@ -275,6 +288,15 @@ impl TrainParams {
         }
         if self.hindsight > 0 && self.network != NetworkKind::Sets {
             return Err(bad("hindsight", self.hindsight, "0: relabelling needs network = \"sets\""));
+        }
+        if self.demonstrations > 0 && self.network != NetworkKind::Sets {
+            return Err(bad("demonstrations", self.demonstrations, "0: demonstrations need network = \"sets\""));
+        }
+        if !(0.0..=1.0).contains(&self.demonstration_share) {
+            return Err(bad("demonstration_share", self.demonstration_share, "a share of the minibatch in [0, 1]"));
+        }
+        if !(self.demonstration_margin.is_finite() && self.demonstration_margin >= 0.0) {
+            return Err(bad("demonstration_margin", self.demonstration_margin, "must be a finite number >= 0"));
         }
         if self.validate_every > 0 && (self.validation_episodes == 0 || self.validation_horizon == 0) {
             return Err(bad("validation_episodes", self.validation_episodes, "validation needs episodes >= 1 and validation_horizon >= 1"));

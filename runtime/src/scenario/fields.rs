@@ -350,6 +350,22 @@ pub static FIELDS: &[Field] = &[
         "Relabelled copies of each episode, anchored where its followers went (hindsight experience replay; 0: none).",
     )
     .note("network = \"sets\" and herding.anchor_region"),
+    f(
+        "train.demonstrations",
+        Int,
+        "episodes",
+        Range::Within(0.0, 100_000.0),
+        "Episodes of the search bound kept in the replay for good, played before the first fit (learning from demonstrations; 0: none).",
+    )
+    .note("network = \"sets\" and one leader"),
+    f("train.demonstration_share", Float, "", PROBABILITY, "Share of every minibatch drawn from the demonstrations."),
+    f(
+        "train.demonstration_margin",
+        Float,
+        "",
+        NON_NEGATIVE,
+        "Margin of the large-margin loss that lifts a demonstrated heading's value above the others' (0: none).",
+    ),
     f("train.average_rate", Float, "per update", PROBABILITY, "Step of the moving average of the network's parameters (0: none)."),
     f("train.validate_every", Int, "episodes", Any, "Episodes between validations; the best network is kept (0: none, the last is kept)."),
     f("train.validation_episodes", Int, "episodes", ONE, "Validation episodes, from a stream of their own.").when(VALIDATING, validating),
