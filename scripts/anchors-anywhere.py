@@ -10,7 +10,7 @@ Each (policy, anchor) is evaluated at horizon 100 and at 300 on the same held-ou
 
 Usage: scripts/anchors-anywhere.py --policy P [--policy P2 ...] [--episodes 1000] [--horizons 100,300]
        [--swarm PATH] [--scenario scenarios/anchors/anywhere.toml] [--only corner,mid,centre,uniform]
-       [--csv bench-results/anchors-anywhere.csv]
+       [--at X,Y ...] [--csv bench-results/anchors-anywhere.csv]
        scripts/anchors-anywhere.py --table FILE.csv [FILE2.csv ...] [--plot POLICY --png OUT.png]
 Appends to the CSV (skipping what it already holds, so that a run cut off goes on) (policy, anchor, kind, success at each horizon with its 95 % Wilson interval,
 episodes, seconds per decision), so that runs side by side (one per policy) each write their
@@ -52,7 +52,7 @@ def run(a):
             done = {(r["policy"], float(r["x"]), float(r["y"])) for r in csv.DictReader(f)}
     for policy in a.policy:
         for kind, x, y in anchors():
-            if kind not in kinds or (policy, float(x), float(y)) in done:
+            if kind not in kinds or (policy, float(x), float(y)) in done or (a.at and (float(x), float(y)) not in a.at):
                 continue
             row = {"policy": policy, "kind": kind, "x": x, "y": y, "episodes": a.episodes}
             secs, ticks = 0.0, 0
@@ -162,6 +162,7 @@ def main():
     ap.add_argument("--swarm", default=os.environ.get("SWARM", "target/release/swarm"))
     ap.add_argument("--scenario", default="scenarios/anchors/anywhere.toml")
     ap.add_argument("--only", default="corner,mid,centre,uniform")
+    ap.add_argument("--at", action="append", default=[], help="X,Y: only this anchor of the set (repeatable)")
     ap.add_argument("--horizons", default="100,300", help="100, 300 or both")
     ap.add_argument("--csv", default="bench-results/anchors-anywhere.csv")
     ap.add_argument("--table", nargs="+", metavar="CSV")
@@ -172,6 +173,13 @@ def main():
         a.horizons = {int(t) for t in a.horizons.split(",")}
     except ValueError:
         sys.exit(f"anchors-anywhere: --horizons {a.horizons}: expected 100, 300 or 100,300")
+    try:
+        a.at = {tuple(float(v) for v in xy.split(",")) for xy in a.at}
+    except ValueError:
+        sys.exit(f"anchors-anywhere: --at {a.at}: expected X,Y")
+    known = {(x, y) for _, x, y in anchors()}
+    if any(len(xy) != 2 or xy not in known for xy in a.at):
+        sys.exit(f"anchors-anywhere: --at {sorted(a.at)}: every X,Y must be an anchor of the set (see the module doc)")
     if a.episodes < 1 or not a.horizons or not a.horizons <= {100, 300}:
         sys.exit("anchors-anywhere: --episodes must be at least 1 and --horizons 100, 300 or both")
     if a.table:

@@ -13,6 +13,6 @@ mod views;
 pub use baselines::{heading_towards, Drive, OneStep, Planner, Split};
 pub use greedy::Greedy;
 pub use rule::{Policy, RandomPolicy};
-pub use search::{Score, SearchBound};
+pub use search::{step_move, Score, SearchBound, WAIT};
 pub use spec::{decentralised, PolicySpec, PLAN_DEFAULT, SEARCH_DEFAULT};
 pub use views::{Decentralised, InView, TeamGreedy, ViewPolicy};

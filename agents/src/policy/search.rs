@@ -15,6 +15,11 @@
 //! ones: without it a plan whose followers stand still until the leader gets to them is worth
 //! as much started now as started later, and the bound put it off from search to search.
 //!
+//! With `wait` set the search also has a ninth macro-step, the leader standing still ([`WAIT`]),
+//! to measure whether a leader allowed to wait could herd better (the paper's suggestion). No
+//! world takes that move: [`SearchBound::next_move`] gives it and [`step_move`] plays it in the
+//! ideal model (`cargo run --release -p agents --example wait_bound`).
+//!
 //! The choices are a function of the states of the episode so far (the `rng` is never used): the same
 //! start in the same world gives the same headings. `swarm eval --policy search` measures it on
 //! the held-out starts (`search:WIDTHxDEPTHxHOLD` for other settings); its cost per decision is
@@ -32,6 +37,19 @@
 
 use super::rule::Policy;
 use crate::model::{self, ArenaState, HerdingParams, Rng, Vec2, HEADINGS};
+
+/// The ninth move of a search with `wait`: the leader stands still for the tick.
+pub const WAIT: usize = HEADINGS;
+
+/// One tick of the ideal model in which leader 0 takes `k`, one of the 8 headings or [`WAIT`]
+/// (one leader: a search with `wait` searches one).
+pub fn step_move(s: &ArenaState, k: usize, p: &HerdingParams) -> ArenaState {
+    if k != WAIT {
+        return model::step(s, &[k], p);
+    }
+    let followers = s.followers.iter().map(|&f| model::advance(f, model::follower_velocity(f, &s.leaders, p), p)).collect();
+    ArenaState { leaders: s.leaders.clone(), followers }
+}
 
 /// How a node of the search is scored (lower is better): after its last tick and one more tick
 /// of the followers (they answer the leader's last move a tick later), with d_j the distance
@@ -102,6 +120,9 @@ pub struct SearchBound {
     pub score: Score,
     /// Ticks of a plan taken before the next search (1..=depth * hold; 2 by default).
     pub replan: usize,
+    /// Also search a ninth macro-step, standing still ([`WAIT`]; false by default). Its plans
+    /// are played with [`SearchBound::next_move`], not as a [`Policy`].
+    pub wait: bool,
     /// The best plan of the last search, tick by tick, and how many of its ticks were taken.
     plan: Vec<usize>,
     taken: usize,
@@ -155,6 +176,7 @@ impl SearchBound {
             cell: 0.05,
             score: Score::default(),
             replan: 2,
+            wait: false,
             plan: vec![],
             taken: 0,
             expect: None,
@@ -168,6 +190,20 @@ impl SearchBound {
         self.searches
     }
 
+    /// The macro-steps searched: the 8 headings, and [`WAIT`] with `wait`.
+    fn moves(&self) -> usize {
+        HEADINGS + usize::from(self.wait)
+    }
+
+    /// Where the leader at `l` is after move `k` (a heading or [`WAIT`]) for one tick.
+    fn moved(&self, l: Vec2, k: usize) -> Vec2 {
+        if k == WAIT {
+            l
+        } else {
+            model::candidate(l, k, &self.p)
+        }
+    }
+
     /// Holds heading `k` for `hold` ticks from leader position `l` and `followers` (moved in
     /// place), the other leaders standing at `leaders`; returns the leader's position.
     fn hold_heading(&self, mut l: Vec2, k: usize, followers: &mut [Vec2], leaders: &mut [Vec2], leader: usize) -> Vec2 {
@@ -177,7 +213,7 @@ impl SearchBound {
             for f in followers.iter_mut() {
                 *f = model::advance(*f, model::follower_velocity(*f, leaders, p), p);
             }
-            l = model::candidate(l, k, p);
+            l = self.moved(l, k);
         }
         leaders[leader] = l;
         l
@@ -194,7 +230,7 @@ impl SearchBound {
             for f in followers.iter_mut() {
                 *f = model::advance(*f, model::follower_velocity(*f, &leaders, p), p);
             }
-            leaders[leader] = model::candidate(leaders[leader], k, p);
+            leaders[leader] = self.moved(leaders[leader], k);
             if (i + 1) % self.hold == 0 || i + 1 == ticks.len() {
                 sum += last;
                 last = self.score.of(&followers, &leaders, p);
@@ -204,8 +240,9 @@ impl SearchBound {
     }
 
     /// The beam search from `s`: the best sequence found, its value, and per first heading the
-    /// best value of a full sequence starting with it (infinite when the beam lost them all).
-    fn search(&self, s: &ArenaState, leader: usize) -> (Vec<usize>, f64, [f64; HEADINGS]) {
+    /// best value of a full sequence starting with it (infinite when the beam lost them all;
+    /// the last entry is [`WAIT`]'s).
+    fn search(&self, s: &ArenaState, leader: usize) -> (Vec<usize>, f64, [f64; HEADINGS + 1]) {
         let nf = s.followers.len();
         let mut leaders = s.leaders.clone();
         let mut levels: Vec<Level> = Vec::with_capacity(self.depth + 1);
@@ -225,7 +262,7 @@ impl SearchBound {
             let above = levels.last().expect("the root level");
             cand.clear();
             for i in 0..above.len() {
-                for k in 0..HEADINGS {
+                for k in 0..self.moves() {
                     let at = cand.followers.len();
                     cand.followers.extend_from_slice(&above.followers[i * nf..(i + 1) * nf]);
                     let l = self.hold_heading(above.leader[i], k, &mut cand.followers[at..], &mut leaders, leader);
@@ -263,7 +300,7 @@ impl SearchBound {
         }
         // the leaves are sorted by value: the first is the best
         let leaves = levels.last().expect("a leaf level");
-        let mut per_first = [f64::INFINITY; HEADINGS];
+        let mut per_first = [f64::INFINITY; HEADINGS + 1];
         let mut best_seq = vec![];
         for n in 0..leaves.len() {
             let mut seq = Vec::with_capacity(self.depth);
@@ -297,6 +334,19 @@ impl Policy for SearchBound {
     }
 
     fn heading(&mut self, s: &ArenaState, leader: usize, _rng: &mut Rng) -> usize {
+        assert!(!self.wait, "a search with `wait` plays its waits through next_move, not as a policy");
+        self.next_move(s, leader)
+    }
+
+    fn last_values(&self) -> Option<[f64; HEADINGS]> {
+        Some(self.last)
+    }
+}
+
+impl SearchBound {
+    /// The next move of leader `leader` in `s`: one of the 8 headings, or [`WAIT`] when `wait`
+    /// is set ([`step_move`] plays it). [`Policy::heading`] is this without `wait`.
+    pub fn next_move(&mut self, s: &ArenaState, leader: usize) -> usize {
         (self.width, self.depth, self.hold) = (self.width.max(1), self.depth.max(1), self.hold.max(1));
         let alone = s.leaders.len() == 1;
         let on_plan = alone && !self.plan.is_empty() && self.expect.as_ref() == Some(s);
@@ -309,7 +359,7 @@ impl Policy for SearchBound {
             if on_plan {
                 // the rest of the last plan, extended to the same length by `replan` ticks of
                 // one heading, competes with the new search
-                for k in 0..HEADINGS {
+                for k in 0..self.moves() {
                     let mut t = self.plan[self.taken..].to_vec();
                     t.resize(plan.len(), k);
                     let v = self.rollout(s, leader, &t);
@@ -318,19 +368,19 @@ impl Policy for SearchBound {
                     }
                 }
             }
-            self.last = per_first.map(|v| -v);
-            self.last[plan[0]] = self.last[plan[0]].max(-best);
+            for k in 0..HEADINGS {
+                self.last[k] = -per_first[k];
+            }
+            if plan[0] < HEADINGS {
+                self.last[plan[0]] = self.last[plan[0]].max(-best);
+            }
             self.plan = plan;
             self.taken = 0;
         }
         let k = self.plan[self.taken];
         self.taken += 1;
-        self.expect = alone.then(|| model::step(s, &[k], &self.p));
+        self.expect = alone.then(|| step_move(s, k, &self.p));
         k
-    }
-
-    fn last_values(&self) -> Option<[f64; HEADINGS]> {
-        Some(self.last)
     }
 }
 
@@ -422,16 +472,34 @@ mod tests {
     #[test]
     fn the_search_values_its_best_sequence_as_a_rollout_of_it_does() {
         let p = HerdingParams { anchor: [0.0, 1.0], ..Default::default() };
-        let bound = SearchBound::with(p.clone(), 16, 5, 3);
-        for e in 0..5 {
+        let mut bound = SearchBound::with(p.clone(), 16, 5, 3);
+        // with the ninth move too: its sequences may wait, and their rollouts stand still
+        let mut waited = false;
+        for (e, wait) in (0..10).map(|e| (e % 5, e >= 5)) {
+            bound.wait = wait;
             let s = eval_start(&p, 0, e);
             let (seq, value, per_first) = bound.search(&s, 0);
             let ticks: Vec<usize> = seq.iter().flat_map(|&k| std::iter::repeat_n(k, 3)).collect();
             assert_eq!(seq.len(), 5);
+            waited |= seq.contains(&WAIT);
             assert_eq!(bound.rollout(&s, 0, &ticks), value);
             assert_eq!(per_first[seq[0]], value);
             assert!(per_first.iter().all(|&v| v >= value));
+            assert!(wait || per_first[WAIT].is_infinite(), "no wait searched without `wait`");
         }
+        assert!(waited, "some best sequence waits");
+    }
+
+    #[test]
+    fn a_wait_keeps_the_leader_where_it_is_and_the_followers_flee_as_ever() {
+        let p = HerdingParams::default();
+        let s = eval_start(&p, 0, 3);
+        let waited = step_move(&s, WAIT, &p);
+        let moved = step_move(&s, 2, &p);
+        assert_eq!(waited.leaders, s.leaders);
+        assert_eq!(waited.followers, model::step(&s, &[2], &p).followers);
+        assert_eq!(moved, model::step(&s, &[2], &p));
+        assert_ne!(moved.leaders, s.leaders);
     }
 
     #[test]
