@@ -2,7 +2,7 @@
 """Herding to any point: held-out success of policies at the anchors of the measurement set, in
 the world of `scenarios/anchors/anywhere.toml` (the leader starts behind the flock from the
 anchor, the followers in the middle of the arena; rapier discs that collide, the embedded
-default's `run.engine`), each anchor fixed with `swarm eval --anchor`.
+default's `run.engine`, or with `--engine ideal` the point world), each anchor fixed with `swarm eval --anchor`.
 
 The anchors: the four corners, the four wall midpoints, the centre, and 20 anchors drawn
 uniformly at least 0.3 m from the walls (Python's random.Random(29), so every run has the same).
@@ -10,7 +10,7 @@ Each (policy, anchor) is evaluated at horizon 100 and at 300 on the same held-ou
 
 Usage: scripts/anchors-anywhere.py --policy P [--policy P2 ...] [--episodes 1000] [--horizons 100,300]
        [--swarm PATH] [--scenario scenarios/anchors/anywhere.toml] [--only corner,mid,centre,uniform]
-       [--at X,Y ...] [--csv bench-results/anchors-anywhere.csv]
+       [--at X,Y ...] [--engine ideal] [--csv bench-results/anchors-anywhere.csv]
        scripts/anchors-anywhere.py --table FILE.csv [FILE2.csv ...] [--plot POLICY --png OUT.png]
 Appends to the CSV (skipping what it already holds, so that a run cut off goes on) (policy, anchor, kind, success at each horizon with its 95 % Wilson interval,
 episodes, seconds per decision), so that runs side by side (one per policy) each write their
@@ -36,7 +36,7 @@ def anchors():
 
 def evaluate(a, policy, x, y, horizon):
     cmd = [a.swarm, "eval", a.scenario, "--policy", policy, "--anchor", f"{x},{y}", "--episodes", str(a.episodes),
-           "--horizon", str(horizon), "--json"]
+           "--horizon", str(horizon), "--json"] + (["--engine", a.engine] if a.engine else [])
     t0 = time.time()
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
@@ -164,6 +164,7 @@ def main():
     ap.add_argument("--only", default="corner,mid,centre,uniform")
     ap.add_argument("--at", action="append", default=[], help="X,Y: only this anchor of the set (repeatable)")
     ap.add_argument("--horizons", default="100,300", help="100, 300 or both")
+    ap.add_argument("--engine", choices=["ideal"], help="ideal: the point world instead of the scenario's run.engine")
     ap.add_argument("--csv", default="bench-results/anchors-anywhere.csv")
     ap.add_argument("--table", nargs="+", metavar="CSV")
     ap.add_argument("--plot", help="with --table: the policy whose success@300 is drawn over the arena")

@@ -477,7 +477,7 @@ mod tests {
         };
         let (td, td_net) = agreement(&t);
         let (margin, _) = agreement(&TrainParams { demonstration_margin: 0.5, ..t.clone() });
-        let (none, none_net) = agreement(&TrainParams { demonstration_share: 0.0, ..t.clone() });
+        let (_, none_net) = agreement(&TrainParams { demonstration_share: 0.0, ..t.clone() });
         // drawn from, the demonstrations change the fit; the margin makes their headings the
         // network's own
         assert_ne!(td_net, none_net);

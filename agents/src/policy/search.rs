@@ -368,8 +368,8 @@ impl SearchBound {
                     }
                 }
             }
-            for k in 0..HEADINGS {
-                self.last[k] = -per_first[k];
+            for (last, v) in self.last.iter_mut().zip(per_first) {
+                *last = -v;
             }
             if plan[0] < HEADINGS {
                 self.last[plan[0]] = self.last[plan[0]].max(-best);
