@@ -49,11 +49,12 @@ fn training_through_processes_equals_in_process_bit_for_bit() {
         &anywhere(SHORT).replace("fit_steps = 10", "fit_steps = 10\nvalidate_every = 12\nvalidation_episodes = 8"),
     );
     let goal_paper = scenario_named(&dir, "anywhere-paper.toml", &anywhere(&short_paper()));
-    // the search bound's demonstrations, played by the learner process before its first fit
+    // the search bound's demonstrations, played by the learner process before its first fit,
+    // and its advice on every fourth episode's states
     let demos = scenario_named(
         &dir,
         "demos.toml",
-        &anywhere(SHORT).replace("fit_steps = 10", "fit_steps = 10\ndemonstrations = 3\ndemonstration_margin = 0.5"),
+        &anywhere(SHORT).replace("fit_steps = 10", "fit_steps = 10\ndemonstrations = 3\ndemonstration_margin = 0.5\nadvice_every = 4"),
     );
     for (sc, arenas) in
         [(&sc, "1"), (&sc, "3"), (&paper, "1"), (&paper, "3"), (&rapier, "3"), (&goal, "3"), (&goal_paper, "3"), (&demos, "3")]

@@ -484,6 +484,13 @@ impl Scenario {
                 "0: the search bound demonstrates for one leader (herding.leaders = 1)",
             ));
         }
+        if self.train.advice_every > 0 && self.herding.leaders != 1 {
+            return Err(invalid(
+                "train.advice_every",
+                self.train.advice_every.to_string(),
+                "0: the search bound advises one leader (herding.leaders = 1)",
+            ));
+        }
         if self.run.visibility == Visibility::Delta && self.run.training && self.train.network != agents::model::NetworkKind::Team {
             return Err(invalid(
                 "run.visibility",
@@ -598,6 +605,7 @@ mod tests {
             ("[train]\nhindsight = 1\n", "train.hindsight"),
             ("[herding]\nleaders = 2\n[train]\ndemonstrations = 10\n", "train.demonstrations"),
             ("[train]\ndemonstration_share = 1.5\n", "train.demonstration_share"),
+            ("[train]\nadvice_every = 4\n", "train.advice_every"),
             ("[herding]\ndelta = -1.0\n", "herding.delta"),
             ("[herding]\nleader_start = { min = [2.5, 1.5], max = [3.5, 2.0] }\n", "herding.leader_start"),
             ("[train]\nepsilon = 1.5\n", "train.epsilon"),

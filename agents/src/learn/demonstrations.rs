@@ -55,6 +55,18 @@ pub fn demonstrate(h: &HerdingParams, t: &TrainParams, seed: u64, episode: u64) 
     d
 }
 
+/// The search bound's heading at each state of an episode whose Q inputs are `inputs` (raw
+/// state, then the anchor when `h` draws one per episode), for leader 0: its advice on the
+/// states the learner's own leader visited (DAgger-style, Ross et al. 2011). One bound follows
+/// the episode, so its choices depend on the states alone.
+pub fn advise(inputs: &[Vec<f64>], h: &HerdingParams) -> Vec<usize> {
+    let Some(first) = inputs.first() else { return vec![] };
+    let anchor = if h.goal_conditioned() { [first[first.len() - 2], first[first.len() - 1]] } else { h.anchor };
+    let mut bound = SearchBound::new(HerdingParams { anchor, ..h.clone() });
+    let mut unused = Rng::new(0);
+    inputs.iter().map(|v| bound.heading(&ArenaState::from_input(v, h.followers, h.leaders), 0, &mut unused)).collect()
+}
+
 /// The `t.demonstrations` demonstrations of the run seeded `seed`, played on threads and
 /// returned in order (they do not depend on the number of threads).
 pub fn demonstrations(h: &HerdingParams, t: &TrainParams, seed: u64) -> Vec<Demonstration> {
@@ -97,6 +109,20 @@ mod tests {
         assert_eq!(all.len(), 3);
         assert_eq!(all[1], d);
         assert_ne!(ArenaState::from_input(&all[0].inputs[0], h.followers, h.leaders), crate::learn::train_start(&h, &t, 5, 0));
+    }
+
+    #[test]
+    fn the_advice_on_the_bounds_own_episode_is_its_headings() {
+        let h = goal_world();
+        let t = TrainParams { demonstrations: 1, ..TrainParams::default() };
+        let d = demonstrate(&h, &t, 4, 0);
+        assert_eq!(advise(&d.inputs, &h), d.actions);
+        // on another episode's states it is the bound's heading there, not the episode's
+        let mut other = d.clone();
+        other.inputs.reverse();
+        let advice = advise(&other.inputs, &h);
+        assert_eq!(advice.len(), h.horizon);
+        assert_ne!(advice, d.actions.iter().rev().copied().collect::<Vec<_>>());
     }
 
     #[test]

@@ -14,7 +14,7 @@
 //! stream of starts (disjoint from training and evaluation) and the best network seen is kept.
 
 use super::optim::Adam;
-use super::replay::{n_step_label, Replay};
+use super::replay::{n_step_label, Replay, NO_ADVICE};
 use super::validation::{validate, Validation};
 use crate::model::{Frame, HerdingParams, Rng, TrainParams, Worlds, HEADINGS};
 use crate::nets::{BatchQNet, SetNet, TeamNet};
@@ -138,10 +138,25 @@ impl<N: BatchQNet> DoubleQ<N> {
 
     /// Adds one leader's episode (per tick: the whole state, the heading taken, the reward).
     pub fn add_episode(&mut self, leader: usize, inputs: &[Vec<f64>], actions: &[usize], rewards: &[f64], t: &TrainParams) {
+        self.add_advised_episode(leader, inputs, actions, None, rewards, t);
+    }
+
+    /// [`DoubleQ::add_episode`], with the search bound's heading at each tick when it was asked
+    /// (the large-margin loss then lifts it on those samples).
+    pub fn add_advised_episode(
+        &mut self,
+        leader: usize,
+        inputs: &[Vec<f64>],
+        actions: &[usize],
+        advice: Option<&[usize]>,
+        rewards: &[f64],
+        t: &TrainParams,
+    ) {
         for tick in 0..inputs.len() {
             let (label, discount, k) = n_step_label(rewards, tick, t.n_step, t.discount);
             if k > 0 {
-                self.replay.push(&inputs[tick], leader, actions[tick], label, discount, &inputs[tick + k]);
+                let a = advice.map(|v| v[tick]);
+                self.replay.push_advised(&inputs[tick], leader, actions[tick], a, label, discount, &inputs[tick + k]);
             }
         }
     }
@@ -156,10 +171,16 @@ impl<N: BatchQNet> DoubleQ<N> {
         let samples = demos.iter().map(|d| d.inputs.len().saturating_sub(1)).sum::<usize>();
         self.replay = Replay::new(self.replay.stride, samples);
         for d in demos {
-            self.add_episode(0, &d.inputs, &d.actions, &d.rewards, t);
+            // the bound's own episode: its heading is its advice at every tick
+            self.add_advised_episode(0, &d.inputs, &d.actions, Some(&d.actions), &d.rewards, t);
         }
         self.replay.keep(t.replay_capacity);
         true
+    }
+
+    /// Samples of the replay with the search bound's heading (demonstrated or advised).
+    pub fn advised_samples(&self) -> usize {
+        self.replay.advice.iter().filter(|&&a| a != NO_ADVICE).count()
     }
 
     /// Samples of the replay kept for good (the demonstrations').
@@ -233,8 +254,10 @@ impl<N: BatchQNet> DoubleQ<N> {
             let delta = t.huber as f32;
             loss += if e.abs() <= delta { 0.5 * e * e } else { delta * (e.abs() - 0.5 * delta) } as f64;
             w.dq[b * HEADINGS + a] = e.clamp(-delta, delta) / batch as f32;
-            if i < replay.kept() && t.demonstration_margin > 0.0 {
-                // the large-margin loss: max_c (Q(s, c) + margin [c != a]) - Q(s, a)
+            if replay.advice[i] != NO_ADVICE && t.demonstration_margin > 0.0 {
+                // the large-margin loss on the bound's heading a:
+                // max_c (Q(s, c) + margin [c != a]) - Q(s, a)
+                let a = w.frames[b].heading(replay.advice[i] as usize);
                 let (row, m) = (&q[b * HEADINGS..(b + 1) * HEADINGS], t.demonstration_margin as f32);
                 let over = |c: usize| row[c] + if c == a { 0.0 } else { m };
                 let top = (0..HEADINGS).fold(a, |best, c| if over(c) > over(best) { c } else { best });
@@ -285,6 +308,37 @@ mod tests {
     use crate::learn::{shaped_reward, team_reward, train_in_process};
     use crate::model::{self, ArenaState, NetworkKind};
     use crate::nets::{fnv1a, QFileError, QFunction, QModel};
+
+    #[test]
+    fn the_margin_makes_the_advised_headings_the_networks_own() {
+        // states of the bound's own episodes, taken with other headings but advised with its own
+        let h =
+            HerdingParams { anchor_region: Some(model::Region { min: [0.0, 0.0], max: [3.0, 2.0] }), horizon: 30, ..Default::default() };
+        let t = TrainParams { fit_steps: 400, batch: 32, demonstrations: 4, ..Default::default() };
+        let demos = crate::learn::demonstrations(&h, &t, 1);
+        let agreement = |margin: f64| {
+            let t = TrainParams { demonstration_margin: margin, ..t.clone() };
+            let mut q = DeepQ::new(SetNet::random(16, 32, &mut Rng::new(2)), &h, &t);
+            for d in &demos {
+                let taken: Vec<usize> = d.actions.iter().map(|k| (k + 3) % HEADINGS).collect();
+                q.add_advised_episode(0, &d.inputs, &taken, Some(&d.actions), &d.rewards, &t);
+            }
+            assert_eq!(q.advised_samples(), 4 * 29);
+            q.fit(&h, &t, 0, &mut Rng::new(3));
+            let (mut same, mut all) = (0, 0);
+            for d in &demos {
+                let hd = HerdingParams { anchor: d.anchor, ..h.clone() };
+                for (v, &a) in d.inputs.iter().zip(&d.actions).take(29) {
+                    let s = ArenaState::from_input(v, h.followers, h.leaders);
+                    same += usize::from(model::argmax(&q.net.heading_values(&crate::nets::q_view(&s, false, d.anchor), 0, &hd)) == a);
+                    all += 1;
+                }
+            }
+            same as f64 / all as f64
+        };
+        let (with, without) = (agreement(0.5), agreement(0.0));
+        assert!(with > 0.6 && with > without + 0.3, "with the margin {with}, without {without}");
+    }
 
     #[test]
     fn fitting_moves_q_towards_the_labels() {

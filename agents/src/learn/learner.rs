@@ -378,7 +378,10 @@ fn fit_double_q<N: BatchQNet>(
         let actions: Vec<usize> = steps.iter().map(|s| s.2).collect();
         let inputs: Vec<Vec<f64>> = steps.into_iter().map(|s| s.0).collect();
         returns += rewards.iter().sum::<f64>();
-        d.add_episode(leader, &inputs, &actions, &rewards, t);
+        // the bound's advice on the states of every `advice_every`-th episode (one leader)
+        let advised = relabels && leader == 0 && h.leaders == 1 && t.advice_every > 0 && episode.is_multiple_of(t.advice_every as u64);
+        let advice = advised.then(|| super::advise(&inputs, h));
+        d.add_advised_episode(leader, &inputs, &actions, advice.as_deref(), &rewards, t);
         if relabels {
             for copy in super::hindsight::relabel(&inputs, h, t, rng) {
                 d.add_episode(leader, &copy.inputs, &actions, &copy.rewards, t);
@@ -482,6 +485,32 @@ mod tests {
         // network's own
         assert_ne!(td_net, none_net);
         assert!(margin > 0.6 && margin > td + 0.3, "margin {margin}, temporal differences alone {td}");
+    }
+
+    #[test]
+    fn every_advice_every_th_episode_is_advised() {
+        let region = crate::model::Region { min: [0.0, 0.0], max: [3.0, 2.0] };
+        let h = HerdingParams { horizon: 30, anchor_region: Some(region), ..Default::default() };
+        let t = TrainParams {
+            episodes: 12,
+            fit_steps: 4,
+            batch: 16,
+            validate_every: 0,
+            demonstration_margin: 0.5,
+            advice_every: 3,
+            ..TrainParams::default()
+        };
+        let trained = |t: &TrainParams| {
+            let l = crate::learn::train_in_process(&h, t, 2, 1, |_| {});
+            let Method::Deep(d) = &l.method else { panic!("a set network") };
+            (d.advised_samples(), l.samples(), l.net())
+        };
+        let (advised, samples, net) = trained(&t);
+        // episodes 0, 3, 6 and 9, 29 labelled ticks each
+        assert_eq!((advised, samples), (4 * 29, 12 * 29));
+        let (none, _, alone) = trained(&TrainParams { advice_every: 0, ..t.clone() });
+        assert_eq!(none, 0);
+        assert_ne!(net, alone);
     }
 
     #[test]

@@ -18,7 +18,7 @@ mod reward;
 mod train;
 mod validation;
 
-pub use demonstrations::{demonstrate, demonstrations, Demonstration};
+pub use demonstrations::{advise, demonstrate, demonstrations, Demonstration};
 pub use doubleq::{DeepQ, DoubleQ, TeamQ};
 pub use explore::Explorer;
 pub use hindsight::{relabel, Relabelled};

@@ -26,6 +26,9 @@ pub fn n_step_label(rewards: &[f64], t: usize, n: usize, discount: f64) -> (f64,
     (sum, g, k)
 }
 
+/// The advice of a sample without one.
+pub const NO_ADVICE: u8 = u8::MAX;
+
 /// The bounded replay: raw states (the transitions' inputs, followers then leaders), as f32.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Replay {
@@ -36,6 +39,9 @@ pub struct Replay {
     /// The first `kept` samples are never overwritten.
     #[serde(default)]
     pub(crate) kept: usize,
+    /// Per sample, the search bound's heading at its state, or [`NO_ADVICE`].
+    #[serde(default)]
+    pub(crate) advice: Vec<u8>,
     pub(crate) state: Vec<f32>,
     pub(crate) next_state: Vec<f32>,
     pub(crate) leader: Vec<u16>,
@@ -75,6 +81,21 @@ impl Replay {
 
     /// Adds a sample, overwriting the oldest that is not kept when full.
     pub fn push(&mut self, state: &[f64], leader: usize, action: usize, label: f64, discount: f64, next_state: &[f64]) {
+        self.push_advised(state, leader, action, None, label, discount, next_state);
+    }
+
+    /// [`Replay::push`], with the search bound's heading at `state` when it was asked.
+    #[allow(clippy::too_many_arguments)]
+    pub fn push_advised(
+        &mut self,
+        state: &[f64],
+        leader: usize,
+        action: usize,
+        advice: Option<usize>,
+        label: f64,
+        discount: f64,
+        next_state: &[f64],
+    ) {
         let i = self.next;
         let (lo, hi) = (i * self.stride, (i + 1) * self.stride);
         if self.len < self.capacity {
@@ -84,6 +105,7 @@ impl Replay {
             self.action.push(0);
             self.label.push(0.0);
             self.discount.push(0.0);
+            self.advice.push(NO_ADVICE);
             self.len += 1;
         }
         for (d, s) in self.state[lo..hi].iter_mut().zip(state) {
@@ -96,6 +118,7 @@ impl Replay {
         self.action[i] = action as u8;
         self.label[i] = label as f32;
         self.discount[i] = discount as f32;
+        self.advice[i] = advice.map_or(NO_ADVICE, |k| k as u8);
         self.next = if i + 1 >= self.capacity { self.kept } else { i + 1 };
     }
 

@@ -129,9 +129,15 @@ pub struct TrainParams {
     pub demonstrations: usize,
     /// Share of every minibatch drawn from the demonstrations (when there are any).
     pub demonstration_share: f64,
-    /// Margin of the large-margin loss on the demonstrations' samples: the demonstrated heading's
-    /// value is pushed above every other's plus this margin (0: the temporal-difference loss alone).
+    /// Margin of the large-margin loss on the samples the search bound demonstrated or advised:
+    /// the bound's heading's value is pushed above every other's plus this margin (0: the
+    /// temporal-difference loss alone).
     pub demonstration_margin: f64,
+    /// Every `advice_every`-th training episode the learner asks the search bound for its
+    /// heading at each state its leader visited, and the large-margin loss lifts that heading on
+    /// those samples (DAgger-style imitation on the learner's own states; a `sets` network, one
+    /// leader, `demonstration_margin` > 0; 0: none).
+    pub advice_every: usize,
     /// Step of the exponential moving average of the online network's parameters, per update
     /// (`greedy-n-step`; 0: none). The averaged network is validated beside the online one
     /// and may be the one kept.
@@ -181,6 +187,7 @@ impl Default for TrainParams {
             demonstrations: 0,
             demonstration_share: 0.25,
             demonstration_margin: 0.0,
+            advice_every: 0,
             average_rate: 0.002,
             validate_every: 100,
             validation_episodes: 200,
@@ -297,6 +304,13 @@ impl TrainParams {
         }
         if !(self.demonstration_margin.is_finite() && self.demonstration_margin >= 0.0) {
             return Err(bad("demonstration_margin", self.demonstration_margin, "must be a finite number >= 0"));
+        }
+        if self.advice_every > 0 && (self.network != NetworkKind::Sets || self.demonstration_margin <= 0.0) {
+            return Err(bad(
+                "advice_every",
+                self.advice_every,
+                "0: the bound's advice needs network = \"sets\" and demonstration_margin > 0",
+            ));
         }
         if self.validate_every > 0 && (self.validation_episodes == 0 || self.validation_horizon == 0) {
             return Err(bad("validation_episodes", self.validation_episodes, "validation needs episodes >= 1 and validation_horizon >= 1"));

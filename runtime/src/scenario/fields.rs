@@ -364,8 +364,16 @@ pub static FIELDS: &[Field] = &[
         Float,
         "",
         NON_NEGATIVE,
-        "Margin of the large-margin loss that lifts a demonstrated heading's value above the others' (0: none).",
+        "Margin of the large-margin loss that lifts the search bound's heading (demonstrated or advised) above the others' (0: none).",
     ),
+    f(
+        "train.advice_every",
+        Int,
+        "episodes",
+        Any,
+        "Every so many training episodes the search bound's heading at each visited state is learned with the margin loss (DAgger-style; 0: none).",
+    )
+    .note("network = \"sets\", one leader and demonstration_margin > 0"),
     f("train.average_rate", Float, "per update", PROBABILITY, "Step of the moving average of the network's parameters (0: none)."),
     f("train.validate_every", Int, "episodes", Any, "Episodes between validations; the best network is kept (0: none, the last is kept)."),
     f("train.validation_episodes", Int, "episodes", ONE, "Validation episodes, from a stream of their own.").when(VALIDATING, validating),
