@@ -35,7 +35,7 @@ mod layers {
     use std::path::{Path, PathBuf};
 
     /// The rooms from the bottom up: each may import only the rooms before it.
-    const ROOMS: &[&str] = &["model", "kernels", "nets", "learn", "policy", "eval"];
+    const ROOMS: &[&str] = &["model", "kernels", "nets", "policy", "learn", "eval"];
     /// What the crate root holds besides the rooms: any room may use it.
     const ROOT_ITEMS: &[&str] = &["write_atomic"];
 
@@ -135,7 +135,9 @@ mod layers {
         let text = "use crate::model::Rng; // crate::eval\n/// [`crate::policy`]\nuse crate::{\n    nets::QNet,\n    learn::{Learner, Transition},\n};\nlet x = my_crate::eval::f();";
         assert_eq!(imports(text), ["model", "nets", "learn"]);
         assert_eq!(wrong("nets", text), ["crate::learn"]);
-        assert!(wrong("policy", text).is_empty());
+        assert_eq!(wrong("policy", text), ["crate::learn"]);
+        assert!(wrong("learn", text).is_empty());
+        assert!(wrong("learn", "use crate::policy::SearchBound;").is_empty());
         assert_eq!(wrong("model", "let q = crate::nets::QNet::random(2, 3, rng);"), ["crate::nets"]);
         assert_eq!(wrong("eval", "use crate::hidden::Thing;"), ["crate::hidden"]);
         assert!(wrong("model", "crate::write_atomic(path, bytes)").is_empty());
