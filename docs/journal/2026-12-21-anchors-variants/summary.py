@@ -1,11 +1,12 @@
 """Counts, per line of screen-ideal.txt (or of screen.py's output), the anchors meeting the goal
 against the search bound (bench-results/anchors-anywhere-search.csv), and the mean success@300
-at the walls' middles and inside. Usage: summary.py screen-ideal.txt"""
+at the walls' middles and inside. Usage: summary.py screen-ideal.txt [BOUND.csv] (the bound of another
+measurement, e.g. ../2026-12-21-demonstrations/bound-ideal.csv, the bound in the ideal model)"""
 import csv, os, re, sys
 
 from screen import AA, ROOT
 
-with open(os.path.join(ROOT, "bench-results", "anchors-anywhere-search.csv")) as f:
+with open(sys.argv[2] if len(sys.argv) > 2 else os.path.join(ROOT, "bench-results", "anchors-anywhere-search.csv")) as f:
     bound = {(float(r["x"]), float(r["y"])): float(r["success300"]) for r in csv.DictReader(f)}
 walls_at = [(x, y) for k, x, y in AA.anchors() if k == "mid"]
 inside_at = [(x, y) for k, x, y in AA.anchors() if k in ("centre", "uniform")]
