@@ -36,6 +36,9 @@ fn main() -> Result<(), String> {
     let herding = v.get("herding").cloned().unwrap_or(toml::Value::Table(toml::Table::new()));
     let base: HerdingParams = herding.try_into().map_err(|e| format!("{} [herding]: {e}", args[0]))?;
     base.validate().map_err(|e| format!("{}: {e}", args[0]))?;
+    if base.leaders != 1 {
+        return Err(format!("{}: {} leaders; the bound searches one (herding.leaders = 1)", args[0], base.leaders));
+    }
     let episodes: u64 = args[1].parse().ok().filter(|&n| n > 0).ok_or(format!("EPISODES {}: a number >= 1", args[1]))?;
     let horizon: usize = args[2].parse().ok().filter(|&n| n > 0).ok_or(format!("HORIZON {}: a number >= 1", args[2]))?;
     for xy in &args[3..] {
