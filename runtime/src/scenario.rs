@@ -477,19 +477,15 @@ impl Scenario {
                 "0: relabelling needs an anchor per episode (herding.anchor_region)",
             ));
         }
-        if self.train.demonstrations > 0 && self.herding.leaders != 1 {
-            return Err(invalid(
-                "train.demonstrations",
-                self.train.demonstrations.to_string(),
-                "0: the search bound demonstrates for one leader (herding.leaders = 1)",
-            ));
-        }
-        if self.train.advice_every > 0 && self.herding.leaders != 1 {
-            return Err(invalid(
-                "train.advice_every",
-                self.train.advice_every.to_string(),
-                "0: the search bound advises one leader (herding.leaders = 1)",
-            ));
+        // the search bound plays one leader
+        for (field, value) in [("train.demonstrations", self.train.demonstrations), ("train.advice_every", self.train.advice_every)] {
+            if value > 0 && self.herding.leaders != 1 {
+                return Err(invalid(
+                    field,
+                    value.to_string(),
+                    "0: the search bound demonstrates and advises one leader (herding.leaders = 1)",
+                ));
+            }
         }
         if self.run.visibility == Visibility::Delta && self.run.training && self.train.network != agents::model::NetworkKind::Team {
             return Err(invalid(

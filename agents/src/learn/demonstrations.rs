@@ -29,8 +29,8 @@ impl Demonstration {
     /// True when every follower began its last tick within the success radius of its anchor.
     pub fn herded(&self, h: &HerdingParams) -> bool {
         let Some(last) = self.inputs.last() else { return false };
-        let r = h.herd_radius();
-        ArenaState::from_input(last, h.followers, h.leaders).followers.iter().all(|&f| crate::model::cost(f, self.anchor) <= r * r)
+        let followers = ArenaState::from_input(last, h.followers, h.leaders).followers;
+        crate::model::herded_fraction(&followers, &HerdingParams { anchor: self.anchor, ..h.clone() }) == 1.0
     }
 }
 
@@ -61,8 +61,7 @@ pub fn demonstrate(h: &HerdingParams, t: &TrainParams, seed: u64, episode: u64) 
 /// the episode, so its choices depend on the states alone.
 pub fn advise(inputs: &[Vec<f64>], h: &HerdingParams) -> Vec<usize> {
     let Some(first) = inputs.first() else { return vec![] };
-    let anchor = if h.goal_conditioned() { [first[first.len() - 2], first[first.len() - 1]] } else { h.anchor };
-    let mut bound = SearchBound::new(HerdingParams { anchor, ..h.clone() });
+    let mut bound = SearchBound::new(HerdingParams { anchor: h.input_anchor(first), ..h.clone() });
     let mut unused = Rng::new(0);
     inputs.iter().map(|v| bound.heading(&ArenaState::from_input(v, h.followers, h.leaders), 0, &mut unused)).collect()
 }

@@ -229,7 +229,7 @@ impl<N: BatchQNet> DoubleQ<N> {
             let leader = replay.leader[i] as usize;
             let (now, next) = (&replay.state[i * stride..(i + 1) * stride], &replay.next_state[i * stride..(i + 1) * stride]);
             let (world, frame) = if h.goal_conditioned() {
-                row_world.anchor = [now[stride - 2] as f64, now[stride - 1] as f64];
+                row_world.anchor = h.input_anchor(now);
                 (&row_world, Frame::of(&row_world))
             } else {
                 (h, frame)

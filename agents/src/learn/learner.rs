@@ -355,8 +355,9 @@ impl Learner {
     }
 }
 
-/// One whole episode (every leader's steps) into a double-DQN learner, with its hindsight
-/// copies when `relabels` (the set network's raw-state inputs) and `t.hindsight` ask for them,
+/// One whole episode (every leader's steps) into a double-DQN learner, with the search bound's
+/// advice and the hindsight copies when `set_network` (the set network's raw-state inputs, which
+/// both read) and `t.advice_every` and `t.hindsight` ask for them,
 /// then a fit, the target network's sync and a validation when `episode` ends their periods;
 /// returns (loss, summed return, validation). A validation runs on the stream of the run's
 /// seed in its worlds.
@@ -369,7 +370,7 @@ fn fit_double_q<N: BatchQNet>(
     episode: u64,
     rng: &mut Rng,
     (seed, worlds): (u64, &Worlds),
-    relabels: bool,
+    set_network: bool,
 ) -> (f64, f64, Option<Validation>) {
     let mut returns = 0.0;
     for (leader, steps) in steps.into_iter().enumerate() {
@@ -379,10 +380,10 @@ fn fit_double_q<N: BatchQNet>(
         let inputs: Vec<Vec<f64>> = steps.into_iter().map(|s| s.0).collect();
         returns += rewards.iter().sum::<f64>();
         // the bound's advice on the states of every `advice_every`-th episode (one leader)
-        let advised = relabels && leader == 0 && h.leaders == 1 && t.advice_every > 0 && episode.is_multiple_of(t.advice_every as u64);
+        let advised = set_network && leader == 0 && h.leaders == 1 && t.advice_every > 0 && episode.is_multiple_of(t.advice_every as u64);
         let advice = advised.then(|| super::advise(&inputs, h));
         d.add_advised_episode(leader, &inputs, &actions, advice.as_deref(), &rewards, t);
-        if relabels {
+        if set_network {
             for copy in super::hindsight::relabel(&inputs, h, t, rng) {
                 d.add_episode(leader, &copy.inputs, &actions, &copy.rewards, t);
             }

@@ -197,6 +197,15 @@ impl HerdingParams {
         self.anchor_region.is_some()
     }
 
+    /// The anchor of a Q input of this world ([`crate::model::ArenaState::write_q_input`], in f64
+    /// or the replay's f32): its last two numbers when every episode draws its own, else `anchor`.
+    pub fn input_anchor<T: Copy + Into<f64>>(&self, raw: &[T]) -> Vec2 {
+        match raw {
+            [.., x, y] if self.goal_conditioned() => [(*x).into(), (*y).into()],
+            _ => self.anchor,
+        }
+    }
+
     /// The world of episode `episode` of the start stream `starts` under the run seed `seed`:
     /// its anchor drawn in `anchor_region` (when set; from a stream of its own, so that the
     /// starts of a fixed anchor are the paper's), and its leader start by
