@@ -605,6 +605,7 @@ mod tests {
             ("[herding]\ndelta = -1.0\n", "herding.delta"),
             ("[herding]\nleader_start = { min = [2.5, 1.5], max = [3.5, 2.0] }\n", "herding.leader_start"),
             ("[train]\nepsilon = 1.5\n", "train.epsilon"),
+            ("[train]\nexplore_hold = 0\n", "train.explore_hold"),
             ("[run]\narenas = 0\n", "run.arenas"),
             ("[run]\npolicy = \"teleport\"\n", "unknown policy `teleport`"),
             ("[herding]\nfolowers = 3\n", "unknown field `folowers`"),

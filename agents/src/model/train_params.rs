@@ -76,6 +76,10 @@ pub struct TrainParams {
     pub epsilon_start: f64,
     /// Episodes over which the exploration falls from `epsilon_start` to `epsilon`.
     pub epsilon_decay_episodes: usize,
+    /// Longest run of an exploring tick: 1 is epsilon-greedy; N > 1 holds each random heading
+    /// for a duration drawn with P(n) proportional to n^-2 on 1..=N (epsilon-z-greedy,
+    /// [`crate::learn::Explorer`]).
+    pub explore_hold: usize,
     /// Minibatch updates after every episode.
     pub fit_steps: usize,
     /// Minibatch size.
@@ -163,6 +167,7 @@ impl Default for TrainParams {
             wide_start_prob: 0.0,
             epsilon: 0.05,
             epsilon_start: 1.0,
+            explore_hold: 1,
             epsilon_decay_episodes: 1000,
             fit_steps: 25,
             batch: 64,
@@ -251,6 +256,9 @@ impl TrainParams {
         }
         if self.arenas == 0 {
             return Err(bad("arenas", self.arenas, "at least 1"));
+        }
+        if self.explore_hold == 0 {
+            return Err(bad("explore_hold", self.explore_hold, "at least 1 (1: epsilon-greedy, one tick per exploring choice)"));
         }
         positive("learning_rate", self.learning_rate)?;
         positive("learning_rate_end", self.learning_rate_end)?;

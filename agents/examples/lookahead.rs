@@ -1,0 +1,163 @@
+//! Does the network herd better when it looks ahead with the known model? At each tick every
+//! sequence of DEPTH macro-steps of HOLD ticks (8^DEPTH of them) is played in the ideal model
+//! and valued as the n-step backup the learner is trained on: the discounted sum of the shaped
+//! rewards along it (`learn::shaped_reward`, the scenario's `[train]`) plus discount^n times the
+//! network's largest value at its end; the first heading of the best is taken. With DEPTH 0 it
+//! is the network's greedy policy. Measured on the held-out starts, in the ideal model, at fixed
+//! anchors of a scenario with an anchor per episode:
+//!
+//!     lookahead SCENARIO.toml Q.json EPISODES HORIZON DEPTH HOLD MODE X,Y [X,Y ...]
+//!
+//! MODE `plain` values each first heading by its lookahead alone; `gpi` by the larger of that
+//! and the network's own value of the heading (generalised policy improvement, Barreto et al.
+//! 2017: both estimate the value of a policy that starts with that heading, holding it or
+//! following the network, and acting on the larger is at least as good as either). `MODE:M`
+//! keeps the network's own heading unless the best is valued more than M above it (the max
+//! over the network's values at the sequences' ends is biased upwards).
+//!
+//! prints one JSON line per anchor: success@HORIZON of the greedy network and of the lookahead,
+//! the episodes where they differ and the seconds per decision. A measurement, not a policy of
+//! the runtime.
+use agents::eval::{eval_start, wilson};
+use agents::learn::shaped_reward;
+use agents::model::{self, ArenaState, HerdingParams, TrainParams, HEADINGS};
+use agents::nets::QModel;
+use agents::policy::Greedy;
+
+struct Lookahead {
+    net: Greedy,
+    p: HerdingParams,
+    t: TrainParams,
+    depth: usize,
+    hold: usize,
+    /// Each heading valued as the larger of its lookahead and the network's own value of it.
+    gpi: bool,
+    /// The network's own heading is kept unless another is valued more than this above it.
+    margin: f64,
+}
+
+impl Lookahead {
+    /// The best value of the sequences of `left` more macro-steps from `s`.
+    fn value(&mut self, s: &ArenaState, left: usize) -> f64 {
+        if left == 0 {
+            return self.net.values(s, 0).into_iter().fold(f64::NEG_INFINITY, f64::max);
+        }
+        (0..HEADINGS).map(|k| self.backup(s, k, left)).fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// Heading `k` held for `hold` ticks from `s`, then the best of what follows.
+    fn backup(&mut self, s: &ArenaState, k: usize, left: usize) -> f64 {
+        let (mut s, mut sum, mut g) = (s.clone(), 0.0, 1.0);
+        for _ in 0..self.hold {
+            let next = model::step(&s, &[k], &self.p);
+            sum += g * shaped_reward(&s, &next, &self.p, &self.t);
+            g *= self.t.discount;
+            s = next;
+        }
+        sum + g * self.value(&s, left - 1)
+    }
+
+    fn heading(&mut self, s: &ArenaState) -> usize {
+        if self.depth == 0 {
+            return model::argmax(&self.net.values(s, 0));
+        }
+        let q = self.net.values(s, 0);
+        let mut v = [0.0; HEADINGS];
+        for (k, vk) in v.iter_mut().enumerate() {
+            *vk = self.backup(s, k, self.depth);
+            if self.gpi {
+                *vk = vk.max(q[k]);
+            }
+        }
+        let (own, best) = (model::argmax(&q), model::argmax(&v));
+        if v[best] - q[own] > self.margin {
+            best
+        } else {
+            own
+        }
+    }
+}
+
+fn success(look: &mut Lookahead, episodes: u64, horizon: usize) -> (Vec<bool>, f64) {
+    let t0 = std::time::Instant::now();
+    let p = look.p.clone();
+    let out = (0..episodes)
+        .map(|e| {
+            let mut s = eval_start(&p, 0, e);
+            for _ in 0..horizon {
+                let k = look.heading(&s);
+                s = model::step(&s, &[k], &p);
+            }
+            model::herded_fraction(&s.followers, &p) == 1.0
+        })
+        .collect();
+    (out, t0.elapsed().as_secs_f64() / (episodes as f64 * horizon as f64))
+}
+
+fn table<T: serde::de::DeserializeOwned>(v: &toml::Table, name: &str, file: &str) -> Result<T, String> {
+    let t = v.get(name).cloned().unwrap_or(toml::Value::Table(toml::Table::new()));
+    t.try_into().map_err(|e| format!("{file} [{name}]: {e}"))
+}
+
+fn number<T: std::str::FromStr + PartialOrd + std::fmt::Display>(what: &str, v: &str, min: T) -> Result<T, String> {
+    v.parse::<T>().ok().filter(|n| *n >= min).ok_or(format!("{what} {v}: a whole number >= {min}"))
+}
+
+fn main() -> Result<(), String> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.len() < 8 {
+        return Err("usage: lookahead SCENARIO.toml Q.json EPISODES HORIZON DEPTH HOLD plain|gpi[:MARGIN] X,Y [X,Y ...]".into());
+    }
+    let text = std::fs::read_to_string(&args[0]).map_err(|e| format!("{}: {e}", args[0]))?;
+    let v: toml::Table = toml::from_str(&text).map_err(|e| format!("{}: {e}", args[0]))?;
+    let base: HerdingParams = table(&v, "herding", &args[0])?;
+    base.validate().map_err(|e| format!("{}: {e}", args[0]))?;
+    let t: TrainParams = table(&v, "train", &args[0])?;
+    t.validate().map_err(|e| format!("{}: {e}", args[0]))?;
+    if base.leaders != 1 {
+        return Err(format!("{}: {} leaders; the lookahead plays one (herding.leaders = 1)", args[0], base.leaders));
+    }
+    let model = QModel::load(std::path::Path::new(&args[1])).map_err(|e| format!("{}: {e}", args[1]))?;
+    let episodes: u64 = number("EPISODES", &args[2], 1)?;
+    let horizon: usize = number("HORIZON", &args[3], 1)?;
+    let depth: usize = number("DEPTH", &args[4], 0)?;
+    let hold: usize = number("HOLD", &args[5], 1)?;
+    let (mode, margin) = args[6].split_once(':').unwrap_or((&args[6], "0"));
+    let margin: f64 =
+        margin.parse().ok().filter(|m: &f64| m.is_finite()).ok_or(format!("MODE {}: the margin after `:` is a number", args[6]))?;
+    let gpi = match mode {
+        "plain" => false,
+        "gpi" => true,
+        m => return Err(format!("MODE {m}: plain (each heading valued by its lookahead) or gpi (the larger of that and the network's value), each with an optional :MARGIN")),
+    };
+    if depth > 4 {
+        return Err(format!("DEPTH {depth}: at most 4 (8^DEPTH sequences a decision)"));
+    }
+    for xy in &args[7..] {
+        let a: Vec<f64> =
+            xy.split(',').map(|c| c.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| format!("anchor {xy}: X,Y"))?;
+        let [x, y] = a[..] else { return Err(format!("anchor {xy}: X,Y")) };
+        if !(0.0..=base.width).contains(&x) || !(0.0..=base.height).contains(&y) {
+            return Err(format!("anchor {xy}: outside the arena"));
+        }
+        let mut p = base.clone();
+        p.fix_anchor([x, y]);
+        let net = Greedy::new(model.clone(), p.clone(), "q")?;
+        let mut look = Lookahead { net, p, t: t.clone(), depth: 0, hold, gpi, margin };
+        let (greedy, s0) = success(&mut look, episodes, horizon);
+        look.depth = depth;
+        let (ahead, s1) = success(&mut look, episodes, horizon);
+        let rate = |v: &[bool]| v.iter().filter(|&&b| b).count();
+        let (k0, k1) = (rate(&greedy), rate(&ahead));
+        let (lo0, hi0) = wilson(k0, episodes as usize);
+        let (lo1, hi1) = wilson(k1, episodes as usize);
+        let gained = ahead.iter().zip(&greedy).filter(|(a, g)| **a && !**g).count();
+        let lost = ahead.iter().zip(&greedy).filter(|(a, g)| !**a && **g).count();
+        println!(
+            "{{\"anchor\":[{x},{y}],\"episodes\":{episodes},\"horizon\":{horizon},\"depth\":{depth},\"hold\":{hold},\"gpi\":{gpi},\"margin\":{margin},\"greedy\":{},\"greedy_low\":{lo0},\"greedy_high\":{hi0},\"lookahead\":{},\"lookahead_low\":{lo1},\"lookahead_high\":{hi1},\"gained\":{gained},\"lost\":{lost},\"s_per_decision\":{s1:.2e},\"greedy_s_per_decision\":{s0:.2e}}}",
+            k0 as f64 / episodes as f64,
+            k1 as f64 / episodes as f64,
+        );
+    }
+    Ok(())
+}
