@@ -32,7 +32,8 @@ struct Lookahead {
     hold: usize,
     /// Each heading valued as the larger of its lookahead and the network's own value of it.
     gpi: bool,
-    /// The network's own heading is kept unless another is valued more than this above it.
+    /// With a margin > 0 the network's own heading is kept unless the best is valued more than
+    /// this above it (0: the best is taken).
     margin: f64,
 }
 
@@ -70,10 +71,10 @@ impl Lookahead {
             }
         }
         let (own, best) = (model::argmax(&q), model::argmax(&v));
-        if v[best] - q[own] > self.margin {
-            best
-        } else {
+        if self.margin > 0.0 && v[best] - q[own] <= self.margin {
             own
+        } else {
+            best
         }
     }
 }
