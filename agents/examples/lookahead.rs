@@ -18,11 +18,13 @@
 //! prints one JSON line per anchor: success@HORIZON of the greedy network and of the lookahead,
 //! the episodes where they differ and the seconds per decision. A measurement, not a policy of
 //! the runtime.
-use agents::eval::{eval_start, wilson};
+use agents::eval::eval_start;
 use agents::learn::shaped_reward;
 use agents::model::{self, ArenaState, HerdingParams, TrainParams, HEADINGS};
 use agents::nets::QModel;
 use agents::policy::Greedy;
+
+mod common;
 
 struct Lookahead {
     net: Greedy,
@@ -95,34 +97,20 @@ fn success(look: &mut Lookahead, episodes: u64, horizon: usize) -> (Vec<bool>, f
     (out, t0.elapsed().as_secs_f64() / (episodes as f64 * horizon as f64))
 }
 
-fn table<T: serde::de::DeserializeOwned>(v: &toml::Table, name: &str, file: &str) -> Result<T, String> {
-    let t = v.get(name).cloned().unwrap_or(toml::Value::Table(toml::Table::new()));
-    t.try_into().map_err(|e| format!("{file} [{name}]: {e}"))
-}
-
-fn number<T: std::str::FromStr + PartialOrd + std::fmt::Display>(what: &str, v: &str, min: T) -> Result<T, String> {
-    v.parse::<T>().ok().filter(|n| *n >= min).ok_or(format!("{what} {v}: a whole number >= {min}"))
-}
-
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.len() < 8 {
         return Err("usage: lookahead SCENARIO.toml Q.json EPISODES HORIZON DEPTH HOLD plain|gpi[:MARGIN] X,Y [X,Y ...]".into());
     }
-    let text = std::fs::read_to_string(&args[0]).map_err(|e| format!("{}: {e}", args[0]))?;
-    let v: toml::Table = toml::from_str(&text).map_err(|e| format!("{}: {e}", args[0]))?;
-    let base: HerdingParams = table(&v, "herding", &args[0])?;
-    base.validate().map_err(|e| format!("{}: {e}", args[0]))?;
-    let t: TrainParams = table(&v, "train", &args[0])?;
-    t.validate().map_err(|e| format!("{}: {e}", args[0]))?;
+    let (base, t) = common::scenario(&args[0], "")?;
     if base.leaders != 1 {
         return Err(format!("{}: {} leaders; the lookahead plays one (herding.leaders = 1)", args[0], base.leaders));
     }
     let model = QModel::load(std::path::Path::new(&args[1])).map_err(|e| format!("{}: {e}", args[1]))?;
-    let episodes: u64 = number("EPISODES", &args[2], 1)?;
-    let horizon: usize = number("HORIZON", &args[3], 1)?;
-    let depth: usize = number("DEPTH", &args[4], 0)?;
-    let hold: usize = number("HOLD", &args[5], 1)?;
+    let episodes: u64 = common::number("EPISODES", &args[2], 1)?;
+    let horizon: usize = common::number("HORIZON", &args[3], 1)?;
+    let depth: usize = common::number("DEPTH", &args[4], 0)?;
+    let hold: usize = common::number("HOLD", &args[5], 1)?;
     let (mode, margin) = args[6].split_once(':').unwrap_or((&args[6], "0"));
     let margin: f64 =
         margin.parse().ok().filter(|m: &f64| m.is_finite()).ok_or(format!("MODE {}: the margin after `:` is a number", args[6]))?;
@@ -135,12 +123,7 @@ fn main() -> Result<(), String> {
         return Err(format!("DEPTH {depth}: at most 4 (8^DEPTH sequences a decision)"));
     }
     for xy in &args[7..] {
-        let a: Vec<f64> =
-            xy.split(',').map(|c| c.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| format!("anchor {xy}: X,Y"))?;
-        let [x, y] = a[..] else { return Err(format!("anchor {xy}: X,Y")) };
-        if !(0.0..=base.width).contains(&x) || !(0.0..=base.height).contains(&y) {
-            return Err(format!("anchor {xy}: outside the arena"));
-        }
+        let [x, y] = common::anchor(xy, &base)?;
         let mut p = base.clone();
         p.fix_anchor([x, y]);
         let net = Greedy::new(model.clone(), p.clone(), "q")?;
@@ -148,16 +131,9 @@ fn main() -> Result<(), String> {
         let (greedy, s0) = success(&mut look, episodes, horizon);
         look.depth = depth;
         let (ahead, s1) = success(&mut look, episodes, horizon);
-        let rate = |v: &[bool]| v.iter().filter(|&&b| b).count();
-        let (k0, k1) = (rate(&greedy), rate(&ahead));
-        let (lo0, hi0) = wilson(k0, episodes as usize);
-        let (lo1, hi1) = wilson(k1, episodes as usize);
-        let gained = ahead.iter().zip(&greedy).filter(|(a, g)| **a && !**g).count();
-        let lost = ahead.iter().zip(&greedy).filter(|(a, g)| !**a && **g).count();
         println!(
-            "{{\"anchor\":[{x},{y}],\"episodes\":{episodes},\"horizon\":{horizon},\"depth\":{depth},\"hold\":{hold},\"gpi\":{gpi},\"margin\":{margin},\"greedy\":{},\"greedy_low\":{lo0},\"greedy_high\":{hi0},\"lookahead\":{},\"lookahead_low\":{lo1},\"lookahead_high\":{hi1},\"gained\":{gained},\"lost\":{lost},\"s_per_decision\":{s1:.2e},\"greedy_s_per_decision\":{s0:.2e}}}",
-            k0 as f64 / episodes as f64,
-            k1 as f64 / episodes as f64,
+            "{{\"anchor\":[{x},{y}],\"episodes\":{episodes},\"horizon\":{horizon},\"depth\":{depth},\"hold\":{hold},\"gpi\":{gpi},\"margin\":{margin},{},\"s_per_decision\":{s1:.2e},\"greedy_s_per_decision\":{s0:.2e}}}",
+            common::versus("greedy", &greedy, "lookahead", &ahead),
         );
     }
     Ok(())

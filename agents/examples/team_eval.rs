@@ -13,27 +13,12 @@
 //! `FILE.json:blind` is the team network with the other leaders taken out of every view.
 //! `scripts/leaders-table.py` runs it over team sizes, seeds and baselines.
 use agents::eval::{evaluate, EvalConfig, EvalReport};
-use agents::model::{HerdingParams, LeaderView, Rng, TrainParams};
+use agents::model::{HerdingParams, LeaderView, Rng};
 use agents::nets::{QFunction, QModel};
 use agents::policy::{Decentralised, Drive, Greedy, InView, OneStep, Policy, RandomPolicy, Split, TeamGreedy, ViewPolicy};
 use std::time::Instant;
 
-fn scenario(path: &str, extra: &str) -> Result<(HerdingParams, TrainParams), String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
-    let v: toml::Table = toml::from_str(&text).map_err(|e| format!("{path}: {e}"))?;
-    let table = |name: &str| v.get(name).cloned().unwrap_or(toml::Value::Table(toml::Table::new()));
-    let h: HerdingParams = table("herding").try_into().map_err(|e| format!("{path} [herding]: {e}"))?;
-    let mut train = match table("train") {
-        toml::Value::Table(t) => t,
-        _ => return Err(format!("{path}: [train] is not a table")),
-    };
-    let more: toml::Table = toml::from_str(extra).map_err(|e| format!("train options: {e}"))?;
-    train.extend(more);
-    let t: TrainParams = toml::Value::Table(train).try_into().map_err(|e| format!("{path} [train]: {e}"))?;
-    h.validate().map_err(|e| e.to_string())?;
-    t.validate().map_err(|e| e.to_string())?;
-    Ok((h, t))
-}
+mod common;
 
 fn policy(name: &str, h: &HerdingParams) -> Result<Box<dyn Policy>, String> {
     Ok(match name {
@@ -91,7 +76,7 @@ fn main() -> Result<(), String> {
     match (args.get(1).map(String::as_str), args.get(2)) {
         (Some("train"), Some(path)) => {
             let seed: u64 = args.get(3).ok_or(usage)?.parse().map_err(|e| format!("seed: {e}"))?;
-            let (h, t) = scenario(path, args.get(4).map(String::as_str).unwrap_or(""))?;
+            let (h, t) = common::scenario(path, args.get(4).map(String::as_str).unwrap_or(""))?;
             let started = Instant::now();
             let learner = agents::learn::train_in_process(&h, &t, seed, t.arenas, |_| {});
             let train_s = started.elapsed().as_secs_f64();
@@ -113,7 +98,7 @@ fn main() -> Result<(), String> {
             println!("{out}");
         }
         (Some("eval"), Some(path)) => {
-            let (h, _) = scenario(path, "")?;
+            let (h, _) = common::scenario(path, "")?;
             let name = args.get(3).ok_or(usage)?;
             let horizons: Vec<usize> = if args.len() > 4 {
                 args[4..].iter().map(|a| a.parse().map_err(|e| format!("horizon {a}: {e}"))).collect::<Result<_, _>>()?

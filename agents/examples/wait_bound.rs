@@ -6,9 +6,11 @@
 //!
 //! prints one JSON line per anchor: success@HORIZON of both, the episodes where they differ and
 //! the waits taken. Neither is a policy a world can play: the ninth move exists only here.
-use agents::eval::{eval_start, wilson};
+use agents::eval::eval_start;
 use agents::model::{self, HerdingParams};
 use agents::policy::{step_move, SearchBound, WAIT};
+
+mod common;
 
 fn success(p: &HerdingParams, episodes: u64, horizon: usize, wait: bool) -> (Vec<bool>, usize) {
     let (mut out, mut waits) = (vec![], 0);
@@ -31,37 +33,21 @@ fn main() -> Result<(), String> {
     if args.len() < 4 {
         return Err("usage: wait_bound SCENARIO.toml EPISODES HORIZON X,Y [X,Y ...]".into());
     }
-    let text = std::fs::read_to_string(&args[0]).map_err(|e| format!("{}: {e}", args[0]))?;
-    let v: toml::Table = toml::from_str(&text).map_err(|e| format!("{}: {e}", args[0]))?;
-    let herding = v.get("herding").cloned().unwrap_or(toml::Value::Table(toml::Table::new()));
-    let base: HerdingParams = herding.try_into().map_err(|e| format!("{} [herding]: {e}", args[0]))?;
-    base.validate().map_err(|e| format!("{}: {e}", args[0]))?;
+    let (base, _) = common::scenario(&args[0], "")?;
     if base.leaders != 1 {
         return Err(format!("{}: {} leaders; the bound searches one (herding.leaders = 1)", args[0], base.leaders));
     }
-    let episodes: u64 = args[1].parse().ok().filter(|&n| n > 0).ok_or(format!("EPISODES {}: a number >= 1", args[1]))?;
-    let horizon: usize = args[2].parse().ok().filter(|&n| n > 0).ok_or(format!("HORIZON {}: a number >= 1", args[2]))?;
+    let episodes: u64 = common::number("EPISODES", &args[1], 1)?;
+    let horizon: usize = common::number("HORIZON", &args[2], 1)?;
     for xy in &args[3..] {
-        let a: Vec<f64> =
-            xy.split(',').map(|c| c.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| format!("anchor {xy}: X,Y"))?;
-        let [x, y] = a[..] else { return Err(format!("anchor {xy}: X,Y")) };
-        if !(0.0..=base.width).contains(&x) || !(0.0..=base.height).contains(&y) {
-            return Err(format!("anchor {xy}: outside the arena"));
-        }
+        let [x, y] = common::anchor(xy, &base)?;
         let mut p = base.clone();
         p.fix_anchor([x, y]);
         let (without, _) = success(&p, episodes, horizon, false);
         let (with, waits) = success(&p, episodes, horizon, true);
-        let rate = |v: &[bool]| v.iter().filter(|&&b| b).count();
-        let (k0, k1) = (rate(&without), rate(&with));
-        let (lo0, hi0) = wilson(k0, episodes as usize);
-        let (lo1, hi1) = wilson(k1, episodes as usize);
-        let gained = with.iter().zip(&without).filter(|(w, o)| **w && !**o).count();
-        let lost = with.iter().zip(&without).filter(|(w, o)| !**w && **o).count();
         println!(
-            "{{\"anchor\":[{x},{y}],\"episodes\":{episodes},\"horizon\":{horizon},\"search\":{},\"search_low\":{lo0},\"search_high\":{hi0},\"search_wait\":{},\"search_wait_low\":{lo1},\"search_wait_high\":{hi1},\"gained\":{gained},\"lost\":{lost},\"wait_share\":{}}}",
-            k0 as f64 / episodes as f64,
-            k1 as f64 / episodes as f64,
+            "{{\"anchor\":[{x},{y}],\"episodes\":{episodes},\"horizon\":{horizon},{},\"wait_share\":{}}}",
+            common::versus("search", &without, "search_wait", &with),
             waits as f64 / (episodes as f64 * horizon as f64)
         );
     }
