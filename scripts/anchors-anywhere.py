@@ -74,6 +74,12 @@ def run(a):
                 w.writerow(row)
 
 
+def policy_name(p):
+    """A column's name: the Q-file's name without its folder, keeping a `lookahead:` form's prefix."""
+    head, sep, path = p.rpartition(":") if p.startswith("lookahead:") else ("", "", p)
+    return (head + sep).replace("lookahead:5:", "lookahead:") + os.path.basename(path).removesuffix(".json")
+
+
 def cell(v):
     return "-" if v == "" else f"{float(v):.3f}"
 
@@ -86,7 +92,7 @@ def table(files):
     policies = list(dict.fromkeys(r["policy"] for r in rows))
     points = list(dict.fromkeys((r["kind"], r["x"], r["y"]) for r in rows))
     at = {(r["policy"], r["kind"], r["x"], r["y"]): r for r in rows}
-    name = lambda p: os.path.basename(p).removesuffix(".json")
+    name = policy_name
     print("| anchor | " + " | ".join(name(p) for p in policies) + " |")
     print("|---|" + "---|" * len(policies))
     for kind, x, y in points:
@@ -151,7 +157,7 @@ def plot(files, policy, png):
     n = sorted({int(r["episodes"]) for r in rows})
     episodes = f"{n[0]}" if len(n) == 1 else f"{n[0]}-{n[-1]}"
     marks = [(float(r["x"]), float(r["y"]), float(r["success300"])) for r in rows]
-    anchor_map(png, f"success@300 of {os.path.basename(policy)} by anchor ({episodes} held-out episodes each, the scenario's world)",
+    anchor_map(png, f"success@300 of {policy_name(policy)} ({episodes} held-out episodes an anchor)",
                "success@300", W, H, marks, margin=0.2)
 
 

@@ -65,6 +65,34 @@ fn a_run_with_an_anchor_per_episode_is_what_eval_and_rollout_give() {
             (&b["tick"], &b["actions"], &b["leaders"], &b["followers"], &b["anchor"], &b["reward"])
         );
     }
+    // the network with a lookahead drives the processes as `swarm eval` plays it in process,
+    // and is not the network alone
+    let look = format!("lookahead:{ROOT}/models/anywhere-seed0.json");
+    let per_episode = |cmd: &str, policy: &str| {
+        let out = dir.join(format!("{cmd}-{}.jsonl", policy.len()));
+        let run = dir.join(format!("run-{}", policy.len()));
+        let mut args = vec![cmd, sc.as_str(), "--episodes", "8", "--policy", policy, "--seed", "3", "--engine", "ideal"];
+        if cmd == "run" {
+            args.extend_from_slice(&["--arenas", "4", "--out", run.to_str().unwrap(), "--no-record"]);
+            ok(&args);
+            let stats: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("world-stats.json")).unwrap()).unwrap();
+            let mut e = stats["episodes"].as_array().unwrap().clone();
+            e.sort_by_key(|e| e["episode"].as_u64());
+            return e;
+        }
+        args.extend_from_slice(&["--episodes-out", out.to_str().unwrap(), "--json"]);
+        ok(&args);
+        json_lines(&std::fs::read_to_string(&out).unwrap())
+    };
+    let (ran, evaluated) = (per_episode("run", &look), per_episode("eval", &look));
+    let alone = per_episode("eval", &format!("{ROOT}/models/anywhere-seed0.json"));
+    assert_eq!((ran.len(), evaluated.len(), alone.len()), (8, 8, 8));
+    for (r, e) in ran.iter().zip(&evaluated) {
+        for k in ["episode", "j0", "j_end", "chi", "success"] {
+            assert_eq!(r[k], e[k], "lookahead, episode {}: {k}", r["episode"]);
+        }
+    }
+    assert!(evaluated.iter().zip(&alone).any(|(e, a)| e["j_end"] != a["j_end"]), "the lookahead changes some episode");
     // --anchor puts every episode's anchor at one point
     let fixed = dir.join("fixed.jsonl");
     let mut args = vec!["eval", sc.as_str(), "--episodes", "8", "--anchor", "0,0", "--episodes-out", fixed.to_str().unwrap(), "--json"];

@@ -56,9 +56,24 @@ fn training_through_processes_equals_in_process_bit_for_bit() {
         "demos.toml",
         &anywhere(SHORT).replace("fit_steps = 10", "fit_steps = 10\ndemonstrations = 3\ndemonstration_margin = 0.5\nadvice_every = 4"),
     );
-    for (sc, arenas) in
-        [(&sc, "1"), (&sc, "3"), (&paper, "1"), (&paper, "3"), (&rapier, "3"), (&goal, "3"), (&goal_paper, "3"), (&demos, "3")]
-    {
+    // expert iteration: the leader processes play the network with its lookahead, and the
+    // learner validates it so
+    let lookahead = scenario_named(
+        &dir,
+        "lookahead.toml",
+        &anywhere(SHORT).replace("fit_steps = 10", "fit_steps = 10\nlookahead_hold = 3\nvalidate_every = 12\nvalidation_episodes = 8"),
+    );
+    for (sc, arenas) in [
+        (&sc, "1"),
+        (&sc, "3"),
+        (&paper, "1"),
+        (&paper, "3"),
+        (&rapier, "3"),
+        (&goal, "3"),
+        (&goal_paper, "3"),
+        (&demos, "3"),
+        (&lookahead, "3"),
+    ] {
         let name = sc.file_stem().unwrap().to_string_lossy().to_string();
         let run = dir.join(format!("run-{name}-b{arenas}"));
         let out = ok(&["train", sc.to_str().unwrap(), "--arenas", arenas, "--out", run.to_str().unwrap(), "--no-eval"]);
@@ -79,6 +94,8 @@ fn training_through_processes_equals_in_process_bit_for_bit() {
     // the demonstrations are part of the result
     let no_demos = train_in_process(&dir, &scenario_named(&dir, "no-demos.toml", &anywhere(SHORT)), "3", "no-demos");
     assert_ne!(std::fs::read(dir.join("inproc-demos-b3.json")).unwrap(), no_demos);
+    // so is the lookahead
+    assert_ne!(std::fs::read(dir.join("inproc-lookahead-b3.json")).unwrap(), std::fs::read(dir.join("inproc-anywhere-b3.json")).unwrap());
     // the world is part of the result: the same training in discs gives other weights
     assert_ne!(std::fs::read(dir.join("inproc-rapier-b3.json")).unwrap(), std::fs::read(dir.join("inproc-scenario-b3.json")).unwrap());
     // a different seed really gives different weights (the comparison above can fail)

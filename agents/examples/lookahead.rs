@@ -1,9 +1,9 @@
-//! Does the network herd better when it looks ahead with the known model? At each tick every
-//! sequence of DEPTH macro-steps of HOLD ticks (8^DEPTH of them) is played in the ideal model
-//! and valued as the n-step backup the learner is trained on: the discounted sum of the shaped
-//! rewards along it (`learn::shaped_reward`, the scenario's `[train]`) plus discount^n times the
-//! network's largest value at its end; the first heading of the best is taken. With DEPTH 0 it
-//! is the network's greedy policy. Measured on the held-out starts, in the ideal model, at fixed
+//! Does the network herd better when it looks ahead with the known model (`policy::Lookahead`)?
+//! At each tick every sequence of DEPTH macro-steps of HOLD ticks (8^DEPTH of them) is played in
+//! the ideal model and valued as the n-step backup the learner is trained on: the discounted sum
+//! of the shaped rewards along it (the scenario's `[train]`) plus discount^n times the network's
+//! largest value at its end; the first heading of the best is taken. With DEPTH 0 it is the
+//! network's greedy policy. Measured on the held-out starts, in the ideal model, at fixed
 //! anchors of a scenario with an anchor per episode:
 //!
 //!     lookahead SCENARIO.toml Q.json EPISODES HORIZON DEPTH HOLD MODE X,Y [X,Y ...]
@@ -19,79 +19,25 @@
 //! the episodes where they differ and the seconds per decision. A measurement, not a policy of
 //! the runtime.
 use agents::eval::eval_start;
-use agents::learn::shaped_reward;
-use agents::model::{self, ArenaState, HerdingParams, TrainParams, HEADINGS};
+use agents::model::{self, HerdingParams, TrainParams};
 use agents::nets::QModel;
-use agents::policy::Greedy;
+use agents::policy::Lookahead;
 
 mod common;
 
-struct Lookahead {
-    net: Greedy,
-    p: HerdingParams,
-    t: TrainParams,
-    depth: usize,
-    hold: usize,
-    /// Each heading valued as the larger of its lookahead and the network's own value of it.
-    gpi: bool,
-    /// With a margin > 0 the network's own heading is kept unless the best is valued more than
-    /// this above it (0: the best is taken).
-    margin: f64,
-}
-
-impl Lookahead {
-    /// The best value of the sequences of `left` more macro-steps from `s`.
-    fn value(&mut self, s: &ArenaState, left: usize) -> f64 {
-        if left == 0 {
-            return self.net.values(s, 0).into_iter().fold(f64::NEG_INFINITY, f64::max);
-        }
-        (0..HEADINGS).map(|k| self.backup(s, k, left)).fold(f64::NEG_INFINITY, f64::max)
-    }
-
-    /// Heading `k` held for `hold` ticks from `s`, then the best of what follows.
-    fn backup(&mut self, s: &ArenaState, k: usize, left: usize) -> f64 {
-        let (mut s, mut sum, mut g) = (s.clone(), 0.0, 1.0);
-        for _ in 0..self.hold {
-            let next = model::step(&s, &[k], &self.p);
-            sum += g * shaped_reward(&s, &next, &self.p, &self.t);
-            g *= self.t.discount;
-            s = next;
-        }
-        sum + g * self.value(&s, left - 1)
-    }
-
-    fn heading(&mut self, s: &ArenaState) -> usize {
-        if self.depth == 0 {
-            return model::argmax(&self.net.values(s, 0));
-        }
-        let q = self.net.values(s, 0);
-        let mut v = [0.0; HEADINGS];
-        for (k, vk) in v.iter_mut().enumerate() {
-            *vk = self.backup(s, k, self.depth);
-            if self.gpi {
-                *vk = vk.max(q[k]);
-            }
-        }
-        let (own, best) = (model::argmax(&q), model::argmax(&v));
-        if self.margin > 0.0 && v[best] - q[own] <= self.margin {
-            own
-        } else {
-            best
-        }
-    }
-}
-
-fn success(look: &mut Lookahead, episodes: u64, horizon: usize) -> (Vec<bool>, f64) {
+fn success(look: &Lookahead, model: &QModel, p: &HerdingParams, t: &TrainParams, episodes: u64, horizon: usize) -> (Vec<bool>, f64) {
     let t0 = std::time::Instant::now();
-    let p = look.p.clone();
+    // the network's input as the Q-file's sorting says
+    let t = TrainParams { sort_followers: model.sort_followers, ..t.clone() };
+    let mut buf = vec![];
     let out = (0..episodes)
         .map(|e| {
-            let mut s = eval_start(&p, 0, e);
+            let mut s = eval_start(p, 0, e);
             for _ in 0..horizon {
-                let k = look.heading(&s);
-                s = model::step(&s, &[k], &p);
+                let k = look.heading(&model.net, &s, p, &t, &mut buf);
+                s = model::step(&s, &[k], p);
             }
-            model::herded_fraction(&s.followers, &p) == 1.0
+            model::herded_fraction(&s.followers, p) == 1.0
         })
         .collect();
     (out, t0.elapsed().as_secs_f64() / (episodes as f64 * horizon as f64))
@@ -126,11 +72,10 @@ fn main() -> Result<(), String> {
         let [x, y] = common::anchor(xy, &base)?;
         let mut p = base.clone();
         p.fix_anchor([x, y]);
-        let net = Greedy::new(model.clone(), p.clone(), "q")?;
-        let mut look = Lookahead { net, p, t: t.clone(), depth: 0, hold, gpi, margin };
-        let (greedy, s0) = success(&mut look, episodes, horizon);
-        look.depth = depth;
-        let (ahead, s1) = success(&mut look, episodes, horizon);
+        model.check_layout(&p)?;
+        let look = Lookahead { hold, depth, gpi, margin };
+        let (greedy, s0) = success(&Lookahead { depth: 0, ..look }, &model, &p, &t, episodes, horizon);
+        let (ahead, s1) = success(&look, &model, &p, &t, episodes, horizon);
         println!(
             "{{\"anchor\":[{x},{y}],\"episodes\":{episodes},\"horizon\":{horizon},\"depth\":{depth},\"hold\":{hold},\"gpi\":{gpi},\"margin\":{margin},{},\"s_per_decision\":{s1:.2e},\"greedy_s_per_decision\":{s0:.2e}}}",
             common::versus("greedy", &greedy, "lookahead", &ahead),

@@ -478,13 +478,13 @@ impl Scenario {
             ));
         }
         // the search bound plays one leader
-        for (field, value) in [("train.demonstrations", self.train.demonstrations), ("train.advice_every", self.train.advice_every)] {
+        for (field, value, what) in [
+            ("train.demonstrations", self.train.demonstrations, "the search bound demonstrates"),
+            ("train.advice_every", self.train.advice_every, "the search bound advises"),
+            ("train.lookahead_hold", self.train.lookahead_hold, "the lookahead plays"),
+        ] {
             if value > 0 && self.herding.leaders != 1 {
-                return Err(invalid(
-                    field,
-                    value.to_string(),
-                    "0: the search bound demonstrates and advises one leader (herding.leaders = 1)",
-                ));
+                return Err(invalid(field, value.to_string(), &format!("0: {what} one leader (herding.leaders = 1)")));
             }
         }
         if self.run.visibility == Visibility::Delta && self.run.training && self.train.network != agents::model::NetworkKind::Team {
@@ -532,8 +532,8 @@ impl Scenario {
     /// built first and is all the policy is given), else from the whole state.
     pub fn leader_policy(&self) -> Result<Box<dyn agents::policy::Policy + Send>, String> {
         match self.run.visibility {
-            Visibility::Delta => agents::policy::decentralised(&self.run.policy, &self.herding),
-            Visibility::Full => self.run.policy.build(&self.herding),
+            Visibility::Delta => agents::policy::decentralised(&self.run.policy, &self.herding, &self.train),
+            Visibility::Full => self.run.policy.build(&self.herding, &self.train),
         }
     }
 
@@ -606,6 +606,7 @@ mod tests {
             ("[herding]\nleader_start = { min = [2.5, 1.5], max = [3.5, 2.0] }\n", "herding.leader_start"),
             ("[train]\nepsilon = 1.5\n", "train.epsilon"),
             ("[train]\nexplore_hold = 0\n", "train.explore_hold"),
+            ("[herding]\nleaders = 2\n[train]\nlookahead_hold = 5\n", "train.lookahead_hold"),
             ("[run]\narenas = 0\n", "run.arenas"),
             ("[run]\npolicy = \"teleport\"\n", "unknown policy `teleport`"),
             ("[herding]\nfolowers = 3\n", "unknown field `folowers`"),

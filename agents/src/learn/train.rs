@@ -21,6 +21,7 @@ use super::learner::{FitReport, Learner, Transition};
 use super::reward::reward;
 use crate::model::{argmax, ArenaState, HerdingParams, Region, Rng, Stream, TrainParams, World};
 use crate::nets::{q_view, QFunction};
+use crate::policy::Lookahead;
 use rayon::prelude::*;
 
 /// The start state of training episode `episode` of the run seeded `seed`: from the start
@@ -46,18 +47,22 @@ pub(crate) fn start_on(starts: Stream, h: &HerdingParams, t: &TrainParams, seed:
     ArenaState::random(h, &mut rng)
 }
 
-/// The heading a training leader takes: the exploration around greedy-on-`net`.
+/// The heading a training leader takes: the exploration around greedy-on-`net`, or around
+/// the network with a lookahead when `t.lookahead_hold` > 0 (one leader, [`Lookahead`]).
 pub fn training_heading(
     explorer: &mut Explorer,
     learner_net: &QFunction,
     s: &ArenaState,
     leader: usize,
     p: &HerdingParams,
-    sort: bool,
+    t: &TrainParams,
     buf: &mut Vec<f64>,
 ) -> usize {
     explorer.choose(|| {
-        let view = q_view(s, sort, p.anchor);
+        if t.lookahead_hold > 0 {
+            return Lookahead { hold: t.lookahead_hold, depth: 1, gpi: true, margin: 0.0 }.heading(learner_net, s, p, t, buf);
+        }
+        let view = q_view(s, t.sort_followers, p.anchor);
         argmax(&learner_net.heading_values(&view, leader, p, buf))
     })
 }
@@ -131,7 +136,7 @@ fn play_training_episode(
     out.clear();
     for tick in 0..h.horizon {
         for (i, hd) in headings.iter_mut().enumerate() {
-            *hd = training_heading(&mut explorers[i], net, &s, i, h, t.sort_followers, &mut buf);
+            *hd = training_heading(&mut explorers[i], net, &s, i, h, t, &mut buf);
         }
         world.step_headings(&headings, h);
         world.write_state(&mut next);
@@ -169,7 +174,7 @@ mod tests {
             let mut s = train_start(&h, &t, 4, episode);
             let mut x = Explorer::new(&t, 4, episode, 0);
             for tick in 0..h.horizon {
-                let k = training_heading(&mut x, &net, &s, 0, &h, false, &mut s_buf);
+                let k = training_heading(&mut x, &net, &s, 0, &h, &t, &mut s_buf);
                 let next = crate::model::step(&s, &[k], &h);
                 let tr =
                     Transition { episode, leader: 0, tick, action: k, input: q_input(&s, false, &h), reward: reward(&s, &next, &h, &t) };

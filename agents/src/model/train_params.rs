@@ -80,6 +80,13 @@ pub struct TrainParams {
     /// for a duration drawn with P(n) proportional to n^-2 on 1..=N (epsilon-z-greedy,
     /// [`crate::learn::Explorer`]).
     pub explore_hold: usize,
+    /// With H > 0 the greedy choice of a training leader, and the policy its validations play,
+    /// is the network with a lookahead: each heading held H ticks in the ideal model and valued
+    /// by its shaped rewards and the network's value at the end, or the network's own value if
+    /// larger ([`crate::policy::Lookahead`]; expert iteration, the network learning the values of
+    /// the policy it is played with, `lookahead:Q.json`). 0: the network's own greedy heading.
+    /// One leader.
+    pub lookahead_hold: usize,
     /// Minibatch updates after every episode.
     pub fit_steps: usize,
     /// Minibatch size.
@@ -168,6 +175,7 @@ impl Default for TrainParams {
             epsilon: 0.05,
             epsilon_start: 1.0,
             explore_hold: 1,
+            lookahead_hold: 0,
             epsilon_decay_episodes: 1000,
             fit_steps: 25,
             batch: 64,

@@ -3,6 +3,7 @@
 //! learner and its validation ([`crate::learn::DoubleQ`]) know of a network, so that one
 //! learner fits both the set network and the team network.
 
+use super::qfunction::QFunction;
 use super::set_views::Views;
 use super::setnet::{Activations, Scratch, SetNet};
 use super::team_views::TeamViews;
@@ -40,6 +41,8 @@ pub trait BatchQNet: Clone + PartialEq + Debug + Serialize + DeserializeOwned {
     /// The gradient of sum over the batch of dq . q with respect to every parameter, given the
     /// forward pass `act` of the same batch; written (not added) into `grad`.
     fn backward(&self, views: &Self::Views, act: &Self::Activations, dq: &[f32], grad: &mut [f32], scratch: &mut Self::Scratch);
+    /// The network as a [`QFunction`], one state at a time.
+    fn to_q_function(&self) -> QFunction;
 }
 
 impl BatchQNet for SetNet {
@@ -72,6 +75,9 @@ impl BatchQNet for SetNet {
     fn backward(&self, views: &Views, act: &Activations, dq: &[f32], grad: &mut [f32], scratch: &mut Scratch) {
         SetNet::backward(self, views, act, dq, grad, scratch);
     }
+    fn to_q_function(&self) -> QFunction {
+        QFunction::Sets(self.clone())
+    }
 }
 
 impl BatchQNet for TeamNet {
@@ -102,5 +108,8 @@ impl BatchQNet for TeamNet {
     }
     fn backward(&self, views: &TeamViews, act: &TeamActivations, dq: &[f32], grad: &mut [f32], scratch: &mut TeamScratch) {
         TeamNet::backward(self, views, act, dq, grad, scratch);
+    }
+    fn to_q_function(&self) -> QFunction {
+        QFunction::Team(self.clone())
     }
 }

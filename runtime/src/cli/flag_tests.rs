@@ -280,6 +280,7 @@ fn variant(p: &PolicySpec) -> usize {
         PolicySpec::GreedyView => 6,
         PolicySpec::DriveView => 7,
         PolicySpec::Search { .. } => 8,
+        PolicySpec::Lookahead { .. } => 9,
     }
 }
 
@@ -288,7 +289,7 @@ fn every_policy_help_lists_every_policy_the_parser_takes() {
     let mut seen: Vec<usize> = PolicySpec::FORMS.iter().map(|(_, example, _)| variant(&example.parse().unwrap())).collect();
     seen.sort();
     seen.dedup();
-    assert_eq!(seen, (0..9).collect::<Vec<_>>(), "PolicySpec::FORMS has an example of every policy");
+    assert_eq!(seen, (0..10).collect::<Vec<_>>(), "PolicySpec::FORMS has an example of every policy");
     for cmd in ["run", "stress", "eval", "rollout"] {
         let mut c = Cli::command();
         let sub = c.find_subcommand_mut(cmd).unwrap();

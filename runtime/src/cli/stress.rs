@@ -107,7 +107,9 @@ pub fn stress_scenario(a: &StressArgs) -> Result<Scenario, CliError> {
     b.set("followers", "herding.followers", a.followers, |s, v| s.herding.followers = v);
     b.set("ticks", "herding.horizon", a.ticks, |s, v| s.herding.horizon = v);
     b.scenario().run.episodes = 1;
-    if matches!(b.scenario().run.policy, PolicySpec::QFile(_)) && (a.leaders.is_some() || a.followers.is_some()) {
+    if matches!(b.scenario().run.policy, PolicySpec::QFile(_) | PolicySpec::Lookahead { .. })
+        && (a.leaders.is_some() || a.followers.is_some())
+    {
         // a Q-network is trained for its scenario's numbers of robots
         b.scenario().run.policy = PolicySpec::Drive;
     }

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 /// The checkpoint file's format tag.
 pub const CHECKPOINT_FORMAT: &str = "swarm-learner-checkpoint";
 /// The checkpoint file's version.
-pub const CHECKPOINT_VERSION: u32 = 4;
+pub const CHECKPOINT_VERSION: u32 = 5;
 /// The first bytes of a checkpoint file.
 const MAGIC: &[u8; 8] = b"SWARMCKP";
 

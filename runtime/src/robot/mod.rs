@@ -283,9 +283,9 @@ impl Robot<'_> {
             // the leader's own view, as a state of its own (the leader first): the team network
             // gives it the values it gives the whole state for this leader, bit for bit
             let seen = agents::model::leader_view(&self.state, id, p).to_state();
-            agents::learn::training_heading(&mut tr.explorers[a], net, &seen, 0, p, s.train.sort_followers, &mut tr.buf)
+            agents::learn::training_heading(&mut tr.explorers[a], net, &seen, 0, p, &s.train, &mut tr.buf)
         } else {
-            agents::learn::training_heading(&mut tr.explorers[a], net, &self.state, id, p, s.train.sort_followers, &mut tr.buf)
+            agents::learn::training_heading(&mut tr.explorers[a], net, &self.state, id, p, &s.train, &mut tr.buf)
         };
         let input = agents::learn::q_input(&self.state, s.train.sort_followers, p);
         tr.open[a] = Some(OpenTransition {

@@ -321,6 +321,14 @@ pub static FIELDS: &[Field] = &[
     f("train.epsilon_start", Float, "", PROBABILITY, "Exploration probability of episode 0, falling linearly to `epsilon`."),
     f("train.epsilon_decay_episodes", Int, "episodes", Any, "Episodes over which exploration falls to `epsilon` (0: no fall)."),
     f("train.explore_hold", Int, "ticks", ONE, "Longest run of an exploring choice: 1 is epsilon-greedy; N holds each random heading n ticks, P(n) ~ n^-2 on 1..=N."),
+    f(
+        "train.lookahead_hold",
+        Int,
+        "ticks",
+        Range::Within(0.0, 100.0),
+        "The training leaders' greedy choice, and the validations' policy, looks ahead: each heading held this long in the ideal model, valued by its rewards and the network (expert iteration, for `lookahead:Q.json`; 0: the network alone).",
+    )
+    .note("one leader"),
     f("train.fit_steps", Int, "", Any, "Minibatch updates after every episode."),
     f("train.batch", Int, "samples", ONE, "Minibatch size."),
     f("train.learning_rate", Float, "", POSITIVE, "Optimiser step size."),
