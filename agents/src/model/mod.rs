@@ -1,7 +1,7 @@
 //! The model room, the bottom of the crate: the herding model of docs/model.md (its dynamics, cost
-//! and rewards, the learner's shaped one among them), its parameters and those of training, the one random number generator, and the
-//! geometry every network and policy shares: the mirrored frame and a leader's view. Nothing
-//! here knows of networks, learners or policies.
+//! and rewards, the learner's shaped one among them), its parameters and those of training, the
+//! one random number generator, and the geometry every network and policy shares: the mirrored
+//! frame and a leader's view. Nothing here knows of networks, learners or policies.
 
 mod frame;
 mod herding;
