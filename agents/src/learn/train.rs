@@ -60,7 +60,7 @@ pub fn training_heading(
 ) -> usize {
     explorer.choose(|| {
         if t.lookahead_hold > 0 {
-            return Lookahead { hold: t.lookahead_hold, depth: 1, gpi: true, margin: 0.0 }.heading(learner_net, s, p, t, buf);
+            return Lookahead::trained(t.lookahead_hold).heading(learner_net, s, p, t, buf);
         }
         let view = q_view(s, t.sort_followers, p.anchor);
         argmax(&learner_net.heading_values(&view, leader, p, buf))

@@ -106,7 +106,7 @@ pub fn validate<N: BatchQNet>(net: &N, h: &HerdingParams, t: &TrainParams, seed:
 /// leader.
 fn validate_lookahead(net: &QFunction, h: &HerdingParams, t: &TrainParams, seed: u64, episodes_fitted: u64, worlds: &Worlds) -> Validation {
     let n = t.validation_episodes;
-    let look = Lookahead { hold: t.lookahead_hold, depth: 1, gpi: true, margin: 0.0 };
+    let look = Lookahead::trained(t.lookahead_hold);
     let ticks = t.validation_horizon.max(h.horizon);
     // per episode: herded at T, herded at the validation horizon, J there / J(0)
     let runs: Vec<(bool, bool, f64)> = (0..n as u64)

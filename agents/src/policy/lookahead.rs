@@ -48,10 +48,31 @@ pub struct Lookahead {
 }
 
 impl Lookahead {
+    /// The lookahead a network is trained with (`[train] lookahead_hold`), validated with and
+    /// played with (`lookahead:HOLD:Q.json`): one macro-step of `hold` ticks, each heading
+    /// valued by the larger of its backup and the network's own value.
+    pub fn trained(hold: usize) -> Self {
+        Self { hold, depth: 1, gpi: true, margin: 0.0 }
+    }
+
     /// The heading of leader 0 in `s`, `net` valuing the ends of the sequences (its input
     /// built with `t.sort_followers`), the rewards and discount those of `t`.
     pub fn heading(&self, net: &QFunction, s: &ArenaState, p: &HerdingParams, t: &TrainParams, buf: &mut Vec<f64>) -> usize {
         let q = values(net, s, p, t, buf);
+        self.heading_given(q, net, s, p, t, buf)
+    }
+
+    /// [`Lookahead::heading`] given the network's own values `q` of the headings in `s`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn heading_given(
+        &self,
+        q: [f64; HEADINGS],
+        net: &QFunction,
+        s: &ArenaState,
+        p: &HerdingParams,
+        t: &TrainParams,
+        buf: &mut Vec<f64>,
+    ) -> usize {
         if self.depth == 0 {
             return model::argmax(&q);
         }
@@ -129,8 +150,7 @@ impl LookaheadPolicy {
             return Err("the lookahead holds each heading at least one tick".into());
         }
         let t = TrainParams { sort_followers: model.sort_followers, ..t.clone() };
-        let look = Lookahead { hold, depth: 1, gpi: true, margin: 0.0 };
-        Ok(Self { model, p, t, look, buf: vec![], last: [0.0; HEADINGS], label: label.into() })
+        Ok(Self { model, p, t, look: Lookahead::trained(hold), buf: vec![], last: [0.0; HEADINGS], label: label.into() })
     }
 }
 
@@ -139,8 +159,8 @@ impl Policy for LookaheadPolicy {
         self.label.clone()
     }
     fn heading(&mut self, s: &ArenaState, _leader: usize, _rng: &mut Rng) -> usize {
-        self.last = self.model.net.heading_values(&q_view(s, self.t.sort_followers, self.p.anchor), 0, &self.p, &mut self.buf);
-        self.look.heading(&self.model.net, s, &self.p, &self.t, &mut self.buf)
+        self.last = values(&self.model.net, s, &self.p, &self.t, &mut self.buf);
+        self.look.heading_given(self.last, &self.model.net, s, &self.p, &self.t, &mut self.buf)
     }
     fn set_anchor(&mut self, anchor: Vec2) {
         self.p.anchor = anchor;

@@ -115,19 +115,13 @@ impl std::str::FromStr for PolicySpec {
                 let [w, d, h] = parts[..] else {
                     return Err(format!("policy `{s}`: expected search:WIDTHxDEPTHxHOLD, e.g. search:64x8x5"));
                 };
-                let num = |name: &str, v: &str, max: usize| match v.parse::<usize>() {
-                    Ok(n) if (1..=max).contains(&n) => Ok(n),
-                    _ => Err(format!("policy `{s}`: {name} `{v}` must be a whole number in 1..={max}")),
-                };
+                let num = |name, v, max| whole(s, name, v, max);
                 Self::Search { width: num("width", w, 4096)?, depth: num("depth", d, 32)?, hold: num("hold", h, 50)? }
             }
             _ if s.starts_with("lookahead:") => {
                 let rest = &s[10..];
                 let (hold, path) = match rest.split_once(':') {
-                    Some((h, path)) if !h.is_empty() && h.bytes().all(|b| b.is_ascii_digit()) => match h.parse::<usize>() {
-                        Ok(n) if (1..=50).contains(&n) => (n, path),
-                        _ => return Err(format!("policy `{s}`: hold `{h}` must be a whole number in 1..=50")),
-                    },
+                    Some((h, path)) if !h.is_empty() && h.bytes().all(|b| b.is_ascii_digit()) => (whole(s, "hold", h, 50)?, path),
                     _ => (LOOKAHEAD_DEFAULT, rest),
                 };
                 if path.is_empty() {
@@ -138,6 +132,14 @@ impl std::str::FromStr for PolicySpec {
             _ if s.ends_with(".json") || s.contains('/') => Self::QFile(s.into()),
             _ => return Err(format!("unknown policy `{s}`: expected random, greedy, one-step, drive, split, greedy-view, drive-view, plan, plan:DEPTHxHOLD, search, search:WIDTHxDEPTHxHOLD, lookahead:FILE.json, lookahead:HOLD:FILE.json or the path of a Q-network .json file")),
         })
+    }
+}
+
+/// `v`, the field `name` of the policy `s`, as a whole number in 1..=`max`.
+fn whole(s: &str, name: &str, v: &str, max: usize) -> Result<usize, String> {
+    match v.parse::<usize>() {
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        _ => Err(format!("policy `{s}`: {name} `{v}` must be a whole number in 1..={max}")),
     }
 }
 
@@ -272,7 +274,7 @@ mod tests {
         }
         // the policy is the learner's lookahead, valued with the scenario's rewards
         let mut pol = three.build(&p, &t).unwrap();
-        let look = crate::policy::Lookahead { hold: 3, depth: 1, gpi: true, margin: 0.0 };
+        let look = crate::policy::Lookahead::trained(3);
         let mut rng = Rng::new(6);
         let mut not_greedy = 0;
         for _ in 0..40 {
